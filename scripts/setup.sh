@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Set up somgen on a fresh Debian/Ubuntu machine: the system libraries open3d links against
+# (installed with apt-get only when missing), then a virtual environment in .venv with somgen and its
+# test tools. Safe to re-run: it skips whatever is already in place.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python3}
+VENV=${VENV:-.venv}
+
+missing=()
+have_lib() { ldconfig -p 2>/dev/null | grep -q "$1"; }
+have_lib 'libusb-1.0.so.0' || missing+=(libusb-1.0-0)
+have_lib 'libgomp.so.1'    || missing+=(libgomp1)
+have_lib 'libGL.so.1'      || missing+=(libgl1)
+have_lib 'libEGL.so.1'     || missing+=(libegl1)
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing system libraries: ${missing[*]}" >&2
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+if [ ! -x "$VENV/bin/python" ]; then
+  "$PY" -m venv "$VENV"
+fi
+stamp="$VENV/.somgen-installed"
+if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+  "$VENV/bin/python" -m pip install -q --upgrade pip
+  "$VENV/bin/python" -m pip install -q -e '.[test]'
+  touch "$stamp"
+fi
+"$VENV/bin/python" -c "import open3d, somgen" >/dev/null

@@ -1,0 +1,1 @@
+"""Habitat PointNav-v1 episode files for Spot the Difference."""

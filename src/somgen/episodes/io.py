@@ -1,0 +1,64 @@
+"""Reading episode files (habitat's gzip JSON, with or without ``content/<scene>.json.gz``) and
+resolving the paths their ``info`` carries.
+
+``info.som_path`` and ``info.manipulated_map_path`` are relative to a *data root*: the folder given to
+``somgen episodes --soms``. Tools that read episodes take ``--data-root``; when it is omitted the root is
+found by walking up from the episode file until the first episode's ``som_path`` exists.
+"""
+from __future__ import annotations
+
+import gzip
+import json
+import os
+from pathlib import Path
+from typing import Iterator
+
+from ..errors import SomgenError
+
+
+def _load_json_gz(path: Path) -> dict:
+    try:
+        with gzip.open(path, "rt", encoding="utf-8") as f:
+            data = json.load(f)
+    except (OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise SomgenError(path, f"not a gzip JSON episode file ({exc.__class__.__name__})",
+                          "give a .json.gz written by 'somgen episodes'") from None
+    if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
+        raise SomgenError(path, "has no 'episodes' list", "give a .json.gz written by 'somgen episodes'")
+    return data
+
+
+def iter_episodes(path: str | os.PathLike) -> Iterator[dict]:
+    """Episodes of a split file; if a ``content/`` folder sits beside it, those per-scene files follow."""
+    path = Path(path)
+    if not path.is_file():
+        raise SomgenError(path, "no such episode file", "run 'somgen episodes' first")
+    yield from _load_json_gz(path)["episodes"]
+    content = path.parent / "content"
+    if content.is_dir():
+        for scene_file in sorted(content.glob("*.json.gz")):
+            yield from _load_json_gz(scene_file)["episodes"]
+
+
+def read_episodes(path: str | os.PathLike) -> list[dict]:
+    """All episodes of a split file as a list (see :func:`iter_episodes`)."""
+    return list(iter_episodes(path))
+
+
+def resolve_data_root(episodes_file: str | os.PathLike, episodes: list[dict],
+                      data_root: str | os.PathLike | None = None) -> Path:
+    """The folder that ``info.som_path`` is relative to (checked on the first episode)."""
+    if not episodes:
+        raise SomgenError(episodes_file, "contains no episodes", "write episodes with 'somgen episodes'")
+    rel = episodes[0].get("info", {}).get("som_path")
+    if not rel:
+        raise SomgenError(episodes_file, "episode has no info.som_path", "write episodes with 'somgen episodes'")
+    if data_root is not None:
+        root = Path(data_root)
+        if not (root / rel).is_file():
+            raise SomgenError(root / rel, "SOM of the first episode not found under --data-root", "pass the folder given to 'somgen episodes --soms'")
+        return root
+    for parent in Path(episodes_file).resolve().parents:
+        if (parent / rel).is_file():
+            return parent
+    raise SomgenError(episodes_file, f"cannot find {rel} above the episode file", "pass --data-root (the folder given to 'somgen episodes --soms')")

@@ -1,0 +1,22 @@
+"""The one exception type somgen raises for bad input, formatted for the CLI's one-line errors."""
+from __future__ import annotations
+
+import os
+
+
+class SomgenError(Exception):
+    """A problem with an input the user can fix.
+
+    The CLI prints it as ``somgen: error: <file>: <what>; <what to do>`` and exits with status 1.
+    """
+
+    def __init__(self, path: str | os.PathLike | None, what: str, todo: str | None = None) -> None:
+        self.path = None if path is None else os.fspath(path)
+        self.what = what
+        self.todo = todo
+        super().__init__(self.line())
+
+    def line(self) -> str:
+        """The message without the ``somgen: error:`` prefix."""
+        parts = f"{self.path}: {self.what}" if self.path else self.what
+        return f"{parts}; {self.todo}" if self.todo else parts

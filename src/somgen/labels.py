@@ -1,0 +1,173 @@
+"""Map raw source labels (MP3D categories, HM3D names, node names, IFC classes) to a preset's classes.
+
+Order of precedence: the user's ``pattern -> class`` rules, then the preset's own names and aliases,
+then somgen's synonyms (``data/labels/synonyms.tsv``), then Matterport's ``category_mapping.tsv``
+(raw category -> mpcat40). Multi-word names are tried whole first, then by word groups from the
+right (English puts the head noun last: "kitchen cabinet", "office chair"). A name nothing matches
+goes to the preset's unknown class (``unlabeled`` or ``void``) and is counted in :attr:`LabelMapper.unknown`.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+from collections import Counter
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+from .errors import SomgenError
+from .presets import Preset, load_preset
+
+_CAMEL = re.compile(r"(?<=[a-z])(?=[A-Z])")
+_WORD = re.compile(r"[a-z]+")
+_NOISE = {"ikea", "mesh", "obj", "node", "geometry", "group", "model", "object", "instance", "ifc", "teks", "etekscom"}
+
+
+def normalise(raw: str) -> list[str]:
+    """Lower-case words of a raw label: camelCase split, digits and punctuation dropped, noise words removed."""
+    text = _CAMEL.sub(" ", str(raw)).lower()
+    words = [w for w in _WORD.findall(text) if len(w) > 1]
+    kept = [w for w in words if w not in _NOISE]
+    return kept or words
+
+
+def _phrases(words: list[str]) -> list[str]:
+    """Candidate phrases: the whole, then contiguous groups, longest first, rightmost first."""
+    n = len(words)
+    out = []
+    for length in range(n, 0, -1):
+        for start in range(n - length, -1, -1):
+            out.append(" ".join(words[start:start + length]))
+    return out
+
+
+def _key(text: str) -> str:
+    return " ".join(normalise(text))
+
+
+@lru_cache(maxsize=1)
+def _category_table() -> dict[str, str]:
+    """Normalised raw category (and its cleaned ``category``) -> mpcat40 name, from category_mapping.tsv."""
+    table: dict[str, str] = {}
+    text = resources.files("somgen").joinpath("data/labels/category_mapping.tsv").read_text(encoding="utf-8")
+    for row in csv.DictReader(text.splitlines(), delimiter="\t"):
+        target = (row.get("mpcat40") or "").strip()
+        if not target:
+            continue
+        for col in ("raw_category", "category"):
+            k = _key(row.get(col) or "")
+            if k and k not in table:
+                table[k] = target
+    return table
+
+
+@lru_cache(maxsize=1)
+def _synonyms() -> dict[str, str]:
+    text = resources.files("somgen").joinpath("data/labels/synonyms.tsv").read_text(encoding="utf-8")
+    out = {}
+    for line in text.splitlines():
+        if not line.strip() or line.startswith("#"):
+            continue
+        word, target = line.split("\t")
+        out[_key(word)] = target.strip()
+    return out
+
+
+def load_rules(path: str | os.PathLike) -> list[tuple[str, str]]:
+    """Read a user rule file: lines ``pattern -> class`` (``#`` comments), or YAML/JSON ``{pattern: class}``.
+
+    Patterns are case-insensitive regular expressions searched in the raw label.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise SomgenError(p, "no such label rule file", "give a file of 'pattern -> class' lines")
+    text = p.read_text(encoding="utf-8")
+    rules: list[tuple[str, str]] = []
+    if p.suffix.lower() in (".json", ".yaml", ".yml"):
+        try:
+            import yaml
+            data = json.loads(text) if p.suffix.lower() == ".json" else yaml.safe_load(text)
+        except Exception as exc:  # noqa: BLE001
+            raise SomgenError(p, f"cannot parse label rules ({exc})".replace("\n", " "), "write a mapping pattern: class") from None
+        items = data.items() if isinstance(data, dict) else data
+        try:
+            rules = [(str(a), str(b)) for a, b in items]
+        except (TypeError, ValueError):
+            raise SomgenError(p, "label rules must be a mapping pattern: class", "see docs/labels.md") from None
+    else:
+        for n, line in enumerate(text.splitlines(), 1):
+            line = line.split("#", 1)[0].strip()
+            if not line:
+                continue
+            if "->" not in line:
+                raise SomgenError(p, f"line {n} is not 'pattern -> class'", "see docs/labels.md")
+            a, b = line.rsplit("->", 1)
+            rules.append((a.strip(), b.strip()))
+    for pattern, _ in rules:
+        try:
+            re.compile(pattern)
+        except re.error as exc:
+            raise SomgenError(p, f"bad pattern {pattern!r}: {exc}", "write a regular expression") from None
+    return rules
+
+
+class LabelMapper:
+    """Callable raw label -> class index of ``preset``, with counts of what fell through."""
+
+    def __init__(self, preset: "Preset | str" = "mp3d", rules: "list[tuple[str, str]] | str | os.PathLike | None" = None) -> None:
+        self.preset = load_preset(preset)
+        if rules is not None and not isinstance(rules, list):
+            rules = load_rules(rules)
+        self.rules: list[tuple[re.Pattern, int]] = []
+        for pattern, cls in rules or []:
+            idx = self.preset.get(cls)
+            if idx is None:
+                raise SomgenError(None, f"label rule {pattern!r} -> {cls!r}: no class {cls!r} in preset {self.preset.name}",
+                                  f"use one of: {', '.join(self.preset.names)}")
+            self.rules.append((re.compile(pattern, re.IGNORECASE), idx))
+        self._own: dict[str, int] = {}
+        for i, c in enumerate(self.preset.classes):
+            for name in (c.name, c.title, *c.aliases):
+                k = _key(name.replace("_", " "))
+                if k:
+                    self._own.setdefault(k, i)
+        self._cache: dict[str, int] = {}
+        self.unknown: Counter[str] = Counter()
+        self.counts: Counter[str] = Counter()
+
+    def _to_preset(self, mpcat: str) -> int | None:
+        return self._own.get(_key(mpcat.replace("_", " ")))
+
+    def resolve(self, raw: str) -> int | None:
+        """Class index for ``raw``, or None when nothing matches (no counting)."""
+        for pattern, idx in self.rules:
+            if pattern.search(raw):
+                return idx
+        words = normalise(raw)
+        synonyms, table = _synonyms(), _category_table()
+        for phrase in _phrases(words):
+            for candidate in (phrase, phrase[:-1] if phrase.endswith("s") else None):
+                if not candidate:
+                    continue
+                if candidate in self._own:
+                    return self._own[candidate]
+                for source in (synonyms, table):
+                    if candidate in source:
+                        idx = self._to_preset(source[candidate])
+                        if idx is not None:
+                            return idx
+        return None
+
+    def __call__(self, raw: str) -> int:
+        """Class index for ``raw``; unknown labels go to the preset's unknown class and are counted."""
+        if raw not in self._cache:
+            idx = self.resolve(raw)
+            if idx is None:
+                self.unknown[raw] += 1
+                idx = self.preset.unknown_index
+            self._cache[raw] = idx
+        idx = self._cache[raw]
+        self.counts[self.preset.classes[idx].name] += 1
+        return idx

@@ -1,0 +1,1 @@
+"""Scenes: labelled triangle meshes in the world frame, their loaders, floors and navigable area."""

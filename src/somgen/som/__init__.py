@@ -1,0 +1,1 @@
+"""Semantic Occupancy Maps: the container, its HDF5 file format and how SOMs are built."""

@@ -15,7 +15,30 @@ from .labels import LabelMapper
 from .som.container import SOM, VariantInfo
 from .som.io import read_som, write_som
 
+#: Pipeline functions, imported on first use so that ``import somgen`` stays light.
+_LAZY = {
+    "synth_house": "somgen.scene.synth",
+    "load_scene": "somgen.scene.load",
+    "import_sweethome3d": "somgen.scene.sweethome3d",
+    "build_som": "somgen.som.build",
+    "manipulate": "somgen.manipulate.variants",
+    "make_episodes": "somgen.episodes.make",
+    "read_episodes": "somgen.episodes.io",
+    "evaluate": "somgen.evaluate.run",
+    "run_agent": "somgen.agent.run",
+    "render_som": "somgen.render.som",
+}
+
 __all__ = [
     "__version__", "SomgenError", "MapGrid", "Preset", "ClassSpec", "load_preset", "LabelMapper",
-    "SOM", "VariantInfo", "read_som", "write_som",
+    "SOM", "VariantInfo", "read_som", "write_som", *_LAZY,
 ]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'somgen' has no attribute {name!r}")
+

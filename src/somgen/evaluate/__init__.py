@@ -1,0 +1,1 @@
+"""Evaluation: the paper's change-detection metrics, rewards, tables and curves."""

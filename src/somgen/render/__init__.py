@@ -1,0 +1,1 @@
+"""PNG renders of SOMs, variants with their diffs, and agent trajectories."""

@@ -63,6 +63,26 @@ def info(ctx: Context, file: str, as_json: bool) -> None:
     click.echo(json.dumps(summary, indent=1) if as_json else format_summary(summary))
 
 
+@cli.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False), help="PNG to write.")
+@click.option("--no-crop", is_flag=True, help="Draw the whole grid, not just the explorable area.")
+@click.option("--navigable", is_flag=True, help="Shade the navigable floor.")
+@click.option("--trajectory", type=click.Path(dir_okay=False), help="An agent trajectory .npz to draw over the map.")
+@pass_ctx
+def render(ctx: Context, file: str, out: str, no_crop: bool, navigable: bool, trajectory: str | None) -> None:
+    """Render a SOM or variant (with its diff) to a PNG; optionally an agent trajectory over it."""
+    if trajectory:
+        from .render.trajectory import render_trajectory
+
+        render_trajectory(file, trajectory, out)
+    else:
+        from .render.som import render_som
+
+        render_som(file, out, crop=not no_crop, show_navigable=navigable)
+    echo(ctx, f"wrote {out}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI, turning :class:`SomgenError` into one line and exit status 1."""
     debug = "--debug" in (argv if argv is not None else sys.argv[1:])

@@ -1,0 +1,144 @@
+"""PNG renders of SOMs (class colours, legend, explorable area shaded) and of variants (their diff over the
+original in the paper's colours: red for changed cells, dark grey for unchanged obstacles)."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+from ..atomic import atomic_path
+from ..errors import SomgenError
+from ..som.container import SOM, binarise
+from ..som.io import read_som
+
+UNEXPLORED = np.array([255, 255, 255], dtype=np.uint8)
+EXPLORABLE = np.array([232, 232, 232], dtype=np.uint8)
+NAVIGABLE = np.array([214, 226, 240], dtype=np.uint8)
+OBSTACLE_GREY = np.array([80, 80, 80], dtype=np.uint8)
+CHANGED_RED = np.array([220, 30, 30], dtype=np.uint8)
+_WHITE_LIKE = 245
+
+
+def crop_box(mask: np.ndarray, margin: int = 10) -> tuple[slice, slice]:
+    """Row/column slices of the bounding box of ``mask`` plus ``margin`` cells (the whole map if empty)."""
+    rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
+    if len(rows) == 0:
+        return slice(None), slice(None)
+    h, w = mask.shape
+    return (slice(max(rows[0] - margin, 0), min(rows[-1] + margin + 1, h)),
+            slice(max(cols[0] - margin, 0), min(cols[-1] + margin + 1, w)))
+
+
+def dominant_class(som: SOM) -> np.ndarray:
+    """``(H, W)`` index of the most probable class of each cell, -1 where the cell is not an obstacle."""
+    probs = som.data[..., : som.num_classes]
+    cls = probs.argmax(axis=-1).astype(np.int32)
+    cls[~som.obstacles()] = -1
+    return cls
+
+
+def class_image(som: SOM, show_navigable: bool = False) -> np.ndarray:
+    """``(H, W, 3)`` uint8: obstacle cells in their class colour, explorable free space light grey."""
+    colors = som.preset.colors.copy()
+    light = colors.min(axis=1) >= _WHITE_LIKE  # e.g. mpcat40 'void' is white: draw it visible
+    colors[light] = (200, 200, 200)
+    img = np.broadcast_to(UNEXPLORED, som.shape + (3,)).copy()
+    img[som.explorable] = EXPLORABLE
+    if show_navigable:
+        img[som.navigable] = NAVIGABLE
+    cls = dominant_class(som)
+    occ = cls >= 0
+    img[occ] = colors[cls[occ]]
+    return img
+
+
+def diff_image(variant: SOM, original: SOM) -> np.ndarray:
+    """``(H, W, 3)`` uint8 in the paper's style: changed cells red, unchanged obstacles dark grey."""
+    diff = variant.variant.diff if variant.variant is not None else (
+        binarise(original.occupancy()).astype(np.int8) - binarise(variant.occupancy()).astype(np.int8))
+    img = np.broadcast_to(UNEXPLORED, variant.shape + (3,)).copy()
+    img[original.explorable] = EXPLORABLE
+    img[original.obstacles() & variant.obstacles()] = OBSTACLE_GREY
+    img[diff != 0] = CHANGED_RED
+    return img
+
+
+def _font(size: int) -> ImageFont.ImageFont:
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1
+        return ImageFont.load_default()
+
+
+def _upscale(img: np.ndarray, min_side: int = 400, max_side: int = 2400) -> Image.Image:
+    h, w = img.shape[:2]
+    scale = max(1, min(min_side // max(min(h, w), 1), max_side // max(h, w, 1)))
+    pil = Image.fromarray(img)
+    return pil.resize((w * scale, h * scale), Image.NEAREST) if scale > 1 else pil
+
+
+def _with_legend(panels: list[tuple[str, Image.Image]], entries: list[tuple[str, tuple[int, int, int]]]) -> Image.Image:
+    font = _font(14)
+    pad, sw, line = 8, 14, 18
+    legend_w = 10 + max([sw + 8 + int(font.getlength(t)) for t, _ in entries] or [0]) + pad if entries else 0
+    title_h = 22
+    width = sum(p.width for _, p in panels) + pad * (len(panels) + 1) + legend_w
+    height = max(max(p.height for _, p in panels) + title_h + 2 * pad, len(entries) * line + 2 * pad + title_h)
+    canvas = Image.new("RGB", (width, height), (255, 255, 255))
+    draw = ImageDraw.Draw(canvas)
+    x = pad
+    for title, panel in panels:
+        draw.text((x, pad), title, fill=(0, 0, 0), font=font)
+        canvas.paste(panel, (x, pad + title_h))
+        draw.rectangle([x - 1, pad + title_h - 1, x + panel.width, pad + title_h + panel.height], outline=(160, 160, 160))
+        x += panel.width + pad
+    y = pad + title_h
+    for text, color in entries:
+        draw.rectangle([x, y, x + sw, y + sw], fill=tuple(int(c) for c in color), outline=(60, 60, 60))
+        draw.text((x + sw + 8, y), text, fill=(0, 0, 0), font=font)
+        y += line
+    return canvas
+
+
+def _legend_entries(som: SOM) -> list[tuple[str, tuple[int, int, int]]]:
+    cls = dominant_class(som)
+    present = np.unique(cls[cls >= 0])
+    colors = som.preset.colors
+    entries = [(som.preset.names[i], tuple(200 if colors[i].min() >= _WHITE_LIKE else int(v) for v in colors[i])) for i in present]
+    return entries + [("explorable (free)", tuple(EXPLORABLE)), ("unexplored", (255, 255, 255))]
+
+
+def _original_of(variant: SOM, path: Path) -> SOM:
+    orig_path = (path.parent / variant.variant.original).resolve()
+    if not orig_path.is_file():
+        raise SomgenError(path, f"its original SOM {variant.variant.original} was not found", "keep variants beside (or mirroring) their som.h5")
+    return read_som(orig_path)
+
+
+def render_som(file: str | os.PathLike | SOM, out: str | os.PathLike, crop: bool = True, legend: bool = True,
+               show_navigable: bool = False, original: SOM | None = None) -> Path:
+    """Render a SOM (class colours) or a variant (class colours + its diff over the original) to a PNG.
+
+    ``file`` is a path or an in-memory SOM; for an in-memory variant pass ``original``.
+    """
+    som = file if isinstance(file, SOM) else read_som(file)
+    panels_src = [("semantic map", class_image(som, show_navigable))]
+    if som.variant is not None:
+        if original is None:
+            if isinstance(file, SOM):
+                raise SomgenError(None, "rendering an in-memory variant needs its original", "pass original=")
+            original = _original_of(som, Path(file))
+        panels_src = [("outdated map (variant %d)" % som.variant.variant_index, class_image(som, show_navigable)),
+                      ("changes (red) over the real layout", diff_image(som, original))]
+    rs, cs = crop_box(som.explorable) if crop else (slice(None), slice(None))
+    panels = [(title, _upscale(img[rs, cs])) for title, img in panels_src]
+    entries = _legend_entries(som) if legend else []
+    if som.variant is not None and legend:
+        entries += [("changed", tuple(CHANGED_RED)), ("unchanged obstacle", tuple(OBSTACLE_GREY))]
+    image = _with_legend(panels, entries)
+    out = Path(out)
+    with atomic_path(out, suffix=".png") as tmp:
+        image.save(tmp, format="PNG")
+    return out

@@ -1,0 +1,17 @@
+"""Every script in examples/ runs to completion (each writes only into the folder it is given)."""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.py"))
+
+
+@pytest.mark.parametrize("script", EXAMPLES, ids=[p.stem for p in EXAMPLES])
+def test_example_runs(script, tmp_path):
+    result = subprocess.run([sys.executable, str(script), str(tmp_path / "out")], cwd=tmp_path,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.strip(), "an example should say what it did"
+    assert any((tmp_path / "out").rglob("*")), "an example should write its results"

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import sys
+from pathlib import Path
 
 import click
 
@@ -81,6 +82,216 @@ def render(ctx: Context, file: str, out: str, no_crop: bool, navigable: bool, tr
 
         render_som(file, out, crop=not no_crop, show_navigable=navigable)
     echo(ctx, f"wrote {out}")
+
+
+@cli.command()
+@click.option("--out", "-o", default="demo-out", show_default=True, type=click.Path(file_okay=False), help="Output folder.")
+@click.option("--seed", default=0, show_default=True, help="Seed of the house, the variants, the episodes and the agents.")
+@click.option("--episodes-per-floor", default=10, show_default=True, help="Episodes per floor (a multiple of 10).")
+@click.option("--steps", default=500, show_default=True, help="Agent steps per episode (the benchmark uses 1000).")
+@click.option("--jobs", "-j", default=1, show_default=True, help="Worker processes.")
+@pass_ctx
+def demo(ctx: Context, out: str, seed: int, episodes_per_floor: int, steps: int, jobs: int) -> None:
+    """Run the whole pipeline on a synthetic house: SOMs, variants, episodes, agents, evaluation, renders."""
+    from .demo import demo as run_demo
+
+    summary = run_demo(out, seed=seed, episodes_per_floor=episodes_per_floor, steps=steps, jobs=jobs, progress=ctx.progress)
+    table = Path(summary["evaluation"]) / "table.md"
+    if table.is_file():
+        echo(ctx, table.read_text())
+    echo(ctx, f"demo written to {out}: SOMs in {out}/soms, renders in {out}/renders, results in {summary['evaluation']}")
+
+
+@cli.command()
+@click.argument("predictions", required=False, type=click.Path(file_okay=False))
+@click.option("--episodes", "-e", required=True, type=click.Path(dir_okay=False), help="Episode file (.json.gz).")
+@click.option("--data-root", type=click.Path(file_okay=False), help="Folder that info.som_path is relative to.")
+@click.option("--run", "run_specs", multiple=True, metavar="NAME=DIR", help="Another prediction folder to compare (repeatable).")
+@click.option("--allow-missing", is_flag=True, help="Score missing predictions as empty maps instead of failing.")
+@click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder for the report.")
+@click.option("--jobs", "-j", default=1, show_default=True, help="Worker processes.")
+@click.option("--overwrite", is_flag=True, help="Recompute even if the report of the same inputs exists.")
+@pass_ctx
+def evaluate(ctx: Context, predictions: str | None, episodes: str, data_root: str | None, run_specs: tuple[str, ...],
+             allow_missing: bool, out: str, jobs: int, overwrite: bool) -> None:
+    """Score agents' predicted maps: per-episode CSV, summary JSON, a table like the paper's and curves."""
+    from pathlib import Path
+
+    from .evaluate.run import evaluate as run_evaluate
+
+    runs = {}
+    for spec in run_specs:
+        name, sep, folder = spec.partition("=")
+        if not sep or not name or not folder:
+            raise click.BadParameter(f"{spec!r} is not NAME=DIR", param_hint="--run")
+        runs[name] = folder
+    summary = run_evaluate(predictions, episodes, out, data_root=data_root, runs=runs, allow_missing=allow_missing,
+                           jobs=jobs, progress=ctx.progress, overwrite=overwrite)
+    echo(ctx, (Path(out) / "table.md").read_text().rstrip())
+    echo(ctx, f"wrote {out}/per_episode.csv, summary.json, table.md" + (", curves.csv, curves.png" if summary["curves"] else ""))
+
+
+@cli.command("import-sweethome3d")
+@click.argument("home", type=click.Path(dir_okay=False))
+@click.option("--resources", type=click.Path(file_okay=False), default=None,
+              help="Folder the home's model paths are relative to (default: beside the home, then ../resources).")
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output scene (.glb).")
+@click.option("--overwrite", is_flag=True, help="Redo an import whose outputs already exist.")
+@pass_ctx
+def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: str, overwrite: bool) -> None:
+    """Turn a Sweet Home 3D home (Home.xml or .sh3d) into a labelled GLB scene for build-som."""
+    import json
+
+    from .scene.sweethome3d import import_sweethome3d, sidecar_paths
+
+    path = import_sweethome3d(home, out, resources=resources, progress=ctx.progress, overwrite=overwrite)
+    report = json.loads(sidecar_paths(path)[1].read_text(encoding="utf-8"))
+    levels = sum(1 for lv in report["levels"] if lv["floor_index"] is not None)
+    echo(ctx, f"{path}: {report['counts']['pieces']} pieces, {report['counts']['walls']} walls, {levels} level(s) "
+              f"with rooms, {len(report['warnings'])} warning(s)")
+
+
+@cli.command()
+@click.option("--split", required=True, type=click.Choice(["train", "val", "test", "gibson-val", "custom"]),
+              help="A split of the paper's tables, or custom (every som.h5 under --soms).")
+@click.option("--soms", required=True, type=click.Path(file_okay=False),
+              help="Data root: <scene>/floor_<k>/som.h5 with variant_XX.h5 beside each.")
+@click.option("--episodes-per-floor", type=int, default=None,
+              help="Fixed episodes per floor (>= 10, a multiple of 10); default: the paper's tables (custom: 10).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--allow-missing", is_flag=True, help="Skip scans/floors of the split missing under --soms.")
+@click.option("--clearance", type=float, default=0.2, show_default=True, help="Metres of navigable floor around each start.")
+@click.option("--time-budget", type=int, default=1000, show_default=True, help="info.time_budget in agent steps.")
+@click.option("--layout", type=click.Choice(["auto", "single", "content"]), default="auto", show_default=True,
+              help="One file, or habitat's content/<scene>.json.gz per scene (auto: train or > 100k episodes).")
+@click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes over scenes.")
+@click.option("--overwrite", is_flag=True, help="Rewrite an existing episode file.")
+@click.option("--out", type=click.Path(dir_okay=False), default=None,
+              help="Split file; default data/datasets/spot_the_difference/<dataset>/v1/<split>/<split>.json.gz.")
+@pass_ctx
+def episodes(ctx: Context, split: str, soms: str, episodes_per_floor: int | None, seed: int, allow_missing: bool,
+             clearance: float, time_budget: int, layout: str, jobs: int, overwrite: bool, out: str | None) -> None:
+    """Write habitat PointNav-v1 episodes of a split (start, heading, variant per episode)."""
+    from .episodes.make import make_episodes
+
+    content = {"auto": None, "single": False, "content": True}[layout]
+    path = make_episodes(split, soms, out, episodes_per_floor=episodes_per_floor, seed=seed, allow_missing=allow_missing,
+                         clearance=clearance, time_budget=time_budget, content=content, progress=ctx.progress,
+                         jobs=jobs, overwrite=overwrite)
+    echo(ctx, str(path))
+
+
+@cli.command()
+@click.option("--episodes", "-e", required=True, type=click.Path(dir_okay=False), help="Episode file (.json.gz).")
+@click.option("--policy", required=True, type=click.Choice(["random", "frontier", "prior", "frontier+prior"]),
+              help="Baseline policy.")
+@click.option("--pose", default="oracle", show_default=True, type=click.Choice(["oracle", "noisy"]),
+              help="Localisation: exact, or Gaussian actuation noise with dead reckoning.")
+@click.option("--steps", type=int, default=None, help="Steps per episode [default: each episode's info.time_budget].")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed; each episode's streams come from (seed, episode_id).")
+@click.option("--sensor-range", type=float, default=2.5, show_default=True, help="Range sensor reach in metres.")
+@click.option("--data-root", type=click.Path(file_okay=False), help="Folder that info.som_path is relative to.")
+@click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes over episodes.")
+@click.option("--overwrite", is_flag=True, help="Recompute finished episodes.")
+@click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Predictions folder.")
+@pass_ctx
+def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None, seed: int, sensor_range: float,
+          data_root: str | None, jobs: int, overwrite: bool, out: str) -> None:
+    """Run a bundled baseline agent on every episode and write its predictions and trajectories."""
+    from .agent.run import run_agent
+
+    path = run_agent(episodes, policy, out, pose=pose, steps=steps, seed=seed, data_root=data_root, jobs=jobs,
+                     sensor_range=sensor_range, overwrite=overwrite, progress=ctx.progress)
+    echo(ctx, f"wrote predictions to {path} (trajectories in {path / 'trajectories'})")
+
+
+@cli.command()
+@click.argument("soms", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("--variants", "-n", type=click.IntRange(1), default=10, show_default=True, help="Variants per floor.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed; each variant's stream comes from (seed, scene, floor, variant).")
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
+              help="Write under OUT/<scene>/<floor>/ instead of beside each som.h5.")
+@click.option("--tau", type=float, default=0.5, show_default=True, help="Objects are components of p_c >= tau.")
+@click.option("--min-area", type=int, default=16, show_default=True, help="Smallest object, in cells.")
+@click.option("--config", "config", type=click.Path(dir_okay=False),
+              help="YAML/JSON with 'rates' and 'placement' settings (docs/manipulate.md).")
+@click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes over floors and variants.")
+@click.option("--overwrite", is_flag=True, help="Remake variants that are already complete.")
+@pass_ctx
+def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, out: str | None, tau: float,
+               min_area: int, config: str | None, jobs: int, overwrite: bool) -> None:
+    """Write variant_00.h5 ... outdated layouts (objects removed or moved) of each floor's SOM."""
+    import os
+
+    from .manipulate.rules import load_config
+    from .manipulate.variants import manipulate_files
+
+    rates, placement = load_config(config) if config else (None, None)
+    run = manipulate_files(list(soms), variants=variants, seed=seed, out_dir=out, tau=tau, min_area_cells=min_area,
+                           rates=rates, placement=placement, jobs=jobs, overwrite=overwrite, progress=ctx.progress)
+    for som, floor, paths in zip(soms, run["floors"], run["paths"]):
+        changes = floor["changes_per_variant"]
+        echo(ctx, f"{som}: {len(paths)} variants in {os.path.dirname(paths[0]) or '.'} "
+                  f"({min(changes)}-{max(changes)} changes each)")
+
+
+@cli.command("build-som")
+@click.argument("scenes", nargs=-1, required=True, type=click.Path())
+@click.option("--semantics", type=click.Path(dir_okay=False), help="Semantic file (.house, _semantic.ply, .semantic.txt).")
+@click.option("--preset", default="mp3d", show_default=True, help="Class preset: mp3d, gibson or a YAML/JSON file.")
+@click.option("--labels", type=click.Path(dir_okay=False), help="User label rules (pattern -> class) that win over all.")
+@click.option("--floor", "floor", default="all", show_default=True, help="'all' or the index of one floor (0 = lowest).")
+@click.option("--up", type=click.Choice(["y", "z"]), default=None, help="Up axis of the scene file [default: by form].")
+@click.option("--map-size", default="auto", show_default=True, help="auto, mp3d (2001), gibson (961) or a size in cells.")
+@click.option("--resolution", type=float, default=0.05, show_default=True, help="Cell size in metres.")
+@click.option("--headings", default="0,30,60,90,120,150,180", show_default=True, help="Capture headings in degrees.")
+@click.option("--camera-height", type=float, default=1.25, show_default=True, help="Camera height above the floor (m).")
+@click.option("--hfov", type=float, default=90.0, show_default=True, help="Horizontal field of view (degrees).")
+@click.option("--image-size", default="128x128", show_default=True, help="Capture image WIDTHxHEIGHT in pixels.")
+@click.option("--max-depth", type=float, default=10.0, show_default=True, help="Depth range of the captures (m).")
+@click.option("--agent-height", type=float, default=1.5, show_default=True, help="Agent height (m), also h_max.")
+@click.option("--agent-radius", type=float, default=0.1, show_default=True, help="Agent radius (m).")
+@click.option("--scene-root", type=click.Path(file_okay=False), help="Folder scene_id is relative to [default: <folder>/<file>].")
+@click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True, help="Worker processes over floors.")
+@click.option("--overwrite", is_flag=True, help="Rebuild floors whose som.h5 already exists.")
+@click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder.")
+@pass_ctx
+def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labels, floor, up, map_size, resolution,
+                  headings, camera_height, hfov, image_size, max_depth, agent_height, agent_radius, scene_root, jobs,
+                  overwrite, out) -> None:
+    """Build one Semantic Occupancy Map per floor of each SCENE: OUT/<scene>/floor_<k>/som.h5."""
+    from .som.build import build_som, parse_cli_options, som_path, scene_name
+
+    if semantics and len(scenes) > 1:
+        raise click.UsageError("--semantics applies to a single scene")
+    opts = parse_cli_options(map_size, headings, image_size)
+    for scene in scenes:
+        soms = build_som(scene, out, semantics=semantics, preset=preset, labels=labels, floor=floor, up=up,
+                         resolution=resolution, camera_height=camera_height, hfov=hfov, max_depth=max_depth,
+                         h_max=agent_height, agent_height=agent_height, agent_radius=agent_radius,
+                         scene_root=scene_root, jobs=jobs, overwrite=overwrite, progress=ctx.progress, **opts)
+        for som in soms:
+            occ = int(som.obstacles().sum())
+            echo(ctx, f"{som_path(out, scene_name(som.meta['scene_id']), som.meta['floor_index'])}: "
+                      f"{som.shape[0]} x {som.shape[1]} cells, {int(som.explorable.sum())} explorable, {occ} occupied")
+
+
+@cli.command()
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Seed of the house.")
+@click.option("--storeys", default=1, show_default=True, type=click.IntRange(1, 2), help="Storeys (2 adds stairs).")
+@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
+              help="Labelled GLB to write (DIR/NAME.glb); the truth and the MP3D/HM3D forms go beside it.")
+@pass_ctx
+def synth(ctx: Context, seed: int, storeys: int, out: str) -> None:
+    """Make a synthetic house with known truth, in the labelled-GLB, Matterport3D and HM3D forms."""
+    from .scene.synth import synth_house
+
+    house = synth_house(seed=seed, storeys=storeys, out=out)
+    rooms = sum(len(s.rooms) for s in house.storeys)
+    classes = len({o.cls for o in house.objects})
+    echo(ctx, f"wrote {house.path}: {len(house.objects)} objects of {classes} classes, {rooms} rooms, "
+              f"{storeys} storey(s); truth {house.truth_path.name}; {house.mp3d_house.parent.name}/, {house.hm3d_txt.parent.name}/")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -39,8 +39,19 @@ def _attr_value(value):
 
 
 def _dataset(f: h5py.File, name: str, data: np.ndarray, chunks) -> None:
-    f.create_dataset(name, data=data, chunks=chunks, compression="gzip", compression_opts=4, shuffle=False,
-                     track_times=False)
+    """A compressed chunked dataset of fill value 0 where only the box of non-zero cells is written.
+
+    Chunks outside that box are never allocated (they read back as 0), so a floor that fills a small part
+    of a 2001 x 2001 map is compressed in a fraction of the time. The file stays a function of the data.
+    """
+    ds = f.create_dataset(name, shape=data.shape, dtype=data.dtype, chunks=chunks, compression="gzip",
+                          compression_opts=4, shuffle=False, track_times=False, fillvalue=0)
+    rows = np.flatnonzero(data.reshape(data.shape[0], -1).any(axis=1))
+    if rows.size:
+        r0, r1 = int(rows[0]), int(rows[-1]) + 1
+        cols = np.flatnonzero(data[r0:r1].reshape(r1 - r0, data.shape[1], -1).any(axis=(0, 2)))
+        c0, c1 = int(cols[0]), int(cols[-1]) + 1
+        ds[r0:r1, c0:c1] = data[r0:r1, c0:c1]
 
 
 def write_som(path: str | os.PathLike, som: SOM) -> Path:
@@ -143,6 +154,23 @@ def _check(f: h5py.File, path) -> dict:
             raise _bad(path, f"dataset 'diff' is {f['diff'].dtype} {f['diff'].shape}, expected int8 {som_ds.shape[:2]}")
     attrs["shape"] = tuple(int(v) for v in som_ds.shape)
     return attrs
+
+
+def read_variant_diff(path: str | os.PathLike) -> tuple[dict, np.ndarray]:
+    """The validated attributes and the ``diff`` dataset of a variant file, without its ``som`` data.
+
+    ``diff = B(occ_original) - B(occ_variant)`` (DESIGN.md), so with the original's occupancy it gives the
+    variant's binarised occupancy at a fraction of the cost of :func:`read_som` (used by evaluation).
+    """
+    with _open(path) as f:
+        attrs = _check(f, path)
+        if "variant_index" not in attrs:
+            raise SomgenError(path, "is a SOM, not a manipulated variant", "give a variant_XX.h5 written by 'somgen manipulate'")
+        try:
+            diff = f["diff"][()]
+        except (OSError, ValueError) as exc:
+            raise _bad(path, f"cannot read its data ({exc.__class__.__name__}; truncated?)") from None
+    return attrs, diff
 
 
 def _preset_from_attrs(attrs: dict) -> Preset:

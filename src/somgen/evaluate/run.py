@@ -1,0 +1,260 @@
+"""``somgen evaluate``: score prediction folders against an episode file's ground truth.
+
+For every episode, M* and E come from ``info.som_path`` and M0 from ``info.manipulated_map_path`` (both
+relative to the data root); the prediction is ``PRED_DIR/<episode_id>.npz`` (other files and folders in
+PRED_DIR are ignored). Episodes are processed grouped by floor, so each SOM is read once per worker.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import json
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from ..atomic import write_text_atomic
+from ..episodes.io import read_episodes, resolve_data_root
+from ..errors import SomgenError
+from . import report
+from .metrics import COUNTS, METRICS, ChangeTruth, metrics_from_counts
+from .predictions import Prediction, empty_prediction, prediction_path, read_prediction
+from .truth import episode_truth
+
+log = logging.getLogger("somgen")
+
+
+@dataclass(frozen=True)
+class EpisodeRef:
+    """What evaluation needs of one episode."""
+
+    index: int
+    episode_id: str
+    scene_id: str
+    floor: object
+    variant: object
+    som_path: str
+    variant_path: str
+
+
+def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list[EpisodeRef]:
+    refs, seen_ids = [], set()
+    for i, ep in enumerate(episodes):
+        eid = str(ep.get("episode_id", ""))
+        info = ep.get("info") or {}
+        missing = [k for k in ("som_path", "manipulated_map_path") if not info.get(k)]
+        if not eid or missing:
+            raise SomgenError(episodes_file, f"episode {eid or i} lacks {'episode_id' if not eid else 'info.' + missing[0]}",
+                              "write episodes with 'somgen episodes'")
+        if eid in seen_ids:
+            raise SomgenError(episodes_file, f"episode_id {eid} appears twice, so predictions/<episode_id>.npz is ambiguous",
+                              "give every episode a unique episode_id")
+        seen_ids.add(eid)
+        refs.append(EpisodeRef(i, eid, str(ep.get("scene_id", "")), info.get("floor"), info.get("variant"),
+                               str(root / info["som_path"]), str(root / info["manipulated_map_path"])))
+    return refs
+
+
+def _tasks(refs: list[EpisodeRef], jobs: int) -> list[list[EpisodeRef]]:
+    """Episodes grouped by floor, then variant (first-appearance order); big floors split for balance."""
+    by_floor: dict[str, list[EpisodeRef]] = {}
+    for r in refs:
+        by_floor.setdefault(r.som_path, []).append(r)
+    limit = max(8, -(-len(refs) // (4 * max(1, jobs))))
+    tasks = []
+    for group in by_floor.values():
+        order = {v: i for i, v in enumerate(dict.fromkeys(r.variant_path for r in group))}
+        group = sorted(group, key=lambda r: (order[r.variant_path], r.index))
+        tasks.extend(group[i:i + limit] for i in range(0, len(group), limit))
+    return tasks
+
+
+def score_prediction(truth: ChangeTruth, pred: Prediction) -> tuple[dict, tuple[np.ndarray, np.ndarray] | None]:
+    """Counts and metrics of a final map, and ``(steps, (K, len(METRICS)) values)`` of its snapshots."""
+    counts = truth.counts(pred.occupancy, pred.seen)
+    row = {k: int(v) for k, v in counts.items()}
+    row.update({k: float(v) for k, v in metrics_from_counts(counts).items()})
+    curve = None
+    if pred.has_snapshots:
+        step_metrics = metrics_from_counts(truth.counts(pred.occupancy_steps, pred.seen_steps))
+        curve = (pred.steps, np.stack([np.atleast_1d(step_metrics[m]) for m in METRICS], axis=1))
+    return row, curve
+
+
+def _score_task(task: list[EpisodeRef], runs: list[tuple[str, str]], data_root: str, allow_missing: bool) -> list:
+    """Score every run's prediction of every episode in ``task`` (runs in a worker process)."""
+    out = []
+    for ref in task:
+        truth = episode_truth(ref.som_path, ref.variant_path, data_root)
+        for name, pred_dir in runs:
+            path = prediction_path(pred_dir, ref.episode_id)
+            if allow_missing and not path.is_file():
+                pred = empty_prediction(truth.shape)
+            else:
+                pred = read_prediction(path, truth.shape, ref.episode_id)
+            row, curve = score_prediction(truth, pred)
+            row.update(run=name, episode_id=ref.episode_id, scene_id=ref.scene_id, floor=ref.floor,
+                       variant=ref.variant, missing=pred.missing, snapshots=0 if curve is None else len(curve[0]))
+            out.append((ref.index, row, curve))
+    return out
+
+
+def _score_task_safe(task, runs, data_root, allow_missing):
+    """:func:`_score_task` for a worker: a :class:`SomgenError` comes back as data (it does not pickle)."""
+    try:
+        return "ok", _score_task(task, runs, data_root, allow_missing)
+    except SomgenError as exc:
+        return "error", (exc.path, exc.what, exc.todo)
+
+
+def _runs(predictions, runs) -> list[tuple[str, str]]:
+    named: list[tuple[str, str]] = []
+    if predictions is not None:
+        named.append((Path(predictions).resolve().name or "predictions", str(predictions)))
+    named.extend((str(k), str(v)) for k, v in (runs or {}).items())
+    if not named:
+        raise SomgenError(None, "no predictions to evaluate", "give a PREDICTIONS_DIR or --run NAME=DIR")
+    names = [n for n, _ in named]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise SomgenError(None, f"run name {dup[0]} is used twice", "name each run differently with --run NAME=DIR")
+    for name, d in named:
+        if not Path(d).is_dir():
+            raise SomgenError(d, f"prediction folder of run {name} not found", "give the folder the agent wrote its .npz files to")
+    return named
+
+
+def _check_missing(refs: list[EpisodeRef], runs: list[tuple[str, str]], allow_missing: bool) -> dict[str, int]:
+    """Count missing predictions per run; without ``allow_missing`` the first one is an error."""
+    counts = {}
+    for name, d in runs:
+        present = {e.name[:-4] for e in os.scandir(d) if e.is_file() and e.name.endswith(".npz")}
+        missing = [r for r in refs if r.episode_id not in present]
+        counts[name] = len(missing)
+        if missing and not allow_missing:
+            more = f" ({len(missing) - 1} more episodes of run {name} lack one)" if len(missing) > 1 else ""
+            raise SomgenError(prediction_path(d, missing[0].episode_id), f"episode {missing[0].episode_id}: no prediction file{more}",
+                              "run the agent on these episodes, or pass --allow-missing to score them as empty maps")
+    return counts
+
+
+def _stat(path: str | os.PathLike) -> list:
+    try:
+        st = os.stat(path)
+        return [os.fspath(path), st.st_size, st.st_mtime_ns]
+    except OSError:
+        return [os.fspath(path), None, None]
+
+
+def _fingerprint(episodes_file: Path, root: Path, refs: list[EpisodeRef], runs: list[tuple[str, str]], allow_missing: bool) -> str:
+    """A hash of every input's path, size and modification time: equal hashes mean nothing changed."""
+    from .. import __version__
+
+    content = episodes_file.parent / "content"
+    inputs = {
+        "version": __version__, "allow_missing": allow_missing, "root": str(root.resolve()),
+        "episodes": [_stat(episodes_file)] + ([_stat(p) for p in sorted(content.glob("*.json.gz"))] if content.is_dir() else []),
+        "maps": [_stat(p) for p in sorted({r.som_path for r in refs} | {r.variant_path for r in refs})],
+        "runs": [[name, str(Path(d).resolve()), [_stat(prediction_path(d, r.episode_id)) for r in refs]] for name, d in runs],
+    }
+    return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
+
+
+def _up_to_date(out_dir: Path, fingerprint: str) -> dict | None:
+    try:
+        summary = json.loads((out_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    needed = list(report.OUTPUTS) + (list(report.CURVE_OUTPUTS) if summary.get("curves") else [])
+    if summary.get("fingerprint") == fingerprint and all((out_dir / n).is_file() for n in needed):
+        return summary
+    return None
+
+
+def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike, out_dir: str | os.PathLike,
+             data_root: str | os.PathLike | None = None, runs: dict[str, str | os.PathLike] | None = None,
+             allow_missing: bool = False, jobs: int = 1, progress: bool = True, overwrite: bool = False) -> dict:
+    """Score one or more prediction folders on an episode file and write the report to ``out_dir``.
+
+    Args:
+        predictions: a folder of ``<episode_id>.npz`` (its folder name names the run), or None.
+        episodes: the episode file (``.json.gz``, with or without ``content/``).
+        out_dir: where ``per_episode.csv``, ``summary.json``, ``table.md`` (and, with snapshots,
+            ``curves.csv``, ``curves.png``) go.
+        data_root: the folder ``info.som_path`` is relative to (found from the episode file if None).
+        runs: more folders to compare, ``{name: folder}``, in one table and plot.
+        allow_missing: score missing predictions as empty maps (occupancy 0, nothing seen) instead of failing.
+        jobs: worker processes (results do not depend on it).
+        progress: show a tqdm bar on stderr.
+        overwrite: recompute even if ``out_dir`` already holds the report of the same inputs.
+
+    Returns:
+        The content of ``summary.json``: per run, the mean metrics (fractions; x100 in the table),
+        pooled metrics, counts of episodes, missing predictions and changed cells.
+    """
+    episodes_file, out_dir = Path(episodes), Path(out_dir)
+    eps = read_episodes(episodes_file)
+    root = resolve_data_root(episodes_file, eps, data_root)
+    refs = _episode_refs(episodes_file, eps, root)
+    named = _runs(predictions, runs)
+    missing = _check_missing(refs, named, allow_missing)
+    fingerprint = _fingerprint(episodes_file, root, refs, named, allow_missing)
+    if not overwrite:
+        done = _up_to_date(out_dir, fingerprint)
+        if done is not None:
+            log.info("evaluation in %s is up to date (use --overwrite to recompute)", out_dir)
+            return done
+    for name, n in missing.items():
+        if n:
+            log.warning("run %s: %d of %d predictions missing, scored as empty maps", name, n, len(refs))
+
+    results: list = []
+    tasks = _tasks(refs, jobs)
+    with tqdm(total=len(refs), desc="evaluate", unit="episode", disable=not progress) as bar:
+        if jobs <= 1 or len(tasks) <= 1:
+            for task in tasks:
+                results.extend(_score_task(task, named, str(root), allow_missing))
+                bar.update(len(task))
+        else:
+            with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
+                futures = {pool.submit(_score_task_safe, t, named, str(root), allow_missing): t for t in tasks}
+                for fut in cf.as_completed(futures):
+                    status, payload = fut.result()
+                    if status == "error":
+                        for other in futures:
+                            other.cancel()
+                        raise SomgenError(*payload)
+                    results.extend(payload)
+                    bar.update(len(futures[fut]))
+
+    order = {name: i for i, (name, _) in enumerate(named)}
+    results.sort(key=lambda t: (order[t[1]["run"]], t[0]))
+    rows = [row for _, row, _ in results]
+    per_run_rows = {name: [r for r in rows if r["run"] == name] for name, _ in named}
+    curve_data = report.curves({name: [(c[0], c[1]) for _, row, c in results if row["run"] == name and c is not None]
+                                for name, _ in named})
+
+    summary = {
+        "format": "somgen-evaluation", "format_version": 1,
+        "episodes_file": str(episodes_file), "data_root": str(root), "num_episodes": len(refs),
+        "metrics": list(METRICS), "counts": list(COUNTS),
+        "units": "metrics are fractions in [0, 1] (table.md shows x100); counts are cells",
+        "runs": {name: {"predictions": d, **report.run_summary(per_run_rows[name])} for name, d in named},
+        "curves": sorted(curve_data),
+        "fingerprint": fingerprint,
+    }
+    caption = (f"Spot the Difference on {episodes_file.name}: {len(refs)} episode{'s' * (len(refs) != 1)}, "
+               "metrics x100 averaged over episodes.")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    report.write_per_episode(out_dir / "per_episode.csv", rows)
+    write_text_atomic(out_dir / "table.md", report.format_table({n: s["mean"] for n, s in summary["runs"].items()}, caption))
+    if curve_data:
+        report.write_curves(out_dir, curve_data)
+    else:
+        report.remove_stale_curves(out_dir)
+    report.write_summary(out_dir / "summary.json", summary)
+    return summary

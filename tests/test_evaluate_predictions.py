@@ -1,0 +1,101 @@
+"""The prediction reader: accepted layouts, binarisation, and one-line errors naming episode and file."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from somgen.errors import SomgenError
+from somgen.evaluate.predictions import empty_prediction, prediction_path, read_prediction
+
+SHAPE = (5, 7)
+
+
+@pytest.fixture
+def occ():
+    return np.linspace(0, 1, 35, dtype=np.float32).reshape(SHAPE)
+
+
+def test_occupancy_and_seen_are_binarised(tmp_path, occ):
+    seen = np.zeros(SHAPE, bool)
+    seen[1:3] = True
+    np.savez_compressed(tmp_path / "a.npz", occupancy=occ, seen=seen)
+    p = read_prediction(tmp_path / "a.npz", SHAPE, "a")
+    np.testing.assert_array_equal(p.occupancy, occ > 0.5)
+    np.testing.assert_array_equal(p.seen, seen)
+    assert p.occupancy.dtype == bool and not p.has_snapshots and not p.missing
+
+
+@pytest.mark.parametrize("dtype", [np.float16, np.float64, np.uint8, np.bool_])
+def test_other_dtypes(tmp_path, occ, dtype):
+    a = (occ > 0.5).astype(dtype) if np.dtype(dtype).kind in "ub" else occ.astype(dtype)
+    np.savez(tmp_path / "a.npz", occupancy=a, seen=np.ones(SHAPE, np.uint8))
+    p = read_prediction(tmp_path / "a.npz", SHAPE, "a")
+    np.testing.assert_array_equal(p.occupancy, occ > 0.5)
+    assert p.seen.all()
+
+
+@pytest.mark.parametrize("layout", ["hw2", "2hw"])
+def test_occant_two_channel_map(tmp_path, occ, layout):
+    explored = np.zeros(SHAPE, np.float32)
+    explored[:, :3] = 0.9
+    m = np.stack([occ, explored], axis=-1 if layout == "hw2" else 0)
+    np.savez(tmp_path / "a.npz", map=m)
+    p = read_prediction(tmp_path / "a.npz", SHAPE, "a")
+    np.testing.assert_array_equal(p.occupancy, occ > 0.5)
+    np.testing.assert_array_equal(p.seen, explored > 0.5)
+
+
+def test_snapshots(tmp_path, occ):
+    steps = np.array([100, 200, 300])
+    occ_s = np.stack([occ * 0, occ, occ > 0.2])
+    seen_s = np.stack([np.zeros(SHAPE, bool), np.ones(SHAPE, bool), np.ones(SHAPE, bool)])
+    np.savez(tmp_path / "a.npz", occupancy=occ, seen=seen_s[-1], steps=steps, occupancy_steps=occ_s, seen_steps=seen_s)
+    p = read_prediction(tmp_path / "a.npz", SHAPE, "a")
+    assert p.has_snapshots and p.steps.tolist() == [100, 200, 300]
+    np.testing.assert_array_equal(p.occupancy_steps, occ_s > 0.5)
+
+
+def test_empty_prediction():
+    p = empty_prediction(SHAPE)
+    assert p.missing and not p.occupancy.any() and not p.seen.any()
+
+
+def test_prediction_path_is_episode_id_npz(tmp_path):
+    assert prediction_path(tmp_path, "17") == tmp_path / "17.npz"
+
+
+def _error(tmp_path, **arrays) -> str:
+    path = tmp_path / "ep7.npz"
+    np.savez(path, **arrays)
+    with pytest.raises(SomgenError) as info:
+        read_prediction(path, SHAPE, "ep7")
+    line = info.value.line()
+    assert str(path) in line and "episode ep7" in line and "\n" not in line
+    return line
+
+
+def test_bad_inputs(tmp_path, occ):
+    seen = np.ones(SHAPE, bool)
+    assert "shape (5, 6)" in _error(tmp_path, occupancy=occ[:, :6], seen=seen)
+    nan = occ.copy()
+    nan[0, 0] = np.nan
+    assert "NaN" in _error(tmp_path, occupancy=nan, seen=seen)
+    assert "outside [0, 1]" in _error(tmp_path, occupancy=occ * 2, seen=seen)
+    assert "outside [0, 1]" in _error(tmp_path, occupancy=(occ * 255).astype(np.uint8), seen=seen)
+    assert "no 'seen'" in _error(tmp_path, occupancy=occ)
+    assert "neither" in _error(tmp_path, foo=occ)
+    assert "'map' has shape" in _error(tmp_path, map=np.stack([occ] * 3))
+    assert "need all of" in _error(tmp_path, occupancy=occ, seen=seen, steps=np.array([1]))
+    assert "strictly increasing" in _error(tmp_path, occupancy=occ, seen=seen, steps=np.array([2, 1]),
+                                           occupancy_steps=np.stack([occ, occ]), seen_steps=np.stack([seen, seen]))
+    assert "'occupancy_steps' has shape" in _error(tmp_path, occupancy=occ, seen=seen, steps=np.array([1, 2]),
+                                                   occupancy_steps=occ[None], seen_steps=np.stack([seen, seen]))
+    assert "dtype" in _error(tmp_path, occupancy=np.full(SHAPE, "x"), seen=seen)
+
+
+def test_missing_and_unreadable_files(tmp_path):
+    with pytest.raises(SomgenError, match="episode 3: no prediction file.*--allow-missing"):
+        read_prediction(tmp_path / "3.npz", SHAPE, "3")
+    (tmp_path / "4.npz").write_bytes(b"not a zip")
+    with pytest.raises(SomgenError, match="episode 4: not a readable .npz"):
+        read_prediction(tmp_path / "4.npz", SHAPE, "4")

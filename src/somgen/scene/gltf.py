@@ -1,0 +1,107 @@
+"""Named-node scenes: GLB/glTF/OBJ/PLY whose nodes, meshes or materials name what they are.
+
+Each node of the trimesh scene graph is one object instance; its triangles are moved to the world
+by the node's world transform. Its label is the first of (node name, mesh name, material name) that
+the :class:`~somgen.labels.LabelMapper` resolves (``IKEA_chair_PELLO``, ``Sofa.003``,
+``IfcFurniture|Armchair``, ``sofa_3``); when none does, the node name is counted as unknown.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from ..errors import SomgenError
+from ..labels import LabelMapper
+from .assemble import LabelTable, assemble, require_file, to_world
+from .mesh import LabelledMesh
+
+#: Up axis a file is read with when the caller does not say: glTF is Y-up by specification, most OBJ
+#: exporters (Blender, Sweet Home 3D) write Y-up, scanned PLY meshes (Matterport, ScanNet) are Z-up.
+DEFAULT_UP = {".glb": "y", ".gltf": "y", ".obj": "y", ".ply": "z"}
+SUPPORTED = tuple(DEFAULT_UP)
+
+
+@dataclass
+class NodeMesh:
+    """One scene-graph node that carries triangles, already in the world frame."""
+
+    node: str
+    geometry: str
+    material: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    geom: object
+
+
+def default_up(path: str | os.PathLike) -> str:
+    """The up axis assumed for ``path`` from its extension (see :data:`DEFAULT_UP`)."""
+    return DEFAULT_UP.get(Path(path).suffix.lower(), "y")
+
+
+def read_scene(path: str | os.PathLike):
+    """``trimesh.Scene`` of ``path``; SomgenError naming the file if it is missing or unreadable."""
+    import trimesh
+
+    p = require_file(path)
+    if p.suffix.lower() not in SUPPORTED:
+        raise SomgenError(p, f"unsupported mesh format {p.suffix or '(no extension)'}",
+                          f"give one of {', '.join(SUPPORTED)}")
+    kwargs = {"process": False}
+    if p.suffix.lower() == ".obj":
+        kwargs.update(split_objects=True, split_groups=True, group_material=False)
+    try:
+        scene = trimesh.load(os.fspath(p), force="scene", **kwargs)
+    except Exception as exc:  # noqa: BLE001 - any parser failure is a bad input file
+        msg = f"cannot read the mesh ({exc.__class__.__name__}: {exc})".replace("\n", " ")
+        raise SomgenError(p, msg[:300], "check that it is a valid GLB/glTF/OBJ/PLY file") from None
+    return scene
+
+
+def iter_nodes(path: str | os.PathLike, up: str) -> Iterator[NodeMesh]:
+    """Triangle-carrying nodes of the scene at ``path``, world-transformed and converted to +Y up."""
+    import trimesh
+
+    scene = read_scene(path)
+    for node in scene.graph.nodes_geometry:
+        transform, geom_name = scene.graph[node]
+        geom = scene.geometry.get(geom_name)
+        if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
+            continue
+        material = getattr(getattr(geom.visual, "material", None), "name", None) or ""
+        verts = trimesh.transformations.transform_points(np.asarray(geom.vertices, dtype=np.float64), transform)
+        yield NodeMesh(str(node), str(geom_name), str(material), to_world(verts, up),
+                       np.asarray(geom.faces, dtype=np.int64), geom)
+
+
+def concatenate(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stack ``(vertices, faces)`` parts: one vertex and face array, and the part index of every face."""
+    if not parts:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    nv = np.array([len(v) for v, _ in parts])
+    nf = np.array([len(f) for _, f in parts])
+    offsets = np.repeat(np.concatenate([[0], np.cumsum(nv)[:-1]]), nf)
+    vertices = np.concatenate([v for v, _ in parts])
+    faces = np.concatenate([f for _, f in parts]) + offsets[:, None]
+    return vertices, faces, np.repeat(np.arange(len(parts)), nf)
+
+
+def load_named(path: str | os.PathLike, preset="mp3d", labels=None, up: str | None = None) -> LabelledMesh:
+    """Load a named-node scene (see the module docstring); one instance per node, ids 0, 1, ... in graph order."""
+    up = up or default_up(path)
+    mapper = LabelMapper(preset, labels)
+    table = LabelTable(mapper)
+    parts, rows, names = [], [], {}
+    for k, nm in enumerate(iter_nodes(path, up)):
+        candidates = [c for c in (nm.node, nm.geometry, nm.material) if c]
+        chosen = next((c for c in candidates if mapper.resolve(c) is not None), None)
+        rows.append(table.add_name(chosen) if chosen else table.add(candidates[0] if candidates else "", None))
+        names[k] = chosen or (candidates[0] if candidates else "")
+        parts.append((nm.vertices, nm.faces))
+    vertices, faces, part = concatenate(parts)
+    face_label = np.asarray(rows, dtype=np.int64)[part] if rows else np.zeros(0, dtype=np.int64)
+    return assemble(path, "named-nodes", [path], vertices, faces, face_label, part, table, up,
+                    instance_names=names, extra={"nodes": len(parts)})

@@ -1,0 +1,185 @@
+"""``load_scene``: read any supported scene into a :class:`LabelledMesh`, detecting its form from the files.
+
+Detection (first rule that applies; ``semantics=`` names the semantic file and decides alone):
+
+- ``semantics`` ``*.txt`` -> HM3D (geometry: ``path``'s ``<scene>.semantic.glb`` if present, else ``path``);
+  ``*.house`` -> Matterport3D (semantic PLY: ``path`` if a ``.ply``, else ``<scan>_semantic.ply`` beside it);
+  ``*.ply`` -> Matterport3D when a ``<scan>.house`` lies beside it or ``path``, else a per-face label PLY.
+- ``path`` is a folder: its one scene, looked for as ``*.semantic.glb``, ``*_semantic.ply``, ``*.house``,
+  then a single ``.glb/.gltf/.obj/.ply``.
+- ``*.semantic.glb`` or ``*.semantic.txt`` -> HM3D with its partner file.
+- ``*.house`` or ``*_semantic.ply`` -> Matterport3D with its partner file.
+- ``<scan>.glb`` with ``<scan>_semantic.ply`` beside it -> Matterport3D (needs ``<scan>.house``);
+  with ``<scan>.semantic.glb`` + ``<scan>.semantic.txt`` beside it -> HM3D.
+- a ``.ply`` with a per-face label property -> per-face label PLY; with an object id property and
+  a ``<scan>.house`` beside it -> Matterport3D.
+- anything else (``.glb/.gltf/.obj/.ply``) -> named nodes.
+
+A ``<scene>.levels.json`` beside the scene (``{"levels": [{"index", "floor_y", "top_y", "name"}]}``, world
+metres; written by the Sweet Home 3D importer) replaces the levels of any form.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+from ..errors import SomgenError
+from .assemble import require_file
+from .mesh import LabelledMesh, Level
+
+UP_AXES = ("y", "z")
+
+
+def _lower(p: Path) -> str:
+    return p.name.lower()
+
+
+def _scene_base(p: Path) -> str:
+    """Scene name of a file: without ``.semantic.glb``, ``.semantic.txt``, ``_semantic.ply`` or the extension."""
+    name = p.name
+    for suffix in (".semantic.glb", ".semantic.txt", "_semantic.ply"):
+        if name.lower().endswith(suffix):
+            return name[: -len(suffix)]
+    return p.stem
+
+
+def _from_folder(folder: Path) -> Path:
+    for pattern in ("*.semantic.glb", "*_semantic.ply", "*.house", "*.glb", "*.gltf", "*.obj", "*.ply"):
+        found = sorted(folder.glob(pattern))
+        if len(found) == 1:
+            return found[0]
+        if len(found) > 1:
+            raise SomgenError(folder, f"holds several scenes ({', '.join(f.name for f in found[:4])})",
+                              "give the scene file itself")
+    raise SomgenError(folder, "no scene file in this folder (.glb, .gltf, .obj, .ply, .house)", "give the scene file")
+
+
+def _mp3d(ply: Path, house: Path | None, preset, labels, up, glb: Path | None = None) -> LabelledMesh:
+    from .mp3d import load_mp3d
+
+    if house is None or not house.is_file():
+        name = house if house is not None else ply.with_name(_scene_base(ply) + ".house")
+        raise SomgenError(ply, f"a Matterport3D semantic PLY needs its .house file ({Path(name).name} not found)",
+                          "put <scan>.house beside it or pass --semantics <scan>.house")
+    require_file(ply, "semantic PLY")
+    return load_mp3d(ply, house, preset, labels, up, glb=glb)
+
+
+def _hm3d(glb: Path, txt: Path, preset, labels, up) -> LabelledMesh:
+    from .hm3d import load_hm3d
+
+    require_file(glb, "HM3D semantic.glb")
+    require_file(txt, "HM3D semantic.txt")
+    return load_hm3d(glb, txt, preset, labels, up)
+
+
+def _ply_faces(p: Path):
+    from .mp3d import read_ply
+
+    return read_ply(p)[2]
+
+
+def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMesh:
+    from .gltf import load_named
+    from .mp3d import OBJECT_PROPS, SEGMENT_PROPS, CATEGORY_PROP, face_property
+    from .plylabels import has_label_property, load_ply_labels
+
+    base = _scene_base(p)
+    if semantics is not None:
+        s = require_file(semantics, "semantic file")
+        sl = _lower(s)
+        if sl.endswith(".txt"):
+            glb = p.with_name(base + ".semantic.glb")
+            return _hm3d(glb if glb.is_file() else p, s, preset, labels, up)
+        if sl.endswith(".house"):
+            ply = p if _lower(p).endswith(".ply") else p.with_name(base + "_semantic.ply")
+            return _mp3d(ply, s, preset, labels, up, glb=p if _lower(p).endswith(".glb") else None)
+        if sl.endswith(".ply"):
+            for house in (s.with_name(_scene_base(s) + ".house"), p.with_name(base + ".house")):
+                if house.is_file():
+                    return _mp3d(s, house, preset, labels, up, glb=p if p != s else None)
+            return load_ply_labels(s, preset, labels, up)
+        raise SomgenError(s, "unknown kind of semantic file", "give a .house, a _semantic.ply or a .semantic.txt")
+    name = _lower(p)
+    if name.endswith(".semantic.glb"):
+        return _hm3d(p, p.with_name(base + ".semantic.txt"), preset, labels, up)
+    if name.endswith(".semantic.txt"):
+        return _hm3d(p.with_name(base + ".semantic.glb"), p, preset, labels, up)
+    if name.endswith(".house"):
+        ply = p.with_name(base + "_semantic.ply")
+        return _mp3d(ply if ply.is_file() else p.with_name(base + ".ply"), p, preset, labels, up,
+                     glb=p.with_name(base + ".glb") if p.with_name(base + ".glb").is_file() else None)
+    if name.endswith("_semantic.ply"):
+        return _mp3d(p, p.with_name(base + ".house"), preset, labels, up)
+    if name.endswith(".glb"):
+        if p.with_name(base + "_semantic.ply").is_file():
+            return _mp3d(p.with_name(base + "_semantic.ply"), p.with_name(base + ".house"), preset, labels, up, glb=p)
+        hm_glb, hm_txt = p.with_name(base + ".semantic.glb"), p.with_name(base + ".semantic.txt")
+        if hm_glb.is_file() and hm_txt.is_file():
+            return _hm3d(hm_glb, hm_txt, preset, labels, up)
+    if name.endswith(".ply"):
+        face = _ply_faces(p)
+        if has_label_property(face):
+            return load_ply_labels(p, preset, labels, up)
+        ids = face_property(face, OBJECT_PROPS + SEGMENT_PROPS + (CATEGORY_PROP,))[0]
+        if ids is not None and p.with_name(base + ".house").is_file():
+            return _mp3d(p, p.with_name(base + ".house"), preset, labels, up)
+    return load_named(p, preset, labels, up)
+
+
+def read_levels_json(path: str | os.PathLike) -> list[Level]:
+    """Levels of a ``.levels.json`` sidecar (world frame, metres)."""
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+        levels = [Level(index=int(item.get("index", k)), floor_y=float(item["floor_y"]),
+                        top_y=None if item.get("top_y") is None else float(item["top_y"]),
+                        label=str(item.get("name", item.get("label", ""))))
+                  for k, item in enumerate(data["levels"])]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise SomgenError(p, f"cannot read levels ({exc.__class__.__name__}: {exc})".replace("\n", " "),
+                          'write {"levels": [{"index": 0, "floor_y": 0.0, "top_y": 2.5, "name": "..."}]}') from None
+    if any(not math.isfinite(lv.floor_y) for lv in levels):
+        raise SomgenError(p, "a level has a non-finite floor_y", "give floor heights in metres")
+    return levels
+
+
+def levels_sidecar(path: Path) -> Path | None:
+    """``<scene>.levels.json`` beside a scene file, if it exists."""
+    candidate = path.with_name(_scene_base(path) + ".levels.json")
+    return candidate if candidate.is_file() else None
+
+
+def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = None, preset="mp3d",
+               labels=None, up: str | None = None) -> LabelledMesh:
+    """Load a scene in any supported form (see the module docstring and docs/scenes.md).
+
+    Args:
+        path: the scene file (or a folder holding one scene).
+        semantics: the semantic file, when it cannot be found from ``path`` (a ``.house``, a
+            ``_semantic.ply`` / label PLY, or an HM3D ``.semantic.txt``).
+        preset: class preset (name, file or :class:`~somgen.presets.Preset`) the face classes refer to.
+        labels: user ``pattern -> class`` rules (a file path or a list of pairs) that win over everything.
+        up: ``"y"`` or ``"z"``: the file's up axis, overriding the form's default.
+
+    Returns a :class:`LabelledMesh` in the world frame (+Y up) whose ``report`` holds ``form``,
+    ``files``, ``faces``, ``unknown_labels`` (raw label -> faces) and ``face_counts``.
+    """
+    if up is not None and up not in UP_AXES:
+        raise SomgenError(None, f"unknown up axis {up!r}", "use --up y or --up z")
+    p = Path(path)
+    if not p.exists():
+        raise SomgenError(p, "no such scene file", "check the path")
+    if p.is_dir():
+        p = _from_folder(p)
+    mesh = _dispatch(p, Path(semantics) if semantics is not None else None, preset, labels, up)
+    sidecar = levels_sidecar(p)
+    if sidecar is not None:
+        mesh.levels = read_levels_json(sidecar)
+        mesh.report["files"].append(os.fspath(sidecar))
+        mesh.report["levels_source"] = "levels.json"
+    mesh.report.setdefault("levels_source", None)
+    mesh.report["levels"] = len(mesh.levels)
+    return mesh

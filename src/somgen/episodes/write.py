@@ -1,0 +1,163 @@
+"""Fast, streaming writing of habitat episode files: JSON text per floor, gzip members per scene.
+
+Episodes are formatted from numpy arrays with one ``%`` template per floor (strings escaped once by
+``json.dumps``). A scene's text is compressed on its own into a gzip *member* (``mtime=0``, so bytes
+depend on content alone); habitat and :mod:`gzip` read concatenated members as one stream. So a split
+is written scene by scene in bounded memory, with the work done wherever the scene was sampled.
+
+Layouts (FORMATS.md "Habitat episodes"):
+- single file: ``<split>.json.gz`` = ``{"episodes":[`` + scene members + ``]}``;
+- content: ``<split>.json.gz`` = ``{"episodes": []}`` and one ``content/<scene>.json.gz`` per scene.
+Both are written to temporaries and moved into place when complete.
+"""
+from __future__ import annotations
+
+import contextlib
+import gzip
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import atomic_path, write_bytes_atomic
+from ..errors import SomgenError
+
+HEAD = '{"episodes":['
+TAIL = "]}"
+#: gzip level: 1 keeps writing train (about 1.6 GB of JSON) well inside the time budget.
+COMPRESSLEVEL = 1
+
+
+@dataclass(frozen=True)
+class FloorEpisodes:
+    """The sampled episodes of one floor, ready to format."""
+
+    scene: str          # folder name under --soms (also the content file name)
+    scene_id: str       # habitat scene_id (the SOM's attribute)
+    floor: int
+    som_path: str       # relative to the data root
+    variant_paths: list[str]
+    positions: np.ndarray   # (n, 3)
+    headings: np.ndarray    # (n,)
+    time_budget: int
+
+
+def _lit(value: str) -> str:
+    """A JSON string literal, safe inside a ``%`` template."""
+    return json.dumps(value).replace("%", "%%")
+
+
+def format_floor(ep: FloorEpisodes, rotations: np.ndarray) -> str:
+    """The floor's episodes as comma-separated compact JSON objects, exactly the NavigationEpisode keys
+    at the top level. Positions keep 4 decimals (0.1 mm), headings 6 and quaternion components 7.
+
+    One ``%`` template repeated n times is filled from a flat, interleaved list of values in a single
+    call: about three times faster than formatting episode by episode.
+    """
+    n = len(ep.headings)
+    if n == 0:
+        return ""
+    template = ('{"episode_id":' + _lit(f"{ep.scene}_{ep.floor}_")[:-1] + '%d","scene_id":' + _lit(ep.scene_id) +
+                ',"start_position":[%.4f,%.4f,%.4f],"start_rotation":[0.0,%.7f,0.0,%.7f],"goals":[],'
+                '"info":{"floor":' + str(int(ep.floor)) + ',"variant":%d,"som_path":' + _lit(ep.som_path) +
+                ',"manipulated_map_path":%s,"time_budget":' + str(int(ep.time_budget)) +
+                ',"scene":' + _lit(ep.scene) + ',"heading":%.6f}},')
+    nv = len(ep.variant_paths)
+    repeat = n // nv + 1
+    values: list = [None] * (9 * n)
+    values[0::9] = range(n)
+    values[1::9], values[2::9], values[3::9] = ep.positions.T.tolist()
+    values[4::9] = rotations[:, 1].tolist()
+    values[5::9] = rotations[:, 3].tolist()
+    values[6::9] = (list(range(nv)) * repeat)[:n]
+    values[7::9] = ([json.dumps(p) for p in ep.variant_paths] * repeat)[:n]
+    values[8::9] = ep.headings.tolist()
+    return ((template * n) % tuple(values))[:-1]
+
+
+def compress(text: str, level: int = COMPRESSLEVEL) -> bytes:
+    """A deterministic gzip member of ``text``."""
+    return gzip.compress(text.encode("utf-8"), compresslevel=level, mtime=0)
+
+
+def _content_files_only(folder: Path) -> bool:
+    return all(p.is_file() and p.name.endswith(".json.gz") for p in folder.iterdir())
+
+
+def check_layout(out: Path, content: bool) -> None:
+    """Refuse outputs whose ``content/`` folder holds something we must not replace or would mix in."""
+    folder = out.parent / "content"
+    if not folder.exists():
+        return
+    if not content:
+        raise SomgenError(folder, "a content/ folder beside the output would be read as part of this split",
+                          "remove it or choose another --out")
+    if not folder.is_dir() or not _content_files_only(folder):
+        raise SomgenError(folder, "holds files other than <scene>.json.gz episode files",
+                          "remove it or choose another --out")
+
+
+class SplitWriter:
+    """Writes a split scene by scene: ``add(scene, member)`` with members from :func:`scene_member`."""
+
+    def __init__(self, out: Path, content: bool) -> None:
+        self.out, self.content = Path(out), content
+        self._stack = contextlib.ExitStack()
+        self._count = 0
+        if content:
+            self.out.parent.mkdir(parents=True, exist_ok=True)
+            self._tmpdir = Path(tempfile.mkdtemp(prefix=".content.", dir=self.out.parent))
+            self._stack.callback(shutil.rmtree, self._tmpdir, True)
+        else:
+            self._tmp = self._stack.enter_context(atomic_path(self.out, suffix=".json.gz.tmp"))
+            self._file = self._stack.enter_context(open(self._tmp, "wb"))
+            self._file.write(compress(HEAD))
+
+    def add(self, scene: str, member: bytes) -> None:
+        """Add one scene's gzip member (see :func:`scene_member`)."""
+        if self.content:
+            (self._tmpdir / f"{scene}.json.gz").write_bytes(member)
+        else:
+            self._file.write(member)
+        self._count += 1
+
+    def __enter__(self) -> "SplitWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self._stack.__exit__(exc_type, exc, tb)
+            return
+        if self.content:
+            self._commit_content()
+            self._stack.close()
+        else:
+            self._file.write(compress(TAIL))
+            self._file.close()
+            self._stack.close()
+
+    def _commit_content(self) -> None:
+        folder = self.out.parent / "content"
+        with contextlib.suppress(FileNotFoundError):
+            self.out.unlink()
+        old = None
+        if folder.exists():
+            old = Path(tempfile.mkdtemp(prefix=".content.old.", dir=self.out.parent))
+            os.replace(folder, old / "content")
+        os.replace(self._tmpdir, folder)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        write_bytes_atomic(self.out, compress('{"episodes": []}'))
+
+
+def scene_member(floors_text: list[str], content: bool, first: bool) -> bytes:
+    """A scene's gzip member: a whole ``{"episodes": [...]}`` file for the content layout, else a slice
+    of the single file's list (with a leading comma unless it is the first scene)."""
+    body = ",".join(t for t in floors_text if t)
+    if content:
+        return compress(HEAD + body + TAIL)
+    return compress(body if first else "," + body)

@@ -1,0 +1,4 @@
+"""Stand-in for the compiled bindings: the classes habitat-lab annotates with."""
+from ..simulator import Configuration
+
+__all__ = ["Configuration"]

@@ -1,0 +1,5 @@
+"""Stand-in for habitat_sim.errors."""
+
+
+class GreedyFollowerError(Exception):
+    pass

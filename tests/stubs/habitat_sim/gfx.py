@@ -1,0 +1,5 @@
+"""Stand-in for habitat_sim.gfx."""
+
+
+class DebugLineRender:
+    pass

@@ -1,0 +1,5 @@
+"""Stand-in for habitat_sim.metadata."""
+
+
+class MetadataMediator:
+    pass

@@ -1,0 +1,383 @@
+"""Episode files: starts on navigable cells with clearance, uniform headings, variants, layout, errors."""
+from __future__ import annotations
+
+import gzip
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import ndimage, stats
+
+from somgen import SOM, MapGrid, VariantInfo, make_episodes, read_som, write_som
+from somgen.episodes.io import iter_episodes, read_episodes, resolve_data_root
+from somgen.episodes.sample import floor_rng, heading_quaternions, sample_starts, start_mask
+from somgen.episodes.splits import floor_counts, load_split
+from somgen.errors import SomgenError
+from somgen.presets import ClassSpec, Preset
+
+from cli_helpers import run_cli
+
+TINY = Preset("tiny", (ClassSpec("wall", "no_op", (0, 0, 0)), ClassSpec("chair", "removal", (255, 0, 0))))
+NAV_KEYS = ["episode_id", "scene_id", "start_position", "start_rotation", "goals", "info"]
+
+
+def floor_navigable(shape=(40, 50), seed=0) -> np.ndarray:
+    """A big room (with a pillar) and a small separate closet: two navigable components."""
+    nav = np.zeros(shape, bool)
+    nav[3:30, 3:35] = True
+    nav[12:16, 15:20] = False          # pillar
+    nav[3:8, 40:46] = True             # closet, not connected
+    rng = np.random.default_rng(seed)
+    nav[rng.integers(0, shape[0], 5), rng.integers(0, shape[1], 5)] ^= True
+    return nav
+
+
+def tiny_som(navigable: np.ndarray, scene_id: str, floor: int, height: float, origin=(-1.0, 2.0)) -> SOM:
+    shape = navigable.shape
+    probs = np.zeros(shape + (2,), np.float32)
+    probs[~navigable, 0] = 1.0
+    grid = MapGrid(origin[0], origin[1], 0.05, shape)
+    return SOM.from_probabilities(probs, np.ones(shape, bool), navigable, grid, TINY,
+                                  {"floor_index": floor, "floor_height": height, "scene_id": scene_id})
+
+
+def write_floor(root: Path, scene: str, floor: int, navigable: np.ndarray | None = None, variants: int = 10,
+                height: float | None = None, template: Path | None = None) -> Path:
+    """``root/scene/floor_<k>/som.h5`` and ``variant_00..`` (hard links to ``template``'s when given)."""
+    folder = root / scene / f"floor_{floor}"
+    folder.mkdir(parents=True, exist_ok=True)
+    if template is not None:
+        for name in ["som.h5"] + [f"variant_{k:02d}.h5" for k in range(variants)]:
+            os.link(template / name, folder / name)
+        return folder / "som.h5"
+    nav = floor_navigable() if navigable is None else navigable
+    som = tiny_som(nav, f"mp3d/{scene}/{scene}.glb", floor, 0.1 + 3.0 * floor if height is None else height)
+    write_som(folder / "som.h5", som)
+    for k in range(variants):
+        v = som.copy()
+        v.variant = VariantInfo(k, 0, "som.h5", [], np.zeros(nav.shape, np.int8))
+        write_som(folder / f"variant_{k:02d}.h5", v)
+    return folder / "som.h5"
+
+
+@pytest.fixture(scope="module")
+def custom_root(tmp_path_factory) -> Path:
+    """Two scenes: ``alpha`` with floors 0 and 1 (different maps), ``beta`` with floor 2."""
+    root = tmp_path_factory.mktemp("soms")
+    write_floor(root, "alpha", 0, floor_navigable(seed=1))
+    write_floor(root, "alpha", 1, floor_navigable((44, 38), seed=2)[:, ::-1].copy())
+    write_floor(root, "beta", 2, floor_navigable(seed=3), height=-0.25)
+    return root
+
+
+@pytest.fixture(scope="module")
+def custom_episodes(custom_root, tmp_path_factory) -> tuple[Path, list[dict]]:
+    out = tmp_path_factory.mktemp("eps") / "custom.json.gz"
+    make_episodes("custom", custom_root, out, episodes_per_floor=30, seed=5, progress=False)
+    return out, read_episodes(out)
+
+
+def brute_force_mask(nav: np.ndarray, radius: int) -> np.ndarray:
+    """Largest 8-connected component, cells whose every neighbour within ``radius`` cells is navigable."""
+    labels, n = ndimage.label(nav, structure=np.ones((3, 3)))
+    sizes = np.bincount(labels.ravel())[1:]
+    comp = labels == 1 + int(np.argmax(sizes))
+    padded = np.pad(nav, radius + 1)
+    dist = ndimage.distance_transform_edt(padded)[radius + 1:-radius - 1, radius + 1:-radius - 1]
+    return comp & (dist > radius)
+
+
+# ----------------------------------------------------------------------------- sampling
+def test_start_mask_is_largest_component_with_clearance():
+    nav = floor_navigable(seed=4)
+    grid = MapGrid(0.0, 0.0, 0.05, nav.shape)
+    mask = start_mask(nav, grid, 0.2)
+    expected = brute_force_mask(nav, 4)
+    assert expected.sum() > 50
+    np.testing.assert_array_equal(mask, expected)
+    assert not mask[3:8, 40:46].any()       # the closet is another component
+    assert not mask[:, :7].any()            # 4 cells of clearance from the room's edge at column 3
+
+
+def test_starts_lie_in_mask_and_headings_are_uniform():
+    nav = floor_navigable(seed=6)
+    grid = MapGrid(-3.0, 1.0, 0.05, nav.shape)
+    mask = start_mask(nav, grid, 0.1)
+    starts = sample_starts(mask, grid, 1.25, 20000, floor_rng(0, "s", 0))
+    rows, cols = grid.world_to_cell(starts.positions[:, 0], starts.positions[:, 2])
+    np.testing.assert_array_equal(np.stack([rows, cols], 1), starts.cells)
+    assert mask[rows, cols].all()
+    assert np.all(starts.positions[:, 1] == 1.25)
+    assert stats.kstest(starts.headings / (2 * np.pi), "uniform").pvalue > 1e-3
+    hist = np.histogram(starts.headings, bins=12, range=(0, 2 * np.pi))[0]
+    assert hist.min() > 20000 / 12 * 0.9 and hist.max() < 20000 / 12 * 1.1
+    # every cell of the mask gets used about as often (more draws than cells -> with replacement)
+    counts = np.bincount(np.ravel_multi_index((rows, cols), nav.shape), minlength=nav.size)[mask.ravel()]
+    assert counts.min() >= 1
+
+
+def test_starts_are_distinct_cells_when_enough():
+    nav = floor_navigable(seed=6)
+    grid = MapGrid(0.0, 0.0, 0.05, nav.shape)
+    mask = start_mask(nav, grid, 0.2)
+    starts = sample_starts(mask, grid, 0.0, 100, floor_rng(1, "s", 0))
+    assert len({tuple(c) for c in starts.cells}) == 100
+
+
+def test_quaternions_are_yaws_about_y():
+    t = np.array([0.0, np.pi / 2, np.pi, 3.0])
+    q = heading_quaternions(t)
+    np.testing.assert_allclose(q, np.stack([np.zeros(4), np.sin(t / 2), np.zeros(4), np.cos(t / 2)], 1))
+    # habitat's heading: rotate forward [0, 0, -1] by q; yaw t about +Y turns -Z towards -X
+    fwd_x = -2 * (q[:, 1] * q[:, 3])  # x of q * (0,0,-1) * q^-1 for q = (0, s, 0, c)
+    np.testing.assert_allclose(fwd_x, -np.sin(t), atol=1e-12)
+
+
+def test_floor_rng_depends_on_seed_scene_floor_only():
+    a = floor_rng(3, "scene", 1).random(4)
+    np.testing.assert_array_equal(a, floor_rng(3, "scene", 1).random(4))
+    for other in (floor_rng(4, "scene", 1), floor_rng(3, "scene2", 1), floor_rng(3, "scene", 2)):
+        assert not np.array_equal(a, other.random(4))
+
+
+# ----------------------------------------------------------------------------- episode files
+def test_episode_schema_and_info(custom_root, custom_episodes):
+    out, eps = custom_episodes
+    assert len(eps) == 90
+    assert len({e["episode_id"] for e in eps}) == 90
+    assert all(isinstance(e["episode_id"], str) for e in eps)
+    for e in eps:
+        assert list(e) == NAV_KEYS
+        assert e["goals"] == []
+        info = e["info"]
+        assert {"floor", "variant", "som_path", "manipulated_map_path", "time_budget"} <= set(info)
+        assert info["time_budget"] == 1000
+        assert info["som_path"] == f"{info['scene']}/floor_{info['floor']}/som.h5"
+        assert info["manipulated_map_path"] == f"{info['scene']}/floor_{info['floor']}/variant_{info['variant']:02d}.h5"
+        assert (custom_root / info["manipulated_map_path"]).is_file()
+        assert e["scene_id"] == f"mp3d/{info['scene']}/{info['scene']}.glb"
+        t = info["heading"]
+        np.testing.assert_allclose(e["start_rotation"], [0, np.sin(t / 2), 0, np.cos(t / 2)], atol=1e-6)
+    floors = sorted({(e["info"]["scene"], e["info"]["floor"]) for e in eps})
+    assert floors == [("alpha", 0), ("alpha", 1), ("beta", 2)]
+    assert resolve_data_root(out, eps, custom_root) == custom_root
+
+
+def test_variants_spread_evenly(custom_episodes):
+    _, eps = custom_episodes
+    for key in {(e["info"]["scene"], e["info"]["floor"]) for e in eps}:
+        variants = [e["info"]["variant"] for e in eps if (e["info"]["scene"], e["info"]["floor"]) == key]
+        assert np.bincount(variants, minlength=10).tolist() == [3] * 10
+
+
+def test_starts_on_navigable_cells_with_clearance(custom_root, custom_episodes):
+    _, eps = custom_episodes
+    for e in eps:
+        som = read_som(custom_root / e["info"]["som_path"])
+        x, y, z = e["start_position"]
+        assert y == pytest.approx(som.meta["floor_height"], abs=1e-4)
+        row, col = som.grid.world_to_cell(x, z)
+        assert brute_force_mask(som.navigable, 4)[row, col], e["episode_id"]
+
+
+def test_deterministic_per_seed_whatever_jobs_or_subset(custom_root, custom_episodes, tmp_path):
+    out, eps = custom_episodes
+    again = make_episodes("custom", custom_root, tmp_path / "a.json.gz", episodes_per_floor=30, seed=5,
+                          progress=False, jobs=2)
+    assert again.read_bytes() == out.read_bytes()
+    other = read_episodes(make_episodes("custom", custom_root, tmp_path / "b.json.gz", episodes_per_floor=30,
+                                        seed=6, progress=False))
+    assert [e["start_position"] for e in other] != [e["start_position"] for e in eps]
+    # beta alone (another data root holding only beta) gets the same starts: no dependence on order
+    solo = tmp_path / "solo"
+    write_floor(solo, "beta", 2, template=custom_root / "beta" / "floor_2")
+    beta = read_episodes(make_episodes("custom", solo, tmp_path / "c.json.gz", episodes_per_floor=30, seed=5,
+                                       progress=False))
+    assert beta == [e for e in eps if e["info"]["scene"] == "beta"]
+
+
+def test_rounding_keeps_starts_in_their_cells(custom_root, custom_episodes):
+    """Written positions are the sampled ones to 0.1 mm, and headings to 1e-6 rad."""
+    _, eps = custom_episodes
+    alpha0 = [e for e in eps if e["info"]["scene"] == "alpha" and e["info"]["floor"] == 0]
+    from somgen.episodes.floor import read_floor
+
+    fm = read_floor(custom_root / "alpha/floor_0/som.h5")
+    starts = sample_starts(start_mask(fm.navigable, fm.grid, 0.2), fm.grid, fm.floor_height, 30,
+                           floor_rng(5, "alpha", 0))
+    np.testing.assert_allclose([e["start_position"] for e in alpha0], starts.positions, atol=5e-5)
+    np.testing.assert_allclose([e["info"]["heading"] for e in alpha0], starts.headings, atol=5e-7)
+
+
+# ----------------------------------------------------------------------------- paper splits
+@pytest.fixture(scope="module")
+def template_floor(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("template")
+    return write_floor(root, "t", 0, floor_navigable((30, 30), seed=9)).parent
+
+
+def build_split(root: Path, split: str, template: Path, skip: set = frozenset()) -> None:
+    for spec in load_split(split).scans:
+        if spec.scan in skip:
+            continue
+        for f in spec.floors:
+            write_floor(root, spec.scan, f, template=template)
+
+
+def test_val_split_counts_follow_the_paper(tmp_path, template_floor):
+    build_split(tmp_path / "soms", "val", template_floor)
+    out = make_episodes("val", tmp_path / "soms", tmp_path / "val.json.gz", progress=False)
+    eps = read_episodes(out)
+    assert len(eps) == 320
+    split = load_split("val")
+    for spec in split.scans:
+        per_floor = [sum(1 for e in eps if e["info"]["scene"] == spec.scan and e["info"]["floor"] == f)
+                     for f in spec.floors]
+        assert per_floor == floor_counts(spec.episodes, len(spec.floors))
+        assert sum(per_floor) == spec.episodes
+        assert all(n >= 10 and n % 10 == 0 for n in per_floor)
+    # oLBMNvg9in8: 50 episodes on floors 0,1,2,3 -> the extra ten on the first floor
+    assert [sum(1 for e in eps if e["info"]["scene"] == "oLBMNvg9in8" and e["info"]["floor"] == f)
+            for f in (0, 1, 2, 3)] == [20, 10, 10, 10]
+    assert not (tmp_path / "content").exists()
+
+
+def test_missing_scans_error_and_allow_missing(tmp_path, template_floor, capsys, caplog):
+    soms = tmp_path / "soms"
+    build_split(soms, "gibson-val", template_floor, skip={"Darden", "Corozal"})
+    out = tmp_path / "g.json.gz"
+    code, _, err = run_cli(capsys, "-q", "episodes", "--split", "gibson-val", "--soms", soms, "--out", out)
+    assert code == 1
+    assert err.count("\n") == 1 and err.startswith("somgen: error: ")
+    assert "Corozal" in err and "Darden" in err and "--allow-missing" in err
+    assert not out.exists() and not list(tmp_path.glob(".*"))
+    code, _, err = run_cli(capsys, "episodes", "--split", "gibson-val", "--soms", soms, "--out", out,
+                           "--allow-missing")
+    assert code == 0
+    assert any("Darden" in r.getMessage() and r.levelname == "WARNING" for r in caplog.records)
+    eps = read_episodes(out)
+    assert {e["info"]["scene"] for e in eps} == {"Wiconisco", "Collierville", "Markleeville"}
+    assert len(eps) == 90 + 80 + 90
+
+
+def test_missing_floor_is_reported(tmp_path, template_floor):
+    soms = tmp_path / "soms"
+    build_split(soms, "val", template_floor)
+    for p in (soms / "TbHJrupSAjP" / "floor_2").iterdir():
+        p.unlink()
+    with pytest.raises(SomgenError, match="TbHJrupSAjP/floor_2"):
+        make_episodes("val", soms, tmp_path / "v.json.gz", progress=False)
+    eps = read_episodes(make_episodes("val", soms, tmp_path / "v.json.gz", progress=False, allow_missing=True))
+    assert len(eps) == 310   # the missing floor's 10 only
+
+
+def test_episodes_per_floor_override_and_rule(tmp_path, template_floor, capsys):
+    soms = tmp_path / "soms"
+    build_split(soms, "test", template_floor)
+    eps = read_episodes(make_episodes("test", soms, tmp_path / "t.json.gz", episodes_per_floor=20, progress=False))
+    assert len(eps) == 26 * 20
+    code, _, err = run_cli(capsys, "episodes", "--split", "test", "--soms", soms, "--episodes-per-floor", "15",
+                           "--out", tmp_path / "x.json.gz")
+    assert code == 1 and "multiple of 10" in err and not (tmp_path / "x.json.gz").exists()
+
+
+def test_no_variants_names_the_command(tmp_path, capsys):
+    soms = tmp_path / "soms"
+    write_floor(soms, "lonely", 0, variants=0)
+    out = tmp_path / "e.json.gz"
+    code, _, err = run_cli(capsys, "episodes", "--split", "custom", "--soms", soms, "--out", out)
+    assert code == 1 and "somgen manipulate" in err and "lonely/floor_0" in err
+    assert not out.exists()
+
+
+def test_gap_in_variants_is_an_error(tmp_path):
+    soms = tmp_path / "soms"
+    write_floor(soms, "gappy", 0, variants=3)
+    (soms / "gappy/floor_0/variant_01.h5").unlink()
+    with pytest.raises(SomgenError, match="variant_01.h5"):
+        make_episodes("custom", soms, tmp_path / "e.json.gz", progress=False)
+
+
+def test_no_room_for_clearance_is_an_error(tmp_path):
+    soms = tmp_path / "soms"
+    nav = np.zeros((20, 20), bool)
+    nav[5:8, 5:15] = True     # a 15 cm corridor
+    write_floor(soms, "narrow", 0, nav, variants=1)
+    with pytest.raises(SomgenError, match="clearance"):
+        make_episodes("custom", soms, tmp_path / "e.json.gz", progress=False)
+    assert not (tmp_path / "e.json.gz").exists()
+    eps = read_episodes(make_episodes("custom", soms, tmp_path / "e.json.gz", progress=False, clearance=0.05))
+    assert len(eps) == 10 and all(e["info"]["variant"] == 0 for e in eps)
+
+
+# ----------------------------------------------------------------------------- layouts and re-runs
+def test_content_layout(custom_root, custom_episodes, tmp_path):
+    _, eps = custom_episodes
+    out = tmp_path / "custom" / "custom.json.gz"
+    make_episodes("custom", custom_root, out, episodes_per_floor=30, seed=5, content=True, progress=False)
+    with gzip.open(out, "rt") as f:
+        assert json.load(f) == {"episodes": []}
+    content = sorted(p.name for p in (out.parent / "content").iterdir())
+    assert content == ["alpha.json.gz", "beta.json.gz"]
+    with gzip.open(out.parent / "content" / "beta.json.gz", "rt") as f:
+        assert json.load(f)["episodes"] == [e for e in eps if e["info"]["scene"] == "beta"]
+    assert read_episodes(out) == eps
+    # an overwrite replaces the content folder as a whole (no stale scene survives)
+    (out.parent / "content" / "stale.json.gz").write_bytes(gzip.compress(b'{"episodes": []}'))
+    make_episodes("custom", custom_root, out, episodes_per_floor=30, seed=5, content=True, progress=False,
+                  overwrite=True)
+    assert sorted(p.name for p in (out.parent / "content").iterdir()) == content
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]
+
+
+def test_single_file_refuses_a_content_folder_beside_it(custom_root, tmp_path):
+    (tmp_path / "content").mkdir()
+    with pytest.raises(SomgenError, match="content"):
+        make_episodes("custom", custom_root, tmp_path / "e.json.gz", progress=False)
+
+
+def test_existing_output_is_kept_unless_overwrite(custom_root, tmp_path):
+    out = tmp_path / "e.json.gz"
+    make_episodes("custom", custom_root, out, progress=False)
+    first = out.read_bytes()
+    make_episodes("custom", custom_root, out, seed=1, progress=False)
+    assert out.read_bytes() == first
+    make_episodes("custom", custom_root, out, seed=1, progress=False, overwrite=True)
+    assert out.read_bytes() != first
+
+
+def test_default_output_path_and_cli(custom_root, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, _ = run_cli(capsys, "episodes", "--split", "custom", "--soms", custom_root, "--seed", "2")
+    assert code == 0
+    path = tmp_path / "data/datasets/spot_the_difference/custom/v1/custom/custom.json.gz"
+    assert out.strip() == str(path.relative_to(tmp_path))
+    assert len(list(iter_episodes(path))) == 30
+
+
+def test_gibson_default_path_uses_val_folder():
+    from somgen.episodes.make import default_out
+
+    assert default_out("gibson", load_split("gibson-val").folder) == \
+        Path("data/datasets/spot_the_difference/gibson/v1/val/val.json.gz")
+
+
+def test_odd_scene_names_are_escaped(tmp_path, template_floor):
+    soms = tmp_path / "soms"
+    name = 'odd %d "name"'
+    write_floor(soms, name, 3, template=template_floor)
+    eps = read_episodes(make_episodes("custom", soms, tmp_path / "e.json.gz", progress=False))
+    assert [e["episode_id"] for e in eps] == [f"{name}_3_{j}" for j in range(10)]
+    assert {e["info"]["som_path"] for e in eps} == {f"{name}/floor_3/som.h5"}
+    assert [e["info"]["manipulated_map_path"] for e in eps] == [f"{name}/floor_3/variant_{j:02d}.h5" for j in range(10)]
+
+
+def test_start_mask_at_the_map_edge():
+    """Cells outside the map are not navigable: a fully navigable map keeps starts 4 cells from its edge."""
+    nav = np.ones((25, 30), bool)
+    nav[10, 12] = False
+    mask = start_mask(nav, MapGrid(0.0, 0.0, 0.05, nav.shape), 0.2)
+    np.testing.assert_array_equal(mask, brute_force_mask(nav, 4))
+    assert mask[4:21, 4:26].sum() == mask.sum() and mask[12, 17] and not mask[12, 15] and not mask[3, 15]

@@ -113,3 +113,13 @@ def test_container_validates_shapes():
     som = box_som()
     with pytest.raises(ValueError):
         SOM(som.data[..., :5], som.navigable, som.grid, som.preset)
+
+
+def test_written_files_have_normal_permissions(tmp_path):
+    import os
+    import stat
+
+    path = write_som(tmp_path / "som.h5", box_som())
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask

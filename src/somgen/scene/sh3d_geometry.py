@@ -1,0 +1,245 @@
+"""Meshes for a Sweet Home 3D home's structure: walls with their openings, floors and ceilings.
+
+All inputs are plan centimetres; outputs are world-frame vertices in centimetres ``(x, y_up, z)``
+with ``z = plan y`` (the caller divides by 100). Walls are cut into boxes along their length around
+every door and window (each opening removes only its own vertical span), which keeps every piece a
+closed box and needs no boolean mesh library.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .sh3d_parse import Sh3dPiece, Sh3dWall
+
+#: Largest angle (radians) of one straight chord approximating a round wall.
+ARC_STEP = np.pi / 24
+
+
+@dataclass
+class Opening:
+    """A door or window as seen by walls: its plan footprint corners and absolute vertical span (cm)."""
+
+    corners: np.ndarray
+    axis: np.ndarray
+    y0: float
+    y1: float
+
+
+def opening_of(piece: Sh3dPiece, level_elevation: float) -> Opening:
+    """The footprint rectangle and vertical span a door or window cuts out of walls."""
+    c, s = np.cos(piece.angle), np.sin(piece.angle)
+    axis_w = np.array([c, s])
+    axis_d = np.array([-s, c])
+    hw, hd = piece.width / 2, piece.depth / 2
+    centre = np.array([piece.x, piece.y])
+    corners = np.array([centre + sw * hw * axis_w + sd * hd * axis_d for sw in (-1, 1) for sd in (-1, 1)])
+    y0 = level_elevation + piece.elevation
+    return Opening(corners, axis_w, y0, y0 + piece.height)
+
+
+def prism(quad: np.ndarray, y_bottom: np.ndarray, y_top: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A closed six-sided solid over a convex plan quad ``(4, 2)`` with per-corner bottom and top heights."""
+    quad = np.asarray(quad, float)
+    yb = np.broadcast_to(np.asarray(y_bottom, float), (4,))
+    yt = np.broadcast_to(np.asarray(y_top, float), (4,))
+    if _signed_area(quad) > 0:
+        quad, yb, yt = quad[::-1], yb[::-1], yt[::-1]
+    # quad is now clockwise in (x, z): triangles (0, 1, 2) face up (+Y)
+    v = np.concatenate([np.column_stack([quad[:, 0], yb, quad[:, 1]]), np.column_stack([quad[:, 0], yt, quad[:, 1]])])
+    faces = [[4, 5, 6], [4, 6, 7], [0, 2, 1], [0, 3, 2]]
+    for i in range(4):
+        j = (i + 1) % 4
+        faces += [[i, j, j + 4], [i, j + 4, i + 4]]
+    return v, np.array(faces, np.int64)
+
+
+def _signed_area(poly: np.ndarray) -> float:
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def wall_chords(wall: Sh3dWall) -> list[tuple[np.ndarray, np.ndarray, float, float]]:
+    """The wall as straight chords ``(start, end, height at start, height at end)``; arcs are split.
+
+    The arc's centre follows Sweet Home 3D's ``Wall.getArcCircleCenter``.
+    """
+    p0, p1 = np.array(wall.start, float), np.array(wall.end, float)
+    h0 = wall.height
+    h1 = wall.height_at_end if wall.height_at_end is not None else wall.height
+    extent = wall.arc_extent
+    chord = float(np.linalg.norm(p1 - p0))
+    if extent is None or abs(extent) < 1e-4 or chord < 1e-6:
+        return [(p0, p1, h0, h1)]
+    half = -(np.pi + extent) / 2 if abs(extent) > np.pi else (np.pi - extent) / 2
+    dist = -np.tan(half) * chord / 2
+    ang = np.arctan2(p0[0] - p1[0], p1[1] - p0[1])
+    centre = (p0 + p1) / 2 + dist * np.array([np.cos(ang), np.sin(ang)])
+    radius = float(np.linalg.norm(p0 - centre))
+    # Sweet Home 3D samples (cx + r cos a, cy - r sin a) for a from start_angle over arc_extent
+    start_angle = np.arctan2(centre[1] - p0[1], centre[0] - p0[0]) + 2 * np.arctan2(p0[1] - p1[1], p1[0] - p0[0])
+    n = max(2, int(np.ceil(abs(extent) / ARC_STEP)))
+    t = np.linspace(0.0, 1.0, n + 1)
+    a = start_angle + extent * t
+    pts = centre + radius * np.column_stack([np.cos(a), -np.sin(a)])
+    if np.linalg.norm(pts[0] - p0) > np.linalg.norm(pts[-1] - p0):
+        pts = pts[::-1]
+    pts[0], pts[-1] = p0, p1
+    hs = h0 + (h1 - h0) * t
+    return [(pts[i], pts[i + 1], hs[i], hs[i + 1]) for i in range(n)]
+
+
+def _cut_intervals(lo: float, spans: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """Merge vertical spans above ``lo`` into sorted disjoint intervals."""
+    merged: list[list[float]] = []
+    for a, b in sorted(spans):
+        a = max(a, lo)
+        if b <= a:
+            continue
+        if merged and a <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], b)
+        else:
+            merged.append([a, b])
+    return [(a, b) for a, b in merged]
+
+
+def wall_mesh(wall: Sh3dWall, bottom: float, top_base: float, openings: list[Opening],
+              parallel_cos: float = 0.7) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes of one wall (absolute cm): from ``bottom`` up to ``top_base + height``, minus openings.
+
+    A wall joined to another at an end is lengthened there by half its thickness so corners close.
+    An opening is cut from a chord when its footprint overlaps the chord's footprint and its width
+    runs roughly along the chord (``|cos| >= parallel_cos``), over the opening's own vertical span.
+    """
+    chords = wall_chords(wall)
+    half_t = wall.thickness / 2
+    verts, faces, nv = [], [], 0
+    for k, (p0, p1, h0, h1) in enumerate(chords):
+        length = float(np.linalg.norm(p1 - p0))
+        if length < 1e-6:
+            continue
+        axis = (p1 - p0) / length
+        normal = np.array([-axis[1], axis[0]])
+        u_lo = -half_t if (k == 0 and wall.joined_start) else 0.0
+        u_hi = length + (half_t if (k == len(chords) - 1 and wall.joined_end) else 0.0)
+        cuts = []
+        for op in openings:
+            if abs(float(np.dot(op.axis, axis))) < parallel_cos:
+                continue
+            rel = op.corners - p0
+            u, v = rel @ axis, rel @ normal
+            if v.max() <= -half_t or v.min() >= half_t or u.max() <= u_lo or u.min() >= u_hi:
+                continue
+            cuts.append((max(u.min(), u_lo), min(u.max(), u_hi), op.y0, op.y1))
+        breaks = np.unique(np.clip([u_lo, u_hi, *[c[0] for c in cuts], *[c[1] for c in cuts]], u_lo, u_hi))
+        for a, b in zip(breaks[:-1], breaks[1:]):
+            if b - a < 1e-6:
+                continue
+            mid = (a + b) / 2
+            spans = _cut_intervals(bottom, [(c[2], c[3]) for c in cuts if c[0] <= mid <= c[1]])
+            top_a = top_base + h0 + (h1 - h0) * (a / length)
+            top_b = top_base + h0 + (h1 - h0) * (b / length)
+            quad = np.array([p0 + a * axis - half_t * normal, p0 + b * axis - half_t * normal,
+                             p0 + b * axis + half_t * normal, p0 + a * axis + half_t * normal])
+            lo = bottom
+            for c0, c1 in spans:
+                if c0 > lo + 1e-6:
+                    hi = min(c0, min(top_a, top_b))
+                    if hi > lo + 1e-6:
+                        v, f = prism(quad, lo, hi)
+                        verts.append(v), faces.append(f + nv)
+                        nv += len(v)
+                lo = max(lo, c1)
+            ta, tb = max(top_a, lo), max(top_b, lo)
+            if max(ta, tb) > lo + 1e-6:
+                v, f = prism(quad, lo, np.array([ta, tb, tb, ta]))
+                verts.append(v), faces.append(f + nv)
+                nv += len(v)
+    if not verts:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    return np.concatenate(verts), np.concatenate(faces)
+
+
+def _clean_polygon(poly: np.ndarray) -> np.ndarray:
+    """Drop repeated and collinear vertices; make the ring counter-clockwise in (x, z)."""
+    pts = [p for i, p in enumerate(poly) if np.linalg.norm(p - poly[i - 1]) > 1e-6]
+    pts = np.array(pts) if pts else np.zeros((0, 2))
+    while len(pts) > 3:
+        prev, nxt = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
+        cross = (pts[:, 0] - prev[:, 0]) * (nxt[:, 1] - prev[:, 1]) - (pts[:, 1] - prev[:, 1]) * (nxt[:, 0] - prev[:, 0])
+        flat = np.abs(cross) / (np.linalg.norm(nxt - prev, axis=1) ** 2 + 1e-12) < 1e-9
+        if not flat.any() or (~flat).sum() < 3:
+            break
+        pts = pts[~flat]
+    if len(pts) >= 3 and _signed_area(pts) < 0:
+        pts = pts[::-1]
+    return pts
+
+
+def triangulate_polygon(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ear-clipping triangulation of a simple polygon ``(N, 2)``: ``(points, (M, 3) ccw triangles)``.
+
+    Falls back to a fan when no ear is found (self-intersecting input), so a room always gets a floor.
+    """
+    pts = _clean_polygon(np.asarray(poly, float))
+    n = len(pts)
+    if n < 3:
+        return pts, np.zeros((0, 3), np.int64)
+    idx = list(range(n))
+    tris: list[list[int]] = []
+
+    def cross(o, a, b) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    guard = 0
+    while len(idx) > 3 and guard < 4 * n * n:
+        guard += 1
+        found = False
+        m = len(idx)
+        for j in range(m):
+            i0, i1, i2 = idx[j - 1], idx[j], idx[(j + 1) % m]
+            a, b, c = pts[i0], pts[i1], pts[i2]
+            if cross(a, b, c) <= 1e-12:
+                continue
+            others = np.array([pts[k] for k in idx if k not in (i0, i1, i2)])
+            if len(others):
+                d1 = (b[0] - a[0]) * (others[:, 1] - a[1]) - (b[1] - a[1]) * (others[:, 0] - a[0])
+                d2 = (c[0] - b[0]) * (others[:, 1] - b[1]) - (c[1] - b[1]) * (others[:, 0] - b[0])
+                d3 = (a[0] - c[0]) * (others[:, 1] - c[1]) - (a[1] - c[1]) * (others[:, 0] - c[0])
+                if np.any((d1 >= -1e-9) & (d2 >= -1e-9) & (d3 >= -1e-9)):
+                    continue
+            tris.append([i0, i1, i2])
+            idx.pop(j)
+            found = True
+            break
+        if not found:
+            break
+    if len(idx) == 3:
+        tris.append(idx)
+    elif len(idx) > 3:
+        tris += [[idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1)]
+    return pts, np.array(tris, np.int64)
+
+
+def floor_slab(poly: np.ndarray, y_top: float, thickness: float) -> tuple[np.ndarray, np.ndarray]:
+    """A closed slab under a room polygon: top face (facing up) at ``y_top``, ``thickness`` deep."""
+    pts, tris = triangulate_polygon(poly)
+    n = len(pts)
+    if len(tris) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    thickness = max(thickness, 0.1)
+    top = np.column_stack([pts[:, 0], np.full(n, y_top), pts[:, 1]])
+    bot = np.column_stack([pts[:, 0], np.full(n, y_top - thickness), pts[:, 1]])
+    faces = [tris[:, ::-1], tris + n]  # ccw in (x, z) faces down, so the top is reversed
+    ring = np.arange(n)
+    nxt = np.roll(ring, -1)
+    faces.append(np.column_stack([ring, ring + n, nxt + n]))
+    faces.append(np.column_stack([ring, nxt + n, nxt]))
+    return np.concatenate([top, bot]), np.concatenate(faces)
+
+
+def ceiling_surface(poly: np.ndarray, y: float) -> tuple[np.ndarray, np.ndarray]:
+    """A room's ceiling: the polygon's triangles at height ``y``, facing down."""
+    pts, tris = triangulate_polygon(poly)
+    return np.column_stack([pts[:, 0], np.full(len(pts), y), pts[:, 1]]), tris

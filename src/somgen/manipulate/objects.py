@@ -1,0 +1,173 @@
+"""Objects of a SOM: 8-connected components of ``p_c >= tau`` in each channel, numbered in raster order.
+
+Channels overlap (a cushion lies on a sofa), so every channel is labelled on its own with OpenCV's
+``CCL_SPAGHETTI`` (the algorithm the paper cites). Component ids are renumbered so that they do not
+depend on the labelling algorithm: within a channel, object ``1`` is the one whose first cell in
+row-major order comes first, and so on. Components smaller than ``min_area_cells`` are not objects.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from ..som.container import SOM
+
+#: Actions whose objects are labelled: the ones a manipulation can change.
+CHANGEABLE_ACTIONS = ("removal", "displacement", "overlap_removal")
+
+
+def tau_threshold(tau: float) -> int:
+    """Smallest uint8 value ``v`` with ``v / 255 >= tau``."""
+    return int(np.clip(np.ceil(tau * 255.0 - 1e-6), 1, 255))
+
+
+@dataclass
+class SomObject:
+    """One connected component of one channel.
+
+    Attributes:
+        class_index, class_name, action: the channel and its preset action.
+        instance_id: 1-based raster-order id within the channel.
+        bbox: ``(row0, col0, row1, col1)`` in map cells, ends exclusive.
+        mask: ``(row1 - row0, col1 - col0)`` bool, the component's cells inside ``bbox``.
+        overlaps: keys ``(class_index, instance_id)`` of the other channels' objects sharing or touching
+            its cells (see :func:`_link_overlaps`).
+    """
+
+    class_index: int
+    class_name: str
+    action: str
+    instance_id: int
+    bbox: tuple[int, int, int, int]
+    mask: np.ndarray
+    overlaps: list[tuple[int, int]] = field(default_factory=list)
+
+    @property
+    def key(self) -> tuple[int, int]:
+        return (self.class_index, self.instance_id)
+
+    @property
+    def area(self) -> int:
+        return int(self.mask.sum())
+
+    @property
+    def slices(self) -> tuple[slice, slice]:
+        r0, c0, r1, c1 = self.bbox
+        return slice(r0, r1), slice(c0, c1)
+
+    def cells(self) -> tuple[np.ndarray, np.ndarray]:
+        """Map (rows, cols) of the object's cells."""
+        rr, cc = np.nonzero(self.mask)
+        return rr + self.bbox[0], cc + self.bbox[1]
+
+    def centre(self) -> tuple[float, float]:
+        """Centroid (row, col) of the cells, in map cells."""
+        rr, cc = np.nonzero(self.mask)
+        return float(rr.mean() + self.bbox[0]), float(cc.mean() + self.bbox[1])
+
+
+def content_bbox(data: np.ndarray) -> tuple[int, int, int, int] | None:
+    """Bounding box ``(row0, col0, row1, col1)`` of the cells where any channel is non-zero, or None.
+
+    Everything outside it is zero in every channel, so all manipulation work can run on this crop.
+    """
+    h, w, _ = data.shape
+    rows = np.flatnonzero(data.reshape(h, -1).any(axis=1))
+    if rows.size == 0:
+        return None
+    r0, r1 = int(rows[0]), int(rows[-1]) + 1
+    cols = np.flatnonzero(data[r0:r1].any(axis=(0, 2)))
+    return r0, int(cols[0]), r1, int(cols[-1]) + 1
+
+
+def label_channel(mask: np.ndarray, min_area_cells: int) -> list[tuple[tuple[int, int, int, int], np.ndarray]]:
+    """Components of a uint8 0/1 mask as ``(bbox, cropped bool mask)`` in raster order, small ones dropped.
+
+    One ``cv2.connectedComponentsWithAlgorithm`` pass, then work on the object cells only: the cells in
+    row-major order, stably sorted by label, give each component's area, box and first cell at once.
+    """
+    n, labels = cv2.connectedComponentsWithAlgorithm(mask, 8, cv2.CV_32S, cv2.CCL_SPAGHETTI)
+    if n <= 1:
+        return []
+    xy = cv2.findNonZero(mask).reshape(-1, 2).astype(np.int64)   # row-major: a label's first cell comes first
+    labs = labels[xy[:, 1], xy[:, 0]]
+    order = np.argsort(labs, kind="stable")
+    starts = np.searchsorted(labs[order], np.arange(1, n))
+    area = np.diff(np.append(starts, labs.size))
+    rows, cols = xy[order, 1], xy[order, 0]
+    cells = rows * mask.shape[1] + cols
+    rmin, rmax = np.minimum.reduceat(rows, starts), np.maximum.reduceat(rows, starts)
+    cmin, cmax = np.minimum.reduceat(cols, starts), np.maximum.reduceat(cols, starts)
+    out = []
+    for i in np.argsort(cells[starts], kind="stable"):
+        if area[i] < max(1, min_area_cells):
+            continue
+        sl = slice(starts[i], starts[i] + area[i])
+        r0, c0, r1, c1 = int(rmin[i]), int(cmin[i]), int(rmax[i]) + 1, int(cmax[i]) + 1
+        m = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+        m[rows[sl] - r0, cols[sl] - c0] = True
+        out.append(((r0, c0, r1, c1), m))
+    return out
+
+
+def _link_overlaps(objects: list[SomObject], touch: int = 1) -> None:
+    """Fill ``overlaps`` for every pair of objects of different channels that share or touch cells.
+
+    Two objects overlap when one's cells grown by ``touch`` cells (8-neighbourhood) meet the other's.
+    The margin matters: a cell's channels sum to at most 1, so a cushion and the sofa under it are
+    rarely both ``>= tau`` in one cell; the cushion's component lies in a hole or notch of the sofa's.
+    """
+    if len(objects) < 2:
+        return
+    boxes = np.array([o.bbox for o in objects], dtype=np.int64)
+    grown = boxes + np.array([-touch, -touch, touch, touch])
+    chans = np.array([o.class_index for o in objects])
+    inter = ((grown[:, None, 0] < boxes[None, :, 2]) & (boxes[None, :, 0] < grown[:, None, 2])
+             & (grown[:, None, 1] < boxes[None, :, 3]) & (boxes[None, :, 1] < grown[:, None, 3])
+             & (chans[:, None] != chans[None, :]))
+    kernel = np.ones((2 * touch + 1, 2 * touch + 1), np.uint8)
+    for i, j in zip(*np.nonzero(np.triu(inter, 1))):
+        a, b = objects[i], objects[j]
+        ga = cv2.dilate(np.pad(a.mask.view(np.uint8), touch), kernel).astype(bool) if touch else a.mask
+        ab = (a.bbox[0] - touch, a.bbox[1] - touch)
+        r0, c0 = max(ab[0], b.bbox[0]), max(ab[1], b.bbox[1])
+        r1, c1 = min(ab[0] + ga.shape[0], b.bbox[2]), min(ab[1] + ga.shape[1], b.bbox[3])
+        if r1 <= r0 or c1 <= c0:
+            continue
+        ma = ga[r0 - ab[0]:r1 - ab[0], c0 - ab[1]:c1 - ab[1]]
+        mb = b.mask[r0 - b.bbox[0]:r1 - b.bbox[0], c0 - b.bbox[1]:c1 - b.bbox[1]]
+        if np.any(ma & mb):
+            a.overlaps.append(b.key)
+            b.overlaps.append(a.key)
+    for o in objects:
+        o.overlaps.sort()
+
+
+def find_objects(som: SOM, tau: float = 0.5, min_area_cells: int = 16,
+                 actions: tuple[str, ...] = CHANGEABLE_ACTIONS,
+                 bbox: tuple[int, int, int, int] | None = None, touch: int = 1) -> list[SomObject]:
+    """All objects of the channels whose action is in ``actions``, ordered by (channel, id).
+
+    ``bbox`` restricts the labelling to a crop known to hold every non-zero cell (see :func:`content_bbox`);
+    bounding boxes in the result are always in full-map cells. ``touch``: see :func:`_link_overlaps`.
+    """
+    thr = tau_threshold(tau)
+    if bbox is None:
+        bbox = content_bbox(som.data)
+        if bbox is None:
+            return []
+    r0, c0, r1, c1 = bbox
+    crop = som.data[r0:r1, c0:c1]
+    objects: list[SomObject] = []
+    for c in som.preset.channels_with_action(*actions):
+        channel = crop[..., c]
+        mask = (channel >= thr).view(np.uint8)
+        if not mask.any():
+            continue
+        spec = som.preset.classes[c]
+        for k, ((br0, bc0, br1, bc1), m) in enumerate(label_channel(mask, min_area_cells), start=1):
+            objects.append(SomObject(c, spec.name, spec.action, k, (br0 + r0, bc0 + c0, br1 + r0, bc1 + c0), m))
+    _link_overlaps(objects, touch)
+    return objects

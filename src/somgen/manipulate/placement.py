@@ -1,0 +1,317 @@
+"""Where a moved object may land: free explorable floor with clearance, away from doors, not splitting the floor.
+
+All work happens on the crop of the map that holds every non-zero cell (the floor), through a
+:class:`Workspace` that edits a variant's data in place and keeps its obstacle mask ``B(occupancy)`` up to
+date. Candidate places for a footprint are found all at once: the free mask is correlated with the
+footprint grown by the clearance (``cv2.filter2D``, which uses the DFT for large kernels), and a place is
+valid where the whole grown footprint covers free cells. Places are then sampled and checked for
+perceptibility (footprint IoU with the old place, distance moved) and connectivity: the free space
+eroded by the agent radius must not be split into more pieces.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import asdict, dataclass, fields
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from ..errors import SomgenError
+from ..presets import Preset
+from .objects import SomObject
+
+#: Rejection reasons counted in ops records and the floor summary.
+NO_FREE_PLACE = "no_free_place"
+NOT_PERCEPTIBLE = "iou_too_high"
+SPLITS_FLOOR = "splits_free_space"
+
+
+@dataclass(frozen=True)
+class PlacementConfig:
+    """Rules for moves (lengths in metres).
+
+    Attributes:
+        clearance_m: free margin required around the moved footprint.
+        keepout_m: no footprint cell within this distance of a keep-out class cell (doors, stairs).
+        keepout_classes: class names whose cells repel moved objects (those absent from the preset are ignored).
+        agent_radius_m: free space is eroded by this radius before its pieces are counted.
+        min_move_m, max_move_m: range of the distance between the footprint centroids before and after.
+        iou_max: a move is perceptible only if the footprint IoU with the old place is below this.
+        rotate: allow rotations by k x 90 degrees.
+        max_tries: sampled places checked per move (IoU and connectivity) before giving up.
+        same_room: keep a moved object in its room, the piece of free floor (walls and other No-Op classes
+            being the only obstacles) that the keep-out bands of the doors cut the floor into.
+    """
+
+    clearance_m: float = 0.15
+    keepout_m: float = 0.5
+    keepout_classes: tuple[str, ...] = ("door", "doorway", "stairs", "stair")
+    agent_radius_m: float = 0.1
+    min_move_m: float = 0.75
+    max_move_m: float = 6.0
+    iou_max: float = 0.5
+    rotate: bool = True
+    max_tries: int = 12
+    same_room: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("clearance_m", "keepout_m", "agent_radius_m", "min_move_m", "max_move_m"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0")
+        if self.max_move_m <= self.min_move_m:
+            raise ValueError("max_move_m must exceed min_move_m")
+        if not 0 < self.iou_max <= 1:
+            raise ValueError("iou_max must be in (0, 1]")
+        if self.max_tries < 1:
+            raise ValueError("max_tries must be at least 1")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["keepout_classes"] = list(self.keepout_classes)
+        return d
+
+
+def load_placement(cfg: "PlacementConfig | dict | None") -> PlacementConfig:
+    """A :class:`PlacementConfig` from None (defaults), an instance or a mapping of its fields."""
+    if cfg is None:
+        return PlacementConfig()
+    if isinstance(cfg, PlacementConfig):
+        return cfg
+    known = {f.name for f in fields(PlacementConfig)}
+    unknown = sorted(set(cfg) - known)
+    if unknown:
+        raise SomgenError(None, f"unknown placement keys {', '.join(unknown)}", f"use {', '.join(sorted(known))}")
+    values = dict(cfg)
+    if "keepout_classes" in values:
+        values["keepout_classes"] = tuple(values["keepout_classes"])
+    try:
+        return PlacementConfig(**values)
+    except (TypeError, ValueError) as exc:
+        raise SomgenError(None, f"invalid placement settings ({exc})", "see docs/manipulate.md") from None
+
+
+def disk(radius: int) -> np.ndarray:
+    """uint8 disk structuring element of the given radius in cells (1 x 1 for radius 0)."""
+    r = max(0, int(radius))
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    return (yy * yy + xx * xx <= r * r + r).astype(np.uint8)
+
+
+def grown_footprint(mask: np.ndarray, clearance: int) -> np.ndarray:
+    """The footprint dilated by a disk of ``clearance`` cells, padded so it fits: ``(h + 2cl, w + 2cl)`` uint8."""
+    padded = np.pad(mask.astype(np.uint8), clearance)
+    return cv2.dilate(padded, disk(clearance)) if clearance > 0 else padded
+
+
+def keepout_mask(crop: np.ndarray, preset: Preset, cfg: PlacementConfig, thr: int, resolution: float) -> np.ndarray:
+    """Bool mask of the cells within ``keepout_m`` of a keep-out class cell (doors, stairs)."""
+    chans = [preset.index(n) for n in cfg.keepout_classes if preset.get(n) is not None]
+    h, w = crop.shape[:2]
+    if not chans:
+        return np.zeros((h, w), dtype=bool)
+    doors = np.zeros((h, w), dtype=bool)
+    for c in chans:
+        doors |= crop[..., c] >= thr
+    if not doors.any():
+        return doors
+    dist = cv2.distanceTransform((~doors).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return dist <= cfg.keepout_m / resolution
+
+
+def room_labels(crop: np.ndarray, preset: Preset, keepout: np.ndarray) -> np.ndarray:
+    """int32 labels of the rooms: pieces of explorable floor free of No-Op obstacles (walls...) and of keep-out bands."""
+    static = preset.channels_with_action("no_op", "empty")
+    walls = crop[..., static].sum(axis=-1, dtype=np.uint32) > 127 if static else np.zeros(crop.shape[:2], bool)
+    free = (crop[..., len(preset)] > 127) & ~walls & ~keepout
+    return cv2.connectedComponents(free.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)[1]
+
+
+def room_of(rooms: np.ndarray, box: tuple[int, int, int, int], mask: np.ndarray) -> int:
+    """The room most of an object's cells lie in (crop ``box``), 0 if none."""
+    labels = rooms[box[0]:box[2], box[1]:box[3]][mask]
+    labels = labels[labels > 0]
+    return int(np.bincount(labels).argmax()) if labels.size else 0
+
+
+def obstacles(data: np.ndarray, num_classes: int) -> np.ndarray:
+    """``B(occupancy)`` of uint8 SOM data: ``sum_c p_c > 0.5``, i.e. channel sum > 127.5 in uint8 units."""
+    return data[..., :num_classes].sum(axis=-1, dtype=np.uint32) > 127
+
+
+def box_overlap_iou(a_box, a_mask: np.ndarray, b_box, b_mask: np.ndarray) -> float:
+    """IoU of two footprints given as (row0, col0, ...) boxes with cropped masks."""
+    r0, c0 = max(a_box[0], b_box[0]), max(a_box[1], b_box[1])
+    r1 = min(a_box[0] + a_mask.shape[0], b_box[0] + b_mask.shape[0])
+    c1 = min(a_box[1] + a_mask.shape[1], b_box[1] + b_mask.shape[1])
+    inter = 0
+    if r1 > r0 and c1 > c0:
+        ma = a_mask[r0 - a_box[0]:r1 - a_box[0], c0 - a_box[1]:c1 - a_box[1]]
+        mb = b_mask[r0 - b_box[0]:r1 - b_box[0], c0 - b_box[1]:c1 - b_box[1]]
+        inter = int(np.count_nonzero(ma & mb))
+    union = int(a_mask.sum()) + int(b_mask.sum()) - inter
+    return inter / union if union else 0.0
+
+
+@dataclass
+class Placement:
+    """An accepted place: rotation and top-left cell (crop coordinates) of the rotated footprint."""
+
+    rotation_k: int
+    row: int
+    col: int
+    mask: np.ndarray
+    tries: int
+    rejected: Counter
+
+
+class Workspace:
+    """A variant's data cropped to the floor, edited in place, with its obstacle mask kept up to date.
+
+    Args:
+        data: ``(h, w, C + 1)`` uint8 view of the variant's data on the crop (writes go to the variant).
+        num_classes: ``C``.
+        keepout: bool mask of cells where no moved footprint may lie.
+        cfg, resolution: placement rules and cell size.
+    """
+
+    def __init__(self, data: np.ndarray, num_classes: int, keepout: np.ndarray, cfg: PlacementConfig,
+                 resolution: float, obstacle: np.ndarray | None = None) -> None:
+        self.data = data
+        self.C = num_classes
+        self.explorable = data[..., num_classes] > 127
+        self.keepout = keepout
+        self.cfg = cfg
+        self.res = resolution
+        self.obstacle = obstacles(data, num_classes) if obstacle is None else obstacle.copy()
+        self.clearance = int(round(cfg.clearance_m / resolution))
+        self._agent = disk(int(round(cfg.agent_radius_m / resolution)))
+
+    # ------------------------------------------------------------ editing
+    def _refresh(self, r0: int, c0: int, r1: int, c1: int) -> None:
+        self.obstacle[r0:r1, c0:c1] = obstacles(self.data[r0:r1, c0:c1], self.C)
+
+    def clear(self, channel: int, row: int, col: int, mask: np.ndarray) -> None:
+        """Set ``channel`` to 0 on the cells of ``mask`` placed with its top-left at (row, col)."""
+        h, w = mask.shape
+        self.data[row:row + h, col:col + w, channel][mask] = 0
+        self._refresh(row, col, row + h, col + w)
+
+    def paste(self, channel: int, row: int, col: int, mask: np.ndarray, patch: np.ndarray) -> np.ndarray:
+        """Write ``patch`` into ``channel`` on the cells of ``mask`` at (row, col); returns the old values."""
+        h, w = mask.shape
+        view = self.data[row:row + h, col:col + w, channel]
+        old = view.copy()
+        view[mask] = patch[mask]
+        self._refresh(row, col, row + h, col + w)
+        return old
+
+    def restore(self, channel: int, row: int, col: int, old: np.ndarray) -> None:
+        h, w = old.shape
+        self.data[row:row + h, col:col + w, channel] = old
+        self._refresh(row, col, row + h, col + w)
+
+    # ------------------------------------------------------------ queries
+    def placeable(self) -> np.ndarray:
+        """Cells a moved footprint (with its clearance) may cover: explorable, free, outside the keep-out band."""
+        return self.explorable & ~self.obstacle & ~self.keepout
+
+    def free_pieces(self, solid: tuple[int, int, np.ndarray] | None = None,
+                    stats: bool = True) -> tuple[int, np.ndarray, np.ndarray | None]:
+        """Pieces of the free explorable space eroded by the agent radius: (count incl. background, labels, stats).
+
+        ``solid = (row, col, mask)`` marks extra cells as blocked (a placed footprint with its holes filled);
+        ``stats=False`` skips the per-piece boxes (None).
+        """
+        free = self.explorable & ~self.obstacle
+        if solid is not None:
+            r, c, m = solid
+            free[r:r + m.shape[0], c:c + m.shape[1]] &= ~m
+        free = free.view(np.uint8)
+        eroded = cv2.erode(free, self._agent, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        if not stats:
+            return (*cv2.connectedComponentsWithAlgorithm(eroded, 8, cv2.CV_32S, cv2.CCL_SPAGHETTI), None)
+        n, labels, boxes, _ = cv2.connectedComponentsWithStatsWithAlgorithm(eroded, 8, cv2.CV_32S, cv2.CCL_SPAGHETTI)
+        return n, labels, boxes
+
+    def splits(self, before: tuple[int, np.ndarray, np.ndarray], row: int, col: int, mask: np.ndarray) -> bool:
+        """True if the footprint ``mask`` placed at (row, col) splits a piece of ``before`` into several.
+
+        The footprint counts with its holes filled (the free cells a cushion left inside a sofa are no way
+        through). Adding obstacles only shrinks pieces, so the pieces are not split exactly when the new
+        count equals the old count minus the pieces that vanished (all of which touch the footprint).
+        """
+        n0, labels0, stats0 = before
+        n1, labels1, _ = self.free_pieces((row, col, ndimage.binary_fill_holes(mask)), stats=False)
+        pad = int(self._agent.shape[0])
+        r0, c0 = max(0, row - pad), max(0, col - pad)
+        r1, c1 = row + mask.shape[0] + pad, col + mask.shape[1] + pad
+        touched = np.unique(labels0[r0:r1, c0:c1])
+        vanished = 0
+        for lab in touched[touched > 0]:
+            x, y, w, h = (int(v) for v in stats0[lab, :4])
+            if not np.any((labels0[y:y + h, x:x + w] == lab) & (labels1[y:y + h, x:x + w] > 0)):
+                vanished += 1
+        return n1 - 1 > (n0 - 1) - vanished
+
+    def find_place(self, channel: int, bbox: tuple[int, int, int, int], mask: np.ndarray, patch: np.ndarray,
+                   rng: np.random.Generator, region: np.ndarray | None = None) -> Placement | Counter:
+        """Sample a valid place for a lifted object (crop ``bbox``, ``mask``, ``patch``); a Counter of rejections if none.
+
+        The object must already be cleared from its old place. On success the patch is pasted there.
+        ``region`` (bool, crop-sized) restricts the place further (the object's room).
+        """
+        cfg, cl = self.cfg, self.clearance
+        rejected: Counter = Counter()
+        before = self.free_pieces()
+        placeable = self.placeable() if region is None else self.placeable() & region
+        placeable = placeable.astype(np.float32)
+        oc = np.array(np.nonzero(mask), dtype=np.float64).mean(axis=1) + (bbox[0], bbox[1])
+        reach = int(np.ceil(cfg.max_move_m / self.res))
+        tries = 0
+        for k in (rng.permutation(4) if cfg.rotate else np.zeros(1, dtype=np.int64)):
+            k = int(k)
+            mk, pk = np.rot90(mask, k), np.rot90(patch, k)
+            kernel = grown_footprint(mk, cl)
+            kh, kw = kernel.shape
+            w0r, w0c = max(0, int(oc[0]) - reach - kh), max(0, int(oc[1]) - reach - kw)
+            w1r, w1c = min(placeable.shape[0], int(oc[0]) + reach + kh), min(placeable.shape[1], int(oc[1]) + reach + kw)
+            window = placeable[w0r:w1r, w0c:w1c]
+            score = cv2.filter2D(window, cv2.CV_32F, kernel.astype(np.float32), anchor=(0, 0),
+                                 borderType=cv2.BORDER_CONSTANT)
+            rr, cc = np.nonzero(score >= float(kernel.sum()) - 0.5)
+            centre = np.array(np.nonzero(mk), dtype=np.float64).mean(axis=1)
+            top, left = rr + w0r + cl, cc + w0c + cl
+            dist = np.hypot(top + centre[0] - oc[0], left + centre[1] - oc[1]) * self.res
+            ok = (dist >= cfg.min_move_m) & (dist <= cfg.max_move_m)
+            top, left = top[ok], left[ok]
+            if top.size == 0:
+                rejected[NO_FREE_PLACE] += 1
+                continue
+            for i in rng.permutation(top.size)[: cfg.max_tries - tries]:
+                tries += 1
+                r, c = int(top[i]), int(left[i])
+                region = placeable[r - cl:r - cl + kh, c - cl:c - cl + kw]
+                if region.shape != kernel.shape or np.any((kernel > 0) & (region < 0.5)):
+                    rejected[NO_FREE_PLACE] += 1
+                    continue
+                if box_overlap_iou((bbox[0], bbox[1]), mask, (r, c), mk) >= cfg.iou_max:
+                    rejected[NOT_PERCEPTIBLE] += 1
+                    continue
+                old = self.paste(channel, r, c, mk, pk)
+                if self.splits(before, r, c, mk):
+                    self.restore(channel, r, c, old)
+                    rejected[SPLITS_FLOOR] += 1
+                    continue
+                return Placement(k, r, c, mk, tries, rejected)
+            if tries >= cfg.max_tries:
+                break
+        return rejected
+
+
+def object_patch(data: np.ndarray, obj: SomObject, offset: tuple[int, int]) -> tuple[tuple[int, int, int, int], np.ndarray]:
+    """The object's crop bbox and its own probability patch (its channel's values on its cells, 0 elsewhere)."""
+    r0, c0, r1, c1 = obj.bbox
+    b = (r0 - offset[0], c0 - offset[1], r1 - offset[0], c1 - offset[1])
+    patch = np.where(obj.mask, data[b[0]:b[2], b[1]:b[3], obj.class_index], 0).astype(np.uint8)
+    return b, patch

@@ -1,0 +1,172 @@
+"""The paper's actions and the change rates that decide, per variant, which objects change and how.
+
+- ``no_op`` / ``empty``: never change.
+- ``removal``: the object may be removed.
+- ``displacement``: the object may be removed or moved.
+- ``overlap_removal``: the object is removed when an object of another channel that it overlaps is
+  removed or moved (the cushion goes with its sofa), transitively.
+
+Default rates (calibration, docs/manipulate.md): AI2-THOR's room rearrangement changes 1-5 objects per
+room and counts a move only when the box IoU with the old place is < 0.5. A home floor has a handful of
+rooms holding some 5-10 Removal/Displacement objects each, so each such object changes with probability
+about 0.12 (Displacement 0.15, of which 70 % are moves; Removal 0.08), which gives 1-5 changes per room
+on average and at least one change per variant.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+
+from ..errors import SomgenError
+from .objects import SomObject
+from .placement import PlacementConfig, load_placement
+
+MOVABLE_ACTIONS = ("removal", "displacement")
+
+
+@dataclass(frozen=True)
+class ChangeRates:
+    """How often objects change.
+
+    Attributes:
+        removal: probability that a Removal object is removed in a variant.
+        displacement: probability that a Displacement object changes in a variant.
+        move_fraction: share of the changed Displacement objects that are moved (the rest are removed).
+        per_class: class name -> change probability, overriding the group's.
+        min_changes: a variant changes at least this many objects (drawn at random if too few were).
+        max_changes: at most this many objects change (a random subset is kept); None for no cap.
+        on_no_place: what happens to an object that should move but has no valid place:
+            ``"remove"`` (removed, the op says why) or ``"leave"`` (an op with action ``left``).
+    """
+
+    removal: float = 0.08
+    displacement: float = 0.15
+    move_fraction: float = 0.7
+    per_class: dict = field(default_factory=dict)
+    min_changes: int = 1
+    max_changes: int | None = None
+    on_no_place: str = "remove"
+
+    def __post_init__(self) -> None:
+        for name in ("removal", "displacement", "move_fraction", *self.per_class):
+            value = self.per_class[name] if name in self.per_class else getattr(self, name)
+            if not 0.0 <= float(value) <= 1.0:
+                raise ValueError(f"rate {name}={value} is not in [0, 1]")
+        if self.min_changes < 1:
+            raise ValueError("min_changes must be at least 1 (every variant has a change)")
+        if self.max_changes is not None and self.max_changes < self.min_changes:
+            raise ValueError("max_changes must be >= min_changes")
+        if self.on_no_place not in ("remove", "leave"):
+            raise ValueError("on_no_place must be 'remove' or 'leave'")
+
+    def probability(self, obj: SomObject) -> float:
+        if obj.class_name in self.per_class:
+            return float(self.per_class[obj.class_name])
+        return self.removal if obj.action == "removal" else self.displacement
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def load_rates(rates: "ChangeRates | dict | None") -> ChangeRates:
+    """A :class:`ChangeRates` from None (defaults), an instance or a mapping of its fields."""
+    if rates is None:
+        return ChangeRates()
+    if isinstance(rates, ChangeRates):
+        return rates
+    known = {f.name for f in fields(ChangeRates)}
+    unknown = sorted(set(rates) - known)
+    if unknown:
+        raise SomgenError(None, f"unknown change-rate keys {', '.join(unknown)}", f"use {', '.join(sorted(known))}")
+    try:
+        return ChangeRates(**rates)
+    except (TypeError, ValueError) as exc:
+        raise SomgenError(None, f"invalid change rates ({exc})", "see docs/manipulate.md") from None
+
+
+@dataclass(frozen=True)
+class Change:
+    """A planned change of one movable object: ``"remove"`` or ``"move"``."""
+
+    key: tuple[int, int]
+    kind: str
+
+
+def plan_changes(objects: list[SomObject], rates: ChangeRates, rng: np.random.Generator) -> list[Change]:
+    """Draw which movable objects change in one variant, removals first then moves in random order.
+
+    The draws are a fixed number per object (so one object's rate does not shift the others' draws).
+    """
+    movable = [o for o in objects if o.action in MOVABLE_ACTIONS]
+    if not movable:
+        return []
+    n = len(movable)
+    u_change, u_move = rng.random(n), rng.random(n)
+    prob = np.array([rates.probability(o) for o in movable])
+    chosen = u_change < prob
+    if chosen.sum() < rates.min_changes:
+        extra = rng.permutation(np.flatnonzero(~chosen))[: rates.min_changes - int(chosen.sum())]
+        chosen[extra] = True
+    if rates.max_changes is not None and chosen.sum() > rates.max_changes:
+        keep = rng.permutation(np.flatnonzero(chosen))[: rates.max_changes]
+        chosen[:] = False
+        chosen[keep] = True
+    removes, moves = [], []
+    for o, pick, um in zip(movable, chosen, u_move):
+        if not pick:
+            continue
+        if o.action == "displacement" and um < rates.move_fraction:
+            moves.append(Change(o.key, "move"))
+        else:
+            removes.append(Change(o.key, "remove"))
+    return removes + [moves[i] for i in rng.permutation(len(moves))]
+
+
+def dependents(key: tuple[int, int], by_key: dict, gone: set) -> list[tuple[SomObject, tuple[int, int]]]:
+    """Overlap Removal objects that go with object ``key``, each with the key of the object it overlaps.
+
+    Those overlapping ``key``, then those overlapping them (objects on a cushion on a sofa), not yet gone.
+    """
+    out, stack, seen = [], [key], {key}
+    while stack:
+        cur = stack.pop()
+        for k in by_key[cur].overlaps:
+            obj = by_key[k]
+            if k in seen or k in gone or obj.action != "overlap_removal":
+                continue
+            seen.add(k)
+            out.append((obj, cur))
+            stack.append(k)
+    return sorted(out, key=lambda pair: pair[0].key)
+
+
+def load_config(path) -> tuple[ChangeRates, PlacementConfig]:
+    """A YAML/JSON file with optional ``rates`` (ChangeRates fields) and ``placement`` (PlacementConfig fields)."""
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        text = p.read_text()
+        if p.suffix.lower() in (".yaml", ".yml"):
+            import yaml
+
+            data = yaml.safe_load(text)
+        else:
+            import json
+
+            data = json.loads(text)
+    except (OSError, ValueError) as exc:
+        raise SomgenError(p, f"cannot read the manipulation config ({exc.__class__.__name__})",
+                          "write it as YAML or JSON with 'rates' and 'placement' keys") from None
+    except Exception as exc:  # noqa: BLE001 - yaml's parse errors are the user's file
+        raise SomgenError(p, f"cannot parse the manipulation config ({exc.__class__.__name__})".replace("\n", " "),
+                          "write it as YAML or JSON with 'rates' and 'placement' keys") from None
+    if not isinstance(data, dict) or set(data) - {"rates", "placement"}:
+        raise SomgenError(p, "a manipulation config is a mapping with only 'rates' and 'placement' keys",
+                          "see docs/manipulate.md")
+    try:
+        return load_rates(data.get("rates")), load_placement(data.get("placement"))
+    except SomgenError as exc:
+        raise SomgenError(p, exc.what, exc.todo) from None
+

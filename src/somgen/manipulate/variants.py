@@ -1,0 +1,497 @@
+"""``manipulate``: ten plausible outdated layouts (variants) per floor SOM.
+
+A variant is the original SOM with some objects removed or moved (rules.py, placement.py); its
+``VariantInfo`` records one op per object changed and ``diff = B(occ_original) - B(occ_variant)``.
+The explorable channel and the ``navigable`` mask are the original's: navigable is where episodes may
+start, and the real environment the agent moves in is the original scene.
+
+Determinism: variant ``k`` of a floor draws its random numbers only from
+``(seed, scene_id, floor_index, k, attempt)`` hashed with SHA-256 into a ``numpy.random.SeedSequence``.
+``attempt`` starts at 0 and grows only when that variant makes no change or equals an earlier variant of
+the floor, a check made in variant order after all are computed, so outputs do not depend on ``--jobs``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import multiprocessing
+import os
+import time
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from ..atomic import write_text_atomic
+from ..errors import SomgenError
+from ..som.container import SOM, VariantInfo
+from ..som.io import read_attrs, read_som, write_som
+from .objects import SomObject, content_bbox, find_objects, tau_threshold
+from .placement import (PlacementConfig, Placement, Workspace, keepout_mask, load_placement, object_patch,
+                        obstacles, room_labels, room_of)
+from .rules import MOVABLE_ACTIONS, ChangeRates, dependents, load_rates, plan_changes
+
+log = logging.getLogger("somgen")
+
+SUMMARY_NAME = "manipulate_summary.json"
+MAX_ATTEMPTS = 16
+DEFAULT_MIN_AREA = 16
+
+
+def variant_name(k: int) -> str:
+    return f"variant_{k:02d}.h5"
+
+
+def variant_rng(seed: int, scene_id: str, floor_index: int, variant_index: int, attempt: int = 0) -> np.random.Generator:
+    """The random stream of one variant attempt, a function of its identity alone."""
+    key = json.dumps([int(seed), str(scene_id), int(floor_index), int(variant_index), int(attempt)])
+    entropy = int.from_bytes(hashlib.sha256(key.encode("utf-8")).digest()[:16], "big")
+    return np.random.default_rng(np.random.SeedSequence(entropy))
+
+
+@dataclass
+class FloorModel:
+    """What every variant of a floor shares: the original, its objects, the crop, keep-out band and obstacles."""
+
+    som: SOM
+    objects: list[SomObject]
+    crop: tuple[int, int, int, int]
+    keepout: np.ndarray
+    obstacle: np.ndarray
+    tau: float
+    min_area_cells: int
+    placement: PlacementConfig
+    rooms: np.ndarray | None = None
+    label_s: float = 0.0
+    by_key: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.by_key = {o.key: o for o in self.objects}
+
+    @property
+    def scene_id(self) -> str:
+        return str(self.som.meta.get("scene_id", ""))
+
+    @property
+    def floor_index(self) -> int:
+        return int(self.som.meta.get("floor_index", 0))
+
+    def objects_per_class(self) -> dict[str, int]:
+        return dict(sorted(Counter(o.class_name for o in self.objects).items()))
+
+
+def _check_objects_settings(tau: float, min_area_cells: int) -> None:
+    if not 0.0 < float(tau) <= 1.0:
+        raise SomgenError(None, f"tau must be in (0, 1], got {tau}", "use e.g. --tau 0.5")
+    if int(min_area_cells) < 1:
+        raise SomgenError(None, f"the minimum object area must be at least 1 cell, got {min_area_cells}",
+                          "use e.g. --min-area 16")
+
+
+def prepare_floor(som: SOM, tau: float = 0.5, min_area_cells: int = DEFAULT_MIN_AREA,
+                  placement: PlacementConfig | dict | None = None, source=None) -> FloorModel:
+    """Label the floor's objects once; raises SomgenError (naming ``source``) if none can change."""
+    t0 = time.perf_counter()
+    _check_objects_settings(tau, min_area_cells)
+    cfg = load_placement(placement)
+    crop = content_bbox(som.data)
+    objects = [] if crop is None else find_objects(som, tau, min_area_cells, bbox=crop)
+    if not any(o.action in MOVABLE_ACTIONS for o in objects):
+        raise SomgenError(source, f"no movable objects (no Removal or Displacement component of at least "
+                          f"{min_area_cells} cells with p >= {tau})",
+                          "nothing to manipulate on this floor: check the preset's actions or lower min_area_cells")
+    r0, c0, r1, c1 = crop
+    data = som.data[r0:r1, c0:c1]
+    thr = tau_threshold(tau)
+    keepout = keepout_mask(data, som.preset, cfg, thr, som.grid.resolution)
+    rooms = room_labels(data, som.preset, keepout) if cfg.same_room else None
+    model = FloorModel(som, objects, crop, keepout, obstacles(data, som.num_classes), tau, min_area_cells, cfg,
+                       rooms=rooms)
+    model.label_s = time.perf_counter() - t0
+    return model
+
+
+def _op(obj: SomObject, model: FloorModel, action: str, reason: str, **extra) -> dict:
+    """One ops record (JSON-ready): class, ids, action, reason, footprint boxes and centres."""
+    grid = model.som.grid
+    cr, cc = obj.centre()
+    x, z = grid.cell_to_world(cr, cc)
+    rec = {"class": obj.class_name, "class_index": obj.class_index, "instance_id": obj.instance_id,
+           "action": action, "reason": reason, "area_cells": obj.area, "bbox_before": list(obj.bbox),
+           "centre_before_xz": [round(float(x), 4), round(float(z), 4)], "bbox_after": None,
+           "centre_after_xz": None, "rotation_k": None}
+    rec.update(extra)
+    return rec
+
+
+@dataclass
+class VariantResult:
+    """A computed variant plus what its summary line and the benchmark need."""
+
+    som: SOM
+    digest: str
+    changed: bool
+    place_s: float
+    search_s: float = 0.0
+
+
+def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int = 0,
+                 rates: ChangeRates | dict | None = None, original: str = "som.h5") -> VariantResult:
+    """Build one variant of ``model``'s floor (in memory); see the module docstring for the rules."""
+    t0 = time.perf_counter()
+    rates = load_rates(rates)
+    som, C = model.som, model.som.num_classes
+    rng = variant_rng(seed, model.scene_id, model.floor_index, variant_index, attempt)
+    data = som.data.copy()
+    r0, c0, r1, c1 = model.crop
+    ws = Workspace(data[r0:r1, c0:c1], C, model.keepout, model.placement, som.grid.resolution, model.obstacle)
+    offset = (r0, c0)
+    gone: set = set()
+    ops: list[dict] = []
+    search_s = 0.0
+
+    def lift(obj: SomObject) -> tuple[tuple[int, int, int, int], np.ndarray]:
+        box, patch = object_patch(som.data[r0:r1, c0:c1], obj, offset)
+        ws.clear(obj.class_index, box[0], box[1], obj.mask)
+        gone.add(obj.key)
+        return box, patch
+
+    for change in plan_changes(model.objects, rates, rng):
+        obj = model.by_key[change.key]
+        if obj.key in gone:
+            continue
+        deps = dependents(obj.key, model.by_key, gone)
+        box, patch = lift(obj)
+        lifted = [(dep, parent, lift(dep)) for dep, parent in deps]
+        if change.kind == "remove":
+            verb, main = "removed", _op(obj, model, "removed", f"sampled for removal (rate {rates.probability(obj):g})")
+        else:
+            t_search = time.perf_counter()
+            room = 0 if model.rooms is None else room_of(model.rooms, box, obj.mask)
+            found = ws.find_place(obj.class_index, box, obj.mask, patch, rng, None if room == 0 else model.rooms == room)
+            search_s += time.perf_counter() - t_search
+            if isinstance(found, Placement):
+                verb = "moved"
+                after = (found.row + r0, found.col + c0, found.row + r0 + found.mask.shape[0],
+                         found.col + c0 + found.mask.shape[1])
+                rr, cc = np.nonzero(found.mask)
+                x, z = som.grid.cell_to_world(rr.mean() + after[0], cc.mean() + after[1])
+                main = _op(obj, model, "moved", "sampled for a move", bbox_after=list(after),
+                           centre_after_xz=[round(float(x), 4), round(float(z), 4)], rotation_k=found.rotation_k,
+                           tries=found.tries, rejected=dict(sorted(found.rejected.items())))
+            elif rates.on_no_place == "leave":
+                ws.paste(obj.class_index, box[0], box[1], obj.mask, patch)
+                for dep, _, (dbox, dpatch) in lifted:
+                    ws.paste(dep.class_index, dbox[0], dbox[1], dep.mask, dpatch)
+                    gone.discard(dep.key)
+                gone.discard(obj.key)
+                ops.append(_op(obj, model, "left", "sampled for a move but no valid place was found",
+                               rejected=dict(sorted(found.items()))))
+                continue
+            else:
+                verb, main = "removed", _op(obj, model, "removed", "sampled for a move but no valid place was found",
+                                            rejected=dict(sorted(found.items())))
+        for dep, parent, _ in lifted:
+            p = model.by_key[parent]
+            how = verb if parent == obj.key else "removed"
+            ops.append(_op(dep, model, "removed_with", f"overlaps {p.class_name} #{p.instance_id}, which was {how}",
+                           **{"with": {"class": p.class_name, "class_index": p.class_index, "instance_id": p.instance_id}}))
+        ops.append(main)
+
+    diff = np.zeros(som.shape, dtype=np.int8)
+    diff[r0:r1, c0:c1] = model.obstacle.astype(np.int8) - ws.obstacle.astype(np.int8)
+    digest = hashlib.sha256(np.ascontiguousarray(data[r0:r1, c0:c1]).data).hexdigest()
+    changed = any(op["action"] != "left" for op in ops)
+    meta = dict(som.meta)
+    meta["manipulation"] = {"digest": digest, "attempt": attempt, "tau": model.tau,
+                            "min_area_cells": model.min_area_cells, "rates": rates.to_dict(),
+                            "placement": model.placement.to_dict()}
+    variant = SOM(data, som.navigable.copy(), som.grid, som.preset, meta,
+                  VariantInfo(variant_index, int(seed), original, ops, diff))
+    return VariantResult(variant, digest, changed, time.perf_counter() - t0, search_s)
+
+
+def variant_record(variant: SOM, file: str | None = None) -> dict:
+    """The summary line of a variant, a function of its ops and diff."""
+    ops, diff = variant.variant.ops, variant.variant.diff
+    counts = Counter(op["action"] for op in ops)
+    rejected: Counter = Counter()
+    for op in ops:
+        rejected.update(op.get("rejected") or {})
+    manip = variant.meta.get("manipulation")
+    manip = json.loads(manip) if isinstance(manip, str) else (manip or {})
+    return {"index": variant.variant.variant_index, "file": file, "attempt": manip.get("attempt"),
+            "changes": sum(v for k, v in counts.items() if k != "left"),
+            **{a: counts.get(a, 0) for a in ("removed", "moved", "removed_with", "left")},
+            "cells_added": int((diff == 1).sum()), "cells_removed": int((diff == -1).sum()),
+            "rejected_moves": dict(sorted(rejected.items()))}
+
+
+# ---------------------------------------------------------------------------------------------- files
+@dataclass(frozen=True)
+class _Settings:
+    variants: int
+    seed: int
+    tau: float
+    min_area_cells: int
+    rates: dict
+    placement: dict
+
+
+@dataclass(frozen=True)
+class _Floor:
+    source: str
+    out_dir: str
+    original: str
+
+
+_CACHE: dict = {}
+
+
+def _model_for(source: str, s: _Settings) -> tuple[FloorModel, bool]:
+    """The floor model of a SOM file, labelled once per process (one floor cached at a time), and whether it was new."""
+    st = os.stat(source)
+    key = (os.path.abspath(source), st.st_mtime_ns, st.st_size, s.tau, s.min_area_cells,
+           json.dumps(s.placement, sort_keys=True))
+    fresh = key not in _CACHE
+    if fresh:
+        _CACHE.clear()
+        _CACHE[key] = prepare_floor(read_som(source), s.tau, s.min_area_cells, s.placement, source=source)
+    return _CACHE[key], fresh
+
+
+def _task(floor: _Floor, k: int, attempt: int, s: _Settings, keep: bool, write: bool = True,
+          avoid: frozenset = frozenset()) -> dict:
+    """Compute one variant attempt and write it if it changed something and its digest is not in ``avoid``.
+
+    Errors come back as data (SomgenError does not survive pickling).
+    """
+    try:
+        model, fresh = _model_for(floor.source, s)
+        label_s = model.label_s if fresh else 0.0
+        res = make_variant(model, k, s.seed, attempt, s.rates, floor.original)
+        out = {"digest": res.digest, "changed": res.changed, "label_s": label_s, "place_s": res.place_s,
+               "write_s": 0.0, "objects": model.objects_per_class()}
+        if res.changed and write and res.digest not in avoid:
+            t1 = time.perf_counter()
+            path = Path(floor.out_dir) / variant_name(k)
+            write_som(path, res.som)
+            out["write_s"] = time.perf_counter() - t1
+            out["record"] = variant_record(res.som, path.name)
+        if keep:
+            out["som"] = res.som
+        return out
+    except SomgenError as exc:
+        return {"error": (exc.path, exc.what, exc.todo)}
+
+
+def _init_worker() -> None:
+    """One OpenCV thread per worker process: the processes already fill the cores."""
+    import cv2
+
+    cv2.setNumThreads(1)
+
+
+def _raise(out: dict) -> dict:
+    if "error" in out:
+        raise SomgenError(*out["error"])
+    return out
+
+
+def _existing(path: Path, k: int, seed: int, overwrite: bool) -> dict | None:
+    """Digest and summary line of a complete variant file already there, or None if it must be (re)made."""
+    if overwrite or not path.exists():
+        return None
+    try:
+        attrs = read_attrs(path)
+    except SomgenError:
+        return None
+    if attrs.get("variant_index") != k:
+        return None
+    if attrs.get("seed") != seed:
+        raise SomgenError(path, f"exists and was made with seed {attrs.get('seed')}, not {seed}",
+                          "use --overwrite to replace it or --out to write elsewhere")
+    som = read_som(path)
+    manip = json.loads(som.meta["manipulation"]) if isinstance(som.meta.get("manipulation"), str) else {}
+    return {"digest": manip.get("digest"), "changed": True, "record": variant_record(som, path.name), "skipped": True}
+
+
+def _floors(paths: list, out_dir) -> list[_Floor]:
+    """Validate the inputs and decide where each floor's variants go."""
+    floors, seen = [], {}
+    for p in paths:
+        p = Path(p)
+        attrs = read_attrs(p)
+        if "variant_index" in attrs:
+            raise SomgenError(p, f"is a manipulated variant (variant_index {attrs['variant_index']}), not a floor's SOM",
+                              "give the floor's som.h5")
+        dest = p.parent if out_dir is None else Path(out_dir) / p.resolve().parent.parent.name / p.resolve().parent.name
+        key = os.path.abspath(dest)
+        if key in seen:
+            raise SomgenError(p, f"its variants would go to {dest}, like those of {seen[key]}",
+                              "give SOMs in distinct <scene>/floor_<k> folders or run them separately")
+        seen[key] = p
+        original = os.path.relpath(os.path.abspath(p), os.path.abspath(dest))
+        floors.append(_Floor(str(p), str(dest), Path(original).as_posix()))
+    return floors
+
+
+def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=None, tau: float = 0.5,
+                     min_area_cells: int = DEFAULT_MIN_AREA, rates: ChangeRates | dict | None = None,
+                     placement: PlacementConfig | dict | None = None, overwrite: bool = False, jobs: int = 1,
+                     progress: bool = True, keep: bool = False) -> dict:
+    """Write ``variant_XX.h5`` files and a summary for each SOM file; the engine of the CLI and of ``manipulate``.
+
+    Returns ``{"floors": [summary, ...], "timings": {...}, "variants": {(floor, k): SOM}}`` (SOMs only
+    with ``keep`` and ``jobs == 1``).
+    """
+    if variants < 1:
+        raise SomgenError(None, f"--variants must be at least 1, got {variants}", "ask for 1 or more variants")
+    _check_objects_settings(tau, min_area_cells)
+    s = _Settings(int(variants), int(seed), float(tau), int(min_area_cells), load_rates(rates).to_dict(),
+                  load_placement(placement).to_dict())
+    floors = _floors(list(paths), out_dir)
+    results: dict = {}
+    todo = []
+    for fi, floor in enumerate(floors):
+        for k in range(variants):
+            done = _existing(Path(floor.out_dir) / variant_name(k), k, s.seed, overwrite)
+            if done is None:
+                todo.append((fi, k))
+            else:
+                results[fi, k] = done
+    timings = Counter()
+    kept: dict = {}
+    keep_here = keep and jobs <= 1
+
+    def absorb(fi: int, k: int, out: dict) -> None:
+        out = _raise(out)
+        for t in ("label_s", "place_s", "write_s"):
+            timings[t] += out.get(t, 0.0)
+        if "som" in out:
+            kept[fi, k] = out.pop("som")
+        results[fi, k] = out
+
+    def run_serial(fi: int, k: int, attempt: int, avoid: frozenset = frozenset(), last: bool = False) -> dict:
+        """One attempt in this process; written only if it is new (or the last attempt)."""
+        out = _raise(_task(floors[fi], k, attempt, s, keep_here, avoid=frozenset() if last else avoid))
+        out["attempt"] = attempt
+        return out
+
+    bar = tqdm(total=len(todo), desc="manipulate", unit="variant", disable=not progress)
+    if jobs > 1 and len(todo) > 1:
+        ctx = multiprocessing.get_context("spawn")      # no fork of a parent whose OpenCV threads are running
+        with ProcessPoolExecutor(max_workers=int(jobs), mp_context=ctx, initializer=_init_worker) as pool:
+            futures = {pool.submit(_task, floors[fi], k, 0, s, False): (fi, k) for fi, k in todo}
+            try:
+                for fut in futures:
+                    fi, k = futures[fut]
+                    absorb(fi, k, fut.result())
+                    results[fi, k]["attempt"] = 0
+                    bar.update(1)
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+    else:
+        for fi, k in todo:
+            absorb(fi, k, run_serial(fi, k, 0))
+            bar.update(1)
+    bar.close()
+
+    summaries = []
+    for fi, floor in enumerate(floors):
+        seen: dict = {}
+        duplicates = []
+        for k in range(variants):
+            out = results[fi, k]
+            attempt = out.get("attempt") or out.get("record", {}).get("attempt") or 0
+            while (not out["changed"] or out["digest"] in seen) and attempt + 1 < MAX_ATTEMPTS:
+                attempt += 1
+                out = run_serial(fi, k, attempt, frozenset(seen), last=attempt + 1 == MAX_ATTEMPTS)
+                absorb(fi, k, out)
+            if not out["changed"]:
+                raise SomgenError(floor.source, f"variant {k} changed nothing in {MAX_ATTEMPTS} attempts",
+                                  "raise the change rates or use on_no_place='remove'")
+            if out["digest"] in seen:
+                duplicates.append({"index": k, "same_as": seen[out["digest"]]})
+                log.warning("%s: variant %d equals variant %d after %d attempts (too few objects for %d different "
+                            "variants)", floor.source, k, seen[out["digest"]], MAX_ATTEMPTS, variants)
+            else:
+                seen[out["digest"]] = k
+        summaries.append(_write_summary(fi, floor, s, results, duplicates))
+    return {"floors": summaries, "timings": dict(timings), "variants": kept, "paths": [
+        [str(Path(f.out_dir) / variant_name(k)) for k in range(variants)] for f in floors]}
+
+
+def _write_summary(fi: int, floor: _Floor, s: _Settings, results: dict, duplicates: list) -> dict:
+    """Write the floor's manipulate_summary.json (deterministic content: no timings)."""
+    objects = next((results[fi, k]["objects"] for k in range(s.variants) if "objects" in results[fi, k]), None)
+    path = Path(floor.out_dir) / SUMMARY_NAME
+    if objects is None:
+        if path.exists():
+            try:
+                return json.loads(path.read_text())
+            except ValueError:
+                pass
+        objects = _model_for(floor.source, s)[0].objects_per_class()
+    records = [results[fi, k]["record"] for k in range(s.variants)]
+    rejected: Counter = Counter()
+    for r in records:
+        rejected.update(r["rejected_moves"])
+    summary = {"som": floor.original, "seed": s.seed, "variants": s.variants, "tau": s.tau,
+               "min_area_cells": s.min_area_cells, "rates": s.rates, "placement": s.placement,
+               "objects_per_class": objects, "per_variant": records,
+               "changes_per_variant": [r["changes"] for r in records],
+               "rejected_moves": dict(sorted(rejected.items())), "duplicates": duplicates}
+    write_text_atomic(path, json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    return summary
+
+
+def manipulate(som, variants: int = 10, seed: int = 0, out_dir=None, tau: float = 0.5,
+               min_area_cells: int = DEFAULT_MIN_AREA, rates: ChangeRates | dict | None = None,
+               overwrite: bool = False, jobs: int = 1, progress: bool = True,
+               placement: PlacementConfig | dict | None = None) -> list[SOM]:
+    """Make ``variants`` outdated layouts of one floor and return them.
+
+    Args:
+        som: a floor's SOM, or the path of its ``som.h5``.
+        variants, seed: how many, and the seed of their random streams.
+        out_dir: for a path, variants go beside it by default, or under ``out_dir/<scene>/<floor>/``;
+            for an in-memory SOM, nothing is written unless ``out_dir`` is given (variants go straight
+            into it, and ``original`` is ``"som.h5"``).
+        tau, min_area_cells: objects are components of ``p_c >= tau`` of at least this many cells.
+        rates, placement: :class:`ChangeRates` / :class:`PlacementConfig` or mappings of their fields.
+        overwrite: remake variant files that are already complete.
+        jobs: worker processes (file inputs only).
+    """
+    if isinstance(som, (str, os.PathLike)):
+        run = manipulate_files([som], variants, seed, out_dir, tau, min_area_cells, rates, placement,
+                               overwrite, jobs, progress, keep=True)
+        return [run["variants"].get((0, k)) or read_som(p) for k, p in enumerate(run["paths"][0])]
+    if not isinstance(som, SOM):
+        raise SomgenError(None, f"expected a SOM or a path to som.h5, got {type(som).__name__}", "pass read_som(path)")
+    if som.variant is not None:
+        raise SomgenError(None, f"the SOM is a manipulated variant (variant_index {som.variant.variant_index})",
+                          "give the floor's som.h5")
+    model = prepare_floor(som, tau, min_area_cells, placement)
+    out, seen = [], set()
+    for k in tqdm(range(variants), desc="manipulate", unit="variant", disable=not progress):
+        for attempt in range(MAX_ATTEMPTS):
+            res = make_variant(model, k, seed, attempt, rates)
+            if res.changed and res.digest not in seen:
+                break
+        if not res.changed:
+            raise SomgenError(None, f"variant {k} changed nothing in {MAX_ATTEMPTS} attempts",
+                              "raise the change rates or use on_no_place='remove'")
+        seen.add(res.digest)
+        if out_dir is not None:
+            path = Path(out_dir) / variant_name(k)
+            if overwrite or _existing(path, k, int(seed), False) is None:
+                write_som(path, res.som)
+        out.append(res.som)
+    return out

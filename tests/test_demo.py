@@ -1,0 +1,37 @@
+"""``somgen demo``: the whole pipeline on the bundled synthetic house, and a re-run that skips finished work."""
+import json
+from pathlib import Path
+
+import numpy as np
+
+from somgen import read_som
+from somgen.episodes.io import read_episodes
+from cli_helpers import run_cli
+
+
+def test_demo_runs_whole_pipeline_and_resumes(capsys, tmp_path):
+    out = tmp_path / "demo"
+    code, stdout, err = run_cli(capsys, "demo", "--out", out, "--steps", "100")
+    assert code == 0, err
+    som_path = out / "soms" / "demo_house" / "floor_0" / "som.h5"
+    som = read_som(som_path)
+    present = {som.preset.names[c] for c in range(som.num_classes) if (som.data[..., c] > 127).any()}
+    assert {"wall", "sofa", "chair", "table", "bed", "toilet"} <= present
+    variants = sorted(som_path.parent.glob("variant_*.h5"))
+    assert [v.name for v in variants] == [f"variant_{k:02d}.h5" for k in range(10)]
+    assert all((read_som(v).variant.diff != 0).any() for v in variants[:2])
+    episodes = read_episodes(out / "episodes" / "custom.json.gz")
+    assert len(episodes) == 10
+    for policy in ("frontier", "prior"):
+        preds = sorted((out / "predictions" / policy).glob("*.npz"))
+        assert len(preds) == 10
+        assert np.load(preds[0])["seen"].shape == som.shape
+    table = (out / "evaluation" / "table.md").read_text()
+    assert "| frontier |" in table and "| prior |" in table and table in stdout
+    assert (out / "evaluation" / "curves.png").stat().st_size > 1000
+    summary = json.loads((out / "demo_summary.json").read_text())
+    assert len(summary["renders"]) >= 4 and all(Path(r).is_file() for r in summary["renders"])
+    before = {p: p.stat().st_mtime_ns for p in [som_path, *variants]}
+    code, _, err = run_cli(capsys, "demo", "--out", out, "--steps", "100")
+    assert code == 0, err
+    assert {p: p.stat().st_mtime_ns for p in before} == before  # finished SOMs and variants are not rewritten

@@ -1,0 +1,131 @@
+"""PNG of an agent's episode: its path drawn over the floor's map (PIL).
+
+The background is the SOM's map (obstacles dark grey, explorable space light grey, outside white); if
+a prediction is given, the cells the agent saw are tinted blue. The true path is red, the agent's own
+estimate (noisy localisation) blue, the start a green disc and the end a black one. Image rows follow
+map rows (+Z down), columns map columns (+X right), like the other renders.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from ..atomic import atomic_path
+from ..errors import SomgenError
+from ..som.container import SOM
+from ..som.io import read_som
+from .som import EXPLORABLE, OBSTACLE_GREY, UNEXPLORED, crop_box
+
+SEEN_TINT = np.array([170, 205, 245], dtype=np.uint8)
+TRUE_PATH = (220, 30, 30)
+ESTIMATED_PATH = (40, 90, 220)
+START = (30, 160, 60)
+END = (0, 0, 0)
+
+
+def _load_npz(src, what: str, keys: tuple[str, ...]) -> Mapping[str, np.ndarray]:
+    if isinstance(src, Mapping):
+        data = src
+    else:
+        path = Path(src)
+        if not path.is_file():
+            raise SomgenError(path, f"no such {what} file", "run 'somgen agent' first")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError) as exc:
+            raise SomgenError(path, f"not a readable {what} .npz ({exc.__class__.__name__})", "re-run 'somgen agent'") from None
+    missing = [k for k in keys if k not in data]
+    if missing:
+        raise SomgenError(None if isinstance(src, Mapping) else src, f"{what} lacks {', '.join(missing)}",
+                          "give a file written by 'somgen agent'")
+    return data
+
+
+def trajectory_image(som: SOM, trajectory, prediction=None, scale: int = 2, crop: bool = True,
+                     show_estimate: bool = True) -> Image.Image:
+    """The render as a PIL image (see the module docstring)."""
+    traj = _load_npz(trajectory, "trajectory", ("true_pose",))
+    img = np.broadcast_to(UNEXPLORED, som.shape + (3,)).copy()
+    img[som.explorable] = EXPLORABLE
+    if prediction is not None:
+        pred = _load_npz(prediction, "prediction", ("seen",))
+        seen = np.asarray(pred["seen"]) > 0.5
+        if seen.shape != som.shape:
+            raise SomgenError(None if isinstance(prediction, Mapping) else prediction,
+                              f"prediction is {seen.shape}, the SOM grid is {som.shape}", "give the episode's own SOM")
+        img[seen] = SEEN_TINT
+    img[som.obstacles()] = OBSTACLE_GREY
+    rows, cols = (crop_box(som.explorable) if crop else (slice(None), slice(None)))
+    r0, c0 = rows.start or 0, cols.start or 0
+    pil = Image.fromarray(img[rows, cols])
+    if scale != 1:
+        pil = pil.resize((pil.width * scale, pil.height * scale), Image.NEAREST)
+    draw = ImageDraw.Draw(pil)
+
+    def pixels(poses: np.ndarray) -> list[tuple[float, float]]:
+        r, c = som.grid.world_to_continuous(poses[:, 0], poses[:, 1])
+        return list(zip(((c - c0) * scale).tolist(), ((r - r0) * scale).tolist()))
+
+    true_pts = pixels(np.asarray(traj["true_pose"], dtype=np.float64))
+    width = max(scale, 1)
+    if show_estimate and "estimated_pose" in traj:
+        est = np.asarray(traj["estimated_pose"], dtype=np.float64)
+        if not np.allclose(est, traj["true_pose"]):
+            draw.line(pixels(est), fill=ESTIMATED_PATH, width=width)
+    if len(true_pts) > 1:
+        draw.line(true_pts, fill=TRUE_PATH, width=width)
+    rad = 2 * width
+    for (x, y), colour in ((true_pts[0], START), (true_pts[-1], END)):
+        draw.ellipse((x - rad, y - rad, x + rad, y + rad), fill=colour)
+    return pil
+
+
+def _som_of_trajectory(trajectory, episodes, data_root) -> SOM:
+    """The ground-truth SOM named by a trajectory's ``meta.som_path``, under ``data_root`` (or the root
+    that :func:`somgen.episodes.io.resolve_data_root` finds for ``episodes``)."""
+    import json
+
+    from ..episodes.io import read_episodes, resolve_data_root
+
+    traj = _load_npz(trajectory, "trajectory", ("meta",))
+    rel = json.loads(str(traj["meta"]))["som_path"]
+    if data_root is None:
+        if episodes is None:
+            raise SomgenError(None if isinstance(trajectory, Mapping) else trajectory,
+                              "no SOM given for the trajectory", "pass the SOM, or the episode file / data root")
+        data_root = resolve_data_root(episodes, read_episodes(episodes))
+    return read_som(Path(data_root) / rel)
+
+
+def render_trajectory(som_or_path, trajectory, out_png: str | os.PathLike, prediction="auto", scale: int = 2,
+                      crop: bool = True, show_estimate: bool = True, episodes=None, data_root=None) -> Path:
+    """Draw ``trajectory`` (a ``trajectories/<id>.npz`` path or its arrays) over the SOM and write ``out_png``.
+
+    Args:
+        som_or_path: the episode's ground-truth SOM (or its path); None: the SOM the trajectory's ``meta``
+            names, under ``data_root`` or the data root of the ``episodes`` file.
+        prediction: ``<id>.npz`` (path or arrays) whose ``seen`` cells are tinted; ``"auto"``: the
+            prediction beside a ``PRED/trajectories/<id>.npz`` path if it exists; None: no tint.
+        scale: pixels per map cell.
+        crop: draw only the explorable area's box.
+        show_estimate: also draw the agent's own pose estimate when it differs from the truth.
+    """
+    if isinstance(som_or_path, SOM):
+        som = som_or_path
+    elif som_or_path is None:
+        som = _som_of_trajectory(trajectory, episodes, data_root)
+    else:
+        som = read_som(som_or_path)
+    if isinstance(prediction, str) and prediction == "auto":
+        beside = None if isinstance(trajectory, Mapping) else Path(trajectory).parent.parent / Path(trajectory).name
+        prediction = beside if beside is not None and beside.is_file() else None
+    pil = trajectory_image(som, trajectory, prediction, scale, crop, show_estimate)
+    out = Path(out_png)
+    with atomic_path(out, suffix=".png.tmp") as tmp:
+        pil.save(tmp, format="PNG")
+    return out

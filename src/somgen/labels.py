@@ -9,7 +9,6 @@ goes to the preset's unknown class (``unlabeled`` or ``void``) and is counted in
 from __future__ import annotations
 
 import csv
-import json
 import os
 import re
 from collections import Counter
@@ -18,6 +17,7 @@ from importlib import resources
 from pathlib import Path
 
 from .errors import SomgenError
+from .textfiles import read_yaml_or_json
 from .presets import Preset, load_preset
 
 _CAMEL = re.compile(r"(?<=[a-z])(?=[A-Z])")
@@ -86,11 +86,7 @@ def load_rules(path: str | os.PathLike) -> list[tuple[str, str]]:
     text = p.read_text(encoding="utf-8")
     rules: list[tuple[str, str]] = []
     if p.suffix.lower() in (".json", ".yaml", ".yml"):
-        try:
-            import yaml
-            data = json.loads(text) if p.suffix.lower() == ".json" else yaml.safe_load(text)
-        except Exception as exc:  # noqa: BLE001
-            raise SomgenError(p, f"cannot parse label rules ({exc})".replace("\n", " "), "write a mapping pattern: class") from None
+        data = read_yaml_or_json(p, "label rule file", "write a mapping pattern: class")
         items = data.items() if isinstance(data, dict) else data
         try:
             rules = [(str(a), str(b)) for a, b in items]

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import SomgenError
+from .textfiles import read_yaml_or_json
 
 #: The four actions of the paper, plus ``empty`` (the paper's MP3D table lists Sink as "Empty";
 #: somgen treats it like ``no_op``).
@@ -138,17 +139,7 @@ def load_preset(preset: "str | os.PathLike | Preset") -> Preset:
     if key in BUILTIN_PRESETS:
         text = resources.files("somgen").joinpath(f"data/presets/{key}.json").read_text()
         return preset_from_dict(json.loads(text), key)
-    path = Path(key)
-    if not path.is_file():
+    if not Path(key).is_file():
         raise SomgenError(key, "no such preset", f"use one of {', '.join(BUILTIN_PRESETS)} or a YAML/JSON preset file")
-    try:
-        text = path.read_text()
-        if path.suffix.lower() in (".yaml", ".yml"):
-            import yaml
-            data = yaml.safe_load(text)
-        else:
-            data = json.loads(text)
-    except Exception as exc:  # noqa: BLE001 - any parse failure is the user's file
-        raise SomgenError(key, f"cannot parse preset file ({exc.__class__.__name__}: {exc})".replace("\n", " "),
-                          "write it as YAML or JSON, see docs/presets.md") from None
+    data = read_yaml_or_json(key, "preset file", "write it as YAML or JSON, see docs/presets.md")
     return preset_from_dict(data, key)

@@ -4,14 +4,12 @@
 :func:`somgen.evaluate.run.evaluate`); :mod:`.metrics` holds the one implementation of the metrics and
 :mod:`.rewards` the training rewards built on it.
 
-The package itself is callable so that ``somgen.evaluate(...)`` keeps meaning the function even after
-``import somgen.evaluate`` has bound the package to that name.
+The package itself is callable so that ``somgen.evaluate(...)`` keeps meaning the function (see
+:mod:`somgen._callable`).
 """
 from __future__ import annotations
 
-import sys
-import types
-
+from .._callable import make_callable
 from .metrics import COUNTS, METRICS, ChangeTruth, change_metrics, change_metrics_batch, metrics_from_counts
 from .rewards import CoverageReward, DifferenceReward, correct_cells, coverage_reward, difference_reward
 
@@ -28,13 +26,4 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-class _CallableModule(types.ModuleType):
-    """``somgen.evaluate(...)`` calls :func:`somgen.evaluate.run.evaluate`."""
-
-    def __call__(self, *args, **kwargs):
-        from .run import evaluate
-
-        return evaluate(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
+make_callable(__name__, "somgen.evaluate.run", "evaluate")

@@ -11,13 +11,13 @@ eroded by the agent radius must not be split into more pieces.
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 import cv2
 import numpy as np
 from scipy import ndimage
 
-from ..errors import SomgenError
+from ..textfiles import dataclass_from_mapping
 from ..presets import Preset
 from .objects import SomObject
 
@@ -74,21 +74,9 @@ class PlacementConfig:
 
 def load_placement(cfg: "PlacementConfig | dict | None") -> PlacementConfig:
     """A :class:`PlacementConfig` from None (defaults), an instance or a mapping of its fields."""
-    if cfg is None:
-        return PlacementConfig()
-    if isinstance(cfg, PlacementConfig):
-        return cfg
-    known = {f.name for f in fields(PlacementConfig)}
-    unknown = sorted(set(cfg) - known)
-    if unknown:
-        raise SomgenError(None, f"unknown placement keys {', '.join(unknown)}", f"use {', '.join(sorted(known))}")
-    values = dict(cfg)
-    if "keepout_classes" in values:
-        values["keepout_classes"] = tuple(values["keepout_classes"])
-    try:
-        return PlacementConfig(**values)
-    except (TypeError, ValueError) as exc:
-        raise SomgenError(None, f"invalid placement settings ({exc})", "see docs/manipulate.md") from None
+    if isinstance(cfg, dict) and "keepout_classes" in cfg:
+        cfg = {**cfg, "keepout_classes": tuple(cfg["keepout_classes"])}
+    return dataclass_from_mapping(PlacementConfig, cfg, "placement", "see docs/manipulate.md")
 
 
 def disk(radius: int) -> np.ndarray:

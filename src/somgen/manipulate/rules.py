@@ -14,11 +14,13 @@ on average and at least one change per variant.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from ..errors import SomgenError
+from ..textfiles import dataclass_from_mapping, read_yaml_or_json
 from .objects import SomObject
 from .placement import PlacementConfig, load_placement
 
@@ -71,18 +73,7 @@ class ChangeRates:
 
 def load_rates(rates: "ChangeRates | dict | None") -> ChangeRates:
     """A :class:`ChangeRates` from None (defaults), an instance or a mapping of its fields."""
-    if rates is None:
-        return ChangeRates()
-    if isinstance(rates, ChangeRates):
-        return rates
-    known = {f.name for f in fields(ChangeRates)}
-    unknown = sorted(set(rates) - known)
-    if unknown:
-        raise SomgenError(None, f"unknown change-rate keys {', '.join(unknown)}", f"use {', '.join(sorted(known))}")
-    try:
-        return ChangeRates(**rates)
-    except (TypeError, ValueError) as exc:
-        raise SomgenError(None, f"invalid change rates ({exc})", "see docs/manipulate.md") from None
+    return dataclass_from_mapping(ChangeRates, rates, "change-rate", "see docs/manipulate.md")
 
 
 @dataclass(frozen=True)
@@ -143,25 +134,8 @@ def dependents(key: tuple[int, int], by_key: dict, gone: set) -> list[tuple[SomO
 
 def load_config(path) -> tuple[ChangeRates, PlacementConfig]:
     """A YAML/JSON file with optional ``rates`` (ChangeRates fields) and ``placement`` (PlacementConfig fields)."""
-    from pathlib import Path
-
     p = Path(path)
-    try:
-        text = p.read_text()
-        if p.suffix.lower() in (".yaml", ".yml"):
-            import yaml
-
-            data = yaml.safe_load(text)
-        else:
-            import json
-
-            data = json.loads(text)
-    except (OSError, ValueError) as exc:
-        raise SomgenError(p, f"cannot read the manipulation config ({exc.__class__.__name__})",
-                          "write it as YAML or JSON with 'rates' and 'placement' keys") from None
-    except Exception as exc:  # noqa: BLE001 - yaml's parse errors are the user's file
-        raise SomgenError(p, f"cannot parse the manipulation config ({exc.__class__.__name__})".replace("\n", " "),
-                          "write it as YAML or JSON with 'rates' and 'placement' keys") from None
+    data = read_yaml_or_json(p, "manipulation config", "write it as YAML or JSON with 'rates' and 'placement' keys")
     if not isinstance(data, dict) or set(data) - {"rates", "placement"}:
         raise SomgenError(p, "a manipulation config is a mapping with only 'rates' and 'placement' keys",
                           "see docs/manipulate.md")

@@ -1,0 +1,41 @@
+"""A shared thread pool for the array work of the captures (numpy releases the GIL in its loops).
+
+open3d's ``cast_rays`` already uses every core but holds the GIL; between two casts, filling the next
+rays and voting the last hits are split by views over a few threads, so that they too use the cores.
+Results never depend on the number of threads: each thread writes its own rows or returns counts
+that are summed.
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+#: At most this many threads.
+MAX_THREADS = 8
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def default_threads() -> int:
+    """The number of cores, at most :data:`MAX_THREADS`."""
+    return max(1, min(os.cpu_count() or 1, MAX_THREADS))
+
+
+def pool(workers: int) -> ThreadPoolExecutor:
+    """A shared pool of ``workers`` threads, created on first use."""
+    if workers not in _POOLS:
+        _POOLS[workers] = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="somgen-capture")
+    return _POOLS[workers]
+
+
+def view_chunks(num_views: int, parts: int) -> list[tuple[int, int]]:
+    """``parts`` (or fewer) contiguous, non-empty ``(start, stop)`` ranges covering ``num_views`` views."""
+    parts = max(1, min(parts, num_views))
+    edges = [round(i * num_views / parts) for i in range(parts + 1)]
+    return [(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+def run(jobs: list[tuple[int, int]], fn) -> list:
+    """``[fn(start, stop) for each job]``, on the pool when there are several."""
+    if len(jobs) == 1:
+        return [fn(*jobs[0])]
+    return list(pool(len(jobs)).map(lambda j: fn(*j), jobs))

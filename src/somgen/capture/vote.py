@@ -1,0 +1,242 @@
+"""Voting ray-cast views into a map grid: DESIGN.md "Semantic Occupancy Map (SOM): what a cell means".
+
+Every hit ``d`` along a ray ``origin + d * direction`` (``d`` = z-depth, directions from ``K^-1``) is a world
+point. For a view v and a cell x, the points of v in x whose height above the floor ``h = y - floor_y``
+lies in ``[h_min, h_max]`` (``[-0.1, 1.5]`` m) decide v's vote: none -> v did not observe x; some with
+``h > h_obstacle`` -> a vote for the most frequent class among those points (ties: the lowest class
+index); otherwise a vote for free. Hits deeper than ``max_depth`` are dropped like a depth sensor's
+out-of-range pixels. ``p_c(x) = votes_c(x) / n_obs(x)``, ``explorable = n_obs > 0``.
+
+Everything is vectorised over the rays of many views at once: points outside the height band are
+dropped first (only y is needed for that), the survivors get a cell id from :class:`MapGrid`, and the
+per-(view, cell, class) counts come from one sort of combined integer keys. Pixels are column-major, so
+consecutive points very often share a key (a wall column lands in one cell); runs of equal keys are
+merged in O(n) before sorting, which keeps the vote well below the cost of ray casting.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..grid import MapGrid
+from ..som.container import quantise
+from .camera import RayBatch
+from .threads import default_threads, run, view_chunks
+
+#: Lowest height above the floor that still counts (points below are under the floor: holes, stairs down).
+H_MIN = -0.1
+#: A batch is split over threads only into parts of at least this many rays.
+MIN_RAYS_PER_THREAD = 1 << 17
+
+
+def _runs(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start indices and lengths of runs of equal consecutive values."""
+    n = len(keys)
+    if n == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    change = np.empty(n, dtype=bool)
+    change[0] = True
+    np.not_equal(keys[1:], keys[:-1], out=change[1:])
+    starts = np.flatnonzero(change)
+    return starts, np.diff(np.append(starts, n))
+
+
+def _add_counts(target: np.ndarray, index: np.ndarray) -> None:
+    """``target[i] += number of occurrences of i in index`` (no ufunc.at: slow for small integer dtypes).
+
+    A bincount over the whole target when the index is not much smaller than it, else sorted runs.
+    """
+    if 8 * len(index) >= len(target):
+        target += np.bincount(index, minlength=len(target)).astype(target.dtype)
+        return
+    s = np.sort(index)
+    starts, lengths = _runs(s)
+    target[s[starts]] += lengths.astype(target.dtype)
+
+
+def _group_starts(sorted_keys: np.ndarray) -> np.ndarray:
+    return _runs(sorted_keys)[0]
+
+
+def majority(keys: np.ndarray, num_classes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per group, the most frequent class: ``keys = group * num_classes + class`` -> ``(groups, classes)``.
+
+    Ties go to the lowest class index. ``keys`` may come in any order; runs of equal consecutive keys
+    are merged before sorting.
+    """
+    starts, lengths = _runs(keys)
+    run_keys = keys[starts]
+    order = np.argsort(run_keys)  # equal keys are summed: no need for a stable sort
+    run_keys, lengths = run_keys[order], lengths[order]
+    ustart = _group_starts(run_keys)
+    ukeys = run_keys[ustart]
+    counts = np.add.reduceat(lengths, ustart) if len(ustart) else lengths[:0]
+    groups = ukeys // num_classes
+    gstart = _group_starts(groups)
+    gid = np.repeat(np.arange(len(gstart)), np.diff(np.append(gstart, len(groups))))
+    best = np.maximum.reduceat(counts, gstart) if len(gstart) else counts[:0]
+    is_best = np.flatnonzero(counts == best[gid])
+    first = is_best[_group_starts(gid[is_best])]  # classes ascend within a group: lowest index wins
+    return groups[first], ukeys[first] % num_classes
+
+
+class VoteAccumulator:
+    """Observation and class-vote counts over a window of the map grid.
+
+    Attributes:
+        window: the grid the counts cover (the floor's extent within the map grid).
+        n_obs: ``(rows * cols,)`` number of views that observed each cell.
+        votes: ``(rows * cols, C)`` number of views that voted each class in each cell.
+    """
+
+    def __init__(self, window: MapGrid, num_classes: int, floor_y: float, h_max: float = 1.5,
+                 h_obstacle: float = 0.2, h_min: float = H_MIN, max_depth: float = 10.0,
+                 max_views: int | None = None, threads: int | None = None) -> None:
+        if not h_min <= h_obstacle <= h_max:
+            raise ValueError(f"need h_min <= h_obstacle <= h_max, got {h_min}, {h_obstacle}, {h_max}")
+        self.window = window
+        self.num_classes = int(num_classes)
+        self.floor_y = float(floor_y)
+        self.h_min, self.h_max, self.h_obstacle = float(h_min), float(h_max), float(h_obstacle)
+        self.max_depth = float(max_depth)
+        # A cell gets at most one count per view: uint16 suffices while there are fewer views than 65535.
+        dtype = np.uint16 if max_views is not None and max_views < np.iinfo(np.uint16).max else np.uint32
+        n = window.shape[0] * window.shape[1]
+        self.n_obs = np.zeros(n, dtype=dtype)
+        self.votes = np.zeros((n, self.num_classes), dtype=dtype)
+        self.points_in_band = 0
+        self.points_in_window = 0
+        self.threads = max(1, int(threads if threads is not None else default_threads()))
+
+    @property
+    def num_cells(self) -> int:
+        return len(self.n_obs)
+
+    def band_bounds(self, dy: np.ndarray, camera_height) -> tuple[np.ndarray, np.ndarray]:
+        """Per ray, the depths ``[lo, hi]`` whose points lie in the height band (and within max_depth).
+
+        A point at depth d has ``h = camera_height + d * dy`` (``camera_height`` above the floor, ``dy`` the
+        ray's vertical direction), so ``h_min <= h <= h_max`` is an interval of d; testing depths against
+        it drops every point outside the band in two comparisons, before anything else is computed.
+        """
+        dy = np.asarray(dy, dtype=np.float64)
+        ch = np.asarray(camera_height, dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1, t2 = (self.h_min - ch) / dy, (self.h_max - ch) / dy
+            lo = np.maximum(0.0, np.minimum(t1, t2))
+            hi = np.minimum(self.max_depth, np.maximum(t1, t2))
+        level = dy == 0
+        in_band = (self.h_min <= ch) & (ch <= self.h_max)
+        lo = np.where(level, 0.0, lo)
+        hi = np.where(level, np.where(in_band, self.max_depth, -1.0), hi)
+        return lo.astype(np.float32), hi.astype(np.float32)
+
+    def _batch_constants(self, batch: RayBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(lo, hi, height, drow, dcol)`` per ray: band bounds, camera height above the floor, cell steps."""
+        heights = batch.origins[:, 1] - self.floor_y
+        same = bool(np.all(heights == heights[0]))
+        n = len(batch.dy)
+        block = batch.block
+        # Per-ray constants of a reusable block are made once, from all its rays (a batch is a prefix).
+        dx, dy, dz = block.directions if block is not None else (batch.dx, batch.dy, batch.dz)
+
+        def make_steps():
+            r0, c0 = self.window.world_to_continuous(0.0, 0.0)
+            r1, c1 = self.window.world_to_continuous(dx, dz)
+            return (r1 - r0).astype(np.float32), (c1 - c0).astype(np.float32)
+
+        if same:
+            height = float(heights[0])
+            ch = np.float32(height)
+            key = ("band", self.h_min, self.h_max, self.max_depth, height)
+            lo, hi = block.cached(key, lambda: self.band_bounds(dy, height)) if block else self.band_bounds(dy, height)
+            lo, hi = lo[:n], hi[:n]
+        else:
+            ch = np.repeat(heights, batch.pixels_per_view).astype(np.float32)
+            lo, hi = self.band_bounds(batch.dy, ch.astype(np.float64))
+        if block is not None:
+            drow, dcol = block.cached(("steps", self.window.origin_x, self.window.origin_z, self.window.resolution),
+                                      make_steps)
+            drow, dcol = drow[:n], dcol[:n]
+        else:
+            drow, dcol = make_steps()
+        return lo, hi, ch, drow, dcol
+
+    def add(self, batch: RayBatch, depth: np.ndarray, labels: np.ndarray, lookup: np.ndarray | None = None) -> None:
+        """Vote the views of one ray-cast batch.
+
+        ``depth`` ``(V * P,)`` ray parameters (inf on a miss); ``labels`` ``(V * P,)`` the class of each hit,
+        or, with ``lookup``, an index into it (e.g. the hit triangle and ``lookup`` the class per face), so
+        that only the points that vote are looked up. Views are independent: a batch may hold any number.
+        Large batches are split over :attr:`threads` threads by views (numpy releases the GIL); the
+        counts are sums, so they do not depend on the split.
+        """
+        consts = self._batch_constants(batch)
+        parts = max(1, min(self.threads, len(depth) // MIN_RAYS_PER_THREAD))
+        results = run(view_chunks(batch.num_views, parts),
+                      lambda v0, v1: self._votes(batch, consts, depth, labels, lookup, v0, v1))
+        for cells, winners, in_band, in_window in results:
+            self.points_in_band += in_band
+            self.points_in_window += in_window
+        _add_counts(self.n_obs, np.concatenate([r[0] for r in results]))
+        _add_counts(self.votes.reshape(-1), np.concatenate([r[1] for r in results]))
+
+    def _votes(self, batch: RayBatch, consts, depth, labels, lookup, v0: int, v1: int):
+        """Views ``v0:v1`` of a batch -> (cell of every (view, cell) observation, flat cell * C + class of
+        every class vote, points in the band, points in the window)."""
+        p = batch.pixels_per_view
+        rs = slice(v0 * p, v1 * p)
+        lo, hi, ch, drow, dcol = (c[rs] if np.ndim(c) else c for c in consts)
+        depth, labels, dy = depth[rs], labels[rs], batch.dy[rs]
+        keep = depth >= lo
+        keep &= depth <= hi
+        idx = np.flatnonzero(keep)
+        in_band = len(idx)
+        view = idx // p
+        d = depth[idx]
+        r0, c0 = self.window.world_to_continuous(batch.origins[v0:v1, 0], batch.origins[v0:v1, 2])
+        row = r0.astype(np.float32)[view] + d * drow[idx]
+        col = c0.astype(np.float32)[view] + d * dcol[idx]
+        rows, cols = self.window.shape
+        inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+        sel = np.flatnonzero(inside)
+        if len(sel) < len(idx):
+            idx, view, d, row, col = idx[sel], view[sel], d[sel], row[sel], col[sel]
+        n, c = self.num_cells, self.num_classes
+        # Keys (view, cell, class) in int32 whenever they fit: faster to sort.
+        kt = np.int32 if (v1 - v0) * n * c < 2**31 else np.int64
+        # Continuous coordinates are >= 0 here, so truncation is the floor of MapGrid.world_to_cell, and
+        # row * cols + col is MapGrid.flat_index (row-major).
+        view_cell = view.astype(kt) * kt(n) + row.astype(kt) * kt(cols) + col.astype(kt)
+        starts, _ = _runs(view_cell)
+        pairs = np.sort(view_cell[starts])
+        observed = pairs[_runs(pairs)[0]] % kt(n)
+        h = (ch if np.ndim(ch) == 0 else ch[idx]) + d * dy[idx]
+        obstacle = np.flatnonzero(h > self.h_obstacle)
+        hit = labels[idx[obstacle]]
+        cls = (hit if lookup is None else lookup[hit]).astype(kt)
+        groups, classes = majority(view_cell[obstacle] * kt(c) + cls, c)
+        return observed, (groups % kt(n)) * kt(c) + classes, in_band, len(idx)
+
+    # ---------------------------------------------------------------- results
+    @property
+    def explorable(self) -> np.ndarray:
+        """``(rows, cols)`` bool: observed by at least one view."""
+        return (self.n_obs > 0).reshape(self.window.shape)
+
+    def probabilities(self) -> np.ndarray:
+        """``(rows, cols, C)`` float32 ``p_c = votes_c / n_obs`` (0 where unobserved)."""
+        n = np.maximum(self.n_obs, 1).astype(np.float32)
+        return (self.votes / n[:, None]).astype(np.float32).reshape(self.window.shape + (self.num_classes,))
+
+    def quantised(self) -> np.ndarray:
+        """``(rows, cols, C + 1)`` uint8 SOM data (``round(255 p)``, explorable last), channel by channel.
+
+        Equal to :meth:`SOM.from_probabilities` on :meth:`probabilities`, without a float copy of every channel.
+        """
+        rows, cols = self.window.shape
+        out = np.empty((rows, cols, self.num_classes + 1), dtype=np.uint8)
+        n = np.maximum(self.n_obs, 1).astype(np.float32)
+        for c in range(self.num_classes):
+            out[..., c] = quantise(self.votes[:, c] / n).reshape(rows, cols)
+        out[..., self.num_classes] = quantise(self.explorable.astype(np.float32))
+        return out

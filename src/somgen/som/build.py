@@ -1,0 +1,336 @@
+"""``build_som``: a scene -> one Semantic Occupancy Map per floor, by the paper's capture procedure.
+
+Stages (timed in the build report): load the scene (:func:`somgen.scene.load.load_scene`), find its
+floors, and for each floor: the map grid and the navigable area, the lattice of captures, ray casting
+and voting (:mod:`somgen.capture`), then the SOM file. Outputs::
+
+    out_dir/<scene>/floor_<k>/som.h5      one per floor (somgen.write_som, atomic)
+    out_dir/<scene>/build_report.json     what was read, found, cast and how long each stage took
+
+Re-running skips floors whose ``som.h5`` exists and reads as a valid SOM, unless ``overwrite``.
+``jobs > 1`` builds floors in separate processes; the result does not depend on ``jobs``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import write_text_atomic
+from ..capture.lattice import DEFAULT_HEADINGS, LATTICE_STEP
+from ..capture.raycast import MAX_RAYS_PER_CALL, SceneCaster
+from ..capture.views import CaptureSettings, capture_floor
+from ..errors import SomgenError
+from ..grid import MapGrid
+from ..scene.floors import Floor
+from ..scene.mesh import LabelledMesh
+from .container import SOM
+from .io import read_attrs, read_som, write_som
+
+#: Metres of map kept around the floor's extent (``map_size="auto"``) and voted into on fixed-size maps.
+MARGIN = 1.0
+SOM_NAME = "som.h5"
+REPORT_NAME = "build_report.json"
+
+
+# ---------------------------------------------------------------------------------------- naming
+def scene_name(path: str | os.PathLike) -> str:
+    """Output folder name of a scene file: its name without ``.semantic.glb``/``_semantic.ply``/extension."""
+    name = Path(path).name
+    for suffix in (".semantic.glb", ".semantic.txt", "_semantic.ply"):
+        if name.lower().endswith(suffix):
+            return name[: -len(suffix)]
+    return Path(name).stem
+
+
+def scene_id(path: str | os.PathLike, scene_root: str | os.PathLike | None = None) -> str:
+    """The scene path a Habitat episode carries: relative to ``scene_root``, else ``<folder>/<file>``."""
+    p = Path(path).resolve()
+    if scene_root is not None:
+        try:
+            return p.relative_to(Path(scene_root).resolve()).as_posix()
+        except ValueError:
+            raise SomgenError(path, f"is not inside the scene root {scene_root}", "give a scene under --scene-root") from None
+    return f"{p.parent.name}/{p.name}"
+
+
+def sha256_of(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def som_path(out_dir: str | os.PathLike, name: str, floor_index: int) -> Path:
+    return Path(out_dir) / name / f"floor_{floor_index}" / SOM_NAME
+
+
+def parse_cli_options(map_size: str, headings: str, image_size: str) -> dict:
+    """``--map-size``, ``--headings`` and ``--image-size`` text -> build_som keyword arguments."""
+    from ..capture.lattice import parse_headings
+
+    size = map_size.strip().lower()
+    if size not in ("auto", "mp3d", "gibson"):
+        if not size.isdigit() or int(size) <= 0:
+            raise SomgenError(None, f"--map-size {map_size!r} is not auto, mp3d, gibson or a positive number of cells",
+                              "give e.g. --map-size auto or --map-size 2001")
+        size = int(size)
+    try:
+        hd = parse_headings(headings)
+    except ValueError:
+        raise SomgenError(None, f"--headings {headings!r} is not a comma-separated list of degrees",
+                          "give e.g. --headings 0,30,60,90,120,150,180") from None
+    parts = image_size.lower().split("x")
+    if len(parts) != 2 or not all(p.strip().isdigit() and int(p) > 0 for p in parts):
+        raise SomgenError(None, f"--image-size {image_size!r} is not WIDTHxHEIGHT", "give e.g. --image-size 128x128")
+    return {"map_size": size, "headings": hd, "width": int(parts[0]), "height": int(parts[1])}
+
+
+# ---------------------------------------------------------------------------------------- one floor
+def place_map(base: MapGrid, navigable: np.ndarray, map_size) -> tuple[MapGrid, np.ndarray]:
+    """The map grid of a floor and its navigable mask, from the navigable mask on ``base``.
+
+    ``map_size="auto"`` keeps ``base`` (the floor's extent plus :data:`MARGIN`). A fixed size
+    (``"mp3d"``, ``"gibson"``, an int) is centred on the navigable area by :meth:`MapGrid.fit`, which
+    raises the SomgenError naming the size needed when it does not fit; the grid is then shifted by
+    under half a cell so that its cells coincide with ``base``'s and the mask is copied over exactly.
+    """
+    if isinstance(map_size, str):
+        map_size = map_size.strip().lower()
+        if map_size.isdigit():
+            map_size = int(map_size)
+        elif map_size not in ("auto", "mp3d", "gibson"):
+            raise SomgenError(None, f"map size {map_size!r} is not auto, mp3d, gibson or a number of cells",
+                              "give e.g. --map-size auto or --map-size 2001")
+    if map_size in (None, "auto"):
+        return base, navigable
+    if not isinstance(map_size, str) and int(map_size) <= 0:
+        raise SomgenError(None, f"map size {map_size} is not positive", "give a positive number of cells")
+    rows, cols = np.nonzero(navigable)
+    x, z = base.cell_to_world(np.array([rows.min(), rows.max()]), np.array([cols.min(), cols.max()]))
+    half = base.resolution / 2.0
+    fit = MapGrid.fit(x[0] - half, z[0] - half, x[1] + half, z[1] + half, base.resolution, MARGIN, size=map_size)
+    r0, c0 = base.world_to_cell(fit.origin_x + half, fit.origin_z + half)
+    grid = base.crop(int(r0), int(c0), *fit.shape)
+    nav = np.zeros(grid.shape, dtype=bool)
+    gr, gc = rows - int(r0), cols - int(c0)
+    ok = grid.contains(gr, gc)
+    if not ok.all():
+        n = fit.shape[0] + 1
+        raise SomgenError(None, f"the floor's navigable area does not fit a {fit.shape[0]} x {fit.shape[1]} map",
+                          f"use a map size of at least {n} (e.g. --map-size auto)")
+    nav[gr, gc] = True
+    return grid, nav
+
+
+def vote_window(grid: MapGrid, extent: tuple[float, float, float, float]) -> tuple[MapGrid, tuple[slice, slice]]:
+    """The part of ``grid`` over the floor's extent plus :data:`MARGIN`: where points are voted."""
+    xmin, zmin, xmax, zmax = extent
+    r0, c0 = grid.world_to_cell(xmin - MARGIN, zmin - MARGIN)
+    r1, c1 = grid.world_to_cell(xmax + MARGIN, zmax + MARGIN)
+    rows, cols = grid.shape
+    r0, c0 = int(np.clip(r0, 0, rows - 1)), int(np.clip(c0, 0, cols - 1))
+    r1, c1 = int(np.clip(r1, 0, rows - 1)), int(np.clip(c1, 0, cols - 1))
+    return grid.crop(r0, c0, r1 - r0 + 1, c1 - c0 + 1), (slice(r0, r1 + 1), slice(c0, c1 + 1))
+
+
+def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = CaptureSettings(),
+                map_size="auto", resolution: float = 0.05, meta: dict | None = None,
+                caster: SceneCaster | None = None, progress: bool = False, desc: str = "captures"
+                ) -> tuple[SOM, dict]:
+    """The SOM of one floor of ``mesh`` and a report record (counts and seconds per stage)."""
+    from ..scene.navigable import floor_extent, navigable_mask
+
+    path = mesh.report.get("path")
+    agent = settings.agent
+    seconds: dict[str, float] = {}
+    t0 = time.perf_counter()
+    extent = floor_extent(mesh, floor, agent["max_climb"], agent["max_slope_deg"])
+    base = MapGrid.fit(*extent, resolution=resolution, margin=MARGIN, size="auto")
+    nav0 = navigable_mask(mesh, floor, base, **agent)
+    try:
+        grid, navigable = place_map(base, nav0, map_size)
+    except SomgenError as exc:
+        raise SomgenError(path, f"floor {floor.index}: {exc.what}", exc.todo) from None
+    window, (rs, cs) = vote_window(grid, extent)
+    seconds["navigable"] = time.perf_counter() - t0
+    if caster is None:
+        t1 = time.perf_counter()
+        caster = SceneCaster(mesh)
+        seconds["scene"] = time.perf_counter() - t1
+    fc = capture_floor(caster, floor.floor_y, grid, navigable, window, len(mesh.preset), settings, progress, desc)
+    seconds.update(fc.seconds)
+    t2 = time.perf_counter()
+    data = np.zeros(grid.shape + (len(mesh.preset) + 1,), dtype=np.uint8)
+    data[rs, cs] = fc.votes.quantised()
+    capture = {**settings.to_dict(), "lattice_points": int(len(fc.captures.points)), "views": int(len(fc.captures)),
+               "rays": int(fc.rays), "resolution": grid.resolution}
+    full_meta = {**(meta or {}), "floor_index": int(floor.index), "floor_height": float(floor.floor_y),
+                 "h_max": float(settings.h_max), "h_obstacle": float(settings.h_obstacle), "capture": capture}
+    som = SOM(data, navigable, grid, mesh.preset, full_meta)
+    seconds["som"] = time.perf_counter() - t2
+    explorable = fc.votes.explorable
+    record = {
+        "index": int(floor.index), "floor_y": float(floor.floor_y),
+        "top_y": None if not np.isfinite(floor.top_y) else float(floor.top_y), "area_m2": float(floor.area_m2),
+        "extent": [float(v) for v in extent], "map_shape": list(grid.shape),
+        "origin_xz": [grid.origin_x, grid.origin_z],
+        "navigable_cells": int(navigable.sum()), "navigable_m2": float(navigable.sum() * grid.resolution ** 2),
+        "lattice_points": int(len(fc.captures.points)), "captures": int(len(fc.captures)), "rays": int(fc.rays),
+        "points_in_band": int(fc.votes.points_in_band), "explorable_cells": int(explorable.sum()),
+        "occupied_cells": int((som.occupancy() > 0.5).sum()),
+        "seconds": {k: round(v, 4) for k, v in seconds.items()},
+        "cpu_seconds": {k: round(v, 4) for k, v in fc.cpu_seconds.items()},
+    }
+    return som, record
+
+
+def _valid_som(path: Path) -> bool:
+    try:
+        read_attrs(path)
+        return True
+    except SomgenError:
+        return False
+
+
+def _previous_records(report: Path) -> dict[int, dict]:
+    """Floor records of an earlier build report (for floors skipped on a re-run); {} if none or unreadable."""
+    try:
+        return {int(r["index"]): r for r in json.loads(report.read_text(encoding="utf-8")).get("floors", [])}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
+
+
+def _floor_job_in_worker(*args) -> tuple[SOM, dict] | tuple[None, tuple]:
+    """:func:`_floor_job` in a worker process: a SomgenError comes back as its parts (it does not pickle)."""
+    try:
+        return _floor_job(*args)
+    except SomgenError as exc:
+        return None, (exc.path, exc.what, exc.todo)
+
+
+def _floor_job(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings, map_size, resolution: float, meta: dict,
+               out: Path, progress: bool, desc: str, caster: SceneCaster | None = None) -> tuple[SOM, dict]:
+    som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc)
+    t = time.perf_counter()
+    write_som(out, som)
+    record["seconds"]["write"] = round(time.perf_counter() - t, 4)
+    return som, record
+
+
+# ---------------------------------------------------------------------------------------- a scene
+def _select(floors: list[Floor], floor, path) -> list[Floor]:
+    if floor in (None, "all"):
+        return floors
+    try:
+        k = int(floor)
+    except (TypeError, ValueError):
+        raise SomgenError(None, f"--floor {floor!r} is not 'all' or a floor number", "give --floor all or --floor N") from None
+    chosen = [f for f in floors if f.index == k]
+    if not chosen:
+        raise SomgenError(path, f"has no floor {k} (floors found: {', '.join(str(f.index) for f in floors)})",
+                          "pick one of the floors found or --floor all")
+    return chosen
+
+
+def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=None, preset="mp3d", labels=None,
+              floor="all", up: str | None = None, map_size="auto", resolution: float = 0.05,
+              headings=DEFAULT_HEADINGS, camera_height: float = 1.25, hfov: float = 90.0, width: int = 128,
+              height: int = 128, max_depth: float = 10.0, h_max: float = 1.5, h_obstacle: float = 0.2,
+              agent_height: float = 1.5, agent_radius: float = 0.1, max_climb: float = 0.2,
+              max_slope_deg: float = 45.0, lattice_step: float = LATTICE_STEP,
+              max_rays_per_call: int = MAX_RAYS_PER_CALL, scene_root: str | os.PathLike | None = None,
+              jobs: int = 1, overwrite: bool = False, progress: bool = True) -> list[SOM]:
+    """Build the SOM of each floor of ``scene`` into ``out_dir/<scene>/floor_<k>/som.h5``.
+
+    Args:
+        scene: scene file (or folder holding one), any form :func:`somgen.scene.load.load_scene` reads.
+        semantics, preset, labels, up: passed to the loader.
+        floor: ``"all"`` or the index of one floor (0 = lowest).
+        map_size: ``"auto"`` (floor extent + 1 m), ``"mp3d"`` (2001), ``"gibson"`` (961) or an int.
+        headings, camera_height, hfov, width, height, max_depth, lattice_step: the captures.
+        h_max, h_obstacle: the height band of DESIGN.md; agent_*: the navigable area (Habitat defaults).
+        max_rays_per_call: rays per open3d call (bounds memory; the result does not depend on it).
+        scene_root: folder that ``scene_id`` is relative to (default: ``<folder>/<file>``).
+        jobs: floors built in parallel processes.
+        overwrite: rebuild floors whose ``som.h5`` already exists.
+
+    Returns the SOMs in floor order (read back from disk for skipped floors). Raises SomgenError on
+    bad input; a failed floor leaves no ``som.h5``.
+    """
+    from ..scene.floors import find_floors
+    from ..scene.load import load_scene
+
+    t_start = time.perf_counter()
+    try:
+        settings = CaptureSettings(lattice_step=lattice_step, headings=tuple(headings), camera_height=camera_height,
+                                   hfov=hfov, width=width, height=height, max_depth=max_depth, h_max=h_max,
+                                   h_obstacle=h_obstacle, max_rays_per_call=max_rays_per_call,
+                                   agent={"agent_height": agent_height, "agent_radius": agent_radius,
+                                          "max_climb": max_climb, "max_slope_deg": max_slope_deg})
+        settings.camera  # validates image size and field of view
+    except ValueError as exc:
+        raise SomgenError(None, f"bad capture settings: {exc}", "see somgen build-som --help") from None
+    if Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise SomgenError(out_dir, "the output folder is a file", "give --out a folder")
+    seconds: dict[str, float] = {}
+    t = time.perf_counter()
+    mesh = load_scene(scene, semantics=semantics, preset=preset, labels=labels, up=up)
+    seconds["load"] = time.perf_counter() - t
+    source = Path(scene) if Path(scene).is_file() else Path(mesh.report.get("path", scene))
+    name = scene_name(source)
+    t = time.perf_counter()
+    floors = find_floors(mesh, agent_height=agent_height, max_climb=max_climb, max_slope_deg=max_slope_deg)
+    chosen = _select(floors, floor, source)
+    seconds["floors"] = time.perf_counter() - t
+    meta = {"scene_id": scene_id(source, scene_root), "source_sha256": sha256_of(source)}
+    results: dict[int, tuple[SOM, dict]] = {}
+    todo = []
+    previous = _previous_records(Path(out_dir) / name / REPORT_NAME)
+    for f in chosen:
+        out = som_path(out_dir, name, f.index)
+        if out.exists() and not overwrite and _valid_som(out):
+            record = {**previous.get(int(f.index), {"index": int(f.index), "floor_y": float(f.floor_y)}), "skipped": True}
+            results[f.index] = (read_som(out), record)
+        else:
+            todo.append((f, out))
+    t = time.perf_counter()
+    if jobs > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=get_context("spawn")) as pool:
+            futures = {f.index: pool.submit(_floor_job_in_worker, mesh, f, settings, map_size, resolution, meta, out,
+                                            False, f"{name} floor {f.index}") for f, out in todo}
+            for k, fut in futures.items():
+                som, record = fut.result()
+                if som is None:
+                    raise SomgenError(*record)
+                results[k] = (som, record)
+    elif todo:
+        caster = SceneCaster(mesh)
+        for f, out in todo:
+            results[f.index] = _floor_job(mesh, f, settings, map_size, resolution, meta, out, progress,
+                                          f"{name} floor {f.index}", caster)
+    seconds["build_floors"] = time.perf_counter() - t
+    seconds["total"] = time.perf_counter() - t_start
+    ordered = [results[f.index] for f in chosen]
+    report = {
+        "scene": os.fspath(source), "scene_name": name, **meta, "form": mesh.report.get("form"),
+        "files": mesh.report.get("files", []), "up": mesh.report.get("up"), "preset": mesh.preset.name,
+        "faces": int(len(mesh.faces)), "faces_per_class": mesh.face_counts(),
+        "unknown_labels": mesh.report.get("unknown_labels", {}),
+        "floors_found": [{"index": int(f.index), "floor_y": float(f.floor_y), "area_m2": float(f.area_m2)} for f in floors],
+        "floors": [rec for _, rec in ordered],
+        "captures": int(sum(rec.get("captures", 0) for _, rec in ordered)),
+        "rays": int(sum(rec.get("rays", 0) for _, rec in ordered)),
+        "capture_settings": settings.to_dict(), "max_rays_per_call": settings.max_rays_per_call,
+        "map_size": map_size,
+        "seconds": {k: round(v, 4) for k, v in seconds.items()},
+    }
+    write_text_atomic(Path(out_dir) / name / REPORT_NAME, json.dumps(report, indent=1, sort_keys=True) + "\n")
+    return [som for som, _ in ordered]

@@ -13,6 +13,7 @@ import numpy as np
 import open3d as o3d
 
 from ..scene.mesh import LabelledMesh
+from ..scene.navigable import raycasting_scene
 from .camera import PinholeCamera, view_rays
 
 #: Class value of pixels whose ray hits nothing.
@@ -25,10 +26,8 @@ class SceneCaster:
     """A mesh ready for ray casting, with a lookup from hit triangle to class."""
 
     def __init__(self, mesh: LabelledMesh) -> None:
-        self.scene = o3d.t.geometry.RaycastingScene()
-        vertices = o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32))
-        faces = o3d.core.Tensor(np.ascontiguousarray(mesh.faces, dtype=np.uint32))
-        self.scene.add_triangles(vertices, faces)
+        # The same acceleration structure that floors and the navigable area already built for this mesh.
+        self.scene = raycasting_scene(mesh)
         # One extra slot, read for a miss (any id >= the number of faces).
         # The narrowest integer type that holds every class: a small lookup table stays in cache.
         dtype = np.int8 if len(mesh.preset) <= 127 else np.int16 if len(mesh.preset) <= 32767 else np.int32

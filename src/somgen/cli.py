@@ -76,7 +76,7 @@ def render(ctx: Context, file: str, out: str, no_crop: bool, navigable: bool, tr
     if trajectory:
         from .render.trajectory import render_trajectory
 
-        render_trajectory(file, trajectory, out)
+        render_trajectory(file, trajectory, out, crop=not no_crop)
     else:
         from .render.som import render_som
 

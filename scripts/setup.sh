@@ -1,18 +1,24 @@
 #!/usr/bin/env bash
 # Set up somgen on a fresh Debian/Ubuntu machine: the system libraries open3d links against
 # (installed with apt-get only when missing), then a virtual environment in .venv with somgen and its
-# test tools. Safe to re-run: it skips whatever is already in place.
+# test tools. Safe to re-run: it skips whatever is already in place. `--check` only lists missing libraries.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
 VENV=${VENV:-.venv}
 
 missing=()
-have_lib() { ldconfig -p 2>/dev/null | grep -q "$1"; }
+# Read the linker cache once: 'ldconfig -p | grep -q' would die of SIGPIPE under pipefail.
+libs=$( (ldconfig -p || /sbin/ldconfig -p) 2>/dev/null || true)
+have_lib() { [[ "$libs" == *"$1"* ]]; }
 have_lib 'libusb-1.0.so.0' || missing+=(libusb-1.0-0)
 have_lib 'libgomp.so.1'    || missing+=(libgomp1)
 have_lib 'libGL.so.1'      || missing+=(libgl1)
 have_lib 'libEGL.so.1'     || missing+=(libegl1)
+if [ "${1:-}" = "--check" ]; then   # list what would be installed, install nothing
+  echo "missing: ${missing[*]:-none}"
+  exit 0
+fi
 if [ ${#missing[@]} -gt 0 ]; then
   echo "setup: installing system libraries: ${missing[*]}" >&2
   SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"

@@ -88,10 +88,10 @@ def render(ctx: Context, file: str, out: str, no_crop: bool, navigable: bool, tr
 @click.option("--out", "-o", default="demo-out", show_default=True, type=click.Path(file_okay=False), help="Output folder.")
 @click.option("--seed", default=0, show_default=True, help="Seed of the house, the variants, the episodes and the agents.")
 @click.option("--episodes-per-floor", default=10, show_default=True, help="Episodes per floor (a multiple of 10).")
-@click.option("--steps", default=500, show_default=True, help="Agent steps per episode (the benchmark uses 1000).")
+@click.option("--steps", type=int, default=None, help="Agent steps per episode [default: the episodes' time budget, 1000].")
 @click.option("--jobs", "-j", default=1, show_default=True, help="Worker processes.")
 @pass_ctx
-def demo(ctx: Context, out: str, seed: int, episodes_per_floor: int, steps: int, jobs: int) -> None:
+def demo(ctx: Context, out: str, seed: int, episodes_per_floor: int, steps: int | None, jobs: int) -> None:
     """Run the whole pipeline on a synthetic house: SOMs, variants, episodes, agents, evaluation, renders."""
     from .demo import demo as run_demo
 

@@ -14,9 +14,12 @@ from pathlib import Path
 log = logging.getLogger("somgen")
 
 
-def demo(out_dir: str | os.PathLike = "demo-out", seed: int = 0, episodes_per_floor: int = 10, steps: int = 500,
+def demo(out_dir: str | os.PathLike = "demo-out", seed: int = 0, episodes_per_floor: int = 10, steps: int | None = None,
          policies: tuple[str, ...] = ("frontier", "prior"), jobs: int = 1, progress: bool = True) -> dict:
-    """Run the pipeline end to end into ``out_dir``; returns a dict of what was written and the results."""
+    """Run the pipeline end to end into ``out_dir``; returns a dict of what was written and the results.
+
+    ``steps=None`` gives each agent the episodes' time budget (1000 steps, as in the paper).
+    """
     from .agent.run import run_agent
     from .episodes.make import make_episodes
     from .evaluate.run import evaluate

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import SomgenError
 from ..grid import MapGrid
-from ..som.io import read_attrs
+from ..som.io import grid_from_attrs, read_attrs
 
 VARIANT_RE = re.compile(r"variant_(\d{2,})\.h5$")
 
@@ -47,9 +47,7 @@ def read_floor(path: str | os.PathLike) -> FloorMap:
     except (OSError, ValueError) as exc:
         raise SomgenError(path, f"cannot read its navigable layer ({exc.__class__.__name__}; truncated?)",
                           "rebuild it with 'somgen build-som'") from None
-    h, w, _ = attrs["shape"]
-    origin = np.asarray(attrs["origin_xz"], dtype=np.float64)
-    grid = MapGrid(float(origin[0]), float(origin[1]), float(attrs["resolution"]), (h, w))
+    grid = grid_from_attrs(attrs)
     scene_id = attrs.get("scene_id") or None
     floor_index = attrs.get("floor_index")
     return FloorMap(path, navigable.astype(bool, copy=False), grid, float(attrs["floor_height"]),

@@ -173,6 +173,13 @@ def read_variant_diff(path: str | os.PathLike) -> tuple[dict, np.ndarray]:
     return attrs, diff
 
 
+def grid_from_attrs(attrs: dict) -> MapGrid:
+    """The :class:`MapGrid` of a SOM file from its validated attributes (:func:`read_attrs`)."""
+    h, w = attrs["shape"][:2]
+    origin = np.asarray(attrs["origin_xz"], dtype=np.float64)
+    return MapGrid(float(origin[0]), float(origin[1]), float(attrs["resolution"]), (h, w))
+
+
 def _preset_from_attrs(attrs: dict) -> Preset:
     colors = np.asarray(attrs["class_colors"], dtype=np.int64)
     classes = tuple(ClassSpec(n, a, tuple(int(x) for x in col), n)
@@ -195,9 +202,7 @@ def read_som(path: str | os.PathLike) -> SOM:
                                       ops, f["diff"][()])
         except (OSError, ValueError) as exc:
             raise _bad(path, f"cannot read its data ({exc.__class__.__name__}; truncated?)") from None
-    h, w, _ = attrs["shape"]
-    origin = np.asarray(attrs["origin_xz"], dtype=np.float64)
-    grid = MapGrid(float(origin[0]), float(origin[1]), float(attrs["resolution"]), (h, w))
+    grid = grid_from_attrs(attrs)
     skip = set(_CORE_ATTRS) | set(_VARIANT_ATTRS) | {"shape"}
     meta = {k: v for k, v in attrs.items() if k not in skip}
     for k in ("capture",):

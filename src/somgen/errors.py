@@ -16,6 +16,10 @@ class SomgenError(Exception):
         self.todo = todo
         super().__init__(self.line())
 
+    def __reduce__(self):
+        """Pickle by the three fields, so an error raised in a ``--jobs`` worker process reaches the parent intact."""
+        return (type(self), (self.path, self.what, self.todo))
+
     def line(self) -> str:
         """The message without the ``somgen: error:`` prefix."""
         parts = f"{self.path}: {self.what}" if self.path else self.what

@@ -103,3 +103,16 @@ def test_a_start_too_close_to_a_wall_moves_to_the_nearest_free_place(house):
     _, traj = run_episode(world, Pose(float(x), float(z), 0.0), "frontier", "oracle", 5, seed=0)
     sx, sz = traj["true_pose"][0, :2]
     assert sim.is_free(sx, sz) and np.hypot(sx - x, sz - z) < 0.2
+
+
+def test_a_som_with_no_explorable_cell_is_a_one_line_error(house):
+    from dataclasses import replace
+
+    from somgen import SomgenError
+
+    gt, m0, _ = house
+    data = gt.data.copy()
+    data[..., gt.num_classes] = 0
+    empty = replace(gt, data=data)
+    with pytest.raises(SomgenError, match="no explorable cell"):
+        world_from_soms(empty, replace(m0, data=data))

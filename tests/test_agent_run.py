@@ -114,7 +114,7 @@ def test_cli_runs_and_reports(data, tmp_path, capsys):
     assert json.loads((out / "run.json").read_text())["noise"]["turn_sigma_deg"] > 0
 
 
-@pytest.mark.parametrize("case", ["policy", "missing_file", "grid", "no_som"])
+@pytest.mark.parametrize("case", ["policy", "missing_file", "grid", "no_som", "start", "budget"])
 def test_bad_input_is_one_line_and_leaves_nothing(data, tmp_path, capsys, case):
     out = tmp_path / "pred"
     episodes = data / "episodes.json.gz"
@@ -134,6 +134,16 @@ def test_bad_input_is_one_line_and_leaves_nothing(data, tmp_path, capsys, case):
         ep = _episode("0", -1.0, -1.0, 0.0)
         ep["info"]["som_path"] = "h/floor_7/som.h5"
         write_episodes(episodes, [ep])
+    elif case in ("start", "budget"):
+        episodes = tmp_path / "eps.json.gz"
+        for name in ("som.h5", "variant_00.h5"):
+            write_som(tmp_path / "h/floor_0" / name, read_som(data / "h/floor_0" / name))
+        ep = _episode("0", -1.0, -1.0, 0.0)
+        if case == "start":
+            ep["start_position"] = [-1.0, None, -1.0]
+        else:
+            ep["info"]["time_budget"] = -5
+        write_episodes(episodes, [ep])
     code, _, err = run_cli(capsys, "agent", "--episodes", episodes, *args, "--steps", "20", "--out", out)
     assert code == (2 if case == "policy" else 1)
     lines = err.strip().splitlines()
@@ -145,6 +155,10 @@ def test_bad_input_is_one_line_and_leaves_nothing(data, tmp_path, capsys, case):
         assert len(lines) == 1 and lines[0].startswith("somgen: error: ")
     if case == "grid":
         assert "variant_09.h5" in lines[0] and "grid" in lines[0]
+    if case == "start":
+        assert "start_position" in lines[0]
+    if case == "budget":
+        assert "time_budget -5" in lines[0]
     assert not out.exists()
 
 
@@ -176,3 +190,27 @@ def test_render_trajectory_finds_its_som_and_prediction(data, tmp_path):
     assert (ia != ic).any()  # the seen tint
     with pytest.raises(SomgenError, match="no SOM"):
         render_trajectory(None, traj, tmp_path / "d.png")
+
+
+def test_render_cli_draws_a_trajectory_and_bad_trajectories_are_one_line(data, tmp_path, capsys):
+    out = run_agent(data / "episodes.json.gz", "frontier", tmp_path / "pred", steps=30, progress=False)
+    traj = out / "trajectories" / "0.npz"
+    code, stdout, err = run_cli(capsys, "render", data / "h/floor_0/som.h5", "--trajectory", traj,
+                                "--out", tmp_path / "t.png")
+    assert code == 0, err
+    direct = render_trajectory(data / "h/floor_0/som.h5", traj, tmp_path / "d.png")
+    np.testing.assert_array_equal(np.asarray(Image.open(tmp_path / "t.png")), np.asarray(Image.open(direct)))
+    arrays = load(traj)
+    with pytest.raises(SomgenError, match="som_path"):
+        render_trajectory(None, {**arrays, "meta": np.array("{}")}, tmp_path / "x.png", data_root=data)
+    with pytest.raises(SomgenError, match="true_pose"):
+        render_trajectory(data / "h/floor_0/som.h5", {**arrays, "true_pose": arrays["true_pose"][:, :2]},
+                          tmp_path / "x.png", prediction=None)
+    code, _, err = run_cli(capsys, "render", data / "h/floor_0/som.h5", "--trajectory", traj, "--navigable",
+                           "--out", tmp_path / "y.png")
+    assert code == 2 and "--navigable" in err
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip")
+    code, _, err = run_cli(capsys, "render", data / "h/floor_0/som.h5", "--trajectory", bad, "--out", tmp_path / "y.png")
+    assert code == 1 and len(err.strip().splitlines()) == 1 and str(bad) in err
+    assert not (tmp_path / "x.png").exists() and not (tmp_path / "y.png").exists()

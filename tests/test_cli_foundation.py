@@ -75,3 +75,67 @@ def test_render_colours():
     d = diff_image(var, som)
     assert np.array_equal(d[42, 52], [220, 30, 30])  # the removed chair is a change
     assert np.array_equal(d[28, 30], [80, 80, 80])  # the sofa is unchanged
+
+
+def test_info_of_a_variant_reports_its_changes(capsys, tmp_path):
+    som = box_som()
+    write_som(tmp_path / "som.h5", som)
+    write_som(tmp_path / "variant_00.h5", variant_of(som))
+    code, out, _ = run_cli(capsys, "info", "--json", tmp_path / "variant_00.h5")
+    assert code == 0
+    s = json.loads(out)
+    assert s["kind"] == "variant" and s["variant_index"] == 0 and s["seed"] == 7 and s["original"] == "som.h5"
+    assert s["changes"] == 1 and s["diff_added"] == 16 and s["diff_removed"] == 0  # the 4 x 4 chair is gone
+    assert "chair" not in {c["name"] for c in s["classes"]}
+    code, out, _ = run_cli(capsys, "info", tmp_path / "variant_00.h5")
+    assert "variant 0 (seed 7) of som.h5: 1 changes, 16 cells added, 0 removed" in out
+
+
+def test_info_objects_are_components_of_p_at_least_tau(tmp_path):
+    from somgen.som.summary import summarise_som
+
+    path = write_som(tmp_path / "som.h5", box_som())
+    names = lambda tau: {c["name"] for c in summarise_som(path, tau)["classes"]}  # noqa: E731
+    assert "cushion" in names(0.6) and "cushion" not in names(0.61)  # its cells hold p = 0.6 exactly
+    assert "sofa" in names(0.9) and "sofa" not in names(0.91)
+
+
+def test_render_of_a_variant_without_its_original_is_one_line(capsys, tmp_path):
+    write_som(tmp_path / "variant_00.h5", variant_of(box_som()))
+    code, _, err = run_cli(capsys, "render", tmp_path / "variant_00.h5", "--out", tmp_path / "v.png")
+    assert code == 1 and len(err.strip().splitlines()) == 1 and "original SOM som.h5 was not found" in err
+    assert not (tmp_path / "v.png").exists()
+
+
+def test_near_white_classes_are_drawn_grey_in_the_map_and_the_legend():
+    from dataclasses import replace
+
+    from somgen.presets import Preset
+    from somgen.render.som import _legend_entries, display_colors
+
+    som = box_som()
+    wall = som.preset.index("wall")
+    classes = list(som.preset.classes)
+    classes[wall] = replace(classes[wall], color=(250, 250, 250))
+    som = replace(som, preset=Preset(som.preset.name, tuple(classes)))
+    assert tuple(display_colors(som)[wall]) == (200, 200, 200)
+    assert tuple(class_image(som)[5, 10]) == (200, 200, 200)
+    assert dict(_legend_entries(som))["wall"] == (200, 200, 200)
+
+
+def test_render_an_in_memory_variant_needs_its_original(tmp_path):
+    import pytest
+
+    from somgen import SomgenError
+    from somgen.render.som import render_som
+
+    som = box_som()
+    var = variant_of(som)
+    with pytest.raises(SomgenError, match="needs its original"):
+        render_som(var, tmp_path / "v.png")
+    assert not (tmp_path / "v.png").exists()
+    one = Image.open(render_som(som, tmp_path / "s.png"))
+    two = Image.open(render_som(var, tmp_path / "v.png", original=som))
+    assert two.width > one.width  # the diff panel beside the map
+    red = (np.asarray(two.convert("RGB")) == (220, 30, 30)).all(axis=-1)
+    assert red.any() and not (np.asarray(one.convert("RGB")) == (220, 30, 30)).all(axis=-1).any()

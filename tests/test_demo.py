@@ -3,6 +3,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from somgen import read_som
 from somgen.episodes.io import read_episodes
@@ -35,3 +36,17 @@ def test_demo_runs_whole_pipeline_and_resumes(capsys, tmp_path):
     code, _, err = run_cli(capsys, "demo", "--out", out, "--steps", "100")
     assert code == 0, err
     assert {p: p.stat().st_mtime_ns for p in before} == before  # finished SOMs and variants are not rewritten
+
+
+def test_demo_refuses_bad_settings_before_doing_any_work(capsys, tmp_path):
+    out = tmp_path / "demo"
+    for args, what in ((["--episodes-per-floor", "15"], "episodes-per-floor 15"), (["--steps", "0"], "steps")):
+        code, _, err = run_cli(capsys, "demo", "--out", out, *args)
+        assert code == 1 and len(err.strip().splitlines()) == 1 and what in err
+    from somgen import SomgenError
+    from somgen.demo import demo
+
+    for policies in (("frontier", "greedy"), ()):
+        with pytest.raises(SomgenError, match="policy"):
+            demo(out, policies=policies, progress=False)
+    assert not out.exists()

@@ -74,6 +74,8 @@ def info(ctx: Context, file: str, as_json: bool) -> None:
 def render(ctx: Context, file: str, out: str, no_crop: bool, navigable: bool, trajectory: str | None) -> None:
     """Render a SOM or variant (with its diff) to a PNG; optionally an agent trajectory over it."""
     if trajectory:
+        if navigable:
+            raise click.UsageError("--navigable shades a SOM render; it does not apply with --trajectory")
         from .render.trajectory import render_trajectory
 
         render_trajectory(file, trajectory, out, crop=not no_crop)

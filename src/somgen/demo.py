@@ -20,8 +20,12 @@ def demo(out_dir: str | os.PathLike = "demo-out", seed: int = 0, episodes_per_fl
 
     ``steps=None`` gives each agent the episodes' time budget (1000 steps, as in the paper).
     """
+    from .agent.policies import POLICIES
     from .agent.run import run_agent
+    from .atomic import write_text_atomic
     from .episodes.make import make_episodes
+    from .episodes.splits import check_episodes_per_floor
+    from .errors import SomgenError
     from .evaluate.run import evaluate
     from .manipulate.variants import manipulate
     from .render.som import render_som
@@ -29,6 +33,14 @@ def demo(out_dir: str | os.PathLike = "demo-out", seed: int = 0, episodes_per_fl
     from .scene.synth import synth_house
     from .som.build import build_som
 
+    # bad settings fail now, not after minutes of building and manipulating
+    check_episodes_per_floor(int(episodes_per_floor))
+    if steps is not None and steps < 1:
+        raise SomgenError(None, f"steps must be positive, got {steps}", "pass --steps 1 or more")
+    unknown = [p for p in policies if p not in POLICIES]
+    if unknown or not policies:
+        raise SomgenError(None, f"unknown policy {unknown[0]!r}" if unknown else "no policy given",
+                          f"use some of {', '.join(POLICIES)}")
     out = Path(out_dir)
     times: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -77,5 +89,5 @@ def demo(out_dir: str | os.PathLike = "demo-out", seed: int = 0, episodes_per_fl
     summary = {"out": str(out), "scene": str(scene), "soms": [str(p) for p in som_paths], "episodes": str(episodes),
                "predictions": {k: str(v) for k, v in runs.items()}, "evaluation": str(out / "evaluation"),
                "renders": [str(p) for p in written], "seconds": times, "results": results}
-    (out / "demo_summary.json").write_text(json.dumps(summary, indent=1, default=str))
+    write_text_atomic(out / "demo_summary.json", json.dumps(summary, indent=1, default=str))
     return summary

@@ -60,6 +60,7 @@ class AgentState:
     radius: float = 0.1
 
     def crop(self, a: np.ndarray) -> np.ndarray:
+        """The ``roi`` part of a full-grid array (a view)."""
         r0, r1, c0, c1 = self.roi
         return a[r0:r1, c0:c1]
 
@@ -73,6 +74,7 @@ class Policy:
         self.queue: list[int] = []
 
     def act(self, t: int, collided: bool) -> int:
+        """The action (``FORWARD``, ``LEFT`` or ``RIGHT``) for step ``t``."""
         raise NotImplementedError
 
     def _turns(self, k: int, direction: int | None = None) -> list[int]:
@@ -124,9 +126,11 @@ class GoalPolicy(Policy):
 
     # ------------------------------------------------------------------ maps
     def seen_roi(self) -> np.ndarray:
+        """ROI bool: cells the agent has observed."""
         return self.state.crop(self.state.mapper.seen)
 
     def occupied_roi(self) -> np.ndarray:
+        """ROI bool: ``B`` of the agent's current map."""
         return self.state.crop(self.state.mapper.occupancy) > 0.5
 
     def frontier(self) -> tuple[np.ndarray, np.ndarray]:
@@ -143,6 +147,7 @@ class GoalPolicy(Policy):
                             borderType=cv2.BORDER_CONSTANT)
 
     def candidates(self, cum: np.ndarray) -> np.ndarray:
+        """Coarse cells that may be a goal: reachable, traversable and not visited before."""
         return np.isfinite(cum) & ~self.visited & self.planner.traversable
 
     def travel_cost(self, cum: np.ndarray) -> np.ndarray:
@@ -158,6 +163,8 @@ class GoalPolicy(Policy):
         return cum + turn / sim.turn * sim.forward_step
 
     def nearest_frontier(self, cum: np.ndarray):
+        """The frontier goal of least travel cost and the centroid of its stale cells (to face on arrival);
+        ``(None, None)`` when no frontier is reachable."""
         frontier, stale = self.frontier()
         cand = self.candidates(cum) & (self.planner.pool(frontier, "sum") >= 2)
         if not cand.any():
@@ -291,7 +298,7 @@ class GoalPolicy(Policy):
         if self.look is not None:
             est = self.state.loc.estimate
             err = wrap_angle(math.atan2(-(self.look[0] - est.x), -(self.look[1] - est.z)) - est.heading)
-            k = int(round(abs(err) / math.radians(10.0)))
+            k = int(round(abs(err) / self.state.loc.sim.turn))
             self.queue = self._turns(k, LEFT if err > 0 else RIGHT)
         self.goal, self.look, self.path = None, None, np.zeros((0, 2))
 
@@ -316,6 +323,7 @@ class FrontierPolicy(GoalPolicy):
     """Nearest reachable frontier: the coverage baseline."""
 
     def select_goal(self, cum):
+        """The nearest reachable frontier."""
         return self.nearest_frontier(cum)
 
 

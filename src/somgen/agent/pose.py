@@ -44,6 +44,7 @@ class ActuationNoise:
         return 0.0, 0.0, float(rng.normal(0.0, math.radians(self.turn_sigma_deg)))
 
     def to_dict(self) -> dict:
+        """The sigmas by field name (recorded in ``run.json``)."""
         return asdict(self)
 
 
@@ -75,13 +76,13 @@ class Localiser:
         self.true, collided = self.sim.move(self.true, action, forward=self.sim.forward_step + df, lateral=dl,
                                             dheading=dh)
         if not collided:
-            self.estimate, _ = _dead_reckon(self.sim, self.estimate, action)
+            self.estimate = _dead_reckon(self.sim, self.estimate, action)
         return collided
 
 
-def _dead_reckon(sim: Simulator, pose: Pose, action: int) -> tuple[Pose, bool]:
+def _dead_reckon(sim: Simulator, pose: Pose, action: int) -> Pose:
     """The commanded motion, without collision checking (the agent does not know the real map)."""
     if action == FORWARD:
         fx, fz = pose.forward_vector()
-        return Pose(pose.x + sim.forward_step * fx, pose.z + sim.forward_step * fz, pose.heading), False
-    return sim.move(pose, action)
+        return Pose(pose.x + sim.forward_step * fx, pose.z + sim.forward_step * fz, pose.heading)
+    return sim.move(pose, action)[0]  # a turn never collides

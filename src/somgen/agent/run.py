@@ -33,10 +33,10 @@ from tqdm import tqdm
 from ..atomic import atomic_path, write_text_atomic
 from ..errors import SomgenError
 from ..grid import MapGrid
-from ..som.io import read_attrs, read_som
+from ..som.io import grid_from_attrs, read_attrs, read_som
 from .mapper import Mapper, expand_snapshots
 from .planner import aligned_roi
-from .policies import POLICIES, PRIOR_WEIGHTS, AgentState, make_policy
+from .policies import POLICIES, PRIOR_WEIGHTS, AgentState, GoalPolicy, make_policy
 from .pose import POSE_MODES, ActuationNoise, Localiser
 from .sensor import VOID, RangeSensor, low_obstacles, sensing_codes
 from .sim import ACTION_NAMES, Pose, Simulator, heading_from_quaternion, outside
@@ -83,6 +83,9 @@ def world_from_soms(gt, m0, where: str | os.PathLike = "") -> World:
                           "give a variant made from this SOM by 'somgen manipulate'")
     box = _content_box(gt, m0)
     r, c = box
+    if r.stop == r.start:
+        raise SomgenError(where, "the SOM and its outdated map have no explorable cell",
+                          "rebuild the SOM with 'somgen build-som'")
     crop = gt.grid.crop(r.start, c.start, r.stop - r.start, c.stop - c.start)
     gt_c, m0_c = (replace(s, data=s.data[box], navigable=s.navigable[box], grid=crop, variant=None)
                   for s in (gt, m0))
@@ -113,7 +116,7 @@ def _snap_start(sim: Simulator, grid: MapGrid, x: float, z: float) -> tuple[floa
         return x, z
     r, c = grid.world_to_cell(x, z)
     r, c = int(np.clip(r, 0, grid.shape[0] - 1)), int(np.clip(c, 0, grid.shape[1] - 1))
-    pad = 40
+    pad = grid.cells_for_length(2.0)
     r0, c0 = max(r - pad, 0), max(c - pad, 0)
     win = sim.blocked[r0:r + pad + 1, c0:c + pad + 1]
     if win.all():
@@ -141,7 +144,7 @@ def run_episode(world: World, start: Pose, policy: str, pose: str = "oracle", st
     sensor = RangeSensor(grid.resolution, sensor_range)
     loc = Localiser(sim, start, pose, noise_rng, noise)
     mapper = Mapper(world.initial)
-    factor = 4
+    factor = GoalPolicy.factor  # the planner's coarse cell: the ROI must be a multiple of it
     srow, scol = grid.world_to_cell(sx, sz)
     pad = int(math.ceil(sensor_range / grid.resolution)) + 2 * factor
     roi = aligned_roi(world.explorable0 | world.explorable, pad, factor, (int(srow), int(scol)))
@@ -217,19 +220,20 @@ def _run_one(task: dict) -> str:
 def _check_pair(som_path: str, variant_path: str) -> None:
     """The outdated map must be a SOM file on the same grid as the ground truth (attributes only)."""
     a, b = read_attrs(som_path), read_attrs(variant_path)
-    same = (a["shape"][:2] == b["shape"][:2] and np.isclose(a["resolution"], b["resolution"])
-            and np.allclose(a["origin_xz"], b["origin_xz"]))
-    if not same:
+    if grid_from_attrs(a) != grid_from_attrs(b):  # the same test as world_from_soms
         raise SomgenError(variant_path, f"grid {b['shape'][:2]} at {list(b['origin_xz'])} differs from its SOM's "
                           f"{a['shape'][:2]} at {list(a['origin_xz'])}", "give a variant made from this SOM by 'somgen manipulate'")
 
 
 def _check_episode(ep: dict, root: Path, source) -> None:
+    """One-line errors for an episode ``run_agent`` could not run: bad id, missing files, bad start or budget."""
     eid = ep.get("episode_id")
     if not isinstance(eid, str) or not _SAFE_ID.match(eid):
         raise SomgenError(source, f"episode id {eid!r} is not a plain string usable as a file name",
                           "write episodes with 'somgen episodes'")
-    info = ep.get("info") or {}
+    info = ep.get("info")
+    if not isinstance(info, dict):
+        raise SomgenError(source, f"episode {eid} has no info", "write episodes with 'somgen episodes'")
     for key in ("som_path", "manipulated_map_path"):
         if not info.get(key):
             raise SomgenError(source, f"episode {eid} has no info.{key}", "write episodes with 'somgen episodes'")
@@ -238,8 +242,17 @@ def _check_episode(ep: dict, root: Path, source) -> None:
                               "pass --data-root (the folder given to 'somgen episodes --soms')")
     _check_pair(str(root / info["som_path"]), str(root / info["manipulated_map_path"]))
     for key, n in (("start_position", 3), ("start_rotation", 4)):
-        if not isinstance(ep.get(key), list) or len(ep[key]) != n:
+        value = ep.get(key)
+        if not (isinstance(value, list) and len(value) == n and all(_is_number(v) for v in value)):
             raise SomgenError(source, f"episode {eid} has no valid {key}", "write episodes with 'somgen episodes'")
+    budget = info.get("time_budget", DEFAULT_BUDGET)
+    if not (_is_number(budget) and budget >= 1):
+        raise SomgenError(source, f"episode {eid} has info.time_budget {budget!r}, not a positive number of steps",
+                          "write episodes with 'somgen episodes --time-budget'")
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int | None = None, seed: int = 0,

@@ -89,15 +89,17 @@ class RangeSensor:
 
     @property
     def n_rays(self) -> int:
+        """Rays per scan."""
         return len(self.angles)
 
     @property
     def n_samples(self) -> int:
+        """Samples per ray, the agent's own cell included."""
         return len(self.distances)
 
     def sample_cells(self, grid: MapGrid, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
         """``(R, N)`` integer (row, col) of every ray sample from ``pose``."""
-        key = (pose.x, pose.z, pose.heading, id(grid))
+        key = (pose.x, pose.z, pose.heading, grid)
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
         a = pose.heading + self.angles

@@ -36,6 +36,7 @@ class Pose:
         return -math.sin(self.heading), -math.cos(self.heading)
 
     def as_tuple(self) -> tuple[float, float, float]:
+        """``(x, z, heading)``, the row layout of the trajectory files."""
         return self.x, self.z, self.heading
 
 

@@ -39,11 +39,16 @@ def dominant_class(som: SOM) -> np.ndarray:
     return cls
 
 
+def display_colors(som: SOM) -> np.ndarray:
+    """``(C, 3)`` class colours as drawn: near-white ones (e.g. mpcat40 'void') turn grey to stay visible."""
+    colors = som.preset.colors.copy()
+    colors[colors.min(axis=1) >= _WHITE_LIKE] = (200, 200, 200)
+    return colors
+
+
 def class_image(som: SOM, show_navigable: bool = False) -> np.ndarray:
     """``(H, W, 3)`` uint8: obstacle cells in their class colour, explorable free space light grey."""
-    colors = som.preset.colors.copy()
-    light = colors.min(axis=1) >= _WHITE_LIKE  # e.g. mpcat40 'void' is white: draw it visible
-    colors[light] = (200, 200, 200)
+    colors = display_colors(som)
     img = np.broadcast_to(UNEXPLORED, som.shape + (3,)).copy()
     img[som.explorable] = EXPLORABLE
     if show_navigable:
@@ -105,8 +110,8 @@ def _with_legend(panels: list[tuple[str, Image.Image]], entries: list[tuple[str,
 def _legend_entries(som: SOM) -> list[tuple[str, tuple[int, int, int]]]:
     cls = dominant_class(som)
     present = np.unique(cls[cls >= 0])
-    colors = som.preset.colors
-    entries = [(som.preset.names[i], tuple(200 if colors[i].min() >= _WHITE_LIKE else int(v) for v in colors[i])) for i in present]
+    colors = display_colors(som)
+    entries = [(som.preset.names[i], tuple(int(v) for v in colors[i])) for i in present]
     return entries + [("explorable (free)", tuple(EXPLORABLE)), ("unexplored", (255, 255, 255))]
 
 

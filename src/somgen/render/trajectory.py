@@ -50,6 +50,11 @@ def trajectory_image(som: SOM, trajectory, prediction=None, scale: int = 2, crop
                      show_estimate: bool = True) -> Image.Image:
     """The render as a PIL image (see the module docstring)."""
     traj = _load_npz(trajectory, "trajectory", ("true_pose",))
+    true_pose = np.asarray(traj["true_pose"])
+    if true_pose.ndim != 2 or true_pose.shape[1] != 3 or len(true_pose) == 0 or true_pose.dtype.kind not in "fiu":
+        raise SomgenError(None if isinstance(trajectory, Mapping) else trajectory,
+                          f"true_pose is {true_pose.dtype} {true_pose.shape}, expected (T + 1, 3) numbers",
+                          "give a file written by 'somgen agent'")
     img = np.broadcast_to(UNEXPLORED, som.shape + (3,)).copy()
     img[som.explorable] = EXPLORABLE
     if prediction is not None:
@@ -71,11 +76,14 @@ def trajectory_image(som: SOM, trajectory, prediction=None, scale: int = 2, crop
         r, c = som.grid.world_to_continuous(poses[:, 0], poses[:, 1])
         return list(zip(((c - c0) * scale).tolist(), ((r - r0) * scale).tolist()))
 
-    true_pts = pixels(np.asarray(traj["true_pose"], dtype=np.float64))
+    true_pts = pixels(true_pose.astype(np.float64))
     width = max(scale, 1)
     if show_estimate and "estimated_pose" in traj:
         est = np.asarray(traj["estimated_pose"], dtype=np.float64)
-        if not np.allclose(est, traj["true_pose"]):
+        if est.shape != true_pose.shape:
+            raise SomgenError(None if isinstance(trajectory, Mapping) else trajectory,
+                              f"estimated_pose is {est.shape}, true_pose {true_pose.shape}", "give a file written by 'somgen agent'")
+        if not np.allclose(est, true_pose):
             draw.line(pixels(est), fill=ESTIMATED_PATH, width=width)
     if len(true_pts) > 1:
         draw.line(true_pts, fill=TRUE_PATH, width=width)
@@ -93,11 +101,15 @@ def _som_of_trajectory(trajectory, episodes, data_root) -> SOM:
     from ..episodes.io import read_episodes, resolve_data_root
 
     traj = _load_npz(trajectory, "trajectory", ("meta",))
-    rel = json.loads(str(traj["meta"]))["som_path"]
+    where = None if isinstance(trajectory, Mapping) else trajectory
+    try:
+        rel = json.loads(str(traj["meta"]))["som_path"]
+    except (ValueError, KeyError, TypeError):
+        raise SomgenError(where, "its meta does not name the episode's som_path",
+                          "pass the SOM, or give a trajectory written by 'somgen agent'") from None
     if data_root is None:
         if episodes is None:
-            raise SomgenError(None if isinstance(trajectory, Mapping) else trajectory,
-                              "no SOM given for the trajectory", "pass the SOM, or the episode file / data root")
+            raise SomgenError(where, "no SOM given for the trajectory", "pass the SOM, or the episode file / data root")
         data_root = resolve_data_root(episodes, read_episodes(episodes))
     return read_som(Path(data_root) / rel)
 

@@ -6,6 +6,7 @@ import os
 import cv2
 import numpy as np
 
+from ..manipulate.objects import tau_threshold
 from .io import read_som
 
 
@@ -14,7 +15,7 @@ def summarise_som(path: str | os.PathLike, tau: float = 0.5) -> dict:
     som = read_som(path)
     cell_area = som.grid.resolution ** 2
     explorable = som.explorable
-    thr = int(np.ceil(tau * 255))
+    thr = tau_threshold(tau)
     classes = []
     for c, spec in enumerate(som.preset.classes):
         mask = (som.data[..., c] >= thr).astype(np.uint8)

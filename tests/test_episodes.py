@@ -381,3 +381,49 @@ def test_start_mask_at_the_map_edge():
     mask = start_mask(nav, MapGrid(0.0, 0.0, 0.05, nav.shape), 0.2)
     np.testing.assert_array_equal(mask, brute_force_mask(nav, 4))
     assert mask[4:21, 4:26].sum() == mask.sum() and mask[12, 17] and not mask[12, 15] and not mask[3, 15]
+
+
+@pytest.mark.parametrize("episodes", [[1], [{"episode_id": "a", "info": [1]}], "x"])
+def test_malformed_episode_file_is_a_one_line_error(tmp_path, episodes):
+    path = tmp_path / "e.json.gz"
+    with gzip.open(path, "wt", encoding="utf-8") as f:
+        json.dump({"episodes": episodes}, f)
+    with pytest.raises(SomgenError, match="e.json.gz"):
+        read_episodes(path)
+
+
+def test_episode_without_info_names_the_missing_som_path(tmp_path):
+    with pytest.raises(SomgenError, match="info.som_path"):
+        resolve_data_root(tmp_path / "e.json.gz", [{"episode_id": "a", "info": None}])
+
+
+def test_variant_of_another_index_or_grid_is_refused(tmp_path):
+    from somgen.episodes.floor import check_variant
+
+    folder = write_floor(tmp_path, "s", 0, variants=2).parent
+    check_variant(folder / "variant_01.h5", 1, (40, 50))
+    with pytest.raises(SomgenError, match="is not variant 0"):
+        check_variant(folder / "variant_01.h5", 0, (40, 50))
+    with pytest.raises(SomgenError, match="differs from its SOM"):
+        check_variant(folder / "variant_01.h5", 1, (40, 51))
+
+
+@pytest.mark.parametrize("content", [False, True])
+def test_a_failed_run_leaves_the_previous_output_intact(custom_root, tmp_path, monkeypatch, content):
+    import somgen.episodes.make as make
+
+    out = tmp_path / "e.json.gz"
+    make_episodes("custom", custom_root, out, progress=False, content=content)
+    before = sorted((p.relative_to(tmp_path).as_posix(), p.read_bytes()) for p in tmp_path.rglob("*") if p.is_file())
+    real = make._scene_task
+
+    def fail_on_beta(args):
+        if args[0] == "beta":
+            raise SomgenError("beta", "broken scene")
+        return real(args)
+
+    monkeypatch.setattr(make, "_scene_task", fail_on_beta)
+    with pytest.raises(SomgenError, match="broken scene"):
+        make_episodes("custom", custom_root, out, seed=1, progress=False, content=content, overwrite=True)
+    after = sorted((p.relative_to(tmp_path).as_posix(), p.read_bytes()) for p in tmp_path.rglob("*") if p.is_file())
+    assert after == before and sorted(p.name for p in tmp_path.iterdir()) == sorted({b[0].split("/")[0] for b in before})

@@ -310,3 +310,22 @@ def test_window_obstacles_threshold_matches_occupancy():
     full = (slice(0, 6), slice(0, 9))
     np.testing.assert_array_equal(window_obstacles(som, full), som.obstacles())
     assert 0 < som.obstacles().sum() < som.obstacles().size
+
+
+def test_an_evaluation_without_snapshots_removes_stale_curves(dataset, tmp_path):
+    root, ep_file, agent, oracle = dataset
+    evaluate(agent, ep_file, tmp_path, progress=False)
+    assert (tmp_path / "curves.csv").is_file() and (tmp_path / "curves.png").is_file()
+    summary = evaluate(oracle, ep_file, tmp_path, progress=False)        # the oracle run has no snapshots
+    assert summary["curves"] == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["per_episode.csv", "summary.json", "table.md"]
+
+
+def test_window_obstacles_does_not_wrap_for_many_classes():
+    from types import SimpleNamespace
+
+    data = np.zeros((1, 2, 259), np.uint8)
+    data[0, 0, :257] = 255
+    data[0, 0, 257] = 1            # channel sum 65536: 0 in uint16
+    fake = SimpleNamespace(data=data, num_classes=258)
+    np.testing.assert_array_equal(window_obstacles(fake, (slice(0, 1), slice(0, 2))), [[True, False]])

@@ -471,3 +471,28 @@ def test_moves_stay_in_their_room_unless_asked(home):
                     sides[same_room].add(op["bbox_after"][1] >= 82)
     assert sides[True] == {False}                                # never past the wall with the door
     assert sides[False] == {False, True}
+
+
+def test_rotate_false_keeps_every_move_unrotated(home):
+    rates = {"per_class": {"chair": 1.0, "bed": 1.0}, "removal": 0.0, "displacement": 0.0, "move_fraction": 1.0}
+    turns = {}
+    for rotate in (True, False):
+        model = prepare_floor(home, placement={"rotate": rotate})
+        turns[rotate] = {op["rotation_k"] for k in range(8)
+                         for op in make_variant(model, k, 0, rates=rates).som.variant.ops if op["action"] == "moved"}
+    assert turns[False] == {0}
+    assert turns[True] - {0}                                       # with rotation allowed, some move turns
+
+
+def test_in_memory_som_needs_at_least_one_variant(home):
+    with pytest.raises(SomgenError, match="at least 1"):
+        somgen.manipulate(home, variants=0, progress=False)
+
+
+@pytest.mark.parametrize("names", ["door", 5, ["door", 3]])
+def test_keepout_classes_must_be_a_list_of_names(names):
+    from somgen.manipulate.placement import load_placement
+
+    with pytest.raises(SomgenError, match="keepout_classes must be a list"):
+        load_placement({"keepout_classes": names})
+    assert load_placement({"keepout_classes": ["door"]}).keepout_classes == ("door",)

@@ -25,6 +25,11 @@ def _load_json_gz(path: Path) -> dict:
                           "give a .json.gz written by 'somgen episodes'") from None
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
         raise SomgenError(path, "has no 'episodes' list", "give a .json.gz written by 'somgen episodes'")
+    bad = next((i for i, ep in enumerate(data["episodes"])
+                if not isinstance(ep, dict) or not isinstance(ep.get("info") or {}, dict)), None)
+    if bad is not None:
+        raise SomgenError(path, f"episode {bad} is not a mapping with an 'info' mapping",
+                          "give a .json.gz written by 'somgen episodes'")
     return data
 
 
@@ -50,7 +55,7 @@ def resolve_data_root(episodes_file: str | os.PathLike, episodes: list[dict],
     """The folder that ``info.som_path`` is relative to (checked on the first episode)."""
     if not episodes:
         raise SomgenError(episodes_file, "contains no episodes", "write episodes with 'somgen episodes'")
-    rel = episodes[0].get("info", {}).get("som_path")
+    rel = (episodes[0].get("info") or {}).get("som_path")
     if not rel:
         raise SomgenError(episodes_file, "episode has no info.som_path", "write episodes with 'somgen episodes'")
     if data_root is not None:

@@ -17,6 +17,7 @@ from typing import Iterator
 from tqdm import tqdm
 
 from ..errors import SomgenError
+from ..som.io import read_attrs
 from . import floor as floor_io
 from .sample import floor_rng, sample_starts, start_mask
 from .splits import MIN_PER_FLOOR, SPLIT_NAMES, check_episodes_per_floor, floor_counts, load_split
@@ -46,12 +47,15 @@ class FloorJob:
 
 @dataclass(frozen=True)
 class Plan:
+    """A split's work: its dataset and habitat folder names and, per scene, the floors to sample."""
+
     dataset: str
     folder: str
     scenes: list[tuple[str, list[FloorJob]]]
 
     @property
     def num_episodes(self) -> int:
+        """Episodes the split file will hold."""
         return sum(j.count for _, jobs in self.scenes for j in jobs)
 
 
@@ -88,7 +92,7 @@ def _custom_floor(som: Path) -> int:
     m = _FLOOR_DIR.match(som.parent.name)
     if m:
         return int(m.group(1))
-    index = floor_io.read_attrs(som).get("floor_index")
+    index = read_attrs(som).get("floor_index")
     if index is None:
         raise SomgenError(som, "its folder is not floor_<k> and it has no floor_index attribute",
                           "lay SOMs out as <scene>/floor_<k>/som.h5")

@@ -49,10 +49,12 @@ class Split:
 
     @property
     def num_floors(self) -> int:
+        """Floors listed in the table."""
         return sum(len(s.floors) for s in self.scans)
 
     @property
     def num_episodes(self) -> int:
+        """Sum of the rows' episodes."""
         return sum(s.episodes for s in self.scans)
 
     @property

@@ -107,7 +107,6 @@ class SplitWriter:
     def __init__(self, out: Path, content: bool) -> None:
         self.out, self.content = Path(out), content
         self._stack = contextlib.ExitStack()
-        self._count = 0
         if content:
             self.out.parent.mkdir(parents=True, exist_ok=True)
             self._tmpdir = Path(tempfile.mkdtemp(prefix=".content.", dir=self.out.parent))
@@ -123,7 +122,6 @@ class SplitWriter:
             (self._tmpdir / f"{scene}.json.gz").write_bytes(member)
         else:
             self._file.write(member)
-        self._count += 1
 
     def __enter__(self) -> "SplitWriter":
         return self
@@ -134,11 +132,10 @@ class SplitWriter:
             return
         if self.content:
             self._commit_content()
-            self._stack.close()
         else:
             self._file.write(compress(TAIL))
             self._file.close()
-            self._stack.close()
+        self._stack.close()
 
     def _commit_content(self) -> None:
         folder = self.out.parent / "content"

@@ -46,6 +46,7 @@ class Prediction:
 
     @property
     def has_snapshots(self) -> bool:
+        """True if the file held ``steps``/``occupancy_steps``/``seen_steps`` (for the curves)."""
         return self.steps is not None
 
 

@@ -65,6 +65,7 @@ def run_summary(rows: list[dict]) -> dict:
 
 
 def write_summary(path: Path, summary: dict) -> None:
+    """``summary.json`` (atomic; keys in insertion order)."""
     write_text_atomic(path, json.dumps(summary, indent=1, sort_keys=False) + "\n")
 
 

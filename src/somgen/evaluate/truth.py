@@ -41,7 +41,7 @@ def window_obstacles(som: SOM, window: tuple[slice, slice]) -> np.ndarray:
     Equal to ``som.obstacles()[window]`` without the float copy of the whole ``(H, W, C)`` map.
     """
     data = som.data[window[0], window[1], : som.num_classes]
-    return data.sum(axis=-1, dtype=np.uint16) >= 128
+    return data.sum(axis=-1, dtype=np.uint32) >= 128  # uint16 would wrap for presets of > 257 classes
 
 
 @lru_cache(maxsize=2)

@@ -46,14 +46,17 @@ class SomObject:
 
     @property
     def key(self) -> tuple[int, int]:
+        """``(class_index, instance_id)``: unique on a floor."""
         return (self.class_index, self.instance_id)
 
     @property
     def area(self) -> int:
+        """Number of cells."""
         return int(self.mask.sum())
 
     @property
     def slices(self) -> tuple[slice, slice]:
+        """Map (rows, cols) slices of ``bbox``."""
         r0, c0, r1, c1 = self.bbox
         return slice(r0, r1), slice(c0, c1)
 

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from ..errors import SomgenError
 from ..textfiles import dataclass_from_mapping
 from ..presets import Preset
 from .objects import SomObject
@@ -67,6 +68,7 @@ class PlacementConfig:
             raise ValueError("max_tries must be at least 1")
 
     def to_dict(self) -> dict:
+        """JSON-ready fields (recorded in every variant and the floor summary)."""
         d = asdict(self)
         d["keepout_classes"] = list(self.keepout_classes)
         return d
@@ -75,7 +77,11 @@ class PlacementConfig:
 def load_placement(cfg: "PlacementConfig | dict | None") -> PlacementConfig:
     """A :class:`PlacementConfig` from None (defaults), an instance or a mapping of its fields."""
     if isinstance(cfg, dict) and "keepout_classes" in cfg:
-        cfg = {**cfg, "keepout_classes": tuple(cfg["keepout_classes"])}
+        names = cfg["keepout_classes"]
+        if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) for n in names):
+            raise SomgenError(None, f"placement keepout_classes must be a list of class names, got {names!r}",
+                              "write e.g. keepout_classes: [door, stairs] (see docs/manipulate.md)")
+        cfg = {**cfg, "keepout_classes": tuple(names)}
     return dataclass_from_mapping(PlacementConfig, cfg, "placement", "see docs/manipulate.md")
 
 
@@ -195,6 +201,7 @@ class Workspace:
         return old
 
     def restore(self, channel: int, row: int, col: int, old: np.ndarray) -> None:
+        """Undo a :meth:`paste`: put back the values it returned."""
         h, w = old.shape
         self.data[row:row + h, col:col + w, channel] = old
         self._refresh(row, col, row + h, col + w)
@@ -279,8 +286,8 @@ class Workspace:
             for i in rng.permutation(top.size)[: cfg.max_tries - tries]:
                 tries += 1
                 r, c = int(top[i]), int(left[i])
-                region = placeable[r - cl:r - cl + kh, c - cl:c - cl + kw]
-                if region.shape != kernel.shape or np.any((kernel > 0) & (region < 0.5)):
+                under = placeable[r - cl:r - cl + kh, c - cl:c - cl + kw]
+                if under.shape != kernel.shape or np.any((kernel > 0) & (under < 0.5)):
                     rejected[NO_FREE_PLACE] += 1
                     continue
                 if box_overlap_iou((bbox[0], bbox[1]), mask, (r, c), mk) >= cfg.iou_max:

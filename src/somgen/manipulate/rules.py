@@ -63,11 +63,13 @@ class ChangeRates:
             raise ValueError("on_no_place must be 'remove' or 'leave'")
 
     def probability(self, obj: SomObject) -> float:
+        """Change probability of ``obj``: its class's ``per_class`` rate, else its action group's."""
         if obj.class_name in self.per_class:
             return float(self.per_class[obj.class_name])
         return self.removal if obj.action == "removal" else self.displacement
 
     def to_dict(self) -> dict:
+        """JSON-ready fields (recorded in every variant and the floor summary)."""
         return asdict(self)
 
 

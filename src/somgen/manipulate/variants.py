@@ -43,6 +43,7 @@ DEFAULT_MIN_AREA = 16
 
 
 def variant_name(k: int) -> str:
+    """File name of variant ``k`` of a floor: ``variant_00.h5`` ..."""
     return f"variant_{k:02d}.h5"
 
 
@@ -74,14 +75,22 @@ class FloorModel:
 
     @property
     def scene_id(self) -> str:
+        """The SOM's ``scene_id`` attribute ("" if absent): part of every variant's random-stream identity."""
         return str(self.som.meta.get("scene_id", ""))
 
     @property
     def floor_index(self) -> int:
+        """The SOM's ``floor_index`` attribute (0 if absent): part of every variant's random-stream identity."""
         return int(self.som.meta.get("floor_index", 0))
 
     def objects_per_class(self) -> dict[str, int]:
+        """Number of objects per class name (for the floor summary)."""
         return dict(sorted(Counter(o.class_name for o in self.objects).items()))
+
+
+def _check_variant_count(variants: int) -> None:
+    if int(variants) < 1:
+        raise SomgenError(None, f"--variants must be at least 1, got {variants}", "ask for 1 or more variants")
 
 
 def _check_objects_settings(tau: float, min_area_cells: int) -> None:
@@ -346,11 +355,10 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
                      progress: bool = True, keep: bool = False) -> dict:
     """Write ``variant_XX.h5`` files and a summary for each SOM file; the engine of the CLI and of ``manipulate``.
 
-    Returns ``{"floors": [summary, ...], "timings": {...}, "variants": {(floor, k): SOM}}`` (SOMs only
-    with ``keep`` and ``jobs == 1``).
+    Returns ``{"floors": [summary, ...], "timings": {...}, "variants": {(floor, k): SOM}, "paths": [[variant
+    path, ...] per floor]}`` (SOMs only with ``keep`` and ``jobs == 1``).
     """
-    if variants < 1:
-        raise SomgenError(None, f"--variants must be at least 1, got {variants}", "ask for 1 or more variants")
+    _check_variant_count(variants)
     _check_objects_settings(tau, min_area_cells)
     s = _Settings(int(variants), int(seed), float(tau), int(min_area_cells), load_rates(rates).to_dict(),
                   load_placement(placement).to_dict())
@@ -478,6 +486,7 @@ def manipulate(som, variants: int = 10, seed: int = 0, out_dir=None, tau: float 
     if som.variant is not None:
         raise SomgenError(None, f"the SOM is a manipulated variant (variant_index {som.variant.variant_index})",
                           "give the floor's som.h5")
+    _check_variant_count(variants)
     model = prepare_floor(som, tau, min_area_cells, placement)
     out, seen = [], set()
     for k in tqdm(range(variants), desc="manipulate", unit="variant", disable=not progress):

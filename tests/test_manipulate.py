@@ -12,7 +12,8 @@ import somgen
 from somgen import SOM, MapGrid, load_preset, write_som
 from somgen.errors import SomgenError
 from somgen.manipulate.objects import find_objects, label_channel, tau_threshold
-from somgen.manipulate.placement import PlacementConfig, Workspace, disk, grown_footprint, keepout_mask, obstacles
+from somgen.manipulate.placement import PlacementConfig, Workspace, disk, grown_footprint, keepout_mask
+from somgen.som.container import obstacle_mask as obstacles
 from somgen.manipulate.rules import ChangeRates, plan_changes
 from somgen.manipulate.variants import make_variant, prepare_floor, variant_rng
 

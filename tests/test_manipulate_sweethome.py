@@ -7,7 +7,8 @@ import pytest
 import somgen
 from conftest import SWEETHOME
 from somgen.manipulate.objects import find_objects
-from somgen.manipulate.placement import PlacementConfig, grown_footprint, keepout_mask, obstacles
+from somgen.manipulate.placement import PlacementConfig, grown_footprint, keepout_mask
+from somgen.som.container import obstacle_mask as obstacles
 from test_manipulate import replay, split_pieces
 
 CFG = PlacementConfig()

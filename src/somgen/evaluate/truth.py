@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SomgenError
-from ..som.container import SOM
+from ..som.container import SOM, obstacle_mask
 from ..som.io import read_som, read_variant_diff
 from .metrics import ChangeTruth, explorable_window
 
@@ -40,8 +40,7 @@ def window_obstacles(som: SOM, window: tuple[slice, slice]) -> np.ndarray:
 
     Equal to ``som.obstacles()[window]`` without the float copy of the whole ``(H, W, C)`` map.
     """
-    data = som.data[window[0], window[1], : som.num_classes]
-    return data.sum(axis=-1, dtype=np.uint32) >= 128  # uint16 would wrap for presets of > 257 classes
+    return obstacle_mask(som.data[window[0], window[1]], som.num_classes)
 
 
 @lru_cache(maxsize=2)

@@ -20,6 +20,7 @@ from scipy import ndimage
 from ..errors import SomgenError
 from ..textfiles import dataclass_from_mapping
 from ..presets import Preset
+from ..som.container import obstacle_mask
 from .objects import SomObject
 
 #: Rejection reasons counted in ops records and the floor summary.
@@ -128,11 +129,6 @@ def room_of(rooms: np.ndarray, box: tuple[int, int, int, int], mask: np.ndarray)
     return int(np.bincount(labels).argmax()) if labels.size else 0
 
 
-def obstacles(data: np.ndarray, num_classes: int) -> np.ndarray:
-    """``B(occupancy)`` of uint8 SOM data: ``sum_c p_c > 0.5``, i.e. channel sum > 127.5 in uint8 units."""
-    return data[..., :num_classes].sum(axis=-1, dtype=np.uint32) > 127
-
-
 def box_overlap_iou(a_box, a_mask: np.ndarray, b_box, b_mask: np.ndarray) -> float:
     """IoU of two footprints given as (row0, col0, ...) boxes with cropped masks."""
     r0, c0 = max(a_box[0], b_box[0]), max(a_box[1], b_box[1])
@@ -177,13 +173,13 @@ class Workspace:
         self.keepout = keepout
         self.cfg = cfg
         self.res = resolution
-        self.obstacle = obstacles(data, num_classes) if obstacle is None else obstacle.copy()
+        self.obstacle = obstacle_mask(data, num_classes) if obstacle is None else obstacle.copy()
         self.clearance = int(round(cfg.clearance_m / resolution))
         self._agent = disk(int(round(cfg.agent_radius_m / resolution)))
 
     # ------------------------------------------------------------ editing
     def _refresh(self, r0: int, c0: int, r1: int, c1: int) -> None:
-        self.obstacle[r0:r1, c0:c1] = obstacles(self.data[r0:r1, c0:c1], self.C)
+        self.obstacle[r0:r1, c0:c1] = obstacle_mask(self.data[r0:r1, c0:c1], self.C)
 
     def clear(self, channel: int, row: int, col: int, mask: np.ndarray) -> None:
         """Set ``channel`` to 0 on the cells of ``mask`` placed with its top-left at (row, col)."""

@@ -28,11 +28,11 @@ from tqdm import tqdm
 
 from ..atomic import write_text_atomic
 from ..errors import SomgenError
-from ..som.container import SOM, VariantInfo
+from ..som.container import SOM, VariantInfo, obstacle_mask
 from ..som.io import read_attrs, read_som, write_som
 from .objects import SomObject, content_bbox, find_objects, tau_threshold
 from .placement import (PlacementConfig, Placement, Workspace, keepout_mask, load_placement, object_patch,
-                        obstacles, room_labels, room_of)
+                        room_labels, room_of)
 from .rules import MOVABLE_ACTIONS, ChangeRates, dependents, load_rates, plan_changes
 
 log = logging.getLogger("somgen")
@@ -118,7 +118,7 @@ def prepare_floor(som: SOM, tau: float = 0.5, min_area_cells: int = DEFAULT_MIN_
     thr = tau_threshold(tau)
     keepout = keepout_mask(data, som.preset, cfg, thr, som.grid.resolution)
     rooms = room_labels(data, som.preset, keepout) if cfg.same_room else None
-    model = FloorModel(som, objects, crop, keepout, obstacles(data, som.num_classes), tau, min_area_cells, cfg,
+    model = FloorModel(som, objects, crop, keepout, obstacle_mask(data, som.num_classes), tau, min_area_cells, cfg,
                        rooms=rooms)
     model.label_s = time.perf_counter() - t0
     return model

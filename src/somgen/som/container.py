@@ -25,6 +25,15 @@ def binarise(p: np.ndarray) -> np.ndarray:
     return p > 127 if p.dtype == np.uint8 else p > 0.5
 
 
+def obstacle_mask(data: np.ndarray, num_classes: int) -> np.ndarray:
+    """``B(occupancy)`` of uint8 SOM data (any window of it): ``sum_c round(255 p_c) > 127``.
+
+    The same as ``occupancy > 0.5`` without a float copy of the map; the sum is uint32 so presets of any
+    size cannot wrap.
+    """
+    return data[..., :num_classes].sum(axis=-1, dtype=np.uint32) > 127
+
+
 @dataclass
 class VariantInfo:
     """What makes a SOM a manipulated variant: its index, seed, original, changes and diff."""
@@ -115,4 +124,4 @@ class SOM:
 
     def obstacles(self) -> np.ndarray:
         """``(H, W)`` bool ``B(occupancy)``."""
-        return self.occupancy() > 0.5
+        return obstacle_mask(self.data, self.num_classes)

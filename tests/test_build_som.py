@@ -349,3 +349,48 @@ def test_real_sweet_home_3d_home(shared_data, tmp_path):
     assert 20 < som.explorable.sum() * som.grid.resolution ** 2 < 40  # a 37 m2 studio
     report = json.loads((tmp_path / "out" / "studio" / "build_report.json").read_text())
     assert report["form"] == "named-nodes" and report["faces_per_class"]["bed"] > 0
+
+
+def test_map_size_and_cli_options():
+    from somgen.som.build import map_size_option, parse_cli_options, scene_name
+
+    for text, size in (("auto", "auto"), (None, "auto"), (" MP3D ", "mp3d"), ("gibson", "gibson"), ("300", 300),
+                       (300, 300), (np.int64(7), 7)):
+        assert map_size_option(text) == size
+    for bad in ("huge", "0", "-5", 0, -3, 2.5, True):
+        with pytest.raises(SomgenError, match="--map-size"):
+            map_size_option(bad)
+    assert parse_cli_options("2001", "0, 90", "24x16") == {"map_size": 2001, "headings": (0.0, 90.0),
+                                                           "width": 24, "height": 16}
+    for args, option in ((("auto", "0,x", "8x8"), "--headings"), (("auto", "0", "8"), "--image-size"),
+                         (("auto", "0", "0x8"), "--image-size")):
+        with pytest.raises(SomgenError, match=option):
+            parse_cli_options(*args)
+    assert [scene_name(p) for p in ("a/x.semantic.glb", "x_semantic.ply", "x.SEMANTIC.TXT", "x.glb")] == ["x"] * 4
+
+
+@pytest.mark.parametrize("kwargs, what", [({"resolution": 0.0}, "--resolution"), ({"map_size": "huge"}, "--map-size"),
+                                          ({"h_max": 0.1}, "h_obstacle <= h_max"), ({"lattice_step": 0.0}, "lattice"),
+                                          ({"max_depth": -1.0}, "max_depth")])
+def test_bad_settings_fail_before_the_scene_is_read(tmp_path, kwargs, what):
+    """Each is a one-line SomgenError raised before loading (the scene does not even exist)."""
+    with pytest.raises(SomgenError, match=what) as err:
+        build_som(tmp_path / "missing.glb", tmp_path / "out", progress=False, **kwargs)
+    assert "missing.glb" not in str(err.value)
+
+
+def test_scene_id_and_vote_window(tmp_path):
+    from somgen import MapGrid
+    from somgen.som.build import MARGIN, scene_id, vote_window
+
+    scene = tmp_path / "data" / "mp3d" / "abc" / "abc.glb"
+    assert scene_id(scene) == "abc/abc.glb"
+    assert scene_id(scene, tmp_path / "data") == "mp3d/abc/abc.glb"
+    with pytest.raises(SomgenError, match="scene root"):
+        scene_id(scene, tmp_path / "elsewhere")
+    grid = MapGrid(0.0, 0.0, 0.05, (200, 200))  # 10 m x 10 m
+    window, (rs, cs) = vote_window(grid, (2.0, 3.0, 4.0, 5.0))
+    assert MARGIN == 1.0 and (rs, cs) == (slice(40, 121), slice(20, 101))  # rows follow z, columns x
+    assert window == grid.crop(40, 20, 81, 81)
+    window, (rs, cs) = vote_window(grid, (-5.0, -5.0, 20.0, 20.0))  # clipped to the grid
+    assert window == grid and (rs, cs) == (slice(0, 200), slice(0, 200))

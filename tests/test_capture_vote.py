@@ -211,3 +211,15 @@ def test_block_constants_do_not_depend_on_the_first_batch(room_views):
     np.testing.assert_array_equal(out[0][0], out[1][0])
     np.testing.assert_array_equal(out[0][1], out[1][1])
     assert out[0][0].max() >= 2
+
+
+@pytest.mark.parametrize("n", [0, 7, 5000])  # below and above the bincount threshold (len(target) / 8)
+def test_add_counts_equals_bincount(n):
+    from somgen.capture.vote import _add_counts
+
+    rng = np.random.default_rng(n)
+    index = rng.integers(0, 1000, n)
+    target = rng.integers(0, 5, 1000).astype(np.uint16)
+    expected = target + np.bincount(index, minlength=1000)
+    _add_counts(target, index)
+    np.testing.assert_array_equal(target, expected)

@@ -212,3 +212,13 @@ def test_all_forms_give_the_same_navigable_area(tmp_path, synth_house_two_storey
     for k in range(2):
         masks = [navigable_mask(m, find_floors(m)[k], grid) for m in forms]
         assert all((m == masks[0]).all() for m in masks[1:]), k
+
+
+def test_clearance_kernel_blocks_cells_closer_than_the_radius():
+    from somgen.scene.navigable import clearance_kernel
+
+    assert clearance_kernel(0.5).tolist() == [[1]]
+    assert clearance_kernel(1.0).tolist() == [[1] * 3] * 3  # a diagonal neighbour's square is 0.71 cells away
+    five = np.ones((5, 5), np.uint8)
+    five[[0, 0, 4, 4], [0, 4, 0, 4]] = 0  # the corners' squares are 2.12 cells away, the rest at most 1.58
+    np.testing.assert_array_equal(clearance_kernel(R / 0.05), five)

@@ -239,3 +239,18 @@ def test_sloping_wall_with_a_window():
     assert top(150) == pytest.approx(225) and top(250) == pytest.approx(175)
     assert triangles_in_box(v, f, [150.5, 50.5, -6], [249.5, 149.5, 6]) == 0
     assert triangles_in_box(v, f, [150.5, 0.5, -6], [249.5, 49.5, 6]) > 0  # the sill under it
+
+
+@pytest.mark.parametrize("xml, what", [
+    (b'<home><wall xStart="a" yStart="0" xEnd="100" yEnd="0"/></home>', "<wall> xStart='a' is not a number"),
+    (b'<home><wall yStart="0" xEnd="100" yEnd="0"/></home>', "<wall> without xStart"),
+    (b'<home><room><point x="0" y="0"/><point x="1"/><point x="1" y="1"/></room></home>', "<point> without y"),
+    (b'<home><level id="l" elevationIndex="first"/></home>', "elevationIndex"),
+    (b'<home><pieceOfFurniture name="x" color="red"/></home>', "malformed"),
+])
+def test_malformed_home_is_a_clear_error(tmp_path, xml, what):
+    path = tmp_path / "Home.xml"
+    path.write_bytes(xml)
+    with pytest.raises(SomgenError, match=what) as err:
+        import_sweethome3d(path, tmp_path / "out.glb", progress=False)
+    assert str(err.value).startswith(str(path)) and not (tmp_path / "out.glb").exists()

@@ -81,4 +81,6 @@ def test_end_to_end_manipulate_episodes_agent_evaluate(studio, tmp_path):
     preds = run_agent(episodes, "frontier", tmp_path / "pred", steps=40, progress=False, data_root=root / "soms")
     assert len(list(preds.glob("*.npz"))) == 10
     result = evaluate(preds, episodes, tmp_path / "eval", data_root=root / "soms", progress=False)
-    assert (tmp_path / "eval" / "summary.json").is_file() and result
+    assert json.loads((tmp_path / "eval" / "summary.json").read_text()) == json.loads(json.dumps(result))
+    (run,) = result["runs"].values()
+    assert result["num_episodes"] == 10 and run["episodes"] == 10 and run["missing"] == 0

@@ -46,6 +46,10 @@ class CaptureSettings:
             raise ValueError("at least one heading is needed")
         if not self.max_depth > 0:
             raise ValueError(f"max_depth must be positive, got {self.max_depth}")
+        if not self.lattice_step > 0:
+            raise ValueError(f"lattice step must be positive, got {self.lattice_step}")
+        if not self.h_min <= self.h_obstacle <= self.h_max:
+            raise ValueError(f"need h_min <= h_obstacle <= h_max, got {self.h_min}, {self.h_obstacle}, {self.h_max}")
 
     @property
     def camera(self) -> PinholeCamera:

@@ -104,7 +104,6 @@ class VoteAccumulator:
         self.n_obs = np.zeros(n, dtype=dtype)
         self.votes = np.zeros((n, self.num_classes), dtype=dtype)
         self.points_in_band = 0
-        self.points_in_window = 0
         self.threads = max(1, int(threads if threads is not None else default_threads()))
 
     @property
@@ -174,15 +173,13 @@ class VoteAccumulator:
         parts = max(1, min(self.threads, len(depth) // MIN_RAYS_PER_THREAD))
         results = run(view_chunks(batch.num_views, parts),
                       lambda v0, v1: self._votes(batch, consts, depth, labels, lookup, v0, v1))
-        for cells, winners, in_band, in_window in results:
-            self.points_in_band += in_band
-            self.points_in_window += in_window
+        self.points_in_band += sum(r[2] for r in results)
         _add_counts(self.n_obs, np.concatenate([r[0] for r in results]))
         _add_counts(self.votes.reshape(-1), np.concatenate([r[1] for r in results]))
 
     def _votes(self, batch: RayBatch, consts, depth, labels, lookup, v0: int, v1: int):
         """Views ``v0:v1`` of a batch -> (cell of every (view, cell) observation, flat cell * C + class of
-        every class vote, points in the band, points in the window)."""
+        every class vote, points in the band)."""
         p = batch.pixels_per_view
         rs = slice(v0 * p, v1 * p)
         lo, hi, ch, drow, dcol = (c[rs] if np.ndim(c) else c for c in consts)
@@ -215,7 +212,7 @@ class VoteAccumulator:
         hit = labels[idx[obstacle]]
         cls = (hit if lookup is None else lookup[hit]).astype(kt)
         groups, classes = majority(view_cell[obstacle] * kt(c) + cls, c)
-        return observed, (groups % kt(n)) * kt(c) + classes, in_band, len(idx)
+        return observed, (groups % kt(n)) * kt(c) + classes, in_band
 
     # ---------------------------------------------------------------- results
     @property

@@ -89,7 +89,7 @@ class _HeightHistogram:
     """Walkable area binned by height and smoothed over a window, for peak picking."""
 
     def __init__(self, heights: np.ndarray, areas: np.ndarray, window: float, bin_size: float = 0.01) -> None:
-        self.heights, self.areas, self.bin = heights, areas, bin_size
+        self.bin = bin_size
         self.y0 = float(np.floor(heights.min() / bin_size) * bin_size) - window
         n = int(np.ceil((heights.max() - self.y0 + window) / bin_size)) + 1
         raw = np.bincount(((heights - self.y0) / bin_size).astype(np.int64), weights=areas, minlength=n)[:n]

@@ -36,7 +36,7 @@ def _lower(p: Path) -> str:
     return p.name.lower()
 
 
-def _scene_base(p: Path) -> str:
+def scene_base(p: Path) -> str:
     """Scene name of a file: without ``.semantic.glb``, ``.semantic.txt``, ``_semantic.ply`` or the extension."""
     name = p.name
     for suffix in (".semantic.glb", ".semantic.txt", "_semantic.ply"):
@@ -60,7 +60,7 @@ def _mp3d(ply: Path, house: Path | None, preset, labels, up, glb: Path | None = 
     from .mp3d import load_mp3d
 
     if house is None or not house.is_file():
-        name = house if house is not None else ply.with_name(_scene_base(ply) + ".house")
+        name = house if house is not None else ply.with_name(scene_base(ply) + ".house")
         raise SomgenError(ply, f"a Matterport3D semantic PLY needs its .house file ({Path(name).name} not found)",
                           "put <scan>.house beside it or pass --semantics <scan>.house")
     require_file(ply, "semantic PLY")
@@ -86,7 +86,7 @@ def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMe
     from .mp3d import OBJECT_PROPS, SEGMENT_PROPS, CATEGORY_PROP, face_property
     from .plylabels import has_label_property, load_ply_labels
 
-    base = _scene_base(p)
+    base = scene_base(p)
     if semantics is not None:
         s = require_file(semantics, "semantic file")
         sl = _lower(s)
@@ -97,7 +97,7 @@ def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMe
             ply = p if _lower(p).endswith(".ply") else p.with_name(base + "_semantic.ply")
             return _mp3d(ply, s, preset, labels, up, glb=p if _lower(p).endswith(".glb") else None)
         if sl.endswith(".ply"):
-            for house in (s.with_name(_scene_base(s) + ".house"), p.with_name(base + ".house")):
+            for house in (s.with_name(scene_base(s) + ".house"), p.with_name(base + ".house")):
                 if house.is_file():
                     return _mp3d(s, house, preset, labels, up, glb=p if p != s else None)
             return load_ply_labels(s, preset, labels, up)
@@ -148,7 +148,7 @@ def read_levels_json(path: str | os.PathLike) -> list[Level]:
 
 def levels_sidecar(path: Path) -> Path | None:
     """``<scene>.levels.json`` beside a scene file, if it exists."""
-    candidate = path.with_name(_scene_base(path) + ".levels.json")
+    candidate = path.with_name(scene_base(path) + ".levels.json")
     return candidate if candidate.is_file() else None
 
 

@@ -11,12 +11,8 @@ import numpy as np
 
 from ..presets import Preset
 
-#: The rule Habitat applies to Z-up MP3D files: (x, y, z) -> (x, z, -y).
-Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
-
-
 def z_up_to_y_up(vertices: np.ndarray) -> np.ndarray:
-    """Bring Z-up coordinates into the world frame: ``(x, y, z) -> (x, z, -y)``."""
+    """Bring Z-up coordinates into the world frame: ``(x, y, z) -> (x, z, -y)``, the rule Habitat applies to MP3D."""
     v = np.asarray(vertices, dtype=np.float64)
     return np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1)
 

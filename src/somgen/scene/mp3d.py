@@ -167,7 +167,7 @@ def load_mp3d(ply: str | os.PathLike, house_path: str | os.PathLike, preset="mp3
                           "give the Habitat <scan>_semantic.ply or the house-segmentation .ply")
     n = len(faces)
     instance = obj.astype(np.int64) if obj is not None else np.full(n, -1, dtype=np.int64)
-    instance = np.where(_lookup({k: 1 for k in house.objects}, instance, 0) == 1, instance, -1)
+    instance = np.where(np.isin(instance, np.fromiter(house.objects, np.int64, len(house.objects))), instance, -1)
     category = _lookup({k: c for k, (_, c) in house.objects.items()}, instance)
     if cat_prop is not None:
         category = np.where(category >= 0, category, cat_prop)

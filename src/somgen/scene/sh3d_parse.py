@@ -107,7 +107,19 @@ class Sh3dHome:
 
 def _f(e: ET.Element, key: str, default: float | None = None) -> float | None:
     v = e.get(key)
-    return default if v is None else float(v)
+    if v is None:
+        return default
+    try:
+        return float(v)
+    except ValueError:
+        raise ValueError(f"<{e.tag}> {key}={v!r} is not a number") from None
+
+
+def _req(e: ET.Element, key: str) -> float:
+    """A number attribute the element cannot do without (ValueError naming it when absent)."""
+    if e.get(key) is None:
+        raise ValueError(f"<{e.tag}> without {key}")
+    return _f(e, key)
 
 
 def _bool(e: ET.Element, key: str, default: bool) -> bool:
@@ -149,6 +161,13 @@ def parse_home_xml(data: bytes, source: Path, archive: Path | None = None) -> Sh
         raise SomgenError(source, f"not a Sweet Home 3D home (XML error: {exc})", _TODO) from None
     if root.tag != "home":
         raise SomgenError(source, f"not a Sweet Home 3D home (root element <{root.tag}>, expected <home>)", _TODO)
+    try:
+        return _parse_root(root, source, archive)
+    except (ValueError, TypeError) as exc:
+        raise SomgenError(source, f"malformed Sweet Home 3D home ({exc})", "re-save it with Sweet Home 3D") from None
+
+
+def _parse_root(root: ET.Element, source: Path, archive: Path | None) -> Sh3dHome:
     wall_height = _f(root, "wallHeight", 250.0)
     levels = [
         Sh3dLevel(id=e.get("id"), name=e.get("name") or "", elevation=_f(e, "elevation", 0.0),
@@ -160,13 +179,13 @@ def parse_home_xml(data: bytes, source: Path, archive: Path | None = None) -> Sh
     for e in root.iter("wall"):
         h = _f(e, "height", wall_height)
         walls.append(Sh3dWall(
-            id=e.get("id"), start=(_f(e, "xStart"), _f(e, "yStart")), end=(_f(e, "xEnd"), _f(e, "yEnd")),
+            id=e.get("id"), start=(_req(e, "xStart"), _req(e, "yStart")), end=(_req(e, "xEnd"), _req(e, "yEnd")),
             thickness=_f(e, "thickness", 10.0), height=h, height_at_end=_f(e, "heightAtEnd"),
             arc_extent=_f(e, "arcExtent"), level=e.get("level"),
             joined_start=e.get("wallAtStart") is not None, joined_end=e.get("wallAtEnd") is not None))
     rooms = []
     for e in root.iter("room"):
-        pts = np.array([[float(p.get("x")), float(p.get("y"))] for p in e.iter("point")], dtype=np.float64)
+        pts = np.array([[_req(p, "x"), _req(p, "y")] for p in e.iter("point")], dtype=np.float64).reshape(-1, 2)
         if len(pts) >= 3:
             rooms.append(Sh3dRoom(name=e.get("name") or "", points=pts, level=e.get("level"),
                                   floor_visible=_bool(e, "floorVisible", True),

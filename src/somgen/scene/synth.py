@@ -65,10 +65,12 @@ class SynthHouse:
 
     @property
     def files(self) -> dict[str, Path | None]:
+        """Every written file by form key (``glb``, ``truth``, ``mp3d_ply``...), None where nothing was written."""
         return {"glb": self.path, "truth": self.truth_path, "mp3d_glb": self.mp3d_glb, "mp3d_ply": self.mp3d_ply,
                 "mp3d_house": self.mp3d_house, "hm3d_glb": self.hm3d_glb, "hm3d_txt": self.hm3d_txt}
 
     def by_class(self, cls: str) -> list[SynthObject]:
+        """The house's objects of mpcat40 class ``cls``."""
         return [o for o in self.objects if o.cls == cls]
 
     def to_labelled_mesh(self, preset="mp3d"):

@@ -15,6 +15,7 @@ import math
 import cv2
 import numpy as np
 
+from ..grid import MapGrid
 from .synth_catalogue import BED_TOP, KINDS, SOFA_ARM, SOFA_BACK, SOFA_SEAT
 from .synth_layout import (DOOR_CLEAR_DEPTH, WALL_HEIGHT, ObjectSink, Rect, Room, Stairs, StoreyPlan,
                            rect_minus, rect_overlap)
@@ -115,6 +116,8 @@ class RoomFurnisher:
                 self.anchors.append(self._landing(stairs))
         x0, z0, x1, z1 = self.inner
         self.shape = (int(math.ceil((z1 - z0) / CELL)), int(math.ceil((x1 - x0) / CELL)))
+        #: The room's own raster for the connectivity check: cell (0, 0) at the inner corner.
+        self.grid = MapGrid(x0, z0, CELL, self.shape)
         self.kernels = [cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))
                         for k in (int(round(r / CELL)) for r in CLEAR_RADII)]
 
@@ -186,19 +189,21 @@ class RoomFurnisher:
 
         Obstacles are rasterised by their exact (possibly turned) footprints, cell centres inside.
         """
-        x0, z0, _, _ = self.inner
         free = np.ones(self.shape, np.uint8)
-        fill_polygons(self.shape, [(np.asarray(p) - [x0, z0]) / CELL - 0.5 for p in self.shapes + extra], 0, out=free)
+        pixels = []
+        for p in self.shapes + extra:
+            p = np.asarray(p, dtype=np.float64)
+            row, col = self.grid.world_to_continuous(p[:, 0], p[:, 1])
+            pixels.append(np.stack([col - 0.5, row - 0.5], axis=1))  # fill_polygons: cell centres at integers
+        fill_polygons(self.shape, pixels, 0, out=free)
+        ax, az = np.asarray(self.anchors, dtype=np.float64).reshape(-1, 2).T
+        ar, ac = self.grid.world_to_cell(ax, az)
+        ar, ac = np.clip(ar, 0, self.shape[0] - 1), np.clip(ac, 0, self.shape[1] - 1)
         for kernel in self.kernels:
             eroded = cv2.erode(free, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0)
             n, labels = cv2.connectedComponents(eroded, connectivity=8)
-            if n != 2:
+            if n != 2 or np.any(labels[ar, ac] != 1):
                 return False
-            for ax, az in self.anchors:
-                r = min(max(int((az - z0) / CELL), 0), self.shape[0] - 1)
-                c = min(max(int((ax - x0) / CELL), 0), self.shape[1] - 1)
-                if labels[r, c] != 1:
-                    return False
         return True
 
     # ------------------------------------------------------------------ making objects
@@ -225,10 +230,12 @@ class RoomFurnisher:
         return lo + w / 2 + WALL_GAP, hi - w / 2 - WALL_GAP
 
     def wall_length(self, side: int) -> float:
+        """Inner length of wall ``side`` (0, 1: along x; 2, 3: along z)."""
         x0, z0, x1, z1 = self.inner
         return (x1 - x0) if side < 2 else (z1 - z0)
 
     def commit(self, items: list[tuple[str, tuple, float, float, float]]) -> list[SynthObject]:
+        """Create floor objects ``(kind, size, cx, cz, yaw)`` already checked to fit, and record their footprints."""
         objs = []
         for name, size, cx, cz, yaw in items:
             obj = self._add(name, size, cx, cz, yaw)
@@ -279,6 +286,7 @@ class RoomFurnisher:
 
     def free_standing(self, name: str, size=None, clearance: float = 0.3, tries: int = 30,
                       any_yaw: bool = False, required: bool = False) -> SynthObject | None:
+        """An object somewhere on the free floor (any yaw when ``any_yaw``, else square to the walls)."""
         size = size or KINDS[name].draw_size(self.rng)
         x0, z0, x1, z1 = self.inner
         for _ in range(tries):
@@ -332,6 +340,7 @@ class RoomFurnisher:
         return self._add(name, size, cx, cz, SIDE_YAW[side], y=self.floor_y + bottom)
 
     def random_mount(self, name: str, bottom: tuple[float, float], tries: int = 12) -> SynthObject | None:
+        """:meth:`mount` on a random wall and place, its bottom drawn from the ``bottom`` range."""
         for _ in range(tries):
             side = int(self.rng.integers(4))
             lo, hi = self._along_range(side, 1.0)
@@ -355,9 +364,11 @@ class RoomFurnisher:
         return self._add("ceiling_lamp", size, cx, cz, 0.0, y=self.floor_y + WALL_HEIGHT - size[2])
 
     def facing(self, side: int) -> int:
+        """The wall opposite ``side``."""
         return {0: 1, 1: 0, 2: 3, 3: 2}[side]
 
     def longest_sides(self) -> list[int]:
+        """Wall sides, longest first."""
         return sorted(range(4), key=lambda s: -self.wall_length(s))
 
 

@@ -65,6 +65,7 @@ class Door:
         return self.g1 - self.g0
 
     def gap_rect(self, t: float) -> Rect:
+        """The door's opening through a wall ``t`` thick, as an ``(x0, z0, x1, z1)`` rectangle."""
         if self.axis == "x":
             return (self.c - t / 2, self.g0, self.c + t / 2, self.g1)
         return (self.g0, self.c - t / 2, self.g1, self.c + t / 2)
@@ -83,6 +84,8 @@ class Stairs:
 
 @dataclass
 class Room:
+    """A room of the plan: its rectangle between wall centre lines, region index and MP3D label code."""
+
     index: int
     storey: int
     rect: Rect
@@ -103,6 +106,8 @@ class Room:
 
 @dataclass
 class StoreyPlan:
+    """One storey's layout before it is built: rooms, doors, wall splits, windows and the stair hole."""
+
     index: int
     floor_y: float
     rooms: list[Room]
@@ -125,6 +130,7 @@ class ObjectSink:
 
     def add(self, cls: str, raw: str, storey: int, region: int, lo, hi, origin=(0.0, 0.0, 0.0),
             yaw: float = 0.0, support: int | None = None, kind: str = "") -> SynthObject:
+        """Create the next object (instance id = its position in :attr:`objects`) and keep it."""
         obj = SynthObject(len(self.objects), cls, raw, storey, region, lo, hi, np.asarray(origin, float),
                           float(yaw), support, kind)
         self.objects.append(obj)

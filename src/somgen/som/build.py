@@ -29,6 +29,7 @@ from ..capture.views import CaptureSettings, capture_floor
 from ..errors import SomgenError
 from ..grid import MapGrid
 from ..scene.floors import Floor
+from ..scene.load import scene_base
 from ..scene.mesh import LabelledMesh
 from .container import SOM
 from .io import read_attrs, read_som, write_som
@@ -42,11 +43,7 @@ REPORT_NAME = "build_report.json"
 # ---------------------------------------------------------------------------------------- naming
 def scene_name(path: str | os.PathLike) -> str:
     """Output folder name of a scene file: its name without ``.semantic.glb``/``_semantic.ply``/extension."""
-    name = Path(path).name
-    for suffix in (".semantic.glb", ".semantic.txt", "_semantic.ply"):
-        if name.lower().endswith(suffix):
-            return name[: -len(suffix)]
-    return Path(name).stem
+    return scene_base(Path(path))
 
 
 def scene_id(path: str | os.PathLike, scene_root: str | os.PathLike | None = None) -> str:
@@ -61,6 +58,7 @@ def scene_id(path: str | os.PathLike, scene_root: str | os.PathLike | None = Non
 
 
 def sha256_of(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file (the SOM's ``source_sha256``: which scene bytes a map was built from)."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
@@ -69,6 +67,7 @@ def sha256_of(path: str | os.PathLike) -> str:
 
 
 def som_path(out_dir: str | os.PathLike, name: str, floor_index: int) -> Path:
+    """``out_dir/<name>/floor_<k>/som.h5``: where build_som writes the SOM of one floor."""
     return Path(out_dir) / name / f"floor_{floor_index}" / SOM_NAME
 
 
@@ -76,12 +75,7 @@ def parse_cli_options(map_size: str, headings: str, image_size: str) -> dict:
     """``--map-size``, ``--headings`` and ``--image-size`` text -> build_som keyword arguments."""
     from ..capture.lattice import parse_headings
 
-    size = map_size.strip().lower()
-    if size not in ("auto", "mp3d", "gibson"):
-        if not size.isdigit() or int(size) <= 0:
-            raise SomgenError(None, f"--map-size {map_size!r} is not auto, mp3d, gibson or a positive number of cells",
-                              "give e.g. --map-size auto or --map-size 2001")
-        size = int(size)
+    size = map_size_option(map_size)
     try:
         hd = parse_headings(headings)
     except ValueError:
@@ -93,6 +87,25 @@ def parse_cli_options(map_size: str, headings: str, image_size: str) -> dict:
     return {"map_size": size, "headings": hd, "width": int(parts[0]), "height": int(parts[1])}
 
 
+def map_size_option(map_size) -> str | int:
+    """``map_size`` as ``"auto"``, ``"mp3d"``, ``"gibson"`` or a positive int (from text or a number).
+
+    None means ``"auto"``; anything else raises the SomgenError of ``--map-size``.
+    """
+    if map_size is None:
+        return "auto"
+    if isinstance(map_size, str):
+        size = map_size.strip().lower()
+        if size in ("auto", "mp3d", "gibson"):
+            return size
+        if size.isdigit() and int(size) > 0:
+            return int(size)
+    elif isinstance(map_size, (int, np.integer)) and not isinstance(map_size, bool) and map_size > 0:
+        return int(map_size)
+    raise SomgenError(None, f"--map-size {map_size!r} is not auto, mp3d, gibson or a positive number of cells",
+                      "give e.g. --map-size auto or --map-size 2001")
+
+
 # ---------------------------------------------------------------------------------------- one floor
 def place_map(base: MapGrid, navigable: np.ndarray, map_size) -> tuple[MapGrid, np.ndarray]:
     """The map grid of a floor and its navigable mask, from the navigable mask on ``base``.
@@ -102,17 +115,9 @@ def place_map(base: MapGrid, navigable: np.ndarray, map_size) -> tuple[MapGrid, 
     raises the SomgenError naming the size needed when it does not fit; the grid is then shifted by
     under half a cell so that its cells coincide with ``base``'s and the mask is copied over exactly.
     """
-    if isinstance(map_size, str):
-        map_size = map_size.strip().lower()
-        if map_size.isdigit():
-            map_size = int(map_size)
-        elif map_size not in ("auto", "mp3d", "gibson"):
-            raise SomgenError(None, f"map size {map_size!r} is not auto, mp3d, gibson or a number of cells",
-                              "give e.g. --map-size auto or --map-size 2001")
-    if map_size in (None, "auto"):
+    map_size = map_size_option(map_size)
+    if map_size == "auto":
         return base, navigable
-    if not isinstance(map_size, str) and int(map_size) <= 0:
-        raise SomgenError(None, f"map size {map_size} is not positive", "give a positive number of cells")
     rows, cols = np.nonzero(navigable)
     x, z = base.cell_to_world(np.array([rows.min(), rows.max()]), np.array([cols.min(), cols.max()]))
     half = base.resolution / 2.0
@@ -269,6 +274,9 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     from ..scene.load import load_scene
 
     t_start = time.perf_counter()
+    if not resolution > 0:
+        raise SomgenError(None, f"--resolution {resolution} is not a positive cell size", "give e.g. --resolution 0.05")
+    map_size = map_size_option(map_size)
     try:
         settings = CaptureSettings(lattice_step=lattice_step, headings=tuple(headings), camera_height=camera_height,
                                    hfov=hfov, width=width, height=height, max_depth=max_depth, h_max=h_max,

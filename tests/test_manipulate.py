@@ -119,6 +119,33 @@ def replay(original: SOM, objects: dict, ops: list[dict]) -> tuple[np.ndarray, l
     return data, states
 
 
+def check_variant(som: SOM, v: SOM, objects: dict, band: np.ndarray, cl: int) -> int:
+    """Assert the manipulation invariants of variant ``v`` of ``som``; returns its number of moves.
+
+    No-Op and explorable channels unchanged; replaying the ops gives the data exactly; the diff is
+    B(original) - B(variant); every moved footprint plus clearance landed on free explorable floor outside
+    the keep-out band; cushions went with what they overlap; the free floor is not split.
+    """
+    C = som.num_classes
+    no_op = som.preset.channels_with_action("no_op", "empty") + [C]
+    assert np.array_equal(v.data[..., no_op], som.data[..., no_op])
+    data, states = replay(som, objects, v.variant.ops)
+    assert np.array_equal(data, v.data)
+    assert np.array_equal(v.variant.diff, som.obstacles().astype(np.int8) - v.obstacles().astype(np.int8))
+    for op, state in states:
+        obj = objects[op["class_index"], op["instance_id"]]
+        rows, cols = np.nonzero(grown_footprint(np.rot90(obj.mask, op["rotation_k"]), cl))
+        rows, cols = rows + op["bbox_after"][0] - cl, cols + op["bbox_after"][1] - cl
+        free = (state[..., C] > 127) & ~obstacles(state, C)
+        assert free[rows, cols].all() and not band[rows, cols].any()
+    for op in v.variant.ops:
+        if op["action"] == "removed_with":
+            w = op["with"]
+            assert (w["class_index"], w["instance_id"]) in objects[op["class_index"], op["instance_id"]].overlaps
+    assert split_pieces(som, v, objects) == 0
+    return len(states)
+
+
 @pytest.fixture(scope="module")
 def home() -> SOM:
     return synthetic_home()
@@ -431,31 +458,14 @@ def test_random_floors_keep_every_invariant(seed):
     som = random_floor(seed)
     model = prepare_floor(som, min_area_cells=9)
     objects = model.by_key
-    no_op = PRESET.channels_with_action("no_op", "empty") + [C]
     band = keepout_mask(som.data, PRESET, CFG, 128, RES)
     cl = round(CFG.clearance_m / RES)
-    occ0 = som.occupancy() > 0.5
     rates = {"removal": 0.3, "displacement": 0.5}
     seen = set()
     for k in range(4):
         v = make_variant(model, k, seed, rates=rates).som
         seen.update(op["action"] for op in v.variant.ops)
-        assert np.array_equal(v.data[..., no_op], som.data[..., no_op])
-        data, states = replay(som, objects, v.variant.ops)
-        assert np.array_equal(data, v.data)
-        assert np.array_equal(v.variant.diff, occ0.astype(np.int8) - (v.occupancy() > 0.5).astype(np.int8))
-        for op, state in states:
-            obj = objects[op["class_index"], op["instance_id"]]
-            m = np.rot90(obj.mask, op["rotation_k"])
-            rows, cols = np.nonzero(grown_footprint(m, cl))
-            rows, cols = rows + op["bbox_after"][0] - cl, cols + op["bbox_after"][1] - cl
-            free = (state[..., C] > 127) & ~obstacles(state, C)
-            assert free[rows, cols].all() and not band[rows, cols].any()
-        for op in v.variant.ops:
-            if op["action"] == "removed_with":
-                w = op["with"]
-                assert (w["class_index"], w["instance_id"]) in objects[op["class_index"], op["instance_id"]].overlaps
-        assert split_pieces(som, v, objects) == 0
+        check_variant(som, v, objects, band, cl)
     assert {"moved", "removed", "removed_with"} <= seen       # every kind of change was exercised
 
 

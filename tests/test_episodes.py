@@ -427,3 +427,20 @@ def test_a_failed_run_leaves_the_previous_output_intact(custom_root, tmp_path, m
         make_episodes("custom", custom_root, out, seed=1, progress=False, content=content, overwrite=True)
     after = sorted((p.relative_to(tmp_path).as_posix(), p.read_bytes()) for p in tmp_path.rglob("*") if p.is_file())
     assert after == before and sorted(p.name for p in tmp_path.iterdir()) == sorted({b[0].split("/")[0] for b in before})
+
+
+def test_data_root_found_above_or_beside_the_episode_file(tmp_path, monkeypatch):
+    soms = tmp_path / "work" / "soms"
+    (soms / "house" / "floor_0").mkdir(parents=True)
+    (soms / "house" / "floor_0" / "som.h5").write_bytes(b"")
+    eps = [{"episode_id": "0", "info": {"som_path": "house/floor_0/som.h5"}}]
+    beside = tmp_path / "work" / "episodes" / "custom.json.gz"       # work/episodes beside work/soms
+    assert resolve_data_root(beside, eps) == soms
+    inside = soms / "v1" / "custom.json.gz"                            # under the data root itself
+    assert resolve_data_root(inside, eps) == soms
+    monkeypatch.chdir(tmp_path / "work")
+    elsewhere = tmp_path / "other" / "custom.json.gz"                  # found from the current directory
+    assert resolve_data_root(elsewhere, eps) == soms
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SomgenError, match="pass --data-root"):
+        resolve_data_root(tmp_path / "other" / "custom.json.gz", [{"info": {"som_path": "nowhere/som.h5"}}])

@@ -3,7 +3,9 @@ resolving the paths their ``info`` carries.
 
 ``info.som_path`` and ``info.manipulated_map_path`` are relative to a *data root*: the folder given to
 ``somgen episodes --soms``. Tools that read episodes take ``--data-root``; when it is omitted the root is
-found by walking up from the episode file until the first episode's ``som_path`` exists.
+found by looking in each folder above the episode file and in its direct subfolders (so ``work/episodes/``
+beside ``work/soms/`` works), then the same from the current directory, until the first episode's ``som_path``
+exists.
 """
 from __future__ import annotations
 
@@ -63,7 +65,21 @@ def resolve_data_root(episodes_file: str | os.PathLike, episodes: list[dict],
         if not (root / rel).is_file():
             raise SomgenError(root / rel, "SOM of the first episode not found under --data-root", "pass the folder given to 'somgen episodes --soms'")
         return root
-    for parent in Path(episodes_file).resolve().parents:
-        if (parent / rel).is_file():
-            return parent
-    raise SomgenError(episodes_file, f"cannot find {rel} above the episode file", "pass --data-root (the folder given to 'somgen episodes --soms')")
+    for root in _candidate_roots(Path(episodes_file)):
+        if (root / rel).is_file():
+            return root
+    raise SomgenError(episodes_file, f"cannot find {rel} above or beside the episode file",
+                      "pass --data-root (the folder given to 'somgen episodes --soms')")
+
+
+def _candidate_roots(episodes_file: Path) -> Iterator[Path]:
+    """Where a data root may be without ``--data-root``: each folder above the episode file, then its direct
+    subfolders in name order (``work/episodes/x.json.gz`` beside ``work/soms/``), then the same for the
+    current directory."""
+    for start in (episodes_file.resolve().parent, Path.cwd()):
+        for folder in (start, *start.parents):
+            yield folder
+            try:
+                yield from sorted(p for p in folder.iterdir() if p.is_dir())
+            except OSError:
+                continue

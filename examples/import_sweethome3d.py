@@ -35,8 +35,4 @@ def main(out_dir: Path, home: Path) -> None:
 
 if __name__ == "__main__":
     home = Path(sys.argv[2]) if len(sys.argv) > 2 else SHARED / "data" / "sweethome3d" / "examples" / "Studio.xml"
-    if len(sys.argv) > 1:
-        main(Path(sys.argv[1]), home)
-    else:
-        with tempfile.TemporaryDirectory() as tmp:
-            main(Path(tmp), home)
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp()), home)

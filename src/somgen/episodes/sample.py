@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from ..grid import MapGrid
+from ..windows import nonzero_window
 
 #: Sub-cell jitter half-width in cells: strictly inside the cell, so ``world_to_cell`` gives the cell back.
 JITTER = 0.45
@@ -50,10 +51,9 @@ def start_mask(navigable: np.ndarray, grid: MapGrid, clearance: float) -> np.nda
     MP3D map), which gives the same result since everything outside it is not navigable.
     """
     mask = np.zeros(navigable.shape, dtype=bool)
-    rows, cols = np.flatnonzero(navigable.any(axis=1)), np.flatnonzero(navigable.any(axis=0))
-    if rows.size == 0:
+    box = nonzero_window(navigable)
+    if box is None:
         return mask
-    box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
     crop = navigable[box]
     component = largest_component(crop)
     radius = grid.cells_for_length(clearance)

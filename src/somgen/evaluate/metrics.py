@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..windows import nonzero_window
+
 EPS = 1e-8
 
 #: Metric names in the order of the paper's tables (fractions in [0, 1]; tables show x100).
@@ -61,11 +63,7 @@ def binary(p: np.ndarray) -> np.ndarray:
 
 def explorable_window(mask: np.ndarray) -> tuple[slice, slice]:
     """The smallest (rows, cols) window holding every True cell of ``mask`` (an empty window if none)."""
-    rows = np.flatnonzero(mask.any(axis=1))
-    if rows.size == 0:
-        return slice(0, 0), slice(0, 0)
-    cols = np.flatnonzero(mask.any(axis=0))
-    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+    return nonzero_window(mask) or (slice(0, 0), slice(0, 0))
 
 
 @dataclass(frozen=True)

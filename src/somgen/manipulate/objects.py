@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from ..som.container import SOM
+from ..windows import nonzero_window
 
 #: Actions whose objects are labelled: the ones a manipulation can change.
 CHANGEABLE_ACTIONS = ("removal", "displacement", "overlap_removal")
@@ -76,13 +77,8 @@ def content_bbox(data: np.ndarray) -> tuple[int, int, int, int] | None:
 
     Everything outside it is zero in every channel, so all manipulation work can run on this crop.
     """
-    h, w, _ = data.shape
-    rows = np.flatnonzero(data.reshape(h, -1).any(axis=1))
-    if rows.size == 0:
-        return None
-    r0, r1 = int(rows[0]), int(rows[-1]) + 1
-    cols = np.flatnonzero(data[r0:r1].any(axis=(0, 2)))
-    return r0, int(cols[0]), r1, int(cols[-1]) + 1
+    window = nonzero_window(data)
+    return None if window is None else (window[0].start, window[1].start, window[0].stop, window[1].stop)
 
 
 def label_channel(mask: np.ndarray, min_area_cells: int) -> list[tuple[tuple[int, int, int, int], np.ndarray]]:

@@ -12,6 +12,7 @@ from ..atomic import atomic_path
 from ..errors import SomgenError
 from ..som.container import SOM, binarise
 from ..som.io import read_som
+from ..windows import nonzero_window
 
 UNEXPLORED = np.array([255, 255, 255], dtype=np.uint8)
 EXPLORABLE = np.array([232, 232, 232], dtype=np.uint8)
@@ -23,12 +24,7 @@ _WHITE_LIKE = 245
 
 def crop_box(mask: np.ndarray, margin: int = 10) -> tuple[slice, slice]:
     """Row/column slices of the bounding box of ``mask`` plus ``margin`` cells (the whole map if empty)."""
-    rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
-    if len(rows) == 0:
-        return slice(None), slice(None)
-    h, w = mask.shape
-    return (slice(max(rows[0] - margin, 0), min(rows[-1] + margin + 1, h)),
-            slice(max(cols[0] - margin, 0), min(cols[-1] + margin + 1, w)))
+    return nonzero_window(mask, margin) or (slice(None), slice(None))
 
 
 def dominant_class(som: SOM) -> np.ndarray:

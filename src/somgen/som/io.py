@@ -16,6 +16,7 @@ from ..atomic import atomic_path
 from ..errors import SomgenError
 from ..grid import MapGrid
 from ..presets import ClassSpec, Preset
+from ..windows import nonzero_window
 from .container import SOM, VariantInfo
 
 FORMAT = "somgen-som"
@@ -46,12 +47,9 @@ def _dataset(f: h5py.File, name: str, data: np.ndarray, chunks) -> None:
     """
     ds = f.create_dataset(name, shape=data.shape, dtype=data.dtype, chunks=chunks, compression="gzip",
                           compression_opts=4, shuffle=False, track_times=False, fillvalue=0)
-    rows = np.flatnonzero(data.reshape(data.shape[0], -1).any(axis=1))
-    if rows.size:
-        r0, r1 = int(rows[0]), int(rows[-1]) + 1
-        cols = np.flatnonzero(data[r0:r1].reshape(r1 - r0, data.shape[1], -1).any(axis=(0, 2)))
-        c0, c1 = int(cols[0]), int(cols[-1]) + 1
-        ds[r0:r1, c0:c1] = data[r0:r1, c0:c1]
+    window = nonzero_window(data)
+    if window is not None:
+        ds[window] = data[window]
 
 
 def write_som(path: str | os.PathLike, som: SOM) -> Path:

@@ -103,14 +103,6 @@ def _score_task(task: list[EpisodeRef], runs: list[tuple[str, str]], data_root: 
     return out
 
 
-def _score_task_safe(task, runs, data_root, allow_missing):
-    """:func:`_score_task` for a worker: a :class:`SomgenError` comes back as data (it does not pickle)."""
-    try:
-        return "ok", _score_task(task, runs, data_root, allow_missing)
-    except SomgenError as exc:
-        return "error", (exc.path, exc.what, exc.todo)
-
-
 def _runs(predictions, runs) -> list[tuple[str, str]]:
     named: list[tuple[str, str]] = []
     if predictions is not None:
@@ -221,15 +213,15 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
                 bar.update(len(task))
         else:
             with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
-                futures = {pool.submit(_score_task_safe, t, named, str(root), allow_missing): t for t in tasks}
-                for fut in cf.as_completed(futures):
-                    status, payload = fut.result()
-                    if status == "error":
-                        for other in futures:
-                            other.cancel()
-                        raise SomgenError(*payload)
-                    results.extend(payload)
-                    bar.update(len(futures[fut]))
+                futures = {pool.submit(_score_task, t, named, str(root), allow_missing): t for t in tasks}
+                try:
+                    for fut in cf.as_completed(futures):
+                        results.extend(fut.result())
+                        bar.update(len(futures[fut]))
+                except BaseException:
+                    for other in futures:
+                        other.cancel()
+                    raise
 
     order = {name: i for i, (name, _) in enumerate(named)}
     results.sort(key=lambda t: (order[t[1]["run"]], t[0]))

@@ -275,27 +275,21 @@ def _model_for(source: str, s: _Settings) -> tuple[FloorModel, bool]:
 
 def _task(floor: _Floor, k: int, attempt: int, s: _Settings, keep: bool, write: bool = True,
           avoid: frozenset = frozenset()) -> dict:
-    """Compute one variant attempt and write it if it changed something and its digest is not in ``avoid``.
-
-    Errors come back as data (SomgenError does not survive pickling).
-    """
-    try:
-        model, fresh = _model_for(floor.source, s)
-        label_s = model.label_s if fresh else 0.0
-        res = make_variant(model, k, s.seed, attempt, s.rates, floor.original)
-        out = {"digest": res.digest, "changed": res.changed, "label_s": label_s, "place_s": res.place_s,
-               "write_s": 0.0, "objects": model.objects_per_class()}
-        if res.changed and write and res.digest not in avoid:
-            t1 = time.perf_counter()
-            path = Path(floor.out_dir) / variant_name(k)
-            write_som(path, res.som)
-            out["write_s"] = time.perf_counter() - t1
-            out["record"] = variant_record(res.som, path.name)
-        if keep:
-            out["som"] = res.som
-        return out
-    except SomgenError as exc:
-        return {"error": (exc.path, exc.what, exc.todo)}
+    """Compute one variant attempt and write it if it changed something and its digest is not in ``avoid``."""
+    model, fresh = _model_for(floor.source, s)
+    label_s = model.label_s if fresh else 0.0
+    res = make_variant(model, k, s.seed, attempt, s.rates, floor.original)
+    out = {"digest": res.digest, "changed": res.changed, "label_s": label_s, "place_s": res.place_s,
+           "write_s": 0.0, "objects": model.objects_per_class()}
+    if res.changed and write and res.digest not in avoid:
+        t1 = time.perf_counter()
+        path = Path(floor.out_dir) / variant_name(k)
+        write_som(path, res.som)
+        out["write_s"] = time.perf_counter() - t1
+        out["record"] = variant_record(res.som, path.name)
+    if keep:
+        out["som"] = res.som
+    return out
 
 
 def _init_worker() -> None:
@@ -303,12 +297,6 @@ def _init_worker() -> None:
     import cv2
 
     cv2.setNumThreads(1)
-
-
-def _raise(out: dict) -> dict:
-    if "error" in out:
-        raise SomgenError(*out["error"])
-    return out
 
 
 def _existing(path: Path, k: int, seed: int, overwrite: bool) -> dict | None:
@@ -377,7 +365,6 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
     keep_here = keep and jobs <= 1
 
     def absorb(fi: int, k: int, out: dict) -> None:
-        out = _raise(out)
         for t in ("label_s", "place_s", "write_s"):
             timings[t] += out.get(t, 0.0)
         if "som" in out:
@@ -386,7 +373,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
 
     def run_serial(fi: int, k: int, attempt: int, avoid: frozenset = frozenset(), last: bool = False) -> dict:
         """One attempt in this process; written only if it is new (or the last attempt)."""
-        out = _raise(_task(floors[fi], k, attempt, s, keep_here, avoid=frozenset() if last else avoid))
+        out = _task(floors[fi], k, attempt, s, keep_here, avoid=frozenset() if last else avoid)
         out["attempt"] = attempt
         return out
 

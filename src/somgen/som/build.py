@@ -213,14 +213,6 @@ def _previous_records(report: Path) -> dict[int, dict]:
         return {}
 
 
-def _floor_job_in_worker(*args) -> tuple[SOM, dict] | tuple[None, tuple]:
-    """:func:`_floor_job` in a worker process: a SomgenError comes back as its parts (it does not pickle)."""
-    try:
-        return _floor_job(*args)
-    except SomgenError as exc:
-        return None, (exc.path, exc.what, exc.todo)
-
-
 def _floor_job(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings, map_size, resolution: float, meta: dict,
                out: Path, progress: bool, desc: str, caster: SceneCaster | None = None) -> tuple[SOM, dict]:
     som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc)
@@ -312,13 +304,10 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     t = time.perf_counter()
     if jobs > 1 and len(todo) > 1:
         with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=get_context("spawn")) as pool:
-            futures = {f.index: pool.submit(_floor_job_in_worker, mesh, f, settings, map_size, resolution, meta, out,
+            futures = {f.index: pool.submit(_floor_job, mesh, f, settings, map_size, resolution, meta, out,
                                             False, f"{name} floor {f.index}") for f, out in todo}
             for k, fut in futures.items():
-                som, record = fut.result()
-                if som is None:
-                    raise SomgenError(*record)
-                results[k] = (som, record)
+                results[k] = fut.result()
     elif todo:
         caster = SceneCaster(mesh)
         for f, out in todo:

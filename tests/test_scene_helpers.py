@@ -81,6 +81,33 @@ def write_ply(path: Path, vertices: np.ndarray, faces: np.ndarray, face_props: d
     return path
 
 
+def box_quads(lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and the six outward-facing quads ``(6, 4)`` of an axis-aligned box."""
+    (x0, y0, z0), (x1, y1, z1) = lo, hi
+    v = np.array([[x, y, z] for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)], float)  # index 4x + 2y + z
+    q = np.array([[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]])
+    return v, q
+
+
+def write_polygon_ply(path: Path, vertices: np.ndarray, polygons, face_props: dict, ascii=False) -> Path:
+    """A PLY of polygons of any corner counts (ragged list) with int per-face properties."""
+    vertices = np.asarray(vertices, "<f4")
+    head = ["ply", f"format {'ascii' if ascii else 'binary_little_endian'} 1.0",
+            f"element vertex {len(vertices)}", "property float x", "property float y", "property float z",
+            f"element face {len(polygons)}", "property list uchar int vertex_indices"]
+    head += [f"property int {k}" for k in face_props] + ["end_header"]
+    props = [[int(v[i]) for v in face_props.values()] for i in range(len(polygons))]
+    if ascii:
+        lines = [" ".join(f"{x:.6f}" for x in v) for v in vertices]
+        lines += [" ".join(map(str, [len(f), *f, *pr])) for f, pr in zip(polygons, props)]
+        path.write_text("\n".join(head + lines) + "\n")
+        return path
+    body = b"".join(np.array([len(f)], "u1").tobytes() + np.asarray(f, "<i4").tobytes() + np.asarray(pr, "<i4").tobytes()
+                    for f, pr in zip(polygons, props))
+    path.write_bytes(("\n".join(head) + "\n").encode() + vertices.tobytes() + body)
+    return path
+
+
 def write_house(path: Path, categories, objects, levels=(), segments=()) -> Path:
     """A minimal ``.house``: C (raw, mpcat40 index, mpcat40 name), O (object -> category), L (Z-up boxes), E (segment id -> object)."""
     lines = ["ASCII 1.1", "H name label 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0"]

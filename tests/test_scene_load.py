@@ -9,7 +9,8 @@ import pytest
 import trimesh
 
 from somgen import SomgenError, load_preset, load_scene
-from test_scene_helpers import ROOM, box, hm3d_glb, merged, named_glb, write_all_forms, write_house, write_ply, y_to_z
+from test_scene_helpers import (ROOM, box, box_quads, hm3d_glb, merged, named_glb, write_all_forms, write_house, write_ply,
+                                write_polygon_ply, y_to_z)
 
 MP3D = load_preset("mp3d")
 
@@ -229,6 +230,55 @@ def test_ply_label_table_in_comments(tmp_path):
     assert counts_by_class(mesh) == {"wall": 48, "floor": 12, "table": 12, "unlabeled": 12}
     assert mesh.report["unknown_labels"] == {"label 3": 12}
     np.testing.assert_allclose(mesh.vertices, v, atol=1e-6)  # PLY default Z-up
+
+
+ROOM_MPCAT40 = [2, 1, 1, 1, 1, 5, 11]  # floor, 4 walls, table, bed
+
+
+def _room_quads() -> tuple[list, list, list]:
+    """ROOM as quads: vertex blocks, quads (6 per box) and each quad's mpcat40 label."""
+    vs, polys, label = [], [], []
+    for k, (_, _, lo, hi) in enumerate(ROOM):
+        v, q = box_quads(lo, hi)
+        polys.extend((q + sum(map(len, vs))).tolist()), vs.append(v), label.extend([ROOM_MPCAT40[k]] * 6)
+    return vs, polys, label
+
+
+def _area_by_class(mesh) -> dict[str, float]:
+    t = mesh.triangles
+    area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    return {name: float(area[mesh.face_class == cls(name)].sum()) for name in ("wall", "floor", "table", "bed")}
+
+
+ROOM_AREA = {name: sum(2 * (e[0] * e[1] + e[1] * e[2] + e[0] * e[2]) for e in (np.subtract(hi, lo) for _, n, lo, hi in ROOM if n == name))
+             for name in ("wall", "floor", "table", "bed")}
+
+
+def test_ply_quads_keep_their_labels(tmp_path):
+    """Replica-style binary quad PLYs: each quad gives two triangles with its label, covering the box."""
+    vs, polys, label = _room_quads()
+    mesh = load_scene(write_polygon_ply(tmp_path / "q.ply", np.concatenate(vs), polys, {"label": np.array(label)}), up="y")
+    assert counts_by_class(mesh) == {"wall": 48, "floor": 12, "table": 12, "bed": 12}
+    assert _area_by_class(mesh) == pytest.approx(ROOM_AREA, rel=1e-5)
+    # mixed corner counts in a binary file: trimesh misreads them (here 4 + 6 + 2 corners read as three quads)
+    # or fails, so they are refused
+    for name, mixed in (("m.ply", polys[:5] + [[0, 1, 2]]), ("n.ply", [polys[0], list(range(6)), [0, 1]])):
+        with pytest.raises(SomgenError, match="corner counts|cannot read the PLY") as err:
+            load_scene(write_polygon_ply(tmp_path / name, np.concatenate(vs), mixed, {"label": np.ones(len(mixed), int)}))
+        assert str(err.value).startswith(str(tmp_path / name))
+
+
+def test_ascii_ply_polygons_keep_their_labels(tmp_path):
+    """ASCII PLY polygons of any corner count are triangulated; each triangle keeps its polygon's label."""
+    vs, polys, label = _room_quads()
+    off = sum(map(len, vs))
+    hexagon = 1.0 + 0.5 * np.array([[np.cos(a), 0.0, np.sin(a)] for a in np.arange(6) * np.pi / 3])
+    vs.append(hexagon), polys.append(list(range(off, off + 6))), label.append(2)  # a floor hexagon: 4 triangles
+    polys.append([0, 1]), label.append(2)  # a degenerate two-corner face gives no triangle
+    mesh = load_scene(write_polygon_ply(tmp_path / "q.ply", np.concatenate(vs), polys, {"label": np.array(label)}, ascii=True), up="y")
+    assert counts_by_class(mesh) == {"wall": 48, "floor": 16, "table": 12, "bed": 12}
+    hexagon_area = 6 * 0.25 * np.sqrt(3) / 4
+    assert _area_by_class(mesh) == pytest.approx({**ROOM_AREA, "floor": ROOM_AREA["floor"] + hexagon_area}, rel=1e-5)
 
 
 # ------------------------------------------------------------------ levels sidecar

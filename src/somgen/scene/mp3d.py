@@ -21,6 +21,7 @@ from ..labels import LabelMapper
 from .assemble import LabelTable, assemble, require_file, to_world
 from .floors import level_floor_height
 from .mesh import LabelledMesh, Level
+from .polygons import triangulate_polygons
 
 OBJECT_PROPS = ("object_id", "objectId", "object")
 SEGMENT_PROPS = ("segment_id", "face_segment")
@@ -71,7 +72,12 @@ def parse_house(path: str | os.PathLike) -> House:
 
 
 def read_ply(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray], list[str]]:
-    """Vertices, triangles, the scalar per-face properties (name -> ``(M,)`` array) and the header comments."""
+    """Vertices, triangles, the scalar per-face properties (name -> ``(M,)`` array) and the header comments.
+
+    Quads and other polygons (Replica's semantic PLYs are quads) are triangulated here by
+    :func:`~somgen.scene.polygons.triangulate_polygons`, each triangle keeping the properties of its
+    polygon: trimesh triangulates them too but reorders the faces, which would detach them from their labels.
+    """
     import trimesh
 
     p = require_file(path, "PLY file")
@@ -89,13 +95,38 @@ def read_ply(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, dict[str,
         face = dict(data)
     else:
         face = {}
+    polygons = face.get("vertex_indices", face.get("vertex_index"))
+    source = None
+    if polygons is not None and len(polygons):
+        flat, sizes = _polygons(polygons, p)
+        if np.any(sizes != 3):
+            faces, source = triangulate_polygons(flat, sizes, np.asarray(mesh.vertices, dtype=np.float64))
     face = {k: np.asarray(v).reshape(len(v), -1) for k, v in face.items() if k not in ("vertex_indices", "vertex_index")}
     face = {k: v[:, 0] for k, v in face.items() if v.shape[1] == 1 and v.dtype.kind in "iuf"}
+    n = len(faces) if source is None else len(polygons)
     for k, v in face.items():
-        if len(v) != len(faces):
-            raise SomgenError(p, f"the PLY has {len(v)} faces but {len(faces)} triangles after loading",
-                              "write the mesh as triangles (no quads or polygons)")
+        if len(v) != n:
+            raise SomgenError(p, f"the PLY has {len(v)} values of face property {k} for {n} faces", "write one value per face")
+    if source is not None:
+        face = {k: v[source] for k, v in face.items()}
     return np.asarray(mesh.vertices, dtype=np.float64), faces, face, header_comments(p)
+
+
+def _polygons(polygons, path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """PLY ``vertex_indices`` (a 2-D array, or a ragged object array) as concatenated indices and sizes.
+
+    trimesh reads binary face lists as fixed-size records sized by the first face; mixed sizes in a
+    binary file are refused rather than misread."""
+    if getattr(polygons, "dtype", None) is not None and polygons.dtype.names:  # binary: (count, indices) records
+        counts, polygons = polygons[polygons.dtype.names[0]], polygons[polygons.dtype.names[-1]]
+        if np.any(counts != counts[0]):
+            raise SomgenError(path, "binary PLY faces have different corner counts, which cannot be read reliably",
+                              "triangulate the mesh, or write it as ASCII PLY")
+    if getattr(polygons, "dtype", None) is not None and polygons.dtype != object:
+        rows = np.asarray(polygons, dtype=np.int64).reshape(len(polygons), -1)
+        return rows.reshape(-1), np.full(len(rows), rows.shape[1], dtype=np.int64)
+    sizes = np.fromiter(map(len, polygons), dtype=np.int64, count=len(polygons))
+    return np.concatenate(polygons).astype(np.int64), sizes
 
 
 def header_comments(path: Path) -> list[str]:

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .polygons import triangulate_polygons
+
 GREY = (160, 160, 160, 255)
 _AFTER_SLASH = re.compile(r"/\S*")  # the texture and normal indices of a face corner
 
@@ -47,67 +49,6 @@ def parse_mtl(text: str) -> dict[str, tuple[int, int, int, int]]:
     return {k: tuple(int(round(255 * min(max(c, 0.0), 1.0))) for c in v) for k, v in colors.items()}
 
 
-def _ear_clip(p2: np.ndarray) -> list[tuple[int, int, int]]:
-    """Ear-clip a simple polygon given by 2D points (any orientation); indices into ``p2``."""
-    n = len(p2)
-    x, y = p2[:, 0], p2[:, 1]
-    orient = 1.0 if float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)) >= 0 else -1.0
-    idx = list(range(n))
-    removed: list[int] = []
-    tris = []
-    while len(idx) > 3:
-        m = len(idx)
-        for j in range(m):
-            i0, i1, i2 = idx[j - 1], idx[j], idx[(j + 1) % m]
-            a, b, c = p2[i0], p2[i1], p2[i2]
-            if orient * ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])) <= 1e-12:
-                continue
-            keep = np.ones(n, bool)
-            keep[[i0, i1, i2]] = False
-            keep[removed] = False
-            rest = p2[keep]
-            if len(rest):
-                e = [orient * ((q[0] - p[0]) * (rest[:, 1] - p[1]) - (q[1] - p[1]) * (rest[:, 0] - p[0]))
-                     for p, q in ((a, b), (b, c), (c, a))]
-                if np.any((e[0] > 1e-12) & (e[1] > 1e-12) & (e[2] > 1e-12)):
-                    continue
-            tris.append((i0, i1, i2))
-            removed.append(idx.pop(j))
-            break
-        else:  # no ear (degenerate or self-intersecting polygon): fan the rest
-            tris += [(idx[0], idx[k], idx[k + 1]) for k in range(1, len(idx) - 1)]
-            return tris
-    tris.append(tuple(idx))
-    return tris
-
-
-def _polygon_triangles(poly: list[int], verts: np.ndarray) -> list[tuple[int, int, int]]:
-    """Triangles of one polygon face (vertex indices), ear-clipped in the polygon's plane."""
-    p = verts[poly]
-    normal = np.zeros(3)
-    for i in range(len(p)):  # Newell's normal
-        a, b = p[i], p[(i + 1) % len(p)]
-        normal += [(a[1] - b[1]) * (a[2] + b[2]), (a[2] - b[2]) * (a[0] + b[0]), (a[0] - b[0]) * (a[1] + b[1])]
-    drop = int(np.argmax(np.abs(normal)))
-    p2 = np.delete(p, drop, axis=1)
-    prev, nxt = np.roll(p2, 1, axis=0), np.roll(p2, -1, axis=0)
-    turn = (p2[:, 0] - prev[:, 0]) * (nxt[:, 1] - p2[:, 1]) - (p2[:, 1] - prev[:, 1]) * (nxt[:, 0] - p2[:, 0])
-    if np.all(turn >= -1e-12) or np.all(turn <= 1e-12):  # convex: a fan is right (and fast)
-        return [(poly[0], poly[k], poly[k + 1]) for k in range(1, len(poly) - 1)]
-    return [(poly[a], poly[b], poly[c]) for a, b, c in _ear_clip(p2)]
-
-
-def _quads_to_triangles(quads: np.ndarray, verts: np.ndarray) -> np.ndarray:
-    """Split quads along the diagonal that keeps both halves facing the same way (inside the quad)."""
-    p = verts[quads]
-    n1 = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    n2 = np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0])
-    use02 = np.einsum("ij,ij->i", n1, n2) >= 0
-    a = np.where(use02[:, None], quads[:, [0, 1, 2]], quads[:, [0, 1, 3]])
-    b = np.where(use02[:, None], quads[:, [0, 2, 3]], quads[:, [1, 2, 3]])
-    return np.concatenate([a, b])
-
-
 def _face_indices(lines: list[str], counts: list[int]) -> tuple[np.ndarray, np.ndarray]:
     """Vertex indices (0-based) of face lines, flattened, and each face's corner count.
 
@@ -122,16 +63,7 @@ def _face_indices(lines: list[str], counts: list[int]) -> tuple[np.ndarray, np.n
 def _triangles(lines: list[str], counts: list[int], v: np.ndarray) -> np.ndarray:
     """Triangles of the faces of one part: triangles as they are, quads split inside, polygons ear-clipped."""
     idx, arity = _face_indices(lines, counts)
-    start = np.concatenate([[0], np.cumsum(arity)[:-1]])
-    chunks = [np.zeros((0, 3), np.int64)]
-    for n in (3, 4):
-        sel = start[arity == n]
-        if len(sel):
-            corners = idx[sel[:, None] + np.arange(n)]
-            chunks.append(corners if n == 3 else _quads_to_triangles(corners, v))
-    for s0, n in zip(start[arity > 4], arity[arity > 4]):
-        chunks.append(np.array(_polygon_triangles(list(idx[s0:s0 + n]), v), dtype=np.int64).reshape(-1, 3))
-    return np.concatenate(chunks)
+    return triangulate_polygons(idx, arity, v)[0]
 
 
 def read_obj(text: str, read_sibling: Callable[[str], bytes | None]) -> list[ModelPart]:

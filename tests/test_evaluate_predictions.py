@@ -55,6 +55,20 @@ def test_snapshots(tmp_path, occ):
     np.testing.assert_array_equal(p.occupancy_steps, occ_s > 0.5)
 
 
+@pytest.mark.parametrize("layout", ["khw2", "k2hw"])
+def test_occant_map_snapshots(tmp_path, occ, layout):
+    steps = np.array([0, 50])
+    explored = np.stack([np.zeros(SHAPE, np.float32), np.ones(SHAPE, np.float32)])
+    occupied = np.stack([occ * 0, occ])
+    m = np.stack([occupied, explored], axis=-1 if layout == "khw2" else 1)
+    np.savez(tmp_path / "a.npz", map=m[-1], steps=steps, map_steps=m)
+    p = read_prediction(tmp_path / "a.npz", SHAPE, "a")
+    assert p.has_snapshots and p.steps.tolist() == [0, 50]
+    np.testing.assert_array_equal(p.occupancy_steps, occupied > 0.5)
+    np.testing.assert_array_equal(p.seen_steps, explored > 0.5)
+    np.testing.assert_array_equal(p.occupancy, occ > 0.5)
+
+
 def test_empty_prediction():
     p = empty_prediction(SHAPE)
     assert p.missing and not p.occupancy.any() and not p.seen.any()
@@ -91,6 +105,9 @@ def test_bad_inputs(tmp_path, occ):
     assert "'occupancy_steps' has shape" in _error(tmp_path, occupancy=occ, seen=seen, steps=np.array([1, 2]),
                                                    occupancy_steps=occ[None], seen_steps=np.stack([seen, seen]))
     assert "dtype" in _error(tmp_path, occupancy=np.full(SHAPE, "x"), seen=seen)
+    m = np.stack([occ, occ], axis=-1)
+    assert "'map_steps' has shape" in _error(tmp_path, map=m, steps=np.array([1, 2]), map_steps=m[None])
+    assert "or steps and map_steps" in _error(tmp_path, map=m, map_steps=m[None])
 
 
 def test_missing_and_unreadable_files(tmp_path):

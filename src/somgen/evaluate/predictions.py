@@ -7,7 +7,8 @@ Accepted keys, all on the episode's SOM grid ``(H, W)``:
 - or an OccAnt-style ``map`` ``(H, W, 2)`` or ``(2, H, W)``: channel 0 occupied, channel 1 explored
   (both probabilities; ``seen = explored > 0.5``). ``occupancy``/``seen`` win when both are present.
 - optional snapshots for curves: ``steps`` ``(K,)`` strictly increasing non-negative integers with
-  ``occupancy_steps`` ``(K, H, W)`` and ``seen_steps`` ``(K, H, W)`` (all three or none).
+  ``occupancy_steps`` ``(K, H, W)`` and ``seen_steps`` ``(K, H, W)`` (all three or none), or with the
+  OccAnt-style ``map_steps`` ``(K, H, W, 2)`` or ``(K, 2, H, W)``.
 
 Everything is binarised on reading (``B(p) = p > 0.5``); a bad file raises :class:`SomgenError` naming
 the episode and the file. Compressed (``np.savez_compressed``) and plain ``.npz`` both work.
@@ -85,6 +86,17 @@ class _Checker:
                 raise self.fail(f"'{key}' has values in [{lo:g}, {hi:g}], outside [0, 1]")
         return a > 0.5
 
+    def two_channel(self, m: np.ndarray, key: str, lead: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """An OccAnt map ``lead + (H, W, 2)`` or ``lead + (2, H, W)`` as binarised (occupied, explored)."""
+        h, w = self.shape
+        if m.shape == (*lead, h, w, 2):
+            m = np.moveaxis(m, -1, len(lead))
+        elif m.shape != (*lead, 2, h, w):
+            raise self.fail(f"'{key}' has shape {m.shape}, expected {(*lead, h, w, 2)} or {(*lead, 2, h, w)} "
+                            "(occupied, explored)")
+        both = self.binary(m, key, (*lead, 2, h, w))
+        return both[..., 0, :, :], both[..., 1, :, :]
+
 
 def read_prediction(path: str | os.PathLike, shape: tuple[int, int], episode_id: str) -> Prediction:
     """Read and validate ``path`` for an episode whose SOM grid is ``shape``."""
@@ -104,21 +116,16 @@ def read_prediction(path: str | os.PathLike, shape: tuple[int, int], episode_id:
             raise chk.fail("has 'occupancy' but no 'seen'")
         seen = chk.binary(arrays["seen"], "seen", (h, w))
     elif "map" in arrays:
-        m = arrays["map"]
-        if m.shape == (h, w, 2):
-            m = np.moveaxis(m, -1, 0)
-        elif m.shape != (2, h, w):
-            raise chk.fail(f"'map' has shape {m.shape}, expected {(h, w, 2)} or {(2, h, w)} (occupied, explored)")
-        both = chk.binary(m, "map", (2, h, w))
-        occ, seen = both[0], both[1]
+        occ, seen = chk.two_channel(arrays["map"], "map", ())
     else:
         raise chk.fail(f"has neither 'occupancy' + 'seen' nor 'map' (keys: {', '.join(sorted(arrays)) or 'none'})")
-    snap_keys = [k for k in ("steps", "occupancy_steps", "seen_steps") if k in arrays]
+    pair = "occupancy_steps" in arrays or "seen_steps" in arrays or "map_steps" not in arrays
+    snap_keys = [k for k in ("steps", *(("occupancy_steps", "seen_steps") if pair else ("map_steps",))) if k in arrays]
     if not snap_keys:
         return Prediction(occ, seen)
-    if len(snap_keys) != 3:
-        raise chk.fail(f"has {', '.join(snap_keys)} but snapshots need all of steps, occupancy_steps, seen_steps",
-                       "write the three snapshot arrays together, or none")
+    if len(snap_keys) != (3 if pair else 2):
+        raise chk.fail(f"has {', '.join(snap_keys)} but snapshots need all of steps, occupancy_steps, seen_steps "
+                       "(or steps and map_steps)", "write the snapshot arrays together, or none")
     steps = arrays["steps"]
     if steps.ndim != 1 or steps.dtype.kind not in "iu" or (steps.size and steps.min() < 0):
         raise chk.fail(f"'steps' must be a 1-D array of non-negative integers, got {steps.dtype} {steps.shape}",
@@ -126,6 +133,9 @@ def read_prediction(path: str | os.PathLike, shape: tuple[int, int], episode_id:
     if steps.size and np.any(np.diff(steps) <= 0):
         raise chk.fail("'steps' is not strictly increasing", "store snapshots in time order, one per step")
     k = steps.shape[0]
-    occ_steps = chk.binary(arrays["occupancy_steps"], "occupancy_steps", (k, h, w))
-    seen_steps = chk.binary(arrays["seen_steps"], "seen_steps", (k, h, w))
+    if pair:
+        occ_steps = chk.binary(arrays["occupancy_steps"], "occupancy_steps", (k, h, w))
+        seen_steps = chk.binary(arrays["seen_steps"], "seen_steps", (k, h, w))
+    else:
+        occ_steps, seen_steps = chk.two_channel(arrays["map_steps"], "map_steps", (k,))
     return Prediction(occ, seen, steps.astype(np.int64), occ_steps, seen_steps)

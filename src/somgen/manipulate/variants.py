@@ -19,6 +19,7 @@ import multiprocessing
 import os
 import time
 from collections import Counter
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -404,23 +405,44 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
         duplicates = []
         for k in range(variants):
             out = results[fi, k]
-            attempt = out.get("attempt") or out.get("record", {}).get("attempt") or 0
-            while (not out["changed"] or out["digest"] in seen) and attempt + 1 < MAX_ATTEMPTS:
-                attempt += 1
+
+            def retry(attempt: int, fi=fi, k=k, seen=seen) -> dict:
                 out = run_serial(fi, k, attempt, frozenset(seen), last=attempt + 1 == MAX_ATTEMPTS)
                 absorb(fi, k, out)
-            if not out["changed"]:
-                raise SomgenError(floor.source, f"variant {k} changed nothing in {MAX_ATTEMPTS} attempts",
-                                  "raise the change rates or use on_no_place='remove'")
-            if out["digest"] in seen:
-                duplicates.append({"index": k, "same_as": seen[out["digest"]]})
-                log.warning("%s: variant %d equals variant %d after %d attempts (too few objects for %d different "
-                            "variants)", floor.source, k, seen[out["digest"]], MAX_ATTEMPTS, variants)
-            else:
-                seen[out["digest"]] = k
+                return out
+
+            first = out.get("attempt") or out.get("record", {}).get("attempt") or 0
+            same_as = settle_variant(k, out, first, retry, seen, floor.source, variants)[1]
+            if same_as is not None:
+                duplicates.append({"index": k, "same_as": same_as})
         summaries.append(_write_summary(fi, floor, s, results, duplicates))
     return {"floors": summaries, "timings": dict(timings), "variants": kept, "paths": [
         [str(Path(f.out_dir) / variant_name(k)) for k in range(variants)] for f in floors]}
+
+
+def settle_variant(k: int, out: dict, attempt: int, retry: Callable[[int], dict], seen: dict, source,
+                   variants: int) -> tuple[dict, int | None]:
+    """Retry variant ``k`` from ``attempt`` on until it changed something and its ``digest`` is not among
+    the earlier variants' (``seen``: digest -> index), at most :data:`MAX_ATTEMPTS` attempts in all.
+
+    ``retry(attempt)`` computes an attempt and returns its ``changed``/``digest``. The last attempt is
+    kept even when it repeats an earlier variant (a floor with too few objects). Returns the kept
+    attempt's result and the index it repeats, or None (and ``seen`` gains its digest). Nothing
+    changed in every attempt is an error.
+    """
+    while (not out["changed"] or out["digest"] in seen) and attempt + 1 < MAX_ATTEMPTS:
+        attempt += 1
+        out = retry(attempt)
+    if not out["changed"]:
+        raise SomgenError(source, f"variant {k} changed nothing in {MAX_ATTEMPTS} attempts",
+                          "raise the change rates or use on_no_place='remove'")
+    same_as = seen.get(out["digest"])
+    if same_as is None:
+        seen[out["digest"]] = k
+    else:
+        log.warning("%s: variant %d equals variant %d after %d attempts (too few objects for %d different variants)",
+                    source or "SOM", k, same_as, MAX_ATTEMPTS, variants)
+    return out, same_as
 
 
 def _write_summary(fi: int, floor: _Floor, s: _Settings, results: dict, duplicates: list) -> dict:
@@ -475,16 +497,13 @@ def manipulate(som, variants: int = 10, seed: int = 0, out_dir=None, tau: float 
                           "give the floor's som.h5")
     _check_variant_count(variants)
     model = prepare_floor(som, tau, min_area_cells, placement)
-    out, seen = [], set()
+    out, seen = [], {}
     for k in tqdm(range(variants), desc="manipulate", unit="variant", disable=not progress):
-        for attempt in range(MAX_ATTEMPTS):
+        def attempt_(attempt: int, k=k) -> dict:
             res = make_variant(model, k, seed, attempt, rates)
-            if res.changed and res.digest not in seen:
-                break
-        if not res.changed:
-            raise SomgenError(None, f"variant {k} changed nothing in {MAX_ATTEMPTS} attempts",
-                              "raise the change rates or use on_no_place='remove'")
-        seen.add(res.digest)
+            return {"changed": res.changed, "digest": res.digest, "res": res}
+
+        res = settle_variant(k, attempt_(0), 0, attempt_, seen, None, variants)[0]["res"]
         if out_dir is not None:
             path = Path(out_dir) / variant_name(k)
             if overwrite or _existing(path, k, int(seed), False) is None:

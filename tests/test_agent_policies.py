@@ -1,6 +1,8 @@
 """Baseline policies: determinism, the oracle map, frontier vs random coverage, the prior's targets."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -116,3 +118,20 @@ def test_a_som_with_no_explorable_cell_is_a_one_line_error(house):
     empty = replace(gt, data=data)
     with pytest.raises(SomgenError, match="no explorable cell"):
         world_from_soms(empty, replace(m0, data=data))
+
+
+def test_prior_visits_an_unobservable_object_once(house):
+    """An object of the outdated map whose outline can never be seen (here: behind the outer wall) is a
+    target until the agent has been there once, not for ever (without the rule: 28 % of 600 steps near it)."""
+    gt, _, world = house
+    explorable = world.explorable | world.explorable0
+    top = int(np.flatnonzero(explorable.any(axis=1))[0])
+    mid = int(np.flatnonzero(explorable.any(axis=0)).mean())
+    weight = world.prior_weight.copy()
+    block = (slice(top - 6, top - 2), slice(mid - 10, mid + 10))
+    assert not explorable[block].any()
+    weight[block] = 1.0
+    x, z = gt.grid.cell_to_world(top - 4, mid)
+    _, traj = run_episode(replace(world, prior_weight=weight), START, "prior", "oracle", 600, seed=0)
+    pose = traj["true_pose"]
+    assert np.mean(np.hypot(pose[:, 0] - x, pose[:, 1] - z) < 1.6) < 0.1

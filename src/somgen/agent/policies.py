@@ -342,12 +342,15 @@ class PriorPolicy(GoalPolicy):
         self.outline_label = labels.reshape(-1)[self.outline_idx]
         self.outline_weight = state.prior_weight.reshape(-1)[self.outline_idx].astype(np.float32)
         self.outline_total = np.bincount(self.outline_label, minlength=n + 1)
+        self.outline_rc = np.column_stack(np.unravel_index(self.outline_idx, mask.shape))
+        #: objects visited once: no longer targets, even if part of their outline stayed hidden
+        self.visited_object = np.zeros(n + 1, dtype=bool)
 
     def targets(self) -> np.ndarray:
         """Fine ROI weights of the unseen outline cells of unchecked objects."""
         seen = self.seen_roi().reshape(-1)[self.outline_idx]
         seen_count = np.bincount(self.outline_label[seen], minlength=len(self.outline_total))
-        checked = seen_count >= 0.25 * self.outline_total
+        checked = (seen_count >= 0.25 * self.outline_total) | self.visited_object
         keep = ~seen & ~checked[self.outline_label]
         out = np.zeros(self.state.prior_weight.shape, np.float32)
         out.reshape(-1)[self.outline_idx[keep]] = self.outline_weight[keep]
@@ -368,6 +371,16 @@ class PriorPolicy(GoalPolicy):
         utility = np.where(cand, gain / (cost + 1.0), -1.0)
         goal = np.unravel_index(int(np.argmax(utility)), cum.shape)
         return goal, self._centroid(weights, goal)
+
+
+    def _arrive(self) -> None:
+        """At a goal, the objects whose outline lies within view of it count as visited: an outline
+        hidden behind other furniture would otherwise pull the agent back again and again."""
+        f = self.factor
+        centre = np.array([self.goal[0] * f + f // 2, self.goal[1] * f + f // 2])
+        near = np.hypot(*(self.outline_rc - centre).T) * self.state.grid.resolution <= self.view
+        self.visited_object[self.outline_label[near]] = True
+        super()._arrive()
 
 
 class FrontierPriorPolicy(PriorPolicy):

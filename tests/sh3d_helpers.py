@@ -88,10 +88,35 @@ TWO_LEVELS = f"""<?xml version='1.0'?>
 """
 
 
+def _steps_obj(n: int = 4) -> str:
+    """A staircase model of ``n`` boxes along x, step k rising to (k + 1) / n of the height."""
+    lines = []
+    for k in range(n):
+        x0, x1, y1 = k / n, (k + 1) / n, (k + 1) / n
+        lines += [f"v {x} {y} {z}" for x in (x0, x1) for y in (0, y1) for z in (0, 1)]
+        o = 8 * k + 1  # corners 4x + 2y + z of this box, 1-based
+        quads = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+        lines += ["f " + " ".join(str(o + i) for i in q) for q in quads]
+    return "g steps\n" + "\n".join(lines) + "\n"
+
+
+STEPS_OBJ = _steps_obj()
+
+#: TWO_LEVELS with a four-step staircase on the ground floor (turned 90 degrees, 3 m high, so its top
+#: step rises 38 cm above the upstairs floor): its hole in the upstairs floor and in the ground-floor
+#: ceiling is plan x 280..360 cm, y 50..250 cm.
+STAIRS = TWO_LEVELS.replace("  <pieceOfFurniture level='L0' catalogId='eTeks#chair'", """  <pieceOfFurniture level='L0' catalogId='eTeks#staircase' name='Staircase' model='test/steps.obj'
+      x='320' y='150' angle='1.5707964' width='200' depth='80' height='300' movable='false'
+      staircaseCutOutShape='M0,0 v1 h1 v-1 z'/>
+  <pieceOfFurniture level='L0' catalogId='eTeks#chair'""")
+STAIR_HOLE = ((2.8, 3.6), (0.5, 2.5))
+
+
 def write_home(folder: Path, text: str, name: str = "home.xml") -> Path:
     """Write a home XML and the marker model it uses into ``folder``."""
     (folder / "test").mkdir(parents=True, exist_ok=True)
     (folder / "test" / "marker.obj").write_text(MARKER_OBJ)
+    (folder / "test" / "steps.obj").write_text(STEPS_OBJ)
     path = folder / name
     path.write_text(text)
     return path

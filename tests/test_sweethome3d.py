@@ -8,10 +8,11 @@ import pytest
 
 from cli_helpers import run_cli
 from conftest import SWEETHOME
-from sh3d_helpers import HOME, MARKER_OBJ, MODELS, RES, TWO_LEVELS, glb_nodes, sidecars, to_local, triangles_in_box, write_home
+from sh3d_helpers import (HOME, MARKER_OBJ, MODELS, RES, STAIR_HOLE, STAIRS, TWO_LEVELS, glb_nodes, sidecars, to_local,
+                          triangles_in_box, write_home)
 from somgen import LabelMapper, SomgenError, import_sweethome3d
-from somgen.scene.sh3d_geometry import triangulate_polygon, wall_chords
-from somgen.scene.sh3d_parse import Sh3dWall
+from somgen.scene.sh3d_geometry import cut_hole, floor_slab, staircase_hole, svg_path_points, triangulate_polygon, wall_chords
+from somgen.scene.sh3d_parse import Sh3dPiece, Sh3dWall
 
 @pytest.fixture(scope="module")
 def synthetic(tmp_path_factory):
@@ -151,6 +152,63 @@ def test_triangulation_of_a_concave_room():
     assert len(tris) == 4 and area == pytest.approx(6.0)
     centroids = a.mean(axis=1)
     assert not np.any((centroids[:, 0] > 1) & (centroids[:, 1] > 1))  # nothing in the notch
+
+
+def _area_facing(v: np.ndarray, f: np.ndarray, up: bool) -> float:
+    t = v[f]
+    n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    keep = n[:, 1] > 0 if up else n[:, 1] < 0
+    return float(0.5 * np.linalg.norm(n[keep], axis=1).sum())
+
+
+def test_svg_cut_out_shapes():
+    np.testing.assert_allclose(svg_path_points("M0,0 v1 h1 v-1 z"), [[0, 0], [0, 1], [1, 1], [1, 0]])
+    np.testing.assert_allclose(svg_path_points("m 0.5 0 l 0.5 0.5 L 0.5 1 0 0.5 Z"), [[0.5, 0], [1, 0.5], [0.5, 1], [0, 0.5]])
+    np.testing.assert_allclose(svg_path_points("M0 0 C 0 1 1 1 1 0"), [[0, 0], [0, 1], [1, 1], [1, 0]])  # control points
+
+
+def test_staircase_hole_follows_the_footprint():
+    piece = Sh3dPiece("pieceOfFurniture", "Staircase", None, None, x=320, y=150, elevation=0, width=200, depth=80,
+                      height=300, angle=np.pi / 2, staircase_cut_out="M0,0 v1 h1 v-1 z")
+    hole = staircase_hole(piece)
+    assert hole.min(axis=0) == pytest.approx([280, 50]) and hole.max(axis=0) == pytest.approx([360, 250])
+    # the shape's first half (v in 0..0.5) is on the depth axis's negative side: x 320..360 after the turn
+    piece.staircase_cut_out = "M0,0 v0.5 h1 v-0.5 z"
+    half = staircase_hole(piece)
+    assert half.min(axis=0) == pytest.approx([320, 50]) and half.max(axis=0) == pytest.approx([360, 250])
+    piece.staircase_cut_out = None
+    assert staircase_hole(piece) is None
+
+
+def test_cut_hole_removes_exactly_the_hole():
+    v, f = floor_slab(np.array([[0, 0], [400, 0], [400, 300], [0, 300]], float), 0.0, 12.0)
+    hole = np.array([[280, 50], [360, 50], [360, 250], [280, 250]], float)
+    v2, f2 = cut_hole(v, f, hole)
+    assert _area_facing(v2, f2, up=True) == pytest.approx(400 * 300 - 80 * 200)
+    centres = v2[f2].mean(axis=1)
+    assert not np.any((centres[:, 0] > 280) & (centres[:, 0] < 360) & (centres[:, 2] > 50) & (centres[:, 2] < 250))
+    far = np.array([[500, 0], [600, 0], [600, 100], [500, 100]], float)
+    v3, f3 = cut_hole(v, f, far)
+    assert v3 is v or np.array_equal(v3, v)
+    assert np.array_equal(f3, f)
+
+
+def test_staircase_cuts_the_floor_above_and_the_ceiling_below(tmp_path):
+    glb = import_sweethome3d(write_home(tmp_path, STAIRS), tmp_path / "stairs.glb", progress=False)
+    nodes = glb_nodes(glb)
+    report = sidecars(glb)[1]
+    assert report["counts"]["stair_holes"] == 1 and report["counts"]["stair_hole_cuts"] == 2
+    floors = sorted((nodes[n] for n in nodes if n.startswith("floor_")), key=lambda vf: vf[0][:, 1].max())
+    ceilings = sorted((nodes[n] for n in nodes if n.startswith("ceiling_")), key=lambda vf: vf[0][:, 1].max())
+    (x0, x1), (z0, z1) = STAIR_HOLE
+    hole_m2 = (x1 - x0) * (z1 - z0)
+    assert _area_facing(*floors[0], up=True) == pytest.approx(12.0)  # the ground floor keeps its whole floor
+    assert _area_facing(*floors[1], up=True) == pytest.approx(12.0 - hole_m2)  # upstairs: the stairwell is open
+    assert _area_facing(*ceilings[0], up=False) == pytest.approx(12.0 - hole_m2)
+    assert _area_facing(*ceilings[1], up=False) == pytest.approx(12.0)  # the staircase ends below it
+    v, f = floors[1]
+    c = v[f].mean(axis=1)
+    assert not np.any((c[:, 0] > x0) & (c[:, 0] < x1) & (c[:, 2] > z0) & (c[:, 2] < z1))
 
 
 def test_sh3d_archive_matches_its_xml(tmp_path):

@@ -11,7 +11,9 @@ import json
 import pytest
 
 from conftest import SWEETHOME
-from sh3d_helpers import TWO_LEVELS, sidecars, write_home
+import numpy as np
+
+from sh3d_helpers import STAIR_HOLE, STAIRS, TWO_LEVELS, sidecars, write_home
 from somgen import build_som, import_sweethome3d, make_episodes, manipulate, run_agent
 from somgen.evaluate.run import evaluate
 from somgen.scene.sh3d_check import check_pieces, footprint
@@ -62,6 +64,20 @@ def test_two_levels_give_two_soms_with_their_own_pieces(tmp_path):
     assert seen["bed"][1] >= 0.5 and seen["bed"][0] == 0.0
     assert seen["chair"][0] >= 0.5 and seen["chair"][1] == 0.0
     assert check_pieces(report, soms)["fraction"] == 1.0
+
+
+def test_a_stairwell_is_neither_floor_nor_navigable_upstairs(tmp_path):
+    glb = import_sweethome3d(write_home(tmp_path, STAIRS), tmp_path / "stairs.glb", progress=False)
+    som = build_som(glb, tmp_path / "soms", floor=1, progress=False, lattice_step=0.5, width=64, height=64)[0]
+    g = som.grid
+    rows, cols = np.indices(g.shape)
+    x, z = g.cell_to_world(rows, cols)
+    (x0, x1), (z0, z1) = STAIR_HOLE
+    hole = (x > x0 + 0.1) & (x < x1 - 0.1) & (z > z0 + 0.1) & (z < z1 - 0.1)
+    room = (x > 0.4) & (x < x0 - 0.4) & (z > 0.4) & (z < 2.6) & ~((x > 1.4) & (x < 2.6))  # clear of the bed
+    assert hole.sum() > 300 and room.sum() > 300
+    assert not som.navigable[hole].any() and not som.explorable[hole].any()
+    assert som.navigable[room].mean() > 0.95
 
 
 def test_end_to_end_manipulate_episodes_agent_evaluate(studio, tmp_path):

@@ -7,6 +7,7 @@ closed box and needs no boolean mesh library.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,111 @@ def opening_of(piece: Sh3dPiece, level_elevation: float) -> Opening:
     corners = np.array([centre + sw * hw * axis_w + sd * hd * axis_d for sw in (-1, 1) for sd in (-1, 1)])
     y0 = level_elevation + piece.elevation
     return Opening(corners, axis_w, y0, y0 + piece.height)
+
+
+_SVG_TOKEN = re.compile(r"[MmLlHhVvZzCcSsQqTtAa]|[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+_SVG_ARGS = {"M": 2, "L": 2, "H": 1, "V": 1, "Z": 0, "C": 6, "S": 4, "Q": 4, "T": 2, "A": 7}
+
+
+def svg_path_points(path: str) -> np.ndarray:
+    """The points of an SVG path ``(N, 2)``: end points of every segment, and the control points of
+    curves (a convex hull of them contains the curve). Arcs give their end points."""
+    tokens = _SVG_TOKEN.findall(path)
+    pts: list[tuple[float, float]] = []
+    cur = np.zeros(2)
+    start = np.zeros(2)
+    cmd, i = "M", 0
+    while i < len(tokens):
+        if tokens[i].isalpha():
+            cmd = tokens[i]
+            i += 1
+            if cmd in "Zz":
+                cur = start.copy()
+                continue
+        n = _SVG_ARGS[cmd.upper()]
+        args = [float(t) for t in tokens[i:i + n]]
+        if len(args) < n or any(t.isalpha() for t in tokens[i:i + n]):
+            break
+        i += n
+        rel = cmd.islower()
+        up = cmd.upper()
+        if up == "H":
+            cur = np.array([args[0] + (cur[0] if rel else 0.0), cur[1]])
+        elif up == "V":
+            cur = np.array([cur[0], args[0] + (cur[1] if rel else 0.0)])
+        elif up == "A":
+            cur = np.array(args[5:7]) + (cur if rel else 0.0)
+        else:
+            xy = np.array(args).reshape(-1, 2) + (cur if rel else 0.0)
+            pts.extend(map(tuple, xy[:-1]))  # control points
+            cur = xy[-1]
+        if up == "M":
+            start = cur.copy()
+            cmd = "l" if rel else "L"  # further pairs after a moveto are line-tos
+        pts.append(tuple(cur))
+    return np.array(pts, float).reshape(-1, 2)
+
+
+def staircase_hole(piece: Sh3dPiece) -> np.ndarray | None:
+    """Plan polygon (cm, counter-clockwise convex hull) of the hole a staircase cuts in the floors and
+    ceilings it crosses: its ``staircaseCutOutShape`` mapped from the unit square onto its footprint
+    (the whole footprint when the shape cannot be read)."""
+    if not piece.staircase_cut_out:
+        return None
+    uv = svg_path_points(piece.staircase_cut_out)
+    if len(uv) < 3:
+        uv = np.array([[0, 0], [0, 1], [1, 1], [1, 0]], float)
+    u = 1.0 - uv[:, 0] if piece.mirrored else uv[:, 0]
+    c, s = np.cos(piece.angle), np.sin(piece.angle)
+    along, across = (u - 0.5) * piece.width, (uv[:, 1] - 0.5) * piece.depth
+    pts = np.column_stack([piece.x + along * c - across * s, piece.y + along * s + across * c])
+    return convex_hull(pts)
+
+
+def convex_hull(pts: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull ``(K, 2)`` of plan points (monotone chain)."""
+    pts = np.unique(np.asarray(pts, float), axis=0)
+    if len(pts) < 3:
+        return pts
+
+    def half(points):
+        out: list = []
+        for p in points:
+            while len(out) >= 2 and (out[-1][0] - out[-2][0]) * (p[1] - out[-2][1]) - \
+                    (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0]) <= 1e-12:
+                out.pop()
+            out.append(p)
+        return out
+
+    lower, upper = half(pts), half(pts[::-1])
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def cut_hole(vertices: np.ndarray, faces: np.ndarray, hole: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh minus its part inside the vertical prism over a convex plan polygon ``hole`` (ccw in
+    plan (x, y) = world (x, z)): cut by each edge's plane in turn, keeping what lies outside it."""
+    from trimesh.intersections import slice_faces_plane
+
+    vertices, faces = np.asarray(vertices, float), np.asarray(faces, np.int64)
+    lo, hi = hole.min(axis=0), hole.max(axis=0)
+    if len(faces) == 0 or np.any(vertices[:, [0, 2]].max(axis=0) <= lo) or np.any(vertices[:, [0, 2]].min(axis=0) >= hi):
+        return vertices, faces
+    kept_v, kept_f, n = [], [], 0
+    rest_v, rest_f = vertices, faces
+    for a, b in zip(hole, np.roll(hole, -1, axis=0)):
+        if len(rest_f) == 0:
+            break
+        d = b - a
+        outward = np.array([d[1], 0.0, -d[0]])  # right of a ccw edge in (x, z)
+        origin = np.array([a[0], 0.0, a[1]])
+        out_v, out_f = slice_faces_plane(rest_v, rest_f, plane_normal=outward, plane_origin=origin)[:2]
+        if len(out_f):
+            kept_v.append(out_v), kept_f.append(out_f + n)
+            n += len(out_v)
+        rest_v, rest_f = slice_faces_plane(rest_v, rest_f, plane_normal=-outward, plane_origin=origin)[:2]
+    if not kept_f:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    return np.concatenate(kept_v), np.concatenate(kept_f)
 
 
 def prism(quad: np.ndarray, y_bottom: np.ndarray, y_top: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

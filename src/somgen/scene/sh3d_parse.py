@@ -85,6 +85,7 @@ class Sh3dPiece:
     groups: tuple[str, ...] = ()
     color: int | None = None
     visible: bool = True
+    staircase_cut_out: str | None = None  #: SVG path in the unit square of the footprint: the hole it cuts above
 
     @property
     def is_door_or_window(self) -> bool:
@@ -141,6 +142,7 @@ def _read_piece(e: ET.Element, groups: tuple[str, ...], level: str | None) -> Sh
         angle=_f(e, "angle", 0.0), pitch=_f(e, "pitch", 0.0), roll=_f(e, "roll", 0.0),
         model_rotation=rot, mirrored=_bool(e, "modelMirrored", False), level=e.get("level", level),
         groups=groups, color=int(color, 16) if color else None, visible=_bool(e, "visible", True),
+        staircase_cut_out=e.get("staircaseCutOutShape") or None,
     )
 
 

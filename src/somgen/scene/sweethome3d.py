@@ -32,7 +32,7 @@ from tqdm import tqdm
 from ..atomic import atomic_path, write_text_atomic
 from ..errors import SomgenError
 from ..labels import LabelMapper, normalise
-from .sh3d_geometry import ceiling_surface, floor_slab, opening_of, wall_mesh
+from .sh3d_geometry import ceiling_surface, cut_hole, floor_slab, opening_of, staircase_hole, wall_mesh
 from .sh3d_models import ModelLibrary, place_parts, unit_box_parts
 from .sh3d_parse import Sh3dHome, Sh3dLevel, Sh3dPiece, read_home
 
@@ -96,6 +96,18 @@ def _sorted_levels(home: Sh3dHome) -> list[Sh3dLevel]:
     if not home.levels:
         return [Sh3dLevel(id=None, name="", elevation=0.0, height=home.wall_height, floor_thickness=12.0)]
     return sorted(home.levels, key=lambda lv: (lv.elevation, lv.elevation_index))
+
+
+def stair_holes(pieces: list[Sh3dPiece], level_of) -> list[tuple[np.ndarray, float, float]]:
+    """``(plan polygon, bottom, top)`` in cm of every visible staircase with a ``staircaseCutOutShape``:
+    the floors and ceilings its height crosses get a hole there, as in Sweet Home 3D."""
+    out = []
+    for piece in pieces:
+        poly = staircase_hole(piece) if piece.visible else None
+        if poly is not None and len(poly) >= 3:
+            bottom = level_of(piece.level).elevation + piece.elevation
+            out.append((poly, bottom, bottom + piece.height))
+    return out
 
 
 def _rgba(color: int | None, default: np.ndarray) -> np.ndarray:
@@ -194,15 +206,30 @@ def import_sweethome3d(home: str | os.PathLike, out: str | os.PathLike, resource
         nodes.append(_Node(f"wall_{k}", v / 100.0, f, np.broadcast_to(WALL_RGBA, (len(v), 4))))
     rooms_per_level: dict[str | None, int] = {}
     n_floors = n_ceilings = 0
+    holes = stair_holes(sh.pieces, level_of)
+    n_cuts = 0
+
+    def cut(v: np.ndarray, f: np.ndarray, y_lo: float, y_hi: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(v, f)`` without the stairwells of the staircases whose span meets ``(y_lo, y_hi]``."""
+        nonlocal n_cuts
+        for poly, bottom, top in holes:
+            if bottom < y_hi and y_lo < top:
+                before = len(f)
+                v, f = cut_hole(v, f, poly)
+                n_cuts += len(f) != before
+        return v, f
+
     for k, room in enumerate(sh.rooms):
         level = level_of(room.level)
         rooms_per_level[level.id] = rooms_per_level.get(level.id, 0) + 1
         if room.floor_visible:
-            v, f = floor_slab(room.points, level.elevation, level.floor_thickness)
+            v, f = cut(*floor_slab(room.points, level.elevation, level.floor_thickness),
+                       level.elevation - level.floor_thickness, level.elevation)
             nodes.append(_Node(f"floor_{k}", v / 100.0, f, np.broadcast_to(FLOOR_RGBA, (len(v), 4))))
             n_floors += 1
         if room.ceiling_visible:
-            v, f = ceiling_surface(room.points, level.elevation + level.height)
+            y = level.elevation + level.height
+            v, f = cut(*ceiling_surface(room.points, y), y - 1e-3, y)
             nodes.append(_Node(f"ceiling_{k}", v / 100.0, f, np.broadcast_to(CEILING_RGBA, (len(v), 4))))
             n_ceilings += 1
     floors = []
@@ -220,7 +247,8 @@ def import_sweethome3d(home: str | os.PathLike, out: str | os.PathLike, resource
     report = {
         "source": str(Path(home)), "home": sh.name, "glb": out.name,
         "counts": {"walls": len(sh.walls), "rooms": len(sh.rooms), "floors": n_floors, "ceilings": n_ceilings,
-                   "pieces": len(pieces_report), "hidden_pieces": hidden},
+                   "pieces": len(pieces_report), "hidden_pieces": hidden,
+                   "stair_holes": len(holes), "stair_hole_cuts": n_cuts},
         "pieces_per_class": dict(sorted(per_class.items())),
         "unlabeled": sorted(p["node"] for p in pieces_report if p["class"] == "unlabeled"),
         "warnings": warnings, "levels": all_levels, "pieces": pieces_report,

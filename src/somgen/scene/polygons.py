@@ -30,8 +30,12 @@ def triangulate_polygons(flat: np.ndarray, sizes: np.ndarray, vertices: np.ndarr
     return tris[order], source[order]
 
 
-def ear_clip(p2: np.ndarray) -> list[tuple[int, int, int]]:
-    """Ear-clip a simple polygon given by 2D points (any orientation); indices into ``p2``."""
+def ear_clip(p2: np.ndarray, strict: bool = False) -> list[tuple[int, int, int]]:
+    """Ear-clip a simple polygon given by 2D points (any orientation); indices into ``p2``.
+
+    ``strict``: a remaining vertex *on* a candidate ear's edge also rules the ear out (for room outlines,
+    whose vertices may touch another edge), not only one strictly inside it.
+    """
     n = len(p2)
     x, y = p2[:, 0], p2[:, 1]
     orient = 1.0 if float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)) >= 0 else -1.0
@@ -52,7 +56,8 @@ def ear_clip(p2: np.ndarray) -> list[tuple[int, int, int]]:
             if len(rest):
                 e = [orient * ((q[0] - p[0]) * (rest[:, 1] - p[1]) - (q[1] - p[1]) * (rest[:, 0] - p[0]))
                      for p, q in ((a, b), (b, c), (c, a))]
-                if np.any((e[0] > 1e-12) & (e[1] > 1e-12) & (e[2] > 1e-12)):
+                inside = [v >= -1e-9 for v in e] if strict else [v > 1e-12 for v in e]
+                if np.any(inside[0] & inside[1] & inside[2]):
                     continue
             tris.append((i0, i1, i2))
             removed.append(idx.pop(j))

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .polygons import ear_clip
 from .sh3d_parse import Sh3dPiece, Sh3dWall
 
 #: Largest angle (radians) of one straight chord approximating a round wall.
@@ -289,43 +290,9 @@ def triangulate_polygon(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Falls back to a fan when no ear is found (self-intersecting input), so a room always gets a floor.
     """
     pts = _clean_polygon(np.asarray(poly, float))
-    n = len(pts)
-    if n < 3:
+    if len(pts) < 3:
         return pts, np.zeros((0, 3), np.int64)
-    idx = list(range(n))
-    tris: list[list[int]] = []
-
-    def cross(o, a, b) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    guard = 0
-    while len(idx) > 3 and guard < 4 * n * n:
-        guard += 1
-        found = False
-        m = len(idx)
-        for j in range(m):
-            i0, i1, i2 = idx[j - 1], idx[j], idx[(j + 1) % m]
-            a, b, c = pts[i0], pts[i1], pts[i2]
-            if cross(a, b, c) <= 1e-12:
-                continue
-            others = np.array([pts[k] for k in idx if k not in (i0, i1, i2)])
-            if len(others):
-                d1 = (b[0] - a[0]) * (others[:, 1] - a[1]) - (b[1] - a[1]) * (others[:, 0] - a[0])
-                d2 = (c[0] - b[0]) * (others[:, 1] - b[1]) - (c[1] - b[1]) * (others[:, 0] - b[0])
-                d3 = (a[0] - c[0]) * (others[:, 1] - c[1]) - (a[1] - c[1]) * (others[:, 0] - c[0])
-                if np.any((d1 >= -1e-9) & (d2 >= -1e-9) & (d3 >= -1e-9)):
-                    continue
-            tris.append([i0, i1, i2])
-            idx.pop(j)
-            found = True
-            break
-        if not found:
-            break
-    if len(idx) == 3:
-        tris.append(idx)
-    elif len(idx) > 3:
-        tris += [[idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1)]
-    return pts, np.array(tris, np.int64)
+    return pts, np.array(ear_clip(pts, strict=True), np.int64).reshape(-1, 3)
 
 
 def floor_slab(poly: np.ndarray, y_top: float, thickness: float) -> tuple[np.ndarray, np.ndarray]:

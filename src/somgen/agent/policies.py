@@ -372,7 +372,6 @@ class PriorPolicy(GoalPolicy):
         goal = np.unravel_index(int(np.argmax(utility)), cum.shape)
         return goal, self._centroid(weights, goal)
 
-
     def _arrive(self) -> None:
         """At a goal, the objects whose outline lies within view of it count as visited: an outline
         hidden behind other furniture would otherwise pull the agent back again and again."""

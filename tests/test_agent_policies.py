@@ -97,7 +97,7 @@ def test_a_start_too_close_to_a_wall_moves_to_the_nearest_free_place(house):
     gt, _, world = house
     from somgen.agent.sim import Simulator
 
-    sim = Simulator(world.obstacles, world.explorable, gt.grid)
+    sim = Simulator(world.obstacles, world.explorable, gt.grid, navigable=world.navigable)
     rows, cols = np.nonzero(world.obstacles & ~np.roll(world.obstacles, 3, axis=1))
     # a free cell centre right beside a wall, within the agent radius of it
     x, z = gt.grid.cell_to_world(rows[len(rows) // 2], cols[len(cols) // 2] - 1)

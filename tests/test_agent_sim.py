@@ -65,6 +65,22 @@ def test_whole_swept_segment_is_checked():
     assert hit and p.z == pytest.approx(2.15)
 
 
+def test_unobserved_holes_block_unless_navigable():
+    """A hole no capture saw inside the floor: a stairwell (not navigable) blocks the agent, an unseen
+    patch of navigable floor does not; without the navigable mask both are passable."""
+    obst, expl, grid = room((80, 80))
+    expl[20:30, 20:30] = False  # a stairwell: not explorable, not navigable
+    expl[50:60, 50:60] = False  # an unseen patch of floor that is navigable
+    navigable = expl & ~obst
+    navigable[50:60, 50:60] = True
+    sim = Simulator(obst, expl, grid, navigable=navigable)
+    stairwell, patch = grid.cell_to_world(25, 25), grid.cell_to_world(55, 55)
+    assert not sim.is_free(*stairwell) and sim.is_free(*patch)
+    assert not sim.is_free(*grid.cell_to_world(25, 31))  # within the radius of the stairwell's edge
+    loose = Simulator(obst, expl, grid)
+    assert loose.is_free(*stairwell) and loose.is_free(*patch)
+
+
 def test_random_walk_never_enters_an_obstacle():
     from somgen.agent.gridworld import rooms_som
 

@@ -20,7 +20,7 @@ def home(tmp_path_factory, shared_data):
     manipulate(som_file, variants=1, seed=0, progress=False)
     gt, m0 = read_som(som_file), read_som(som_file.parent / "variant_00.h5")
     world = world_from_soms(gt, m0)
-    sim = Simulator(world.obstacles, world.explorable, gt.grid)
+    sim = Simulator(world.obstacles, world.explorable, gt.grid, navigable=world.navigable)
     # a start deep inside the navigable floor: the navigable cell farthest from any obstacle
     from scipy import ndimage
 
@@ -47,5 +47,5 @@ def test_oracle_map_of_a_real_home_is_the_truth_where_seen(home):
     assert seen.sum() > 1000
     np.testing.assert_array_equal((pred["occupancy"] > 0.5)[seen], gt.obstacles()[seen])
     np.testing.assert_array_equal(pred["occupancy"][~seen], m0.occupancy()[~seen])
-    sim = Simulator(world.obstacles, world.explorable, gt.grid)
+    sim = Simulator(world.obstacles, world.explorable, gt.grid, navigable=world.navigable)
     assert sim.is_free(traj["true_pose"][:, 0], traj["true_pose"][:, 1]).all()

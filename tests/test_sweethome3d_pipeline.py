@@ -78,6 +78,12 @@ def test_a_stairwell_is_neither_floor_nor_navigable_upstairs(tmp_path):
     assert hole.sum() > 300 and room.sum() > 300
     assert not som.navigable[hole].any() and not som.explorable[hole].any()
     assert som.navigable[room].mean() > 0.95
+    # the agents' simulator does not walk over it
+    from somgen.agent.sim import Simulator
+
+    sim = Simulator(som.obstacles(), som.explorable, g, navigable=som.navigable)
+    assert not sim.is_free(x[hole], z[hole]).any()
+    assert sim.is_free(x[room], z[room]).mean() > 0.9
 
 
 def test_end_to_end_manipulate_episodes_agent_evaluate(studio, tmp_path):

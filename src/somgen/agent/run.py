@@ -57,6 +57,7 @@ class World:
     initial: np.ndarray  # occupancy of M0, float32
     explorable0: np.ndarray
     prior_weight: np.ndarray  # float32 weights of M0's changeable objects
+    navigable: np.ndarray | None = None  # navigable floor of M*
 
 
 def _content_box(*soms) -> tuple[slice, slice]:
@@ -93,7 +94,8 @@ def world_from_soms(gt, m0, where: str | os.PathLike = "") -> World:
     obstacles, explorable = np.zeros(shape, bool), np.zeros(shape, bool)
     codes = np.full(shape, VOID, np.uint8)
     initial, explorable0, weight = np.zeros(shape, np.float32), np.zeros(shape, bool), np.zeros(shape, np.float32)
-    obstacles[box], explorable[box] = gt_c.obstacles(), gt_c.explorable
+    navigable = np.zeros(shape, bool)
+    obstacles[box], explorable[box], navigable[box] = gt_c.obstacles(), gt_c.explorable, gt_c.navigable
     codes[box] = sensing_codes(obstacles[box], explorable[box], low_obstacles(gt_c))
     initial[box], explorable0[box] = m0_c.occupancy(), m0_c.explorable
     for c, action in enumerate(m0.preset.actions):
@@ -101,7 +103,7 @@ def world_from_soms(gt, m0, where: str | os.PathLike = "") -> World:
         if w > 0:
             cells = m0_c.data[..., c] > 127
             weight[box][cells] = np.maximum(weight[box][cells], np.float32(w))
-    return World(gt.grid, obstacles, explorable, codes, initial, explorable0, weight)
+    return World(gt.grid, obstacles, explorable, codes, initial, explorable0, weight, navigable)
 
 
 @lru_cache(maxsize=2)
@@ -138,7 +140,7 @@ def run_episode(world: World, start: Pose, policy: str, pose: str = "oracle", st
     seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
     policy_rng, noise_rng = (np.random.default_rng(s) for s in seq.spawn(2))
     grid = world.grid
-    sim = Simulator(world.obstacles, world.explorable, grid)
+    sim = Simulator(world.obstacles, world.explorable, grid, navigable=world.navigable)
     sx, sz = _snap_start(sim, grid, start.x, start.z)
     start = Pose(sx, sz, start.heading)
     sensor = RangeSensor(grid.resolution, sensor_range)

@@ -88,20 +88,27 @@ class Simulator:
         obstacles: ``(H, W)`` bool, ``B(M*)`` of the real environment.
         explorable: ``(H, W)`` bool explorable space; its :func:`outside` blocks like obstacles.
         grid: the map's :class:`MapGrid`.
+        navigable: ``(H, W)`` bool, the SOM's navigable floor, if known: an unobserved cell inside the floor
+            blocks too unless it is navigable (a stairwell, the inside of a closed cabinet), while an
+            unobserved patch of navigable floor stays passable. Without it every such hole is passable.
         radius: agent radius in metres (Habitat's default 0.1 m).
         forward_step: metres per ``forward``.
         turn_angle: degrees per ``left``/``right``.
     """
 
     def __init__(self, obstacles: np.ndarray, explorable: np.ndarray, grid: MapGrid, radius: float = 0.1,
-                 forward_step: float = 0.25, turn_angle: float = 10.0) -> None:
+                 forward_step: float = 0.25, turn_angle: float = 10.0, navigable: np.ndarray | None = None) -> None:
         self.grid = grid
         self.radius = float(radius)
         self.forward_step = float(forward_step)
         self.turn = math.radians(turn_angle)
         self.obstacles = np.asarray(obstacles, dtype=bool)
         #: cells whose centre an agent centre may not enter
-        self.blocked = inflate(self.obstacles | outside(explorable), radius / grid.resolution)
+        explorable = np.asarray(explorable, dtype=bool)
+        blocking = self.obstacles | outside(explorable)
+        if navigable is not None:
+            blocking |= ~explorable & ~np.asarray(navigable, dtype=bool)
+        self.blocked = inflate(blocking, radius / grid.resolution)
         self._n_samples = max(int(math.ceil(self.forward_step / (grid.resolution / 4.0))), 1) + 1
 
     def is_free(self, x, z) -> np.ndarray:

@@ -240,7 +240,7 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
 
 @cli.command("build-som")
 @click.argument("scenes", nargs=-1, required=True, type=click.Path())
-@click.option("--semantics", type=click.Path(dir_okay=False), help="Semantic file (.house, _semantic.ply, .semantic.txt).")
+@click.option("--semantics", type=click.Path(dir_okay=False), help="Semantic file (.house, _semantic.ply, .semantic.txt, Replica's info_semantic.json).")
 @click.option("--preset", default="mp3d", show_default=True, help="Class preset: mp3d, gibson or a YAML/JSON file.")
 @click.option("--labels", type=click.Path(dir_okay=False), help="User label rules (pattern -> class) that win over all.")
 @click.option("--floor", "floor", default="all", show_default=True, help="'all' or the index of one floor (0 = lowest).")

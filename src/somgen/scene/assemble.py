@@ -19,7 +19,7 @@ from .mesh import LabelledMesh, Level, z_up_to_y_up
 
 #: What :func:`assemble` says was looked for when a scene has no usable label.
 LOOKED_FOR = ("no semantic labels found (looked for: named nodes/meshes/materials, <scan>_semantic.ply + .house, "
-              ".semantic.glb + .semantic.txt, per-face label property)")
+              ".semantic.glb + .semantic.txt, mesh_semantic.ply + info_semantic.json, per-face label property)")
 NO_LABELS_TODO = "pass --semantics or --labels"
 #: Raw label recorded for faces that carry no label at all (no object, unknown colour...).
 NO_LABEL = "(no label)"

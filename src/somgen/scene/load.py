@@ -4,10 +4,12 @@ Detection (first rule that applies; ``semantics=`` names the semantic file and d
 
 - ``semantics`` ``*.txt`` -> HM3D (geometry: ``path``'s ``<scene>.semantic.glb`` if present, else ``path``);
   ``*.house`` -> Matterport3D (semantic PLY: ``path`` if a ``.ply``, else ``<scan>_semantic.ply`` beside it);
-  ``*.ply`` -> Matterport3D when a ``<scan>.house`` lies beside it or ``path``, else a per-face label PLY.
-- ``path`` is a folder: its one scene, looked for as ``*.semantic.glb``, ``*_semantic.ply``, ``*.house``,
+  ``*.ply`` -> Matterport3D when a ``<scan>.house`` lies beside it or ``path``, else a per-face label PLY;
+  ``*.json`` -> Replica (semantic PLY: ``path`` if a ``.ply``, else ``mesh_semantic.ply`` beside it).
+- ``path`` is a folder: a Replica scene (``habitat/mesh_semantic.ply`` + ``info_semantic.json``), else its one scene, looked for as ``*.semantic.glb``, ``*_semantic.ply``, ``*.house``,
   then a single ``.glb/.gltf/.obj/.ply``.
 - ``*.semantic.glb`` or ``*.semantic.txt`` -> HM3D with its partner file.
+- ``mesh*_semantic.ply`` with ``info*_semantic.json`` beside it -> Replica.
 - ``*.house`` or ``*_semantic.ply`` -> Matterport3D with its partner file.
 - ``<scan>.glb`` with ``<scan>_semantic.ply`` beside it -> Matterport3D (needs ``<scan>.house``);
   with ``<scan>.semantic.glb`` + ``<scan>.semantic.txt`` beside it -> HM3D.
@@ -28,6 +30,9 @@ from pathlib import Path
 from ..errors import SomgenError
 from .assemble import require_file
 from .mesh import LabelledMesh, Level
+from .replica import INFO_NAME, info_beside
+
+REPLICA_PLY = "mesh_semantic.ply"
 
 UP_AXES = ("y", "z")
 
@@ -37,8 +42,11 @@ def _lower(p: Path) -> str:
 
 
 def scene_base(p: Path) -> str:
-    """Scene name of a file: without ``.semantic.glb``, ``.semantic.txt``, ``_semantic.ply`` or the extension."""
+    """Scene name of a file: without ``.semantic.glb``, ``.semantic.txt``, ``_semantic.ply`` or the extension;
+    for Replica's ``<scene>/habitat/mesh*_semantic.ply``, the scene folder's name."""
     name = p.name
+    if p.parent.name == "habitat" and name.lower().startswith("mesh") and name.lower().endswith("_semantic.ply"):
+        return p.parent.parent.name or "replica"
     for suffix in (".semantic.glb", ".semantic.txt", "_semantic.ply"):
         if name.lower().endswith(suffix):
             return name[: -len(suffix)]
@@ -46,6 +54,10 @@ def scene_base(p: Path) -> str:
 
 
 def _from_folder(folder: Path) -> Path:
+    if (folder / "habitat" / REPLICA_PLY).is_file():  # a Replica scene folder
+        folder = folder / "habitat"
+    if (folder / REPLICA_PLY).is_file() and (folder / INFO_NAME).is_file():
+        return folder / REPLICA_PLY
     for pattern in ("*.semantic.glb", "*_semantic.ply", "*.house", "*.glb", "*.gltf", "*.obj", "*.ply"):
         found = sorted(folder.glob(pattern))
         if len(found) == 1:
@@ -75,6 +87,13 @@ def _hm3d(glb: Path, txt: Path, preset, labels, up) -> LabelledMesh:
     return load_hm3d(glb, txt, preset, labels, up)
 
 
+def _replica(ply: Path, info: Path, preset, labels, up) -> LabelledMesh:
+    from .replica import load_replica
+
+    require_file(ply, "Replica semantic PLY")
+    return load_replica(ply, info, preset, labels, up)
+
+
 def _ply_faces(p: Path):
     from .mp3d import read_ply
 
@@ -96,12 +115,16 @@ def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMe
         if sl.endswith(".house"):
             ply = p if _lower(p).endswith(".ply") else p.with_name(base + "_semantic.ply")
             return _mp3d(ply, s, preset, labels, up, glb=p if _lower(p).endswith(".glb") else None)
+        if sl.endswith(".json"):
+            ply = p if _lower(p).endswith(".ply") else s.with_name(REPLICA_PLY)
+            return _replica(ply, s, preset, labels, up)
         if sl.endswith(".ply"):
             for house in (s.with_name(scene_base(s) + ".house"), p.with_name(base + ".house")):
                 if house.is_file():
                     return _mp3d(s, house, preset, labels, up, glb=p if p != s else None)
             return load_ply_labels(s, preset, labels, up)
-        raise SomgenError(s, "unknown kind of semantic file", "give a .house, a _semantic.ply or a .semantic.txt")
+        raise SomgenError(s, "unknown kind of semantic file",
+                          "give a .house, a _semantic.ply, a .semantic.txt or Replica's info_semantic.json")
     name = _lower(p)
     if name.endswith(".semantic.glb"):
         return _hm3d(p, p.with_name(base + ".semantic.txt"), preset, labels, up)
@@ -112,6 +135,9 @@ def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMe
         return _mp3d(ply if ply.is_file() else p.with_name(base + ".ply"), p, preset, labels, up,
                      glb=p.with_name(base + ".glb") if p.with_name(base + ".glb").is_file() else None)
     if name.endswith("_semantic.ply"):
+        info = info_beside(p)
+        if info is not None:
+            return _replica(p, info, preset, labels, up)
         return _mp3d(p, p.with_name(base + ".house"), preset, labels, up)
     if name.endswith(".glb"):
         if p.with_name(base + "_semantic.ply").is_file():
@@ -159,7 +185,7 @@ def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = No
     Args:
         path: the scene file (or a folder holding one scene).
         semantics: the semantic file, when it cannot be found from ``path`` (a ``.house``, a
-            ``_semantic.ply`` / label PLY, or an HM3D ``.semantic.txt``).
+            ``_semantic.ply`` / label PLY, an HM3D ``.semantic.txt`` or Replica's ``info_semantic.json``).
         preset: class preset (name, file or :class:`~somgen.presets.Preset`) the face classes refer to.
         labels: user ``pattern -> class`` rules (a file path or a list of pairs) that win over everything.
         up: ``"y"`` or ``"z"``: the file's up axis, overriding the form's default.

@@ -47,13 +47,16 @@ def scene_name(path: str | os.PathLike) -> str:
 
 
 def scene_id(path: str | os.PathLike, scene_root: str | os.PathLike | None = None) -> str:
-    """The scene path a Habitat episode carries: relative to ``scene_root``, else ``<folder>/<file>``."""
+    """The scene path a Habitat episode carries: relative to ``scene_root``, else ``<folder>/<file>``
+    (``<scene>/habitat/<file>`` for Replica's layout, whose files all have the same names)."""
     p = Path(path).resolve()
     if scene_root is not None:
         try:
             return p.relative_to(Path(scene_root).resolve()).as_posix()
         except ValueError:
             raise SomgenError(path, f"is not inside the scene root {scene_root}", "give a scene under --scene-root") from None
+    if p.parent.name == "habitat":  # Replica: <scene>/habitat/mesh_semantic.ply
+        return f"{p.parent.parent.name}/{p.parent.name}/{p.name}"
     return f"{p.parent.name}/{p.name}"
 
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
 import sys
 import tempfile
 import time
@@ -36,13 +35,11 @@ AT_STEPS = (250, 500)
 
 
 def shared_data() -> Path:
-    """``shared/data`` beside the clone (or ``$SOMGEN_SHARED_DATA``)."""
-    env = os.environ.get("SOMGEN_SHARED_DATA")
-    here = Path(__file__).resolve().parents[1]
-    for cand in ([Path(env)] if env else []) + [here / "shared" / "data", here.parent / "shared" / "data"]:
-        if (cand / "sweethome3d" / "examples").is_dir():
-            return cand
-    sys.exit("baselines: shared/data/sweethome3d not found beside the clone; set SOMGEN_SHARED_DATA")
+    """``shared/data`` beside the clone, as ``bench_sweethome3d.py`` finds it."""
+    data = Path(__file__).resolve().parents[2] / "shared" / "data"
+    if not (data / "sweethome3d" / "examples").is_dir():
+        sys.exit(f"baselines: {data / 'sweethome3d' / 'examples'} not found; run from a clone beside shared/")
+    return data
 
 
 def group_scenes(work: Path, group: str) -> Path:

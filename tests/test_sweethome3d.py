@@ -165,6 +165,8 @@ def test_svg_cut_out_shapes():
     np.testing.assert_allclose(svg_path_points("M0,0 v1 h1 v-1 z"), [[0, 0], [0, 1], [1, 1], [1, 0]])
     np.testing.assert_allclose(svg_path_points("m 0.5 0 l 0.5 0.5 L 0.5 1 0 0.5 Z"), [[0.5, 0], [1, 0.5], [0.5, 1], [0, 0.5]])
     np.testing.assert_allclose(svg_path_points("M0 0 C 0 1 1 1 1 0"), [[0, 0], [0, 1], [1, 1], [1, 0]])  # control points
+    np.testing.assert_allclose(svg_path_points("M0,0 v1 L 1"), [[0, 0], [0, 1]])  # truncated: what came before
+    assert svg_path_points("M 0 L 1 1").shape == (0, 2)  # a moveto missing its y: nothing readable, no crash
 
 
 def test_staircase_hole_follows_the_footprint():
@@ -176,6 +178,9 @@ def test_staircase_hole_follows_the_footprint():
     piece.staircase_cut_out = "M0,0 v0.5 h1 v-0.5 z"
     half = staircase_hole(piece)
     assert half.min(axis=0) == pytest.approx([320, 50]) and half.max(axis=0) == pytest.approx([360, 250])
+    piece.staircase_cut_out = "M0,0 L1,1 L0.5,0.5 z"  # no area: the whole footprint
+    line = staircase_hole(piece)
+    assert line.min(axis=0) == pytest.approx([280, 50]) and line.max(axis=0) == pytest.approx([360, 250])
     piece.staircase_cut_out = None
     assert staircase_hole(piece) is None
 

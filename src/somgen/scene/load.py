@@ -30,9 +30,7 @@ from pathlib import Path
 from ..errors import SomgenError
 from .assemble import require_file
 from .mesh import LabelledMesh, Level
-from .replica import INFO_NAME, info_beside
-
-REPLICA_PLY = "mesh_semantic.ply"
+from .replica import INFO_NAME, PLY_NAME as REPLICA_PLY, info_beside, replica_scene_dir
 
 UP_AXES = ("y", "z")
 
@@ -45,8 +43,9 @@ def scene_base(p: Path) -> str:
     """Scene name of a file: without ``.semantic.glb``, ``.semantic.txt``, ``_semantic.ply`` or the extension;
     for Replica's ``<scene>/habitat/mesh*_semantic.ply``, the scene folder's name."""
     name = p.name
-    if p.parent.name == "habitat" and name.lower().startswith("mesh") and name.lower().endswith("_semantic.ply"):
-        return p.parent.parent.name or "replica"
+    replica = replica_scene_dir(p)
+    if replica is not None:
+        return replica.name or "replica"
     for suffix in (".semantic.glb", ".semantic.txt", "_semantic.ply"):
         if name.lower().endswith(suffix):
             return name[: -len(suffix)]

@@ -22,14 +22,26 @@ from .mesh import LabelledMesh
 from .mp3d import OBJECT_PROPS, face_property, read_ply
 
 INFO_NAME = "info_semantic.json"
+PLY_NAME = "mesh_semantic.ply"
 _TODO = 'give Replica\'s habitat/info_semantic.json ({"classes": [{"id", "name"}], "objects": [{"id", "class_id"}]})'
+
+
+def is_replica_mesh(path: Path) -> bool:
+    """Whether ``path`` is named like a Replica semantic mesh, ``mesh*_semantic.ply``."""
+    name = path.name.lower()
+    return name.startswith("mesh") and name.endswith("_semantic.ply")
+
+
+def replica_scene_dir(path: Path) -> Path | None:
+    """The scene folder of ``<scene>/habitat/mesh*_semantic.ply`` (every Replica scene's files have the
+    same names, so the folder names the scene), else None."""
+    return path.parent.parent if is_replica_mesh(path) and path.parent.name == "habitat" else None
 
 
 def info_beside(ply: Path) -> Path | None:
     """The ``info_*semantic.json`` that goes with a Replica semantic PLY, if it lies beside it:
     ``mesh_semantic.ply`` -> ``info_semantic.json``, ``mesh_preseg_semantic.ply`` -> ``info_preseg_semantic.json``."""
-    name = ply.name.lower()
-    if not (name.startswith("mesh") and name.endswith("_semantic.ply")):
+    if not is_replica_mesh(ply):
         return None
     info = ply.with_name("info" + ply.name[len("mesh"):-len(".ply")] + ".json")
     return info if info.is_file() else None

@@ -11,6 +11,7 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from .polygons import ear_clip
 from .sh3d_parse import Sh3dPiece, Sh3dWall
@@ -29,18 +30,23 @@ class Opening:
     y1: float
 
 
+def footprint_points(piece: Sh3dPiece, uv: np.ndarray) -> np.ndarray:
+    """Plan points (cm) of unit-square coordinates ``uv`` ``(N, 2)`` of a piece's footprint: u along its
+    width, v along its depth, (0.5, 0.5) its centre, turned by its ``angle``."""
+    uv = np.asarray(uv, float)
+    c, s = np.cos(piece.angle), np.sin(piece.angle)
+    along, across = (uv[:, 0] - 0.5) * piece.width, (uv[:, 1] - 0.5) * piece.depth
+    return np.column_stack([piece.x + along * c - across * s, piece.y + along * s + across * c])
+
+
 def opening_of(piece: Sh3dPiece, level_elevation: float) -> Opening:
     """The footprint rectangle and vertical span a door or window cuts out of walls."""
-    c, s = np.cos(piece.angle), np.sin(piece.angle)
-    axis_w = np.array([c, s])
-    axis_d = np.array([-s, c])
-    hw, hd = piece.width / 2, piece.depth / 2
-    centre = np.array([piece.x, piece.y])
-    corners = np.array([centre + sw * hw * axis_w + sd * hd * axis_d for sw in (-1, 1) for sd in (-1, 1)])
+    corners = footprint_points(piece, np.array([[0, 0], [0, 1], [1, 0], [1, 1]], float))
     y0 = level_elevation + piece.elevation
-    return Opening(corners, axis_w, y0, y0 + piece.height)
+    return Opening(corners, np.array([np.cos(piece.angle), np.sin(piece.angle)]), y0, y0 + piece.height)
 
 
+UNIT_SQUARE = np.array([[0, 0], [0, 1], [1, 1], [1, 0]], float)
 _SVG_TOKEN = re.compile(r"[MmLlHhVvZzCcSsQqTtAa]|[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 _SVG_ARGS = {"M": 2, "L": 2, "H": 1, "V": 1, "Z": 0, "C": 6, "S": 4, "Q": 4, "T": 2, "A": 7}
 
@@ -61,9 +67,9 @@ def svg_path_points(path: str) -> np.ndarray:
                 cur = start.copy()
                 continue
         n = _SVG_ARGS[cmd.upper()]
+        if len(tokens[i:i + n]) < n or any(t.isalpha() for t in tokens[i:i + n]):
+            break  # a truncated command: keep what came before
         args = [float(t) for t in tokens[i:i + n]]
-        if len(args) < n or any(t.isalpha() for t in tokens[i:i + n]):
-            break
         i += n
         rel = cmd.islower()
         up = cmd.upper()
@@ -92,31 +98,15 @@ def staircase_hole(piece: Sh3dPiece) -> np.ndarray | None:
         return None
     uv = svg_path_points(piece.staircase_cut_out)
     if len(uv) < 3:
-        uv = np.array([[0, 0], [0, 1], [1, 1], [1, 0]], float)
-    u = 1.0 - uv[:, 0] if piece.mirrored else uv[:, 0]
-    c, s = np.cos(piece.angle), np.sin(piece.angle)
-    along, across = (u - 0.5) * piece.width, (uv[:, 1] - 0.5) * piece.depth
-    pts = np.column_stack([piece.x + along * c - across * s, piece.y + along * s + across * c])
-    return convex_hull(pts)
-
-
-def convex_hull(pts: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull ``(K, 2)`` of plan points (monotone chain)."""
-    pts = np.unique(np.asarray(pts, float), axis=0)
-    if len(pts) < 3:
-        return pts
-
-    def half(points):
-        out: list = []
-        for p in points:
-            while len(out) >= 2 and (out[-1][0] - out[-2][0]) * (p[1] - out[-2][1]) - \
-                    (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0]) <= 1e-12:
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
+        uv = UNIT_SQUARE
+    if piece.mirrored:
+        uv = np.column_stack([1.0 - uv[:, 0], uv[:, 1]])
+    pts = footprint_points(piece, uv)
+    try:
+        return pts[ConvexHull(pts).vertices]  # counter-clockwise in 2-D
+    except QhullError:  # the shape has no area: cut the whole footprint
+        square = footprint_points(piece, UNIT_SQUARE)
+        return square[ConvexHull(square).vertices]
 
 
 def cut_hole(vertices: np.ndarray, faces: np.ndarray, hole: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -31,6 +31,7 @@ from ..grid import MapGrid
 from ..scene.floors import Floor
 from ..scene.load import scene_base
 from ..scene.mesh import LabelledMesh
+from ..scene.replica import replica_scene_dir
 from .container import SOM
 from .io import read_attrs, read_som, write_som
 
@@ -55,8 +56,9 @@ def scene_id(path: str | os.PathLike, scene_root: str | os.PathLike | None = Non
             return p.relative_to(Path(scene_root).resolve()).as_posix()
         except ValueError:
             raise SomgenError(path, f"is not inside the scene root {scene_root}", "give a scene under --scene-root") from None
-    if p.parent.name == "habitat":  # Replica: <scene>/habitat/mesh_semantic.ply
-        return f"{p.parent.parent.name}/{p.parent.name}/{p.name}"
+    replica = replica_scene_dir(p)
+    if replica is not None:
+        return p.relative_to(replica.parent).as_posix()
     return f"{p.parent.name}/{p.name}"
 
 

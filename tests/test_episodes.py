@@ -318,7 +318,8 @@ def test_content_layout(custom_root, custom_episodes, tmp_path):
     out = tmp_path / "custom" / "custom.json.gz"
     make_episodes("custom", custom_root, out, episodes_per_floor=30, seed=5, content=True, progress=False)
     with gzip.open(out, "rt") as f:
-        assert json.load(f) == {"episodes": []}
+        top = json.load(f)
+    assert top["episodes"] == [] and top["fingerprint"]["stage"] == "episodes"
     content = sorted(p.name for p in (out.parent / "content").iterdir())
     assert content == ["alpha.json.gz", "beta.json.gz"]
     with gzip.open(out.parent / "content" / "beta.json.gz", "rt") as f:
@@ -338,14 +339,44 @@ def test_single_file_refuses_a_content_folder_beside_it(custom_root, tmp_path):
         make_episodes("custom", custom_root, tmp_path / "e.json.gz", progress=False)
 
 
-def test_existing_output_is_kept_unless_overwrite(custom_root, tmp_path):
+def test_existing_output_is_kept_only_for_the_same_fingerprint(custom_root, tmp_path):
     out = tmp_path / "e.json.gz"
     make_episodes("custom", custom_root, out, progress=False)
-    first = out.read_bytes()
-    make_episodes("custom", custom_root, out, seed=1, progress=False)
+    first, stamp = out.read_bytes(), out.stat().st_mtime_ns
+    make_episodes("custom", custom_root, out, progress=False)           # same settings and inputs: skipped
+    assert out.stat().st_mtime_ns == stamp
+    with pytest.raises(SomgenError, match=r"setting seed: 0 -> 1.*--overwrite"):
+        make_episodes("custom", custom_root, out, seed=1, progress=False)
+    with pytest.raises(SomgenError, match=r"setting episodes_per_floor"):
+        make_episodes("custom", custom_root, out, episodes_per_floor=20, progress=False)
     assert out.read_bytes() == first
     make_episodes("custom", custom_root, out, seed=1, progress=False, overwrite=True)
-    assert out.read_bytes() != first
+    second = out.read_bytes()
+    fresh = tmp_path / "fresh.json.gz"
+    make_episodes("custom", custom_root, fresh, seed=1, progress=False)
+    assert second != first and second == fresh.read_bytes()            # --overwrite == a fresh run
+
+
+def test_changed_upstream_variant_refuses_the_episodes(custom_root, tmp_path):
+    out = tmp_path / "e.json.gz"
+    make_episodes("custom", custom_root, out, progress=False)
+    variant = sorted(Path(custom_root).rglob("variant_00.h5"))[0]
+    saved = variant.read_bytes()
+    try:
+        variant.write_bytes(saved + b"\0")
+        with pytest.raises(SomgenError, match=r"input .*variant_00.h5: content changed"):
+            make_episodes("custom", custom_root, out, progress=False)
+    finally:
+        variant.write_bytes(saved)
+
+
+def test_a_split_file_without_fingerprint_is_refused(custom_root, tmp_path):
+    import gzip
+
+    out = tmp_path / "e.json.gz"
+    out.write_bytes(gzip.compress(b'{"episodes": []}'))
+    with pytest.raises(SomgenError, match="no fingerprint"):
+        make_episodes("custom", custom_root, out, progress=False)
 
 
 def test_default_output_path_and_cli(custom_root, tmp_path, capsys, monkeypatch):

@@ -117,7 +117,7 @@ def test_default_output_is_beside_the_som_and_resume_skips(tmp_path, capsys):
     assert code == 0 and files_of(som.parent) == before
     assert (som.parent / "variant_00.h5").stat().st_mtime_ns != stamps["variant_00.h5"]     # rewritten, same bytes
     code, _, err = run_cli(["manipulate", str(som), "--variants", "3", "--seed", "5"], capsys)
-    assert code == 1 and "made with seed 0" in err and "--overwrite" in err
+    assert code == 1 and "setting seed: 0 -> 5" in err and "--overwrite" in err
 
 
 def test_not_a_som_file(tmp_path, capsys):

@@ -21,7 +21,8 @@ from ..som.io import read_attrs
 from . import floor as floor_io
 from .sample import floor_rng, sample_starts, start_mask
 from .splits import MIN_PER_FLOOR, SPLIT_NAMES, check_episodes_per_floor, floor_counts, load_split
-from .write import FloorEpisodes, SplitWriter, check_layout, format_floor, scene_member
+from ..fingerprint import Fingerprint, file_sha256, resume
+from .write import FloorEpisodes, SplitWriter, check_layout, format_floor, read_fingerprint, scene_member
 
 log = logging.getLogger("somgen")
 
@@ -178,6 +179,17 @@ def _run(tasks: list[tuple], jobs: int) -> Iterator[tuple[str, int, bytes]]:
         yield from pool.map(_scene_task, tasks)
 
 
+def episodes_fingerprint(plan: Plan, root: Path, **settings) -> Fingerprint:
+    """The split file's fingerprint: its settings, the plan's counts and every SOM's and variant's content hash."""
+    inputs = {}
+    for _, jobs in plan.scenes:
+        for job in jobs:
+            for p in [job.som, *floor_io.find_variants(job.som.parent)]:
+                inputs[p.relative_to(root).as_posix()] = file_sha256(p)
+    counts = {f"{j.scene}/{j.floor}": j.count for _, jobs in plan.scenes for j in jobs}
+    return Fingerprint("episodes", {**settings, "episodes_per_floor": counts}, inputs)
+
+
 def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLike | None = None,
                   episodes_per_floor: int | None = None, seed: int = 0, allow_missing: bool = False,
                   clearance: float = 0.2, time_budget: int = TIME_BUDGET, content: bool | None = None,
@@ -204,16 +216,18 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
     soms = Path(soms_dir)
     plan = plan_episodes(split, soms, episodes_per_floor, allow_missing)
     out = Path(out) if out is not None else default_out(plan.dataset, plan.folder)
-    if out.exists() and not overwrite:
-        log.info("%s exists, kept (use --overwrite to rewrite it)", out)
-        return out
     if int(seed) < 0:
         raise SomgenError(None, f"seed {seed} is negative", "give a seed >= 0")
     use_content = (split == "train" or plan.num_episodes > CONTENT_THRESHOLD) if content is None else bool(content)
+    fp = episodes_fingerprint(plan, soms, split=split, seed=int(seed), clearance=float(clearance),
+                              time_budget=int(time_budget), content=use_content)
+    if resume(out, *read_fingerprint(out), fp, overwrite):
+        log.info("%s is up to date, kept (use --overwrite to rewrite it)", out)
+        return out
     check_layout(out, use_content)
     tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0)
              for i, (scene, scene_jobs) in enumerate(plan.scenes)]
-    with SplitWriter(out, use_content) as writer, \
+    with SplitWriter(out, use_content, fp.to_dict()) as writer, \
             tqdm(total=plan.num_episodes, unit="ep", desc=f"episodes {split}", disable=not progress) as bar:
         for scene, count, member in _run(tasks, int(jobs)):
             writer.add(scene, member)

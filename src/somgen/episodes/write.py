@@ -18,6 +18,7 @@ import json
 import os
 import shutil
 import tempfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +29,8 @@ from ..errors import SomgenError
 
 HEAD = '{"episodes":['
 TAIL = "]}"
+#: Top-level key of the split file's fingerprint (habitat readers ignore other keys than ``episodes``).
+FINGERPRINT_KEY = "fingerprint"
 #: gzip level: 1 keeps writing train (about 1.6 GB of JSON) well inside the time budget.
 COMPRESSLEVEL = 1
 
@@ -104,8 +107,9 @@ def check_layout(out: Path, content: bool) -> None:
 class SplitWriter:
     """Writes a split scene by scene: ``add(scene, member)`` with members from :func:`scene_member`."""
 
-    def __init__(self, out: Path, content: bool) -> None:
+    def __init__(self, out: Path, content: bool, fingerprint: dict | None = None) -> None:
         self.out, self.content = Path(out), content
+        self._head = HEAD if fingerprint is None else head_with(fingerprint)
         self._stack = contextlib.ExitStack()
         if content:
             self.out.parent.mkdir(parents=True, exist_ok=True)
@@ -114,7 +118,7 @@ class SplitWriter:
         else:
             self._tmp = self._stack.enter_context(atomic_path(self.out, suffix=".json.gz.tmp"))
             self._file = self._stack.enter_context(open(self._tmp, "wb"))
-            self._file.write(compress(HEAD))
+            self._file.write(compress(self._head))
 
     def add(self, scene: str, member: bytes) -> None:
         """Add one scene's gzip member (see :func:`scene_member`)."""
@@ -148,7 +152,39 @@ class SplitWriter:
         os.replace(self._tmpdir, folder)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
-        write_bytes_atomic(self.out, compress('{"episodes": []}'))
+        write_bytes_atomic(self.out, compress(self._head + TAIL))
+
+
+def head_with(fingerprint: dict) -> str:
+    """The split file's first gzip member with the fingerprint ahead of the episode list."""
+    return '{"' + FINGERPRINT_KEY + '":' + json.dumps(fingerprint, sort_keys=True, separators=(",", ":")) + ',"episodes":['
+
+
+def read_fingerprint(out: Path) -> tuple[bool, dict | None]:
+    """Whether ``out`` is a split file, and the fingerprint in its first gzip member (None if none).
+
+    Only the first member is decompressed, so this costs the same for a split of any size.
+    """
+    try:
+        with open(out, "rb") as f:
+            d = zlib.decompressobj(wbits=31)
+            text = b""
+            while not d.eof and len(text) < (1 << 24):
+                chunk = f.read(1 << 16)
+                if not chunk:
+                    break
+                text += d.decompress(chunk)
+    except (OSError, zlib.error):
+        return False, None
+    head = text.decode("utf-8", "replace")
+    prefix = '{"' + FINGERPRINT_KEY + '":'
+    if not head.startswith(prefix):
+        return head.startswith("{"), None
+    try:
+        record, _ = json.JSONDecoder().raw_decode(head, len(prefix))
+    except ValueError:
+        return False, None
+    return True, record if isinstance(record, dict) else None
 
 
 def scene_member(floors_text: list[str], content: bool, first: bool) -> bytes:

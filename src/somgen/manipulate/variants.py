@@ -29,6 +29,7 @@ from tqdm import tqdm
 
 from ..atomic import write_text_atomic
 from ..errors import SomgenError
+from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
 from ..som.container import SOM, VariantInfo, obstacle_mask
 from ..som.io import read_attrs, read_som, write_som
 from .objects import SomObject, content_bbox, find_objects, tau_threshold
@@ -216,7 +217,7 @@ def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int 
     diff[r0:r1, c0:c1] = model.obstacle.astype(np.int8) - ws.obstacle.astype(np.int8)
     digest = hashlib.sha256(np.ascontiguousarray(data[r0:r1, c0:c1]).data).hexdigest()
     changed = any(op["action"] != "left" for op in ops)
-    meta = dict(som.meta)
+    meta = {k: v for k, v in som.meta.items() if k != FINGERPRINT}   # the original's is not the variant's
     meta["manipulation"] = {"digest": digest, "attempt": attempt, "tau": model.tau,
                             "min_area_cells": model.min_area_cells, "rates": rates.to_dict(),
                             "placement": model.placement.to_dict()}
@@ -232,8 +233,7 @@ def variant_record(variant: SOM, file: str | None = None) -> dict:
     rejected: Counter = Counter()
     for op in ops:
         rejected.update(op.get("rejected") or {})
-    manip = variant.meta.get("manipulation")
-    manip = json.loads(manip) if isinstance(manip, str) else (manip or {})
+    manip = variant.meta.get("manipulation") or {}
     return {"index": variant.variant.variant_index, "file": file, "attempt": manip.get("attempt"),
             "changes": sum(v for k, v in counts.items() if k != "left"),
             **{a: counts.get(a, 0) for a in ("removed", "moved", "removed_with", "left")},
@@ -252,11 +252,20 @@ class _Settings:
     placement: dict
 
 
+    def fingerprint(self, k: int | None, som_sha256: str) -> Fingerprint:
+        """The fingerprint of variant ``k`` (None: the floor's summary) of a floor whose som.h5 hashes to ``som_sha256``."""
+        which = {"variants": self.variants} if k is None else {"variant_index": int(k)}
+        return Fingerprint("manipulate", {**which, "seed": self.seed, "tau": self.tau,
+                                          "min_area_cells": self.min_area_cells, "rates": self.rates,
+                                          "placement": self.placement}, {"som.h5": som_sha256})
+
+
 @dataclass(frozen=True)
 class _Floor:
     source: str
     out_dir: str
     original: str
+    sha256: str = ""
 
 
 _CACHE: dict = {}
@@ -285,6 +294,7 @@ def _task(floor: _Floor, k: int, attempt: int, s: _Settings, keep: bool, write: 
     if res.changed and write and res.digest not in avoid:
         t1 = time.perf_counter()
         path = Path(floor.out_dir) / variant_name(k)
+        res.som.meta[FINGERPRINT] = s.fingerprint(k, floor.sha256).to_dict()
         write_som(path, res.som)
         out["write_s"] = time.perf_counter() - t1
         out["record"] = variant_record(res.som, path.name)
@@ -300,21 +310,17 @@ def _init_worker() -> None:
     cv2.setNumThreads(1)
 
 
-def _existing(path: Path, k: int, seed: int, overwrite: bool) -> dict | None:
-    """Digest and summary line of a complete variant file already there, or None if it must be (re)made."""
-    if overwrite or not path.exists():
-        return None
+def _existing(path: Path, fp: Fingerprint, overwrite: bool) -> dict | None:
+    """Digest and summary line of a complete variant file of fingerprint ``fp`` already there, or None if it
+    must be (re)made; a complete variant made differently is refused by the resume rule."""
     try:
-        attrs = read_attrs(path)
+        attrs = read_attrs(path) if path.exists() else None
     except SomgenError:
+        attrs = None
+    if not resume(path, attrs is not None, (attrs or {}).get(FINGERPRINT), fp, overwrite):
         return None
-    if attrs.get("variant_index") != k:
-        return None
-    if attrs.get("seed") != seed:
-        raise SomgenError(path, f"exists and was made with seed {attrs.get('seed')}, not {seed}",
-                          "use --overwrite to replace it or --out to write elsewhere")
     som = read_som(path)
-    manip = json.loads(som.meta["manipulation"]) if isinstance(som.meta.get("manipulation"), str) else {}
+    manip = som.meta.get("manipulation") or {}
     return {"digest": manip.get("digest"), "changed": True, "record": variant_record(som, path.name), "skipped": True}
 
 
@@ -334,7 +340,7 @@ def _floors(paths: list, out_dir) -> list[_Floor]:
                               "give SOMs in distinct <scene>/floor_<k> folders or run them separately")
         seen[key] = p
         original = os.path.relpath(os.path.abspath(p), os.path.abspath(dest))
-        floors.append(_Floor(str(p), str(dest), Path(original).as_posix()))
+        floors.append(_Floor(str(p), str(dest), Path(original).as_posix(), file_sha256(p)))
     return floors
 
 
@@ -356,7 +362,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
     todo = []
     for fi, floor in enumerate(floors):
         for k in range(variants):
-            done = _existing(Path(floor.out_dir) / variant_name(k), k, s.seed, overwrite)
+            done = _existing(Path(floor.out_dir) / variant_name(k), s.fingerprint(k, floor.sha256), overwrite)
             if done is None:
                 todo.append((fi, k))
             else:
@@ -464,7 +470,8 @@ def _write_summary(fi: int, floor: _Floor, s: _Settings, results: dict, duplicat
                "min_area_cells": s.min_area_cells, "rates": s.rates, "placement": s.placement,
                "objects_per_class": objects, "per_variant": records,
                "changes_per_variant": [r["changes"] for r in records],
-               "rejected_moves": dict(sorted(rejected.items())), "duplicates": duplicates}
+               "rejected_moves": dict(sorted(rejected.items())), "duplicates": duplicates,
+               FINGERPRINT: s.fingerprint(None, floor.sha256).to_dict()}
     write_text_atomic(path, json.dumps(summary, indent=1, sort_keys=True) + "\n")
     return summary
 
@@ -497,6 +504,9 @@ def manipulate(som, variants: int = 10, seed: int = 0, out_dir=None, tau: float 
                           "give the floor's som.h5")
     _check_variant_count(variants)
     model = prepare_floor(som, tau, min_area_cells, placement)
+    settings = _Settings(int(variants), int(seed), float(tau), int(min_area_cells), load_rates(rates).to_dict(),
+                         model.placement.to_dict())
+    som_digest = hashlib.sha256(np.ascontiguousarray(som.data).data).hexdigest()
     out, seen = [], {}
     for k in tqdm(range(variants), desc="manipulate", unit="variant", disable=not progress):
         def attempt_(attempt: int, k=k) -> dict:
@@ -506,7 +516,9 @@ def manipulate(som, variants: int = 10, seed: int = 0, out_dir=None, tau: float 
         res = settle_variant(k, attempt_(0), 0, attempt_, seen, None, variants)[0]["res"]
         if out_dir is not None:
             path = Path(out_dir) / variant_name(k)
-            if overwrite or _existing(path, k, int(seed), False) is None:
+            fp = settings.fingerprint(k, som_digest)
+            if _existing(path, fp, overwrite) is None:
+                res.som.meta[FINGERPRINT] = fp.to_dict()
                 write_som(path, res.som)
         out.append(res.som)
     return out

@@ -12,7 +12,6 @@ Re-running skips floors whose ``som.h5`` exists and reads as a valid SOM, unless
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import time
@@ -27,6 +26,7 @@ from ..capture.lattice import DEFAULT_HEADINGS, LATTICE_STEP
 from ..capture.raycast import MAX_RAYS_PER_CALL, SceneCaster
 from ..capture.views import CaptureSettings, capture_floor
 from ..errors import SomgenError
+from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
 from ..grid import MapGrid
 from ..scene.floors import Floor
 from ..scene.load import scene_base
@@ -62,13 +62,8 @@ def scene_id(path: str | os.PathLike, scene_root: str | os.PathLike | None = Non
     return f"{p.parent.name}/{p.name}"
 
 
-def sha256_of(path: str | os.PathLike) -> str:
-    """Hex SHA-256 of a file (the SOM's ``source_sha256``: which scene bytes a map was built from)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+#: Hex SHA-256 of a file (the SOM's ``source_sha256``: which scene bytes a map was built from).
+sha256_of = file_sha256
 
 
 def som_path(out_dir: str | os.PathLike, name: str, floor_index: int) -> Path:
@@ -202,12 +197,35 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
     return som, record
 
 
-def _valid_som(path: Path) -> bool:
+def _recorded(path: Path) -> tuple[bool, object]:
+    """Whether ``path`` is a complete SOM, and the fingerprint it records (None if none)."""
     try:
-        read_attrs(path)
-        return True
+        return True, read_attrs(path).get(FINGERPRINT)
     except SomgenError:
-        return False
+        return False, None
+
+
+def input_hashes(mesh: LabelledMesh, source: Path, *extra) -> dict[str, str]:
+    """Content hashes of every file a scene was read from (plus ``extra`` files given as paths), by file name."""
+    files = [source, *[Path(f) for f in mesh.report.get("files", [])], *[Path(e) for e in extra if _is_file(e)]]
+    out: dict[str, str] = {}
+    seen: dict[str, Path] = {}
+    for f in files:
+        key = f.name if seen.setdefault(f.name, f.resolve()) == f.resolve() else os.fspath(f)
+        out[key] = out.get(key) or file_sha256(f)
+    return dict(sorted(out.items()))
+
+
+def _is_file(value) -> bool:
+    return isinstance(value, (str, os.PathLike)) and Path(value).is_file()
+
+
+def floor_fingerprint(inputs: dict[str, str], settings: CaptureSettings, floor: int, resolution: float, map_size,
+                      preset: str, up, scene_id_: str) -> Fingerprint:
+    """The fingerprint of one floor's som.h5: the scene files' hashes and every setting that decides the map."""
+    return Fingerprint("build-som", {"capture": settings.to_dict(), "floor": int(floor), "resolution": float(resolution),
+                                     "map_size": map_size, "preset": preset, "up": up, "scene_id": scene_id_},
+                       inputs)
 
 
 def _previous_records(report: Path) -> dict[int, dict]:
@@ -216,6 +234,10 @@ def _previous_records(report: Path) -> dict[int, dict]:
         return {int(r["index"]): r for r in json.loads(report.read_text(encoding="utf-8")).get("floors", [])}
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return {}
+
+
+def _with(meta: dict, fp: Fingerprint) -> dict:
+    return {**meta, FINGERPRINT: fp.to_dict()}
 
 
 def _floor_job(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings, map_size, resolution: float, meta: dict,
@@ -295,32 +317,41 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     floors = find_floors(mesh, agent_height=agent_height, max_climb=max_climb, max_slope_deg=max_slope_deg)
     chosen = _select(floors, floor, source)
     seconds["floors"] = time.perf_counter() - t
-    meta = {"scene_id": scene_id(source, scene_root), "source_sha256": sha256_of(source)}
+    inputs = input_hashes(mesh, source, labels, preset)
+    sid = scene_id(source, scene_root)
+    meta = {"scene_id": sid, "source_sha256": inputs.get(source.name) or sha256_of(source)}
     results: dict[int, tuple[SOM, dict]] = {}
     todo = []
     previous = _previous_records(Path(out_dir) / name / REPORT_NAME)
+    prints = {}
     for f in chosen:
         out = som_path(out_dir, name, f.index)
-        if out.exists() and not overwrite and _valid_som(out):
+        fp = floor_fingerprint(inputs, settings, f.index, resolution, map_size, mesh.preset.name,
+                               mesh.report.get("up"), sid)
+        prints[f.index] = fp
+        complete, recorded = _recorded(out)
+        if resume(out, complete, recorded, fp, overwrite):
             record = {**previous.get(int(f.index), {"index": int(f.index), "floor_y": float(f.floor_y)}), "skipped": True}
-            results[f.index] = (read_som(out), record)
+            results[f.index] = (read_som(out), {**record, FINGERPRINT: fp.digest})
         else:
             todo.append((f, out))
     t = time.perf_counter()
     if jobs > 1 and len(todo) > 1:
         with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=get_context("spawn")) as pool:
-            futures = {f.index: pool.submit(_floor_job, mesh, f, settings, map_size, resolution, meta, out,
+            futures = {f.index: pool.submit(_floor_job, mesh, f, settings, map_size, resolution, _with(meta, prints[f.index]), out,
                                             False, f"{name} floor {f.index}") for f, out in todo}
             for k, fut in futures.items():
                 results[k] = fut.result()
     elif todo:
         caster = SceneCaster(mesh)
         for f, out in todo:
-            results[f.index] = _floor_job(mesh, f, settings, map_size, resolution, meta, out, progress,
+            results[f.index] = _floor_job(mesh, f, settings, map_size, resolution, _with(meta, prints[f.index]), out, progress,
                                           f"{name} floor {f.index}", caster)
     seconds["build_floors"] = time.perf_counter() - t
     seconds["total"] = time.perf_counter() - t_start
     ordered = [results[f.index] for f in chosen]
+    for f, (_, rec) in zip(chosen, ordered):
+        rec[FINGERPRINT] = prints[f.index].digest
     report = {
         "scene": os.fspath(source), "scene_name": name, **meta, "form": mesh.report.get("form"),
         "files": mesh.report.get("files", []), "up": mesh.report.get("up"), "preset": mesh.preset.name,
@@ -331,7 +362,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         "captures": int(sum(rec.get("captures", 0) for _, rec in ordered)),
         "rays": int(sum(rec.get("rays", 0) for _, rec in ordered)),
         "capture_settings": settings.to_dict(), "max_rays_per_call": settings.max_rays_per_call,
-        "map_size": map_size,
+        "map_size": map_size, "inputs": inputs,
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
     }
     write_text_atomic(Path(out_dir) / name / REPORT_NAME, json.dumps(report, indent=1, sort_keys=True) + "\n")

@@ -26,6 +26,8 @@ _CORE_ATTRS = ("format", "format_version", "preset", "class_names", "class_actio
                "resolution", "origin_xz", "somgen_version")
 _VARIANT_ATTRS = ("variant_index", "seed", "original")
 _STR = h5py.string_dtype("utf-8")
+#: Attributes stored as JSON text (dicts) and decoded back to dicts by every reader (docs/format.md).
+JSON_ATTRS = ("capture", "manipulation", "fingerprint")
 
 
 def _attr_value(value):
@@ -95,7 +97,12 @@ def _bad(path, what: str) -> SomgenError:
     return SomgenError(path, what, "rebuild it with 'somgen build-som' (or 'somgen manipulate' for a variant)")
 
 
-def _decode(value):
+def _decode(value, key: str = ""):
+    if key in JSON_ATTRS and isinstance(value, (str, bytes)):
+        try:
+            return json.loads(value)
+        except ValueError:
+            return value
     if isinstance(value, bytes):
         return value.decode("utf-8")
     if isinstance(value, np.ndarray) and value.dtype.kind in "OS":
@@ -122,7 +129,7 @@ def _open(path) -> h5py.File:
 
 
 def _check(f: h5py.File, path) -> dict:
-    attrs = {k: _decode(v) for k, v in f.attrs.items()}
+    attrs = {k: _decode(v, k) for k, v in f.attrs.items()}
     if attrs.get("format") != FORMAT:
         raise SomgenError(path, f"not a somgen SOM file (format attribute is {attrs.get('format')!r})",
                           "give a som.h5 or variant_XX.h5 written by somgen")
@@ -203,7 +210,4 @@ def read_som(path: str | os.PathLike) -> SOM:
     grid = grid_from_attrs(attrs)
     skip = set(_CORE_ATTRS) | set(_VARIANT_ATTRS) | {"shape"}
     meta = {k: v for k, v in attrs.items() if k not in skip}
-    for k in ("capture",):
-        if isinstance(meta.get(k), str):
-            meta[k] = json.loads(meta[k])
     return SOM(data, navigable, grid, _preset_from_attrs(attrs), meta, variant)

@@ -1,0 +1,135 @@
+"""Fingerprints of stage outputs and the one resume rule.
+
+Every output records what made it: the stage, its settings, the content hashes of its inputs (scene
+files, upstream SOMs, variants), and the somgen output-format version. A re-run computes the
+fingerprint it would record and:
+
+- skips the output when the recorded one is equal (the work is done);
+- rebuilds it when there is none (no output, or a partial one of a killed run);
+- otherwise refuses with one line naming what changed, unless ``overwrite``.
+
+So a finished output is never silently kept for other settings or inputs, nor mixed with new ones.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from .errors import SomgenError
+
+#: Version of the fingerprint record itself and of somgen's output formats it vouches for; bump it when
+#: a stage's outputs change for the same inputs and settings.
+FORMAT_VERSION = 1
+#: Key of the record in JSON reports and SOM attributes.
+KEY = "fingerprint"
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def canonical(value: Any) -> Any:
+    """``value`` as plain JSON types (tuples as lists, numpy scalars as numbers), for stable hashing."""
+    return json.loads(json.dumps(value, sort_keys=True, default=_plain))
+
+
+def _plain(value: Any) -> Any:
+    if hasattr(value, "item"):
+        return value.item()
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+@dataclass(frozen=True)
+class Fingerprint:
+    """What made one output: ``stage``, ``settings``, ``inputs`` (name -> content hash) and the format version."""
+
+    stage: str
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    inputs: Mapping[str, str] = field(default_factory=dict)
+    format_version: int = FORMAT_VERSION
+
+    def to_dict(self) -> dict:
+        """The JSON-ready record (what outputs store)."""
+        return canonical({"stage": self.stage, "format_version": self.format_version,
+                          "settings": dict(self.settings), "inputs": dict(self.inputs)})
+
+    @property
+    def digest(self) -> str:
+        """Hex SHA-256 of the record: equal digests mean the same work."""
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode("utf-8")).hexdigest()
+
+
+def as_record(value: Any) -> dict | None:
+    """A recorded fingerprint (dict or JSON text) as a dict, or None if absent or unreadable."""
+    if isinstance(value, (str, bytes)):
+        try:
+            value = json.loads(value)
+        except ValueError:
+            return None
+    return value if isinstance(value, dict) else None
+
+
+def _short(value: Any) -> str:
+    text = json.dumps(value, sort_keys=True) if not isinstance(value, str) else value
+    if len(text) == 64 and all(c in "0123456789abcdef" for c in text):
+        return text[:10]
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def changes(recorded: Mapping | None, new: Fingerprint) -> list[str]:
+    """What differs between a recorded fingerprint and ``new``, as short phrases (empty when equal)."""
+    now = new.to_dict()
+    if recorded is None:
+        return ["it has no fingerprint (made by an older somgen or another tool)"]
+    out = []
+    if recorded.get("stage") != now["stage"]:
+        out.append(f"it was made by {recorded.get('stage')!r}, not {now['stage']!r}")
+    if recorded.get("format_version") != now["format_version"]:
+        out.append(f"format version {recorded.get('format_version')} (now {now['format_version']})")
+    for part, what in (("settings", "setting"), ("inputs", "input")):
+        old, cur = recorded.get(part) or {}, now[part]
+        for key in sorted(set(old) | set(cur)):
+            if key not in cur:
+                out.append(f"{what} {key} is gone")
+            elif key not in old:
+                out.append(f"new {what} {key}")
+            elif old[key] != cur[key]:
+                verb = "content changed" if part == "inputs" else f"{_short(old[key])} -> {_short(cur[key])}"
+                out.append(f"{what} {key}: {verb}")
+    return out
+
+
+def resume(path: str | os.PathLike, exists: bool, recorded: Any, new: Fingerprint, overwrite: bool) -> bool:
+    """The resume rule: True to skip ``path`` (done with the same fingerprint), False to (re)build it.
+
+    ``exists`` says a complete output is there and ``recorded`` is its fingerprint (dict, JSON text or
+    None). A complete output with another fingerprint raises the one-line :class:`SomgenError` naming
+    what changed, unless ``overwrite``.
+    """
+    if not exists:
+        return False
+    record = as_record(recorded)
+    diff = changes(record, new)
+    if not diff:
+        return not overwrite
+    if overwrite:
+        return False
+    shown = "; ".join(diff[:3]) + (f" and {len(diff) - 3} more" if len(diff) > 3 else "")
+    raise OutdatedOutput(path, f"exists but was made differently: {shown}",
+                         "pass --overwrite to rebuild it, or write elsewhere")
+
+
+class OutdatedOutput(SomgenError):
+    """An existing output whose fingerprint does not match the run asked for."""

@@ -204,8 +204,10 @@ def test_ids_follow_raster_order_not_the_algorithm():
 
 
 def test_tau_threshold_matches_probabilities():
-    assert tau_threshold(0.5) == 128 and 128 / 255 >= 0.5 > 127 / 255
-    assert tau_threshold(0.3) == 77
+    assert tau_threshold(0.5) == 128 and tau_threshold(0.3) == 77
+    for tau in np.linspace(0.001, 1.0, 997):
+        t = tau_threshold(tau)          # the smallest quantised value whose probability reaches tau
+        assert t / 255 >= tau - 1e-8 and (t - 1) / 255 < tau, tau
 
 
 # ------------------------------------------------------------------------------------------ rules

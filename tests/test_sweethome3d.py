@@ -243,16 +243,21 @@ def test_sh3d_entry_without_extension(tmp_path, synthetic):
     assert len(sidecars(tmp_path / "z.glb")[1]["warnings"]) == 1  # only the chair's missing model
 
 
-def test_rerun_skips_unless_overwrite(tmp_path):
+def test_rerun_skips_only_the_same_home_unless_overwrite(tmp_path):
     home = write_home(tmp_path, HOME)
     out = import_sweethome3d(home, tmp_path / "s.glb", resources=RES, progress=False)
-    stamp = out.stat().st_mtime_ns
-    out.write_bytes(out.read_bytes())
+    first = out.read_bytes()
+    out.write_bytes(first)
     kept = out.stat().st_mtime_ns
-    import_sweethome3d(home, out, resources=RES, progress=False)
+    import_sweethome3d(home, out, resources=RES, progress=False)          # same home: skipped
     assert out.stat().st_mtime_ns == kept
+    home.write_text(home.read_text().replace("Bed 140x190", "Bed 160x200"))
+    with pytest.raises(SomgenError, match=r"input .*: content changed.*--overwrite"):
+        import_sweethome3d(home, out, resources=RES, progress=False)      # an edited home is never kept silently
+    assert out.read_bytes() == first
     import_sweethome3d(home, out, resources=RES, progress=False, overwrite=True)
-    assert out.stat().st_mtime_ns != kept and stamp
+    fresh = import_sweethome3d(home, tmp_path / "fresh" / "s.glb", resources=RES, progress=False)
+    assert out.read_bytes() == fresh.read_bytes() != first
 
 
 def test_empty_home_is_a_clear_error(tmp_path):

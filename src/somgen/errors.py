@@ -24,3 +24,19 @@ class SomgenError(Exception):
         """The message without the ``somgen: error:`` prefix."""
         parts = f"{self.path}: {self.what}" if self.path else self.what
         return f"{parts}; {self.todo}" if self.todo else parts
+
+
+class SomgenValueError(SomgenError, ValueError):
+    """A bad parameter or file content (``except ValueError`` catches it too)."""
+
+
+class SomgenFileNotFoundError(SomgenError, FileNotFoundError):
+    """An input file or folder that is not there (``except FileNotFoundError`` catches it too)."""
+
+
+class SomgenOSError(SomgenError, OSError):
+    """A file that cannot be read or written as asked (``except OSError`` catches it too)."""
+
+
+class OutputExistsError(SomgenError, FileExistsError):
+    """An existing output made from other inputs or settings than the run asked for (see somgen.fingerprint)."""

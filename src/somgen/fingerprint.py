@@ -18,7 +18,7 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from .errors import SomgenError
+from .errors import OutputExistsError
 
 #: Version of the fingerprint record itself and of somgen's output formats it vouches for; bump it when
 #: a stage's outputs change for the same inputs and settings.
@@ -88,6 +88,17 @@ def _short(value: Any) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
+def _flat(d: Mapping, prefix: str = "") -> dict:
+    """Nested settings as ``{"capture.hfov": 90.0, ...}``, so a change names the leaf that differs."""
+    out: dict = {}
+    for k, v in d.items():
+        if isinstance(v, Mapping) and v:
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
 def changes(recorded: Mapping | None, new: Fingerprint) -> list[str]:
     """What differs between a recorded fingerprint and ``new``, as short phrases (empty when equal)."""
     now = new.to_dict()
@@ -99,7 +110,7 @@ def changes(recorded: Mapping | None, new: Fingerprint) -> list[str]:
     if recorded.get("format_version") != now["format_version"]:
         out.append(f"format version {recorded.get('format_version')} (now {now['format_version']})")
     for part, what in (("settings", "setting"), ("inputs", "input")):
-        old, cur = recorded.get(part) or {}, now[part]
+        old, cur = _flat(recorded.get(part) or {}), _flat(now[part])
         for key in sorted(set(old) | set(cur)):
             if key not in cur:
                 out.append(f"{what} {key} is gone")
@@ -126,10 +137,6 @@ def resume(path: str | os.PathLike, exists: bool, recorded: Any, new: Fingerprin
         return not overwrite
     if overwrite:
         return False
-    shown = "; ".join(diff[:3]) + (f" and {len(diff) - 3} more" if len(diff) > 3 else "")
-    raise OutdatedOutput(path, f"exists but was made differently: {shown}",
+    shown = "; ".join(diff[:4]) + (f" and {len(diff) - 4} more" if len(diff) > 4 else "")
+    raise OutputExistsError(path, f"exists but was made differently: {shown}",
                          "pass --overwrite to rebuild it, or write elsewhere")
-
-
-class OutdatedOutput(SomgenError):
-    """An existing output whose fingerprint does not match the run asked for."""

@@ -31,6 +31,7 @@ from tqdm import tqdm
 
 from ..atomic import atomic_path, write_text_atomic
 from ..errors import SomgenError
+from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
 from ..labels import LabelMapper, normalise
 from .sh3d_geometry import ceiling_surface, cut_hole, floor_slab, opening_of, staircase_hole, wall_mesh
 from .sh3d_models import ModelLibrary, place_parts, unit_box_parts
@@ -147,6 +148,19 @@ def _write_glb(nodes: list[_Node], out: Path) -> None:
         scene.export(file_obj=str(tmp), file_type="glb")
 
 
+def import_fingerprint(home: str | os.PathLike, resources: str | os.PathLike | None) -> Fingerprint:
+    """What an import is made of: the home file's content hash and the resources folder it reads models from."""
+    return Fingerprint("import-sweethome3d", {"resources": None if resources is None else os.fspath(Path(resources).resolve())},
+                       {Path(home).name: file_sha256(home)})
+
+
+def _recorded(report: Path) -> dict | None:
+    try:
+        return json.loads(report.read_text(encoding="utf-8")).get(FINGERPRINT)
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
 def import_sweethome3d(home: str | os.PathLike, out: str | os.PathLike, resources: str | os.PathLike | None = None,
                        progress: bool = True, overwrite: bool = False) -> Path:
     """Turn a Sweet Home 3D home (``Home.xml`` or ``.sh3d``) into a labelled GLB scene; return its path.
@@ -159,8 +173,10 @@ def import_sweethome3d(home: str | os.PathLike, out: str | os.PathLike, resource
     t0 = time.perf_counter()
     out = Path(out)
     levels_path, report_path = sidecar_paths(out)
-    if not overwrite and out.is_file() and levels_path.is_file() and report_path.is_file():
-        log.info("%s exists; skipped (use overwrite to redo)", out)
+    fp = import_fingerprint(home, resources)
+    done = out.is_file() and levels_path.is_file() and report_path.is_file()
+    if resume(out, done, _recorded(report_path) if done else None, fp, overwrite):
+        log.info("%s is up to date; skipped (use overwrite to redo)", out)
         return out
     sh = read_home(home)
     levels = _sorted_levels(sh)
@@ -255,8 +271,10 @@ def import_sweethome3d(home: str | os.PathLike, out: str | os.PathLike, resource
     }
     if not any(len(node.faces) for node in nodes):
         raise SomgenError(home, "the home has no walls, rooms or visible furniture", "draw the home in Sweet Home 3D first")
+    report_path.unlink(missing_ok=True)     # the report, written last with the fingerprint, marks the import complete
     _write_glb(nodes, out)
     write_text_atomic(levels_path, json.dumps({"levels": floors}, indent=1))
+    report[FINGERPRINT] = fp.to_dict()
     report["seconds"] = round(time.perf_counter() - t0, 3)
     write_text_atomic(report_path, json.dumps(report, indent=1))
     return out

@@ -1,0 +1,99 @@
+"""The one resume rule across stages: skip on a matching fingerprint, else one line naming the change."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from boxscenes import room_boxes, write_glb
+from cli_helpers import run_cli
+from somgen import read_som
+from somgen.fingerprint import Fingerprint, changes, resume
+from somgen.errors import SomgenError
+
+ROOM = room_boxes(0, 0, 5, 4) + [("chair", (1.0, 0.0, 1.0), (1.6, 0.8, 1.6)), ("table", (3.0, 0.0, 2.0), (4.2, 0.75, 3.0)),
+                                 ("sofa", (0.5, 0.0, 2.6), (2.5, 0.8, 3.4))]
+FAST = ["--headings", "0,90,180", "--image-size", "24x24"]
+
+
+@pytest.fixture()
+def scene(tmp_path):
+    (tmp_path / "house").mkdir()
+    glb = tmp_path / "house" / "house.glb"
+    write_glb(glb, ROOM)
+    return glb
+
+
+def _err_line(err: str) -> str:
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_fingerprint_changes_name_what_differs():
+    a = Fingerprint("s", {"resolution": 0.05, "seed": 0}, {"x.glb": "a" * 64})
+    b = Fingerprint("s", {"resolution": 0.1, "seed": 0}, {"x.glb": "b" * 64, "labels.json": "c" * 64})
+    assert changes(a.to_dict(), a) == [] and a.digest == Fingerprint("s", {"seed": 0, "resolution": 0.05},
+                                                                      {"x.glb": "a" * 64}).digest
+    assert changes(a.to_dict(), b) == ["setting resolution: 0.05 -> 0.1", "new input labels.json",
+                                       "input x.glb: content changed"]
+    assert resume("p", False, None, a, False) is False                 # nothing there: build
+    assert resume("p", True, json.dumps(a.to_dict()), a, False) is True  # same: skip
+    assert resume("p", True, a.to_dict(), a, True) is False              # same, --overwrite: rebuild
+    assert resume("p", True, a.to_dict(), b, True) is False
+    with pytest.raises(SomgenError, match=r"^p: exists but was made differently: setting resolution.*--overwrite"):
+        resume("p", True, a.to_dict(), b, False)
+    with pytest.raises(FileExistsError, match="no fingerprint"):        # an OutputExistsError is a FileExistsError
+        resume("p", True, None, b, False)
+
+
+def test_build_som_reruns(scene, tmp_path, capsys):
+    out = tmp_path / "out"
+    som = out / "house" / "floor_0" / "som.h5"
+    code, _, err = run_cli(capsys, "-q", "build-som", scene, *FAST, "--out", out)
+    assert code == 0, err
+    first, stamp = som.read_bytes(), som.stat().st_mtime_ns
+    # same settings: skipped, nothing rewritten
+    code, _, err = run_cli(capsys, "-q", "build-som", scene, *FAST, "--out", out)
+    assert code == 0 and som.stat().st_mtime_ns == stamp
+    report = (out / "house" / "build_report.json").read_text()
+    assert json.loads(report)["floors"][0]["skipped"] is True
+    # changed settings: one line naming the setting, the map and the report untouched
+    code, _, err = run_cli(capsys, "build-som", scene, *FAST, "--resolution", "0.1", "--out", out)
+    assert code == 1 and "setting resolution: 0.05 -> 0.1" in _err_line(err) and "--overwrite" in err
+    code, _, err = run_cli(capsys, "build-som", scene, "--headings", "0,90,180", "--image-size", "32x32", "--hfov", "60",
+                           "--out", out)
+    line = _err_line(err)
+    assert code == 1 and "setting capture.hfov: 90.0 -> 60.0" in line and "setting capture.width: 24 -> 32" in line
+    assert som.read_bytes() == first and (out / "house" / "build_report.json").read_text() == report
+    # a different scene of the same name: refused, not mixed with the old floor
+    write_glb(scene, ROOM[:-1])
+    code, _, err = run_cli(capsys, "build-som", scene, *FAST, "--out", out)
+    assert code == 1 and "input house.glb: content changed" in _err_line(err)
+    # --overwrite rebuilds exactly what a fresh run writes
+    code, _, err = run_cli(capsys, "-q", "build-som", scene, *FAST, "--overwrite", "--out", out)
+    assert code == 0, err
+    code, _, err = run_cli(capsys, "-q", "build-som", scene, *FAST, "--out", tmp_path / "fresh")
+    assert som.read_bytes() == (tmp_path / "fresh" / "house" / "floor_0" / "som.h5").read_bytes() != first
+    assert read_som(som).meta["fingerprint"]["inputs"]["house.glb"] == read_som(som).meta["source_sha256"]
+
+
+def test_rebuilt_som_refuses_its_old_variants(scene, tmp_path, capsys):
+    out = tmp_path / "out"
+    som = out / "house" / "floor_0" / "som.h5"
+    assert run_cli(capsys, "-q", "build-som", scene, *FAST, "--out", out)[0] == 0
+    code, _, err = run_cli(capsys, "-q", "manipulate", som, "--variants", "2", "--min-area", "4")
+    assert code == 0, err
+    variant = som.parent / "variant_00.h5"
+    stamp = variant.stat().st_mtime_ns
+    assert run_cli(capsys, "-q", "manipulate", som, "--variants", "2", "--min-area", "4")[0] == 0
+    assert variant.stat().st_mtime_ns == stamp                                   # same settings: skipped
+    code, _, err = run_cli(capsys, "manipulate", som, "--variants", "2", "--min-area", "5", "--tau", "0.6")
+    assert code == 1 and "setting min_area_cells: 4 -> 5" in _err_line(err) and "setting tau: 0.5 -> 0.6" in err
+    assert run_cli(capsys, "-q", "build-som", scene, *FAST, "--resolution", "0.1", "--overwrite", "--out", out)[0] == 0
+    code, _, err = run_cli(capsys, "manipulate", som, "--variants", "2", "--min-area", "4")
+    assert code == 1 and "input som.h5: content changed" in _err_line(err)
+    assert run_cli(capsys, "-q", "manipulate", som, "--variants", "2", "--min-area", "4", "--overwrite")[0] == 0
+    v = read_som(variant)
+    assert v.grid.resolution == 0.1 and v.meta["fingerprint"]["stage"] == "manipulate"
+    assert isinstance(v.meta["manipulation"], dict) and v.meta["manipulation"]["min_area_cells"] == 4

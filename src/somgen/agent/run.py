@@ -21,17 +21,16 @@ import math
 import os
 import re
 import zipfile
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
-from tqdm import tqdm
 
 from ..atomic import atomic_path, write_text_atomic
 from ..errors import SomgenError
+from ..stages import run_tasks
 from ..grid import MapGrid
 from ..som.io import grid_from_attrs, read_attrs, read_som
 from .mapper import Mapper, expand_snapshots
@@ -259,7 +258,7 @@ def _is_number(v) -> bool:
 
 def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int | None = None, seed: int = 0,
               data_root=None, jobs: int = 1, sensor_range: float = 2.5, overwrite: bool = False,
-              progress: bool = True) -> Path:
+              progress: bool = True, keep_going: bool = False, executor=None) -> Path:
     """Run ``policy`` on every episode and write predictions to ``out_dir``; returns ``out_dir``.
 
     Args:
@@ -271,6 +270,8 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         jobs: worker processes over episodes (results do not depend on it).
         sensor_range: range sensor reach in metres.
         overwrite: recompute finished episodes (and accept other settings in ``out_dir``).
+        keep_going: run the other episodes when one fails, then raise :class:`somgen.stages.TasksFailed`.
+        executor: any concurrent.futures.Executor to run the episodes on instead of ``jobs`` local processes.
     """
     from ..episodes.io import read_episodes, resolve_data_root
 
@@ -328,14 +329,6 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         tasks.append({"episode": ep, "out": str(out), "som_path": str(root / ep["info"]["som_path"]),
                       "variant_path": str(root / ep["info"]["manipulated_map_path"]), "policy": policy,
                       "pose": pose, "steps": budget, "seed": int(seed), "sensor_range": float(sensor_range)})
-    bar = tqdm(total=len(tasks), desc=f"agent {policy}", unit="episode", disable=not progress)
-    if jobs > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            for _ in pool.map(_run_one, tasks):
-                bar.update()
-    else:
-        for task in tasks:
-            _run_one(task)
-            bar.update()
-    bar.close()
+    run_tasks(_run_one, tasks, jobs=jobs, executor=executor, desc=f"agent {policy}", unit="episode",
+              progress=progress, keep_going=keep_going, labels=[f"episode {t['episode']['episode_id']}" for t in tasks])
     return out

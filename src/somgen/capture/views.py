@@ -13,7 +13,7 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from tqdm import tqdm
+from .. import stages
 
 from ..grid import MapGrid
 from .camera import PinholeCamera, ViewBlock
@@ -90,7 +90,7 @@ def capture_floor(caster: SceneCaster, floor_y: float, grid: MapGrid, navigable:
                           settings.max_depth, max_views=len(caps))
     seconds = {"lattice": time.perf_counter() - t0, "rays": 0.0, "raycast": 0.0, "vote": 0.0}
     cpu = {"rays": 0.0, "raycast": 0.0, "vote": 0.0}
-    with tqdm(total=len(caps), desc=desc, unit="view", disable=not progress, leave=False) as bar:
+    with stages.bar(len(caps), desc, "view", disable=not progress) as bar:
         for batch in iter_batches(len(caps), block.views_per_batch):
             t1, c1 = time.perf_counter(), time.process_time()
             rays = block.batch(caps.positions[batch])

@@ -9,15 +9,12 @@ from __future__ import annotations
 import logging
 import os
 import re
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
-
-from tqdm import tqdm
 
 from ..errors import SomgenError
 from ..som.io import read_attrs
+from ..stages import iter_tasks
 from . import floor as floor_io
 from .sample import floor_rng, sample_starts, start_mask
 from .splits import MIN_PER_FLOOR, SPLIT_NAMES, check_episodes_per_floor, floor_counts, load_split
@@ -171,14 +168,6 @@ def plan_episodes(split: str, soms: str | os.PathLike, episodes_per_floor: int |
     return plan
 
 
-def _run(tasks: list[tuple], jobs: int) -> Iterator[tuple[str, int, bytes]]:
-    if jobs <= 1:
-        yield from map(_scene_task, tasks)
-        return
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        yield from pool.map(_scene_task, tasks)
-
-
 def episodes_fingerprint(plan: Plan, root: Path, **settings) -> Fingerprint:
     """The split file's fingerprint: its settings, the plan's counts and every SOM's and variant's content hash."""
     inputs = {}
@@ -193,7 +182,7 @@ def episodes_fingerprint(plan: Plan, root: Path, **settings) -> Fingerprint:
 def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLike | None = None,
                   episodes_per_floor: int | None = None, seed: int = 0, allow_missing: bool = False,
                   clearance: float = 0.2, time_budget: int = TIME_BUDGET, content: bool | None = None,
-                  progress: bool = True, jobs: int = 1, overwrite: bool = False) -> Path:
+                  progress: bool = True, jobs: int = 1, overwrite: bool = False, executor=None) -> Path:
     """Write the episodes of ``split`` for the SOMs under ``soms_dir``; returns the episode file.
 
     Args:
@@ -210,8 +199,9 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
         time_budget: ``info.time_budget`` in agent steps (the paper's T = 1000).
         content: habitat's ``content/<scene>.json.gz`` layout; ``None`` picks it for train or more than
             100 000 episodes.
-        jobs: worker processes over scenes (the output does not depend on it).
-        overwrite: rewrite an existing output instead of keeping it.
+        jobs: worker processes over scenes (or ``executor``; the output does not depend on it).
+        overwrite: rewrite an existing output made from other inputs or settings (else refused; one of the
+            same fingerprint is kept).
     """
     soms = Path(soms_dir)
     plan = plan_episodes(split, soms, episodes_per_floor, allow_missing)
@@ -227,11 +217,12 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
     check_layout(out, use_content)
     tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0)
              for i, (scene, scene_jobs) in enumerate(plan.scenes)]
-    with SplitWriter(out, use_content, fp.to_dict()) as writer, \
-            tqdm(total=plan.num_episodes, unit="ep", desc=f"episodes {split}", disable=not progress) as bar:
-        for scene, count, member in _run(tasks, int(jobs)):
+    members = iter_tasks(_scene_task, tasks, jobs=int(jobs), executor=executor, desc=f"episodes {split}", unit="ep",
+                         progress=progress, labels=[f"scene {scene}" for scene, _ in plan.scenes],
+                         weights=[sum(j.count for j in scene_jobs) for _, scene_jobs in plan.scenes])
+    with SplitWriter(out, use_content, fp.to_dict()) as writer:
+        for scene, _, member in members:
             writer.add(scene, member)
-            bar.update(count)
     log.info("wrote %d episodes on %d floors of %d scenes to %s", plan.num_episodes,
              sum(len(j) for _, j in plan.scenes), len(plan.scenes), out)
     return out

@@ -6,7 +6,7 @@ PRED_DIR are ignored). Episodes are processed grouped by floor, so each SOM is r
 """
 from __future__ import annotations
 
-import concurrent.futures as cf
+import functools
 import hashlib
 import json
 import logging
@@ -15,11 +15,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from ..atomic import write_text_atomic
 from ..episodes.io import read_episodes, resolve_data_root
 from ..errors import SomgenError
+from ..stages import run_tasks
 from . import report
 from .metrics import COUNTS, METRICS, ChangeTruth, metrics_from_counts
 from .predictions import Prediction, empty_prediction, prediction_path, read_prediction
@@ -169,7 +169,8 @@ def _up_to_date(out_dir: Path, fingerprint: str) -> dict | None:
 
 def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike, out_dir: str | os.PathLike,
              data_root: str | os.PathLike | None = None, runs: dict[str, str | os.PathLike] | None = None,
-             allow_missing: bool = False, jobs: int = 1, progress: bool = True, overwrite: bool = False) -> dict:
+             allow_missing: bool = False, jobs: int = 1, progress: bool = True, overwrite: bool = False,
+             executor=None) -> dict:
     """Score one or more prediction folders on an episode file and write the report to ``out_dir``.
 
     Args:
@@ -206,22 +207,10 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
 
     results: list = []
     tasks = _tasks(refs, jobs)
-    with tqdm(total=len(refs), desc="evaluate", unit="episode", disable=not progress) as bar:
-        if jobs <= 1 or len(tasks) <= 1:
-            for task in tasks:
-                results.extend(_score_task(task, named, str(root), allow_missing))
-                bar.update(len(task))
-        else:
-            with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
-                futures = {pool.submit(_score_task, t, named, str(root), allow_missing): t for t in tasks}
-                try:
-                    for fut in cf.as_completed(futures):
-                        results.extend(fut.result())
-                        bar.update(len(futures[fut]))
-                except BaseException:
-                    for other in futures:
-                        other.cancel()
-                    raise
+    score = functools.partial(_score_task, runs=named, data_root=str(root), allow_missing=allow_missing)
+    for part in run_tasks(score, tasks, jobs=jobs, executor=executor, desc="evaluate", unit="episode",
+                          progress=progress, weights=[len(t) for t in tasks]):
+        results.extend(part)
 
     order = {name: i for i, (name, _) in enumerate(named)}
     results.sort(key=lambda t: (order[t[1]["run"]], t[0]))

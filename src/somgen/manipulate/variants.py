@@ -15,12 +15,10 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import multiprocessing
 import os
 import time
 from collections import Counter
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,6 +27,7 @@ from tqdm import tqdm
 
 from ..atomic import write_text_atomic
 from ..errors import SomgenError
+from ..stages import TasksFailed, run_tasks
 from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
 from ..som.container import SOM, VariantInfo, obstacle_mask
 from ..som.io import read_attrs, read_som, write_som
@@ -303,11 +302,8 @@ def _task(floor: _Floor, k: int, attempt: int, s: _Settings, keep: bool, write: 
     return out
 
 
-def _init_worker() -> None:
-    """One OpenCV thread per worker process: the processes already fill the cores."""
-    import cv2
-
-    cv2.setNumThreads(1)
+def _variant_task(args: tuple) -> dict:
+    return _task(*args)
 
 
 def _existing(path: Path, fp: Fingerprint, overwrite: bool) -> dict | None:
@@ -347,11 +343,12 @@ def _floors(paths: list, out_dir) -> list[_Floor]:
 def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=None, tau: float = 0.5,
                      min_area_cells: int = DEFAULT_MIN_AREA, rates: ChangeRates | dict | None = None,
                      placement: PlacementConfig | dict | None = None, overwrite: bool = False, jobs: int = 1,
-                     progress: bool = True, keep: bool = False) -> dict:
+                     progress: bool = True, keep: bool = False, keep_going: bool = False, executor=None) -> dict:
     """Write ``variant_XX.h5`` files and a summary for each SOM file; the engine of the CLI and of ``manipulate``.
 
     Returns ``{"floors": [summary, ...], "timings": {...}, "variants": {(floor, k): SOM}, "paths": [[variant
-    path, ...] per floor]}`` (SOMs only with ``keep`` and ``jobs == 1``).
+    path, ...] per floor]}`` (SOMs only with ``keep`` and ``jobs == 1``). With ``keep_going`` the other floors
+    are made when one fails, then :class:`somgen.stages.TasksFailed` lists the failures.
     """
     _check_variant_count(variants)
     _check_objects_settings(tau, min_area_cells)
@@ -384,29 +381,22 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
         out["attempt"] = attempt
         return out
 
-    bar = tqdm(total=len(todo), desc="manipulate", unit="variant", disable=not progress)
-    if jobs > 1 and len(todo) > 1:
-        ctx = multiprocessing.get_context("spawn")      # no fork of a parent whose OpenCV threads are running
-        with ProcessPoolExecutor(max_workers=int(jobs), mp_context=ctx, initializer=_init_worker) as pool:
-            futures = {pool.submit(_task, floors[fi], k, 0, s, False): (fi, k) for fi, k in todo}
-            try:
-                for fut in futures:
-                    fi, k = futures[fut]
-                    absorb(fi, k, fut.result())
-                    results[fi, k]["attempt"] = 0
-                    bar.update(1)
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
-    else:
-        for fi, k in todo:
-            absorb(fi, k, run_serial(fi, k, 0))
-            bar.update(1)
-    bar.close()
+    failed: TasksFailed | None = None
+    try:
+        outs = run_tasks(_variant_task, [(floors[fi], k, 0, s, keep_here) for fi, k in todo], jobs=int(jobs),
+                         executor=executor, desc="manipulate", unit="variant", progress=progress,
+                         keep_going=keep_going, labels=[f"{floors[fi].source} variant {k}" for fi, k in todo])
+    except TasksFailed as exc:
+        failed, outs = exc, exc.results
+    bad_floors = {fi for (fi, _), out in zip(todo, outs) if out is None}
+    for (fi, k), out in zip(todo, outs):
+        if out is not None:
+            absorb(fi, k, {**out, "attempt": 0})
 
     summaries = []
     for fi, floor in enumerate(floors):
+        if fi in bad_floors:
+            continue
         seen: dict = {}
         duplicates = []
         for k in range(variants):
@@ -422,6 +412,8 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
             if same_as is not None:
                 duplicates.append({"index": k, "same_as": same_as})
         summaries.append(_write_summary(fi, floor, s, results, duplicates))
+    if failed is not None:
+        raise failed
     return {"floors": summaries, "timings": dict(timings), "variants": kept, "paths": [
         [str(Path(f.out_dir) / variant_name(k)) for k in range(variants)] for f in floors]}
 

@@ -15,8 +15,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +30,7 @@ from ..scene.floors import Floor
 from ..scene.load import scene_base
 from ..scene.mesh import LabelledMesh
 from ..scene.replica import replica_scene_dir
+from ..stages import TasksFailed, run_tasks
 from .container import SOM
 from .io import read_attrs, read_som, write_som
 
@@ -240,6 +239,10 @@ def _with(meta: dict, fp: Fingerprint) -> dict:
     return {**meta, FINGERPRINT: fp.to_dict()}
 
 
+def _floor_task(args: tuple) -> tuple[SOM, dict]:
+    return _floor_job(*args)
+
+
 def _floor_job(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings, map_size, resolution: float, meta: dict,
                out: Path, progress: bool, desc: str, caster: SceneCaster | None = None) -> tuple[SOM, dict]:
     som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc)
@@ -271,7 +274,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
               agent_height: float = 1.5, agent_radius: float = 0.1, max_climb: float = 0.2,
               max_slope_deg: float = 45.0, lattice_step: float = LATTICE_STEP,
               max_rays_per_call: int = MAX_RAYS_PER_CALL, scene_root: str | os.PathLike | None = None,
-              jobs: int = 1, overwrite: bool = False, progress: bool = True) -> list[SOM]:
+              jobs: int = 1, overwrite: bool = False, progress: bool = True, keep_going: bool = False,
+              executor=None) -> list[SOM]:
     """Build the SOM of each floor of ``scene`` into ``out_dir/<scene>/floor_<k>/som.h5``.
 
     Args:
@@ -283,8 +287,9 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         h_max, h_obstacle: the height band of DESIGN.md; agent_*: the navigable area (Habitat defaults).
         max_rays_per_call: rays per open3d call (bounds memory; the result does not depend on it).
         scene_root: folder that ``scene_id`` is relative to (default: ``<folder>/<file>``).
-        jobs: floors built in parallel processes.
-        overwrite: rebuild floors whose ``som.h5`` already exists.
+        jobs: floors built in parallel processes (or on ``executor``, any concurrent.futures.Executor).
+        overwrite: rebuild floors whose ``som.h5`` was made from other inputs or settings (else refused).
+        keep_going: build the other floors when one fails, then raise :class:`somgen.stages.TasksFailed`.
 
     Returns the SOMs in floor order (read back from disk for skipped floors). Raises SomgenError on
     bad input; a failed floor leaves no ``som.h5``.
@@ -336,19 +341,23 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         else:
             todo.append((f, out))
     t = time.perf_counter()
-    if jobs > 1 and len(todo) > 1:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=get_context("spawn")) as pool:
-            futures = {f.index: pool.submit(_floor_job, mesh, f, settings, map_size, resolution, _with(meta, prints[f.index]), out,
-                                            False, f"{name} floor {f.index}") for f, out in todo}
-            for k, fut in futures.items():
-                results[k] = fut.result()
-    elif todo:
-        caster = SceneCaster(mesh)
-        for f, out in todo:
-            results[f.index] = _floor_job(mesh, f, settings, map_size, resolution, _with(meta, prints[f.index]), out, progress,
-                                          f"{name} floor {f.index}", caster)
+    serial = jobs <= 1 or len(todo) <= 1
+    caster = SceneCaster(mesh) if serial and todo else None
+    tasks = [(mesh, f, settings, map_size, resolution, _with(meta, prints[f.index]), out, progress,
+              f"{name} floor {f.index}", caster) for f, out in todo]
+    failed: TasksFailed | None = None
+    try:
+        built = run_tasks(_floor_task, tasks, jobs=jobs, executor=executor, desc=f"build-som {name}", unit="floor",
+                          progress=progress and not serial, keep_going=keep_going,
+                          labels=[f"{name} floor {f.index}" for f, _ in todo])
+    except TasksFailed as exc:          # keep_going: report the floors that were built, then fail
+        failed, built = exc, exc.results
+    for (f, _), res in zip(todo, built):
+        if res is not None:
+            results[f.index] = res
     seconds["build_floors"] = time.perf_counter() - t
     seconds["total"] = time.perf_counter() - t_start
+    chosen = [f for f in chosen if f.index in results]
     ordered = [results[f.index] for f in chosen]
     for f, (_, rec) in zip(chosen, ordered):
         rec[FINGERPRINT] = prints[f.index].digest
@@ -366,4 +375,6 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
     }
     write_text_atomic(Path(out_dir) / name / REPORT_NAME, json.dumps(report, indent=1, sort_keys=True) + "\n")
+    if failed is not None:
+        raise failed
     return [som for som, _ in ordered]

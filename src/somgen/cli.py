@@ -14,6 +14,7 @@ import click
 
 from . import __version__
 from .errors import SomgenError
+from .options import add_common_options, jobs_option, keep_going_option, overwrite_option
 
 log = logging.getLogger("somgen")
 
@@ -42,6 +43,7 @@ def cli(ctx: click.Context, debug: bool, quiet: bool) -> None:
     """somgen: Semantic Occupancy Maps and the Spot the Difference benchmark for any indoor 3D scene."""
     ctx.obj = Context(debug=debug, quiet=quiet)
     logging.basicConfig(level=logging.WARNING if quiet else logging.INFO, format="somgen: %(message)s", stream=sys.stderr)
+    logging.getLogger().setLevel(logging.WARNING if quiet else logging.INFO)   # also on a second in-process run
 
 
 def echo(ctx: Context, message: str) -> None:
@@ -91,7 +93,7 @@ def render(ctx: Context, file: str, out: str, no_crop: bool, navigable: bool, tr
 @click.option("--seed", default=0, show_default=True, help="Seed of the house, the variants, the episodes and the agents.")
 @click.option("--episodes-per-floor", default=10, show_default=True, help="Episodes per floor (a multiple of 10).")
 @click.option("--steps", type=int, default=None, help="Agent steps per episode [default: the episodes' time budget, 1000].")
-@click.option("--jobs", "-j", default=1, show_default=True, help="Worker processes.")
+@jobs_option()
 @pass_ctx
 def demo(ctx: Context, out: str, seed: int, episodes_per_floor: int, steps: int | None, jobs: int) -> None:
     """Run the whole pipeline on a synthetic house: SOMs, variants, episodes, agents, evaluation, renders."""
@@ -111,8 +113,8 @@ def demo(ctx: Context, out: str, seed: int, episodes_per_floor: int, steps: int 
 @click.option("--run", "run_specs", multiple=True, metavar="NAME=DIR", help="Another prediction folder to compare (repeatable).")
 @click.option("--allow-missing", is_flag=True, help="Score missing predictions as empty maps instead of failing.")
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder for the report.")
-@click.option("--jobs", "-j", default=1, show_default=True, help="Worker processes.")
-@click.option("--overwrite", is_flag=True, help="Recompute even if the report of the same inputs exists.")
+@jobs_option()
+@overwrite_option("Recompute even if the report of the same inputs exists.")
 @pass_ctx
 def evaluate(ctx: Context, predictions: str | None, episodes: str, data_root: str | None, run_specs: tuple[str, ...],
              allow_missing: bool, out: str, jobs: int, overwrite: bool) -> None:
@@ -138,7 +140,7 @@ def evaluate(ctx: Context, predictions: str | None, episodes: str, data_root: st
 @click.option("--resources", type=click.Path(file_okay=False), default=None,
               help="Folder the home's model paths are relative to (default: beside the home, then ../resources).")
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output scene (.glb).")
-@click.option("--overwrite", is_flag=True, help="Redo an import whose outputs already exist.")
+@overwrite_option("Redo an import made from another home or resources folder (else refused; the same one is kept).")
 @pass_ctx
 def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: str, overwrite: bool) -> None:
     """Turn a Sweet Home 3D home (Home.xml or .sh3d) into a labelled GLB scene for build-som."""
@@ -166,8 +168,8 @@ def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: 
 @click.option("--time-budget", type=int, default=1000, show_default=True, help="info.time_budget in agent steps.")
 @click.option("--layout", type=click.Choice(["auto", "single", "content"]), default="auto", show_default=True,
               help="One file, or habitat's content/<scene>.json.gz per scene (auto: train or > 100k episodes).")
-@click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes over scenes.")
-@click.option("--overwrite", is_flag=True, help="Rewrite an existing episode file.")
+@jobs_option("Worker processes over scenes.")
+@overwrite_option("Rewrite an episode file made from other SOMs, variants or settings (else refused).")
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
               help="Split file; default data/datasets/spot_the_difference/<dataset>/v1/<split>/<split>.json.gz.")
 @pass_ctx
@@ -193,17 +195,18 @@ def episodes(ctx: Context, split: str, soms: str, episodes_per_floor: int | None
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed; each episode's streams come from (seed, episode_id).")
 @click.option("--sensor-range", type=float, default=2.5, show_default=True, help="Range sensor reach in metres.")
 @click.option("--data-root", type=click.Path(file_okay=False), help="Folder that info.som_path is relative to.")
-@click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes over episodes.")
-@click.option("--overwrite", is_flag=True, help="Recompute finished episodes.")
+@jobs_option("Worker processes over episodes.")
+@overwrite_option("Recompute finished episodes.")
+@keep_going_option
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Predictions folder.")
 @pass_ctx
 def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None, seed: int, sensor_range: float,
-          data_root: str | None, jobs: int, overwrite: bool, out: str) -> None:
+          data_root: str | None, jobs: int, overwrite: bool, keep_going: bool, out: str) -> None:
     """Run a bundled baseline agent on every episode and write its predictions and trajectories."""
     from .agent.run import run_agent
 
     path = run_agent(episodes, policy, out, pose=pose, steps=steps, seed=seed, data_root=data_root, jobs=jobs,
-                     sensor_range=sensor_range, overwrite=overwrite, progress=ctx.progress)
+                     sensor_range=sensor_range, overwrite=overwrite, progress=ctx.progress, keep_going=keep_going)
     echo(ctx, f"wrote predictions to {path} (trajectories in {path / 'trajectories'})")
 
 
@@ -218,11 +221,12 @@ def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None
 @click.option("--min-area", type=int, default=16, show_default=True, help="Smallest object, in cells.")
 @click.option("--config", "config", type=click.Path(dir_okay=False),
               help="YAML/JSON with 'rates' and 'placement' settings (docs/manipulate.md).")
-@click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes over floors and variants.")
-@click.option("--overwrite", is_flag=True, help="Remake variants that are already complete.")
+@jobs_option("Worker processes over floors and variants.")
+@overwrite_option("Remake variants made from another SOM or other settings (else refused; matching ones are kept).")
+@keep_going_option
 @pass_ctx
 def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, out: str | None, tau: float,
-               min_area: int, config: str | None, jobs: int, overwrite: bool) -> None:
+               min_area: int, config: str | None, jobs: int, overwrite: bool, keep_going: bool) -> None:
     """Write variant_00.h5 ... outdated layouts (objects removed or moved) of each floor's SOM."""
     import os
 
@@ -231,7 +235,8 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
 
     rates, placement = load_config(config) if config else (None, None)
     run = manipulate_files(list(soms), variants=variants, seed=seed, out_dir=out, tau=tau, min_area_cells=min_area,
-                           rates=rates, placement=placement, jobs=jobs, overwrite=overwrite, progress=ctx.progress)
+                           rates=rates, placement=placement, jobs=jobs, overwrite=overwrite, progress=ctx.progress,
+                           keep_going=keep_going)
     for som, floor, paths in zip(soms, run["floors"], run["paths"]):
         changes = floor["changes_per_variant"]
         echo(ctx, f"{som}: {len(paths)} variants in {os.path.dirname(paths[0]) or '.'} "
@@ -255,28 +260,33 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
 @click.option("--agent-height", type=float, default=1.5, show_default=True, help="Agent height (m), also h_max.")
 @click.option("--agent-radius", type=float, default=0.1, show_default=True, help="Agent radius (m).")
 @click.option("--scene-root", type=click.Path(file_okay=False), help="Folder scene_id is relative to [default: <folder>/<file>].")
-@click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True, help="Worker processes over floors.")
-@click.option("--overwrite", is_flag=True, help="Rebuild floors whose som.h5 already exists.")
+@jobs_option("Worker processes over floors.")
+@overwrite_option("Rebuild floors whose som.h5 was made from other inputs or settings (else refused; matching ones are kept).")
+@keep_going_option
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @pass_ctx
 def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labels, floor, up, map_size, resolution,
                   headings, camera_height, hfov, image_size, max_depth, agent_height, agent_radius, scene_root, jobs,
-                  overwrite, out) -> None:
+                  overwrite, keep_going, out) -> None:
     """Build one Semantic Occupancy Map per floor of each SCENE: OUT/<scene>/floor_<k>/som.h5."""
-    from .som.build import build_som, parse_cli_options, som_path, scene_name
+    from .som.build import build_som, parse_cli_options
+    from .stages import run_tasks
 
     if semantics and len(scenes) > 1:
         raise click.UsageError("--semantics applies to a single scene")
     opts = parse_cli_options(map_size, headings, image_size)
-    for scene in scenes:
+
+    def one(scene: str) -> None:
         soms = build_som(scene, out, semantics=semantics, preset=preset, labels=labels, floor=floor, up=up,
                          resolution=resolution, camera_height=camera_height, hfov=hfov, max_depth=max_depth,
                          h_max=agent_height, agent_height=agent_height, agent_radius=agent_radius,
-                         scene_root=scene_root, jobs=jobs, overwrite=overwrite, progress=ctx.progress, **opts)
-        for som in soms:
+                         scene_root=scene_root, jobs=jobs, overwrite=overwrite, progress=ctx.progress,
+                         keep_going=keep_going, **opts)
+        for som, path in zip(soms, soms.paths):
             occ = int(som.obstacles().sum())
-            echo(ctx, f"{som_path(out, scene_name(som.meta['scene_id']), som.meta['floor_index'])}: "
-                      f"{som.shape[0]} x {som.shape[1]} cells, {int(som.explorable.sum())} explorable, {occ} occupied")
+            echo(ctx, f"{path}: {som.shape[0]} x {som.shape[1]} cells, {int(som.explorable.sum())} explorable, {occ} occupied")
+
+    run_tasks(one, scenes, keep_going=keep_going, unit="scene", labels=list(scenes))
 
 
 @cli.command()
@@ -294,6 +304,9 @@ def synth(ctx: Context, seed: int, storeys: int, out: str) -> None:
     classes = len({o.cls for o in house.objects})
     echo(ctx, f"wrote {house.path}: {len(house.objects)} objects of {classes} classes, {rooms} rooms, "
               f"{storeys} storey(s); truth {house.truth_path.name}; {house.mp3d_house.parent.name}/, {house.hm3d_txt.parent.name}/")
+
+
+add_common_options(cli)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
+from .. import layout
 from ..atomic import atomic_path, write_text_atomic
 from ..errors import SomgenError
 from ..stages import run_tasks
@@ -212,8 +213,8 @@ def _run_one(task: dict) -> str:
             "pose": task["pose"], "seed": task["seed"], "steps": task["steps"], "actions": list(ACTION_NAMES),
             "som_path": ep["info"]["som_path"], "manipulated_map_path": ep["info"]["manipulated_map_path"]}
     trajectory["meta"] = np.array(json.dumps(meta, sort_keys=True))
-    _save_npz(out / "trajectories" / f"{ep['episode_id']}.npz", trajectory)
-    _save_npz(out / f"{ep['episode_id']}.npz", prediction)
+    _save_npz(layout.trajectory_path(out, ep["episode_id"]), trajectory)
+    _save_npz(layout.prediction_path(out, ep["episode_id"]), prediction)
     return ep["episode_id"]
 
 
@@ -303,7 +304,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
     out = Path(out_dir)
     settings = {"policy": policy, "pose": pose, "steps": steps, "seed": int(seed), "sensor_range": float(sensor_range),
                 "noise": ActuationNoise().to_dict() if pose == "noisy" else None}
-    run_file = out / "run.json"
+    run_file = layout.run_settings_path(out)
     if run_file.is_file() and not overwrite:
         try:
             previous = json.loads(run_file.read_text())
@@ -322,8 +323,8 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
 
     tasks = []
     for ep in eps:
-        if not overwrite and (out / f"{ep['episode_id']}.npz").is_file() \
-                and (out / "trajectories" / f"{ep['episode_id']}.npz").is_file():
+        if not overwrite and layout.prediction_path(out, ep["episode_id"]).is_file() \
+                and layout.trajectory_path(out, ep["episode_id"]).is_file():
             continue
         budget = steps if steps is not None else int(ep["info"].get("time_budget", DEFAULT_BUDGET))
         tasks.append({"episode": ep, "out": str(out), "som_path": str(root / ep["info"]["som_path"]),

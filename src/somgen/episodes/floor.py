@@ -7,7 +7,6 @@ has validated the file.
 from __future__ import annotations
 
 import os
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,10 +14,10 @@ import h5py
 import numpy as np
 
 from ..errors import SomgenError
+from ..layout import VARIANT_RE
 from ..grid import MapGrid
 from ..som.io import grid_from_attrs, read_attrs
 
-VARIANT_RE = re.compile(r"variant_(\d{2,})\.h5$")
 
 
 @dataclass(frozen=True)

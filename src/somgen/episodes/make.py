@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import logging
 import os
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import SomgenError
+from ..layout import DATASETS_ROOT as DATASETS_ROOT  # re-exported
+from ..layout import FLOOR_DIR_RE, SOM_NAME, default_episodes_path, som_path
 from ..som.io import read_attrs
 from ..stages import iter_tasks
 from . import floor as floor_io
@@ -23,13 +24,10 @@ from .write import FloorEpisodes, SplitWriter, check_layout, format_floor, read_
 
 log = logging.getLogger("somgen")
 
-#: Default root of written datasets, habitat style: ``<root>/<dataset>/v1/<split>/<split>.json.gz``.
-DATASETS_ROOT = Path("data/datasets/spot_the_difference")
 #: Splits with more episodes than this use the ``content/<scene>.json.gz`` layout when ``content=None``.
 CONTENT_THRESHOLD = 100_000
 #: The paper's time budget T, in agent steps.
 TIME_BUDGET = 1000
-_FLOOR_DIR = re.compile(r"^floor_(\d+)$")
 _LIST = 5
 
 
@@ -68,7 +66,7 @@ def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, all
     for spec in split.scans:
         counts = ([episodes_per_floor] * len(spec.floors) if episodes_per_floor
                   else floor_counts(spec.episodes, len(spec.floors), split.floor_multiple))
-        jobs = [FloorJob(spec.scan, f, soms / spec.scan / f"floor_{f}" / "som.h5", n) for f, n in zip(spec.floors, counts)]
+        jobs = [FloorJob(spec.scan, f, som_path(soms, spec.scan, f), n) for f, n in zip(spec.floors, counts)]
         present = [j for j in jobs if j.som.is_file()]
         if not present:
             missing.append(f"{spec.scan} (all {len(jobs)} floors)")
@@ -87,7 +85,7 @@ def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, all
 
 
 def _custom_floor(som: Path) -> int:
-    m = _FLOOR_DIR.match(som.parent.name)
+    m = FLOOR_DIR_RE.match(som.parent.name)
     if m:
         return int(m.group(1))
     index = read_attrs(som).get("floor_index")
@@ -100,7 +98,7 @@ def _custom_floor(som: Path) -> int:
 def _plan_custom(soms: Path, episodes_per_floor: int | None) -> Plan:
     per_floor = episodes_per_floor or MIN_PER_FLOOR
     by_scene: dict[str, dict[int, Path]] = {}
-    for som in sorted(soms.rglob("som.h5")):
+    for som in sorted(soms.rglob(SOM_NAME)):
         parent = som.parent.parent
         scene = soms.resolve().name if parent == soms else parent.relative_to(soms).as_posix().replace("/", "__")
         floor = _custom_floor(som)
@@ -147,7 +145,7 @@ def _scene_task(args: tuple) -> tuple[str, int, bytes]:
 
 def default_out(dataset: str, folder: str) -> Path:
     """``data/datasets/spot_the_difference/<dataset>/v1/<split>/<split>.json.gz`` (relative to the cwd)."""
-    return DATASETS_ROOT / dataset / "v1" / folder / f"{folder}.json.gz"
+    return default_episodes_path(dataset, folder)
 
 
 def plan_episodes(split: str, soms: str | os.PathLike, episodes_per_floor: int | None = None,

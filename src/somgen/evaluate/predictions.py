@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import layout
 from ..errors import SomgenError
 
 _TODO = "write it as np.savez(path, occupancy=(H, W) in [0, 1], seen=(H, W) bool) on the episode's SOM grid"
@@ -51,9 +52,8 @@ class Prediction:
         return self.steps is not None
 
 
-def prediction_path(pred_dir: str | os.PathLike, episode_id: str) -> Path:
-    """Where the prediction of ``episode_id`` lives: ``PRED_DIR/<episode_id>.npz``."""
-    return Path(pred_dir) / f"{episode_id}.npz"
+#: Where the prediction of an episode lives: ``PRED_DIR/<episode_id>.npz``.
+prediction_path = layout.prediction_path
 
 
 def empty_prediction(shape: tuple[int, int]) -> Prediction:

@@ -26,6 +26,8 @@ import numpy as np
 from tqdm import tqdm
 
 from ..atomic import write_text_atomic
+from ..layout import MANIPULATE_SUMMARY_NAME, variant_path
+from ..layout import variant_name as variant_name  # re-exported: callers import it from here
 from ..errors import SomgenError
 from ..stages import TasksFailed, run_tasks
 from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
@@ -38,14 +40,9 @@ from .rules import MOVABLE_ACTIONS, ChangeRates, dependents, load_rates, plan_ch
 
 log = logging.getLogger("somgen")
 
-SUMMARY_NAME = "manipulate_summary.json"
+SUMMARY_NAME = MANIPULATE_SUMMARY_NAME
 MAX_ATTEMPTS = 16
 DEFAULT_MIN_AREA = 16
-
-
-def variant_name(k: int) -> str:
-    """File name of variant ``k`` of a floor: ``variant_00.h5`` ..."""
-    return f"variant_{k:02d}.h5"
 
 
 def variant_rng(seed: int, scene_id: str, floor_index: int, variant_index: int, attempt: int = 0) -> np.random.Generator:
@@ -292,7 +289,7 @@ def _task(floor: _Floor, k: int, attempt: int, s: _Settings, keep: bool, write: 
            "write_s": 0.0, "objects": model.objects_per_class()}
     if res.changed and write and res.digest not in avoid:
         t1 = time.perf_counter()
-        path = Path(floor.out_dir) / variant_name(k)
+        path = variant_path(floor.out_dir, k)
         res.som.meta[FINGERPRINT] = s.fingerprint(k, floor.sha256).to_dict()
         write_som(path, res.som)
         out["write_s"] = time.perf_counter() - t1
@@ -359,7 +356,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
     todo = []
     for fi, floor in enumerate(floors):
         for k in range(variants):
-            done = _existing(Path(floor.out_dir) / variant_name(k), s.fingerprint(k, floor.sha256), overwrite)
+            done = _existing(variant_path(floor.out_dir, k), s.fingerprint(k, floor.sha256), overwrite)
             if done is None:
                 todo.append((fi, k))
             else:
@@ -415,7 +412,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
     if failed is not None:
         raise failed
     return {"floors": summaries, "timings": dict(timings), "variants": kept, "paths": [
-        [str(Path(f.out_dir) / variant_name(k)) for k in range(variants)] for f in floors]}
+        [str(variant_path(f.out_dir, k)) for k in range(variants)] for f in floors]}
 
 
 def settle_variant(k: int, out: dict, attempt: int, retry: Callable[[int], dict], seen: dict, source,
@@ -507,7 +504,7 @@ def manipulate(som, variants: int = 10, seed: int = 0, out_dir=None, tau: float 
 
         res = settle_variant(k, attempt_(0), 0, attempt_, seen, None, variants)[0]["res"]
         if out_dir is not None:
-            path = Path(out_dir) / variant_name(k)
+            path = variant_path(out_dir, k)
             fp = settings.fingerprint(k, som_digest)
             if _existing(path, fp, overwrite) is None:
                 res.som.meta[FINGERPRINT] = fp.to_dict()

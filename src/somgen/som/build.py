@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import layout
 from ..atomic import write_text_atomic
 from ..capture.lattice import DEFAULT_HEADINGS, LATTICE_STEP
 from ..capture.raycast import MAX_RAYS_PER_CALL, SceneCaster
@@ -36,8 +37,10 @@ from .io import read_attrs, read_som, write_som
 
 #: Metres of map kept around the floor's extent (``map_size="auto"``) and voted into on fixed-size maps.
 MARGIN = 1.0
-SOM_NAME = "som.h5"
-REPORT_NAME = "build_report.json"
+SOM_NAME = layout.SOM_NAME
+REPORT_NAME = layout.BUILD_REPORT_NAME
+#: ``out_dir/<name>/floor_<k>/som.h5``: where build_som writes the SOM of one floor.
+som_path = layout.som_path
 
 
 # ---------------------------------------------------------------------------------------- naming
@@ -63,11 +66,6 @@ def scene_id(path: str | os.PathLike, scene_root: str | os.PathLike | None = Non
 
 #: Hex SHA-256 of a file (the SOM's ``source_sha256``: which scene bytes a map was built from).
 sha256_of = file_sha256
-
-
-def som_path(out_dir: str | os.PathLike, name: str, floor_index: int) -> Path:
-    """``out_dir/<name>/floor_<k>/som.h5``: where build_som writes the SOM of one floor."""
-    return Path(out_dir) / name / f"floor_{floor_index}" / SOM_NAME
 
 
 def parse_cli_options(map_size: str, headings: str, image_size: str) -> dict:
@@ -253,6 +251,16 @@ def _floor_job(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings, map_
 
 
 # ---------------------------------------------------------------------------------------- a scene
+class BuiltSoms(list):
+    """What :func:`build_som` returns: the SOMs in floor order (a list, as before), plus ``paths`` (each
+    floor's som.h5, written or kept) and ``report`` (the build_report.json written)."""
+
+    def __init__(self, soms: list[SOM], paths: list[Path], report: Path) -> None:
+        super().__init__(soms)
+        self.paths = paths
+        self.report = report
+
+
 def _select(floors: list[Floor], floor, path) -> list[Floor]:
     if floor in (None, "all"):
         return floors
@@ -275,7 +283,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
               max_slope_deg: float = 45.0, lattice_step: float = LATTICE_STEP,
               max_rays_per_call: int = MAX_RAYS_PER_CALL, scene_root: str | os.PathLike | None = None,
               jobs: int = 1, overwrite: bool = False, progress: bool = True, keep_going: bool = False,
-              executor=None) -> list[SOM]:
+              executor=None) -> BuiltSoms:
     """Build the SOM of each floor of ``scene`` into ``out_dir/<scene>/floor_<k>/som.h5``.
 
     Args:
@@ -327,7 +335,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     meta = {"scene_id": sid, "source_sha256": inputs.get(source.name) or sha256_of(source)}
     results: dict[int, tuple[SOM, dict]] = {}
     todo = []
-    previous = _previous_records(Path(out_dir) / name / REPORT_NAME)
+    previous = _previous_records(layout.build_report_path(out_dir, name))
     prints = {}
     for f in chosen:
         out = som_path(out_dir, name, f.index)
@@ -374,7 +382,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         "map_size": map_size, "inputs": inputs,
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
     }
-    write_text_atomic(Path(out_dir) / name / REPORT_NAME, json.dumps(report, indent=1, sort_keys=True) + "\n")
+    report_path = layout.build_report_path(out_dir, name)
+    write_text_atomic(report_path, json.dumps(report, indent=1, sort_keys=True) + "\n")
     if failed is not None:
         raise failed
-    return [som for som, _ in ordered]
+    return BuiltSoms([som for som, _ in ordered], [som_path(out_dir, name, f.index) for f in chosen], report_path)

@@ -1,0 +1,58 @@
+"""Options every somgen command shares, defined once (in the style of rasterio's ``rio/options.py``).
+
+``--jobs`` (an int >= 1), ``--overwrite``, ``--keep-going``, and ``--quiet``/``--debug``, which
+:func:`add_common_options` adds to every subcommand so that they work after it too
+(``somgen build-som ... -q``) as well as before it.
+"""
+from __future__ import annotations
+
+import logging
+
+import click
+
+
+def jobs_option(help: str = "Worker processes."):
+    """``--jobs/-j N``: worker processes, validated >= 1."""
+    return click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True, help=help)
+
+
+def overwrite_option(help: str = "Rebuild outputs made from other inputs or settings (else refused; matching ones are kept)."):
+    """``--overwrite``: rebuild instead of refusing an output whose fingerprint differs."""
+    return click.option("--overwrite", is_flag=True, help=help)
+
+
+keep_going_option = click.option(
+    "--keep-going", is_flag=True,
+    help="Go on past failed scenes/floors/episodes; list the failures at the end and exit with status 1.")
+
+
+def _set_quiet(ctx: click.Context, _param, value: bool) -> bool:
+    if value:
+        from .cli import Context
+
+        ctx.ensure_object(Context).quiet = True
+        logging.getLogger().setLevel(logging.WARNING)
+    return value
+
+
+def _set_debug(ctx: click.Context, _param, value: bool) -> bool:
+    if value:
+        from .cli import Context
+
+        ctx.ensure_object(Context).debug = True
+    return value
+
+
+def common_options() -> list[click.Option]:
+    """Fresh ``--quiet/-q`` and ``--debug`` options for one subcommand."""
+    return [click.Option(["--quiet", "-q"], is_flag=True, expose_value=False, is_eager=True, callback=_set_quiet,
+                         help="No progress bars or informational output."),
+            click.Option(["--debug"], is_flag=True, expose_value=False, is_eager=True, callback=_set_debug,
+                         help="Show full tracebacks on errors.")]
+
+
+def add_common_options(group: click.Group) -> None:
+    """Give every subcommand of ``group`` the common options (those it does not define itself)."""
+    for command in group.commands.values():
+        names = {opt for p in command.params for opt in getattr(p, "opts", [])}
+        command.params.extend(o for o in common_options() if not names & set(o.opts))

@@ -1,0 +1,62 @@
+"""somgen.stages: one runner for every stage (order, errors, keep-going, dead workers, progress, executors)."""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import os
+
+import pytest
+
+import stage_helpers as h
+from somgen.errors import SomgenError
+from somgen.stages import TasksFailed, check_jobs, run_tasks
+
+
+def test_results_in_task_order_for_any_jobs_and_executor():
+    want = [x * x for x in range(7)]
+    assert run_tasks(h.square, range(7)) == want
+    assert run_tasks(h.square, range(7), jobs=2) == want
+    with cf.ThreadPoolExecutor(3) as ex:                  # any Executor plugs in (e.g. Dask's get_executor())
+        assert run_tasks(h.square, range(7), executor=ex) == want
+
+
+@pytest.mark.parametrize("jobs", [0, -5, 1.5, True])
+def test_jobs_must_be_a_whole_number_of_at_least_one(jobs):
+    with pytest.raises(SomgenError, match="jobs must be a whole number >= 1"):
+        check_jobs(jobs)
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_keep_going_runs_the_others_and_lists_the_failures(jobs):
+    with pytest.raises(TasksFailed) as info:
+        run_tasks(h.fail_on_odd, range(5), jobs=jobs, keep_going=True, unit="floor",
+                  labels=[f"f{k}" for k in range(5)])
+    exc = info.value
+    assert exc.results == [0, None, 2, None, 4]
+    assert exc.line() == ("2 of 5 floors failed: f1: item1.h5: is odd; give an even one; f3: item3.h5: is odd; "
+                          "give an even one; fix them and run again (finished outputs are kept)")
+    with pytest.raises(SomgenError, match=r"^item1.h5: is odd; give an even one$"):
+        run_tasks(h.fail_on_odd, range(5), jobs=jobs)
+
+
+def test_a_bug_in_a_worker_is_one_line_naming_the_task():
+    with pytest.raises(SomgenError) as info:
+        run_tasks(h.buggy, range(3), jobs=2, labels=["a", "b", "c"])
+    assert info.value.line() == "b: KeyError: 'missing'; rerun with --debug (and --jobs 1) for the traceback"
+
+
+def test_a_dead_worker_is_one_line():
+    with pytest.raises(SomgenError, match=r"a worker process died while running task \d"):
+        run_tasks(h.die, range(3), jobs=2)
+
+
+def test_workers_use_one_opencv_thread_and_are_our_children():
+    assert run_tasks(h.cv2_threads, range(2), jobs=2) == [1, 1]
+    assert set(run_tasks(h.parent_pid, range(2), jobs=2)) == {os.getpid()}
+
+
+def test_bars_opened_in_workers_are_drawn_by_the_parent(capsys):
+    assert run_tasks(h.counted, range(2), jobs=2, progress=True, desc="outer") == [0, 1]
+    err = capsys.readouterr().err
+    assert "outer" in err and "inner 0: " in err and "inner 1: " in err
+    run_tasks(h.counted, range(2), jobs=2, progress=False)
+    assert capsys.readouterr().err == ""

@@ -97,3 +97,28 @@ def test_rebuilt_som_refuses_its_old_variants(scene, tmp_path, capsys):
     v = read_som(variant)
     assert v.grid.resolution == 0.1 and v.meta["fingerprint"]["stage"] == "manipulate"
     assert isinstance(v.meta["manipulation"], dict) and v.meta["manipulation"]["min_area_cells"] == 4
+
+
+def test_quiet_after_the_subcommand_and_keep_going_builds_the_good_scenes(scene, tmp_path, capsys):
+    bad = tmp_path / "bad.glb"
+    bad.write_bytes(b"not a mesh")
+    out = tmp_path / "out"
+    code, stdout, err = run_cli(capsys, "build-som", bad, scene, *FAST, "--out", out, "--keep-going", "-q")
+    assert code == 1 and stdout == ""                          # -q after the subcommand: nothing on stdout
+    line = _err_line(err)
+    assert line.startswith("somgen: error: 1 of 2 scenes failed: ") and "bad.glb" in line
+    assert (out / "house" / "floor_0" / "som.h5").is_file()   # the good scene after the bad one was built
+    code, stdout, err = run_cli(capsys, "build-som", bad, scene, *FAST, "--out", tmp_path / "stop")
+    assert code == 1 and "bad.glb" in _err_line(err) and not (tmp_path / "stop" / "house").exists()
+    code, stdout, _ = run_cli(capsys, "build-som", scene, *FAST, "--out", out, "--quiet")
+    assert code == 0 and stdout == ""
+    code, stdout, _ = run_cli(capsys, "build-som", scene, *FAST, "--out", out)
+    assert code == 0 and stdout.startswith(str(out / "house" / "floor_0" / "som.h5") + ": ")
+
+
+def test_manipulate_jobs_2_shows_progress(scene, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert run_cli(capsys, "-q", "build-som", scene, *FAST, "--out", out)[0] == 0
+    code, _, err = run_cli(capsys, "manipulate", out / "house" / "floor_0" / "som.h5", "-n", "3", "--min-area", "4",
+                           "--jobs", "2")
+    assert code == 0 and "manipulate: " in err and "variant" in err

@@ -94,3 +94,14 @@ def test_bad_info_semantic_is_one_line(tmp_path, content, what):
     with pytest.raises(SomgenError, match=what) as err:
         load_scene(scene)
     assert str(err.value).startswith(str(info)) and "\n" not in str(err.value)
+
+
+def test_cli_prints_the_path_it_wrote_for_replica_files(tmp_path, capsys):
+    from cli_helpers import run_cli
+
+    ply = replica_room(tmp_path) / "habitat" / "mesh_semantic.ply"
+    code, out, err = run_cli(capsys, "build-som", ply, "--image-size", "32x32", "--out", tmp_path / "soms")
+    assert code == 0, err
+    printed = out.split(":")[0]
+    assert printed == str(tmp_path / "soms" / "room_0" / "floor_0" / "som.h5")
+    assert (tmp_path / "soms" / "room_0" / "floor_0" / "som.h5").is_file()

@@ -15,6 +15,7 @@ from ..errors import SomgenError
 from ..layout import DATASETS_ROOT as DATASETS_ROOT  # re-exported
 from ..layout import FLOOR_DIR_RE, SOM_NAME, default_episodes_path, som_path
 from ..som.io import read_attrs
+from ..locks import output_lock
 from ..stages import iter_tasks
 from . import floor as floor_io
 from .sample import floor_rng, sample_starts, start_mask
@@ -207,20 +208,21 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
     if int(seed) < 0:
         raise SomgenError(None, f"seed {seed} is negative", "give a seed >= 0")
     use_content = (split == "train" or plan.num_episodes > CONTENT_THRESHOLD) if content is None else bool(content)
-    fp = episodes_fingerprint(plan, soms, split=split, seed=int(seed), clearance=float(clearance),
-                              time_budget=int(time_budget), content=use_content)
-    if resume(out, *read_fingerprint(out), fp, overwrite):
-        log.info("%s is up to date, kept (use --overwrite to rewrite it)", out)
+    with output_lock(out.parent, [out.name, "content"]):
+        fp = episodes_fingerprint(plan, soms, split=split, seed=int(seed), clearance=float(clearance),
+                                  time_budget=int(time_budget), content=use_content)
+        if resume(out, *read_fingerprint(out), fp, overwrite):
+            log.info("%s is up to date, kept (use --overwrite to rewrite it)", out)
+            return out
+        check_layout(out, use_content)
+        tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0)
+                 for i, (scene, scene_jobs) in enumerate(plan.scenes)]
+        members = iter_tasks(_scene_task, tasks, jobs=int(jobs), executor=executor, desc=f"episodes {split}", unit="ep",
+                             progress=progress, labels=[f"scene {scene}" for scene, _ in plan.scenes],
+                             weights=[sum(j.count for j in scene_jobs) for _, scene_jobs in plan.scenes])
+        with SplitWriter(out, use_content, fp.to_dict()) as writer:
+            for scene, _, member in members:
+                writer.add(scene, member)
+        log.info("wrote %d episodes on %d floors of %d scenes to %s", plan.num_episodes,
+                 sum(len(j) for _, j in plan.scenes), len(plan.scenes), out)
         return out
-    check_layout(out, use_content)
-    tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0)
-             for i, (scene, scene_jobs) in enumerate(plan.scenes)]
-    members = iter_tasks(_scene_task, tasks, jobs=int(jobs), executor=executor, desc=f"episodes {split}", unit="ep",
-                         progress=progress, labels=[f"scene {scene}" for scene, _ in plan.scenes],
-                         weights=[sum(j.count for j in scene_jobs) for _, scene_jobs in plan.scenes])
-    with SplitWriter(out, use_content, fp.to_dict()) as writer:
-        for scene, _, member in members:
-            writer.add(scene, member)
-    log.info("wrote %d episodes on %d floors of %d scenes to %s", plan.num_episodes,
-             sum(len(j) for _, j in plan.scenes), len(plan.scenes), out)
-    return out

@@ -29,6 +29,7 @@ from ..atomic import write_text_atomic
 from ..layout import MANIPULATE_SUMMARY_NAME, variant_path
 from ..layout import variant_name as variant_name  # re-exported: callers import it from here
 from ..errors import SomgenError
+from ..locks import output_locks
 from ..stages import TasksFailed, run_tasks
 from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
 from ..som.container import SOM, VariantInfo, obstacle_mask
@@ -352,67 +353,68 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
     s = _Settings(int(variants), int(seed), float(tau), int(min_area_cells), load_rates(rates).to_dict(),
                   load_placement(placement).to_dict())
     floors = _floors(list(paths), out_dir)
-    results: dict = {}
-    todo = []
-    for fi, floor in enumerate(floors):
-        for k in range(variants):
-            done = _existing(variant_path(floor.out_dir, k), s.fingerprint(k, floor.sha256), overwrite)
-            if done is None:
-                todo.append((fi, k))
-            else:
-                results[fi, k] = done
-    timings = Counter()
-    kept: dict = {}
-    keep_here = keep and jobs <= 1
+    with output_locks([f.out_dir for f in floors], ["variant_*.h5", SUMMARY_NAME]):
+        results: dict = {}
+        todo = []
+        for fi, floor in enumerate(floors):
+            for k in range(variants):
+                done = _existing(variant_path(floor.out_dir, k), s.fingerprint(k, floor.sha256), overwrite)
+                if done is None:
+                    todo.append((fi, k))
+                else:
+                    results[fi, k] = done
+        timings = Counter()
+        kept: dict = {}
+        keep_here = keep and jobs <= 1
 
-    def absorb(fi: int, k: int, out: dict) -> None:
-        for t in ("label_s", "place_s", "write_s"):
-            timings[t] += out.get(t, 0.0)
-        if "som" in out:
-            kept[fi, k] = out.pop("som")
-        results[fi, k] = out
+        def absorb(fi: int, k: int, out: dict) -> None:
+            for t in ("label_s", "place_s", "write_s"):
+                timings[t] += out.get(t, 0.0)
+            if "som" in out:
+                kept[fi, k] = out.pop("som")
+            results[fi, k] = out
 
-    def run_serial(fi: int, k: int, attempt: int, avoid: frozenset = frozenset(), last: bool = False) -> dict:
-        """One attempt in this process; written only if it is new (or the last attempt)."""
-        out = _task(floors[fi], k, attempt, s, keep_here, avoid=frozenset() if last else avoid)
-        out["attempt"] = attempt
-        return out
+        def run_serial(fi: int, k: int, attempt: int, avoid: frozenset = frozenset(), last: bool = False) -> dict:
+            """One attempt in this process; written only if it is new (or the last attempt)."""
+            out = _task(floors[fi], k, attempt, s, keep_here, avoid=frozenset() if last else avoid)
+            out["attempt"] = attempt
+            return out
 
-    failed: TasksFailed | None = None
-    try:
-        outs = run_tasks(_variant_task, [(floors[fi], k, 0, s, keep_here) for fi, k in todo], jobs=int(jobs),
-                         executor=executor, desc="manipulate", unit="variant", progress=progress,
-                         keep_going=keep_going, labels=[f"{floors[fi].source} variant {k}" for fi, k in todo])
-    except TasksFailed as exc:
-        failed, outs = exc, exc.results
-    bad_floors = {fi for (fi, _), out in zip(todo, outs) if out is None}
-    for (fi, k), out in zip(todo, outs):
-        if out is not None:
-            absorb(fi, k, {**out, "attempt": 0})
+        failed: TasksFailed | None = None
+        try:
+            outs = run_tasks(_variant_task, [(floors[fi], k, 0, s, keep_here) for fi, k in todo], jobs=int(jobs),
+                             executor=executor, desc="manipulate", unit="variant", progress=progress,
+                             keep_going=keep_going, labels=[f"{floors[fi].source} variant {k}" for fi, k in todo])
+        except TasksFailed as exc:
+            failed, outs = exc, exc.results
+        bad_floors = {fi for (fi, _), out in zip(todo, outs) if out is None}
+        for (fi, k), out in zip(todo, outs):
+            if out is not None:
+                absorb(fi, k, {**out, "attempt": 0})
 
-    summaries = []
-    for fi, floor in enumerate(floors):
-        if fi in bad_floors:
-            continue
-        seen: dict = {}
-        duplicates = []
-        for k in range(variants):
-            out = results[fi, k]
+        summaries = []
+        for fi, floor in enumerate(floors):
+            if fi in bad_floors:
+                continue
+            seen: dict = {}
+            duplicates = []
+            for k in range(variants):
+                out = results[fi, k]
 
-            def retry(attempt: int, fi=fi, k=k, seen=seen) -> dict:
-                out = run_serial(fi, k, attempt, frozenset(seen), last=attempt + 1 == MAX_ATTEMPTS)
-                absorb(fi, k, out)
-                return out
+                def retry(attempt: int, fi=fi, k=k, seen=seen) -> dict:
+                    out = run_serial(fi, k, attempt, frozenset(seen), last=attempt + 1 == MAX_ATTEMPTS)
+                    absorb(fi, k, out)
+                    return out
 
-            first = out.get("attempt") or out.get("record", {}).get("attempt") or 0
-            same_as = settle_variant(k, out, first, retry, seen, floor.source, variants)[1]
-            if same_as is not None:
-                duplicates.append({"index": k, "same_as": same_as})
-        summaries.append(_write_summary(fi, floor, s, results, duplicates))
-    if failed is not None:
-        raise failed
-    return {"floors": summaries, "timings": dict(timings), "variants": kept, "paths": [
-        [str(variant_path(f.out_dir, k)) for k in range(variants)] for f in floors]}
+                first = out.get("attempt") or out.get("record", {}).get("attempt") or 0
+                same_as = settle_variant(k, out, first, retry, seen, floor.source, variants)[1]
+                if same_as is not None:
+                    duplicates.append({"index": k, "same_as": same_as})
+            summaries.append(_write_summary(fi, floor, s, results, duplicates))
+        if failed is not None:
+            raise failed
+        return {"floors": summaries, "timings": dict(timings), "variants": kept, "paths": [
+            [str(variant_path(f.out_dir, k)) for k in range(variants)] for f in floors]}
 
 
 def settle_variant(k: int, out: dict, attempt: int, retry: Callable[[int], dict], seen: dict, source,

@@ -31,6 +31,7 @@ from tqdm import tqdm
 
 from ..atomic import atomic_path, write_text_atomic
 from ..errors import SomgenError
+from ..locks import output_lock
 from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
 from ..labels import LabelMapper, normalise
 from .sh3d_geometry import ceiling_surface, cut_hole, floor_slab, opening_of, staircase_hole, wall_mesh
@@ -174,107 +175,108 @@ def import_sweethome3d(home: str | os.PathLike, out: str | os.PathLike, resource
     out = Path(out)
     levels_path, report_path = sidecar_paths(out)
     fp = import_fingerprint(home, resources)
-    done = out.is_file() and levels_path.is_file() and report_path.is_file()
-    if resume(out, done, _recorded(report_path) if done else None, fp, overwrite):
-        log.info("%s is up to date; skipped (use overwrite to redo)", out)
+    with output_lock(out.parent, [out.name, levels_path.name, report_path.name]):
+        done = out.is_file() and levels_path.is_file() and report_path.is_file()
+        if resume(out, done, _recorded(report_path) if done else None, fp, overwrite):
+            log.info("%s is up to date; skipped (use overwrite to redo)", out)
+            return out
+        sh = read_home(home)
+        levels = _sorted_levels(sh)
+        by_id = {lv.id: lv for lv in levels}
+
+        def level_of(level_id: str | None) -> Sh3dLevel:
+            return by_id.get(level_id, levels[0])
+
+        mapper = LabelMapper("mp3d")
+        lib = ModelLibrary(sh, Path(resources) if resources is not None else None)
+        warnings: list[str] = []
+        nodes: list[_Node] = []
+        pieces_report = []
+        openings: dict[str | None, list] = {}
+        hidden = 0
+        try:
+            for k, piece in enumerate(tqdm(sh.pieces, desc=f"import {sh.source.name}", unit="piece",
+                                           disable=not progress, leave=False)):
+                if not piece.visible:
+                    hidden += 1
+                    continue
+                level = level_of(piece.level)
+                label = piece_label(piece)
+                node_name = f"{label} | {k}"
+                cls = mapper.preset.names[mapper(node_name)]
+                if piece.is_door_or_window:
+                    openings.setdefault(level.id, []).append(opening_of(piece, level.elevation))
+                walk = is_walk_through(piece, cls)
+                node = _build_piece_node(piece, node_name, lib, level.elevation, walk, warnings)
+                nodes.append(node)
+                pieces_report.append({
+                    "node": node_name, "class": cls, "kind": piece.kind, "level": levels.index(level),
+                    "level_id": level.id, "center_xz": [piece.x / 100.0, piece.y / 100.0],
+                    "size_wdh": [piece.width / 100.0, piece.depth / 100.0, piece.height / 100.0],
+                    "angle": piece.angle, "bottom_y": (level.elevation + piece.elevation) / 100.0, "open": walk,
+                })
+        finally:
+            lib.close()
+        for k, wall in enumerate(sh.walls):
+            level = level_of(wall.level)
+            bottom = level.elevation - level.floor_thickness  # down to the slab's bottom: doorways keep a threshold
+            v, f = wall_mesh(wall, bottom, level.elevation, openings.get(level.id, []))
+            nodes.append(_Node(f"wall_{k}", v / 100.0, f, np.broadcast_to(WALL_RGBA, (len(v), 4))))
+        rooms_per_level: dict[str | None, int] = {}
+        n_floors = n_ceilings = 0
+        holes = stair_holes(sh.pieces, level_of)
+        n_cuts = 0
+
+        def cut(v: np.ndarray, f: np.ndarray, y_lo: float, y_hi: float) -> tuple[np.ndarray, np.ndarray]:
+            """``(v, f)`` without the stairwells of the staircases whose span meets ``(y_lo, y_hi]``."""
+            nonlocal n_cuts
+            for poly, bottom, top in holes:
+                if bottom < y_hi and y_lo < top:
+                    before = len(f)
+                    v, f = cut_hole(v, f, poly)
+                    n_cuts += len(f) != before
+            return v, f
+
+        for k, room in enumerate(sh.rooms):
+            level = level_of(room.level)
+            rooms_per_level[level.id] = rooms_per_level.get(level.id, 0) + 1
+            if room.floor_visible:
+                v, f = cut(*floor_slab(room.points, level.elevation, level.floor_thickness),
+                           level.elevation - level.floor_thickness, level.elevation)
+                nodes.append(_Node(f"floor_{k}", v / 100.0, f, np.broadcast_to(FLOOR_RGBA, (len(v), 4))))
+                n_floors += 1
+            if room.ceiling_visible:
+                y = level.elevation + level.height
+                v, f = cut(*ceiling_surface(room.points, y), y - 1e-3, y)
+                nodes.append(_Node(f"ceiling_{k}", v / 100.0, f, np.broadcast_to(CEILING_RGBA, (len(v), 4))))
+                n_ceilings += 1
+        floors = []
+        all_levels = []
+        for i, lv in enumerate(levels):
+            entry = {"index": len(floors), "name": lv.name, "id": lv.id, "floor_y": lv.elevation / 100.0,
+                     "top_y": (lv.elevation + lv.height) / 100.0}
+            if rooms_per_level.get(lv.id):
+                floors.append(entry)
+            all_levels.append({**entry, "index": i, "floor_index": entry["index"] if rooms_per_level.get(lv.id) else None,
+                               "rooms": rooms_per_level.get(lv.id, 0), "visible": lv.visible})
+        per_class: dict[str, int] = {}
+        for p in pieces_report:
+            per_class[p["class"]] = per_class.get(p["class"], 0) + 1
+        report = {
+            "source": str(Path(home)), "home": sh.name, "glb": out.name,
+            "counts": {"walls": len(sh.walls), "rooms": len(sh.rooms), "floors": n_floors, "ceilings": n_ceilings,
+                       "pieces": len(pieces_report), "hidden_pieces": hidden,
+                       "stair_holes": len(holes), "stair_hole_cuts": n_cuts},
+            "pieces_per_class": dict(sorted(per_class.items())),
+            "unlabeled": sorted(p["node"] for p in pieces_report if p["class"] == "unlabeled"),
+            "warnings": warnings, "levels": all_levels, "pieces": pieces_report,
+        }
+        if not any(len(node.faces) for node in nodes):
+            raise SomgenError(home, "the home has no walls, rooms or visible furniture", "draw the home in Sweet Home 3D first")
+        report_path.unlink(missing_ok=True)     # the report, written last with the fingerprint, marks the import complete
+        _write_glb(nodes, out)
+        write_text_atomic(levels_path, json.dumps({"levels": floors}, indent=1))
+        report[FINGERPRINT] = fp.to_dict()
+        report["seconds"] = round(time.perf_counter() - t0, 3)
+        write_text_atomic(report_path, json.dumps(report, indent=1))
         return out
-    sh = read_home(home)
-    levels = _sorted_levels(sh)
-    by_id = {lv.id: lv for lv in levels}
-
-    def level_of(level_id: str | None) -> Sh3dLevel:
-        return by_id.get(level_id, levels[0])
-
-    mapper = LabelMapper("mp3d")
-    lib = ModelLibrary(sh, Path(resources) if resources is not None else None)
-    warnings: list[str] = []
-    nodes: list[_Node] = []
-    pieces_report = []
-    openings: dict[str | None, list] = {}
-    hidden = 0
-    try:
-        for k, piece in enumerate(tqdm(sh.pieces, desc=f"import {sh.source.name}", unit="piece",
-                                       disable=not progress, leave=False)):
-            if not piece.visible:
-                hidden += 1
-                continue
-            level = level_of(piece.level)
-            label = piece_label(piece)
-            node_name = f"{label} | {k}"
-            cls = mapper.preset.names[mapper(node_name)]
-            if piece.is_door_or_window:
-                openings.setdefault(level.id, []).append(opening_of(piece, level.elevation))
-            walk = is_walk_through(piece, cls)
-            node = _build_piece_node(piece, node_name, lib, level.elevation, walk, warnings)
-            nodes.append(node)
-            pieces_report.append({
-                "node": node_name, "class": cls, "kind": piece.kind, "level": levels.index(level),
-                "level_id": level.id, "center_xz": [piece.x / 100.0, piece.y / 100.0],
-                "size_wdh": [piece.width / 100.0, piece.depth / 100.0, piece.height / 100.0],
-                "angle": piece.angle, "bottom_y": (level.elevation + piece.elevation) / 100.0, "open": walk,
-            })
-    finally:
-        lib.close()
-    for k, wall in enumerate(sh.walls):
-        level = level_of(wall.level)
-        bottom = level.elevation - level.floor_thickness  # down to the slab's bottom: doorways keep a threshold
-        v, f = wall_mesh(wall, bottom, level.elevation, openings.get(level.id, []))
-        nodes.append(_Node(f"wall_{k}", v / 100.0, f, np.broadcast_to(WALL_RGBA, (len(v), 4))))
-    rooms_per_level: dict[str | None, int] = {}
-    n_floors = n_ceilings = 0
-    holes = stair_holes(sh.pieces, level_of)
-    n_cuts = 0
-
-    def cut(v: np.ndarray, f: np.ndarray, y_lo: float, y_hi: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(v, f)`` without the stairwells of the staircases whose span meets ``(y_lo, y_hi]``."""
-        nonlocal n_cuts
-        for poly, bottom, top in holes:
-            if bottom < y_hi and y_lo < top:
-                before = len(f)
-                v, f = cut_hole(v, f, poly)
-                n_cuts += len(f) != before
-        return v, f
-
-    for k, room in enumerate(sh.rooms):
-        level = level_of(room.level)
-        rooms_per_level[level.id] = rooms_per_level.get(level.id, 0) + 1
-        if room.floor_visible:
-            v, f = cut(*floor_slab(room.points, level.elevation, level.floor_thickness),
-                       level.elevation - level.floor_thickness, level.elevation)
-            nodes.append(_Node(f"floor_{k}", v / 100.0, f, np.broadcast_to(FLOOR_RGBA, (len(v), 4))))
-            n_floors += 1
-        if room.ceiling_visible:
-            y = level.elevation + level.height
-            v, f = cut(*ceiling_surface(room.points, y), y - 1e-3, y)
-            nodes.append(_Node(f"ceiling_{k}", v / 100.0, f, np.broadcast_to(CEILING_RGBA, (len(v), 4))))
-            n_ceilings += 1
-    floors = []
-    all_levels = []
-    for i, lv in enumerate(levels):
-        entry = {"index": len(floors), "name": lv.name, "id": lv.id, "floor_y": lv.elevation / 100.0,
-                 "top_y": (lv.elevation + lv.height) / 100.0}
-        if rooms_per_level.get(lv.id):
-            floors.append(entry)
-        all_levels.append({**entry, "index": i, "floor_index": entry["index"] if rooms_per_level.get(lv.id) else None,
-                           "rooms": rooms_per_level.get(lv.id, 0), "visible": lv.visible})
-    per_class: dict[str, int] = {}
-    for p in pieces_report:
-        per_class[p["class"]] = per_class.get(p["class"], 0) + 1
-    report = {
-        "source": str(Path(home)), "home": sh.name, "glb": out.name,
-        "counts": {"walls": len(sh.walls), "rooms": len(sh.rooms), "floors": n_floors, "ceilings": n_ceilings,
-                   "pieces": len(pieces_report), "hidden_pieces": hidden,
-                   "stair_holes": len(holes), "stair_hole_cuts": n_cuts},
-        "pieces_per_class": dict(sorted(per_class.items())),
-        "unlabeled": sorted(p["node"] for p in pieces_report if p["class"] == "unlabeled"),
-        "warnings": warnings, "levels": all_levels, "pieces": pieces_report,
-    }
-    if not any(len(node.faces) for node in nodes):
-        raise SomgenError(home, "the home has no walls, rooms or visible furniture", "draw the home in Sweet Home 3D first")
-    report_path.unlink(missing_ok=True)     # the report, written last with the fingerprint, marks the import complete
-    _write_glb(nodes, out)
-    write_text_atomic(levels_path, json.dumps({"levels": floors}, indent=1))
-    report[FINGERPRINT] = fp.to_dict()
-    report["seconds"] = round(time.perf_counter() - t0, 3)
-    write_text_atomic(report_path, json.dumps(report, indent=1))
-    return out

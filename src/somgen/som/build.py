@@ -31,6 +31,7 @@ from ..scene.floors import Floor
 from ..scene.load import scene_base
 from ..scene.mesh import LabelledMesh
 from ..scene.replica import replica_scene_dir
+from ..locks import clean_orphans, output_lock
 from ..stages import TasksFailed, run_tasks
 from .container import SOM
 from .io import read_attrs, read_som, write_som
@@ -330,60 +331,62 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     floors = find_floors(mesh, agent_height=agent_height, max_climb=max_climb, max_slope_deg=max_slope_deg)
     chosen = _select(floors, floor, source)
     seconds["floors"] = time.perf_counter() - t
-    inputs = input_hashes(mesh, source, labels, preset)
-    sid = scene_id(source, scene_root)
-    meta = {"scene_id": sid, "source_sha256": inputs.get(source.name) or sha256_of(source)}
-    results: dict[int, tuple[SOM, dict]] = {}
-    todo = []
-    previous = _previous_records(layout.build_report_path(out_dir, name))
-    prints = {}
-    for f in chosen:
-        out = som_path(out_dir, name, f.index)
-        fp = floor_fingerprint(inputs, settings, f.index, resolution, map_size, mesh.preset.name,
-                               mesh.report.get("up"), sid)
-        prints[f.index] = fp
-        complete, recorded = _recorded(out)
-        if resume(out, complete, recorded, fp, overwrite):
-            record = {**previous.get(int(f.index), {"index": int(f.index), "floor_y": float(f.floor_y)}), "skipped": True}
-            results[f.index] = (read_som(out), {**record, FINGERPRINT: fp.digest})
-        else:
-            todo.append((f, out))
-    t = time.perf_counter()
-    serial = jobs <= 1 or len(todo) <= 1
-    caster = SceneCaster(mesh) if serial and todo else None
-    tasks = [(mesh, f, settings, map_size, resolution, _with(meta, prints[f.index]), out, progress,
-              f"{name} floor {f.index}", caster) for f, out in todo]
-    failed: TasksFailed | None = None
-    try:
-        built = run_tasks(_floor_task, tasks, jobs=jobs, executor=executor, desc=f"build-som {name}", unit="floor",
-                          progress=progress and not serial, keep_going=keep_going,
-                          labels=[f"{name} floor {f.index}" for f, _ in todo])
-    except TasksFailed as exc:          # keep_going: report the floors that were built, then fail
-        failed, built = exc, exc.results
-    for (f, _), res in zip(todo, built):
-        if res is not None:
-            results[f.index] = res
-    seconds["build_floors"] = time.perf_counter() - t
-    seconds["total"] = time.perf_counter() - t_start
-    chosen = [f for f in chosen if f.index in results]
-    ordered = [results[f.index] for f in chosen]
-    for f, (_, rec) in zip(chosen, ordered):
-        rec[FINGERPRINT] = prints[f.index].digest
-    report = {
-        "scene": os.fspath(source), "scene_name": name, **meta, "form": mesh.report.get("form"),
-        "files": mesh.report.get("files", []), "up": mesh.report.get("up"), "preset": mesh.preset.name,
-        "faces": int(len(mesh.faces)), "faces_per_class": mesh.face_counts(),
-        "unknown_labels": mesh.report.get("unknown_labels", {}),
-        "floors_found": [{"index": int(f.index), "floor_y": float(f.floor_y), "area_m2": float(f.area_m2)} for f in floors],
-        "floors": [rec for _, rec in ordered],
-        "captures": int(sum(rec.get("captures", 0) for _, rec in ordered)),
-        "rays": int(sum(rec.get("rays", 0) for _, rec in ordered)),
-        "capture_settings": settings.to_dict(), "max_rays_per_call": settings.max_rays_per_call,
-        "map_size": map_size, "inputs": inputs,
-        "seconds": {k: round(v, 4) for k, v in seconds.items()},
-    }
-    report_path = layout.build_report_path(out_dir, name)
-    write_text_atomic(report_path, json.dumps(report, indent=1, sort_keys=True) + "\n")
-    if failed is not None:
-        raise failed
-    return BuiltSoms([som for som, _ in ordered], [som_path(out_dir, name, f.index) for f in chosen], report_path)
+    with output_lock(layout.scene_dir(out_dir, name), [REPORT_NAME]):
+        inputs = input_hashes(mesh, source, labels, preset)
+        sid = scene_id(source, scene_root)
+        meta = {"scene_id": sid, "source_sha256": inputs.get(source.name) or sha256_of(source)}
+        results: dict[int, tuple[SOM, dict]] = {}
+        todo = []
+        previous = _previous_records(layout.build_report_path(out_dir, name))
+        prints = {}
+        for f in chosen:
+            out = som_path(out_dir, name, f.index)
+            clean_orphans(out.parent, [SOM_NAME])
+            fp = floor_fingerprint(inputs, settings, f.index, resolution, map_size, mesh.preset.name,
+                                   mesh.report.get("up"), sid)
+            prints[f.index] = fp
+            complete, recorded = _recorded(out)
+            if resume(out, complete, recorded, fp, overwrite):
+                record = {**previous.get(int(f.index), {"index": int(f.index), "floor_y": float(f.floor_y)}), "skipped": True}
+                results[f.index] = (read_som(out), {**record, FINGERPRINT: fp.digest})
+            else:
+                todo.append((f, out))
+        t = time.perf_counter()
+        serial = jobs <= 1 or len(todo) <= 1
+        caster = SceneCaster(mesh) if serial and todo else None
+        tasks = [(mesh, f, settings, map_size, resolution, _with(meta, prints[f.index]), out, progress,
+                  f"{name} floor {f.index}", caster) for f, out in todo]
+        failed: TasksFailed | None = None
+        try:
+            built = run_tasks(_floor_task, tasks, jobs=jobs, executor=executor, desc=f"build-som {name}", unit="floor",
+                              progress=progress and not serial, keep_going=keep_going,
+                              labels=[f"{name} floor {f.index}" for f, _ in todo])
+        except TasksFailed as exc:          # keep_going: report the floors that were built, then fail
+            failed, built = exc, exc.results
+        for (f, _), res in zip(todo, built):
+            if res is not None:
+                results[f.index] = res
+        seconds["build_floors"] = time.perf_counter() - t
+        seconds["total"] = time.perf_counter() - t_start
+        chosen = [f for f in chosen if f.index in results]
+        ordered = [results[f.index] for f in chosen]
+        for f, (_, rec) in zip(chosen, ordered):
+            rec[FINGERPRINT] = prints[f.index].digest
+        report = {
+            "scene": os.fspath(source), "scene_name": name, **meta, "form": mesh.report.get("form"),
+            "files": mesh.report.get("files", []), "up": mesh.report.get("up"), "preset": mesh.preset.name,
+            "faces": int(len(mesh.faces)), "faces_per_class": mesh.face_counts(),
+            "unknown_labels": mesh.report.get("unknown_labels", {}),
+            "floors_found": [{"index": int(f.index), "floor_y": float(f.floor_y), "area_m2": float(f.area_m2)} for f in floors],
+            "floors": [rec for _, rec in ordered],
+            "captures": int(sum(rec.get("captures", 0) for _, rec in ordered)),
+            "rays": int(sum(rec.get("rays", 0) for _, rec in ordered)),
+            "capture_settings": settings.to_dict(), "max_rays_per_call": settings.max_rays_per_call,
+            "map_size": map_size, "inputs": inputs,
+            "seconds": {k: round(v, 4) for k, v in seconds.items()},
+        }
+        report_path = layout.build_report_path(out_dir, name)
+        write_text_atomic(report_path, json.dumps(report, indent=1, sort_keys=True) + "\n")
+        if failed is not None:
+            raise failed
+        return BuiltSoms([som for som, _ in ordered], [som_path(out_dir, name, f.index) for f in chosen], report_path)

@@ -33,6 +33,7 @@ from ..atomic import atomic_path, write_text_atomic
 from ..errors import SomgenError
 from ..stages import run_tasks
 from ..grid import MapGrid
+from ..locks import clean_orphans, output_lock
 from ..som.io import grid_from_attrs, read_attrs, read_som
 from .mapper import Mapper, expand_snapshots
 from .planner import aligned_roi
@@ -304,32 +305,34 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
     out = Path(out_dir)
     settings = {"policy": policy, "pose": pose, "steps": steps, "seed": int(seed), "sensor_range": float(sensor_range),
                 "noise": ActuationNoise().to_dict() if pose == "noisy" else None}
-    run_file = layout.run_settings_path(out)
-    if run_file.is_file() and not overwrite:
-        try:
-            previous = json.loads(run_file.read_text())
-        except (OSError, json.JSONDecodeError):
-            previous = None
-        if previous != settings:
-            if isinstance(previous, dict):
-                diff = ", ".join(f"{k}={previous.get(k)!r} (now {settings[k]!r})" for k in settings
-                                 if previous.get(k) != settings[k])
-            else:
-                diff = "an unreadable run.json"
-            raise SomgenError(out, f"holds predictions made with other settings: {diff}",
-                              "use another --out folder or pass --overwrite")
-    out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(run_file, json.dumps(settings, sort_keys=True, indent=1) + "\n")
+    with output_lock(out, ["*.npz", layout.RUN_NAME]):
+        clean_orphans(out / layout.TRAJECTORIES_DIR, ["*.npz"])
+        run_file = layout.run_settings_path(out)
+        if run_file.is_file() and not overwrite:
+            try:
+                previous = json.loads(run_file.read_text())
+            except (OSError, json.JSONDecodeError):
+                previous = None
+            if previous != settings:
+                if isinstance(previous, dict):
+                    diff = ", ".join(f"{k}={previous.get(k)!r} (now {settings[k]!r})" for k in settings
+                                     if previous.get(k) != settings[k])
+                else:
+                    diff = "an unreadable run.json"
+                raise SomgenError(out, f"holds predictions made with other settings: {diff}",
+                                  "use another --out folder or pass --overwrite")
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(run_file, json.dumps(settings, sort_keys=True, indent=1) + "\n")
 
-    tasks = []
-    for ep in eps:
-        if not overwrite and layout.prediction_path(out, ep["episode_id"]).is_file() \
-                and layout.trajectory_path(out, ep["episode_id"]).is_file():
-            continue
-        budget = steps if steps is not None else int(ep["info"].get("time_budget", DEFAULT_BUDGET))
-        tasks.append({"episode": ep, "out": str(out), "som_path": str(root / ep["info"]["som_path"]),
-                      "variant_path": str(root / ep["info"]["manipulated_map_path"]), "policy": policy,
-                      "pose": pose, "steps": budget, "seed": int(seed), "sensor_range": float(sensor_range)})
-    run_tasks(_run_one, tasks, jobs=jobs, executor=executor, desc=f"agent {policy}", unit="episode",
-              progress=progress, keep_going=keep_going, labels=[f"episode {t['episode']['episode_id']}" for t in tasks])
-    return out
+        tasks = []
+        for ep in eps:
+            if not overwrite and layout.prediction_path(out, ep["episode_id"]).is_file() \
+                    and layout.trajectory_path(out, ep["episode_id"]).is_file():
+                continue
+            budget = steps if steps is not None else int(ep["info"].get("time_budget", DEFAULT_BUDGET))
+            tasks.append({"episode": ep, "out": str(out), "som_path": str(root / ep["info"]["som_path"]),
+                          "variant_path": str(root / ep["info"]["manipulated_map_path"]), "policy": policy,
+                          "pose": pose, "steps": budget, "seed": int(seed), "sensor_range": float(sensor_range)})
+        run_tasks(_run_one, tasks, jobs=jobs, executor=executor, desc=f"agent {policy}", unit="episode",
+                  progress=progress, keep_going=keep_going, labels=[f"episode {t['episode']['episode_id']}" for t in tasks])
+        return out

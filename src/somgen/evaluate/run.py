@@ -19,6 +19,7 @@ import numpy as np
 from ..atomic import write_text_atomic
 from ..episodes.io import read_episodes, resolve_data_root
 from ..errors import SomgenError
+from ..locks import output_lock
 from ..stages import run_tasks
 from . import report
 from .metrics import COUNTS, METRICS, ChangeTruth, metrics_from_counts
@@ -196,46 +197,47 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
     named = _runs(predictions, runs)
     missing = _check_missing(refs, named, allow_missing)
     fingerprint = _fingerprint(episodes_file, root, refs, named, allow_missing)
-    if not overwrite:
-        done = _up_to_date(out_dir, fingerprint)
-        if done is not None:
-            log.info("evaluation in %s is up to date (use --overwrite to recompute)", out_dir)
-            return done
-    for name, n in missing.items():
-        if n:
-            log.warning("run %s: %d of %d predictions missing, scored as empty maps", name, n, len(refs))
+    with output_lock(out_dir, [*report.OUTPUTS, *report.CURVE_OUTPUTS]):
+        if not overwrite:
+            done = _up_to_date(out_dir, fingerprint)
+            if done is not None:
+                log.info("evaluation in %s is up to date (use --overwrite to recompute)", out_dir)
+                return done
+        for name, n in missing.items():
+            if n:
+                log.warning("run %s: %d of %d predictions missing, scored as empty maps", name, n, len(refs))
 
-    results: list = []
-    tasks = _tasks(refs, jobs)
-    score = functools.partial(_score_task, runs=named, data_root=str(root), allow_missing=allow_missing)
-    for part in run_tasks(score, tasks, jobs=jobs, executor=executor, desc="evaluate", unit="episode",
-                          progress=progress, weights=[len(t) for t in tasks]):
-        results.extend(part)
+        results: list = []
+        tasks = _tasks(refs, jobs)
+        score = functools.partial(_score_task, runs=named, data_root=str(root), allow_missing=allow_missing)
+        for part in run_tasks(score, tasks, jobs=jobs, executor=executor, desc="evaluate", unit="episode",
+                              progress=progress, weights=[len(t) for t in tasks]):
+            results.extend(part)
 
-    order = {name: i for i, (name, _) in enumerate(named)}
-    results.sort(key=lambda t: (order[t[1]["run"]], t[0]))
-    rows = [row for _, row, _ in results]
-    per_run_rows = {name: [r for r in rows if r["run"] == name] for name, _ in named}
-    curve_data = report.curves({name: [(c[0], c[1]) for _, row, c in results if row["run"] == name and c is not None]
-                                for name, _ in named})
+        order = {name: i for i, (name, _) in enumerate(named)}
+        results.sort(key=lambda t: (order[t[1]["run"]], t[0]))
+        rows = [row for _, row, _ in results]
+        per_run_rows = {name: [r for r in rows if r["run"] == name] for name, _ in named}
+        curve_data = report.curves({name: [(c[0], c[1]) for _, row, c in results if row["run"] == name and c is not None]
+                                    for name, _ in named})
 
-    summary = {
-        "format": "somgen-evaluation", "format_version": 1,
-        "episodes_file": str(episodes_file), "data_root": str(root), "num_episodes": len(refs),
-        "metrics": list(METRICS), "counts": list(COUNTS),
-        "units": "metrics are fractions in [0, 1] (table.md shows x100); counts are cells",
-        "runs": {name: {"predictions": d, **report.run_summary(per_run_rows[name])} for name, d in named},
-        "curves": sorted(curve_data),
-        "fingerprint": fingerprint,
-    }
-    caption = (f"Spot the Difference on {episodes_file.name}: {len(refs)} episode{'s' * (len(refs) != 1)}, "
-               "metrics x100 averaged over episodes.")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    report.write_per_episode(out_dir / "per_episode.csv", rows)
-    write_text_atomic(out_dir / "table.md", report.format_table({n: s["mean"] for n, s in summary["runs"].items()}, caption))
-    if curve_data:
-        report.write_curves(out_dir, curve_data)
-    else:
-        report.remove_stale_curves(out_dir)
-    report.write_summary(out_dir / "summary.json", summary)
-    return summary
+        summary = {
+            "format": "somgen-evaluation", "format_version": 1,
+            "episodes_file": str(episodes_file), "data_root": str(root), "num_episodes": len(refs),
+            "metrics": list(METRICS), "counts": list(COUNTS),
+            "units": "metrics are fractions in [0, 1] (table.md shows x100); counts are cells",
+            "runs": {name: {"predictions": d, **report.run_summary(per_run_rows[name])} for name, d in named},
+            "curves": sorted(curve_data),
+            "fingerprint": fingerprint,
+        }
+        caption = (f"Spot the Difference on {episodes_file.name}: {len(refs)} episode{'s' * (len(refs) != 1)}, "
+                   "metrics x100 averaged over episodes.")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        report.write_per_episode(out_dir / "per_episode.csv", rows)
+        write_text_atomic(out_dir / "table.md", report.format_table({n: s["mean"] for n, s in summary["runs"].items()}, caption))
+        if curve_data:
+            report.write_curves(out_dir, curve_data)
+        else:
+            report.remove_stale_curves(out_dir)
+        report.write_summary(out_dir / "summary.json", summary)
+        return summary

@@ -2,7 +2,7 @@
 VENV ?= .venv
 JOBS ?= 2
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo lint test test-fast bench clean
 
 setup:
 	@bash scripts/setup.sh
@@ -10,8 +10,17 @@ setup:
 demo: setup
 	$(VENV)/bin/somgen demo --out demo-out
 
-test: setup
+lint: setup
+	$(VENV)/bin/ruff check src
+	$(VENV)/bin/mypy
+
+# Everything: the checks, then every test (slow ones included).
+test: lint
 	$(VENV)/bin/python -m pytest -n $(JOBS) -q
+
+# The edit loop: no checks and no tests marked slow.
+test-fast: setup
+	$(VENV)/bin/python -m pytest -n $(JOBS) -q -m "not slow"
 
 bench: setup
 	for f in benchmarks/bench_*.py; do $(VENV)/bin/python $$f || exit 1; done

@@ -109,7 +109,7 @@ class _RemoteBar:
     def close(self) -> None:
         _CHANNEL.put(("close", self.key))
 
-    def __enter__(self) -> "_RemoteBar":
+    def __enter__(self) -> _RemoteBar:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -241,6 +241,6 @@ def _pool_results(fn, tasks, jobs, executor, progress, keep_going, names, sizes,
             f.cancel()
         if own:
             executor.shutdown(wait=True, cancel_futures=True)
-        if listener is not None:
+        if listener is not None and channel is not None:
             channel.put(None)
             listener.join(timeout=5)

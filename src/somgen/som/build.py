@@ -144,7 +144,7 @@ def vote_window(grid: MapGrid, extent: tuple[float, float, float, float]) -> tup
     return grid.crop(r0, c0, r1 - r0 + 1, c1 - c0 + 1), (slice(r0, r1 + 1), slice(c0, c1 + 1))
 
 
-def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = CaptureSettings(),
+def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | None = None,
                 map_size="auto", resolution: float = 0.05, meta: dict | None = None,
                 caster: SceneCaster | None = None, progress: bool = False, desc: str = "captures"
                 ) -> tuple[SOM, dict]:
@@ -152,6 +152,7 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
     from ..scene.navigable import floor_extent, navigable_mask
 
     path = mesh.report.get("path")
+    settings = settings if settings is not None else CaptureSettings()
     agent = settings.agent
     seconds: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -316,7 +317,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
                                    h_obstacle=h_obstacle, max_rays_per_call=max_rays_per_call,
                                    agent={"agent_height": agent_height, "agent_radius": agent_radius,
                                           "max_climb": max_climb, "max_slope_deg": max_slope_deg})
-        settings.camera  # validates image size and field of view
+        _ = settings.camera  # validates image size and field of view
     except ValueError as exc:
         raise SomgenError(None, f"bad capture settings: {exc}", "see somgen build-som --help") from None
     if Path(out_dir).exists() and not Path(out_dir).is_dir():

@@ -19,7 +19,6 @@ import hashlib
 import json
 import math
 import os
-import re
 import zipfile
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -30,6 +29,7 @@ from scipy import ndimage
 
 from .. import layout
 from ..atomic import atomic_path, write_text_atomic
+from ..episodes.record import DEFAULT_TIME_BUDGET, SOM_PATH, VARIANT_PATH, Episode
 from ..errors import SomgenError
 from ..stages import run_tasks
 from ..grid import MapGrid
@@ -43,8 +43,7 @@ from .sensor import VOID, RangeSensor, low_obstacles, sensing_codes
 from .sim import ACTION_NAMES, Pose, Simulator, heading_from_quaternion, outside
 
 SNAPSHOT_EVERY = 50
-DEFAULT_BUDGET = 1000
-_SAFE_ID = re.compile(r"^[A-Za-z0-9._+-]+$")
+DEFAULT_BUDGET = DEFAULT_TIME_BUDGET
 
 
 @dataclass
@@ -212,7 +211,7 @@ def _run_one(task: dict) -> str:
                                          episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"])
     meta = {"episode_id": ep["episode_id"], "scene_id": ep.get("scene_id"), "policy": task["policy"],
             "pose": task["pose"], "seed": task["seed"], "steps": task["steps"], "actions": list(ACTION_NAMES),
-            "som_path": ep["info"]["som_path"], "manipulated_map_path": ep["info"]["manipulated_map_path"]}
+            SOM_PATH: ep["info"][SOM_PATH], VARIANT_PATH: ep["info"][VARIANT_PATH]}
     trajectory["meta"] = np.array(json.dumps(meta, sort_keys=True))
     _save_npz(layout.trajectory_path(out, ep["episode_id"]), trajectory)
     _save_npz(layout.prediction_path(out, ep["episode_id"]), prediction)
@@ -228,34 +227,15 @@ def _check_pair(som_path: str, variant_path: str) -> None:
                           f"{a['shape'][:2]} at {list(a['origin_xz'])}", "give a variant made from this SOM by 'somgen manipulate'")
 
 
-def _check_episode(ep: dict, root: Path, source) -> None:
-    """One-line errors for an episode ``run_agent`` could not run: bad id, missing files, bad start or budget."""
-    eid = ep.get("episode_id")
-    if not isinstance(eid, str) or not _SAFE_ID.match(eid):
-        raise SomgenError(source, f"episode id {eid!r} is not a plain string usable as a file name",
-                          "write episodes with 'somgen episodes'")
-    info = ep.get("info")
-    if not isinstance(info, dict):
-        raise SomgenError(source, f"episode {eid} has no info", "write episodes with 'somgen episodes'")
-    for key in ("som_path", "manipulated_map_path"):
-        if not info.get(key):
-            raise SomgenError(source, f"episode {eid} has no info.{key}", "write episodes with 'somgen episodes'")
-        if not (root / info[key]).is_file():
-            raise SomgenError(root / info[key], f"file of episode {eid} (info.{key}) not found",
+def _check_episode(ep: dict, root: Path, source) -> Episode:
+    """The validated episode (:class:`somgen.episodes.record.Episode`), with both its maps on disk on one grid."""
+    rec = Episode.from_json(ep, source)
+    for key, path in zip((SOM_PATH, VARIANT_PATH), rec.maps(root)):
+        if not path.is_file():
+            raise SomgenError(path, f"file of episode {rec.episode_id} (info.{key}) not found",
                               "pass --data-root (the folder given to 'somgen episodes --soms')")
-    _check_pair(str(root / info["som_path"]), str(root / info["manipulated_map_path"]))
-    for key, n in (("start_position", 3), ("start_rotation", 4)):
-        value = ep.get(key)
-        if not (isinstance(value, list) and len(value) == n and all(_is_number(v) for v in value)):
-            raise SomgenError(source, f"episode {eid} has no valid {key}", "write episodes with 'somgen episodes'")
-    budget = info.get("time_budget", DEFAULT_BUDGET)
-    if not (_is_number(budget) and budget >= 1):
-        raise SomgenError(source, f"episode {eid} has info.time_budget {budget!r}, not a positive number of steps",
-                          "write episodes with 'somgen episodes --time-budget'")
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    _check_pair(*(str(p) for p in rec.maps(root)))
+    return rec
 
 
 def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int | None = None, seed: int = 0,
@@ -296,9 +276,8 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         root = Path(data_root)
         if not eps:
             raise SomgenError(None, "no episodes given", "pass at least one episode")
-    for ep in eps:
-        _check_episode(ep, root, source)
-    ids = [ep["episode_id"] for ep in eps]
+    records = [_check_episode(ep, root, source) for ep in eps]
+    ids = [r.episode_id for r in records]
     if len(set(ids)) != len(ids):
         raise SomgenError(source, "episode ids are not unique", "write episodes with 'somgen episodes'")
 
@@ -331,7 +310,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
                 continue
             budget = steps if steps is not None else int(ep["info"].get("time_budget", DEFAULT_BUDGET))
             tasks.append({"episode": ep, "out": str(out), "som_path": str(root / ep["info"]["som_path"]),
-                          "variant_path": str(root / ep["info"]["manipulated_map_path"]), "policy": policy,
+                          "variant_path": str(root / ep["info"][VARIANT_PATH]), "policy": policy,
                           "pose": pose, "steps": budget, "seed": int(seed), "sensor_range": float(sensor_range)})
         run_tasks(_run_one, tasks, jobs=jobs, executor=executor, desc=f"agent {policy}", unit="episode",
                   progress=progress, keep_going=keep_going, labels=[f"episode {t['episode']['episode_id']}" for t in tasks])

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..atomic import write_text_atomic
 from ..episodes.io import read_episodes, resolve_data_root
+from ..episodes.record import read_records
 from ..errors import SomgenError
 from ..locks import output_lock
 from ..stages import run_tasks
@@ -43,21 +44,9 @@ class EpisodeRef:
 
 
 def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list[EpisodeRef]:
-    refs, seen_ids = [], set()
-    for i, ep in enumerate(episodes):
-        eid = str(ep.get("episode_id", ""))
-        info = ep.get("info") or {}
-        missing = [k for k in ("som_path", "manipulated_map_path") if not info.get(k)]
-        if not eid or missing:
-            raise SomgenError(episodes_file, f"episode {eid or i} lacks {'episode_id' if not eid else 'info.' + missing[0]}",
-                              "write episodes with 'somgen episodes'")
-        if eid in seen_ids:
-            raise SomgenError(episodes_file, f"episode_id {eid} appears twice, so predictions/<episode_id>.npz is ambiguous",
-                              "give every episode a unique episode_id")
-        seen_ids.add(eid)
-        refs.append(EpisodeRef(i, eid, str(ep.get("scene_id", "")), info.get("floor"), info.get("variant"),
-                               str(root / info["som_path"]), str(root / info["manipulated_map_path"])))
-    return refs
+    """The validated episodes (:func:`somgen.episodes.record.read_records`) as what evaluation needs."""
+    return [EpisodeRef(i, r.episode_id, r.scene_id, r.floor, r.variant, *(str(p) for p in r.maps(root)))
+            for i, r in enumerate(read_records(episodes, episodes_file))]
 
 
 def _tasks(refs: list[EpisodeRef], jobs: int) -> list[list[EpisodeRef]]:

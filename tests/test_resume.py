@@ -122,3 +122,14 @@ def test_manipulate_jobs_2_shows_progress(scene, tmp_path, capsys):
     code, _, err = run_cli(capsys, "manipulate", out / "house" / "floor_0" / "som.h5", "-n", "3", "--min-area", "4",
                            "--jobs", "2")
     assert code == 0 and "manipulate: " in err and "variant" in err
+
+
+def test_build_som_takes_capture_settings_and_the_keywords_still_work(scene, tmp_path):
+    from somgen.capture.views import CaptureSettings
+    from somgen.som.build import build_som
+
+    a = build_som(scene, tmp_path / "a", headings=(0, 90, 180), width=24, height=24, progress=False)
+    b = build_som(scene, tmp_path / "b", capture=CaptureSettings(headings=(0, 90, 180), width=24, height=24),
+                  progress=False)
+    assert a.paths[0].read_bytes() == b.paths[0].read_bytes()
+    assert b.paths == [tmp_path / "b" / "house" / "floor_0" / "som.h5"] and b.report.name == "build_report.json"

@@ -285,7 +285,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
               max_slope_deg: float = 45.0, lattice_step: float = LATTICE_STEP,
               max_rays_per_call: int = MAX_RAYS_PER_CALL, scene_root: str | os.PathLike | None = None,
               jobs: int = 1, overwrite: bool = False, progress: bool = True, keep_going: bool = False,
-              executor=None) -> BuiltSoms:
+              executor=None, capture: CaptureSettings | None = None) -> BuiltSoms:
     """Build the SOM of each floor of ``scene`` into ``out_dir/<scene>/floor_<k>/som.h5``.
 
     Args:
@@ -299,6 +299,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         scene_root: folder that ``scene_id`` is relative to (default: ``<folder>/<file>``).
         jobs: floors built in parallel processes (or on ``executor``, any concurrent.futures.Executor).
         overwrite: rebuild floors whose ``som.h5`` was made from other inputs or settings (else refused).
+        capture: all the capture and agent settings as one :class:`CaptureSettings`; when given, it replaces
+            the keywords headings ... max_slope_deg (which stay for callers that pass them one by one).
         keep_going: build the other floors when one fails, then raise :class:`somgen.stages.TasksFailed`.
 
     Returns the SOMs in floor order (read back from disk for skipped floors). Raises SomgenError on
@@ -312,11 +314,11 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         raise SomgenError(None, f"--resolution {resolution} is not a positive cell size", "give e.g. --resolution 0.05")
     map_size = map_size_option(map_size)
     try:
-        settings = CaptureSettings(lattice_step=lattice_step, headings=tuple(headings), camera_height=camera_height,
-                                   hfov=hfov, width=width, height=height, max_depth=max_depth, h_max=h_max,
-                                   h_obstacle=h_obstacle, max_rays_per_call=max_rays_per_call,
-                                   agent={"agent_height": agent_height, "agent_radius": agent_radius,
-                                          "max_climb": max_climb, "max_slope_deg": max_slope_deg})
+        settings = capture if capture is not None else CaptureSettings(
+            lattice_step=lattice_step, headings=tuple(headings), camera_height=camera_height, hfov=hfov, width=width,
+            height=height, max_depth=max_depth, h_max=h_max, h_obstacle=h_obstacle,
+            max_rays_per_call=max_rays_per_call, agent={"agent_height": agent_height, "agent_radius": agent_radius,
+                                                        "max_climb": max_climb, "max_slope_deg": max_slope_deg})
         _ = settings.camera  # validates image size and field of view
     except ValueError as exc:
         raise SomgenError(None, f"bad capture settings: {exc}", "see somgen build-som --help") from None
@@ -329,7 +331,9 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     source = Path(scene) if Path(scene).is_file() else Path(mesh.report.get("path", scene))
     name = scene_name(source)
     t = time.perf_counter()
-    floors = find_floors(mesh, agent_height=agent_height, max_climb=max_climb, max_slope_deg=max_slope_deg)
+    agent = settings.agent
+    floors = find_floors(mesh, agent_height=agent["agent_height"], max_climb=agent["max_climb"],
+                         max_slope_deg=agent["max_slope_deg"])
     chosen = _select(floors, floor, source)
     seconds["floors"] = time.perf_counter() - t
     with output_lock(layout.scene_dir(out_dir, name), [REPORT_NAME]):

@@ -1,6 +1,7 @@
 """``load_scene``: read any supported scene into a :class:`LabelledMesh`, detecting its form from the files.
 
-Detection (first rule that applies; ``semantics=`` names the semantic file and decides alone):
+Detection (first rule that applies; ``semantics=`` names the semantic file and decides alone; the rules
+for a file alone are the registry :data:`somgen.scene.formats.FORMATS`, tried in order):
 
 - ``semantics`` ``*.txt`` -> HM3D (geometry: ``path``'s ``<scene>.semantic.glb`` if present, else ``path``);
   ``*.house`` -> Matterport3D (semantic PLY: ``path`` if a ``.ply``, else ``<scan>_semantic.ply`` beside it);
@@ -30,7 +31,7 @@ from pathlib import Path
 from ..errors import SomgenError
 from .assemble import require_file
 from .mesh import LabelledMesh, Level
-from .replica import INFO_NAME, PLY_NAME as REPLICA_PLY, info_beside, replica_scene_dir
+from .replica import INFO_NAME, PLY_NAME as REPLICA_PLY, replica_scene_dir
 
 UP_AXES = ("y", "z")
 
@@ -93,16 +94,8 @@ def _replica(ply: Path, info: Path, preset, labels, up) -> LabelledMesh:
     return load_replica(ply, info, preset, labels, up)
 
 
-def _ply_faces(p: Path):
-    from .mp3d import read_ply
-
-    return read_ply(p)[2]
-
-
 def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMesh:
-    from .gltf import load_named
-    from .mp3d import OBJECT_PROPS, SEGMENT_PROPS, CATEGORY_PROP, face_property
-    from .plylabels import has_label_property, load_ply_labels
+    from .plylabels import load_ply_labels
 
     base = scene_base(p)
     if semantics is not None:
@@ -124,34 +117,9 @@ def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMe
             return load_ply_labels(s, preset, labels, up)
         raise SomgenError(s, "unknown kind of semantic file",
                           "give a .house, a _semantic.ply, a .semantic.txt or Replica's info_semantic.json")
-    name = _lower(p)
-    if name.endswith(".semantic.glb"):
-        return _hm3d(p, p.with_name(base + ".semantic.txt"), preset, labels, up)
-    if name.endswith(".semantic.txt"):
-        return _hm3d(p.with_name(base + ".semantic.glb"), p, preset, labels, up)
-    if name.endswith(".house"):
-        ply = p.with_name(base + "_semantic.ply")
-        return _mp3d(ply if ply.is_file() else p.with_name(base + ".ply"), p, preset, labels, up,
-                     glb=p.with_name(base + ".glb") if p.with_name(base + ".glb").is_file() else None)
-    if name.endswith("_semantic.ply"):
-        info = info_beside(p)
-        if info is not None:
-            return _replica(p, info, preset, labels, up)
-        return _mp3d(p, p.with_name(base + ".house"), preset, labels, up)
-    if name.endswith(".glb"):
-        if p.with_name(base + "_semantic.ply").is_file():
-            return _mp3d(p.with_name(base + "_semantic.ply"), p.with_name(base + ".house"), preset, labels, up, glb=p)
-        hm_glb, hm_txt = p.with_name(base + ".semantic.glb"), p.with_name(base + ".semantic.txt")
-        if hm_glb.is_file() and hm_txt.is_file():
-            return _hm3d(hm_glb, hm_txt, preset, labels, up)
-    if name.endswith(".ply"):
-        face = _ply_faces(p)
-        if has_label_property(face):
-            return load_ply_labels(p, preset, labels, up)
-        ids = face_property(face, OBJECT_PROPS + SEGMENT_PROPS + (CATEGORY_PROP,))[0]
-        if ids is not None and p.with_name(base + ".house").is_file():
-            return _mp3d(p, p.with_name(base + ".house"), preset, labels, up)
-    return load_named(p, preset, labels, up)
+    from .formats import detect_format
+
+    return detect_format(p).load(p, preset, labels, up)
 
 
 def read_levels_json(path: str | os.PathLike) -> list[Level]:

@@ -64,6 +64,7 @@ def test_noisy_pose_maps_with_the_drifting_estimate(house):
     assert wrong.sum() > 0  # a map built with a drifting pose disagrees with the truth somewhere
 
 
+@pytest.mark.slow
 def test_frontier_sees_more_than_random(house):
     gt, _, world = house
     for start in (START, Pose(0.5, 0.5, 2.0)):

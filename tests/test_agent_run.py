@@ -72,6 +72,7 @@ def test_the_evaluator_reads_the_predictions(data, tmp_path):
     assert pred.has_snapshots and pred.occupancy_steps.shape[0] == 3
 
 
+@pytest.mark.slow
 def test_reruns_skip_and_jobs_do_not_change_results(data, tmp_path):
     one = run_agent(data / "episodes.json.gz", "frontier+prior", tmp_path / "a", pose="noisy", steps=80,
                     seed=7, progress=False)

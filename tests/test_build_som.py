@@ -181,6 +181,7 @@ def _solid_floor_objects(house, storey):
             yield o
 
 
+@pytest.mark.slow
 def test_two_storeys_two_soms_with_their_own_objects(house2):
     from somgen.scene.synth import truth_masks
 
@@ -197,6 +198,7 @@ def test_two_storeys_two_soms_with_their_own_objects(house2):
         assert (occ & other & ~own).sum() == 0  # ...and nothing comes from the other storey
 
 
+@pytest.mark.slow
 def test_footprints_match_the_truth(house2):
     from somgen.scene.synth import _fill
 
@@ -216,6 +218,7 @@ def test_footprints_match_the_truth(house2):
     assert fractions[:, 1].min() >= 0.9  # every object's footprint less its 5 cm rim
 
 
+@pytest.mark.slow
 def test_walls_and_free_space_match_the_truth(house2):
     from somgen.scene.synth import truth_masks
 
@@ -296,6 +299,7 @@ def test_cli_bad_inputs(tmp_path, capsys):
     assert code == 2 and "file" in err  # click refuses a file for --out: a usage error
 
 
+@pytest.mark.slow
 def test_jobs_give_identical_files(house2, tmp_path):
     house = house2[0]
     opts = {"width": 16, "height": 16, "headings": (0, 90, 180), "progress": False}

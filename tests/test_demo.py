@@ -10,6 +10,7 @@ from somgen.episodes.io import read_episodes
 from cli_helpers import run_cli
 
 
+@pytest.mark.slow
 def test_demo_runs_whole_pipeline_and_resumes(capsys, tmp_path):
     out = tmp_path / "demo"
     code, stdout, err = run_cli(capsys, "demo", "--out", out, "--steps", "100")

@@ -24,7 +24,7 @@ from somgen.episodes.io import read_episodes
 
 from test_episodes import floor_navigable, write_floor
 
-pytestmark = pytest.mark.habitat
+pytestmark = [pytest.mark.habitat, pytest.mark.slow]
 
 REPO = Path(__file__).resolve().parents[1]
 STUBS = Path(__file__).resolve().parent / "stubs"

@@ -95,6 +95,7 @@ def test_same_seed_same_bytes_other_seed_differs(one, tmp_path):
     assert other.truth_path.read_bytes() != one.truth_path.read_bytes()
 
 
+@pytest.mark.slow
 def test_same_bytes_in_another_process_with_other_hash_seed(one, tmp_path):
     import os
     import subprocess

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..kernels import disk
 from ..grid import MapGrid
 
 FORWARD, LEFT, RIGHT = 0, 1, 2
@@ -50,11 +51,8 @@ def heading_from_quaternion(q) -> float:
     return wrap_angle(2.0 * math.atan2(float(q[1]), float(q[3])))
 
 
-def disk_kernel(radius_cells: float) -> np.ndarray:
-    """A filled disc structuring element of the given radius in cells (at least one cell)."""
-    r = max(int(math.ceil(radius_cells)), 0)
-    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
-    return ((yy * yy + xx * xx) <= radius_cells * radius_cells + 1e-9).astype(np.uint8)
+#: A filled disc structuring element of the given radius in cells (:func:`somgen.kernels.disk`).
+disk_kernel = disk
 
 
 def outside(explorable: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..kernels import disk
 from ..grid import MapGrid
 from ..windows import nonzero_window
 
@@ -28,10 +29,8 @@ def floor_rng(seed: int, scene: str, floor: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, *words]))
 
 
-def disc(radius: int) -> np.ndarray:
-    """A ``(2r+1, 2r+1)`` uint8 disc kernel: offsets (i, j) with i^2 + j^2 <= r^2."""
-    i, j = np.mgrid[-radius:radius + 1, -radius:radius + 1]
-    return (i * i + j * j <= radius * radius).astype(np.uint8)
+#: A ``(2r+1, 2r+1)`` uint8 disc kernel: offsets (i, j) with i^2 + j^2 <= r^2 (:func:`somgen.kernels.disk`).
+disc = disk
 
 
 def largest_component(mask: np.ndarray) -> np.ndarray:

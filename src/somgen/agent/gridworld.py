@@ -11,7 +11,7 @@ import numpy as np
 
 from ..grid import MapGrid
 from ..presets import load_preset
-from ..som.container import SOM, VariantInfo
+from ..som.container import SOM, VariantInfo, binarise
 
 FURNITURE = ("chair", "table", "sofa", "cabinet", "plant")
 
@@ -76,7 +76,7 @@ def outdated_variant(som: SOM, seed: int = 0, index: int = 0, changes: int = 3) 
     movable = som.preset.channels_with_action("removal", "displacement")
     objects = []
     for c in movable:
-        labels, n = ndimage.label(som.data[..., c] > 127, structure=np.ones((3, 3)))
+        labels, n = ndimage.label(binarise(som.data[..., c]), structure=np.ones((3, 3)))
         objects += [(c, labels == k) for k in range(1, n + 1)]
     order = rng.permutation(len(objects))[:changes]
     free = som.explorable & ~ndimage.binary_dilation(som.obstacles(), iterations=8)

@@ -34,6 +34,7 @@ from ..errors import SomgenError
 from ..stages import run_tasks
 from ..grid import MapGrid
 from ..locks import clean_orphans, output_lock
+from ..som.container import binarise
 from ..som.io import grid_from_attrs, read_attrs, read_som
 from .mapper import Mapper, expand_snapshots
 from .planner import aligned_roi
@@ -101,7 +102,7 @@ def world_from_soms(gt, m0, where: str | os.PathLike = "") -> World:
     for c, action in enumerate(m0.preset.actions):
         w = PRIOR_WEIGHTS.get(action, 0.0)
         if w > 0:
-            cells = m0_c.data[..., c] > 127
+            cells = binarise(m0_c.data[..., c])
             weight[box][cells] = np.maximum(weight[box][cells], np.float32(w))
     return World(gt.grid, obstacles, explorable, codes, initial, explorable0, weight, navigable)
 

@@ -20,7 +20,7 @@ from scipy import ndimage
 from ..errors import SomgenError
 from ..textfiles import dataclass_from_mapping
 from ..presets import Preset
-from ..som.container import obstacle_mask
+from ..som.container import binarise, obstacle_mask
 from .objects import SomObject
 
 #: Rejection reasons counted in ops records and the floor summary.
@@ -118,7 +118,7 @@ def room_labels(crop: np.ndarray, preset: Preset, keepout: np.ndarray) -> np.nda
     """int32 labels of the rooms: pieces of explorable floor free of No-Op obstacles (walls...) and of keep-out bands."""
     static = preset.channels_with_action("no_op", "empty")
     walls = crop[..., static].sum(axis=-1, dtype=np.uint32) > 127 if static else np.zeros(crop.shape[:2], bool)
-    free = (crop[..., len(preset)] > 127) & ~walls & ~keepout
+    free = binarise(crop[..., len(preset)]) & ~walls & ~keepout
     return cv2.connectedComponents(free.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)[1]
 
 
@@ -169,7 +169,7 @@ class Workspace:
                  resolution: float, obstacle: np.ndarray | None = None) -> None:
         self.data = data
         self.C = num_classes
-        self.explorable = data[..., num_classes] > 127
+        self.explorable = binarise(data[..., num_classes])
         self.keepout = keepout
         self.cfg = cfg
         self.res = resolution

@@ -189,7 +189,7 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
         "navigable_cells": int(navigable.sum()), "navigable_m2": float(navigable.sum() * grid.resolution ** 2),
         "lattice_points": int(len(fc.captures.points)), "captures": int(len(fc.captures)), "rays": int(fc.rays),
         "points_in_band": int(fc.votes.points_in_band), "explorable_cells": int(explorable.sum()),
-        "occupied_cells": int((som.occupancy() > 0.5).sum()),
+        "occupied_cells": int(som.obstacles().sum()),
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
         "cpu_seconds": {k: round(v, 4) for k, v in fc.cpu_seconds.items()},
     }

@@ -133,3 +133,11 @@ def test_build_som_takes_capture_settings_and_the_keywords_still_work(scene, tmp
                   progress=False)
     assert a.paths[0].read_bytes() == b.paths[0].read_bytes()
     assert b.paths == [tmp_path / "b" / "house" / "floor_0" / "som.h5"] and b.report.name == "build_report.json"
+
+
+@pytest.mark.parametrize("command", ["build-som x.glb --out o", "manipulate x.h5", "episodes --split custom --soms s",
+                                     "agent -e e.json.gz --policy random --out o", "evaluate -e e.json.gz --out o",
+                                     "demo"])
+def test_every_jobs_option_refuses_less_than_one(command, capsys):
+    code, _, err = run_cli(capsys, *command.split(), "--jobs", "-5")
+    assert code == 2 and "'--jobs'" in err and "-5 is not in the range x>=1" in err

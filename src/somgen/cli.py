@@ -13,6 +13,7 @@ from pathlib import Path
 import click
 
 from . import __version__
+from . import defaults as D
 from .errors import SomgenError
 from .options import add_common_options, jobs_option, keep_going_option, overwrite_option
 
@@ -165,7 +166,7 @@ def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: 
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
 @click.option("--allow-missing", is_flag=True, help="Skip scans/floors of the split missing under --soms.")
 @click.option("--clearance", type=float, default=0.2, show_default=True, help="Metres of navigable floor around each start.")
-@click.option("--time-budget", type=int, default=1000, show_default=True, help="info.time_budget in agent steps.")
+@click.option("--time-budget", type=int, default=D.TIME_BUDGET, show_default=True, help="info.time_budget in agent steps.")
 @click.option("--layout", type=click.Choice(["auto", "single", "content"]), default="auto", show_default=True,
               help="One file, or habitat's content/<scene>.json.gz per scene (auto: train or > 100k episodes).")
 @jobs_option("Worker processes over scenes.")
@@ -217,8 +218,8 @@ def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None
               help="Seed; each variant's stream comes from (seed, scene, floor, variant).")
 @click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
               help="Write under OUT/<scene>/<floor>/ instead of beside each som.h5.")
-@click.option("--tau", type=float, default=0.5, show_default=True, help="Objects are components of p_c >= tau.")
-@click.option("--min-area", type=int, default=16, show_default=True, help="Smallest object, in cells.")
+@click.option("--tau", type=float, default=D.TAU, show_default=True, help="Objects are components of p_c >= tau.")
+@click.option("--min-area", type=int, default=D.MIN_AREA_CELLS, show_default=True, help="Smallest object, in cells.")
 @click.option("--config", "config", type=click.Path(dir_okay=False),
               help="YAML/JSON with 'rates' and 'placement' settings (docs/manipulate.md).")
 @jobs_option("Worker processes over floors and variants.")
@@ -251,14 +252,14 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
 @click.option("--floor", "floor", default="all", show_default=True, help="'all' or the index of one floor (0 = lowest).")
 @click.option("--up", type=click.Choice(["y", "z"]), default=None, help="Up axis of the scene file [default: by form].")
 @click.option("--map-size", default="auto", show_default=True, help="auto, mp3d (2001), gibson (961) or a size in cells.")
-@click.option("--resolution", type=float, default=0.05, show_default=True, help="Cell size in metres.")
+@click.option("--resolution", type=float, default=D.RESOLUTION, show_default=True, help="Cell size in metres.")
 @click.option("--headings", default="0,30,60,90,120,150,180", show_default=True, help="Capture headings in degrees.")
-@click.option("--camera-height", type=float, default=1.25, show_default=True, help="Camera height above the floor (m).")
-@click.option("--hfov", type=float, default=90.0, show_default=True, help="Horizontal field of view (degrees).")
+@click.option("--camera-height", type=float, default=D.CAMERA_HEIGHT, show_default=True, help="Camera height above the floor (m).")
+@click.option("--hfov", type=float, default=D.HFOV, show_default=True, help="Horizontal field of view (degrees).")
 @click.option("--image-size", default="128x128", show_default=True, help="Capture image WIDTHxHEIGHT in pixels.")
-@click.option("--max-depth", type=float, default=10.0, show_default=True, help="Depth range of the captures (m).")
-@click.option("--agent-height", type=float, default=1.5, show_default=True, help="Agent height (m), also h_max.")
-@click.option("--agent-radius", type=float, default=0.1, show_default=True, help="Agent radius (m).")
+@click.option("--max-depth", type=float, default=D.MAX_DEPTH, show_default=True, help="Depth range of the captures (m).")
+@click.option("--agent-height", type=float, default=D.AGENT_HEIGHT, show_default=True, help="Agent height (m), also h_max.")
+@click.option("--agent-radius", type=float, default=D.AGENT_RADIUS, show_default=True, help="Agent radius (m).")
 @click.option("--scene-root", type=click.Path(file_okay=False), help="Folder scene_id is relative to [default: <folder>/<file>].")
 @jobs_option("Worker processes over floors.")
 @overwrite_option("Rebuild floors whose som.h5 was made from other inputs or settings (else refused; matching ones are kept).")

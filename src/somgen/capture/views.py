@@ -13,6 +13,7 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from .. import defaults as D
 from .. import stages
 
 from ..grid import MapGrid
@@ -28,17 +29,17 @@ class CaptureSettings:
 
     lattice_step: float = LATTICE_STEP
     headings: tuple[float, ...] = DEFAULT_HEADINGS
-    camera_height: float = 1.25
-    hfov: float = 90.0
-    width: int = 128
-    height: int = 128
-    max_depth: float = 10.0
+    camera_height: float = D.CAMERA_HEIGHT
+    hfov: float = D.HFOV
+    width: int = D.IMAGE_SIZE[0]
+    height: int = D.IMAGE_SIZE[1]
+    max_depth: float = D.MAX_DEPTH
     h_min: float = H_MIN
-    h_max: float = 1.5
-    h_obstacle: float = 0.2
+    h_max: float = D.H_MAX
+    h_obstacle: float = D.H_OBSTACLE
     max_rays_per_call: int = MAX_RAYS_PER_CALL
-    agent: dict = field(default_factory=lambda: {"agent_height": 1.5, "agent_radius": 0.1, "max_climb": 0.2,
-                                                 "max_slope_deg": 45.0})
+    agent: dict = field(default_factory=lambda: {"agent_height": D.AGENT_HEIGHT, "agent_radius": D.AGENT_RADIUS,
+                                                 "max_climb": D.MAX_CLIMB, "max_slope_deg": D.MAX_SLOPE_DEG})
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "headings", tuple(float(h) for h in self.headings))

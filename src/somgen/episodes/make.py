@@ -11,6 +11,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from .. import defaults as D
 from ..errors import SomgenError
 from ..layout import DATASETS_ROOT as DATASETS_ROOT  # re-exported
 from ..layout import FLOOR_DIR_RE, SOM_NAME, default_episodes_path, som_path
@@ -28,7 +29,7 @@ log = logging.getLogger("somgen")
 #: Splits with more episodes than this use the ``content/<scene>.json.gz`` layout when ``content=None``.
 CONTENT_THRESHOLD = 100_000
 #: The paper's time budget T, in agent steps.
-TIME_BUDGET = 1000
+TIME_BUDGET = D.TIME_BUDGET
 _LIST = 5
 
 

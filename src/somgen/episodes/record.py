@@ -13,13 +13,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .. import defaults as D
 from ..errors import SomgenValueError
 
 #: ``info`` keys of the two maps of an episode.
 SOM_PATH = "som_path"
 VARIANT_PATH = "manipulated_map_path"
 #: The paper's time budget T, in agent steps (``info.time_budget`` when absent).
-DEFAULT_TIME_BUDGET = 1000
+DEFAULT_TIME_BUDGET = D.TIME_BUDGET
 #: Episode ids name prediction files: plain characters only.
 SAFE_ID = re.compile(r"^[A-Za-z0-9._+-]+$")
 _TODO = "write episodes with 'somgen episodes'"

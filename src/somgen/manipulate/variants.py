@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from .. import defaults as D
 from ..atomic import write_text_atomic
 from ..layout import MANIPULATE_SUMMARY_NAME, variant_path
 from ..layout import variant_name as variant_name  # re-exported: callers import it from here
@@ -43,7 +44,7 @@ log = logging.getLogger("somgen")
 
 SUMMARY_NAME = MANIPULATE_SUMMARY_NAME
 MAX_ATTEMPTS = 16
-DEFAULT_MIN_AREA = 16
+DEFAULT_MIN_AREA = D.MIN_AREA_CELLS
 
 
 def variant_rng(seed: int, scene_id: str, floor_index: int, variant_index: int, attempt: int = 0) -> np.random.Generator:
@@ -100,7 +101,7 @@ def _check_objects_settings(tau: float, min_area_cells: int) -> None:
                           "use e.g. --min-area 16")
 
 
-def prepare_floor(som: SOM, tau: float = 0.5, min_area_cells: int = DEFAULT_MIN_AREA,
+def prepare_floor(som: SOM, tau: float = D.TAU, min_area_cells: int = DEFAULT_MIN_AREA,
                   placement: PlacementConfig | dict | None = None, source=None) -> FloorModel:
     """Label the floor's objects once; raises SomgenError (naming ``source``) if none can change."""
     t0 = time.perf_counter()
@@ -338,7 +339,7 @@ def _floors(paths: list, out_dir) -> list[_Floor]:
     return floors
 
 
-def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=None, tau: float = 0.5,
+def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=None, tau: float = D.TAU,
                      min_area_cells: int = DEFAULT_MIN_AREA, rates: ChangeRates | dict | None = None,
                      placement: PlacementConfig | dict | None = None, overwrite: bool = False, jobs: int = 1,
                      progress: bool = True, keep: bool = False, keep_going: bool = False, executor=None) -> dict:
@@ -467,7 +468,7 @@ def _write_summary(fi: int, floor: _Floor, s: _Settings, results: dict, duplicat
     return summary
 
 
-def manipulate(som, variants: int = 10, seed: int = 0, out_dir=None, tau: float = 0.5,
+def manipulate(som, variants: int = 10, seed: int = 0, out_dir=None, tau: float = D.TAU,
                min_area_cells: int = DEFAULT_MIN_AREA, rates: ChangeRates | dict | None = None,
                overwrite: bool = False, jobs: int = 1, progress: bool = True,
                placement: PlacementConfig | dict | None = None) -> list[SOM]:

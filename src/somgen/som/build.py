@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import defaults as D
 from .. import layout
 from ..atomic import write_text_atomic
 from ..capture.lattice import DEFAULT_HEADINGS, LATTICE_STEP
@@ -145,7 +146,7 @@ def vote_window(grid: MapGrid, extent: tuple[float, float, float, float]) -> tup
 
 
 def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | None = None,
-                map_size="auto", resolution: float = 0.05, meta: dict | None = None,
+                map_size="auto", resolution: float = D.RESOLUTION, meta: dict | None = None,
                 caster: SceneCaster | None = None, progress: bool = False, desc: str = "captures"
                 ) -> tuple[SOM, dict]:
     """The SOM of one floor of ``mesh`` and a report record (counts and seconds per stage)."""
@@ -278,11 +279,12 @@ def _select(floors: list[Floor], floor, path) -> list[Floor]:
 
 
 def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=None, preset="mp3d", labels=None,
-              floor="all", up: str | None = None, map_size="auto", resolution: float = 0.05,
-              headings=DEFAULT_HEADINGS, camera_height: float = 1.25, hfov: float = 90.0, width: int = 128,
-              height: int = 128, max_depth: float = 10.0, h_max: float = 1.5, h_obstacle: float = 0.2,
-              agent_height: float = 1.5, agent_radius: float = 0.1, max_climb: float = 0.2,
-              max_slope_deg: float = 45.0, lattice_step: float = LATTICE_STEP,
+              floor="all", up: str | None = None, map_size="auto", resolution: float = D.RESOLUTION,
+              headings=DEFAULT_HEADINGS, camera_height: float = D.CAMERA_HEIGHT, hfov: float = D.HFOV,
+              width: int = D.IMAGE_SIZE[0], height: int = D.IMAGE_SIZE[1], max_depth: float = D.MAX_DEPTH,
+              h_max: float = D.H_MAX, h_obstacle: float = D.H_OBSTACLE, agent_height: float = D.AGENT_HEIGHT,
+              agent_radius: float = D.AGENT_RADIUS, max_climb: float = D.MAX_CLIMB,
+              max_slope_deg: float = D.MAX_SLOPE_DEG, lattice_step: float = LATTICE_STEP,
               max_rays_per_call: int = MAX_RAYS_PER_CALL, scene_root: str | os.PathLike | None = None,
               jobs: int = 1, overwrite: bool = False, progress: bool = True, keep_going: bool = False,
               executor=None, capture: CaptureSettings | None = None) -> BuiltSoms:

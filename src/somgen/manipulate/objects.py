@@ -13,15 +13,11 @@ import cv2
 import numpy as np
 
 from ..som.container import SOM
+from ..som.container import tau_threshold as tau_threshold  # re-exported: it lives beside quantise
 from ..windows import nonzero_window
 
 #: Actions whose objects are labelled: the ones a manipulation can change.
 CHANGEABLE_ACTIONS = ("removal", "displacement", "overlap_removal")
-
-
-def tau_threshold(tau: float) -> int:
-    """Smallest uint8 value ``v`` with ``v / 255 >= tau``."""
-    return int(np.clip(np.ceil(tau * 255.0 - 1e-6), 1, 255))
 
 
 @dataclass

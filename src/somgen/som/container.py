@@ -19,6 +19,11 @@ def quantise(p: np.ndarray) -> np.ndarray:
     return np.rint(np.clip(np.asarray(p, dtype=np.float32), 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
+def tau_threshold(tau: float) -> int:
+    """Smallest uint8 value ``v`` with ``v / 255 >= tau``: ``p_c >= tau`` on quantised data is ``data >= v``."""
+    return int(np.clip(np.ceil(tau * 255.0 - 1e-6), 1, 255))
+
+
 def binarise(p: np.ndarray) -> np.ndarray:
     """``B(p) = p > 0.5`` of DESIGN.md, for float probabilities or uint8 (where it is ``> 127``)."""
     p = np.asarray(p)

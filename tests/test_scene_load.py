@@ -420,3 +420,64 @@ def test_real_obj_groups_with_rules(shared_data, tmp_path):
     mesh = load_scene(obj, labels=rules)
     assert mesh.report["nodes"] >= 3
     assert set(counts_by_class(mesh)) <= {"chair", "unlabeled"} and counts_by_class(mesh)["chair"] > 0
+
+
+# ------------------------------------------------------------------ Gibson (habitat's 3DSceneGraph form)
+def test_gibson_form_of_the_synthetic_house(tmp_path):
+    """The Gibson form (per-face ushort object_id + .scn) gives the named-nodes classes on every annotated
+    object; walls, floors and ceilings carry id 0 as in 3DSceneGraph and count as unlabelled."""
+    from somgen.scene.synth import synth_house
+    from somgen.scene.synth_export import gibson_id
+
+    house = synth_house(seed=3, out=tmp_path / "h.glb")
+    header = house.gibson_ply.read_bytes().split(b"end_header")[0].decode()
+    assert "property ushort object_id" in header and "element face" in header
+    ref = load_scene(house.path)
+    for path in (house.gibson_glb, house.gibson_ply, house.gibson_scn, house.gibson_ply.parent):
+        m = load_scene(path)
+        assert m.report["form"] == "gibson"
+        order = lambda mesh: np.lexsort(np.round(mesh.triangles.reshape(-1, 9), 4).T)  # noqa: E731
+        np.testing.assert_allclose(m.triangles[order(m)], ref.triangles[order(ref)], atol=1e-5)
+        structural = np.isin(ref.face_class[order(ref)],
+                             [ref.preset.index(c) for c in ("wall", "floor", "ceiling")])
+        got, want = m.face_class[order(m)], ref.face_class[order(ref)]
+        np.testing.assert_array_equal(got[~structural], want[~structural])
+        assert (got[structural] == m.preset.unknown_index).all()
+        assert m.report["unknown_labels"] == {"(no label)": int(structural.sum())}
+    annotated = [o for o in house.objects if gibson_id(o)]
+    assert set(np.unique(m.face_instance[m.face_instance >= 0])) == {gibson_id(o) for o in annotated}
+
+
+def test_gibson_scn_follows_habitat_sim(tmp_path):
+    """``class_`` names the category (first appearance order is irrelevant), ids above 10000 are skipped,
+    faces whose id has no object are unlabelled; the gibson preset maps the names."""
+    from somgen.scene.gibson import parse_scn
+    from somgen.scene.synth_ply import ply_bytes
+
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    faces = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+    (tmp_path / "Ab_semantic.ply").write_bytes(ply_bytes(v, np.zeros((4, 3)), faces, [1, 2, 0, 7], id_type="ushort"))
+    (tmp_path / "Ab.scn").write_text(json.dumps({"objects": [
+        {"id": 1, "class_": "couch", "location": None, "size": None},
+        {"id": 2, "class_": "chair", "location": [0, 0, 0], "size": [1, 1, 1]},
+        {"id": 12000, "class_": "bed", "location": None, "size": None}], "rooms": []}))
+    assert parse_scn(tmp_path / "Ab.scn") == {1: "couch", 2: "chair"}
+    m = load_scene(tmp_path / "Ab_semantic.ply", preset="gibson")
+    names = [m.preset.names[c] for c in m.face_class]
+    assert names[:2] == ["couch", "chair"] and m.face_instance.tolist() == [1, 2, -1, -1]
+    assert m.report["unknown_labels"] == {"(no label)": 2}
+    (tmp_path / "Ab.scn").write_text('{"rooms": []}')
+    with pytest.raises(SomgenError, match="not a 3DSceneGraph .scn"):
+        load_scene(tmp_path / "Ab.scn")
+
+
+def test_hm3d_basis_glb_finds_its_semantic_files(tmp_path):
+    from somgen.scene.synth import synth_house
+
+    house = synth_house(seed=3, out=tmp_path / "h.glb")
+    ref = load_scene(house.hm3d_glb)
+    for kwargs in ({}, {"semantics": house.hm3d_txt}):
+        m = load_scene(house.hm3d_basis, **kwargs)
+        assert m.report["form"] == "hm3d"
+        assert m.report["files"] == ref.report["files"]
+        np.testing.assert_array_equal(m.face_class, ref.face_class)

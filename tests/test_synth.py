@@ -80,8 +80,9 @@ def _to_world(zup: np.ndarray) -> np.ndarray:
 def test_file_layout(one):
     folder = one.path.parent
     names = sorted(_tree(folder))
-    assert names == ["house.glb", "house.truth.json", "house_hm3d/house.semantic.glb", "house_hm3d/house.semantic.txt",
-                     "house_mp3d/house.glb", "house_mp3d/house.house", "house_mp3d/house_semantic.ply"]
+    assert names == ["house.glb", "house.truth.json", "house_gibson/house.glb", "house_gibson/house.scn",
+                     "house_gibson/house_semantic.ply", "house_hm3d/house.basis.glb",
+                     "house_hm3d/house.semantic.glb", "house_hm3d/house.semantic.txt", "house_mp3d/house.glb", "house_mp3d/house.house", "house_mp3d/house_semantic.ply"]
     truth = read_truth(one.truth_path)
     assert truth["files"]["mp3d_ply"] == "house_mp3d/house_semantic.ply"
     assert truth == json.loads(json.dumps(one.truth))

@@ -2,13 +2,16 @@
 
 Detection (first rule that applies; ``semantics=`` names the semantic file and decides alone):
 
-- ``semantics`` ``*.txt`` -> HM3D (geometry: ``path``'s ``<scene>.semantic.glb`` if present, else ``path``);
+- ``semantics`` ``*.scn`` -> Gibson (semantic PLY: ``path`` if a ``.ply``, else ``<scan>_semantic.ply`` beside it);
+  ``*.txt`` -> HM3D (geometry: ``path``'s ``<scene>.semantic.glb`` if present, else ``path``);
   ``*.house`` -> Matterport3D (semantic PLY: ``path`` if a ``.ply``, else ``<scan>_semantic.ply`` beside it);
   ``*.ply`` -> Matterport3D when a ``<scan>.house`` lies beside it or ``path``, else a per-face label PLY;
   ``*.json`` -> Replica (semantic PLY: ``path`` if a ``.ply``, else ``mesh_semantic.ply`` beside it).
 - ``path`` is a folder: a Replica scene (``habitat/mesh_semantic.ply`` + ``info_semantic.json``), else its one scene, looked for as ``*.semantic.glb``, ``*_semantic.ply``, ``*.house``,
   then a single ``.glb/.gltf/.obj/.ply``.
-- ``*.semantic.glb`` or ``*.semantic.txt`` -> HM3D with its partner file.
+- ``*.semantic.glb`` or ``*.semantic.txt`` -> HM3D with its partner file; ``<scene>.basis.glb`` (what habitat
+  loads) -> HM3D with the ``.semantic.glb`` and ``.semantic.txt`` beside it.
+- ``*.scn``, or ``<scan>_semantic.ply`` / ``<scan>.glb`` with ``<scan>.scn`` beside it -> Gibson (habitat's layout).
 - ``mesh*_semantic.ply`` with ``info*_semantic.json`` beside it -> Replica.
 - ``*.house`` or ``*_semantic.ply`` -> Matterport3D with its partner file.
 - ``<scan>.glb`` with ``<scan>_semantic.ply`` beside it -> Matterport3D (needs ``<scan>.house``);
@@ -46,7 +49,7 @@ def scene_base(p: Path) -> str:
     replica = replica_scene_dir(p)
     if replica is not None:
         return replica.name or "replica"
-    for suffix in (".semantic.glb", ".semantic.txt", "_semantic.ply"):
+    for suffix in (".semantic.glb", ".semantic.txt", "_semantic.ply", ".basis.glb"):
         if name.lower().endswith(suffix):
             return name[: -len(suffix)]
     return p.stem
@@ -57,7 +60,7 @@ def _from_folder(folder: Path) -> Path:
         folder = folder / "habitat"
     if (folder / REPLICA_PLY).is_file() and (folder / INFO_NAME).is_file():
         return folder / REPLICA_PLY
-    for pattern in ("*.semantic.glb", "*_semantic.ply", "*.house", "*.glb", "*.gltf", "*.obj", "*.ply"):
+    for pattern in ("*.semantic.glb", "*.scn", "*_semantic.ply", "*.house", "*.glb", "*.gltf", "*.obj", "*.ply"):
         found = sorted(folder.glob(pattern))
         if len(found) == 1:
             return found[0]
@@ -86,6 +89,14 @@ def _hm3d(glb: Path, txt: Path, preset, labels, up) -> LabelledMesh:
     return load_hm3d(glb, txt, preset, labels, up)
 
 
+def _gibson(ply: Path, scn: Path, preset, labels, up) -> LabelledMesh:
+    from .gibson import load_gibson
+
+    require_file(ply, "Gibson semantic PLY")
+    require_file(scn, "Gibson .scn file")
+    return load_gibson(ply, scn, preset, labels, up)
+
+
 def _replica(ply: Path, info: Path, preset, labels, up) -> LabelledMesh:
     from .replica import load_replica
 
@@ -108,6 +119,9 @@ def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMe
     if semantics is not None:
         s = require_file(semantics, "semantic file")
         sl = _lower(s)
+        if sl.endswith(".scn"):
+            ply = p if _lower(p).endswith(".ply") else p.with_name(scene_base(s) + "_semantic.ply")
+            return _gibson(ply, s, preset, labels, up)
         if sl.endswith(".txt"):
             glb = p.with_name(base + ".semantic.glb")
             return _hm3d(glb if glb.is_file() else p, s, preset, labels, up)
@@ -129,6 +143,10 @@ def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMe
         return _hm3d(p, p.with_name(base + ".semantic.txt"), preset, labels, up)
     if name.endswith(".semantic.txt"):
         return _hm3d(p.with_name(base + ".semantic.glb"), p, preset, labels, up)
+    if name.endswith(".scn"):
+        return _gibson(p.with_name(base + "_semantic.ply"), p, preset, labels, up)
+    if name.endswith(("_semantic.ply", ".glb")) and p.with_name(base + ".scn").is_file():
+        return _gibson(p.with_name(base + "_semantic.ply"), p.with_name(base + ".scn"), preset, labels, up)
     if name.endswith(".house"):
         ply = p.with_name(base + "_semantic.ply")
         return _mp3d(ply if ply.is_file() else p.with_name(base + ".ply"), p, preset, labels, up,

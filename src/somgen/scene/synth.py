@@ -46,7 +46,8 @@ class SynthHouse:
         objects: every object, ``objects[i].instance_id == i``.
         storeys: floor/ceiling heights, rooms, door openings and stair holes per storey.
         path: the labelled Y-up GLB; truth_path: the ground-truth JSON;
-        mp3d_glb, mp3d_ply, mp3d_house: the Matterport3D form; hm3d_glb, hm3d_txt: the HM3D form.
+        mp3d_glb, mp3d_ply, mp3d_house: the Matterport3D form; hm3d_glb, hm3d_txt, hm3d_basis: the HM3D
+        form; gibson_glb, gibson_ply, gibson_scn: habitat's Gibson form.
         truth: the ground truth as a dict, exactly what ``NAME.truth.json`` holds.
     """
 
@@ -61,13 +62,19 @@ class SynthHouse:
     mp3d_house: Path | None = None
     hm3d_glb: Path | None = None
     hm3d_txt: Path | None = None
+    hm3d_basis: Path | None = None
+    gibson_glb: Path | None = None
+    gibson_ply: Path | None = None
+    gibson_scn: Path | None = None
     truth: dict = field(default_factory=dict)
 
     @property
     def files(self) -> dict[str, Path | None]:
         """Every written file by form key (``glb``, ``truth``, ``mp3d_ply``...), None where nothing was written."""
         return {"glb": self.path, "truth": self.truth_path, "mp3d_glb": self.mp3d_glb, "mp3d_ply": self.mp3d_ply,
-                "mp3d_house": self.mp3d_house, "hm3d_glb": self.hm3d_glb, "hm3d_txt": self.hm3d_txt}
+                "mp3d_house": self.mp3d_house, "hm3d_glb": self.hm3d_glb, "hm3d_txt": self.hm3d_txt,
+                "hm3d_basis": self.hm3d_basis, "gibson_glb": self.gibson_glb, "gibson_ply": self.gibson_ply,
+                "gibson_scn": self.gibson_scn}
 
     def by_class(self, cls: str) -> list[SynthObject]:
         """The house's objects of mpcat40 class ``cls``."""
@@ -227,7 +234,7 @@ def synth_house(seed: int = 0, storeys: int = 1, out: str | os.PathLike | None =
     """Draw the house of ``seed`` and, if ``out`` (``DIR/NAME.glb``) is given, write all its forms.
 
     Files (docs/synthetic.md): ``DIR/NAME.glb``, ``DIR/NAME.truth.json``, ``DIR/NAME_mp3d/NAME.{glb,house}``
-    and ``NAME_semantic.ply``, ``DIR/NAME_hm3d/NAME.semantic.{glb,txt}``. ``name`` overrides NAME in the
+    and ``NAME_semantic.ply``, ``DIR/NAME_hm3d/NAME.{semantic.glb,semantic.txt,basis.glb}``, ``DIR/NAME_gibson/NAME{.glb,_semantic.ply,.scn}``. ``name`` overrides NAME in the
     files' contents and names (default: the stem of ``out``, or ``synth_<seed>``). The same seed gives
     byte-identical files.
     """
@@ -249,7 +256,9 @@ def synth_house(seed: int = 0, storeys: int = 1, out: str | os.PathLike | None =
     st = _storeys(plans, t)
     rel = {"glb": f"{name}.glb", "truth": f"{name}.truth.json", "mp3d_glb": f"{name}_mp3d/{name}.glb",
            "mp3d_ply": f"{name}_mp3d/{name}_semantic.ply", "mp3d_house": f"{name}_mp3d/{name}.house",
-           "hm3d_glb": f"{name}_hm3d/{name}.semantic.glb", "hm3d_txt": f"{name}_hm3d/{name}.semantic.txt"}
+           "hm3d_glb": f"{name}_hm3d/{name}.semantic.glb", "hm3d_txt": f"{name}_hm3d/{name}.semantic.txt",
+           "hm3d_basis": f"{name}_hm3d/{name}.basis.glb", "gibson_glb": f"{name}_gibson/{name}.glb",
+           "gibson_ply": f"{name}_gibson/{name}_semantic.ply", "gibson_scn": f"{name}_gibson/{name}.scn"}
     truth = _truth(name, int(seed), objects, st, rel)
     house = SynthHouse(name, int(seed), objects, st, truth=truth)
     if path is None:
@@ -266,6 +275,8 @@ def synth_house(seed: int = 0, storeys: int = 1, out: str | os.PathLike | None =
     house.truth_path = folder / rel["truth"]
     house.mp3d_glb, house.mp3d_ply, house.mp3d_house = (folder / rel[k] for k in ("mp3d_glb", "mp3d_ply", "mp3d_house"))
     house.hm3d_glb, house.hm3d_txt = folder / rel["hm3d_glb"], folder / rel["hm3d_txt"]
+    house.hm3d_basis = folder / rel["hm3d_basis"]
+    house.gibson_glb, house.gibson_ply, house.gibson_scn = (folder / rel[k] for k in ("gibson_glb", "gibson_ply", "gibson_scn"))
     return house
 
 

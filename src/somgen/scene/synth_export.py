@@ -1,6 +1,8 @@
 """Writers for the three forms of a synthetic house: a labelled Y-up GLB, the Matterport3D/Habitat form
 (Z-up ``.glb``, ``_semantic.ply`` with a per-face ``object_id``, ``.house`` text) and the HM3D form
-(Z-up ``.semantic.glb`` with one vertex colour per object, ``.semantic.txt``).
+(Z-up ``.semantic.glb`` with one vertex colour per object, ``.semantic.txt``, and the ``.basis.glb`` habitat
+renders) and habitat's Gibson form (Z-up ``.glb``, ``_semantic.ply`` with a per-face ``ushort object_id``,
+3DSceneGraph ``.scn`` JSON; see :mod:`somgen.scene.gibson`).
 
 Everything is produced in memory as bytes, so the caller can write all files atomically. The layout
 is documented in docs/synthetic.md; loaders rely on it.
@@ -9,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 from functools import lru_cache
 from importlib import resources
 
@@ -161,6 +164,28 @@ def semantic_txt(objects: list[SynthObject]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: Classes 3DSceneGraph does not annotate: their faces carry object id 0 in the Gibson form.
+GIBSON_UNANNOTATED = frozenset({"wall", "floor", "ceiling"})
+
+
+def gibson_id(obj: SynthObject) -> int:
+    """The object's id in the Gibson ``.scn`` and semantic PLY (0 for walls, floors and ceilings)."""
+    return 0 if obj.cls in GIBSON_UNANNOTATED else obj.instance_id + 1
+
+
+def scn_text(objects: list[SynthObject]) -> str:
+    """The 3DSceneGraph ``.scn`` JSON (``tools/npz2scn.py``'s layout): one record per annotated object,
+    ``id``, ``class_`` (the raw category), ``location`` and ``size`` in the Z-up file frame; ``rooms`` empty."""
+    records = []
+    for obj in objects:
+        if gibson_id(obj) == 0:
+            continue
+        lo, hi = _zup_box(*obj.bbox())
+        records.append({"id": gibson_id(obj), "class_": obj.raw, "location": [round(float(v), 6) for v in (lo + hi) / 2],
+                        "size": [round(float(v), 6) for v in hi - lo]})
+    return json.dumps({"objects": records, "rooms": []}, indent=1) + "\n"
+
+
 def export_forms(name: str, objects: list[SynthObject], storeys: list[SynthStorey], preset: Preset) -> dict[str, bytes]:
     """Every file of the three forms, keyed by path relative to the output folder."""
     verts, faces, fobj, vobj = _merged(objects)
@@ -168,6 +193,8 @@ def export_forms(name: str, objects: list[SynthObject], storeys: list[SynthStore
     class_rgb = preset.colors[[preset.index(o.cls) for o in objects]]
     obj_rgb = np.array([hm3d_color(o) for o in objects], np.uint8)
     ids = np.array([o.instance_id for o in objects], np.int64)
+    gibson_ids = np.array([gibson_id(o) for o in objects], np.int64)
+    gray = np.full((len(zverts), 3), 0x80, np.uint8)
     return {
         f"{name}.glb": labelled_glb(objects, preset),
         f"{name}_mp3d/{name}.glb": single_mesh_glb(zverts, faces, class_rgb[vobj], name),
@@ -175,6 +202,10 @@ def export_forms(name: str, objects: list[SynthObject], storeys: list[SynthStore
         f"{name}_mp3d/{name}.house": house_text(name, objects, storeys).encode("ascii"),
         f"{name}_hm3d/{name}.semantic.glb": single_mesh_glb(zverts, faces, obj_rgb[vobj], name),
         f"{name}_hm3d/{name}.semantic.txt": semantic_txt(objects).encode("utf-8"),
+        f"{name}_hm3d/{name}.basis.glb": single_mesh_glb(zverts, faces, class_rgb[vobj], name),
+        f"{name}_gibson/{name}.glb": single_mesh_glb(zverts, faces, class_rgb[vobj], name),
+        f"{name}_gibson/{name}_semantic.ply": ply_bytes(zverts, gray, faces, gibson_ids[fobj], id_type="ushort"),
+        f"{name}_gibson/{name}.scn": scn_text(objects).encode("utf-8"),
     }
 
 

@@ -19,16 +19,19 @@ _TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2
           "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
 
 
-def ply_bytes(vertices: np.ndarray, colors: np.ndarray, faces: np.ndarray, object_id: np.ndarray) -> bytes:
-    """Binary little-endian PLY of a triangle mesh with vertex colours and a per-face ``object_id``."""
+def ply_bytes(vertices: np.ndarray, colors: np.ndarray, faces: np.ndarray, object_id: np.ndarray,
+              id_type: str = "int") -> bytes:
+    """Binary little-endian PLY of a triangle mesh with vertex colours and a per-face ``object_id``
+    (PLY type ``id_type``: ``int``, or ``ushort`` as in habitat's Gibson semantic meshes)."""
+    id_dtype = {"int": "<i4", "ushort": "<u2"}[id_type]
     vertices = np.asarray(vertices, dtype="<f4").reshape(-1, 3)
     colors = np.asarray(colors, dtype=np.uint8).reshape(-1, 3)
     faces = np.asarray(faces, dtype="<i4").reshape(-1, 3)
-    object_id = np.asarray(object_id, dtype="<i4").reshape(-1)
+    object_id = np.asarray(object_id, dtype=id_dtype).reshape(-1)
     if len(colors) != len(vertices) or len(object_id) != len(faces):
         raise ValueError("one colour per vertex and one object_id per face are needed")
     vdt = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")])
-    fdt = np.dtype([("n", "u1"), ("vertex_indices", "<i4", (3,)), ("object_id", "<i4")])
+    fdt = np.dtype([("n", "u1"), ("vertex_indices", "<i4", (3,)), ("object_id", id_dtype)])
     v = np.empty(len(vertices), vdt)
     v["x"], v["y"], v["z"] = vertices.T
     v["red"], v["green"], v["blue"] = colors.T
@@ -39,7 +42,8 @@ def ply_bytes(vertices: np.ndarray, colors: np.ndarray, faces: np.ndarray, objec
     header = ("ply\nformat binary_little_endian 1.0\ncomment somgen synthetic house\n"
               f"element vertex {len(v)}\nproperty float x\nproperty float y\nproperty float z\n"
               "property uchar red\nproperty uchar green\nproperty uchar blue\n"
-              f"element face {len(f)}\nproperty list uchar int vertex_indices\nproperty int object_id\nend_header\n")
+              f"element face {len(f)}\nproperty list uchar int vertex_indices\n"
+              f"property {id_type} object_id\nend_header\n")
     return header.encode("ascii") + v.tobytes() + f.tobytes()
 
 

@@ -1,0 +1,66 @@
+"""Habitat's Gibson semantics: ``<scan>_semantic.ply`` (per-face ``object_id``) + ``<scan>.scn`` (3DSceneGraph JSON).
+
+Follows habitat-sim's own reader and writer of this form:
+- ``src/esp/scene/GibsonSemanticScene.cpp`` (``SemanticScene::loadGibsonHouse``) reads the ``.scn`` JSON's
+  ``objects`` list; each object's ``id`` (int, at most 10000) is its instance index and ``class_`` its
+  category name (categories are numbered in order of first appearance). ``location``/``size`` give a box
+  that somgen does not need.
+- ``tools/gen_gibson_semantics.sh`` makes the ``.scn`` with ``tools/npz2scn.py`` (``{"objects": [...],
+  "rooms": [...]}`` from the 3DSceneGraph ``.npz``) and the semantic mesh with ``datatool
+  create_gibson_semantic_mesh`` (``src/utils/datatool/Datatool.cpp``): a binary PLY whose vertices are the
+  Gibson ``mesh.obj``'s rotated to Z-up (the frame of the ``.glb``) and whose *faces* carry a ``ushort
+  object_id`` from ``object_inst_segmentation`` (``tools/npz2ids.py``).
+
+A face's class is its object's ``class_`` through the :class:`~somgen.labels.LabelMapper`; id 0 and ids
+with no object in the ``.scn`` (3DSceneGraph annotates objects only: walls, floors and ceilings carry 0)
+get no label and are counted under ``(no label)``. Both files are Z-up, brought to the world frame by
+``(x, y, z) -> (x, z, -y)`` like MP3D.
+"""
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from ..errors import SomgenError
+from ..labels import LabelMapper
+from .assemble import LabelTable, assemble, require_file, to_world
+from .mesh import LabelledMesh
+from .mp3d import _lookup, face_property, read_ply
+
+#: habitat-sim's ``kMaxIds``: objects with a larger id are skipped (logged as an error there).
+MAX_IDS = 10000
+#: The face property of habitat's Gibson semantic PLY (``object_id``; ``objectId`` accepted as in MP3D).
+ID_PROPS = ("object_id", "objectId")
+
+
+def parse_scn(path: str | os.PathLike) -> dict[int, str]:
+    """``object id -> class_`` of a 3DSceneGraph ``.scn`` (habitat-sim's ``loadGibsonHouse``)."""
+    p = require_file(path, "Gibson .scn file")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+        objects = data["objects"]
+        out = {int(o["id"]): str(o["class_"]) for o in objects if int(o["id"]) <= MAX_IDS}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SomgenError(p, f"not a 3DSceneGraph .scn ({exc.__class__.__name__}: {exc})".replace("\n", " ")[:300],
+                          'give the scan\'s .scn: {"objects": [{"id": 1, "class_": "chair", ...}]}') from None
+    return out
+
+
+def load_gibson(ply: str | os.PathLike, scn: str | os.PathLike, preset="gibson", labels=None,
+                up: str | None = None) -> LabelledMesh:
+    """Load a Gibson scan from its habitat semantic PLY and ``.scn`` (see the module docstring)."""
+    up = up or "z"
+    objects = parse_scn(scn)
+    vertices, faces, face, _ = read_ply(ply)
+    name, ids = face_property(face, ID_PROPS)
+    if ids is None:
+        raise SomgenError(ply, f"no per-face object id (looked for face properties {', '.join(ID_PROPS)})",
+                          "give habitat's Gibson <scan>_semantic.ply (tools/gen_gibson_semantics.sh)")
+    table = LabelTable(LabelMapper(preset, labels))
+    rows = {oid: table.add_name(cls) for oid, cls in sorted(objects.items())}
+    face_label = _lookup(rows, ids)
+    instance = np.where(face_label >= 0, ids, -1)
+    return assemble(ply, "gibson", [ply, scn], to_world(vertices, up), faces, face_label, instance, table, up,
+                    instance_names=dict(objects), extra={"id_property": name, "objects": len(objects)})

@@ -170,16 +170,21 @@ def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: 
 @click.option("--overwrite", is_flag=True, help="Rewrite an existing episode file.")
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
               help="Split file; default data/datasets/spot_the_difference/<dataset>/v1/<split>/<split>.json.gz.")
+@click.option("--starts-from", type=click.Path(dir_okay=False), default=None,
+              help="Habitat episode file whose starts/headings are used first (the paper's exploration/PointGoal "
+                   "episodes); sampling fills the rest.")
+@click.option("--pointnav-goal", is_flag=True, help="Write one goal (at the start) per episode, for stock PointNav configs.")
 @pass_ctx
 def episodes(ctx: Context, split: str, soms: str, episodes_per_floor: int | None, seed: int, allow_missing: bool,
-             clearance: float, time_budget: int, layout: str, jobs: int, overwrite: bool, out: str | None) -> None:
+             clearance: float, time_budget: int, layout: str, jobs: int, overwrite: bool, out: str | None,
+             starts_from: str | None = None, pointnav_goal: bool = False) -> None:
     """Write habitat PointNav-v1 episodes of a split (start, heading, variant per episode)."""
     from .episodes.make import make_episodes
 
     content = {"auto": None, "single": False, "content": True}[layout]
     path = make_episodes(split, soms, out, episodes_per_floor=episodes_per_floor, seed=seed, allow_missing=allow_missing,
                          clearance=clearance, time_budget=time_budget, content=content, progress=ctx.progress,
-                         jobs=jobs, overwrite=overwrite)
+                         jobs=jobs, overwrite=overwrite, starts_from=starts_from, pointnav_goal=pointnav_goal)
     echo(ctx, str(path))
 
 

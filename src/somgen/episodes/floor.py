@@ -31,6 +31,7 @@ class FloorMap:
     floor_height: float
     scene_id: str | None
     floor_index: int | None
+    scene_dataset_config: str | None = None
 
 
 def read_floor(path: str | os.PathLike) -> FloorMap:
@@ -51,7 +52,8 @@ def read_floor(path: str | os.PathLike) -> FloorMap:
     scene_id = attrs.get("scene_id") or None
     floor_index = attrs.get("floor_index")
     return FloorMap(path, navigable.astype(bool, copy=False), grid, float(attrs["floor_height"]),
-                    None if scene_id is None else str(scene_id), None if floor_index is None else int(floor_index))
+                    None if scene_id is None else str(scene_id), None if floor_index is None else int(floor_index),
+                    str(attrs["scene_dataset_config"]) if attrs.get("scene_dataset_config") else None)
 
 
 def find_variants(floor_dir: Path) -> list[Path]:

@@ -10,17 +10,20 @@ import logging
 import os
 import re
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Iterator
+
+import numpy as np
 
 from tqdm import tqdm
 
 from ..errors import SomgenError
-from ..som.io import read_attrs
+from ..som.io import grid_from_attrs, read_attrs
 from . import floor as floor_io
-from .sample import floor_rng, sample_starts, start_mask
-from .splits import MIN_PER_FLOOR, SPLIT_NAMES, check_episodes_per_floor, floor_counts, load_split
+from .sample import floor_rng, heading_quaternions, sample_starts, start_mask
+from .splits import MIN_PER_FLOOR, PAPER_MAP_SIZES, SPLIT_NAMES, check_episodes_per_floor, floor_counts, load_split
+from .starts import floor_starts, read_starts
 from .write import FloorEpisodes, SplitWriter, check_layout, format_floor, scene_member
 
 log = logging.getLogger("somgen")
@@ -43,6 +46,8 @@ class FloorJob:
     floor: int
     som: Path
     count: int
+    #: starts taken from ``--starts-from`` (positions (n, 3), headings (n,)), used before any sampled one
+    given: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -128,7 +133,7 @@ def _check_variants(plan: Plan) -> None:
 
 def _scene_task(args: tuple) -> tuple[str, int, bytes]:
     """Sample, format and compress one scene (runs in a worker process when jobs > 1)."""
-    scene, jobs, root, seed, clearance, time_budget, content, first = args
+    scene, jobs, root, seed, clearance, time_budget, content, first, pointnav_goal = args
     texts = []
     for job in jobs:
         fm = floor_io.read_floor(job.som)
@@ -139,11 +144,15 @@ def _scene_task(args: tuple) -> tuple[str, int, bytes]:
         if not mask.any():
             raise SomgenError(job.som, f"no navigable cell keeps {clearance} m clearance in the floor's largest "
                               "navigable area", "lower --clearance or rebuild the SOM")
-        starts = sample_starts(mask, fm.grid, fm.floor_height, job.count, floor_rng(seed, scene, job.floor))
+        given_pos, given_head = job.given if job.given is not None else (np.zeros((0, 3)), np.zeros(0))
+        given_pos, given_head = given_pos[:job.count], given_head[:job.count]
+        starts = sample_starts(mask, fm.grid, fm.floor_height, job.count - len(given_head), floor_rng(seed, scene, job.floor))
+        positions = np.concatenate([given_pos, starts.positions])
+        headings = np.concatenate([given_head, starts.headings])
         ep = FloorEpisodes(scene, fm.scene_id or scene, job.floor, job.som.relative_to(root).as_posix(),
-                           [v.relative_to(root).as_posix() for v in variants], starts.positions, starts.headings,
-                           time_budget)
-        texts.append(format_floor(ep, starts.rotations))
+                           [v.relative_to(root).as_posix() for v in variants], positions, headings,
+                           time_budget, fm.scene_dataset_config, pointnav_goal)
+        texts.append(format_floor(ep, heading_quaternions(headings)))
     return scene, sum(job.count for job in jobs), scene_member(texts, content, first)
 
 
@@ -170,6 +179,43 @@ def plan_episodes(split: str, soms: str | os.PathLike, episodes_per_floor: int |
     return plan
 
 
+def check_map_sizes(split: str, plan: Plan) -> list[Path]:
+    """SOMs of a paper split whose grid is not the paper's size; warns once with the fix."""
+    size = PAPER_MAP_SIZES.get(split)
+    if size is None:
+        return []
+    odd = [j.som for _, jobs in plan.scenes for j in jobs if tuple(read_attrs(j.som)["shape"][:2]) != (size, size)]
+    if odd:
+        log.warning("%d SOM(s) of the %s split are not the paper's %d x %d maps (first: %s); its results are only "
+                    "comparable with the paper's when built with 'somgen build-som --map-size %s'", len(odd), split,
+                    size, size, odd[0], "gibson" if split == "gibson-val" else "mp3d")
+    return odd
+
+
+def attach_starts(plan: Plan, starts_from: str | os.PathLike, fixed_count: bool) -> Plan:
+    """The plan with each floor's starts from ``starts_from`` (:mod:`somgen.episodes.starts`).
+
+    Floors keep their counts when ``fixed_count`` (the paper's tables, ``--episodes-per-floor``); otherwise
+    (``custom``) a floor gets as many episodes as the file has starts on it (:data:`MIN_PER_FLOOR` if none).
+    """
+    starts = read_starts(starts_from)
+    scenes, used = [], 0
+    for scene, jobs in plan.scenes:
+        new = []
+        for job in jobs:
+            attrs = read_attrs(job.som)
+            pos, head = floor_starts(starts.get(scene), float(attrs["floor_height"]), grid_from_attrs(attrs))
+            count = job.count if fixed_count or not len(head) else len(head)
+            used += min(count, len(head))
+            new.append(replace(job, count=count, given=(pos, head)))
+        scenes.append((scene, new))
+    if used == 0:
+        raise SomgenError(starts_from, "none of its starts lies on a floor being written (scene names or floor "
+                          "heights do not match)", "give the episode file of the same scans")
+    log.info("%d start(s) taken from %s", used, starts_from)
+    return replace(plan, scenes=scenes)
+
+
 def _run(tasks: list[tuple], jobs: int) -> Iterator[tuple[str, int, bytes]]:
     if jobs <= 1:
         yield from map(_scene_task, tasks)
@@ -181,7 +227,8 @@ def _run(tasks: list[tuple], jobs: int) -> Iterator[tuple[str, int, bytes]]:
 def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLike | None = None,
                   episodes_per_floor: int | None = None, seed: int = 0, allow_missing: bool = False,
                   clearance: float = 0.2, time_budget: int = TIME_BUDGET, content: bool | None = None,
-                  progress: bool = True, jobs: int = 1, overwrite: bool = False) -> Path:
+                  progress: bool = True, jobs: int = 1, overwrite: bool = False,
+                  starts_from: str | os.PathLike | None = None, pointnav_goal: bool = False) -> Path:
     """Write the episodes of ``split`` for the SOMs under ``soms_dir``; returns the episode file.
 
     Args:
@@ -200,9 +247,17 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
             100 000 episodes.
         jobs: worker processes over scenes (the output does not depend on it).
         overwrite: rewrite an existing output instead of keeping it.
+        starts_from: a habitat episode file whose starts and headings are used first
+            (:mod:`somgen.episodes.starts`); sampling fills the rest.
+        pointnav_goal: give every episode one goal at its start, for stock PointNav configs.
+
+    A paper split whose SOMs are not the paper's map size (2001 x 2001 MP3D, 961 x 961 Gibson) is
+    written with a warning that names the fix (``build-som --map-size mp3d|gibson``).
     """
     soms = Path(soms_dir)
     plan = plan_episodes(split, soms, episodes_per_floor, allow_missing)
+    if starts_from is not None:
+        plan = attach_starts(plan, starts_from, fixed_count=split != "custom" or episodes_per_floor is not None)
     out = Path(out) if out is not None else default_out(plan.dataset, plan.folder)
     if out.exists() and not overwrite:
         log.info("%s exists, kept (use --overwrite to rewrite it)", out)
@@ -211,7 +266,9 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
         raise SomgenError(None, f"seed {seed} is negative", "give a seed >= 0")
     use_content = (split == "train" or plan.num_episodes > CONTENT_THRESHOLD) if content is None else bool(content)
     check_layout(out, use_content)
-    tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0)
+    check_map_sizes(split, plan)
+    tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0,
+              bool(pointnav_goal))
              for i, (scene, scene_jobs) in enumerate(plan.scenes)]
     with SplitWriter(out, use_content) as writer, \
             tqdm(total=plan.num_episodes, unit="ep", desc=f"episodes {split}", disable=not progress) as bar:

@@ -23,6 +23,8 @@ SPLIT_FILES: dict[str, str] = {
 }
 #: Every ``--split`` choice: the paper's splits and ``custom`` (every SOM under ``--soms``).
 SPLIT_NAMES: tuple[str, ...] = (*SPLIT_FILES, "custom")
+#: The paper's map side in cells per split (Sec. IV: 2001 x 2001 MP3D maps, 961 x 961 Gibson maps).
+PAPER_MAP_SIZES: dict[str, int] = {"train": 2001, "val": 2001, "test": 2001, "gibson-val": 961}
 #: The paper's minimum number of episodes per floor.
 MIN_PER_FLOOR = 10
 

@@ -44,6 +44,8 @@ class FloorEpisodes:
     positions: np.ndarray   # (n, 3)
     headings: np.ndarray    # (n,)
     time_budget: int
+    scene_dataset_config: str | None = None   # HM3D's config; None: habitat's "default" (key not written)
+    pointnav_goal: bool = False               # write one goal at the start (stock PointNav measures need goals[0])
 
 
 def _lit(value: str) -> str:
@@ -56,26 +58,32 @@ def format_floor(ep: FloorEpisodes, rotations: np.ndarray) -> str:
     at the top level. Positions keep 4 decimals (0.1 mm), headings 6 and quaternion components 7.
 
     One ``%`` template repeated n times is filled from a flat, interleaved list of values in a single
-    call: about three times faster than formatting episode by episode.
+    call: about three times faster than formatting episode by episode. With ``pointnav_goal`` the one
+    goal is the start itself (radius null), so PointGoalSensor, DistanceToGoal, Success and SPL have a
+    ``goals[0]`` to read; Spot the Difference ignores goals.
     """
     n = len(ep.headings)
     if n == 0:
         return ""
+    config = "" if not ep.scene_dataset_config else ',"scene_dataset_config":' + _lit(ep.scene_dataset_config)
+    goals = '[{"position":[%.4f,%.4f,%.4f],"radius":null}]' if ep.pointnav_goal else "[]"
     template = ('{"episode_id":' + _lit(f"{ep.scene}_{ep.floor}_")[:-1] + '%d","scene_id":' + _lit(ep.scene_id) +
-                ',"start_position":[%.4f,%.4f,%.4f],"start_rotation":[0.0,%.7f,0.0,%.7f],"goals":[],'
-                '"info":{"floor":' + str(int(ep.floor)) + ',"variant":%d,"som_path":' + _lit(ep.som_path) +
+                config + ',"start_position":[%.4f,%.4f,%.4f],"start_rotation":[0.0,%.7f,0.0,%.7f],"goals":' + goals +
+                ',"info":{"floor":' + str(int(ep.floor)) + ',"variant":%d,"som_path":' + _lit(ep.som_path) +
                 ',"manipulated_map_path":%s,"time_budget":' + str(int(ep.time_budget)) +
                 ',"scene":' + _lit(ep.scene) + ',"heading":%.6f}},')
     nv = len(ep.variant_paths)
     repeat = n // nv + 1
-    values: list = [None] * (9 * n)
-    values[0::9] = range(n)
-    values[1::9], values[2::9], values[3::9] = ep.positions.T.tolist()
-    values[4::9] = rotations[:, 1].tolist()
-    values[5::9] = rotations[:, 3].tolist()
-    values[6::9] = (list(range(nv)) * repeat)[:n]
-    values[7::9] = ([json.dumps(p) for p in ep.variant_paths] * repeat)[:n]
-    values[8::9] = ep.headings.tolist()
+    xyz = ep.positions.T.tolist()
+    columns: list = [range(n), *xyz, rotations[:, 1].tolist(), rotations[:, 3].tolist()]
+    if ep.pointnav_goal:
+        columns += xyz
+    columns += [(list(range(nv)) * repeat)[:n], ([json.dumps(p) for p in ep.variant_paths] * repeat)[:n],
+                ep.headings.tolist()]
+    stride = len(columns)
+    values: list = [None] * (stride * n)
+    for k, column in enumerate(columns):
+        values[k::stride] = column
     return ((template * n) % tuple(values))[:-1]
 
 

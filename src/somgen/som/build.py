@@ -29,9 +29,9 @@ from ..capture.views import CaptureSettings, capture_floor
 from ..errors import SomgenError
 from ..grid import MapGrid
 from ..scene.floors import Floor
+from ..scene.habitat_paths import habitat_scene
 from ..scene.load import scene_base
 from ..scene.mesh import LabelledMesh
-from ..scene.replica import replica_scene_dir
 from .container import SOM
 from .io import read_attrs, read_som, write_som
 
@@ -47,19 +47,10 @@ def scene_name(path: str | os.PathLike) -> str:
     return scene_base(Path(path))
 
 
-def scene_id(path: str | os.PathLike, scene_root: str | os.PathLike | None = None) -> str:
-    """The scene path a Habitat episode carries: relative to ``scene_root``, else ``<folder>/<file>``
-    (``<scene>/habitat/<file>`` for Replica's layout, whose files all have the same names)."""
-    p = Path(path).resolve()
-    if scene_root is not None:
-        try:
-            return p.relative_to(Path(scene_root).resolve()).as_posix()
-        except ValueError:
-            raise SomgenError(path, f"is not inside the scene root {scene_root}", "give a scene under --scene-root") from None
-    replica = replica_scene_dir(p)
-    if replica is not None:
-        return p.relative_to(replica.parent).as_posix()
-    return f"{p.parent.name}/{p.name}"
+def scene_id(path: str | os.PathLike, scene_root: str | os.PathLike | None = None, form: str | None = None) -> str:
+    """The scene path a Habitat episode carries, in the convention of the scene's ``form``
+    (:func:`somgen.scene.habitat_paths.habitat_scene`): relative to ``scene_root`` when given."""
+    return habitat_scene(path, form, scene_root)[0]
 
 
 def sha256_of(path: str | os.PathLike) -> str:
@@ -260,7 +251,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         headings, camera_height, hfov, width, height, max_depth, lattice_step: the captures.
         h_max, h_obstacle: the height band of DESIGN.md; agent_*: the navigable area (Habitat defaults).
         max_rays_per_call: rays per open3d call (bounds memory; the result does not depend on it).
-        scene_root: folder that ``scene_id`` is relative to (default: ``<folder>/<file>``).
+        scene_root: folder that ``scene_id`` is relative to (default: the dataset's habitat convention,
+            ``mp3d/<scan>/<scan>.glb``, ``hm3d/<split>/<folder>/<scan>.basis.glb``, ``gibson/<scan>.glb``).
         jobs: floors built in parallel processes.
         overwrite: rebuild floors whose ``som.h5`` already exists.
 
@@ -295,7 +287,10 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     floors = find_floors(mesh, agent_height=agent_height, max_climb=max_climb, max_slope_deg=max_slope_deg)
     chosen = _select(floors, floor, source)
     seconds["floors"] = time.perf_counter() - t
-    meta = {"scene_id": scene_id(source, scene_root), "source_sha256": sha256_of(source)}
+    sid, dataset_config = habitat_scene(source, mesh.report.get("form"), scene_root)
+    meta = {"scene_id": sid, "source_sha256": sha256_of(source)}
+    if dataset_config:
+        meta["scene_dataset_config"] = dataset_config
     results: dict[int, tuple[SOM, dict]] = {}
     todo = []
     previous = _previous_records(Path(out_dir) / name / REPORT_NAME)

@@ -174,18 +174,44 @@ def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: 
               help="Habitat episode file whose starts/headings are used first (the paper's exploration/PointGoal "
                    "episodes); sampling fills the rest.")
 @click.option("--pointnav-goal", is_flag=True, help="Write one goal (at the start) per episode, for stock PointNav configs.")
+@click.option("--floor-map", type=click.Path(dir_okay=False), default=None,
+              help='JSON {"<scan>": {"<paper floor>": <somgen floor>}} for the paper\'s splits (docs/datasets.md).')
 @pass_ctx
 def episodes(ctx: Context, split: str, soms: str, episodes_per_floor: int | None, seed: int, allow_missing: bool,
              clearance: float, time_budget: int, layout: str, jobs: int, overwrite: bool, out: str | None,
-             starts_from: str | None = None, pointnav_goal: bool = False) -> None:
+             starts_from: str | None = None, pointnav_goal: bool = False, floor_map: str | None = None) -> None:
     """Write habitat PointNav-v1 episodes of a split (start, heading, variant per episode)."""
     from .episodes.make import make_episodes
 
     content = {"auto": None, "single": False, "content": True}[layout]
     path = make_episodes(split, soms, out, episodes_per_floor=episodes_per_floor, seed=seed, allow_missing=allow_missing,
                          clearance=clearance, time_budget=time_budget, content=content, progress=ctx.progress,
-                         jobs=jobs, overwrite=overwrite, starts_from=starts_from, pointnav_goal=pointnav_goal)
+                         jobs=jobs, overwrite=overwrite, starts_from=starts_from, pointnav_goal=pointnav_goal,
+                         floor_map=floor_map)
     echo(ctx, str(path))
+
+
+@cli.group()
+def splits() -> None:
+    """The paper's splits: what each needs."""
+
+
+@splits.command("show")
+@click.argument("split", type=click.Choice(["train", "val", "test", "gibson-val"]))
+@click.option("--scenes", type=click.Path(file_okay=False), default=None,
+              help="habitat scenes folder (data/scene_datasets) to check for each scan's files.")
+@click.option("--soms", type=click.Path(file_okay=False), default=None, help="SOM root to check for each floor's som.h5.")
+@click.option("--floor-map", type=click.Path(dir_okay=False), default=None, help="Paper floor -> somgen floor JSON.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def splits_show(split: str, scenes: str | None, soms: str | None, floor_map: str | None, as_json: bool) -> None:
+    """Scans, floors, episodes and the files each scan needs (present or missing under --scenes/--soms)."""
+    import json
+
+    from .episodes.floormap import load_floor_map
+    from .episodes.needs import format_needs, split_needs
+
+    needs = split_needs(split, scenes, soms, load_floor_map(floor_map))
+    click.echo(json.dumps(needs, indent=1) if as_json else format_needs(needs))
 
 
 @cli.command()

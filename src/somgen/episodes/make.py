@@ -23,6 +23,7 @@ from ..som.io import grid_from_attrs, read_attrs
 from . import floor as floor_io
 from .sample import floor_rng, heading_quaternions, sample_starts, start_mask
 from .splits import MIN_PER_FLOOR, PAPER_MAP_SIZES, SPLIT_NAMES, check_episodes_per_floor, floor_counts, load_split
+from .floormap import load_floor_map, som_floor
 from .starts import floor_starts, read_starts
 from .write import FloorEpisodes, SplitWriter, check_layout, format_floor, scene_member
 
@@ -69,13 +70,15 @@ def _listing(items: list[str]) -> str:
     return shown + (f" and {len(items) - _LIST} more" if len(items) > _LIST else "")
 
 
-def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, allow_missing: bool) -> Plan:
+def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, allow_missing: bool,
+                floor_map: dict[str, dict[int, int]] | None = None) -> Plan:
     split = load_split(split_name)
     scenes, missing = [], []
     for spec in split.scans:
         counts = ([episodes_per_floor] * len(spec.floors) if episodes_per_floor
                   else floor_counts(spec.episodes, len(spec.floors), split.floor_multiple))
-        jobs = [FloorJob(spec.scan, f, soms / spec.scan / f"floor_{f}" / "som.h5", n) for f, n in zip(spec.floors, counts)]
+        jobs = [FloorJob(spec.scan, f, soms / spec.scan / f"floor_{som_floor(floor_map, spec.scan, f)}" / "som.h5", n)
+                for f, n in zip(spec.floors, counts)]
         present = [j for j in jobs if j.som.is_file()]
         if not present:
             missing.append(f"{spec.scan} (all {len(jobs)} floors)")
@@ -85,8 +88,9 @@ def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, all
     if missing:
         what = f"{len(missing)} of the {split.name} split's scans/floors have no som.h5: {_listing(missing)}"
         if not allow_missing:
-            raise SomgenError(soms, what, "build them with 'somgen build-som' (<soms>/<scan>/floor_<k>/som.h5) "
-                              "or pass --allow-missing to skip them")
+            raise SomgenError(soms, what, "build them with 'somgen build-som' (<soms>/<scan>/floor_<k>/som.h5); "
+                              "the paper numbers floors its own way, so map its floors to somgen's with --floor-map "
+                              "(docs/datasets.md, 'somgen splits show'), or pass --allow-missing to skip them")
         log.warning("skipping missing floors: %s", what)
     if not scenes:
         raise SomgenError(soms, f"none of the {split.name} split's scans is there", "build them with 'somgen build-som'")
@@ -162,7 +166,7 @@ def default_out(dataset: str, folder: str) -> Path:
 
 
 def plan_episodes(split: str, soms: str | os.PathLike, episodes_per_floor: int | None = None,
-                  allow_missing: bool = False) -> Plan:
+                  allow_missing: bool = False, floor_map: dict[str, dict[int, int]] | None = None) -> Plan:
     """Which floors of ``split`` are under ``soms`` and how many episodes each gets (nothing is read yet)."""
     soms = Path(soms)
     if split not in SPLIT_NAMES:
@@ -174,7 +178,7 @@ def plan_episodes(split: str, soms: str | os.PathLike, episodes_per_floor: int |
     if split == "custom":
         plan = _plan_custom(soms, episodes_per_floor)
     else:
-        plan = _plan_paper(split, soms, episodes_per_floor, allow_missing)
+        plan = _plan_paper(split, soms, episodes_per_floor, allow_missing, floor_map)
     _check_variants(plan)
     return plan
 
@@ -228,7 +232,8 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
                   episodes_per_floor: int | None = None, seed: int = 0, allow_missing: bool = False,
                   clearance: float = 0.2, time_budget: int = TIME_BUDGET, content: bool | None = None,
                   progress: bool = True, jobs: int = 1, overwrite: bool = False,
-                  starts_from: str | os.PathLike | None = None, pointnav_goal: bool = False) -> Path:
+                  starts_from: str | os.PathLike | None = None, pointnav_goal: bool = False,
+                  floor_map: str | os.PathLike | dict | None = None) -> Path:
     """Write the episodes of ``split`` for the SOMs under ``soms_dir``; returns the episode file.
 
     Args:
@@ -250,12 +255,15 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
         starts_from: a habitat episode file whose starts and headings are used first
             (:mod:`somgen.episodes.starts`); sampling fills the rest.
         pointnav_goal: give every episode one goal at its start, for stock PointNav configs.
+        floor_map: the paper's floors -> somgen's floors, a dict or a JSON file
+            (:mod:`somgen.episodes.floormap`); ``info.floor`` keeps the paper's number.
 
     A paper split whose SOMs are not the paper's map size (2001 x 2001 MP3D, 961 x 961 Gibson) is
     written with a warning that names the fix (``build-som --map-size mp3d|gibson``).
     """
     soms = Path(soms_dir)
-    plan = plan_episodes(split, soms, episodes_per_floor, allow_missing)
+    fmap = floor_map if isinstance(floor_map, dict) or floor_map is None else load_floor_map(floor_map)
+    plan = plan_episodes(split, soms, episodes_per_floor, allow_missing, fmap)
     if starts_from is not None:
         plan = attach_starts(plan, starts_from, fixed_count=split != "custom" or episodes_per_floor is not None)
     out = Path(out) if out is not None else default_out(plan.dataset, plan.folder)

@@ -6,6 +6,8 @@ Accepted keys, all on the episode's SOM grid ``(H, W)``:
   ``seen`` ``(H, W)``: bool (or 0/1, or probabilities binarised at 0.5).
 - or an OccAnt-style ``map`` ``(H, W, 2)`` or ``(2, H, W)``: channel 0 occupied, channel 1 explored
   (both probabilities; ``seen = explored > 0.5``). ``occupancy``/``seen`` win when both are present.
+- or an OccAnt-style *start-centred* global ``map`` ``(G, G, 2)`` / ``(2, G, G)`` of another size (optional
+  ``map_resolution``), resampled onto the SOM grid from the episode's start pose (:func:`start_centred_to_grid`).
 - optional snapshots for curves: ``steps`` ``(K,)`` strictly increasing non-negative integers with
   ``occupancy_steps`` ``(K, H, W)`` and ``seen_steps`` ``(K, H, W)`` (all three or none), or with the
   OccAnt-style ``map_steps`` ``(K, H, W, 2)`` or ``(K, 2, H, W)``.
@@ -139,3 +141,78 @@ def read_prediction(path: str | os.PathLike, shape: tuple[int, int], episode_id:
     else:
         occ_steps, seen_steps = chk.two_channel(arrays["map_steps"], "map_steps", (k,))
     return Prediction(occ, seen, steps.astype(np.int64), occ_steps, seen_steps)
+
+
+# ------------------------------------------------------------------ OccAnt-style start-centred global maps
+def start_centred_to_grid(two_channel: np.ndarray, grid, start_xz: tuple[float, float], heading: float,
+                          resolution: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """An OccAnt-style global map in the episode's start frame, resampled onto the SOM ``grid``.
+
+    OccAnt (and the agents built on it) keep a ``G x G`` global map whose centre cell ``(G // 2, G // 2)``
+    is the agent's start, with the start heading pointing up (towards row 0) and the agent's right along
+    +col, ``resolution`` metres per cell (default: the SOM's). Each SOM cell takes the value of the global
+    cell under its centre (nearest neighbour); cells outside the global map are free and unseen.
+    ``two_channel`` is ``(G, G, 2)`` or ``(2, G, G)`` (occupied, explored) probabilities or bool.
+    """
+    m = np.asarray(two_channel)
+    if m.ndim == 3 and m.shape[-1] == 2 and m.shape[0] != 2:
+        m = np.moveaxis(m, -1, 0)
+    size = m.shape[1:]
+    res = float(resolution or grid.resolution)
+    rows, cols = np.mgrid[0:grid.shape[0], 0:grid.shape[1]]
+    x, z = grid.cell_to_world(rows, cols)
+    dx, dz = x - start_xz[0], z - start_xz[1]
+    forward = -np.sin(heading) * dx - np.cos(heading) * dz     # heading 0 looks along -Z
+    right = np.cos(heading) * dx - np.sin(heading) * dz
+    gr = np.rint(size[0] // 2 - forward / res).astype(np.int64)
+    gc = np.rint(size[1] // 2 + right / res).astype(np.int64)
+    inside = (gr >= 0) & (gr < size[0]) & (gc >= 0) & (gc < size[1])
+    occ, seen = np.zeros(grid.shape, bool), np.zeros(grid.shape, bool)
+    binary = m > 0.5 if m.dtype != np.bool_ else m
+    occ[inside] = binary[0][gr[inside], gc[inside]]
+    seen[inside] = binary[1][gr[inside], gc[inside]]
+    return occ, seen
+
+
+def is_start_centred(path: str | os.PathLike, shape: tuple[int, int]) -> bool:
+    """True for a prediction file holding only an OccAnt ``map`` that is not on the SOM grid ``shape``."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if "occupancy" in z.files or "map" not in z.files:
+                return False
+            mshape = z["map"].shape
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+        return False
+    h, w = shape
+    return mshape not in ((h, w, 2), (2, h, w)) and len(mshape) == 3 and 2 in (mshape[0], mshape[-1])
+
+
+def read_start_centred(path: str | os.PathLike, grid, start_position, heading: float, episode_id: str) -> Prediction:
+    """Read a start-centred OccAnt ``map`` (optional scalar ``map_resolution`` in metres) onto the SOM grid,
+    given the episode's ``start_position`` ``[x, y, z]`` and start ``heading`` (radians)."""
+    path = Path(path)
+    chk = _Checker(path, episode_id, grid.shape)
+    with np.load(path, allow_pickle=False) as z:
+        m = z["map"]
+        res = float(z["map_resolution"]) if "map_resolution" in z.files else None
+    g = m.shape[1] if m.shape[0] == 2 else m.shape[0]
+    chk.binary(m, "map", m.shape)   # dtype, NaN and range checks
+    if (m.shape[0] == 2 and m.shape[1:] != (g, g)) or (m.shape[0] != 2 and m.shape[:2] != (g, g)):
+        raise chk.fail(f"start-centred 'map' has shape {m.shape}, expected (G, G, 2) or (2, G, G)")
+    if res is not None and not (np.isfinite(res) and res > 0):
+        raise chk.fail(f"'map_resolution' {res} is not a positive number of metres")
+    occ, seen = start_centred_to_grid(m, grid, (float(start_position[0]), float(start_position[2])), float(heading), res)
+    return Prediction(occ, seen)
+
+
+def episode_start(episode: dict) -> tuple[list[float], float] | None:
+    """``(start_position, heading)`` of an episode record (heading ``2 atan2(q_y, q_w)`` of its
+    ``start_rotation`` ``[x, y, z, w]``), or None when it has no valid start."""
+    try:
+        pos = [float(v) for v in episode["start_position"]]
+        q = [float(v) for v in episode["start_rotation"]]
+    except (KeyError, TypeError, ValueError):
+        return None
+    if len(pos) != 3 or len(q) != 4:
+        return None
+    return pos, float(2.0 * np.arctan2(q[1], q[3]))

@@ -22,7 +22,9 @@ from ..episodes.io import read_episodes, resolve_data_root
 from ..errors import SomgenError
 from . import report
 from .metrics import COUNTS, METRICS, ChangeTruth, metrics_from_counts
-from .predictions import Prediction, empty_prediction, prediction_path, read_prediction
+from ..som.io import grid_from_attrs, read_attrs
+from .predictions import (Prediction, empty_prediction, episode_start, is_start_centred, prediction_path,
+                          read_prediction, read_start_centred)
 from .truth import episode_truth
 
 log = logging.getLogger("somgen")
@@ -39,6 +41,8 @@ class EpisodeRef:
     variant: object
     som_path: str
     variant_path: str
+    #: ``(start_position, heading)`` for OccAnt-style start-centred predictions (None: not known)
+    start: tuple | None = None
 
 
 def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list[EpisodeRef]:
@@ -55,7 +59,8 @@ def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list
                               "give every episode a unique episode_id")
         seen_ids.add(eid)
         refs.append(EpisodeRef(i, eid, str(ep.get("scene_id", "")), info.get("floor"), info.get("variant"),
-                               str(root / info["som_path"]), str(root / info["manipulated_map_path"])))
+                               str(root / info["som_path"]), str(root / info["manipulated_map_path"]),
+                               episode_start(ep)))
     return refs
 
 
@@ -94,6 +99,8 @@ def _score_task(task: list[EpisodeRef], runs: list[tuple[str, str]], data_root: 
             path = prediction_path(pred_dir, ref.episode_id)
             if allow_missing and not path.is_file():
                 pred = empty_prediction(truth.shape)
+            elif ref.start is not None and is_start_centred(path, truth.shape):
+                pred = read_start_centred(path, grid_from_attrs(read_attrs(ref.som_path)), *ref.start, ref.episode_id)
             else:
                 pred = read_prediction(path, truth.shape, ref.episode_id)
             row, curve = score_prediction(truth, pred)

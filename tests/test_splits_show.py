@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from somgen import make_episodes
@@ -67,3 +68,29 @@ def test_floor_map_points_paper_floors_at_somgen_floors(tmp_path, capsys):
     fmap.write_text("[1, 2]")
     with pytest.raises(SomgenError, match="not a floor map"):
         load_floor_map(fmap)
+
+
+def test_height_clusters_number_levels_from_the_lowest():
+    from somgen.episodes.floormap import height_clusters
+
+    labels, means = height_clusters(np.array([3.1, 0.1, 0.12, 1.6, 3.05, 0.08, 6.0]))
+    assert labels.tolist() == [2, 0, 0, 1, 2, 0, 3]
+    np.testing.assert_allclose(means, [0.1, 1.6, 3.075, 6.0])
+
+
+def test_floor_map_from_exploration_starts(tmp_path, capsys):
+    """Starts at four heights (a landing at 1.6 m among them); somgen built floors at 0.1 and 3.1: the
+    clusters 0 and 2 map to somgen floors 0 and 1, the landing and the roof map to nothing."""
+    from test_episodes_starts import source_file
+
+    soms = tmp_path / "soms"
+    write_floor(soms, "Corozal", 0, height=0.1)
+    write_floor(soms, "Corozal", 1, height=3.1)
+    src = tmp_path / "pointgoal.json.gz"
+    source_file(src, [("gibson/Corozal.glb", [0.0, y, 0.0], 0.0) for y in (0.1, 1.6, 3.1, 0.11, 6.2)])
+    code, out, _ = run_cli(capsys, "splits", "floor-map", "gibson-val", "--starts-from", src, "--soms", soms,
+                           "--out", tmp_path / "map.json")
+    assert code == 0
+    assert json.loads((tmp_path / "map.json").read_text()) == {"Corozal": {"0": 0, "2": 1}}
+    assert "table floor(s) without a cluster" in out and "Corozal/4" in out
+    assert load_floor_map(tmp_path / "map.json") == {"Corozal": {0: 0, 2: 1}}

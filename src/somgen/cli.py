@@ -214,6 +214,31 @@ def splits_show(split: str, scenes: str | None, soms: str | None, floor_map: str
     click.echo(json.dumps(needs, indent=1) if as_json else format_needs(needs))
 
 
+@splits.command("floor-map")
+@click.argument("split", type=click.Choice(["train", "val", "test", "gibson-val"]))
+@click.option("--starts-from", required=True, type=click.Path(dir_okay=False),
+              help="The habitat episodes the paper took its starts from (MP3D exploration, Gibson PointGoal).")
+@click.option("--soms", required=True, type=click.Path(file_okay=False), help="SOM root (<scan>/floor_<k>/som.h5).")
+@click.option("--gap", type=float, default=0.5, show_default=True, help="Metres between start heights that open a new cluster.")
+@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False), help="Floor map JSON to write.")
+@pass_ctx
+def splits_floor_map(ctx: Context, split: str, starts_from: str, soms: str, gap: float, out: str) -> None:
+    """Propose a --floor-map: height clusters of the episodes' starts (lowest = 0) matched to somgen's floors."""
+    import json
+
+    from .atomic import write_text_atomic
+    from .episodes.floormap import floor_map_from_starts
+    from .episodes.splits import load_split
+    from .episodes.starts import read_starts
+
+    spec = load_split(split)
+    fmap = floor_map_from_starts(read_starts(starts_from), soms, [s.scan for s in spec.scans], gap)
+    write_text_atomic(out, json.dumps({k: {str(c): f for c, f in v.items()} for k, v in fmap.items()}, indent=1) + "\n")
+    unmapped = [f"{s.scan}/{f}" for s in spec.scans for f in s.floors if f not in fmap.get(s.scan, {})]
+    echo(ctx, f"{out}: {len(fmap)} scans mapped; {len(unmapped)} table floor(s) without a cluster on a somgen floor"
+              + (f" ({', '.join(unmapped[:5])}{' ...' if len(unmapped) > 5 else ''})" if unmapped else ""))
+
+
 @cli.command()
 @click.option("--episodes", "-e", required=True, type=click.Path(dir_okay=False), help="Episode file (.json.gz).")
 @click.option("--policy", required=True, type=click.Choice(["random", "frontier", "prior", "frontier+prior"]),

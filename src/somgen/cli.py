@@ -310,7 +310,8 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
 @click.option("--max-depth", type=float, default=10.0, show_default=True, help="Depth range of the captures (m).")
 @click.option("--agent-height", type=float, default=1.5, show_default=True, help="Agent height (m), also h_max.")
 @click.option("--agent-radius", type=float, default=0.1, show_default=True, help="Agent radius (m).")
-@click.option("--scene-root", type=click.Path(file_okay=False), help="Folder scene_id is relative to [default: <folder>/<file>].")
+@click.option("--scene-root", type=click.Path(file_okay=False), help="Folder scene_id is relative to [default: the dataset's habitat convention, mp3d/<scan>/<scan>.glb, "
+                   "hm3d/<split>/<folder>/<scan>.basis.glb, gibson/<scan>.glb].")
 @click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True, help="Worker processes over floors.")
 @click.option("--overwrite", is_flag=True, help="Rebuild floors whose som.h5 already exists.")
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder.")
@@ -339,17 +340,18 @@ def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labe
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Seed of the house.")
 @click.option("--storeys", default=1, show_default=True, type=click.IntRange(1, 2), help="Storeys (2 adds stairs).")
 @click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
-              help="Labelled GLB to write (DIR/NAME.glb); the truth and the MP3D/HM3D forms go beside it.")
+              help="Labelled GLB to write (DIR/NAME.glb); the truth and the MP3D/HM3D/Gibson forms go beside it.")
 @pass_ctx
 def synth(ctx: Context, seed: int, storeys: int, out: str) -> None:
-    """Make a synthetic house with known truth, in the labelled-GLB, Matterport3D and HM3D forms."""
+    """Make a synthetic house with known truth, in the labelled-GLB, Matterport3D, HM3D and Gibson forms."""
     from .scene.synth import synth_house
 
     house = synth_house(seed=seed, storeys=storeys, out=out)
     rooms = sum(len(s.rooms) for s in house.storeys)
     classes = len({o.cls for o in house.objects})
     echo(ctx, f"wrote {house.path}: {len(house.objects)} objects of {classes} classes, {rooms} rooms, "
-              f"{storeys} storey(s); truth {house.truth_path.name}; {house.mp3d_house.parent.name}/, {house.hm3d_txt.parent.name}/")
+              f"{storeys} storey(s); truth {house.truth_path.name}; {house.mp3d_house.parent.name}/, {house.hm3d_txt.parent.name}/, "
+              f"{house.gibson_scn.parent.name}/")
 
 
 def main(argv: list[str] | None = None) -> None:

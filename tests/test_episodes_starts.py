@@ -8,6 +8,8 @@ import logging
 
 import numpy as np
 import pytest
+from cli_helpers import run_cli
+from test_episodes import floor_navigable, write_floor
 
 from somgen import make_episodes
 from somgen.episodes.io import read_episodes
@@ -15,9 +17,6 @@ from somgen.episodes.sample import heading_quaternions
 from somgen.episodes.splits import load_split
 from somgen.errors import SomgenError
 from somgen.grid import MapGrid
-
-from cli_helpers import run_cli
-from test_episodes import floor_navigable, write_floor
 
 GRID = MapGrid(-1.0, 2.0, 0.05, (40, 50))
 

@@ -26,7 +26,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.habitat,
 
 def pip(venv: Path, *args: str) -> None:
     result = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet", *args],
-                            capture_output=True, text=True, timeout=3000)
+                            capture_output=True, text=True, timeout=3000, check=False)
     assert result.returncode == 0, result.stderr[-3000:]
 
 
@@ -39,6 +39,6 @@ def test_install_order(tmp_path, order):
         pip(venv, *step)
     env = dict(os.environ, PYTHONPATH=str(STUBS), PYTHONWARNINGS="ignore")
     result = subprocess.run([str(venv / "bin" / "python"), "-c", CHECK], capture_output=True, text=True,
-                            env=env, cwd=tmp_path, timeout=600)
+                            env=env, cwd=tmp_path, timeout=600, check=False)
     assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.split()[-2:] == ["4.11.0", "1.26.4"]

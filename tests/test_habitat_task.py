@@ -14,18 +14,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from somfactory import box_som
+from test_episodes_habitat import REPO, STUBS, habitat_site  # noqa: F401  (fixture)
 
 from somgen import build_som, evaluate, make_episodes, write_som
 from somgen.episodes.io import read_episodes
 from somgen.scene.synth import synth_house
-from somgen.som.io import read_som
 from somgen.som.container import VariantInfo
-from somfactory import box_som
-from test_episodes_habitat import REPO, STUBS, habitat_site  # noqa: F401  (fixture)
+from somgen.som.io import read_som
 
 pytestmark = pytest.mark.habitat
 
-FAST = dict(lattice_step=1.0, headings=(0, 90, 180), width=32, height=32, progress=False)
+FAST = {"lattice_step": 1.0, "headings": (0, 90, 180), "width": 32, "height": 32, "progress": False}
 
 
 def run_in(site: Path, cwd: Path, script: str, *args: str) -> object:
@@ -33,7 +33,7 @@ def run_in(site: Path, cwd: Path, script: str, *args: str) -> object:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(site), str(STUBS)]),
                PYTHONWARNINGS="ignore")
     result = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, env=env,
-                            cwd=cwd, timeout=300)
+                            cwd=cwd, timeout=300, check=False)
     assert result.returncode == 0, result.stderr[-3000:]
     return json.loads(result.stdout.strip().splitlines()[-1])
 
@@ -90,11 +90,11 @@ def test_scene_id_resolves_under_data_scene_datasets(habitat_site, published, tm
     """MP3D, HM3D (basis + semantic files) and Gibson inputs in habitat's layout: habitat-lab's loader joins
     scene_id to data/scene_datasets and lands on the fixture mesh (HM3D also on its scene_dataset_config)."""
     files = {}
-    for form in SCENES:
+    for form, scene_id in SCENES.items():
         scene = published / "data" / "scene_datasets" / INPUTS[form]
         soms = tmp_path / form / "soms"
         built = build_som(scene, soms, **FAST)
-        assert built[0].meta["scene_id"] == SCENES[form]
+        assert built[0].meta["scene_id"] == scene_id
         plain_variants(soms / "h" / "floor_0")
         files[form] = make_episodes("custom", soms, tmp_path / form / "val.json.gz", seed=1, progress=False,
                                     pointnav_goal=form == "mp3d")

@@ -5,16 +5,15 @@ import json
 
 import numpy as np
 import pytest
+from cli_helpers import run_cli
+from test_episodes import write_floor
 
 from somgen import make_episodes
 from somgen.episodes.floormap import load_floor_map, som_floor
-from somgen.episodes.needs import split_needs
 from somgen.episodes.io import read_episodes
+from somgen.episodes.needs import split_needs
 from somgen.episodes.splits import load_split
 from somgen.errors import SomgenError
-
-from cli_helpers import run_cli
-from test_episodes import write_floor
 
 
 def test_lists_files_and_soms_missing(tmp_path, capsys):
@@ -58,7 +57,7 @@ def test_floor_map_points_paper_floors_at_somgen_floors(tmp_path, capsys):
     assert [(x["floor"], x["som_floor"], x["present"]) for x in row["soms"]] == [(0, 0, True), (2, 1, True), (4, 2, True)]
     with pytest.raises(SomgenError, match="--floor-map"):
         make_episodes("gibson-val", soms, tmp_path / "a.json.gz", progress=False)
-    code, _, err = run_cli(capsys, "episodes", "--split", "gibson-val", "--soms", soms, "--floor-map", fmap,
+    code, _, _ = run_cli(capsys, "episodes", "--split", "gibson-val", "--soms", soms, "--floor-map", fmap,
                            "--allow-missing", "--out", tmp_path / "b.json.gz")
     assert code == 0
     eps = read_episodes(tmp_path / "b.json.gz")

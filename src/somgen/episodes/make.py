@@ -15,15 +15,21 @@ from pathlib import Path
 from typing import Iterator
 
 import numpy as np
-
 from tqdm import tqdm
 
 from ..errors import SomgenError
 from ..som.io import grid_from_attrs, read_attrs
 from . import floor as floor_io
-from .sample import floor_rng, heading_quaternions, sample_starts, start_mask
-from .splits import MIN_PER_FLOOR, PAPER_MAP_SIZES, SPLIT_NAMES, check_episodes_per_floor, floor_counts, load_split
 from .floormap import load_floor_map, som_floor
+from .sample import floor_rng, heading_quaternions, sample_starts, start_mask
+from .splits import (
+    MIN_PER_FLOOR,
+    PAPER_MAP_SIZES,
+    SPLIT_NAMES,
+    check_episodes_per_floor,
+    floor_counts,
+    load_split,
+)
 from .starts import floor_starts, read_starts
 from .write import FloorEpisodes, SplitWriter, check_layout, format_floor, scene_member
 

@@ -57,11 +57,12 @@ def split_needs(split: str, scenes: str | os.PathLike | None = None, soms: str |
 
 def format_needs(needs: dict) -> str:
     """``split_needs`` as text: one line per scan, then every missing file and SOM."""
-    lines = [f"{needs['split']} ({needs['dataset']}): {needs['totals']['scans']} scans, "
-             f"{needs['totals']['floors']} floors, {needs['totals']['episodes']} episodes"]
+    totals = needs["totals"]
+    head = f"{needs['split']} ({needs['dataset']}): {totals['scans']} scans, {totals['floors']} floors, "
+    lines = [head + f"{totals['episodes']} episodes"]
     width = max(len(r["scan"]) for r in needs["scans"])
     for r in needs["scans"]:
-        mark = lambda items: ("" if items[0]["present"] is None  # noqa: E731
+        mark = lambda items: ("" if items[0]["present"] is None
                               else f"{sum(1 for i in items if i['present'])}/{len(items)}")
         files, soms = mark(r["files"]), mark(r["soms"])
         mapped = ["" if x["floor"] == x["som_floor"] else f"(->{x['som_floor']})" for x in r["soms"]]

@@ -12,9 +12,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from habitat.config.default_structured_configs import (DatasetConfig, LabSensorConfig, MeasurementConfig,
-                                                       MoveForwardActionConfig, StopActionConfig, TaskConfig,
-                                                       TurnLeftActionConfig, TurnRightActionConfig)
+from habitat.config.default_structured_configs import (
+    DatasetConfig,
+    LabSensorConfig,
+    MeasurementConfig,
+    MoveForwardActionConfig,
+    StopActionConfig,
+    TaskConfig,
+    TurnLeftActionConfig,
+    TurnRightActionConfig,
+)
 from hydra.core.config_store import ConfigStore
 
 from .measures import MEASURES

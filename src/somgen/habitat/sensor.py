@@ -44,7 +44,7 @@ class OutdatedMapSensor(Sensor):
         return SensorTypes.TENSOR
 
     def _get_observation_space(self, *args: Any, **kwargs: Any) -> spaces.Box:
-        shape = (int(self.config.height), int(self.config.width))
+        shape: tuple[int, ...] = (int(self.config.height), int(self.config.width))
         if self.config.semantic:
             shape += (int(self.config.channels),)
         return spaces.Box(low=0.0, high=1.0, shape=shape, dtype=np.float32)

@@ -90,6 +90,24 @@ def resolve_mpcat40(mapper: LabelMapper, raw: str, mpcat40: str) -> int | None:
     return None
 
 
+def object_labels(table: LabelTable, ids: np.ndarray, names: dict[int, str],
+                  unknown: str | None) -> tuple[np.ndarray, np.ndarray]:
+    """Per-face label rows and instances of faces that carry object ids (Replica, Gibson semantic PLYs).
+
+    An id in ``names`` gets a row for its name; another id a row for the unknown label ``unknown.format(id)``,
+    or, when ``unknown`` is None, no label and no instance (``-1``). Rows are added in increasing id order.
+    """
+    uniq, inverse = np.unique(ids, return_inverse=True)
+    rows = np.full(len(uniq), -1, dtype=np.int64)
+    for k, oid in enumerate(uniq.tolist()):
+        if oid in names:
+            rows[k] = table.add_name(names[oid])
+        elif unknown is not None:
+            rows[k] = table.add(unknown.format(oid), None)
+    face_label = rows[inverse.reshape(-1)]
+    return face_label, (ids if unknown is not None else np.where(face_label >= 0, ids, -1))
+
+
 def assemble(path: str | os.PathLike, form: str, files: list, vertices: np.ndarray, faces: np.ndarray,
              face_label: np.ndarray, face_instance: np.ndarray, table: LabelTable, up: str,
              instance_names: dict[int, str] | None = None, levels: list[Level] | None = None,

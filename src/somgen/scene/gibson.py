@@ -21,18 +21,13 @@ from __future__ import annotations
 import json
 import os
 
-import numpy as np
-
 from ..errors import SomgenError
-from ..labels import LabelMapper
-from .assemble import LabelTable, assemble, require_file, to_world
+from .assemble import require_file
 from .mesh import LabelledMesh
-from .mp3d import _lookup, face_property, read_ply
+from .mp3d import object_id_mesh
 
 #: habitat-sim's ``kMaxIds``: objects with a larger id are skipped (logged as an error there).
 MAX_IDS = 10000
-#: The face property of habitat's Gibson semantic PLY (``object_id``; ``objectId`` accepted as in MP3D).
-ID_PROPS = ("object_id", "objectId")
 
 
 def parse_scn(path: str | os.PathLike) -> dict[int, str]:
@@ -52,15 +47,5 @@ def load_gibson(ply: str | os.PathLike, scn: str | os.PathLike, preset="gibson",
                 up: str | None = None) -> LabelledMesh:
     """Load a Gibson scan from its habitat semantic PLY and ``.scn`` (see the module docstring)."""
     up = up or "z"
-    objects = parse_scn(scn)
-    vertices, faces, face, _ = read_ply(ply)
-    name, ids = face_property(face, ID_PROPS)
-    if ids is None:
-        raise SomgenError(ply, f"no per-face object id (looked for face properties {', '.join(ID_PROPS)})",
+    return object_id_mesh(ply, scn, "gibson", parse_scn(scn), None, preset, labels, up,
                           "give habitat's Gibson <scan>_semantic.ply (tools/gen_gibson_semantics.sh)")
-    table = LabelTable(LabelMapper(preset, labels))
-    rows = {oid: table.add_name(cls) for oid, cls in sorted(objects.items())}
-    face_label = _lookup(rows, ids)
-    instance = np.where(face_label >= 0, ids, -1)
-    return assemble(ply, "gibson", [ply, scn], to_world(vertices, up), faces, face_label, instance, table, up,
-                    instance_names=dict(objects), extra={"id_property": name, "objects": len(objects)})

@@ -19,7 +19,7 @@ Other forms keep ``<folder>/<file>`` (``<scene>/habitat/<file>`` for Replica).
 from __future__ import annotations
 
 import os
-from pathlib import Path, PurePosixPath
+from pathlib import Path, PurePath, PurePosixPath
 
 from ..errors import SomgenError
 from .replica import replica_scene_dir
@@ -32,7 +32,7 @@ HM3D_SPLITS = ("train", "val", "minival", "test", "example")
 _SUFFIXES = (".semantic.glb", ".semantic.txt", ".basis.glb", "_semantic.ply", ".glb", ".house", ".scn", ".ply")
 
 
-def scan_name(path: Path) -> str:
+def scan_name(path: PurePath) -> str:
     """The scan a scene file belongs to (``X`` for ``X.basis.glb``, ``X_semantic.ply``, ``X.house``...)."""
     name = path.name
     for suffix in _SUFFIXES:

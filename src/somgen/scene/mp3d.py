@@ -152,6 +152,23 @@ def face_property(face: dict[str, np.ndarray], names: tuple[str, ...]) -> tuple[
     return None, None
 
 
+def object_id_mesh(ply: str | os.PathLike, other: str | os.PathLike, form: str, names: dict[int, str],
+                   unknown: str | None, preset, labels, up: str, todo: str) -> LabelledMesh:
+    """A semantic PLY whose faces carry an object id (:data:`OBJECT_PROPS`), labelled through ``names``
+    (object id -> class name; other ids as in :func:`~somgen.scene.assemble.object_labels`): Replica, Gibson."""
+    from .assemble import object_labels
+
+    vertices, faces, face, _ = read_ply(ply)
+    prop, ids = face_property(face, OBJECT_PROPS)
+    if ids is None:
+        raise SomgenError(ply, f"the PLY has no per-face object id ({', '.join(OBJECT_PROPS)})", todo)
+    table = LabelTable(LabelMapper(preset, labels))
+    face_label, instance = object_labels(table, ids, names, unknown)
+    instance_names = {oid: names[oid] for oid in np.unique(ids).tolist() if oid in names}
+    return assemble(ply, form, [ply, other], to_world(vertices, up), faces, face_label, instance, table, up,
+                    instance_names=instance_names, extra={"object_property": prop, "objects": len(names)})
+
+
 def _lookup(keys: dict[int, int], values: np.ndarray, missing: int = -1) -> np.ndarray:
     """Vectorised ``keys.get(v, missing)`` over an int array."""
     if not keys:

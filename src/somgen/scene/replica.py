@@ -13,13 +13,11 @@ import json
 import os
 from pathlib import Path
 
-import numpy as np
 
 from ..errors import SomgenError
-from ..labels import LabelMapper
-from .assemble import LabelTable, assemble, require_file, to_world
+from .assemble import require_file
 from .mesh import LabelledMesh
-from .mp3d import OBJECT_PROPS, face_property, read_ply
+from .mp3d import object_id_mesh
 
 INFO_NAME = "info_semantic.json"
 PLY_NAME = "mesh_semantic.ply"
@@ -77,20 +75,5 @@ def load_replica(ply: str | os.PathLike, info: str | os.PathLike, preset="mp3d",
                  up: str | None = None) -> LabelledMesh:
     """Load a Replica semantic scene (see the module docstring); instance id = the PLY's object id."""
     up = up or "z"
-    names = parse_info_semantic(info)
-    vertices, faces, face, _ = read_ply(ply)
-    prop, ids = face_property(face, OBJECT_PROPS)
-    if ids is None:
-        raise SomgenError(ply, f"the PLY has no per-face object id ({', '.join(OBJECT_PROPS)})",
+    return object_id_mesh(ply, info, "replica", parse_info_semantic(info), "object {}", preset, labels, up,
                           "give Replica's habitat/mesh_semantic.ply, not the textured mesh.ply")
-    table = LabelTable(LabelMapper(preset, labels))
-    uniq, face_label = np.unique(ids, return_inverse=True)
-    for oid in uniq.tolist():
-        if oid in names:
-            table.add_name(names[oid])
-        else:
-            table.add(f"object {oid}", None)
-    instance_names = {oid: names[oid] for oid in uniq.tolist() if oid in names}
-    return assemble(ply, "replica", [ply, info], to_world(vertices, up), faces, face_label.reshape(-1), ids,
-                    table, up, instance_names=instance_names,
-                    extra={"object_property": prop, "objects": len(names)})

@@ -481,3 +481,12 @@ def test_hm3d_basis_glb_finds_its_semantic_files(tmp_path):
         assert m.report["form"] == "hm3d"
         assert m.report["files"] == ref.report["files"]
         np.testing.assert_array_equal(m.face_class, ref.face_class)
+
+
+def test_hm3d_basis_glb_without_semantic_files_names_them(tmp_path):
+    from somgen.scene.synth import synth_house
+
+    house = synth_house(seed=3, out=tmp_path / "h.glb")
+    house.hm3d_txt.unlink()
+    with pytest.raises(SomgenError, match=r"h\.semantic\.txt: no such HM3D semantic\.txt"):
+        load_scene(house.hm3d_basis)

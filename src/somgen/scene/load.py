@@ -160,7 +160,7 @@ def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMe
         if p.with_name(base + "_semantic.ply").is_file():
             return _mp3d(p.with_name(base + "_semantic.ply"), p.with_name(base + ".house"), preset, labels, up, glb=p)
         hm_glb, hm_txt = p.with_name(base + ".semantic.glb"), p.with_name(base + ".semantic.txt")
-        if hm_glb.is_file() and hm_txt.is_file():
+        if (hm_glb.is_file() and hm_txt.is_file()) or name.endswith(".basis.glb"):
             return _hm3d(hm_glb, hm_txt, preset, labels, up)
     if name.endswith(".ply"):
         face = _ply_faces(p)

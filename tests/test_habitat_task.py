@@ -142,7 +142,12 @@ for ep in dataset.episodes:
     for m in measures:
         m.update_metric(episode=ep, task=task)
     out[ep.episode_id] = {"before": before, **{m.uuid: m.get_metric() for m in measures}}
-print(json.dumps(out))
+# the registered task forgets the previous episode's map on reset (NavigationTask.reset needs a simulator)
+from habitat.tasks.nav.nav import NavigationTask
+NavigationTask.reset = lambda self, episode: "navigation reset"
+task = registry.get_task("SpotTheDifference-v0").__new__(registry.get_task("SpotTheDifference-v0"))
+task.set_prediction(np.zeros((2, 2)), np.zeros((2, 2), bool))
+print(json.dumps({"measures": out, "task": [task.reset(ep), task.prediction is None]}))
 """
 
 
@@ -172,7 +177,9 @@ def test_measures_equal_the_evaluator(habitat_site, tmp_path):  # noqa: F811
     evaluate(preds, eps_file, tmp_path / "eval", data_root=root, progress=False)
     with open(tmp_path / "eval" / "per_episode.csv") as f:
         rows = {r["episode_id"]: r for r in csv.DictReader(f)}
-    got = run_in(habitat_site, tmp_path, MEASURE, str(eps_file), str(preds))
+    result = run_in(habitat_site, tmp_path, MEASURE, str(eps_file), str(preds))
+    assert result["task"] == ["navigation reset", True]
+    got = result["measures"]
     assert set(got) == set(rows) and len(got) == 10
     for eid, values in got.items():
         assert values.pop("before") == [0.0] * 9

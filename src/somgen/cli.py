@@ -173,17 +173,73 @@ def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: 
 @overwrite_option("Rewrite an episode file made from other SOMs, variants or settings (else refused).")
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
               help="Split file; default data/datasets/spot_the_difference/<dataset>/v1/<split>/<split>.json.gz.")
+@click.option("--starts-from", type=click.Path(dir_okay=False), default=None,
+              help="Habitat episode file whose starts/headings are used first (the paper's exploration/PointGoal "
+                   "episodes); sampling fills the rest.")
+@click.option("--pointnav-goal", is_flag=True, help="Write one goal (at the start) per episode, for stock PointNav configs.")
+@click.option("--floor-map", type=click.Path(dir_okay=False), default=None,
+              help='JSON {"<scan>": {"<paper floor>": <somgen floor>}} for the paper\'s splits (docs/datasets.md).')
 @pass_ctx
 def episodes(ctx: Context, split: str, soms: str, episodes_per_floor: int | None, seed: int, allow_missing: bool,
-             clearance: float, time_budget: int, layout: str, jobs: int, overwrite: bool, out: str | None) -> None:
+             clearance: float, time_budget: int, layout: str, jobs: int, overwrite: bool, out: str | None,
+             starts_from: str | None = None, pointnav_goal: bool = False, floor_map: str | None = None) -> None:
     """Write habitat PointNav-v1 episodes of a split (start, heading, variant per episode)."""
     from .episodes.make import make_episodes
 
     content = {"auto": None, "single": False, "content": True}[layout]
     path = make_episodes(split, soms, out, episodes_per_floor=episodes_per_floor, seed=seed, allow_missing=allow_missing,
                          clearance=clearance, time_budget=time_budget, content=content, progress=ctx.progress,
-                         jobs=jobs, overwrite=overwrite)
+                         jobs=jobs, overwrite=overwrite, starts_from=starts_from, pointnav_goal=pointnav_goal,
+                         floor_map=floor_map)
     echo(ctx, str(path))
+
+
+@cli.group()
+def splits() -> None:
+    """The paper's splits: what each needs."""
+
+
+@splits.command("show")
+@click.argument("split", type=click.Choice(["train", "val", "test", "gibson-val"]))
+@click.option("--scenes", type=click.Path(file_okay=False), default=None,
+              help="habitat scenes folder (data/scene_datasets) to check for each scan's files.")
+@click.option("--soms", type=click.Path(file_okay=False), default=None, help="SOM root to check for each floor's som.h5.")
+@click.option("--floor-map", type=click.Path(dir_okay=False), default=None, help="Paper floor -> somgen floor JSON.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def splits_show(split: str, scenes: str | None, soms: str | None, floor_map: str | None, as_json: bool) -> None:
+    """Scans, floors, episodes and the files each scan needs (present or missing under --scenes/--soms)."""
+    import json
+
+    from .episodes.floormap import load_floor_map
+    from .episodes.needs import format_needs, split_needs
+
+    needs = split_needs(split, scenes, soms, load_floor_map(floor_map))
+    click.echo(json.dumps(needs, indent=1) if as_json else format_needs(needs))
+
+
+@splits.command("floor-map")
+@click.argument("split", type=click.Choice(["train", "val", "test", "gibson-val"]))
+@click.option("--starts-from", required=True, type=click.Path(dir_okay=False),
+              help="The habitat episodes the paper took its starts from (MP3D exploration, Gibson PointGoal).")
+@click.option("--soms", required=True, type=click.Path(file_okay=False), help="SOM root (<scan>/floor_<k>/som.h5).")
+@click.option("--gap", type=float, default=0.5, show_default=True, help="Metres between start heights that open a new cluster.")
+@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False), help="Floor map JSON to write.")
+@pass_ctx
+def splits_floor_map(ctx: Context, split: str, starts_from: str, soms: str, gap: float, out: str) -> None:
+    """Propose a --floor-map: height clusters of the episodes' starts (lowest = 0) matched to somgen's floors."""
+    import json
+
+    from .atomic import write_text_atomic
+    from .episodes.floormap import floor_map_from_starts
+    from .episodes.splits import load_split
+    from .episodes.starts import read_starts
+
+    spec = load_split(split)
+    fmap = floor_map_from_starts(read_starts(starts_from), soms, [s.scan for s in spec.scans], gap)
+    write_text_atomic(out, json.dumps({k: {str(c): f for c, f in v.items()} for k, v in fmap.items()}, indent=1) + "\n")
+    unmapped = [f"{s.scan}/{f}" for s in spec.scans for f in s.floors if f not in fmap.get(s.scan, {})]
+    echo(ctx, f"{out}: {len(fmap)} scans mapped; {len(unmapped)} table floor(s) without a cluster on a somgen floor"
+              + (f" ({', '.join(unmapped[:5])}{' ...' if len(unmapped) > 5 else ''})" if unmapped else ""))
 
 
 @cli.command()
@@ -260,7 +316,8 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
 @click.option("--max-depth", type=float, default=D.MAX_DEPTH, show_default=True, help="Depth range of the captures (m).")
 @click.option("--agent-height", type=float, default=D.AGENT_HEIGHT, show_default=True, help="Agent height (m), also h_max.")
 @click.option("--agent-radius", type=float, default=D.AGENT_RADIUS, show_default=True, help="Agent radius (m).")
-@click.option("--scene-root", type=click.Path(file_okay=False), help="Folder scene_id is relative to [default: <folder>/<file>].")
+@click.option("--scene-root", type=click.Path(file_okay=False), help="Folder scene_id is relative to [default: the dataset's habitat convention, mp3d/<scan>/<scan>.glb, "
+                   "hm3d/<split>/<folder>/<scan>.basis.glb, gibson/<scan>.glb].")
 @jobs_option("Worker processes over floors.")
 @overwrite_option("Rebuild floors whose som.h5 was made from other inputs or settings (else refused; matching ones are kept).")
 @keep_going_option
@@ -294,17 +351,18 @@ def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labe
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Seed of the house.")
 @click.option("--storeys", default=1, show_default=True, type=click.IntRange(1, 2), help="Storeys (2 adds stairs).")
 @click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
-              help="Labelled GLB to write (DIR/NAME.glb); the truth and the MP3D/HM3D forms go beside it.")
+              help="Labelled GLB to write (DIR/NAME.glb); the truth and the MP3D/HM3D/Gibson forms go beside it.")
 @pass_ctx
 def synth(ctx: Context, seed: int, storeys: int, out: str) -> None:
-    """Make a synthetic house with known truth, in the labelled-GLB, Matterport3D and HM3D forms."""
+    """Make a synthetic house with known truth, in the labelled-GLB, Matterport3D, HM3D and Gibson forms."""
     from .scene.synth import synth_house
 
     house = synth_house(seed=seed, storeys=storeys, out=out)
     rooms = sum(len(s.rooms) for s in house.storeys)
     classes = len({o.cls for o in house.objects})
     echo(ctx, f"wrote {house.path}: {len(house.objects)} objects of {classes} classes, {rooms} rooms, "
-              f"{storeys} storey(s); truth {house.truth_path.name}; {house.mp3d_house.parent.name}/, {house.hm3d_txt.parent.name}/")
+              f"{storeys} storey(s); truth {house.truth_path.name}; {house.mp3d_house.parent.name}/, {house.hm3d_txt.parent.name}/, "
+              f"{house.gibson_scn.parent.name}/")
 
 
 add_common_options(cli)

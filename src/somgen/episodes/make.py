@@ -8,19 +8,23 @@ from __future__ import annotations
 
 import logging
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+
+import numpy as np
 
 from .. import defaults as D
 from ..errors import SomgenError
 from ..layout import DATASETS_ROOT as DATASETS_ROOT  # re-exported
 from ..layout import FLOOR_DIR_RE, SOM_NAME, default_episodes_path, som_path
-from ..som.io import read_attrs
+from ..som.io import grid_from_attrs, read_attrs
 from ..locks import output_lock
 from ..stages import iter_tasks
 from . import floor as floor_io
-from .sample import floor_rng, sample_starts, start_mask
-from .splits import MIN_PER_FLOOR, SPLIT_NAMES, check_episodes_per_floor, floor_counts, load_split
+from .floormap import load_floor_map, som_floor
+from .sample import floor_rng, heading_quaternions, sample_starts, start_mask
+from .splits import MIN_PER_FLOOR, PAPER_MAP_SIZES, SPLIT_NAMES, check_episodes_per_floor, floor_counts, load_split
+from .starts import floor_starts, read_starts
 from ..fingerprint import Fingerprint, file_sha256, resume
 from .write import FloorEpisodes, SplitWriter, check_layout, format_floor, read_fingerprint, scene_member
 
@@ -41,6 +45,8 @@ class FloorJob:
     floor: int
     som: Path
     count: int
+    #: starts taken from ``--starts-from`` (positions (n, 3), headings (n,)), used before any sampled one
+    given: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -62,13 +68,15 @@ def _listing(items: list[str]) -> str:
     return shown + (f" and {len(items) - _LIST} more" if len(items) > _LIST else "")
 
 
-def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, allow_missing: bool) -> Plan:
+def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, allow_missing: bool,
+                floor_map: dict[str, dict[int, int]] | None = None) -> Plan:
     split = load_split(split_name)
     scenes, missing = [], []
     for spec in split.scans:
         counts = ([episodes_per_floor] * len(spec.floors) if episodes_per_floor
                   else floor_counts(spec.episodes, len(spec.floors), split.floor_multiple))
-        jobs = [FloorJob(spec.scan, f, som_path(soms, spec.scan, f), n) for f, n in zip(spec.floors, counts)]
+        jobs = [FloorJob(spec.scan, f, som_path(soms, spec.scan, som_floor(floor_map, spec.scan, f)), n)
+                for f, n in zip(spec.floors, counts)]
         present = [j for j in jobs if j.som.is_file()]
         if not present:
             missing.append(f"{spec.scan} (all {len(jobs)} floors)")
@@ -78,8 +86,9 @@ def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, all
     if missing:
         what = f"{len(missing)} of the {split.name} split's scans/floors have no som.h5: {_listing(missing)}"
         if not allow_missing:
-            raise SomgenError(soms, what, "build them with 'somgen build-som' (<soms>/<scan>/floor_<k>/som.h5) "
-                              "or pass --allow-missing to skip them")
+            raise SomgenError(soms, what, "build them with 'somgen build-som' (<soms>/<scan>/floor_<k>/som.h5); "
+                              "the paper numbers floors its own way, so map its floors to somgen's with --floor-map "
+                              "(docs/datasets.md, 'somgen splits show'), or pass --allow-missing to skip them")
         log.warning("skipping missing floors: %s", what)
     if not scenes:
         raise SomgenError(soms, f"none of the {split.name} split's scans is there", "build them with 'somgen build-som'")
@@ -126,7 +135,7 @@ def _check_variants(plan: Plan) -> None:
 
 def _scene_task(args: tuple) -> tuple[str, int, bytes]:
     """Sample, format and compress one scene (runs in a worker process when jobs > 1)."""
-    scene, jobs, root, seed, clearance, time_budget, content, first = args
+    scene, jobs, root, seed, clearance, time_budget, content, first, pointnav_goal = args
     texts = []
     for job in jobs:
         fm = floor_io.read_floor(job.som)
@@ -137,11 +146,15 @@ def _scene_task(args: tuple) -> tuple[str, int, bytes]:
         if not mask.any():
             raise SomgenError(job.som, f"no navigable cell keeps {clearance} m clearance in the floor's largest "
                               "navigable area", "lower --clearance or rebuild the SOM")
-        starts = sample_starts(mask, fm.grid, fm.floor_height, job.count, floor_rng(seed, scene, job.floor))
+        given_pos, given_head = job.given if job.given is not None else (np.zeros((0, 3)), np.zeros(0))
+        given_pos, given_head = given_pos[:job.count], given_head[:job.count]
+        starts = sample_starts(mask, fm.grid, fm.floor_height, job.count - len(given_head), floor_rng(seed, scene, job.floor))
+        positions = np.concatenate([given_pos, starts.positions])
+        headings = np.concatenate([given_head, starts.headings])
         ep = FloorEpisodes(scene, fm.scene_id or scene, job.floor, job.som.relative_to(root).as_posix(),
-                           [v.relative_to(root).as_posix() for v in variants], starts.positions, starts.headings,
-                           time_budget)
-        texts.append(format_floor(ep, starts.rotations))
+                           [v.relative_to(root).as_posix() for v in variants], positions, headings,
+                           time_budget, fm.scene_dataset_config, pointnav_goal)
+        texts.append(format_floor(ep, heading_quaternions(headings)))
     return scene, sum(job.count for job in jobs), scene_member(texts, content, first)
 
 
@@ -151,7 +164,7 @@ def default_out(dataset: str, folder: str) -> Path:
 
 
 def plan_episodes(split: str, soms: str | os.PathLike, episodes_per_floor: int | None = None,
-                  allow_missing: bool = False) -> Plan:
+                  allow_missing: bool = False, floor_map: dict[str, dict[int, int]] | None = None) -> Plan:
     """Which floors of ``split`` are under ``soms`` and how many episodes each gets (nothing is read yet)."""
     soms = Path(soms)
     if split not in SPLIT_NAMES:
@@ -163,7 +176,7 @@ def plan_episodes(split: str, soms: str | os.PathLike, episodes_per_floor: int |
     if split == "custom":
         plan = _plan_custom(soms, episodes_per_floor)
     else:
-        plan = _plan_paper(split, soms, episodes_per_floor, allow_missing)
+        plan = _plan_paper(split, soms, episodes_per_floor, allow_missing, floor_map)
     _check_variants(plan)
     return plan
 
@@ -179,10 +192,50 @@ def episodes_fingerprint(plan: Plan, root: Path, **settings) -> Fingerprint:
     return Fingerprint("episodes", {**settings, "episodes_per_floor": counts}, inputs)
 
 
+def check_map_sizes(split: str, plan: Plan) -> list[Path]:
+    """SOMs of a paper split whose grid is not the paper's size; warns once with the fix."""
+    size = PAPER_MAP_SIZES.get(split)
+    if size is None:
+        return []
+    odd = [j.som for _, jobs in plan.scenes for j in jobs if tuple(read_attrs(j.som)["shape"][:2]) != (size, size)]
+    if odd:
+        log.warning("%d SOM(s) of the %s split are not the paper's %d x %d maps (first: %s); its results are only "
+                    "comparable with the paper's when built with 'somgen build-som --map-size %s'", len(odd), split,
+                    size, size, odd[0], "gibson" if split == "gibson-val" else "mp3d")
+    return odd
+
+
+def attach_starts(plan: Plan, starts_from: str | os.PathLike, fixed_count: bool) -> Plan:
+    """The plan with each floor's starts from ``starts_from`` (:mod:`somgen.episodes.starts`).
+
+    Floors keep their counts when ``fixed_count`` (the paper's tables, ``--episodes-per-floor``); otherwise
+    (``custom``) a floor gets as many episodes as the file has starts on it (:data:`MIN_PER_FLOOR` if none).
+    """
+    starts = read_starts(starts_from)
+    scenes, used = [], 0
+    for scene, jobs in plan.scenes:
+        new = []
+        for job in jobs:
+            attrs = read_attrs(job.som)
+            pos, head = floor_starts(starts.get(scene), float(attrs["floor_height"]), grid_from_attrs(attrs))
+            count = job.count if fixed_count or not len(head) else len(head)
+            used += min(count, len(head))
+            new.append(replace(job, count=count, given=(pos, head)))
+        scenes.append((scene, new))
+    if used == 0:
+        raise SomgenError(starts_from, "none of its starts lies on a floor being written (scene names or floor "
+                          "heights do not match)", "give the episode file of the same scans")
+    log.info("%d start(s) taken from %s", used, starts_from)
+    return replace(plan, scenes=scenes)
+
+
+
 def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLike | None = None,
                   episodes_per_floor: int | None = None, seed: int = 0, allow_missing: bool = False,
                   clearance: float = 0.2, time_budget: int = TIME_BUDGET, content: bool | None = None,
-                  progress: bool = True, jobs: int = 1, overwrite: bool = False, executor=None) -> Path:
+                  progress: bool = True, jobs: int = 1, overwrite: bool = False, executor=None,
+                  starts_from: str | os.PathLike | None = None, pointnav_goal: bool = False,
+                  floor_map: str | os.PathLike | dict | None = None) -> Path:
     """Write the episodes of ``split`` for the SOMs under ``soms_dir``; returns the episode file.
 
     Args:
@@ -202,21 +255,36 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
         jobs: worker processes over scenes (or ``executor``; the output does not depend on it).
         overwrite: rewrite an existing output made from other inputs or settings (else refused; one of the
             same fingerprint is kept).
+        starts_from: a habitat episode file whose starts and headings are used first
+            (:mod:`somgen.episodes.starts`); sampling fills the rest.
+        pointnav_goal: give every episode one goal at its start, for stock PointNav configs.
+        floor_map: the paper's floors -> somgen's floors, a dict or a JSON file
+            (:mod:`somgen.episodes.floormap`); ``info.floor`` keeps the paper's number.
+
+    A paper split whose SOMs are not the paper's map size (2001 x 2001 MP3D, 961 x 961 Gibson) is
+    written with a warning that names the fix (``build-som --map-size mp3d|gibson``).
     """
     soms = Path(soms_dir)
-    plan = plan_episodes(split, soms, episodes_per_floor, allow_missing)
+    fmap = floor_map if isinstance(floor_map, dict) or floor_map is None else load_floor_map(floor_map)
+    plan = plan_episodes(split, soms, episodes_per_floor, allow_missing, fmap)
+    if starts_from is not None:
+        plan = attach_starts(plan, starts_from, fixed_count=split != "custom" or episodes_per_floor is not None)
     out = Path(out) if out is not None else default_out(plan.dataset, plan.folder)
     if int(seed) < 0:
         raise SomgenError(None, f"seed {seed} is negative", "give a seed >= 0")
     use_content = (split == "train" or plan.num_episodes > CONTENT_THRESHOLD) if content is None else bool(content)
     with output_lock(out.parent, [out.name, "content"]):
         fp = episodes_fingerprint(plan, soms, split=split, seed=int(seed), clearance=float(clearance),
-                                  time_budget=int(time_budget), content=use_content)
+                                  time_budget=int(time_budget), content=use_content, pointnav_goal=bool(pointnav_goal),
+                                  starts_from=file_sha256(starts_from) if starts_from is not None else None,
+                                  floor_map={s: {str(k): v for k, v in m.items()} for s, m in (fmap or {}).items()})
         if resume(out, *read_fingerprint(out), fp, overwrite):
             log.info("%s is up to date, kept (use --overwrite to rewrite it)", out)
             return out
         check_layout(out, use_content)
-        tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0)
+        check_map_sizes(split, plan)
+        tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0,
+                  bool(pointnav_goal))
                  for i, (scene, scene_jobs) in enumerate(plan.scenes)]
         members = iter_tasks(_scene_task, tasks, jobs=int(jobs), executor=executor, desc=f"episodes {split}", unit="ep",
                              progress=progress, labels=[f"scene {scene}" for scene, _ in plan.scenes],

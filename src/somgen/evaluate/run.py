@@ -24,7 +24,9 @@ from ..locks import output_lock
 from ..stages import run_tasks
 from . import report
 from .metrics import COUNTS, METRICS, ChangeTruth, metrics_from_counts
-from .predictions import Prediction, empty_prediction, prediction_path, read_prediction
+from ..som.io import grid_from_attrs, read_attrs
+from .predictions import (Prediction, empty_prediction, episode_start, is_start_centred, prediction_path,
+                          read_prediction, read_start_centred)
 from .truth import episode_truth
 
 log = logging.getLogger("somgen")
@@ -41,11 +43,14 @@ class EpisodeRef:
     variant: object
     som_path: str
     variant_path: str
+    #: ``(start_position, heading)`` for OccAnt-style start-centred predictions (None: not known)
+    start: tuple | None = None
 
 
 def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list[EpisodeRef]:
     """The validated episodes (:func:`somgen.episodes.record.read_records`) as what evaluation needs."""
-    return [EpisodeRef(i, r.episode_id, r.scene_id, r.floor, r.variant, *(str(p) for p in r.maps(root)))
+    return [EpisodeRef(i, r.episode_id, r.scene_id, r.floor, r.variant, *(str(p) for p in r.maps(root)),
+                       episode_start(r.raw))
             for i, r in enumerate(read_records(episodes, episodes_file))]
 
 
@@ -84,6 +89,8 @@ def _score_task(task: list[EpisodeRef], runs: list[tuple[str, str]], data_root: 
             path = prediction_path(pred_dir, ref.episode_id)
             if allow_missing and not path.is_file():
                 pred = empty_prediction(truth.shape)
+            elif ref.start is not None and is_start_centred(path, truth.shape):
+                pred = read_start_centred(path, grid_from_attrs(read_attrs(ref.som_path)), *ref.start, ref.episode_id)
             else:
                 pred = read_prediction(path, truth.shape, ref.episode_id)
             row, curve = score_prediction(truth, pred)

@@ -53,7 +53,7 @@ def ply_face(p: Path):
 def hm3d_detect(p: Path) -> bool:
     """``<scan>.semantic.glb`` / ``.semantic.txt``, or ``<scan>.glb`` with both beside it (and no MP3D PLY)."""
     name, base = _name(p), _base(p)
-    if name.endswith((".semantic.glb", ".semantic.txt")):
+    if name.endswith((".semantic.glb", ".semantic.txt", ".basis.glb")):  # .basis.glb: what habitat configs name
         return True
     return (name.endswith(".glb") and not p.with_name(base + "_semantic.ply").is_file()
             and p.with_name(base + ".semantic.glb").is_file() and p.with_name(base + ".semantic.txt").is_file())
@@ -67,6 +67,21 @@ def hm3d_load(p: Path, preset, labels, up) -> LabelledMesh:
         return _hm3d(p.with_name(base + ".semantic.glb"), p, preset, labels, up)
     glb = p if _name(p).endswith(".semantic.glb") else p.with_name(base + ".semantic.glb")
     return _hm3d(glb, p.with_name(base + ".semantic.txt"), preset, labels, up)
+
+
+# ---------------------------------------------------------------------------------------------- Gibson
+def gibson_detect(p: Path) -> bool:
+    """``<scan>.scn``, or ``<scan>_semantic.ply`` / ``<scan>.glb`` with ``<scan>.scn`` beside it."""
+    name = _name(p)
+    return name.endswith(".scn") or (name.endswith(("_semantic.ply", ".glb"))
+                                     and p.with_name(_base(p) + ".scn").is_file())
+
+
+def gibson_load(p: Path, preset, labels, up) -> LabelledMesh:
+    from .load import _gibson
+
+    base = _base(p)
+    return _gibson(p.with_name(base + "_semantic.ply"), p.with_name(base + ".scn"), preset, labels, up)
 
 
 # ---------------------------------------------------------------------------------------------- Replica
@@ -146,6 +161,7 @@ def named_load(p: Path, preset, labels, up) -> LabelledMesh:
 #: The formats in detection order (the first whose ``detect`` is true loads the file).
 FORMATS: dict[str, SceneFormat] = {
     "hm3d": SceneFormat("hm3d", hm3d_detect, hm3d_load),
+    "gibson": SceneFormat("gibson", gibson_detect, gibson_load),
     "replica": SceneFormat("replica", replica_detect, replica_load),
     "ply-labels": SceneFormat("ply-labels", ply_labels_detect, ply_labels_load),
     "mp3d": SceneFormat("mp3d", mp3d_detect, mp3d_load),

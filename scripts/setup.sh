@@ -6,6 +6,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
 VENV=${VENV:-.venv}
+# The extras the test suite exercises (every optional extra is tested in CI).
+EXTRAS=${EXTRAS:-test,ifc}
 
 missing=()
 # Read the linker cache once: 'ldconfig -p | grep -q' would die of SIGPIPE under pipefail.
@@ -33,7 +35,7 @@ fi
 stamp="$VENV/.somgen-installed"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   "$VENV/bin/python" -m pip install -q --upgrade pip
-  "$VENV/bin/python" -m pip install -q -e '.[test]'
+  "$VENV/bin/python" -m pip install -q -e ".[$EXTRAS]"
   touch "$stamp"
 fi
 "$VENV/bin/python" -c "import open3d, somgen" >/dev/null

@@ -20,6 +20,7 @@ _LAZY = {
     "synth_house": "somgen.scene.synth",
     "load_scene": "somgen.scene.load",
     "import_sweethome3d": "somgen.scene.sweethome3d",
+    "import_ifc": "somgen.scene.ifc",
     "build_som": "somgen.som.build",
     "manipulate": "somgen.manipulate.variants",
     "make_episodes": "somgen.episodes.make",

@@ -153,6 +153,26 @@ def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: 
               f"with rooms, {len(report['warnings'])} warning(s)")
 
 
+@cli.command("import-ifc")
+@click.argument("model", type=click.Path(dir_okay=False))
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output scene (.glb).")
+@click.option("--overwrite", is_flag=True, help="Redo an import whose outputs came from another model or settings.")
+@click.option("--threads", type=click.IntRange(1, 64), default=1, show_default=True,
+              help="Threads for ifcopenshell's geometry (the output does not depend on it).")
+@pass_ctx
+def import_ifc_cmd(ctx: Context, model: str, out: str, overwrite: bool, threads: int) -> None:
+    """Turn an IFC building model (IFC2X3, IFC4) into a labelled GLB scene for build-som (needs somgen[ifc])."""
+    import json
+
+    from .scene.ifc import import_ifc, sidecar_paths
+
+    path = import_ifc(model, out, progress=ctx.progress, overwrite=overwrite, threads=threads)
+    report = json.loads(sidecar_paths(path)["report"].read_text(encoding="utf-8"))
+    c = report["counts"]
+    echo(ctx, f"{path}: {c['elements']} elements, {100 * report['labelled_share']:.1f} % labelled, {c['spaces']} spaces, "
+              f"{c['levels']} storey(s) with elements, {len(report['unknown'])} unknown")
+
+
 @cli.command()
 @click.option("--split", required=True, type=click.Choice(["train", "val", "test", "gibson-val", "custom"]),
               help="A split of the paper's tables, or custom (every som.h5 under --soms).")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import os
 import re
+import unicodedata
 from collections import Counter
 from functools import lru_cache
 from importlib import resources
@@ -25,9 +26,16 @@ _WORD = re.compile(r"[a-z]+")
 _NOISE = {"ikea", "mesh", "obj", "node", "geometry", "group", "model", "object", "instance", "ifc", "teks", "etekscom"}
 
 
+def fold(text: str) -> str:
+    """``text`` without accents (``Canapé`` -> ``Canape``, ``Bürostuhl`` -> ``Burostuhl``, ``ß`` -> ``ss``)."""
+    text = str(text).replace("ß", "ss")
+    return unicodedata.normalize("NFKD", text).encode("ascii", "ignore").decode("ascii")
+
+
 def normalise(raw: str) -> list[str]:
-    """Lower-case words of a raw label: camelCase split, digits and punctuation dropped, noise words removed."""
-    text = _CAMEL.sub(" ", str(raw)).lower()
+    """Lower-case words of a raw label: accents folded, camelCase split, digits and punctuation dropped, noise
+    words removed."""
+    text = _CAMEL.sub(" ", fold(raw)).lower()
     words = [w for w in _WORD.findall(text) if len(w) > 1]
     kept = [w for w in words if w not in _NOISE]
     return kept or words
@@ -63,16 +71,37 @@ def _category_table() -> dict[str, str]:
     return table
 
 
+#: Synonym files, read in this order (the first entry of a word wins).
+SYNONYM_FILES = ("synonyms.tsv", "synonyms_multilingual.tsv")
+
+
 @lru_cache(maxsize=1)
+def _synonym_tables() -> tuple[dict[str, str], dict[str, str]]:
+    """(whole words and phrases -> mpcat40, compound heads -> mpcat40) from :data:`SYNONYM_FILES`."""
+    words: dict[str, str] = {}
+    heads: dict[str, str] = {}
+    for name in SYNONYM_FILES:
+        text = resources.files("somgen").joinpath(f"data/labels/{name}").read_text(encoding="utf-8")
+        for line in text.splitlines():
+            if not line.strip() or line.startswith("#"):
+                continue
+            word, target = line.split("\t")
+            table = heads if word.startswith("*") else words
+            table.setdefault(_key(word.lstrip("*")), target.strip())
+    return words, heads
+
+
 def _synonyms() -> dict[str, str]:
-    text = resources.files("somgen").joinpath("data/labels/synonyms.tsv").read_text(encoding="utf-8")
-    out = {}
-    for line in text.splitlines():
-        if not line.strip() or line.startswith("#"):
-            continue
-        word, target = line.split("\t")
-        out[_key(word)] = target.strip()
-    return out
+    return _synonym_tables()[0]
+
+
+def _compound_head(word: str) -> str | None:
+    """mpcat40 class of a compound word by its longest known head (``couchtisch`` -> table), or None."""
+    heads = _synonym_tables()[1]
+    for start in range(1, len(word) - 2):
+        if word[start:] in heads:
+            return heads[word[start:]]
+    return None
 
 
 def load_rules(path: str | os.PathLike) -> list[tuple[str, str]]:
@@ -154,6 +183,10 @@ class LabelMapper:
                         idx = self._to_preset(source[candidate])
                         if idx is not None:
                             return idx
+        for word in reversed(words):
+            head = _compound_head(word)
+            if head is not None and (idx := self._to_preset(head)) is not None:
+                return idx
         return None
 
     def __call__(self, raw: str) -> int:

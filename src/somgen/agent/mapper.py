@@ -33,6 +33,15 @@ class Mapper:
         self.seen = np.zeros(self.initial.shape, dtype=bool)
         self.box: tuple[int, int, int, int] | None = None
 
+    def reset(self) -> None:
+        """Back to M0 and nothing seen, restoring only the written box (no full-map copy: an environment
+        reuses one mapper for every episode on a floor)."""
+        if self.box is not None:
+            r0, r1, c0, c1 = self.box
+            self.occupancy[r0:r1, c0:c1] = self.initial[r0:r1, c0:c1]
+            self.seen[r0:r1, c0:c1] = False
+        self.box = None
+
     def update(self, free: tuple[np.ndarray, np.ndarray], occupied: tuple[np.ndarray, np.ndarray],
                box: tuple[int, int, int, int] | None = None) -> None:
         """Write observed free and occupied cells (row, col index arrays).

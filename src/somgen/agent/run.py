@@ -111,7 +111,7 @@ def _load_world(som_path: str, variant_path: str) -> World:
     return world_from_soms(read_som(som_path), read_som(variant_path), variant_path)
 
 
-def _snap_start(sim: Simulator, grid: MapGrid, x: float, z: float) -> tuple[float, float]:
+def snap_start(sim: Simulator, grid: MapGrid, x: float, z: float) -> tuple[float, float]:
     """The start itself if collision-free, else the nearest collision-free cell centre (starts sampled on
     navigable cells may lie within the agent radius of an obstacle)."""
     if sim.is_free(x, z):
@@ -141,7 +141,7 @@ def run_episode(world: World, start: Pose, policy: str, pose: str = "oracle", st
     policy_rng, noise_rng = (np.random.default_rng(s) for s in seq.spawn(2))
     grid = world.grid
     sim = Simulator(world.obstacles, world.explorable, grid, navigable=world.navigable)
-    sx, sz = _snap_start(sim, grid, start.x, start.z)
+    sx, sz = snap_start(sim, grid, start.x, start.z)
     start = Pose(sx, sz, start.heading)
     sensor = RangeSensor(grid.resolution, sensor_range)
     loc = Localiser(sim, start, pose, noise_rng, noise)

@@ -8,6 +8,10 @@
 - The **coverage reward**: the increase of the seen explorable area, ``|seen_t & E| - |seen_{t-1} & E|``,
   in cells or, with ``cell_area = resolution ** 2``, in square metres. When the seen mask only grows it
   equals the newly seen explorable area.
+- The **anticipation reward** (Ramakrishnan et al., *Occupancy Anticipation*, ECCV 2020): the increase of
+  the correctly mapped explorable area, ``|K_t & E & [B(M_t) = B(M*)]| - |K_{t-1} & E & [B(M_{t-1}) = B(M*)]|``,
+  where ``K_t`` are the cells the agent holds a belief about (observed or anticipated by a model). A cell
+  counts only once the agent knows it and only while its belief is right, so wrong beliefs cost reward.
 
 The counting is :class:`somgen.evaluate.metrics.ChangeTruth`'s, the same code as the metrics.
 """
@@ -42,6 +46,20 @@ def coverage_reward(prev_seen: np.ndarray, curr_seen: np.ndarray, explorable: np
     prev, curr = binary(prev_seen), binary(curr_seen)
     e = np.ones(curr.shape, dtype=bool) if explorable is None else binary(explorable)
     return float(np.count_nonzero(curr & e) - np.count_nonzero(prev & e)) * cell_area
+
+
+def anticipated_correct(occ: np.ndarray, known: np.ndarray, gt_occ: np.ndarray,
+                        explorable: np.ndarray | None = None) -> int:
+    """``|K & E & [B(occ) = B(M*)]|``: known explorable cells whose belief is right (the anticipation reward's sum)."""
+    ok = (binary(occ) == binary(gt_occ)) & binary(known)
+    return int(np.count_nonzero(ok if explorable is None else ok & binary(explorable)))
+
+
+def anticipation_reward(prev_occ: np.ndarray, curr_occ: np.ndarray, prev_known: np.ndarray, curr_known: np.ndarray,
+                        gt_occ: np.ndarray, explorable: np.ndarray | None = None, cell_area: float = 1.0) -> float:
+    """Increase of the correctly anticipated explorable area from step ``t-1`` to ``t`` (cells x ``cell_area``)."""
+    return float(anticipated_correct(curr_occ, curr_known, gt_occ, explorable)
+                 - anticipated_correct(prev_occ, prev_known, gt_occ, explorable)) * cell_area
 
 
 class DifferenceReward:
@@ -89,5 +107,28 @@ class CoverageReward:
         if self._last is None:
             raise RuntimeError("call reset() before the first step")
         now = self._area(seen)
+        reward, self._last = now - self._last, now
+        return reward * self._cell_area
+
+
+class AnticipationReward:
+    """Step-wise anticipation reward for one episode (see :func:`anticipation_reward`)."""
+
+    def __init__(self, gt_occ: np.ndarray, explorable: np.ndarray | None = None, cell_area: float = 1.0) -> None:
+        self._gt = binary(gt_occ)
+        self._e = None if explorable is None else binary(explorable)
+        self._cell_area = float(cell_area)
+        self._last: int | None = None
+
+    def reset(self, initial_occ: np.ndarray | None = None, initial_known: np.ndarray | None = None) -> None:
+        """Start an episode (``initial_known`` None: the agent knows no cell yet)."""
+        known = initial_known is not None and initial_occ is not None
+        self._last = anticipated_correct(initial_occ, initial_known, self._gt, self._e) if known else 0
+
+    def __call__(self, occ: np.ndarray, known: np.ndarray) -> float:
+        """The reward for the map ``M_t = occ`` known on ``known`` (observed or anticipated cells)."""
+        if self._last is None:
+            raise RuntimeError("call reset() before the first step")
+        now = anticipated_correct(occ, known, self._gt, self._e)
         reward, self._last = now - self._last, now
         return reward * self._cell_area

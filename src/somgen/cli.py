@@ -185,8 +185,9 @@ def episodes(ctx: Context, split: str, soms: str, episodes_per_floor: int | None
 
 @cli.command()
 @click.option("--episodes", "-e", required=True, type=click.Path(dir_okay=False), help="Episode file (.json.gz).")
-@click.option("--policy", required=True, type=click.Choice(["random", "frontier", "prior", "frontier+prior"]),
-              help="Baseline policy.")
+@click.option("--policy", required=True,
+              help="random, frontier, prior, frontier+prior, a plug-in module:Class (or file.py:Class) with "
+                   "act(observation), or learned:RUN/model.zip from 'somgen train' (docs/agents.md).")
 @click.option("--pose", default="oracle", show_default=True, type=click.Choice(["oracle", "noisy"]),
               help="Localisation: exact, or Gaussian actuation noise with dead reckoning.")
 @click.option("--steps", type=int, default=None, help="Steps per episode [default: each episode's info.time_budget].")
@@ -199,7 +200,7 @@ def episodes(ctx: Context, split: str, soms: str, episodes_per_floor: int | None
 @pass_ctx
 def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None, seed: int, sensor_range: float,
           data_root: str | None, jobs: int, overwrite: bool, out: str) -> None:
-    """Run a bundled baseline agent on every episode and write its predictions and trajectories."""
+    """Run a baseline or plug-in agent on every episode and write its predictions and trajectories."""
     from .agent.run import run_agent
 
     path = run_agent(episodes, policy, out, pose=pose, steps=steps, seed=seed, data_root=data_root, jobs=jobs,

@@ -36,6 +36,7 @@ from ..grid import MapGrid
 from ..som.io import grid_from_attrs, read_attrs, read_som
 from .mapper import Mapper, expand_snapshots
 from .planner import aligned_roi
+from .plugins import is_plugin, load_policy, run_plugin_episode
 from .policies import POLICIES, PRIOR_WEIGHTS, AgentState, GoalPolicy, make_policy
 from .pose import POSE_MODES, ActuationNoise, Localiser
 from .sensor import VOID, RangeSensor, low_obstacles, sensing_codes
@@ -206,9 +207,14 @@ def _episode_start(ep: dict) -> Pose:
 def _run_one(task: dict) -> str:
     """Worker: run and write one episode (top-level so that processes can pickle it)."""
     ep, out = task["episode"], Path(task["out"])
-    world = _load_world(task["som_path"], task["variant_path"])
-    prediction, trajectory = run_episode(world, _episode_start(ep), task["policy"], task["pose"], task["steps"],
-                                         episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"])
+    if is_plugin(task["policy"]):
+        prediction, trajectory = run_plugin_episode(task["policy"], ep, task["som_path"], task["variant_path"],
+                                                    task["pose"], task["steps"],
+                                                    episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"])
+    else:
+        world = _load_world(task["som_path"], task["variant_path"])
+        prediction, trajectory = run_episode(world, _episode_start(ep), task["policy"], task["pose"], task["steps"],
+                                             episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"])
     meta = {"episode_id": ep["episode_id"], "scene_id": ep.get("scene_id"), "policy": task["policy"],
             "pose": task["pose"], "seed": task["seed"], "steps": task["steps"], "actions": list(ACTION_NAMES),
             "som_path": ep["info"]["som_path"], "manipulated_map_path": ep["info"]["manipulated_map_path"]}
@@ -264,7 +270,8 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
 
     Args:
         episodes: an episode file (``.json.gz``) or a list of episode dicts (then ``data_root`` is required).
-        policy: one of ``random``, ``frontier``, ``prior``, ``frontier+prior``.
+        policy: one of ``random``, ``frontier``, ``prior``, ``frontier+prior``, or a plug-in ``module:Class``
+            / ``learned:RUN/model.zip`` (see :mod:`somgen.agent.plugins`).
         pose: ``oracle`` or ``noisy`` (see :mod:`somgen.agent.pose`).
         steps: steps per episode; default each episode's ``info.time_budget`` (1000).
         seed: base seed; each episode's streams come from (seed, episode_id).
@@ -274,8 +281,11 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
     """
     from ..episodes.io import read_episodes, resolve_data_root
 
-    if policy not in POLICIES:
-        raise SomgenError(None, f"unknown policy {policy!r}", f"use one of {', '.join(POLICIES)}")
+    if policy not in POLICIES and not is_plugin(policy):
+        raise SomgenError(None, f"unknown policy {policy!r}", f"use one of {', '.join(POLICIES)}, module:Class "
+                          "or learned:RUN/model.zip")
+    if is_plugin(policy):
+        load_policy(policy)  # fails here, in one line, rather than in a worker
     if pose not in POSE_MODES:
         raise SomgenError(None, f"unknown pose mode {pose!r}", f"use one of {', '.join(POSE_MODES)}")
     if steps is not None and steps < 1:

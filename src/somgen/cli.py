@@ -209,6 +209,41 @@ def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None
 
 
 @cli.command()
+@click.option("--episodes", "-e", required=True, type=click.Path(dir_okay=False), help="Training episode file (.json.gz).")
+@click.option("--reward", default="cr+dr", show_default=True, type=click.Choice(["cr", "ar", "dr", "cr+dr", "ar+dr"],
+              case_sensitive=False), help="beta1 * r_exp + beta2 * r_diff with the paper's betas.")
+@click.option("--steps", type=click.IntRange(1), default=100_000, show_default=True,
+              help="Environment steps (global goals in the global action mode).")
+@click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Run folder (model.zip, logs, checkpoints).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of PPO and the environments.")
+@click.option("--data-root", type=click.Path(file_okay=False), help="Folder that info.som_path is relative to.")
+@click.option("--n-envs", type=click.IntRange(1), default=1, show_default=True, help="Parallel environments.")
+@click.option("--subprocess", is_flag=True, help="Run the environments in processes (SubprocVecEnv).")
+@click.option("--action-mode", default="global", show_default=True, type=click.Choice(["global", "low"]),
+              help="global: a goal every N steps; low: forward/left/right.")
+@click.option("--obs-size", type=click.IntRange(8), default=64, show_default=True, help="G: observation and goal grid side.")
+@click.option("--local-scale", type=click.IntRange(1), default=4, show_default=True, help="Local crop: G x this cells.")
+@click.option("--goal-every", type=click.IntRange(1), default=25, show_default=True, help="N: low-level steps per goal.")
+@click.option("--max-steps", type=click.IntRange(1), default=None, help="Episode length [default: info.time_budget].")
+@click.option("--pose", default="oracle", show_default=True, type=click.Choice(["oracle", "noisy"]), help="Localisation.")
+@click.option("--n-steps", type=click.IntRange(2), default=None, help="PPO rollout per environment [default: 20 goals].")
+@click.option("--checkpoint-every", type=click.IntRange(1), default=10_000, show_default=True, help="Steps between checkpoints.")
+@click.option("--overwrite", is_flag=True, help="Replace a model already in --out.")
+@pass_ctx
+def train(ctx: Context, episodes: str, reward: str, steps: int, out: str, seed: int, data_root: str | None, n_envs: int,
+          subprocess: bool, action_mode: str, obs_size: int, local_scale: int, goal_every: int, max_steps: int | None,
+          pose: str, n_steps: int | None, checkpoint_every: int, overwrite: bool) -> None:
+    """Train a PPO agent (stable-baselines3, the 'learn' extra) on the episodes with the paper's rewards."""
+    from .learn.train import train as train_ppo
+
+    path = train_ppo(episodes, out, reward=reward, steps=steps, seed=seed, data_root=data_root, n_envs=n_envs,
+                     action_mode=action_mode, obs_size=obs_size, local_scale=local_scale, goal_every=goal_every,
+                     max_steps=max_steps, pose=pose, n_steps=n_steps, checkpoint_every=checkpoint_every,
+                     subprocess=subprocess, overwrite=overwrite)
+    echo(ctx, f"wrote {path / 'model.zip'} (logs in {path / 'logs'}); run it with --policy learned:{path / 'model.zip'}")
+
+
+@cli.command()
 @click.argument("soms", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--variants", "-n", type=click.IntRange(1), default=10, show_default=True, help="Variants per floor.")
 @click.option("--seed", type=int, default=0, show_default=True,

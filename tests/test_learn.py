@@ -1,0 +1,120 @@
+"""Plug-in policies (``module:Class``), ``somgen train`` (PPO) and learned policies, scored by ``somgen evaluate``."""
+from __future__ import annotations
+
+import csv
+import json
+import sys
+
+import numpy as np
+import pytest
+
+from cli_helpers import run_cli
+from envhelpers import one_room, rooms
+from somgen import SomgenError
+from somgen.agent.run import run_agent
+
+POLICY_FILE = '''
+class TurnLeft:
+    """Turns in place: in the one-room floor it sees every change."""
+    env_kwargs = {"action_mode": "low", "obs_size": 16}
+
+    def reset(self, observation, info):
+        self.shape = observation.shape
+
+    def act(self, observation):
+        assert observation.shape == self.shape
+        return 1
+
+
+class NoAct:
+    pass
+'''
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("learndata")
+    (root / "my_agents.py").write_text(POLICY_FILE)
+    return {"rooms": rooms(root), "room": one_room(root), "root": root}
+
+
+def test_a_module_class_policy_produces_predictions_that_evaluate_scores(data, tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(data["root"]))
+    out = run_agent(data["room"], "my_agents:TurnLeft", tmp_path / "pred", steps=36, progress=False)
+    with np.load(out / "room.npz") as z:
+        assert z["steps"].tolist() == [0, 36] and z["occupancy"].shape == (80, 80)
+    with np.load(out / "trajectories" / "room.npz") as z:
+        assert z["actions"].tolist() == [1] * 36 and z["true_pose"].shape == (37, 3)
+        assert json.loads(str(z["meta"]))["policy"] == "my_agents:TurnLeft"
+    report = tmp_path / "report"
+    import somgen
+
+    somgen.evaluate(out, data["room"], report, progress=False)
+    rows = list(csv.DictReader(open(report / "per_episode.csv")))
+    assert len(rows) == 1
+    # a full turn sees the chair (+16 cells) and the table's floor (-9): every change found
+    assert float(rows[0]["acc"]) == pytest.approx(1.0) and float(rows[0]["iou"]) == pytest.approx(1.0)
+
+
+def test_a_file_policy_from_the_command_line(data, tmp_path, capsys):
+    spec = f"{data['root'] / 'my_agents.py'}:TurnLeft"
+    code, stdout, _ = run_cli(capsys, "agent", "-e", data["room"], "--policy", spec, "--steps", "10",
+                              "--out", tmp_path / "pred")
+    assert code == 0 and (tmp_path / "pred" / "room.npz").is_file()
+    code, _, err = run_cli(capsys, "agent", "-e", data["room"], "--policy", f"{data['root'] / 'my_agents.py'}:NoAct",
+                           "--out", tmp_path / "p2")
+    assert code == 1 and "has no act(observation)" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run_cli(capsys, "agent", "-e", data["room"], "--policy", "no_such_module_xyz:A", "--out", tmp_path / "p3")
+    assert code == 1 and "cannot import the policy module" in err
+
+
+def test_missing_learn_extra_is_one_line(monkeypatch):
+    from somgen.learn.deps import require
+
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)
+    with pytest.raises(SomgenError, match=r"pip install 'somgen\[learn\]'"):
+        require()
+
+
+def _curve(run) -> list[list[str]]:
+    rows = list(csv.DictReader(open(run / "logs" / "progress.csv")))
+    keys = [k for k in rows[0] if not k.startswith("time/")]
+    return [[r[k] for k in keys] for r in rows]
+
+
+def test_same_seed_same_training_curve(data, tmp_path):
+    from somgen.learn.train import train
+
+    kwargs = dict(steps=64, action_mode="low", obs_size=16, max_steps=16, n_steps=16)
+    a = train(data["rooms"], tmp_path / "a", seed=3, **kwargs)
+    b = train(data["rooms"], tmp_path / "b", seed=3, **kwargs)
+    c = train(data["rooms"], tmp_path / "c", seed=4, **kwargs)
+    assert len(_curve(a)) == 4
+    assert _curve(a) == _curve(b)
+    assert _curve(a) != _curve(c)
+    config = json.loads((a / "config.json").read_text())
+    assert config["ppo"]["learning_rate"] == 2.5e-4 and config["ppo"]["n_epochs"] == 4 and config["reward"]["beta2"] == 1e-2
+    with pytest.raises(SomgenError, match="already holds"):
+        train(data["rooms"], tmp_path / "a", seed=3, **kwargs)
+
+
+@pytest.mark.slow
+def test_a_2000_step_training_run_and_its_model_produce_predictions(data, tmp_path, capsys):
+    run = tmp_path / "run"
+    code, stdout, err = run_cli(capsys, "train", "-e", data["rooms"], "--reward", "cr+dr", "--steps", "2000",
+                                "--out", run, "--action-mode", "low", "--obs-size", "16", "--max-steps", "200",
+                                "--checkpoint-every", "1000")
+    assert code == 0, err
+    assert (run / "model.zip").is_file() and (run / "checkpoints" / "model_2000_steps.zip").is_file()
+    assert list((run / "logs").glob("events.out.tfevents.*"))
+    assert int(_curve_rows(run)[-1]["time/total_timesteps"]) == 2000
+    out = run_agent(data["rooms"], f"learned:{run / 'model.zip'}", tmp_path / "pred", steps=60, progress=False)
+    import somgen
+
+    summary = somgen.evaluate(out, data["rooms"], tmp_path / "report", progress=False)
+    rows = list(csv.DictReader(open(tmp_path / "report" / "per_episode.csv")))
+    assert sorted(r["episode_id"] for r in rows) == ["0", "1", "2"] and summary
+
+
+def _curve_rows(run):
+    return list(csv.DictReader(open(run / "logs" / "progress.csv")))

@@ -45,15 +45,16 @@ def split_episodes(work: Path, split: str, per_floor: int) -> tuple[Path, Path]:
     episodes = work / split / "episodes.json.gz"
     if episodes.is_file():
         return episodes, soms
-    data = Path(__file__).resolve().parents[2] / "shared" / "data" / "sweethome3d" / "examples"
-    scenes = [somgen.synth_house(seed=s, out=work / split / "scenes" / f"synth_{s}" / f"synth_{s}.glb").path
-              for s in SPLITS[split]["synthetic"]]
-    scenes += [somgen.import_sweethome3d(data / f"{h}.xml", work / split / "scenes" / f"{h}.glb", progress=False)
-               for h in SPLITS[split]["sweethome3d"]]
-    for scene in scenes:
-        somgen.build_som(scene, soms, progress=False)
-    for path in sorted(soms.glob("*/floor_*/som.h5")):
-        somgen.manipulate(path, variants=10, seed=0, progress=False)
+    if not list(soms.glob("*/floor_*/variant_09.h5")):
+        data = Path(__file__).resolve().parents[2] / "shared" / "data" / "sweethome3d" / "examples"
+        scenes = [somgen.synth_house(seed=s, out=work / split / "scenes" / f"synth_{s}" / f"synth_{s}.glb").path
+                  for s in SPLITS[split]["synthetic"]]
+        scenes += [somgen.import_sweethome3d(data / f"{h}.xml", work / split / "scenes" / f"{h}.glb", progress=False)
+                   for h in SPLITS[split]["sweethome3d"]]
+        for scene in scenes:
+            somgen.build_som(scene, soms, progress=False)
+        for path in sorted(soms.glob("*/floor_*/som.h5")):
+            somgen.manipulate(path, variants=10, seed=0, progress=False, overwrite=True)
     make_episodes("custom", soms, episodes, episodes_per_floor=per_floor, seed=0, progress=False)
     return episodes, soms
 
@@ -64,7 +65,7 @@ def main() -> None:
     ap.add_argument("--obs-size", type=int, default=32, help="G: observation side and goal grid")
     ap.add_argument("--n-envs", type=int, default=2)
     ap.add_argument("--train-seed", type=int, default=0)
-    ap.add_argument("--episodes-per-floor", type=int, default=5)
+    ap.add_argument("--episodes-per-floor", type=int, default=10)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "somgen_learned")
     ap.add_argument("--write-docs", action="store_true", help="write the table into docs/baselines.md")

@@ -183,9 +183,17 @@ def episodes(ctx: Context, split: str, soms: str, episodes_per_floor: int | None
     echo(ctx, str(path))
 
 
+def _policy_spec(value: str) -> str:
+    """A baseline name or a plug-in ``module:Name`` / ``learned:PATH``; anything else is a usage error."""
+    baselines = ("random", "frontier", "prior", "frontier+prior")
+    if value in baselines or ":" in value:
+        return value
+    raise click.BadParameter(f"{value!r} is not one of {', '.join(baselines)}, module:Class or learned:RUN/model.zip")
+
+
 @cli.command()
 @click.option("--episodes", "-e", required=True, type=click.Path(dir_okay=False), help="Episode file (.json.gz).")
-@click.option("--policy", required=True,
+@click.option("--policy", required=True, callback=lambda ctx, param, value: _policy_spec(value),
               help="random, frontier, prior, frontier+prior, a plug-in module:Class (or file.py:Class) with "
                    "act(observation), or learned:RUN/model.zip from 'somgen train' (docs/agents.md).")
 @click.option("--pose", default="oracle", show_default=True, type=click.Choice(["oracle", "noisy"]),

@@ -20,11 +20,12 @@ from somgen import read_som
 from somgen.data import MapPairs
 
 
-def best(fn, repeat: int) -> float:
+def best(fn, repeat: int, *args) -> float:
+    """Best wall-clock seconds of ``fn(*args)`` over ``repeat`` calls."""
     times = []
     for _ in range(repeat):
         t = time.perf_counter()
-        fn()
+        fn(*args)
         times.append(time.perf_counter() - t)
     return min(times)
 
@@ -47,7 +48,7 @@ def main() -> None:
                              ("window256_all_channels", {"window": 256, "channels": None}),
                              ("full_map_occupancy", {"window": None})):
             pairs = MapPairs(episodes, **kwargs)
-            out[f"{name}_item_s"] = round(best(lambda: pairs[0], args.repeat), 4)
+            out[f"{name}_item_s"] = round(best(pairs.__getitem__, args.repeat, 0), 4)
             out[f"naive_over_{name}"] = round(out["naive_item_s"] / out[f"{name}_item_s"], 1)
     print(json.dumps(out, indent=1))
 

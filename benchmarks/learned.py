@@ -122,11 +122,11 @@ def write_docs(results: dict) -> None:
     cpu = ", ".join(f"{k.upper()} {v / 60:.1f} min" for k, v in results["train_cpu_s"].items())
     block = "\n".join([
         START,
-        f"Test: {results['test_episodes']} episodes on held-apart houses (synthetic seeds "
-        f"{results['test']['synthetic']}, {', '.join(results['test']['sweethome3d'])}); agent seed 0, oracle pose, "
-        f"1000 steps. Learned agents: PPO, {results['steps']} global steps x 25 = {results['frames_per_agent']} "
-        f"frames each, G = {results['obs_size']}, {results['n_envs']} environments, training seed "
-        f"{results['train_seed']}; training CPU time {cpu}. Produced by `python benchmarks/learned.py --write-docs`.",
+        (f"Test: {results['test_episodes']} episodes on held-apart houses (synthetic seeds "
+         f"{results['test']['synthetic']}, {', '.join(results['test']['sweethome3d'])}); agent seed 0, oracle pose, "
+         f"1000 steps. Learned agents: PPO, {results['steps']} global steps x 25 = {results['frames_per_agent']} "
+         f"frames each, G = {results['obs_size']}, {results['n_envs']} environments, training seed "
+         f"{results['train_seed']}; training CPU time {cpu}. Produced by `python benchmarks/learned.py --write-docs`."),
         "", table(results), END])
     head, rest = text.split(START, 1)
     DOCS.write_text(head + block + rest.split(END, 1)[1])

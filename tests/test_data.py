@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from envhelpers import CHAIR, TABLE, one_room, rooms
+
 from somgen import SomgenError, read_som
 from somgen.data import MapPairs
 

@@ -4,12 +4,17 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from envhelpers import CHAIR, TABLE, one_room, rooms
 from gymnasium.utils.env_checker import check_env
 
-from envhelpers import CHAIR, TABLE, one_room, rooms
 from somgen import SomgenError, read_som
 from somgen.env import ENV_ID, REWARDS, SpotTheDifferenceEnv, max_pool, window
-from somgen.evaluate.rewards import (AnticipationReward, anticipated_correct, anticipation_reward, correct_cells)
+from somgen.evaluate.rewards import (
+    AnticipationReward,
+    anticipated_correct,
+    anticipation_reward,
+    correct_cells,
+)
 
 LEFT = 1
 
@@ -38,7 +43,7 @@ def test_registered_id_and_a_vector_env_of_two_processes(data):
     assert obs.shape == (2, 8, 16, 16) and obs.dtype == np.uint8
     total = np.zeros(2)
     for _ in range(2):
-        obs, reward, term, trunc, info = vec.step(np.array([[4, 4], [12, 12]]))
+        obs, reward, _, trunc, info = vec.step(np.array([[4, 4], [12, 12]]))
         total += reward
     vec.close()
     assert (total > 0).all()  # walking to a goal in an unexplored house sees new floor
@@ -49,11 +54,11 @@ def test_reward_of_a_known_turn_equals_the_hand_count(data):
     # a full turn in place in the one-room floor sees the chair that M0 lacks (16 cells) and the floor
     # where M0's table stood (9 cells), and nothing else changes: r_diff sums to 16 + 9
     env = SpotTheDifferenceEnv(data["room"], reward="cr+dr", action_mode="low", obs_size=16)
-    obs, info = env.reset(seed=0)
+    _, info = env.reset(seed=0)
     seen0 = int(env.floor.mapper.seen.sum())
     diffs, exps, rewards = [], [], []
     for _ in range(36):
-        obs, r, _, _, info = env.step(LEFT)
+        _obs, r, _, _, info = env.step(LEFT)
         diffs.append(info["r_diff"])
         exps.append(info["r_exp"])
         rewards.append(r)
@@ -159,6 +164,6 @@ def test_bad_settings_are_one_line_errors(data):
     with pytest.raises(SomgenError, match="action mode"):
         SpotTheDifferenceEnv(data["rooms"], action_mode="fly")
     with pytest.raises(SomgenError, match="not found"):
-        SpotTheDifferenceEnv([dict(episode_id="x", info={"som_path": "no.h5", "manipulated_map_path": "no.h5"},
-                                   start_position=[0, 0, 0], start_rotation=[0, 0, 0, 1])],
+        SpotTheDifferenceEnv([{"episode_id": "x", "info": {"som_path": "no.h5", "manipulated_map_path": "no.h5"},
+                               "start_position": [0, 0, 0], "start_rotation": [0, 0, 0, 1]}],
                              data_root=data["root"]).reset(seed=0)

@@ -7,9 +7,9 @@ import sys
 
 import numpy as np
 import pytest
-
 from cli_helpers import run_cli
 from envhelpers import one_room, rooms
+
 from somgen import SomgenError
 from somgen.agent.run import run_agent
 
@@ -50,7 +50,8 @@ def test_a_module_class_policy_produces_predictions_that_evaluate_scores(data, t
     import somgen
 
     somgen.evaluate(out, data["room"], report, progress=False)
-    rows = list(csv.DictReader(open(report / "per_episode.csv")))
+    with open(report / "per_episode.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
     assert len(rows) == 1
     # a full turn sees the chair (+16 cells) and the table's floor (-9): every change found
     assert float(rows[0]["acc"]) == pytest.approx(1.0) and float(rows[0]["iou"]) == pytest.approx(1.0)
@@ -58,7 +59,7 @@ def test_a_module_class_policy_produces_predictions_that_evaluate_scores(data, t
 
 def test_a_file_policy_from_the_command_line(data, tmp_path, capsys):
     spec = f"{data['root'] / 'my_agents.py'}:TurnLeft"
-    code, stdout, _ = run_cli(capsys, "agent", "-e", data["room"], "--policy", spec, "--steps", "10",
+    code, _, _ = run_cli(capsys, "agent", "-e", data["room"], "--policy", spec, "--steps", "10",
                               "--out", tmp_path / "pred")
     assert code == 0 and (tmp_path / "pred" / "room.npz").is_file()
     code, _, err = run_cli(capsys, "agent", "-e", data["room"], "--policy", f"{data['root'] / 'my_agents.py'}:NoAct",
@@ -77,7 +78,7 @@ def test_missing_learn_extra_is_one_line(monkeypatch):
 
 
 def _curve(run) -> list[list[str]]:
-    rows = list(csv.DictReader(open(run / "logs" / "progress.csv")))
+    rows = _curve_rows(run)
     keys = [k for k in rows[0] if not k.startswith("time/")]
     return [[r[k] for k in keys] for r in rows]
 
@@ -85,7 +86,7 @@ def _curve(run) -> list[list[str]]:
 def test_same_seed_same_training_curve(data, tmp_path):
     from somgen.learn.train import train
 
-    kwargs = dict(steps=64, action_mode="low", obs_size=16, max_steps=16, n_steps=16)
+    kwargs = {"steps": 64, "action_mode": "low", "obs_size": 16, "max_steps": 16, "n_steps": 16}
     a = train(data["rooms"], tmp_path / "a", seed=3, **kwargs)
     b = train(data["rooms"], tmp_path / "b", seed=3, **kwargs)
     c = train(data["rooms"], tmp_path / "c", seed=4, **kwargs)
@@ -101,7 +102,7 @@ def test_same_seed_same_training_curve(data, tmp_path):
 @pytest.mark.slow
 def test_a_2000_step_training_run_and_its_model_produce_predictions(data, tmp_path, capsys):
     run = tmp_path / "run"
-    code, stdout, err = run_cli(capsys, "train", "-e", data["rooms"], "--reward", "cr+dr", "--steps", "2000",
+    code, _, err = run_cli(capsys, "train", "-e", data["rooms"], "--reward", "cr+dr", "--steps", "2000",
                                 "--out", run, "--action-mode", "low", "--obs-size", "16", "--max-steps", "200",
                                 "--checkpoint-every", "1000")
     assert code == 0, err
@@ -112,9 +113,11 @@ def test_a_2000_step_training_run_and_its_model_produce_predictions(data, tmp_pa
     import somgen
 
     summary = somgen.evaluate(out, data["rooms"], tmp_path / "report", progress=False)
-    rows = list(csv.DictReader(open(tmp_path / "report" / "per_episode.csv")))
+    with open(tmp_path / "report" / "per_episode.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
     assert sorted(r["episode_id"] for r in rows) == ["0", "1", "2"] and summary
 
 
-def _curve_rows(run):
-    return list(csv.DictReader(open(run / "logs" / "progress.csv")))
+def _curve_rows(run) -> list[dict]:
+    with open(run / "logs" / "progress.csv", newline="") as fh:
+        return list(csv.DictReader(fh))

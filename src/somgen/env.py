@@ -22,6 +22,7 @@ import math
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import cv2
 import gymnasium as gym
@@ -32,7 +33,13 @@ from .agent.mapper import Mapper, expand_snapshots
 from .agent.planner import aligned_roi
 from .agent.policies import AgentState, GoalPolicy
 from .agent.pose import POSE_MODES, Localiser
-from .agent.run import SNAPSHOT_EVERY, DEFAULT_BUDGET, World, snap_start, world_from_soms
+from .agent.run import (
+    DEFAULT_BUDGET,
+    SNAPSHOT_EVERY,
+    World,
+    snap_start,
+    world_from_soms,
+)
 from .agent.sensor import RangeSensor
 from .agent.sim import Pose, Simulator, heading_from_quaternion, outside
 from .errors import SomgenError
@@ -105,7 +112,7 @@ class _Floor:
         self.m0_u8 = np.round(world.initial * 255).astype(np.uint8)
         both = world.explorable0 | world.explorable
         factor = GoalPolicy.factor
-        pad = int(math.ceil(sensor_range / grid.resolution)) + 2 * factor
+        pad = math.ceil(sensor_range / grid.resolution) + 2 * factor
         self.roi = aligned_roi(both, pad, factor)
         r0, r1, c0, c1 = self.roi
         self.explorable0 = world.explorable0[r0:r1, c0:c1]
@@ -113,7 +120,7 @@ class _Floor:
         self.occupied0 = world.initial[r0:r1, c0:c1] > 0.5
         self.prior_weight = world.prior_weight[r0:r1, c0:c1]
         # the square box of the global view: the ROI's longer side rounded up to a multiple of obs_size
-        side = int(math.ceil(max(r1 - r0, c1 - c0) / obs_size)) * obs_size
+        side = math.ceil(max(r1 - r0, c1 - c0) / obs_size) * obs_size
         self.pool = side // obs_size
         self.box0 = ((r0 + r1) // 2 - side // 2, (c0 + c1) // 2 - side // 2)
         self.side = side
@@ -146,7 +153,7 @@ class SpotTheDifferenceEnv(gym.Env):
         cache_floors: floors kept in memory at once.
     """
 
-    metadata = {"render_modes": []}
+    metadata: ClassVar[dict] = {"render_modes": []}
 
     def __init__(self, episodes, data_root=None, reward: str | RewardSpec = "cr+dr", action_mode: str = "global",
                  obs_size: int = 64, local_scale: int = 4, goal_every: int = 25, pose: str = "oracle",

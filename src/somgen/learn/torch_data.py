@@ -5,10 +5,10 @@ from .deps import require
 
 require()
 
-import torch  # noqa: E402
-from torch.utils.data import Dataset  # noqa: E402
+import torch
+from torch.utils.data import Dataset
 
-from ..data import MapPairs  # noqa: E402
+from ..data import MapPairs
 
 
 class TorchMapPairs(Dataset):

@@ -102,13 +102,14 @@ def max_pool(a: np.ndarray, k: int) -> np.ndarray:
 
 
 class _Floor:
-    """What the environment keeps per (SOM, variant): the world, simulator, mapper and planning crops."""
+    """What the environment keeps per (SOM, variant): the world, simulator, sensor, mapper and planning crops."""
 
     def __init__(self, world: World, obs_size: int, sensor_range: float) -> None:
         self.world = world
         grid = world.grid
         self.sim = Simulator(world.obstacles, world.explorable, grid, navigable=world.navigable)
         self.mapper = Mapper(world.initial)
+        self.sensor = RangeSensor(grid.resolution, sensor_range)
         self.m0_u8 = np.round(world.initial * 255).astype(np.uint8)
         both = world.explorable0 | world.explorable
         factor = GoalPolicy.factor
@@ -186,7 +187,6 @@ class SpotTheDifferenceEnv(gym.Env):
         self.observation_space = spaces.Box(0, 255, (2 * len(CHANNELS), g, g), np.uint8)
         self.action_space = spaces.MultiDiscrete([g, g]) if action_mode == "global" else spaces.Discrete(3)
         self._floors: OrderedDict[tuple[str, str], _Floor] = OrderedDict()
-        self._sensor: RangeSensor | None = None
         self.floor: _Floor | None = None
 
     # ------------------------------------------------------------------ episodes
@@ -222,13 +222,9 @@ class SpotTheDifferenceEnv(gym.Env):
             ep = self.episodes[int(self.np_random.integers(len(self.episodes)))]
         self.episode = ep
         floor = self._load_floor(ep)
-        if self.floor is not None:
-            self.floor.mapper.reset()
         self.floor = floor
         floor.mapper.reset()
         grid = floor.world.grid
-        if self._sensor is None or self._sensor.distances[1] * 2 != grid.resolution:
-            self._sensor = RangeSensor(grid.resolution, self.sensor_range)
         x, _, z = (float(v) for v in ep["start_position"])
         sx, sz = snap_start(floor.sim, grid, x, z)
         policy_rng, noise_rng = (np.random.default_rng(int(s)) for s in self.np_random.integers(2 ** 63, size=2))
@@ -250,7 +246,7 @@ class SpotTheDifferenceEnv(gym.Env):
     # ------------------------------------------------------------------ stepping
     def _observe(self) -> tuple[float, float]:
         """Scan from the true pose, map with the estimate; returns ``(r_exp, r_diff)`` of the scan."""
-        floor, grid, sensor, mapper = self.floor, self.floor.world.grid, self._sensor, self.floor.mapper
+        floor, grid, sensor, mapper = self.floor, self.floor.world.grid, self.floor.sensor, self.floor.mapper
         scan = sensor.cast(floor.world.codes, grid, self.loc.true)
         h, w = grid.shape
         r0, r1, c0, c1 = sensor.footprint(grid, self.loc.estimate)
@@ -379,7 +375,9 @@ class GoalFollower(GoalPolicy):
         ok = np.isfinite(cum) & self.planner.traversable & ~self.visited  # visited: reached before, look nearby
         if self.target is None or not ok.any():
             return None, None
-        x, z = self.coarse.cell_centres()
+        if self._centres is None:
+            self._centres = self.coarse.cell_centres()
+        x, z = self._centres
         d = np.where(ok, np.hypot(x - self.target[0], z - self.target[1]), np.inf)
         goal = np.unravel_index(int(np.argmin(d)), d.shape)
         return (int(goal[0]), int(goal[1])), None

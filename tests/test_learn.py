@@ -83,6 +83,7 @@ def _curve(run) -> list[list[str]]:
     return [[r[k] for k in keys] for r in rows]
 
 
+@pytest.mark.slow
 def test_same_seed_same_training_curve(data, tmp_path):
     from somgen.learn.train import train
 

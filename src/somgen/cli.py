@@ -260,12 +260,19 @@ def splits_floor_map(ctx: Context, split: str, starts_from: str, soms: str, gap:
     unmapped = [f"{s.scan}/{f}" for s in spec.scans for f in s.floors if f not in fmap.get(s.scan, {})]
     echo(ctx, f"{out}: {len(fmap)} scans mapped; {len(unmapped)} table floor(s) without a cluster on a somgen floor"
               + (f" ({', '.join(unmapped[:5])}{' ...' if len(unmapped) > 5 else ''})" if unmapped else ""))
+def _policy_spec(value: str) -> str:
+    """A baseline name or a plug-in ``module:Name`` / ``learned:PATH``; anything else is a usage error."""
+    baselines = ("random", "frontier", "prior", "frontier+prior")
+    if value in baselines or ":" in value:
+        return value
+    raise click.BadParameter(f"{value!r} is not one of {', '.join(baselines)}, module:Class or learned:RUN/model.zip")
 
 
 @cli.command()
 @click.option("--episodes", "-e", required=True, type=click.Path(dir_okay=False), help="Episode file (.json.gz).")
-@click.option("--policy", required=True, type=click.Choice(["random", "frontier", "prior", "frontier+prior"]),
-              help="Baseline policy.")
+@click.option("--policy", required=True, callback=lambda ctx, param, value: _policy_spec(value),
+              help="random, frontier, prior, frontier+prior, a plug-in module:Class (or file.py:Class) with "
+                   "act(observation), or learned:RUN/model.zip from 'somgen train' (docs/agents.md).")
 @click.option("--pose", default="oracle", show_default=True, type=click.Choice(["oracle", "noisy"]),
               help="Localisation: exact, or Gaussian actuation noise with dead reckoning.")
 @click.option("--steps", type=int, default=None, help="Steps per episode [default: each episode's info.time_budget].")
@@ -279,12 +286,47 @@ def splits_floor_map(ctx: Context, split: str, starts_from: str, soms: str, gap:
 @pass_ctx
 def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None, seed: int, sensor_range: float,
           data_root: str | None, jobs: int, overwrite: bool, keep_going: bool, out: str) -> None:
-    """Run a bundled baseline agent on every episode and write its predictions and trajectories."""
+    """Run a baseline or plug-in agent on every episode and write its predictions and trajectories."""
     from .agent.run import run_agent
 
     path = run_agent(episodes, policy, out, pose=pose, steps=steps, seed=seed, data_root=data_root, jobs=jobs,
                      sensor_range=sensor_range, overwrite=overwrite, progress=ctx.progress, keep_going=keep_going)
     echo(ctx, f"wrote predictions to {path} (trajectories in {path / 'trajectories'})")
+
+
+@cli.command()
+@click.option("--episodes", "-e", required=True, type=click.Path(dir_okay=False), help="Training episode file (.json.gz).")
+@click.option("--reward", default="cr+dr", show_default=True, type=click.Choice(["cr", "ar", "dr", "cr+dr", "ar+dr"],
+              case_sensitive=False), help="beta1 * r_exp + beta2 * r_diff with the paper's betas.")
+@click.option("--steps", type=click.IntRange(1), default=100_000, show_default=True,
+              help="Environment steps (global goals in the global action mode).")
+@click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Run folder (model.zip, logs, checkpoints).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of PPO and the environments.")
+@click.option("--data-root", type=click.Path(file_okay=False), help="Folder that info.som_path is relative to.")
+@click.option("--n-envs", type=click.IntRange(1), default=1, show_default=True, help="Parallel environments.")
+@click.option("--subprocess", is_flag=True, help="Run the environments in processes (SubprocVecEnv).")
+@click.option("--action-mode", default="global", show_default=True, type=click.Choice(["global", "low"]),
+              help="global: a goal every N steps; low: forward/left/right.")
+@click.option("--obs-size", type=click.IntRange(8), default=64, show_default=True, help="G: observation and goal grid side.")
+@click.option("--local-scale", type=click.IntRange(1), default=4, show_default=True, help="Local crop: G x this cells.")
+@click.option("--goal-every", type=click.IntRange(1), default=25, show_default=True, help="N: low-level steps per goal.")
+@click.option("--max-steps", type=click.IntRange(1), default=None, help="Episode length [default: info.time_budget].")
+@click.option("--pose", default="oracle", show_default=True, type=click.Choice(["oracle", "noisy"]), help="Localisation.")
+@click.option("--n-steps", type=click.IntRange(2), default=None, help="PPO rollout per environment [default: 20 goals].")
+@click.option("--checkpoint-every", type=click.IntRange(1), default=10_000, show_default=True, help="Steps between checkpoints.")
+@click.option("--overwrite", is_flag=True, help="Replace a model already in --out.")
+@pass_ctx
+def train(ctx: Context, episodes: str, reward: str, steps: int, out: str, seed: int, data_root: str | None, n_envs: int,
+          subprocess: bool, action_mode: str, obs_size: int, local_scale: int, goal_every: int, max_steps: int | None,
+          pose: str, n_steps: int | None, checkpoint_every: int, overwrite: bool) -> None:
+    """Train a PPO agent (stable-baselines3, the 'learn' extra) on the episodes with the paper's rewards."""
+    from .learn.train import train as train_ppo
+
+    path = train_ppo(episodes, out, reward=reward, steps=steps, seed=seed, data_root=data_root, n_envs=n_envs,
+                     action_mode=action_mode, obs_size=obs_size, local_scale=local_scale, goal_every=goal_every,
+                     max_steps=max_steps, pose=pose, n_steps=n_steps, checkpoint_every=checkpoint_every,
+                     subprocess=subprocess, overwrite=overwrite)
+    echo(ctx, f"wrote {path / 'model.zip'} (logs in {path / 'logs'}); run it with --policy learned:{path / 'model.zip'}")
 
 
 @cli.command()

@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Iterator
@@ -36,8 +38,19 @@ def _umask() -> int:
     return mask
 
 
+def check_free_space(folder: str | os.PathLike, nbytes: int) -> None:
+    """Raise ENOSPC before writing ``nbytes`` into ``folder`` when the disk has less free (plus 1 MB slack)."""
+    folder = Path(folder)
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
+    if free < nbytes + (1 << 20):
+        raise OSError(errno.ENOSPC, f"{nbytes} bytes to write, {free} free", os.fspath(folder))
+
+
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically."""
+    """Write ``data`` to ``path`` atomically, after checking the disk has room for it."""
+    check_free_space(Path(path).parent, len(data))
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
 

@@ -13,7 +13,8 @@ from pathlib import Path
 import click
 
 from . import __version__
-from .errors import SomgenError
+from .translate import as_somgen_error
+from .validate import ByteSize, FiniteFloat, set_max_memory
 
 log = logging.getLogger("somgen")
 
@@ -37,10 +38,14 @@ pass_ctx = click.make_pass_decorator(Context, ensure=True)
 @click.version_option(__version__, prog_name="somgen")
 @click.option("--debug", is_flag=True, help="Show full tracebacks on errors.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bars or informational output.")
+@click.option("--max-memory", type=ByteSize(), default=None,
+              help="Refuse work whose arrays would need more than this (e.g. 4G) [default: half the RAM].")
 @click.pass_context
-def cli(ctx: click.Context, debug: bool, quiet: bool) -> None:
+def cli(ctx: click.Context, debug: bool, quiet: bool, max_memory: int | None) -> None:
     """somgen: Semantic Occupancy Maps and the Spot the Difference benchmark for any indoor 3D scene."""
     ctx.obj = Context(debug=debug, quiet=quiet)
+    if max_memory is not None:
+        set_max_memory(max_memory)
     logging.basicConfig(level=logging.WARNING if quiet else logging.INFO, format="somgen: %(message)s", stream=sys.stderr)
 
 
@@ -88,10 +93,10 @@ def render(ctx: Context, file: str, out: str, no_crop: bool, navigable: bool, tr
 
 @cli.command()
 @click.option("--out", "-o", default="demo-out", show_default=True, type=click.Path(file_okay=False), help="Output folder.")
-@click.option("--seed", default=0, show_default=True, help="Seed of the house, the variants, the episodes and the agents.")
-@click.option("--episodes-per-floor", default=10, show_default=True, help="Episodes per floor (a multiple of 10).")
-@click.option("--steps", type=int, default=None, help="Agent steps per episode [default: the episodes' time budget, 1000].")
-@click.option("--jobs", "-j", default=1, show_default=True, help="Worker processes.")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(0, 2**63 - 1), help="Seed of the house, the variants, the episodes and the agents.")
+@click.option("--episodes-per-floor", default=10, show_default=True, type=click.IntRange(10, 10**6), help="Episodes per floor (a multiple of 10).")
+@click.option("--steps", type=click.IntRange(1, 10**7), default=None, help="Agent steps per episode [default: the episodes' time budget, 1000].")
+@click.option("--jobs", "-j", default=1, show_default=True, type=click.IntRange(1, 1024), help="Worker processes.")
 @pass_ctx
 def demo(ctx: Context, out: str, seed: int, episodes_per_floor: int, steps: int | None, jobs: int) -> None:
     """Run the whole pipeline on a synthetic house: SOMs, variants, episodes, agents, evaluation, renders."""
@@ -111,7 +116,7 @@ def demo(ctx: Context, out: str, seed: int, episodes_per_floor: int, steps: int 
 @click.option("--run", "run_specs", multiple=True, metavar="NAME=DIR", help="Another prediction folder to compare (repeatable).")
 @click.option("--allow-missing", is_flag=True, help="Score missing predictions as empty maps instead of failing.")
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder for the report.")
-@click.option("--jobs", "-j", default=1, show_default=True, help="Worker processes.")
+@click.option("--jobs", "-j", default=1, show_default=True, type=click.IntRange(1, 1024), help="Worker processes.")
 @click.option("--overwrite", is_flag=True, help="Recompute even if the report of the same inputs exists.")
 @pass_ctx
 def evaluate(ctx: Context, predictions: str | None, episodes: str, data_root: str | None, run_specs: tuple[str, ...],
@@ -158,15 +163,15 @@ def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: 
               help="A split of the paper's tables, or custom (every som.h5 under --soms).")
 @click.option("--soms", required=True, type=click.Path(file_okay=False),
               help="Data root: <scene>/floor_<k>/som.h5 with variant_XX.h5 beside each.")
-@click.option("--episodes-per-floor", type=int, default=None,
+@click.option("--episodes-per-floor", type=click.IntRange(10, 10**6), default=None,
               help="Fixed episodes per floor (>= 10, a multiple of 10); default: the paper's tables (custom: 10).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True, help="Random seed.")
 @click.option("--allow-missing", is_flag=True, help="Skip scans/floors of the split missing under --soms.")
-@click.option("--clearance", type=float, default=0.2, show_default=True, help="Metres of navigable floor around each start.")
-@click.option("--time-budget", type=int, default=1000, show_default=True, help="info.time_budget in agent steps.")
+@click.option("--clearance", type=FiniteFloat(0.0, 10.0), default=0.2, show_default=True, help="Metres of navigable floor around each start.")
+@click.option("--time-budget", type=click.IntRange(1, 10**7), default=1000, show_default=True, help="info.time_budget in agent steps.")
 @click.option("--layout", type=click.Choice(["auto", "single", "content"]), default="auto", show_default=True,
               help="One file, or habitat's content/<scene>.json.gz per scene (auto: train or > 100k episodes).")
-@click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes over scenes.")
+@click.option("--jobs", "-j", type=click.IntRange(1, 1024), default=1, show_default=True, help="Worker processes over scenes.")
 @click.option("--overwrite", is_flag=True, help="Rewrite an existing episode file.")
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
               help="Split file; default data/datasets/spot_the_difference/<dataset>/v1/<split>/<split>.json.gz.")
@@ -189,11 +194,11 @@ def episodes(ctx: Context, split: str, soms: str, episodes_per_floor: int | None
               help="Baseline policy.")
 @click.option("--pose", default="oracle", show_default=True, type=click.Choice(["oracle", "noisy"]),
               help="Localisation: exact, or Gaussian actuation noise with dead reckoning.")
-@click.option("--steps", type=int, default=None, help="Steps per episode [default: each episode's info.time_budget].")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed; each episode's streams come from (seed, episode_id).")
-@click.option("--sensor-range", type=float, default=2.5, show_default=True, help="Range sensor reach in metres.")
+@click.option("--steps", type=click.IntRange(1, 10**7), default=None, help="Steps per episode [default: each episode's info.time_budget].")
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True, help="Seed; each episode's streams come from (seed, episode_id).")
+@click.option("--sensor-range", type=FiniteFloat(0.0, 100.0, lo_open=True), default=2.5, show_default=True, help="Range sensor reach in metres.")
 @click.option("--data-root", type=click.Path(file_okay=False), help="Folder that info.som_path is relative to.")
-@click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes over episodes.")
+@click.option("--jobs", "-j", type=click.IntRange(1, 1024), default=1, show_default=True, help="Worker processes over episodes.")
 @click.option("--overwrite", is_flag=True, help="Recompute finished episodes.")
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Predictions folder.")
 @pass_ctx
@@ -210,15 +215,15 @@ def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None
 @cli.command()
 @click.argument("soms", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--variants", "-n", type=click.IntRange(1), default=10, show_default=True, help="Variants per floor.")
-@click.option("--seed", type=int, default=0, show_default=True,
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True,
               help="Seed; each variant's stream comes from (seed, scene, floor, variant).")
 @click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
               help="Write under OUT/<scene>/<floor>/ instead of beside each som.h5.")
-@click.option("--tau", type=float, default=0.5, show_default=True, help="Objects are components of p_c >= tau.")
-@click.option("--min-area", type=int, default=16, show_default=True, help="Smallest object, in cells.")
+@click.option("--tau", type=FiniteFloat(0.0, 1.0, lo_open=True), default=0.5, show_default=True, help="Objects are components of p_c >= tau.")
+@click.option("--min-area", type=click.IntRange(1, 10**8), default=16, show_default=True, help="Smallest object, in cells.")
 @click.option("--config", "config", type=click.Path(dir_okay=False),
               help="YAML/JSON with 'rates' and 'placement' settings (docs/manipulate.md).")
-@click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes over floors and variants.")
+@click.option("--jobs", "-j", type=click.IntRange(1, 1024), default=1, show_default=True, help="Worker processes over floors and variants.")
 @click.option("--overwrite", is_flag=True, help="Remake variants that are already complete.")
 @pass_ctx
 def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, out: str | None, tau: float,
@@ -246,16 +251,16 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
 @click.option("--floor", "floor", default="all", show_default=True, help="'all' or the index of one floor (0 = lowest).")
 @click.option("--up", type=click.Choice(["y", "z"]), default=None, help="Up axis of the scene file [default: by form].")
 @click.option("--map-size", default="auto", show_default=True, help="auto, mp3d (2001), gibson (961) or a size in cells.")
-@click.option("--resolution", type=float, default=0.05, show_default=True, help="Cell size in metres.")
+@click.option("--resolution", type=FiniteFloat(0.001, 10.0), default=0.05, show_default=True, help="Cell size in metres.")
 @click.option("--headings", default="0,30,60,90,120,150,180", show_default=True, help="Capture headings in degrees.")
-@click.option("--camera-height", type=float, default=1.25, show_default=True, help="Camera height above the floor (m).")
-@click.option("--hfov", type=float, default=90.0, show_default=True, help="Horizontal field of view (degrees).")
+@click.option("--camera-height", type=FiniteFloat(0.0, 20.0, lo_open=True), default=1.25, show_default=True, help="Camera height above the floor (m).")
+@click.option("--hfov", type=FiniteFloat(0.0, 180.0, lo_open=True, hi_open=True), default=90.0, show_default=True, help="Horizontal field of view (degrees).")
 @click.option("--image-size", default="128x128", show_default=True, help="Capture image WIDTHxHEIGHT in pixels.")
-@click.option("--max-depth", type=float, default=10.0, show_default=True, help="Depth range of the captures (m).")
-@click.option("--agent-height", type=float, default=1.5, show_default=True, help="Agent height (m), also h_max.")
-@click.option("--agent-radius", type=float, default=0.1, show_default=True, help="Agent radius (m).")
+@click.option("--max-depth", type=FiniteFloat(0.0, 1000.0, lo_open=True), default=10.0, show_default=True, help="Depth range of the captures (m).")
+@click.option("--agent-height", type=FiniteFloat(0.0, 20.0, lo_open=True), default=1.5, show_default=True, help="Agent height (m), also h_max.")
+@click.option("--agent-radius", type=FiniteFloat(0.0, 5.0), default=0.1, show_default=True, help="Agent radius (m).")
 @click.option("--scene-root", type=click.Path(file_okay=False), help="Folder scene_id is relative to [default: <folder>/<file>].")
-@click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True, help="Worker processes over floors.")
+@click.option("--jobs", "-j", type=click.IntRange(1, 1024), default=1, show_default=True, help="Worker processes over floors.")
 @click.option("--overwrite", is_flag=True, help="Rebuild floors whose som.h5 already exists.")
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @pass_ctx
@@ -280,7 +285,7 @@ def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labe
 
 
 @cli.command()
-@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Seed of the house.")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(0, 2**63 - 1), help="Seed of the house.")
 @click.option("--storeys", default=1, show_default=True, type=click.IntRange(1, 2), help="Storeys (2 adds stairs).")
 @click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
               help="Labelled GLB to write (DIR/NAME.glb); the truth and the MP3D/HM3D forms go beside it.")
@@ -297,7 +302,8 @@ def synth(ctx: Context, seed: int, storeys: int, out: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: run the CLI, turning :class:`SomgenError` into one line and exit status 1."""
+    """Entry point: run the CLI, turning SomgenErrors, OS errors, MemoryErrors and library errors into one
+    line and exit status 1 (:mod:`somgen.translate`); ``--debug`` keeps the traceback."""
     debug = "--debug" in (argv if argv is not None else sys.argv[1:])
     try:
         cli.main(args=argv, prog_name="somgen", standalone_mode=False)
@@ -309,10 +315,11 @@ def main(argv: list[str] | None = None) -> None:
     except click.ClickException as exc:
         exc.show()
         sys.exit(exc.exit_code)
-    except SomgenError as exc:
-        if debug:
+    except Exception as exc:  # noqa: BLE001 - every failure the user can cause ends in one line
+        err = as_somgen_error(exc)
+        if debug or err is None:
             raise
-        click.echo(f"somgen: error: {exc.line()}", err=True)
+        click.echo(f"somgen: error: {err.line()}", err=True)
         sys.exit(1)
     sys.exit(0)
 

@@ -32,6 +32,7 @@ from tqdm import tqdm
 
 from ..atomic import atomic_path, write_text_atomic
 from ..errors import SomgenError
+from ..validate import integer, number
 from ..grid import MapGrid
 from ..som.io import grid_from_attrs, read_attrs, read_som
 from .mapper import Mapper, expand_snapshots
@@ -278,10 +279,9 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         raise SomgenError(None, f"unknown policy {policy!r}", f"use one of {', '.join(POLICIES)}")
     if pose not in POSE_MODES:
         raise SomgenError(None, f"unknown pose mode {pose!r}", f"use one of {', '.join(POSE_MODES)}")
-    if steps is not None and steps < 1:
-        raise SomgenError(None, f"steps must be positive, got {steps}", "pass --steps 1 or more")
-    if not sensor_range > 0:
-        raise SomgenError(None, f"sensor range must be positive, got {sensor_range}", "pass a range in metres")
+    steps = None if steps is None else integer(steps, "steps", 1, 10**7)
+    sensor_range = number(sensor_range, "sensor_range (metres)", 0.0, 100.0, lo_open=True)
+    seed = integer(seed, "seed", 0, 2**63 - 1)
     if isinstance(episodes, (str, os.PathLike)):
         source = Path(episodes)
         eps = read_episodes(source)

@@ -9,20 +9,20 @@ exists.
 """
 from __future__ import annotations
 
-import gzip
 import json
 import os
+import zlib
 from pathlib import Path
 from typing import Iterator
 
 from ..errors import SomgenError
+from ..untrusted import read_gzip, regular_file
 
 
 def _load_json_gz(path: Path) -> dict:
     try:
-        with gzip.open(path, "rt", encoding="utf-8") as f:
-            data = json.load(f)
-    except (OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        data = json.loads(read_gzip(path, what="episode file").decode("utf-8"), parse_constant=_no_constant)
+    except (OSError, EOFError, ValueError, UnicodeDecodeError, zlib.error) as exc:
         raise SomgenError(path, f"not a gzip JSON episode file ({exc.__class__.__name__})",
                           "give a .json.gz written by 'somgen episodes'") from None
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
@@ -32,14 +32,31 @@ def _load_json_gz(path: Path) -> dict:
     if bad is not None:
         raise SomgenError(path, f"episode {bad} is not a mapping with an 'info' mapping",
                           "give a .json.gz written by 'somgen episodes'")
+    bad = next((i for i, ep in enumerate(data["episodes"]) if not _paths_ok(ep.get("info") or {})), None)
+    if bad is not None:
+        raise SomgenError(path, f"episode {bad}: info.som_path/manipulated_map_path is not a relative path",
+                          "give a .json.gz written by 'somgen episodes'")
     return data
+
+
+def _no_constant(name: str):
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def relative_path_ok(value) -> bool:
+    """A path joined to the data root: a non-empty string, relative, without ``..`` or NUL."""
+    return (isinstance(value, str) and bool(value) and not os.path.isabs(value) and ".." not in Path(value).parts
+            and "\x00" not in value)
+
+
+def _paths_ok(info: dict) -> bool:
+    """``info`` paths (if present) pass :func:`relative_path_ok`."""
+    return all(info.get(k) is None or relative_path_ok(info[k]) for k in ("som_path", "manipulated_map_path"))
 
 
 def iter_episodes(path: str | os.PathLike) -> Iterator[dict]:
     """Episodes of a split file; if a ``content/`` folder sits beside it, those per-scene files follow."""
-    path = Path(path)
-    if not path.is_file():
-        raise SomgenError(path, "no such episode file", "run 'somgen episodes' first")
+    path = regular_file(path, "episode file", "run 'somgen episodes' first")
     yield from _load_json_gz(path)["episodes"]
     content = path.parent / "content"
     if content.is_dir():

@@ -17,6 +17,7 @@ from typing import Iterator
 from tqdm import tqdm
 
 from ..errors import SomgenError
+from ..validate import integer, number
 from ..som.io import read_attrs
 from . import floor as floor_io
 from .sample import floor_rng, sample_starts, start_mask
@@ -161,7 +162,7 @@ def plan_episodes(split: str, soms: str | os.PathLike, episodes_per_floor: int |
     if not soms.is_dir():
         raise SomgenError(soms, "no such folder", "give the folder of SOMs (<scene>/floor_<k>/som.h5)")
     if episodes_per_floor is not None:
-        check_episodes_per_floor(int(episodes_per_floor))
+        episodes_per_floor = check_episodes_per_floor(integer(episodes_per_floor, "episodes_per_floor", MIN_PER_FLOOR, 10**6))
     if split == "custom":
         plan = _plan_custom(soms, episodes_per_floor)
     else:
@@ -207,8 +208,9 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
     if out.exists() and not overwrite:
         log.info("%s exists, kept (use --overwrite to rewrite it)", out)
         return out
-    if int(seed) < 0:
-        raise SomgenError(None, f"seed {seed} is negative", "give a seed >= 0")
+    seed = integer(seed, "seed", 0, 2**63 - 1)
+    clearance = number(clearance, "clearance (metres)", 0.0, 10.0)
+    time_budget = integer(time_budget, "time_budget (steps)", 1, 10**7)
     use_content = (split == "train" or plan.num_episodes > CONTENT_THRESHOLD) if content is None else bool(content)
     check_layout(out, use_content)
     tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0)

@@ -16,14 +16,15 @@ the episode and the file. Compressed (``np.savez_compressed``) and plain ``.npz`
 from __future__ import annotations
 
 import os
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SomgenError
+from ..untrusted import NpzReader
 
+_KEYS = ("occupancy", "seen", "map", "steps", "occupancy_steps", "seen_steps", "map_steps")
 _TODO = "write it as np.savez(path, occupancy=(H, W) in [0, 1], seen=(H, W) bool) on the episode's SOM grid"
 
 
@@ -102,13 +103,13 @@ def read_prediction(path: str | os.PathLike, shape: tuple[int, int], episode_id:
     """Read and validate ``path`` for an episode whose SOM grid is ``shape``."""
     path = Path(path)
     chk = _Checker(path, episode_id, shape)
-    if not path.is_file():
+    if not path.exists():
         raise chk.fail("no prediction file", "run the agent on this episode, or pass --allow-missing to score it as an empty map")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise chk.fail(f"not a readable .npz file ({exc.__class__.__name__})") from None
+        with NpzReader(path, ".npz file", _TODO) as z:  # only the known keys, each size-checked before reading
+            arrays = {k: z[k] for k in _KEYS if k in z}
+    except SomgenError as exc:
+        raise chk.fail(exc.what, exc.todo) from None
     h, w = chk.shape
     if "occupancy" in arrays:
         occ = chk.binary(arrays["occupancy"], "occupancy", (h, w))

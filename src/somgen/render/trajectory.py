@@ -18,6 +18,7 @@ from ..atomic import atomic_path
 from ..errors import SomgenError
 from ..som.container import SOM
 from ..som.io import read_som
+from ..untrusted import NpzReader
 from .som import EXPLORABLE, OBSTACLE_GREY, UNEXPLORED, crop_box
 
 SEEN_TINT = np.array([170, 205, 245], dtype=np.uint8)
@@ -27,18 +28,12 @@ START = (30, 160, 60)
 END = (0, 0, 0)
 
 
-def _load_npz(src, what: str, keys: tuple[str, ...]) -> Mapping[str, np.ndarray]:
+def _load_npz(src, what: str, keys: tuple[str, ...], optional: tuple[str, ...] = ()) -> Mapping[str, np.ndarray]:
     if isinstance(src, Mapping):
         data = src
     else:
-        path = Path(src)
-        if not path.is_file():
-            raise SomgenError(path, f"no such {what} file", "run 'somgen agent' first")
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError) as exc:
-            raise SomgenError(path, f"not a readable {what} .npz ({exc.__class__.__name__})", "re-run 'somgen agent'") from None
+        with NpzReader(src, f"{what} file", "re-run 'somgen agent'") as z:  # only the keys used, each size-checked
+            data = {k: z[k] for k in (*keys, *optional) if k in z}
     missing = [k for k in keys if k not in data]
     if missing:
         raise SomgenError(None if isinstance(src, Mapping) else src, f"{what} lacks {', '.join(missing)}",
@@ -49,9 +44,10 @@ def _load_npz(src, what: str, keys: tuple[str, ...]) -> Mapping[str, np.ndarray]
 def trajectory_image(som: SOM, trajectory, prediction=None, scale: int = 2, crop: bool = True,
                      show_estimate: bool = True) -> Image.Image:
     """The render as a PIL image (see the module docstring)."""
-    traj = _load_npz(trajectory, "trajectory", ("true_pose",))
+    traj = _load_npz(trajectory, "trajectory", ("true_pose",), ("estimated_pose",))
     true_pose = np.asarray(traj["true_pose"])
-    if true_pose.ndim != 2 or true_pose.shape[1] != 3 or len(true_pose) == 0 or true_pose.dtype.kind not in "fiu":
+    if (true_pose.ndim != 2 or true_pose.shape[1] != 3 or len(true_pose) == 0 or true_pose.dtype.kind not in "fiu"
+            or not np.isfinite(true_pose).all()):
         raise SomgenError(None if isinstance(trajectory, Mapping) else trajectory,
                           f"true_pose is {true_pose.dtype} {true_pose.shape}, expected (T + 1, 3) numbers",
                           "give a file written by 'somgen agent'")
@@ -80,7 +76,7 @@ def trajectory_image(som: SOM, trajectory, prediction=None, scale: int = 2, crop
     width = max(scale, 1)
     if show_estimate and "estimated_pose" in traj:
         est = np.asarray(traj["estimated_pose"], dtype=np.float64)
-        if est.shape != true_pose.shape:
+        if est.shape != true_pose.shape or not np.isfinite(est).all():
             raise SomgenError(None if isinstance(trajectory, Mapping) else trajectory,
                               f"estimated_pose is {est.shape}, true_pose {true_pose.shape}", "give a file written by 'somgen agent'")
         if not np.allclose(est, true_pose):
@@ -98,12 +94,14 @@ def _som_of_trajectory(trajectory, episodes, data_root) -> SOM:
     that :func:`somgen.episodes.io.resolve_data_root` finds for ``episodes``)."""
     import json
 
-    from ..episodes.io import read_episodes, resolve_data_root
+    from ..episodes.io import read_episodes, relative_path_ok, resolve_data_root
 
     traj = _load_npz(trajectory, "trajectory", ("meta",))
     where = None if isinstance(trajectory, Mapping) else trajectory
     try:
         rel = json.loads(str(traj["meta"]))["som_path"]
+        if not relative_path_ok(rel):
+            raise ValueError(rel)
     except (ValueError, KeyError, TypeError):
         raise SomgenError(where, "its meta does not name the episode's som_path",
                           "pass the SOM, or give a trajectory written by 'somgen agent'") from None

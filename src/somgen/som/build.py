@@ -27,7 +27,8 @@ from ..capture.lattice import DEFAULT_HEADINGS, LATTICE_STEP
 from ..capture.raycast import MAX_RAYS_PER_CALL, SceneCaster
 from ..capture.views import CaptureSettings, capture_floor
 from ..errors import SomgenError
-from ..grid import MapGrid
+from ..validate import check_bytes, integer, number
+from ..grid import PRESET_SIZES, MapGrid
 from ..scene.floors import Floor
 from ..scene.load import scene_base
 from ..scene.mesh import LabelledMesh
@@ -39,6 +40,8 @@ from .io import read_attrs, read_som, write_som
 MARGIN = 1.0
 SOM_NAME = "som.h5"
 REPORT_NAME = "build_report.json"
+CELL_BYTES = 6  # per cell and channel while building: votes (uint32 at worst), the uint8 map, its quantised copy
+RAY_BYTES = 64  # per pixel of a capture: ray origin and direction, hit distance, label, lifted point
 
 
 # ---------------------------------------------------------------------------------------- naming
@@ -164,6 +167,11 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
     t0 = time.perf_counter()
     extent = floor_extent(mesh, floor, agent["max_climb"], agent["max_slope_deg"])
     base = MapGrid.fit(*extent, resolution=resolution, margin=MARGIN, size="auto")
+    size = map_size_option(map_size)
+    fixed = {"auto": None, **PRESET_SIZES}.get(size, size) if isinstance(size, str) else size
+    rows, cols = base.shape if fixed is None else (max(base.shape[0], fixed), max(base.shape[1], fixed))
+    check_bytes(rows * cols * (len(mesh.preset) + 1) * CELL_BYTES,
+                f"floor {floor.index}'s {rows} x {cols} map at {resolution:g} m", path)
     nav0 = navigable_mask(mesh, floor, base, **agent)
     try:
         grid, navigable = place_map(base, nav0, map_size)
@@ -271,8 +279,14 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     from ..scene.load import load_scene
 
     t_start = time.perf_counter()
-    if not resolution > 0:
-        raise SomgenError(None, f"--resolution {resolution} is not a positive cell size", "give e.g. --resolution 0.05")
+    resolution = number(resolution, "resolution (cell size in metres)", 0.001, 10.0)
+    camera_height = number(camera_height, "camera_height", 0.0, 20.0, lo_open=True)
+    hfov = number(hfov, "hfov", 0.0, 180.0, lo_open=True, hi_open=True)
+    max_depth = number(max_depth, "max_depth", 0.0, 1000.0, lo_open=True)
+    h_max, agent_height = number(h_max, "h_max", 0.0, 20.0, lo_open=True), number(agent_height, "agent_height", 0.0, 20.0, lo_open=True)
+    agent_radius = number(agent_radius, "agent_radius", 0.0, 5.0)
+    width, height = integer(width, "image width", 1, 8192), integer(height, "image height", 1, 8192)
+    check_bytes(width * height * RAY_BYTES, f"a {width} x {height} capture")
     map_size = map_size_option(map_size)
     try:
         settings = CaptureSettings(lattice_step=lattice_step, headings=tuple(headings), camera_height=camera_height,

@@ -5,17 +5,21 @@ the attributes of DESIGN.md, and for variants a JSON dataset ``ops`` and an int8
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
+from typing import Iterator
 
 import h5py
 import numpy as np
 
-from ..atomic import atomic_path
+from ..atomic import write_bytes_atomic
 from ..errors import SomgenError
 from ..grid import MapGrid
 from ..presets import ClassSpec, Preset
+from ..untrusted import check_hdf5, regular_file
+from ..validate import check_bytes, number
 from ..windows import nonzero_window
 from .container import SOM, VariantInfo
 
@@ -26,6 +30,7 @@ _CORE_ATTRS = ("format", "format_version", "preset", "class_names", "class_actio
                "resolution", "origin_xz", "somgen_version")
 _VARIANT_ATTRS = ("variant_index", "seed", "original")
 _STR = h5py.string_dtype("utf-8")
+_MEM_TODO = "give a SOM of a sensible size, or raise --max-memory if it is genuine"
 
 
 def _attr_value(value):
@@ -62,37 +67,45 @@ def write_som(path: str | os.PathLike, som: SOM) -> Path:
 
     path = Path(path)
     h, w, c1 = som.data.shape
-    with atomic_path(path, suffix=".h5.tmp") as tmp:
-        with h5py.File(tmp, "w", libver=("earliest", "v110"), track_order=False) as f:
-            _dataset(f, "som", som.data, (min(CHUNK, h), min(CHUNK, w), c1))
-            _dataset(f, "navigable", som.navigable.astype(bool), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
-            attrs = {
-                "format": FORMAT,
-                "format_version": np.int64(FORMAT_VERSION),
-                "preset": som.preset.name,
-                "class_names": som.preset.names,
-                "class_actions": som.preset.actions,
-                "class_colors": som.preset.colors,
-                "resolution": np.float64(som.grid.resolution),
-                "origin_xz": np.array([som.grid.origin_x, som.grid.origin_z], dtype=np.float64),
-                "somgen_version": __version__,
-            }
-            for key in sorted(som.meta):
-                if key not in attrs and som.meta[key] is not None:
-                    attrs[key] = som.meta[key]
-            if som.variant is not None:
-                v = som.variant
-                attrs.update(variant_index=np.int64(v.variant_index), seed=np.int64(v.seed), original=v.original)
-                f.create_dataset("ops", data=json.dumps(v.ops, sort_keys=True, separators=(",", ":")), dtype=_STR,
-                                 track_times=False)
-                _dataset(f, "diff", v.diff.astype(np.int8), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
-            for key in attrs:
-                f.attrs[key] = _attr_value(attrs[key])
+    # Built in memory (same bytes as on disk), so a full disk fails in a plain Python write, never inside HDF5.
+    with h5py.File(f"{path.name}.mem", "w", driver="core", backing_store=False, libver=("earliest", "v110"),
+                   track_order=False) as f:
+        _dataset(f, "som", som.data, (min(CHUNK, h), min(CHUNK, w), c1))
+        _dataset(f, "navigable", som.navigable.astype(bool), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
+        attrs = {
+            "format": FORMAT,
+            "format_version": np.int64(FORMAT_VERSION),
+            "preset": som.preset.name,
+            "class_names": som.preset.names,
+            "class_actions": som.preset.actions,
+            "class_colors": som.preset.colors,
+            "resolution": np.float64(som.grid.resolution),
+            "origin_xz": np.array([som.grid.origin_x, som.grid.origin_z], dtype=np.float64),
+            "somgen_version": __version__,
+        }
+        for key in sorted(som.meta):
+            if key not in attrs and som.meta[key] is not None:
+                attrs[key] = som.meta[key]
+        if som.variant is not None:
+            v = som.variant
+            attrs.update(variant_index=np.int64(v.variant_index), seed=np.int64(v.seed), original=v.original)
+            f.create_dataset("ops", data=json.dumps(v.ops, sort_keys=True, separators=(",", ":")), dtype=_STR,
+                             track_times=False)
+            _dataset(f, "diff", v.diff.astype(np.int8), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
+        for key in attrs:
+            f.attrs[key] = _attr_value(attrs[key])
+        f.flush()
+        image = f.id.get_file_image()
+    write_bytes_atomic(path, image)
     return path
 
 
+_TODO = "rebuild it with 'somgen build-som' (or 'somgen manipulate' for a variant)"
+MAX_CELLS = 100_000  # a side of a map: 5 km at 5 cm
+
+
 def _bad(path, what: str) -> SomgenError:
-    return SomgenError(path, what, "rebuild it with 'somgen build-som' (or 'somgen manipulate' for a variant)")
+    return SomgenError(path, what, _TODO)
 
 
 def _decode(value):
@@ -111,14 +124,41 @@ def read_attrs(path: str | os.PathLike) -> dict:
         return _check(f, path)
 
 
-def _open(path) -> h5py.File:
-    p = Path(path)
-    if not p.exists():
-        raise SomgenError(p, "no such file", "check the path")
+@contextlib.contextmanager
+def _open(path) -> Iterator[h5py.File]:
+    """The open file, refused unless regular and self-contained; HDF5 failures inside become SomgenErrors."""
+    p = regular_file(path, "file", "check the path")
     try:
-        return h5py.File(p, "r")
-    except OSError:
+        f = h5py.File(p, "r")
+    except (OSError, ValueError):
         raise _bad(p, "not a readable HDF5 SOM file (truncated or damaged?)") from None
+    with f:
+        check_hdf5(f, p)
+        try:
+            yield f
+        except (OSError, KeyError, RuntimeError, TypeError) as exc:
+            raise _bad(p, f"damaged HDF5 content ({exc.__class__.__name__}: {str(exc)[:120]})") from None
+
+
+def _check_grid_attrs(attrs: dict, path) -> None:
+    """Resolution, origin and class fields of the attributes: types, lengths, finite, in range."""
+    number(attrs["resolution"] if not isinstance(attrs["resolution"], str) else None, "attribute resolution",
+           0.0, 10.0, lo_open=True, path=path, todo=_TODO)
+    origin = attrs["origin_xz"]
+    if not isinstance(origin, np.ndarray) or origin.shape != (2,) or origin.dtype.kind not in "fiu":
+        raise _bad(path, f"attribute origin_xz is {origin!r}, expected two numbers")
+    for v in origin:
+        number(v, "attribute origin_xz", -1e7, 1e7, path=path, todo=_TODO)
+    for key in ("class_names", "class_actions"):
+        value = attrs[key]
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            raise _bad(path, f"attribute {key} is {str(value)[:60]!r}, expected a list of names")
+    colors = attrs["class_colors"]
+    if (not isinstance(colors, np.ndarray) or colors.dtype.kind not in "iu" or colors.ndim != 2
+            or (colors.size and (colors.min() < 0 or colors.max() > 255))):
+        raise _bad(path, f"attribute class_colors is {str(colors)[:60]!r}, expected (classes, 3) integers in [0, 255]")
+    if not isinstance(attrs["preset"], str):
+        raise _bad(path, "attribute preset is not a name")
 
 
 def _check(f: h5py.File, path) -> dict:
@@ -133,6 +173,7 @@ def _check(f: h5py.File, path) -> dict:
     missing = [k for k in _CORE_ATTRS if k not in attrs]
     if missing:
         raise _bad(path, f"missing attributes {', '.join(missing)}")
+    _check_grid_attrs(attrs, path)
     for name in ("som", "navigable"):
         if name not in f or not isinstance(f[name], h5py.Dataset):
             raise _bad(path, f"missing dataset '{name}'")
@@ -151,6 +192,8 @@ def _check(f: h5py.File, path) -> dict:
         if f["diff"].shape != som_ds.shape[:2] or f["diff"].dtype != np.int8:
             raise _bad(path, f"dataset 'diff' is {f['diff'].dtype} {f['diff'].shape}, expected int8 {som_ds.shape[:2]}")
     attrs["shape"] = tuple(int(v) for v in som_ds.shape)
+    if min(attrs["shape"][:2]) < 1 or max(attrs["shape"][:2]) > MAX_CELLS:
+        raise _bad(path, f"dataset 'som' is {attrs['shape'][0]} x {attrs['shape'][1]} cells, expected 1 to {MAX_CELLS} a side")
     return attrs
 
 
@@ -164,6 +207,7 @@ def read_variant_diff(path: str | os.PathLike) -> tuple[dict, np.ndarray]:
         attrs = _check(f, path)
         if "variant_index" not in attrs:
             raise SomgenError(path, "is a SOM, not a manipulated variant", "give a variant_XX.h5 written by 'somgen manipulate'")
+        check_bytes(f["diff"].size, f"dataset 'diff' {attrs['shape'][:2]}", path, _MEM_TODO)
         try:
             diff = f["diff"][()]
         except (OSError, ValueError) as exc:
@@ -189,6 +233,7 @@ def read_som(path: str | os.PathLike) -> SOM:
     """Read and validate a SOM or variant file; raises :class:`SomgenError` naming the file if it is not one."""
     with _open(path) as f:
         attrs = _check(f, path)
+        check_bytes(f["som"].size * 2.2, f"dataset 'som' {attrs['shape']}", path, _MEM_TODO)
         try:
             data = f["som"][()]
             navigable = f["navigable"][()]
@@ -196,14 +241,23 @@ def read_som(path: str | os.PathLike) -> SOM:
             if "variant_index" in attrs:
                 ops_raw = f["ops"][()]
                 ops = json.loads(ops_raw.decode("utf-8") if isinstance(ops_raw, bytes) else ops_raw)
+                if not isinstance(ops, list):
+                    raise ValueError("ops is not a list")
                 variant = VariantInfo(int(attrs["variant_index"]), int(attrs["seed"]), str(attrs["original"]),
                                       ops, f["diff"][()])
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, TypeError, KeyError) as exc:
             raise _bad(path, f"cannot read its data ({exc.__class__.__name__}; truncated?)") from None
     grid = grid_from_attrs(attrs)
     skip = set(_CORE_ATTRS) | set(_VARIANT_ATTRS) | {"shape"}
     meta = {k: v for k, v in attrs.items() if k not in skip}
     for k in ("capture",):
         if isinstance(meta.get(k), str):
-            meta[k] = json.loads(meta[k])
-    return SOM(data, navigable, grid, _preset_from_attrs(attrs), meta, variant)
+            try:
+                meta[k] = json.loads(meta[k])
+            except ValueError:
+                raise _bad(path, f"attribute {k} is not JSON") from None
+    try:
+        preset = _preset_from_attrs(attrs)
+    except (ValueError, TypeError) as exc:
+        raise _bad(path, f"class attributes do not form a preset ({exc})") from None
+    return SOM(data, navigable, grid, preset, meta, variant)

@@ -369,7 +369,7 @@ def test_map_size_and_cli_options():
     assert [scene_name(p) for p in ("a/x.semantic.glb", "x_semantic.ply", "x.SEMANTIC.TXT", "x.glb")] == ["x"] * 4
 
 
-@pytest.mark.parametrize("kwargs, what", [({"resolution": 0.0}, "--resolution"), ({"map_size": "huge"}, "--map-size"),
+@pytest.mark.parametrize("kwargs, what", [({"resolution": 0.0}, "resolution .* out of range"), ({"map_size": "huge"}, "--map-size"),
                                           ({"h_max": 0.1}, "h_obstacle <= h_max"), ({"lattice_step": 0.0}, "lattice"),
                                           ({"max_depth": -1.0}, "max_depth")])
 def test_bad_settings_fail_before_the_scene_is_read(tmp_path, kwargs, what):

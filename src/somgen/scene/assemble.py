@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import SomgenError
 from ..labels import LabelMapper
+from ..untrusted import regular_file
 from .mesh import LabelledMesh, Level, z_up_to_y_up
 
 #: What :func:`assemble` says was looked for when a scene has no usable label.
@@ -36,13 +37,8 @@ def to_world(vertices: np.ndarray, up: str) -> np.ndarray:
 
 
 def require_file(path: str | os.PathLike, what: str = "scene file") -> Path:
-    """``path`` as a Path, or a SomgenError naming it when it is not a readable file."""
-    p = Path(path)
-    if not p.exists():
-        raise SomgenError(p, f"no such {what}", "check the path")
-    if not p.is_file():
-        raise SomgenError(p, f"{what} is not a file", "give the path of a file")
-    return p
+    """``path`` as a Path, or a SomgenError naming it when it is not a regular file (FIFOs and devices too)."""
+    return regular_file(path, what, "check the path")
 
 
 @dataclass

@@ -27,12 +27,15 @@ import math
 import os
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import SomgenError
 from .assemble import require_file
 from .mesh import LabelledMesh, Level
 from .replica import INFO_NAME, PLY_NAME as REPLICA_PLY, info_beside, replica_scene_dir
 
 UP_AXES = ("y", "z")
+MAX_COORD = 1e5  # metres: a scene beyond 100 km of its origin is damaged or not in metres
 
 
 def _lower(p: Path) -> str:
@@ -200,6 +203,9 @@ def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = No
     if p.is_dir():
         p = _from_folder(p)
     mesh = _dispatch(p, Path(semantics) if semantics is not None else None, preset, labels, up)
+    if len(mesh.vertices) and not (np.abs(mesh.vertices) <= MAX_COORD).all():  # NaN and inf fail too
+        raise SomgenError(p, f"vertex coordinates are not finite numbers within {MAX_COORD:g} m",
+                          "fix the scene file (damaged, or not in metres?)")
     sidecar = levels_sidecar(p)
     if sidecar is not None:
         mesh.levels = read_levels_json(sidecar)

@@ -18,6 +18,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from ..errors import SomgenError
+from ..untrusted import confined, read_zip_member
+from ..validate import max_memory
 from .sh3d_obj import GREY, ModelPart, read_obj, sibling_reader
 from .sh3d_parse import Sh3dHome, Sh3dPiece
 
@@ -72,22 +75,26 @@ class ModelLibrary:
             self._archive.close()
 
     def _reader(self, model: str) -> Callable[[str], bytes | None] | None:
-        """A function reading paths relative to where ``model`` was found, or None if it is nowhere."""
+        """A function reading paths relative to where ``model`` was found, or None if it is nowhere.
+
+        Paths stay inside the archive or the folder the model was found in (symlinks resolved first):
+        a ``model``, texture or ``mtllib`` that points elsewhere reads as missing.
+        """
         if model in self._names:
-            return lambda name: self._archive.read(name) if name in self._names else None
+            return lambda name: read_zip_member(self._archive, name, self.home.archive) if name in self._names else None
         for folder in self.folders:
-            if (folder / model).is_file():
-                return lambda name, folder=folder: (folder / name).read_bytes() if (folder / name).is_file() else None
+            if confined([folder], model) is not None:
+                return lambda name, folder=folder: _read_confined(folder, name)
         return None
 
     def _file_key(self, model: str) -> tuple[str, int, int] | None:
         if model in self._names:
             return None
         for folder in self.folders:
-            path = folder / model
-            if path.is_file():
+            path = confined([folder], model)
+            if path is not None:
                 st = path.stat()
-                return (str(path.resolve()), st.st_mtime_ns, st.st_size)
+                return (str(path), st.st_mtime_ns, st.st_size)
         return None
 
     def _load(self, model: str) -> list[ModelPart] | None:
@@ -121,6 +128,16 @@ class ModelLibrary:
                 parts = None
             self._cache[model] = parts or None
         return self._cache[model]
+
+
+def _read_confined(folder: Path, name: str) -> bytes | None:
+    """The bytes of ``folder/name`` if it is a regular file inside ``folder`` (under the size limit), else None."""
+    path = confined([folder], name)
+    if path is None:
+        return None
+    if path.stat().st_size > max_memory() // 4:
+        raise SomgenError(path, "model file is larger than the memory limit allows", "raise --max-memory if it is genuine")
+    return path.read_bytes()
 
 
 def _rot_x(t: float) -> np.ndarray:

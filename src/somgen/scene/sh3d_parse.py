@@ -11,12 +11,17 @@ from __future__ import annotations
 import os
 import xml.etree.ElementTree as ET
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from defusedxml import DefusedXmlException
+from defusedxml.ElementTree import fromstring as defused_fromstring
 
 from ..errors import SomgenError
+from ..untrusted import read_zip_member, regular_file
+from ..validate import max_memory
 
 _TODO = "give a Home.xml or .sh3d"
 _PIECE_TAGS = {"pieceOfFurniture", "doorOrWindow", "light"}
@@ -106,14 +111,20 @@ class Sh3dHome:
     archive: Path | None = None
 
 
+MAX_COORD = 1e7  # centimetres (100 km): anything beyond is not a home
+
+
 def _f(e: ET.Element, key: str, default: float | None = None) -> float | None:
     v = e.get(key)
     if v is None:
         return default
     try:
-        return float(v)
+        x = float(v)
     except ValueError:
         raise ValueError(f"<{e.tag}> {key}={v!r} is not a number") from None
+    if not abs(x) <= MAX_COORD:  # also NaN
+        raise ValueError(f"<{e.tag}> {key}={v!r} is not a finite number within {MAX_COORD:g}")
+    return x
 
 
 def _req(e: ET.Element, key: str) -> float:
@@ -158,9 +169,11 @@ def _walk_furniture(parent: ET.Element, groups: tuple[str, ...], level: str | No
 def parse_home_xml(data: bytes, source: Path, archive: Path | None = None) -> Sh3dHome:
     """Parse the bytes of a ``Home.xml``; raise :class:`SomgenError` if it is not a Sweet Home 3D home."""
     try:
-        root = ET.fromstring(data)
+        root = defused_fromstring(data)  # no entity expansion, no external entities or DTDs fetched
     except ET.ParseError as exc:
         raise SomgenError(source, f"not a Sweet Home 3D home (XML error: {exc})", _TODO) from None
+    except DefusedXmlException as exc:
+        raise SomgenError(source, f"refused XML ({exc.__class__.__name__}: entities or DTDs are not allowed)", _TODO) from None
     if root.tag != "home":
         raise SomgenError(source, f"not a Sweet Home 3D home (root element <{root.tag}>, expected <home>)", _TODO)
     try:
@@ -200,13 +213,17 @@ def _parse_root(root: ET.Element, source: Path, archive: Path | None) -> Sh3dHom
 
 def read_home(path: str | os.PathLike) -> Sh3dHome:
     """Read a ``Home.xml`` file or a ``.sh3d`` archive (a zip holding ``Home.xml``)."""
-    p = Path(path)
-    if not p.is_file():
-        raise SomgenError(p, "no such file", _TODO)
+    p = regular_file(path, "file", _TODO)
     if zipfile.is_zipfile(p):
-        with zipfile.ZipFile(p) as z:
-            if "Home.xml" not in z.namelist():
-                raise SomgenError(p, "not a Sweet Home 3D home (archive without Home.xml; saved by Sweet Home 3D < 5.3?)",
-                                  "re-save it with Sweet Home 3D 5.3 or later, or give its Home.xml")
-            return parse_home_xml(z.read("Home.xml"), p, archive=p)
+        try:
+            with zipfile.ZipFile(p) as z:
+                if "Home.xml" not in z.namelist():
+                    raise SomgenError(p, "not a Sweet Home 3D home (archive without Home.xml; saved by Sweet Home 3D < 5.3?)",
+                                      "re-save it with Sweet Home 3D 5.3 or later, or give its Home.xml")
+                data = read_zip_member(z, "Home.xml", p)
+        except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError) as exc:
+            raise SomgenError(p, f"damaged .sh3d archive ({exc.__class__.__name__})", _TODO) from None
+        return parse_home_xml(data, p, archive=p)
+    if p.stat().st_size > max_memory() // 4:
+        raise SomgenError(p, "Home.xml is larger than the memory limit allows", "raise --max-memory if it is genuine")
     return parse_home_xml(p.read_bytes(), p)

@@ -94,8 +94,8 @@ def render(ctx: Context, file: str, out: str, no_crop: bool, navigable: bool, tr
 @cli.command()
 @click.option("--out", "-o", default="demo-out", show_default=True, type=click.Path(file_okay=False), help="Output folder.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(0, 2**63 - 1), help="Seed of the house, the variants, the episodes and the agents.")
-@click.option("--episodes-per-floor", default=10, show_default=True, type=click.IntRange(10, 10**6), help="Episodes per floor (a multiple of 10).")
-@click.option("--steps", type=click.IntRange(1, 10**7), default=None, help="Agent steps per episode [default: the episodes' time budget, 1000].")
+@click.option("--episodes-per-floor", default=10, show_default=True, help="Episodes per floor (a multiple of 10).")
+@click.option("--steps", type=int, default=None, help="Agent steps per episode [default: the episodes' time budget, 1000].")
 @click.option("--jobs", "-j", default=1, show_default=True, type=click.IntRange(1, 1024), help="Worker processes.")
 @pass_ctx
 def demo(ctx: Context, out: str, seed: int, episodes_per_floor: int, steps: int | None, jobs: int) -> None:
@@ -219,8 +219,8 @@ def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None
               help="Seed; each variant's stream comes from (seed, scene, floor, variant).")
 @click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
               help="Write under OUT/<scene>/<floor>/ instead of beside each som.h5.")
-@click.option("--tau", type=FiniteFloat(0.0, 1.0, lo_open=True), default=0.5, show_default=True, help="Objects are components of p_c >= tau.")
-@click.option("--min-area", type=click.IntRange(1, 10**8), default=16, show_default=True, help="Smallest object, in cells.")
+@click.option("--tau", type=float, default=0.5, show_default=True, help="Objects are components of p_c >= tau.")
+@click.option("--min-area", type=int, default=16, show_default=True, help="Smallest object, in cells.")
 @click.option("--config", "config", type=click.Path(dir_okay=False),
               help="YAML/JSON with 'rates' and 'placement' settings (docs/manipulate.md).")
 @click.option("--jobs", "-j", type=click.IntRange(1, 1024), default=1, show_default=True, help="Worker processes over floors and variants.")
@@ -311,6 +311,12 @@ def main(argv: list[str] | None = None) -> None:
         click.echo("somgen: aborted", err=True)
         sys.exit(130)
     except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.UsageError as exc:
+        if debug:
+            raise
+        command = exc.ctx.command_path if exc.ctx is not None else "somgen"
+        click.echo(f"somgen: error: {exc.format_message().rstrip('.')}; see '{command} --help'", err=True)
         sys.exit(exc.exit_code)
     except click.ClickException as exc:
         exc.show()

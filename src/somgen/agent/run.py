@@ -219,10 +219,16 @@ def _run_one(task: dict) -> str:
     return ep["episode_id"]
 
 
+MAX_STEPS = 10**7  # an episode's steps: the trajectory alone is 24 bytes a step
+
+
 @lru_cache(maxsize=256)
 def _check_pair(som_path: str, variant_path: str) -> None:
     """The outdated map must be a SOM file on the same grid as the ground truth (attributes only)."""
     a, b = read_attrs(som_path), read_attrs(variant_path)
+    if "variant_index" not in b or Path(som_path).resolve() == Path(variant_path).resolve():
+        raise SomgenError(variant_path, "info.manipulated_map_path is not a manipulated variant (it is a SOM)",
+                          "give a variant_XX.h5 made from the episode's SOM by 'somgen manipulate'")
     if grid_from_attrs(a) != grid_from_attrs(b):  # the same test as world_from_soms
         raise SomgenError(variant_path, f"grid {b['shape'][:2]} at {list(b['origin_xz'])} differs from its SOM's "
                           f"{a['shape'][:2]} at {list(a['origin_xz'])}", "give a variant made from this SOM by 'somgen manipulate'")
@@ -249,7 +255,7 @@ def _check_episode(ep: dict, root: Path, source) -> None:
         if not (isinstance(value, list) and len(value) == n and all(_is_number(v) for v in value)):
             raise SomgenError(source, f"episode {eid} has no valid {key}", "write episodes with 'somgen episodes'")
     budget = info.get("time_budget", DEFAULT_BUDGET)
-    if not (_is_number(budget) and budget >= 1):
+    if not (_is_number(budget) and 1 <= budget <= MAX_STEPS):
         raise SomgenError(source, f"episode {eid} has info.time_budget {budget!r}, not a positive number of steps",
                           "write episodes with 'somgen episodes --time-budget'")
 
@@ -279,7 +285,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         raise SomgenError(None, f"unknown policy {policy!r}", f"use one of {', '.join(POLICIES)}")
     if pose not in POSE_MODES:
         raise SomgenError(None, f"unknown pose mode {pose!r}", f"use one of {', '.join(POSE_MODES)}")
-    steps = None if steps is None else integer(steps, "steps", 1, 10**7)
+    steps = None if steps is None else integer(steps, "steps", 1, MAX_STEPS)
     sensor_range = number(sensor_range, "sensor_range (metres)", 0.0, 100.0, lo_open=True)
     seed = integer(seed, "seed", 0, 2**63 - 1)
     if isinstance(episodes, (str, os.PathLike)):

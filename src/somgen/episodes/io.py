@@ -23,7 +23,7 @@ def _load_json_gz(path: Path) -> dict:
     try:
         data = json.loads(read_gzip(path, what="episode file").decode("utf-8"), parse_constant=_no_constant)
     except (OSError, EOFError, ValueError, UnicodeDecodeError, zlib.error) as exc:
-        raise SomgenError(path, f"not a gzip JSON episode file ({exc.__class__.__name__})",
+        raise SomgenError(path, f"not a gzip JSON episode file ({exc.__class__.__name__}: {str(exc)[:80]})",
                           "give a .json.gz written by 'somgen episodes'") from None
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
         raise SomgenError(path, "has no 'episodes' list", "give a .json.gz written by 'somgen episodes'")

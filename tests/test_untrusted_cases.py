@@ -181,6 +181,12 @@ def _build(ws, d, *opts):
     return ["build-som", ws["glb"], "--out", d / "soms", "--headings", "0", "--image-size", "8x8", *opts]
 
 
+def _put(path: Path, data: bytes | str) -> Path:
+    """Write ``data`` to ``path`` and return the path."""
+    path.write_bytes(data if isinstance(data, bytes) else data.encode())
+    return path
+
+
 def _fifo(d: Path) -> Path:
     p = d / "fifo"
     os.mkfifo(p)
@@ -265,11 +271,11 @@ SOM_FILES: list[tuple[str, Callable[[Path, dict], Path], str]] = [
     ("a folder", lambda d, ws: d, ""),
     ("a FIFO", lambda d, ws: _fifo(d), "FIFO"),
     ("a device", _dev, "device"),
-    ("empty", lambda d, ws: (d / "e.h5").write_bytes(b"") or d / "e.h5", "not a readable HDF5"),
-    ("truncated", lambda d, ws: (d / "t.h5").write_bytes(ws["som"].read_bytes()[:3000]) or d / "t.h5", "h5"),
-    ("random bytes", lambda d, ws: (d / "r.h5").write_bytes(np.random.default_rng(0).bytes(5000)) or d / "r.h5", "HDF5"),
-    ("text", lambda d, ws: (d / "x.h5").write_text("hello") or d / "x.h5", "HDF5"),
-    ("bit flips", lambda d, ws: (d / "f.h5").write_bytes(flip_bits(ws["som"].read_bytes(), list(range(0, 20000, 997)))) or d / "f.h5", "h5"),
+    ("empty", lambda d, ws: _put(d / "e.h5", b""), "not a readable HDF5"),
+    ("truncated", lambda d, ws: _put(d / "t.h5", ws["som"].read_bytes()[:3000]), "h5"),
+    ("random bytes", lambda d, ws: _put(d / "r.h5", np.random.default_rng(0).bytes(5000)), "HDF5"),
+    ("text", lambda d, ws: _put(d / "x.h5", "hello"), "HDF5"),
+    ("bit flips", lambda d, ws: _put(d / "f.h5", flip_bits(ws["som"].read_bytes(), list(range(0, 20000, 997)))), "h5"),
     ("format attribute", lambda d, ws: _som_file(d, ws, format="other"), "not a somgen SOM"),
     ("format version 2", lambda d, ws: _som_file(d, ws, format_version=2), "version 2"),
     ("no resolution", lambda d, ws: _som_file(d, ws, resolution=None), "missing attributes resolution"),
@@ -359,6 +365,10 @@ EPISODES: list[tuple[str, dict, str]] = [
 ]
 
 
+#: Fields only the agent reads (evaluate ignores the start and the budget, so they are no error there).
+AGENT_ONLY = ("time_budget 1e12", "time_budget negative", "start of length 2", "start text", "rotation wrong")
+
+
 def _episode_case(cmd: str, label: str, spec: dict, match: str) -> Case:
     def build(d, ws):
         raw = spec.get("raw")
@@ -375,7 +385,8 @@ def _episode_case(cmd: str, label: str, spec: dict, match: str) -> Case:
 
 
 def _episode_cases() -> list[Case]:
-    cases = [_episode_case(cmd, label, spec, match) for label, spec, match in EPISODES for cmd in ("agent", "evaluate")]
+    cases = [_episode_case(cmd, label, spec, match) for label, spec, match in EPISODES for cmd in ("agent", "evaluate")
+             if cmd == "agent" or label not in AGENT_ONLY]
     for cmd in ("agent", "evaluate"):
         cases.append(Case(f"{cmd}: episodes missing", lambda d, ws, cmd=cmd: [cmd, "--episodes", d / "no.json.gz", "--out", d / "o"]
                           + (["--policy", "random"] if cmd == "agent" else []), "no such episode file"))
@@ -419,7 +430,7 @@ def _obj_pred(d, ws):
 
 def _trajectory_cases() -> list[Case]:
     T = [
-        ("not a zip", lambda d, ws: (d / "t.npz").write_bytes(b"nope") or ["render", ws["som"], "--trajectory", d / "t.npz", "--out", d / "t.png"], "not a readable"),
+        ("not a zip", lambda d, ws: ["render", ws["som"], "--trajectory", _put(d / "t.npz", b"nope"), "--out", d / "t.png"], "not a readable"),
         ("no true_pose", lambda d, ws: _traj(d, ws, other=np.zeros(3)), "true_pose"),
         ("true_pose NaN", lambda d, ws: _traj(d, ws, true_pose=np.full((4, 3), np.nan)), "true_pose"),
         ("true_pose inf", lambda d, ws: _traj(d, ws, true_pose=np.array([[0, 0, 0], [np.inf, 0, 0]])), "true_pose"),
@@ -472,8 +483,8 @@ def _home_cases() -> list[Case]:
         ("wall 1e300", lambda d, ws: _home(d, ws, home_text(walls=WALLS.replace("xStart='400'", "xStart='1e300'"))), "not a finite number"),
         ("wall text", lambda d, ws: _home(d, ws, home_text(walls=WALLS.replace("xStart='400'", "xStart='far'"))), "not a number"),
         (".sh3d without Home.xml", lambda d, ws: _sh3d(d, ws, {"Other.xml": b"<home/>"}), "without Home.xml"),
-        (".sh3d damaged", lambda d, ws: (d / "h.sh3d").write_bytes(b"PK\x03\x04" + b"\0" * 100) or
-         ["import-sweethome3d", d / "h.sh3d", "--out", d / "o.glb"], "XML error"),
+        (".sh3d damaged", lambda d, ws: ["import-sweethome3d", _put(d / "h.sh3d", b"PK\x03\x04" + b"\0" * 100), "--out", d / "o.glb"],
+         "XML error"),
         (".sh3d zip bomb", lambda d, ws: (zip_bomb(d / "h.sh3d", "Home.xml", 20 << 20, b"<home>"),
                                           ["import-sweethome3d", d / "h.sh3d", "--out", d / "o.glb"])[1], "limit"),
         ("out is a folder", lambda d, ws: _home(d, ws)[:3] + [d], ""),
@@ -525,7 +536,7 @@ def _os_cases() -> list[Case]:
         cases.append(Case(f"{cmd}: read-only output folder", lambda d, ws, make=make: make(d, ws, d / "ro"), "read-only",
                           readonly="ro"))
         cases.append(Case(f"{cmd}: full disk", lambda d, ws, make=make: make(d, ws, d / "full"), "no space left", full="full"))
-        cases.append(Case(f"{cmd}: output under a file", lambda d, ws, make=make: ((d / "f").write_text("x"), make(d, ws, d / "f" / "x"))[1], ""))
+        cases.append(Case(f"{cmd}: output under a file", lambda d, ws, make=make: make(d, ws, _put(d / "f", "x") / "x"), ""))
     return cases
 
 

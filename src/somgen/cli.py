@@ -14,7 +14,7 @@ import click
 
 from . import __version__
 from .translate import as_somgen_error
-from .validate import ByteSize, FiniteFloat, set_max_memory
+from .validate import ByteSize, FiniteFloat, memory_limit_scope, set_max_memory
 
 log = logging.getLogger("somgen")
 
@@ -306,7 +306,8 @@ def main(argv: list[str] | None = None) -> None:
     line and exit status 1 (:mod:`somgen.translate`); ``--debug`` keeps the traceback."""
     debug = "--debug" in (argv if argv is not None else sys.argv[1:])
     try:
-        cli.main(args=argv, prog_name="somgen", standalone_mode=False)
+        with memory_limit_scope():
+            cli.main(args=argv, prog_name="somgen", standalone_mode=False)
     except click.exceptions.Abort:
         click.echo("somgen: aborted", err=True)
         sys.exit(130)

@@ -7,10 +7,11 @@ or by default half of the machine's RAM) and refuses with both figures in the me
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
-from typing import Any
+from typing import Any, Iterator
 
 import click
 
@@ -108,6 +109,21 @@ def set_max_memory(limit: int | str | None) -> None:
         os.environ.pop("SOMGEN_MAX_MEMORY", None)
     else:
         os.environ["SOMGEN_MAX_MEMORY"] = str(_limit)
+
+
+@contextlib.contextmanager
+def memory_limit_scope() -> Iterator[None]:
+    """Restore the limit (and ``$SOMGEN_MAX_MEMORY``) on exit: for in-process runs of the CLI."""
+    global _limit
+    saved = (_limit, os.environ.get("SOMGEN_MAX_MEMORY"))
+    try:
+        yield
+    finally:
+        _limit = saved[0]
+        if saved[1] is None:
+            os.environ.pop("SOMGEN_MAX_MEMORY", None)
+        else:
+            os.environ["SOMGEN_MAX_MEMORY"] = saved[1]
 
 
 def human_bytes(n: float) -> str:

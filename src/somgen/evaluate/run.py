@@ -11,6 +11,7 @@ import hashlib
 import json
 import logging
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,6 +42,9 @@ class EpisodeRef:
     variant_path: str
 
 
+_SAFE_ID = re.compile(r"^[A-Za-z0-9._+-]+$")  # as the agent's: PRED_DIR/<episode_id>.npz stays in PRED_DIR
+
+
 def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list[EpisodeRef]:
     refs, seen_ids = [], set()
     for i, ep in enumerate(episodes):
@@ -49,6 +53,9 @@ def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list
         missing = [k for k in ("som_path", "manipulated_map_path") if not info.get(k)]
         if not eid or missing:
             raise SomgenError(episodes_file, f"episode {eid or i} lacks {'episode_id' if not eid else 'info.' + missing[0]}",
+                              "write episodes with 'somgen episodes'")
+        if not _SAFE_ID.match(eid) or eid in (".", ".."):
+            raise SomgenError(episodes_file, f"episode id {eid!r} is not a plain name usable as a file name",
                               "write episodes with 'somgen episodes'")
         if eid in seen_ids:
             raise SomgenError(episodes_file, f"episode_id {eid} appears twice, so predictions/<episode_id>.npz is ambiguous",

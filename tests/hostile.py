@@ -18,7 +18,6 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-
 from sh3d_helpers import MARKER_OBJ, WALLS
 
 #: A one-room home whose only model is ``test/marker.obj`` beside it.
@@ -153,12 +152,12 @@ def npz_with_header(path: Path, members: dict[str, np.ndarray], key: str, shape:
 
 
 def zip_bomb(path: Path, member: str, nbytes: int, prefix: bytes = b"") -> Path:
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=9) as z:
-        with z.open(member, "w", force_zip64=True) as f:
-            f.write(prefix)
-            block = b" " * (1 << 20)
-            for _ in range(nbytes // len(block) + 1):
-                f.write(block)
+    block = b" " * (1 << 20)
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=9) as z, \
+            z.open(member, "w", force_zip64=True) as f:
+        f.write(prefix)
+        for _ in range(nbytes // len(block) + 1):
+            f.write(block)
     return path
 
 

@@ -17,12 +17,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
-
 from boxscenes import room_boxes, write_glb
 from hostile import home_text
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from sh3d_helpers import MARKER_OBJ
 from somfactory import box_som, variant_of
+
 from somgen import write_som
 from somgen.errors import SomgenError
 from somgen.translate import as_somgen_error
@@ -122,7 +123,7 @@ def check(kind: str, data: bytes) -> str:
     try:
         result = _read(kind, path)
         outcome = "ok"
-    except Exception as exc:  # noqa: BLE001 - the property: every failure has a one-line form
+    except Exception as exc:
         if not isinstance(exc, SomgenError) and as_somgen_error(exc) is None:
             raise
         line = as_somgen_error(exc).line()

@@ -18,19 +18,34 @@ import shutil
 import subprocess
 import sys
 import tracemalloc
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import h5py
 import numpy as np
 import pytest
-
 from boxscenes import room_boxes, write_glb
-from hostile import (OpenAudit, external_link, external_storage, flip_bits, gzip_bomb, home_text, huge_som,
-                     npz_with_header, retyped, som_copy, som_rebuilt, virtual, write_gz_json, write_min_home,
-                     write_npz, zip_bomb)
+from hostile import (
+    OpenAudit,
+    external_link,
+    external_storage,
+    flip_bits,
+    gzip_bomb,
+    home_text,
+    huge_som,
+    npz_with_header,
+    retyped,
+    som_copy,
+    som_rebuilt,
+    virtual,
+    write_gz_json,
+    write_min_home,
+    write_npz,
+    zip_bomb,
+)
 from sh3d_helpers import MARKER_OBJ, WALLS
+
 from somgen.cli import main
 
 OPTS = ["-q", "--max-memory", "1G"]
@@ -632,7 +647,7 @@ def test_a_file_size_limit_gives_one_line_not_a_segfault(ws, tmp_path, cmd):
             f"main({['-q', *map(str, argv)]!r})")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1] / "src"),
                                                           os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    proc = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, env=env, timeout=120)
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 1, proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr and lines[-1].startswith("somgen: error: ") and "too large" in lines[-1]

@@ -322,7 +322,7 @@ def main(argv: list[str] | None = None) -> None:
     except click.ClickException as exc:
         exc.show()
         sys.exit(exc.exit_code)
-    except Exception as exc:  # noqa: BLE001 - every failure the user can cause ends in one line
+    except Exception as exc:  # every failure the user can cause ends in one line
         err = as_somgen_error(exc)
         if debug or err is None:
             raise

@@ -12,8 +12,8 @@ import gzip
 import os
 import stat
 import zipfile
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 
@@ -140,7 +140,7 @@ class NpzReader:
             raise SomgenError(self.path, f"not a readable {what} ({exc.__class__.__name__})", todo) from None
         self.files = [n[:-4] for n in self._zip.namelist() if n.endswith(".npy")]
 
-    def __enter__(self) -> "NpzReader":
+    def __enter__(self) -> NpzReader:  # noqa: PYI034 - not subclassed
         return self
 
     def __exit__(self, *exc) -> None:

@@ -11,7 +11,8 @@ import contextlib
 import math
 import os
 import re
-from typing import Any, Iterator
+from collections.abc import Iterator
+from typing import Any
 
 import click
 

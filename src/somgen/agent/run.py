@@ -32,9 +32,9 @@ from tqdm import tqdm
 
 from ..atomic import atomic_path, write_text_atomic
 from ..errors import SomgenError
-from ..validate import integer, number
 from ..grid import MapGrid
 from ..som.io import grid_from_attrs, read_attrs, read_som
+from ..validate import integer, number
 from .mapper import Mapper, expand_snapshots
 from .planner import aligned_roi
 from .policies import POLICIES, PRIOR_WEIGHTS, AgentState, GoalPolicy, make_policy

@@ -27,12 +27,12 @@ from ..capture.lattice import DEFAULT_HEADINGS, LATTICE_STEP
 from ..capture.raycast import MAX_RAYS_PER_CALL, SceneCaster
 from ..capture.views import CaptureSettings, capture_floor
 from ..errors import SomgenError
-from ..validate import check_bytes, integer, number
 from ..grid import PRESET_SIZES, MapGrid
 from ..scene.floors import Floor
 from ..scene.load import scene_base
 from ..scene.mesh import LabelledMesh
 from ..scene.replica import replica_scene_dir
+from ..validate import check_bytes, integer, number
 from .container import SOM
 from .io import read_attrs, read_som, write_som
 

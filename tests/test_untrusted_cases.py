@@ -638,7 +638,7 @@ def test_disk_usage_reporting_no_space_refuses_the_som_write(ws, tmp_path, capsy
     assert "no space left" in err and not list((tmp_path / "m").rglob("*.h5"))
 
 
-@pytest.mark.parametrize("cmd", ["build-som", "manipulate"])
+@pytest.mark.parametrize("cmd", [pytest.param("build-som", marks=pytest.mark.slow), "manipulate"])
 def test_a_file_size_limit_gives_one_line_not_a_segfault(ws, tmp_path, cmd):
     """RLIMIT_FSIZE in a child makes writes fail with EFBIG, as a full disk does: one line, exit 1, no file left."""
     argv = (_build(ws, tmp_path) if cmd == "build-som" else ["manipulate", ws["som"], "--out", tmp_path / "m"])

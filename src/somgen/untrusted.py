@@ -85,19 +85,6 @@ def confined(folders: Iterable[str | os.PathLike], rel: str) -> Path | None:
     return None
 
 
-def inside(root: str | os.PathLike, name: str) -> bool:
-    """True when the posix path ``name`` (as in a zip archive) stays inside its root: relative, no escaping ``..``."""
-    parts = name.replace("\\", "/").split("/")
-    if name.startswith(("/", "\\")) or (parts and ":" in parts[0]):
-        return False
-    depth = 0
-    for part in parts:
-        depth += -1 if part == ".." else 0 if part in ("", ".") else 1
-        if depth < 0:
-            return False
-    return True
-
-
 def _read_limited(stream, limit: int, path, what: str) -> bytes:
     out = bytearray()
     while True:

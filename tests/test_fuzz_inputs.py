@@ -228,7 +228,8 @@ def test_episode_fields_of_the_wrong_type_end_cleanly(key, value):
 def test_prediction_arrays_of_any_shape_dtype_and_value_end_cleanly(key, shape, dtype, fill):
     with np.load(io.BytesIO(SEEDS["prediction"])) as z:
         arrays = {k: z[k] for k in z.files}
-    arrays[key] = np.full(shape, fill).astype(dtype) if dtype not in ("U2",) else np.full(shape, "a", dtype)
+    with np.errstate(invalid="ignore"):  # NaN cast to integers on purpose
+        arrays[key] = np.full(shape, fill).astype(dtype) if dtype != "U2" else np.full(shape, "a", dtype)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     check("prediction", buf.getvalue())

@@ -12,8 +12,15 @@ import pytest
 from somgen.errors import SomgenError
 from somgen.translate import as_somgen_error
 from somgen.untrusted import NpzReader, confined, read_gzip, regular_file
-from somgen.validate import (check_bytes, integer, max_memory, memory_limit_scope, number, parse_bytes,
-                             set_max_memory)
+from somgen.validate import (
+    check_bytes,
+    integer,
+    max_memory,
+    memory_limit_scope,
+    number,
+    parse_bytes,
+    set_max_memory,
+)
 
 
 def test_numbers_are_finite_in_range_and_whole_where_needed():

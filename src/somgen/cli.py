@@ -39,7 +39,7 @@ pass_ctx = click.make_pass_decorator(Context, ensure=True)
 @click.option("--debug", is_flag=True, help="Show full tracebacks on errors.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bars or informational output.")
 @click.option("--max-memory", type=ByteSize(), default=None,
-              help="Refuse work whose arrays would need more than this (e.g. 4G) [default: half the RAM].")
+              help="Refuse work whose arrays would need more than this (e.g. 4G) [default: a quarter of the RAM].")
 @click.pass_context
 def cli(ctx: click.Context, debug: bool, quiet: bool, max_memory: int | None) -> None:
     """somgen: Semantic Occupancy Maps and the Spot the Difference benchmark for any indoor 3D scene."""

@@ -3,7 +3,8 @@
 Library functions call these on their parameters (errors name the parameter); the CLI uses the click
 types at the bottom, which report the flag. Memory: :func:`check_bytes` compares an estimate of what an
 allocation needs with :func:`max_memory` (``--max-memory``, the environment variable ``SOMGEN_MAX_MEMORY``,
-or by default half of the machine's RAM) and refuses with both figures in the message.
+or by default a quarter of the machine's RAM, so that a few ``--jobs`` workers fit) and refuses with both
+figures in the message.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ import click
 
 from .errors import SomgenError
 
-_DEFAULT_SHARE = 0.5
+_DEFAULT_SHARE = 0.25
 _UNITS = {"": 1, "b": 1, "k": 1 << 10, "kb": 1 << 10, "m": 1 << 20, "mb": 1 << 20, "g": 1 << 30, "gb": 1 << 30,
           "t": 1 << 40, "tb": 1 << 40}
 _limit: int | None = None
@@ -87,7 +88,7 @@ def machine_memory() -> int:
 
 
 def max_memory() -> int:
-    """Bytes one allocation may need: :func:`set_max_memory`, else ``$SOMGEN_MAX_MEMORY``, else half the RAM."""
+    """Bytes one allocation may need: :func:`set_max_memory`, else ``$SOMGEN_MAX_MEMORY``, else a quarter of the RAM."""
     if _limit is not None:
         return _limit
     env = os.environ.get("SOMGEN_MAX_MEMORY")

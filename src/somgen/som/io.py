@@ -57,6 +57,14 @@ def _dataset(f: h5py.File, name: str, data: np.ndarray, chunks) -> None:
         ds[window] = data[window]
 
 
+@contextlib.contextmanager
+def _written_from_memory(path: Path) -> Iterator[list[bytes]]:
+    """Collects the image of an HDF5 file built in memory (the same bytes as on disk) and writes it atomically."""
+    images: list[bytes] = []
+    yield images
+    write_bytes_atomic(path, images[-1])
+
+
 def write_som(path: str | os.PathLike, som: SOM) -> Path:
     """Write ``som`` to ``path`` atomically (temporary file + rename); returns the path.
 
@@ -67,36 +75,35 @@ def write_som(path: str | os.PathLike, som: SOM) -> Path:
 
     path = Path(path)
     h, w, c1 = som.data.shape
-    # Built in memory (same bytes as on disk), so a full disk fails in a plain Python write, never inside HDF5.
-    with h5py.File(f"{path.name}.mem", "w", driver="core", backing_store=False, libver=("earliest", "v110"),
-                   track_order=False) as f:
-        _dataset(f, "som", som.data, (min(CHUNK, h), min(CHUNK, w), c1))
-        _dataset(f, "navigable", som.navigable.astype(bool), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
-        attrs = {
-            "format": FORMAT,
-            "format_version": np.int64(FORMAT_VERSION),
-            "preset": som.preset.name,
-            "class_names": som.preset.names,
-            "class_actions": som.preset.actions,
-            "class_colors": som.preset.colors,
-            "resolution": np.float64(som.grid.resolution),
-            "origin_xz": np.array([som.grid.origin_x, som.grid.origin_z], dtype=np.float64),
-            "somgen_version": __version__,
-        }
-        for key in sorted(som.meta):
-            if key not in attrs and som.meta[key] is not None:
-                attrs[key] = som.meta[key]
-        if som.variant is not None:
-            v = som.variant
-            attrs.update(variant_index=np.int64(v.variant_index), seed=np.int64(v.seed), original=v.original)
-            f.create_dataset("ops", data=json.dumps(v.ops, sort_keys=True, separators=(",", ":")), dtype=_STR,
-                             track_times=False)
-            _dataset(f, "diff", v.diff.astype(np.int8), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
-        for key in attrs:
-            f.attrs[key] = _attr_value(attrs[key])
-        f.flush()
-        image = f.id.get_file_image()
-    write_bytes_atomic(path, image)
+    with _written_from_memory(path) as images:  # a full disk then fails in a plain Python write, never in HDF5
+        with h5py.File(path.name, "w", driver="core", backing_store=False, libver=("earliest", "v110"),
+                       track_order=False) as f:
+            _dataset(f, "som", som.data, (min(CHUNK, h), min(CHUNK, w), c1))
+            _dataset(f, "navigable", som.navigable.astype(bool), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
+            attrs = {
+                "format": FORMAT,
+                "format_version": np.int64(FORMAT_VERSION),
+                "preset": som.preset.name,
+                "class_names": som.preset.names,
+                "class_actions": som.preset.actions,
+                "class_colors": som.preset.colors,
+                "resolution": np.float64(som.grid.resolution),
+                "origin_xz": np.array([som.grid.origin_x, som.grid.origin_z], dtype=np.float64),
+                "somgen_version": __version__,
+            }
+            for key in sorted(som.meta):
+                if key not in attrs and som.meta[key] is not None:
+                    attrs[key] = som.meta[key]
+            if som.variant is not None:
+                v = som.variant
+                attrs.update(variant_index=np.int64(v.variant_index), seed=np.int64(v.seed), original=v.original)
+                f.create_dataset("ops", data=json.dumps(v.ops, sort_keys=True, separators=(",", ":")), dtype=_STR,
+                                 track_times=False)
+                _dataset(f, "diff", v.diff.astype(np.int8), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
+            for key in attrs:
+                f.attrs[key] = _attr_value(attrs[key])
+            f.flush()
+            images.append(f.id.get_file_image())
     return path
 
 

@@ -13,7 +13,7 @@ import click
 
 def jobs_option(help: str = "Worker processes."):
     """``--jobs/-j N``: worker processes, validated >= 1."""
-    return click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True, help=help)
+    return click.option("--jobs", "-j", type=click.IntRange(1, 1024), default=1, show_default=True, help=help)
 
 
 def overwrite_option(help: str = "Rebuild outputs made from other inputs or settings (else refused; matching ones are kept)."):

@@ -36,6 +36,7 @@ from ..grid import MapGrid
 from ..locks import clean_orphans, output_lock
 from ..som.container import binarise
 from ..som.io import grid_from_attrs, read_attrs, read_som
+from ..validate import integer, number
 from .mapper import Mapper, expand_snapshots
 from .planner import aligned_roi
 from .plugins import is_plugin, load_policy, run_plugin_episode
@@ -225,10 +226,16 @@ def _run_one(task: dict) -> str:
     return ep["episode_id"]
 
 
+MAX_STEPS = 10**7  # an episode's steps: the trajectory alone is 24 bytes a step
+
+
 @lru_cache(maxsize=256)
 def _check_pair(som_path: str, variant_path: str) -> None:
     """The outdated map must be a SOM file on the same grid as the ground truth (attributes only)."""
     a, b = read_attrs(som_path), read_attrs(variant_path)
+    if "variant_index" not in b or Path(som_path).resolve() == Path(variant_path).resolve():
+        raise SomgenError(variant_path, "info.manipulated_map_path is not a manipulated variant (it is a SOM)",
+                          "give a variant_XX.h5 made from the episode's SOM by 'somgen manipulate'")
     if grid_from_attrs(a) != grid_from_attrs(b):  # the same test as world_from_soms
         raise SomgenError(variant_path, f"grid {b['shape'][:2]} at {list(b['origin_xz'])} differs from its SOM's "
                           f"{a['shape'][:2]} at {list(a['origin_xz'])}", "give a variant made from this SOM by 'somgen manipulate'")
@@ -272,10 +279,9 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         load_policy(policy)  # fails here, in one line, rather than in a worker
     if pose not in POSE_MODES:
         raise SomgenError(None, f"unknown pose mode {pose!r}", f"use one of {', '.join(POSE_MODES)}")
-    if steps is not None and steps < 1:
-        raise SomgenError(None, f"steps must be positive, got {steps}", "pass --steps 1 or more")
-    if not sensor_range > 0:
-        raise SomgenError(None, f"sensor range must be positive, got {sensor_range}", "pass a range in metres")
+    steps = None if steps is None else integer(steps, "steps", 1, MAX_STEPS)
+    sensor_range = number(sensor_range, "sensor_range (metres)", 0.0, 100.0, lo_open=True)
+    seed = integer(seed, "seed", 0, 2**63 - 1)
     if isinstance(episodes, (str, os.PathLike)):
         source = Path(episodes)
         eps = read_episodes(source)

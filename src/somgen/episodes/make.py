@@ -20,6 +20,7 @@ from ..layout import FLOOR_DIR_RE, SOM_NAME, default_episodes_path, som_path
 from ..som.io import grid_from_attrs, read_attrs
 from ..locks import output_lock
 from ..stages import iter_tasks
+from ..validate import integer, number
 from . import floor as floor_io
 from .floormap import load_floor_map, som_floor
 from .sample import floor_rng, heading_quaternions, sample_starts, start_mask
@@ -172,7 +173,7 @@ def plan_episodes(split: str, soms: str | os.PathLike, episodes_per_floor: int |
     if not soms.is_dir():
         raise SomgenError(soms, "no such folder", "give the folder of SOMs (<scene>/floor_<k>/som.h5)")
     if episodes_per_floor is not None:
-        check_episodes_per_floor(int(episodes_per_floor))
+        episodes_per_floor = check_episodes_per_floor(integer(episodes_per_floor, "episodes_per_floor", MIN_PER_FLOOR, 10**6))
     if split == "custom":
         plan = _plan_custom(soms, episodes_per_floor)
     else:
@@ -270,8 +271,9 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
     if starts_from is not None:
         plan = attach_starts(plan, starts_from, fixed_count=split != "custom" or episodes_per_floor is not None)
     out = Path(out) if out is not None else default_out(plan.dataset, plan.folder)
-    if int(seed) < 0:
-        raise SomgenError(None, f"seed {seed} is negative", "give a seed >= 0")
+    seed = integer(seed, "seed", 0, 2**63 - 1)
+    clearance = number(clearance, "clearance (metres)", 0.0, 10.0)
+    time_budget = integer(time_budget, "time_budget (steps)", 1, 10**7)
     use_content = (split == "train" or plan.num_episodes > CONTENT_THRESHOLD) if content is None else bool(content)
     with output_lock(out.parent, [out.name, "content"]):
         fp = episodes_fingerprint(plan, soms, split=split, seed=int(seed), clearance=float(clearance),

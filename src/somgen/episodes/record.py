@@ -30,6 +30,10 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
+#: The largest ``info.time_budget`` read (a trajectory is 24 bytes a step: 10**7 steps are 240 MB).
+MAX_TIME_BUDGET = 10**7
+
+
 @dataclass(frozen=True)
 class Episode:
     """One validated episode (``raw`` keeps the JSON object it came from)."""
@@ -65,7 +69,7 @@ class Episode:
             if not (isinstance(value, list) and len(value) == n and all(_is_number(v) for v in value)):
                 raise SomgenValueError(source, f"episode {eid} has no valid {key}", _TODO)
         budget = info.get("time_budget", DEFAULT_TIME_BUDGET)
-        if not (_is_number(budget) and budget >= 1):
+        if not (_is_number(budget) and 1 <= budget <= MAX_TIME_BUDGET):
             raise SomgenValueError(source, f"episode {eid} has info.time_budget {budget!r}, not a positive number "
                                    "of steps", "write episodes with 'somgen episodes --time-budget'")
         return cls(eid, str(ep.get("scene_id", "")), tuple(float(v) for v in ep["start_position"]),

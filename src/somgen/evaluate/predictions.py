@@ -18,7 +18,6 @@ the episode and the file. Compressed (``np.savez_compressed``) and plain ``.npz`
 from __future__ import annotations
 
 import os
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,7 +25,9 @@ import numpy as np
 
 from .. import layout
 from ..errors import SomgenError
+from ..untrusted import NpzReader
 
+_KEYS = ("occupancy", "seen", "map", "steps", "occupancy_steps", "seen_steps", "map_steps")
 _TODO = "write it as np.savez(path, occupancy=(H, W) in [0, 1], seen=(H, W) bool) on the episode's SOM grid"
 
 
@@ -104,13 +105,13 @@ def read_prediction(path: str | os.PathLike, shape: tuple[int, int], episode_id:
     """Read and validate ``path`` for an episode whose SOM grid is ``shape``."""
     path = Path(path)
     chk = _Checker(path, episode_id, shape)
-    if not path.is_file():
+    if not path.exists():
         raise chk.fail("no prediction file", "run the agent on this episode, or pass --allow-missing to score it as an empty map")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise chk.fail(f"not a readable .npz file ({exc.__class__.__name__})") from None
+        with NpzReader(path, ".npz file", _TODO) as z:  # only the known keys, each size-checked before reading
+            arrays = {k: z[k] for k in _KEYS if k in z}
+    except SomgenError as exc:
+        raise chk.fail(exc.what, exc.todo) from None
     h, w = chk.shape
     if "occupancy" in arrays:
         occ = chk.binary(arrays["occupancy"], "occupancy", (h, w))
@@ -177,11 +178,11 @@ def start_centred_to_grid(two_channel: np.ndarray, grid, start_xz: tuple[float, 
 def is_start_centred(path: str | os.PathLike, shape: tuple[int, int]) -> bool:
     """True for a prediction file holding only an OccAnt ``map`` that is not on the SOM grid ``shape``."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            if "occupancy" in z.files or "map" not in z.files:
+        with NpzReader(path, "prediction file") as z:
+            if "occupancy" in z or "map" not in z:
                 return False
-            mshape = z["map"].shape
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+            mshape = z.header("map")[0]
+    except SomgenError:
         return False
     h, w = shape
     return mshape not in ((h, w, 2), (2, h, w)) and len(mshape) == 3 and 2 in (mshape[0], mshape[-1])
@@ -192,9 +193,9 @@ def read_start_centred(path: str | os.PathLike, grid, start_position, heading: f
     given the episode's ``start_position`` ``[x, y, z]`` and start ``heading`` (radians)."""
     path = Path(path)
     chk = _Checker(path, episode_id, grid.shape)
-    with np.load(path, allow_pickle=False) as z:
+    with NpzReader(path, "prediction file") as z:
         m = z["map"]
-        res = float(z["map_resolution"]) if "map_resolution" in z.files else None
+        res = float(z["map_resolution"]) if "map_resolution" in z else None
     g = m.shape[1] if m.shape[0] == 2 else m.shape[0]
     chk.binary(m, "map", m.shape)   # dtype, NaN and range checks
     if (m.shape[0] == 2 and m.shape[1:] != (g, g)) or (m.shape[0] != 2 and m.shape[:2] != (g, g)):

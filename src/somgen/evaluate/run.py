@@ -11,6 +11,7 @@ import hashlib
 import json
 import logging
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,6 +46,9 @@ class EpisodeRef:
     variant_path: str
     #: ``(start_position, heading)`` for OccAnt-style start-centred predictions (None: not known)
     start: tuple | None = None
+
+
+_SAFE_ID = re.compile(r"^[A-Za-z0-9._+-]+$")  # as the agent's: PRED_DIR/<episode_id>.npz stays in PRED_DIR
 
 
 def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list[EpisodeRef]:

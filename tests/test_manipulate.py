@@ -374,7 +374,8 @@ def test_cushion_goes_with_its_sofa(home):
     model = prepare_floor(home)
     cushion = home.data[..., ch("cushion")] >= 128
     for move_fraction, verb in ((1.0, "moved"), (0.0, "removed")):
-        rates = {"per_class": {"sofa": 1.0}, "removal": 0.0, "displacement": 0.0, "move_fraction": move_fraction}
+        rates = {"per_class": {"sofa": 1.0}, "removal": 0.0, "displacement": 0.0, "move_fraction": move_fraction,
+                 "keep_one_per_class": False}
         for k in range(3):
             v = make_variant(model, k, 0, rates=rates).som
             acts = {(op["class"], op["action"]) for op in v.variant.ops}
@@ -409,7 +410,8 @@ def test_in_memory_som_matches_the_file_run(home, variants):
 def test_no_valid_place_removes_or_leaves(home):
     tight = {"min_move_m": 5.0, "max_move_m": 5.5}              # nothing fits that far inside this home
     model = prepare_floor(home, placement=tight)
-    rates = {"per_class": {"bed": 1.0}, "removal": 0.0, "displacement": 0.0, "move_fraction": 1.0}
+    rates = {"per_class": {"bed": 1.0}, "removal": 0.0, "displacement": 0.0, "move_fraction": 1.0,
+             "keep_one_per_class": False}
     v = make_variant(model, 0, 0, rates=rates).som
     (op,) = [o for o in v.variant.ops if o["class"] == "bed"]
     assert op["action"] == "removed" and "no valid place" in op["reason"] and op["rejected"]
@@ -460,7 +462,7 @@ def test_random_floors_keep_every_invariant(seed):
     objects = model.by_key
     band = keepout_mask(som.data, PRESET, CFG, 128, RES)
     cl = round(CFG.clearance_m / RES)
-    rates = {"removal": 0.3, "displacement": 0.5}
+    rates = {"removal": 0.3, "displacement": 0.5, "keep_one_per_class": False}
     seen = set()
     for k in range(4):
         v = make_variant(model, k, seed, rates=rates).som

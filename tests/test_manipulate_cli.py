@@ -187,7 +187,7 @@ def test_too_few_objects_for_distinct_variants_are_listed(tmp_path, capsys):
     lone.data[..., [c for c in range(len(lone.preset)) if c not in keep and c != plant]] = 0
     som = floor_dir(tmp_path, som=lone)
     cfg = tmp_path / "remove.json"
-    cfg.write_text(json.dumps({"rates": {"displacement": 1.0, "move_fraction": 0.0}}))
+    cfg.write_text(json.dumps({"rates": {"displacement": 1.0, "move_fraction": 0.0, "keep_one_per_class": False}}))
     code, _, err = run_cli(["manipulate", str(som), "--variants", "3", "--config", str(cfg)], capsys)
     assert code == 0, err
     s = json.loads((som.parent / "manipulate_summary.json").read_text())

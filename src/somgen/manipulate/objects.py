@@ -1,4 +1,7 @@
-"""Objects of a SOM: 8-connected components of ``p_c >= tau`` in each channel, numbered in raster order.
+"""Objects of a SOM: 8-connected groups of ``p_c >= tau`` in each channel, numbered in raster order.
+
+Fragments of a channel at most ``gap`` cells apart (2 by default) are one object (distance grouping, a
+departure from plain CCL documented in docs/choices.md).
 
 Channels overlap (a cushion lies on a sofa), so every channel is labelled on its own with OpenCV's
 ``CCL_SPAGHETTI`` (the algorithm the paper cites). Component ids are renumbered so that they do not
@@ -17,6 +20,10 @@ from ..windows import nonzero_window
 
 #: Actions whose objects are labelled: the ones a manipulation can change.
 CHANGEABLE_ACTIONS = ("removal", "displacement", "overlap_removal")
+
+#: Fragments of one class separated by at most this many empty cells are one object (a table top seen
+#: with holes at p ~ 0.5 speckles into pieces 1-2 cells apart); docs/choices.md.
+DEFAULT_GAP = 2
 
 
 def tau_threshold(tau: float) -> int:
@@ -81,13 +88,18 @@ def content_bbox(data: np.ndarray) -> tuple[int, int, int, int] | None:
     return None if window is None else (window[0].start, window[1].start, window[0].stop, window[1].stop)
 
 
-def label_channel(mask: np.ndarray, min_area_cells: int) -> list[tuple[tuple[int, int, int, int], np.ndarray]]:
+def label_channel(mask: np.ndarray, min_area_cells: int,
+                  gap: int = 0) -> list[tuple[tuple[int, int, int, int], np.ndarray]]:
     """Components of a uint8 0/1 mask as ``(bbox, cropped bool mask)`` in raster order, small ones dropped.
 
+    ``gap``: fragments separated by at most this many empty cells are one component (distance grouping:
+    the labels of the mask dilated by ``ceil(gap / 2)`` cells, kept on the mask's own cells only).
     One ``cv2.connectedComponentsWithAlgorithm`` pass, then work on the object cells only: the cells in
     row-major order, stably sorted by label, give each component's area, box and first cell at once.
     """
-    n, labels = cv2.connectedComponentsWithAlgorithm(mask, 8, cv2.CV_32S, cv2.CCL_SPAGHETTI)
+    grow = (int(gap) + 1) // 2
+    grouped = cv2.dilate(mask, np.ones((2 * grow + 1, 2 * grow + 1), np.uint8)) if grow > 0 else mask
+    n, labels = cv2.connectedComponentsWithAlgorithm(grouped, 8, cv2.CV_32S, cv2.CCL_SPAGHETTI)
     if n <= 1:
         return []
     xy = cv2.findNonZero(mask).reshape(-1, 2).astype(np.int64)   # row-major: a label's first cell comes first
@@ -146,8 +158,11 @@ def _link_overlaps(objects: list[SomObject], touch: int = 1) -> None:
 
 def find_objects(som: SOM, tau: float = 0.5, min_area_cells: int = 16,
                  actions: tuple[str, ...] = CHANGEABLE_ACTIONS,
-                 bbox: tuple[int, int, int, int] | None = None, touch: int = 1) -> list[SomObject]:
+                 bbox: tuple[int, int, int, int] | None = None, touch: int = 1,
+                 gap: int = DEFAULT_GAP) -> list[SomObject]:
     """All objects of the channels whose action is in ``actions``, ordered by (channel, id).
+
+    ``gap``: fragments of one channel at most this many cells apart are one object (:func:`label_channel`).
 
     ``bbox`` restricts the labelling to a crop known to hold every non-zero cell (see :func:`content_bbox`);
     bounding boxes in the result are always in full-map cells. ``touch``: see :func:`_link_overlaps`.
@@ -166,7 +181,7 @@ def find_objects(som: SOM, tau: float = 0.5, min_area_cells: int = 16,
         if not mask.any():
             continue
         spec = som.preset.classes[c]
-        for k, ((br0, bc0, br1, bc1), m) in enumerate(label_channel(mask, min_area_cells), start=1):
+        for k, ((br0, bc0, br1, bc1), m) in enumerate(label_channel(mask, min_area_cells, gap), start=1):
             objects.append(SomObject(c, spec.name, spec.action, k, (br0 + r0, bc0 + c0, br1 + r0, bc1 + c0), m))
     _link_overlaps(objects, touch)
     return objects

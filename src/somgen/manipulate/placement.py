@@ -22,6 +22,7 @@ from ..textfiles import dataclass_from_mapping
 from ..presets import Preset
 from ..som.container import obstacle_mask
 from .objects import SomObject
+from .pieces import FreePieces
 
 #: Rejection reasons counted in ops records and the floor summary.
 NO_FREE_PLACE = "no_free_place"
@@ -44,6 +45,10 @@ class PlacementConfig:
         max_tries: sampled places checked per move (IoU and connectivity) before giving up.
         same_room: keep a moved object in its room, the piece of free floor (walls and other No-Op classes
             being the only obstacles) that the keep-out bands of the doors cut the floor into.
+        move_scale_m: the distance moved follows ``exp(-(d - min_move_m) / move_scale_m)`` on
+            ``[min_move_m, max_move_m]``, times what is free (docs/manipulate.md).
+        other_room: share of the moves allowed into another room within reach (the next room).
+        against_wall: a piece that stood against a wall is placed against a wall (if a place is free).
     """
 
     clearance_m: float = 0.15
@@ -56,15 +61,22 @@ class PlacementConfig:
     rotate: bool = True
     max_tries: int = 12
     same_room: bool = True
+    move_scale_m: float = 1.0
+    other_room: float = 0.1
+    against_wall: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("clearance_m", "keepout_m", "agent_radius_m", "min_move_m", "max_move_m"):
+        for name in ("clearance_m", "keepout_m", "agent_radius_m", "min_move_m", "max_move_m", "move_scale_m"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0")
         if self.max_move_m <= self.min_move_m:
             raise ValueError("max_move_m must exceed min_move_m")
         if not 0 < self.iou_max <= 1:
             raise ValueError("iou_max must be in (0, 1]")
+        if self.move_scale_m <= 0:
+            raise ValueError("move_scale_m must be > 0")
+        if not 0 <= self.other_room <= 1:
+            raise ValueError("other_room must be in [0, 1]")
         if self.max_tries < 1:
             raise ValueError("max_tries must be at least 1")
 
@@ -163,10 +175,12 @@ class Workspace:
         num_classes: ``C``.
         keepout: bool mask of cells where no moved footprint may lie.
         cfg, resolution: placement rules and cell size.
+        obstacle: the obstacle mask of ``data`` if known (copied).
+        walls: bool mask of the No-Op obstacles (walls...), for placing pieces that stood against a wall.
     """
 
     def __init__(self, data: np.ndarray, num_classes: int, keepout: np.ndarray, cfg: PlacementConfig,
-                 resolution: float, obstacle: np.ndarray | None = None) -> None:
+                 resolution: float, obstacle: np.ndarray | None = None, walls: np.ndarray | None = None) -> None:
         self.data = data
         self.C = num_classes
         self.explorable = data[..., num_classes] > 127
@@ -176,6 +190,8 @@ class Workspace:
         self.obstacle = obstacle_mask(data, num_classes) if obstacle is None else obstacle.copy()
         self.clearance = int(round(cfg.clearance_m / resolution))
         self._agent = disk(int(round(cfg.agent_radius_m / resolution)))
+        self.walls = walls
+        self._pieces: FreePieces | None = None
 
     # ------------------------------------------------------------ editing
     def _refresh(self, r0: int, c0: int, r1: int, c1: int) -> None:
@@ -186,21 +202,31 @@ class Workspace:
         h, w = mask.shape
         self.data[row:row + h, col:col + w, channel][mask] = 0
         self._refresh(row, col, row + h, col + w)
+        self.lifted(row, col, mask)
 
-    def paste(self, channel: int, row: int, col: int, mask: np.ndarray, patch: np.ndarray) -> np.ndarray:
-        """Write ``patch`` into ``channel`` on the cells of ``mask`` at (row, col); returns the old values."""
+    def paste(self, channel: int, row: int, col: int, mask: np.ndarray, patch: np.ndarray,
+              check: bool = True) -> np.ndarray:
+        """Write ``patch`` into ``channel`` on the cells of ``mask`` at (row, col); returns the old values.
+
+        ``check=False``: the caller keeps the free pieces up to date itself (:meth:`find_place`); otherwise
+        they are labelled again on next use.
+        """
         h, w = mask.shape
         view = self.data[row:row + h, col:col + w, channel]
         old = view.copy()
         view[mask] = patch[mask]
         self._refresh(row, col, row + h, col + w)
+        if check:
+            self._pieces = None
         return old
 
-    def restore(self, channel: int, row: int, col: int, old: np.ndarray) -> None:
+    def restore(self, channel: int, row: int, col: int, old: np.ndarray, check: bool = True) -> None:
         """Undo a :meth:`paste`: put back the values it returned."""
         h, w = old.shape
         self.data[row:row + h, col:col + w, channel] = old
         self._refresh(row, col, row + h, col + w)
+        if check:
+            self._pieces = None
 
     # ------------------------------------------------------------ queries
     def placeable(self) -> np.ndarray:
@@ -245,59 +271,117 @@ class Workspace:
                 vanished += 1
         return n1 - 1 > (n0 - 1) - vanished
 
+    def pieces(self) -> FreePieces:
+        """The incrementally kept pieces of the eroded free space (labelled on first use in this variant)."""
+        if self._pieces is None:
+            self._pieces = FreePieces(lambda r0, c0, r1, c1: self.explorable[r0:r1, c0:c1] & ~self.obstacle[r0:r1, c0:c1],
+                                      self.obstacle.shape, self._agent)
+        return self._pieces
+
+    def lifted(self, row: int, col: int, mask: np.ndarray) -> None:
+        """Tell the pieces that the cells of ``mask`` at (row, col) may have become free."""
+        if self._pieces is not None:
+            self._pieces.freed(row, col, *mask.shape)
+
     def find_place(self, channel: int, bbox: tuple[int, int, int, int], mask: np.ndarray, patch: np.ndarray,
-                   rng: np.random.Generator, region: np.ndarray | None = None) -> Placement | Counter:
+                   rng: np.random.Generator, region: np.ndarray | None = None, rooms: np.ndarray | None = None,
+                   room: int = 0) -> Placement | Counter:
         """Sample a valid place for a lifted object (crop ``bbox``, ``mask``, ``patch``); a Counter of rejections if none.
 
         The object must already be cleared from its old place. On success the patch is pasted there.
-        ``region`` (bool, crop-sized) restricts the place further (the object's room).
+        ``region`` (bool, crop-sized) restricts the place; ``rooms``/``room`` keep it in that room (label) but
+        for ``other_room`` of the moves, and a move that finds no place in its room is retried in any room
+        within reach. An object that stood against a wall is placed against a wall where one is free.
         """
-        cfg, cl = self.cfg, self.clearance
+        cfg = self.cfg
         rejected: Counter = Counter()
-        before = self.free_pieces()
-        placeable = self.placeable() if region is None else self.placeable() & region
-        placeable = placeable.astype(np.float32)
         oc = np.array(np.nonzero(mask), dtype=np.float64).mean(axis=1) + (bbox[0], bbox[1])
-        reach = int(np.ceil(cfg.max_move_m / self.res))
+        at_wall = cfg.against_wall and self.walls is not None and self._near_wall((bbox[0], bbox[1]), mask)
+        in_room = rooms is not None and room > 0 and rng.random() >= cfg.other_room
+        stages = [(in_room, at_wall), (in_room, False), (False, at_wall), (False, False)]
         tries = 0
+        for stage in dict.fromkeys(stages):
+            found = self._search(channel, bbox, mask, patch, rng, oc, region, rooms if stage[0] else None, room,
+                                 stage[1], rejected, tries)
+            if isinstance(found, Placement):
+                return found
+            tries = found
+        return rejected
+
+    def _near_wall(self, at: tuple[int, int], mask: np.ndarray) -> bool:
+        """True if the footprint at ``at`` lies within the clearance + 1 cell of a wall (No-Op) cell."""
+        m = self.clearance + 1
+        r0, c0 = max(0, at[0] - m), max(0, at[1] - m)
+        win = self.walls[r0:at[0] + mask.shape[0] + m, c0:at[1] + mask.shape[1] + m]
+        grown = cv2.dilate(np.pad(mask.view(np.uint8), m), disk(m))
+        grown = grown[r0 - (at[0] - m):, c0 - (at[1] - m):][:win.shape[0], :win.shape[1]]
+        return bool(np.any(win & (grown > 0)))
+
+    def _search(self, channel: int, bbox, mask: np.ndarray, patch: np.ndarray, rng: np.random.Generator,
+                oc: np.ndarray, region: np.ndarray | None, rooms: np.ndarray | None, room: int, at_wall: bool,
+                rejected: Counter, tries: int) -> Placement | int:
+        """One search stage: candidates on a window of ``max_move_m`` around the object; the tries used if none."""
+        cfg, cl = self.cfg, self.clearance
+        reach = int(np.ceil(cfg.max_move_m / self.res))
+        budget = tries + cfg.max_tries
+        pieces = self.pieces()
         for k in (rng.permutation(4) if cfg.rotate else np.zeros(1, dtype=np.int64)):
             k = int(k)
             mk, pk = np.rot90(mask, k), np.rot90(patch, k)
             kernel = grown_footprint(mk, cl)
             kh, kw = kernel.shape
             w0r, w0c = max(0, int(oc[0]) - reach - kh), max(0, int(oc[1]) - reach - kw)
-            w1r, w1c = min(placeable.shape[0], int(oc[0]) + reach + kh), min(placeable.shape[1], int(oc[1]) + reach + kw)
-            window = placeable[w0r:w1r, w0c:w1c]
+            w1r = min(self.obstacle.shape[0], int(oc[0]) + reach + kh)
+            w1c = min(self.obstacle.shape[1], int(oc[1]) + reach + kw)
+            win = (slice(w0r, w1r), slice(w0c, w1c))
+            window = self.explorable[win] & ~self.obstacle[win] & ~self.keepout[win]
+            if region is not None:
+                window &= region[win]
+            if rooms is not None:
+                window &= rooms[win] == room
+            window = window.astype(np.float32)
             score = cv2.filter2D(window, cv2.CV_32F, kernel.astype(np.float32), anchor=(0, 0),
                                  borderType=cv2.BORDER_CONSTANT)
-            rr, cc = np.nonzero(score >= float(kernel.sum()) - 0.5)
+            ok = score >= float(kernel.sum()) - 0.5
+            if at_wall:
+                band = grown_footprint(mk, cl + 1).astype(np.float32)
+                walls = self.walls[win].astype(np.float32)
+                touch = cv2.filter2D(walls, cv2.CV_32F, band, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT)
+                near = np.zeros_like(ok)                  # the band's top-left is one cell above-left of the kernel's
+                near[1:, 1:] = touch[:-1, :-1] > 0.5
+                ok &= near
+            rr, cc = np.nonzero(ok)
             centre = np.array(np.nonzero(mk), dtype=np.float64).mean(axis=1)
             top, left = rr + w0r + cl, cc + w0c + cl
             dist = np.hypot(top + centre[0] - oc[0], left + centre[1] - oc[1]) * self.res
-            ok = (dist >= cfg.min_move_m) & (dist <= cfg.max_move_m)
-            top, left = top[ok], left[ok]
+            inside = (dist >= cfg.min_move_m) & (dist <= cfg.max_move_m)
+            top, left, dist = top[inside], left[inside], dist[inside]
             if top.size == 0:
                 rejected[NO_FREE_PLACE] += 1
                 continue
-            for i in rng.permutation(top.size)[: cfg.max_tries - tries]:
+            # Efraimidis-Spirakis weighted order: a candidate at distance d weighs exp(-d / scale) / d, so
+            # the distances drawn follow exp(-d / scale) on [min_move_m, max_move_m] (times what is free).
+            weight = np.exp(-(dist - cfg.min_move_m) / cfg.move_scale_m) / np.maximum(dist, self.res)
+            keys = np.log(rng.random(top.size)) / weight
+            for i in np.argsort(-keys, kind="stable")[: budget - tries]:
                 tries += 1
                 r, c = int(top[i]), int(left[i])
-                under = placeable[r - cl:r - cl + kh, c - cl:c - cl + kw]
+                under = window[r - cl - w0r:r - cl - w0r + kh, c - cl - w0c:c - cl - w0c + kw]
                 if under.shape != kernel.shape or np.any((kernel > 0) & (under < 0.5)):
                     rejected[NO_FREE_PLACE] += 1
                     continue
                 if box_overlap_iou((bbox[0], bbox[1]), mask, (r, c), mk) >= cfg.iou_max:
                     rejected[NOT_PERCEPTIBLE] += 1
                     continue
-                old = self.paste(channel, r, c, mk, pk)
-                if self.splits(before, r, c, mk):
-                    self.restore(channel, r, c, old)
+                old = self.paste(channel, r, c, mk, pk, check=False)
+                if pieces.blocks_split(r, c, ndimage.binary_fill_holes(mk)):
+                    self.restore(channel, r, c, old, check=False)
                     rejected[SPLITS_FLOOR] += 1
                     continue
                 return Placement(k, r, c, mk, tries, rejected)
-            if tries >= cfg.max_tries:
+            if tries >= budget:
                 break
-        return rejected
+        return tries
 
 
 def object_patch(data: np.ndarray, obj: SomObject, offset: tuple[int, int]) -> tuple[tuple[int, int, int, int], np.ndarray]:

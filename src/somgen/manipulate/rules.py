@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from ..errors import SomgenError
@@ -40,6 +41,8 @@ class ChangeRates:
         max_changes: at most this many objects change (a random subset is kept); None for no cap.
         on_no_place: what happens to an object that should move but has no valid place:
             ``"remove"`` (removed, the op says why) or ``"leave"`` (an op with action ``left``).
+        keep_one_per_class: a variant never removes the last object of a Removal/Displacement class (a
+            planned removal of it is skipped; a failed move of it is left in place).
     """
 
     removal: float = 0.08
@@ -49,6 +52,7 @@ class ChangeRates:
     min_changes: int = 1
     max_changes: int | None = None
     on_no_place: str = "remove"
+    keep_one_per_class: bool = True
 
     def __post_init__(self) -> None:
         for name in ("removal", "displacement", "move_fraction", *self.per_class):
@@ -116,17 +120,52 @@ def plan_changes(objects: list[SomObject], rates: ChangeRates, rng: np.random.Ge
     return removes + [moves[i] for i in rng.permutation(len(moves))]
 
 
-def dependents(key: tuple[int, int], by_key: dict, gone: set) -> list[tuple[SomObject, tuple[int, int]]]:
-    """Overlap Removal objects that go with object ``key``, each with the key of the object it overlaps.
+#: Share of an Overlap Removal object's cells that must lie within a changed object's footprint for it to go
+#: with that object (it is "on top of it"); see :func:`on_top`.
+ON_TOP_SHARE = 0.5
 
-    Those overlapping ``key``, then those overlapping them (objects on a cushion on a sofa), not yet gone.
+
+def footprint(obj: SomObject, margin: int = 1) -> np.ndarray:
+    """The object's footprint on its ``bbox`` grown by ``margin``: its convex hull, dilated by ``margin`` cells.
+
+    The convex hull holds the holes and notches where something on top of it hides the object (a cushion
+    on a sofa); the margin is the one-cell touch of :func:`..objects._link_overlaps`.
+    """
+    mask = np.pad(obj.mask.view(np.uint8), margin)
+    pts = cv2.findNonZero(mask)
+    hull = np.zeros_like(mask)
+    cv2.fillConvexPoly(hull, cv2.convexHull(pts), 1)
+    if margin:
+        hull = cv2.dilate(hull, np.ones((2 * margin + 1, 2 * margin + 1), np.uint8))
+    return hull.astype(bool)
+
+
+def on_top(dep: SomObject, base: SomObject, share: float = ON_TOP_SHARE, margin: int = 1) -> bool:
+    """True if ``dep`` lies on top of ``base``: not larger, and at least ``share`` of its cells in ``base``'s footprint."""
+    if dep.area > base.area:
+        return False
+    fp = footprint(base, margin)
+    r0, c0 = base.bbox[0] - margin, base.bbox[1] - margin
+    rr, cc = dep.cells()
+    rr, cc = rr - r0, cc - c0
+    inside = (rr >= 0) & (rr < fp.shape[0]) & (cc >= 0) & (cc < fp.shape[1])
+    hits = int(np.count_nonzero(fp[rr[inside], cc[inside]]))
+    return hits >= share * dep.area
+
+
+def dependents(key: tuple[int, int], by_key: dict, gone: set,
+               share: float = ON_TOP_SHARE) -> list[tuple[SomObject, tuple[int, int]]]:
+    """Overlap Removal objects that go with object ``key``, each with the key of the object they lie on.
+
+    Those overlapping ``key`` and on top of it (:func:`on_top`), then those on top of them (objects on a
+    cushion on a sofa), not yet gone. A large fixed structure that merely touches the object stays.
     """
     out, stack, seen = [], [key], {key}
     while stack:
         cur = stack.pop()
         for k in by_key[cur].overlaps:
             obj = by_key[k]
-            if k in seen or k in gone or obj.action != "overlap_removal":
+            if k in seen or k in gone or obj.action != "overlap_removal" or not on_top(obj, by_key[cur], share):
                 continue
             seen.add(k)
             out.append((obj, cur))

@@ -40,6 +40,8 @@ log = logging.getLogger("somgen")
 
 SUMMARY_NAME = "manipulate_summary.json"
 MAX_ATTEMPTS = 16
+#: The ``reason`` of a planned move that found no place and became a removal.
+FELL_BACK = "sampled for a move but no valid place was found"
 DEFAULT_MIN_AREA = 16
 
 
@@ -68,6 +70,7 @@ class FloorModel:
     min_area_cells: int
     placement: PlacementConfig
     rooms: np.ndarray | None = None
+    walls: np.ndarray | None = None
     label_s: float = 0.0
     by_key: dict = field(default_factory=dict)
 
@@ -119,8 +122,10 @@ def prepare_floor(som: SOM, tau: float = 0.5, min_area_cells: int = DEFAULT_MIN_
     thr = tau_threshold(tau)
     keepout = keepout_mask(data, som.preset, cfg, thr, som.grid.resolution)
     rooms = room_labels(data, som.preset, keepout) if cfg.same_room else None
+    static = som.preset.channels_with_action("no_op", "empty")
+    walls = data[..., static].sum(axis=-1, dtype=np.uint32) > 127 if static else None
     model = FloorModel(som, objects, crop, keepout, obstacle_mask(data, som.num_classes), tau, min_area_cells, cfg,
-                       rooms=rooms)
+                       rooms=rooms, walls=walls)
     model.label_s = time.perf_counter() - t0
     return model
 
@@ -158,7 +163,8 @@ def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int 
     rng = variant_rng(seed, model.scene_id, model.floor_index, variant_index, attempt)
     data = som.data.copy()
     r0, c0, r1, c1 = model.crop
-    ws = Workspace(data[r0:r1, c0:c1], C, model.keepout, model.placement, som.grid.resolution, model.obstacle)
+    ws = Workspace(data[r0:r1, c0:c1], C, model.keepout, model.placement, som.grid.resolution, model.obstacle,
+                   model.walls)
     offset = (r0, c0)
     gone: set = set()
     ops: list[dict] = []
@@ -170,9 +176,14 @@ def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int 
         gone.add(obj.key)
         return box, patch
 
+    alive = Counter(o.class_name for o in model.objects)
+
+    def last_of_class(obj: SomObject) -> bool:
+        return rates.keep_one_per_class and obj.action in MOVABLE_ACTIONS and alive[obj.class_name] <= 1
+
     for change in plan_changes(model.objects, rates, rng):
         obj = model.by_key[change.key]
-        if obj.key in gone:
+        if obj.key in gone or (change.kind == "remove" and last_of_class(obj)):
             continue
         deps = dependents(obj.key, model.by_key, gone)
         box, patch = lift(obj)
@@ -182,7 +193,7 @@ def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int 
         else:
             t_search = time.perf_counter()
             room = 0 if model.rooms is None else room_of(model.rooms, box, obj.mask)
-            found = ws.find_place(obj.class_index, box, obj.mask, patch, rng, None if room == 0 else model.rooms == room)
+            found = ws.find_place(obj.class_index, box, obj.mask, patch, rng, rooms=model.rooms, room=room)
             search_s += time.perf_counter() - t_search
             if isinstance(found, Placement):
                 verb = "moved"
@@ -193,18 +204,21 @@ def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int 
                 main = _op(obj, model, "moved", "sampled for a move", bbox_after=list(after),
                            centre_after_xz=[round(float(x), 4), round(float(z), 4)], rotation_k=found.rotation_k,
                            tries=found.tries, rejected=dict(sorted(found.rejected.items())))
-            elif rates.on_no_place == "leave":
+            elif rates.on_no_place == "leave" or last_of_class(obj):
                 ws.paste(obj.class_index, box[0], box[1], obj.mask, patch)
                 for dep, _, (dbox, dpatch) in lifted:
                     ws.paste(dep.class_index, dbox[0], dbox[1], dep.mask, dpatch)
                     gone.discard(dep.key)
                 gone.discard(obj.key)
-                ops.append(_op(obj, model, "left", "sampled for a move but no valid place was found",
+                why = "the last of its class" if rates.on_no_place != "leave" else "no valid place was found"
+                ops.append(_op(obj, model, "left", f"sampled for a move but {why}",
                                rejected=dict(sorted(found.items()))))
                 continue
             else:
-                verb, main = "removed", _op(obj, model, "removed", "sampled for a move but no valid place was found",
+                verb, main = "removed", _op(obj, model, "removed", FELL_BACK,
                                             rejected=dict(sorted(found.items())))
+        if verb == "removed":
+            alive[obj.class_name] -= 1
         for dep, parent, _ in lifted:
             p = model.by_key[parent]
             how = verb if parent == obj.key else "removed"
@@ -435,7 +449,7 @@ def settle_variant(k: int, out: dict, attempt: int, retry: Callable[[int], dict]
         out = retry(attempt)
     if not out["changed"]:
         raise SomgenError(source, f"variant {k} changed nothing in {MAX_ATTEMPTS} attempts",
-                          "raise the change rates or use on_no_place='remove'")
+                          "raise the change rates, use on_no_place='remove' or keep_one_per_class: false")
     same_as = seen.get(out["digest"])
     if same_as is None:
         seen[out["digest"]] = k

@@ -2,7 +2,11 @@
 
 Prints one JSON object: seconds per variant split into labelling (once per floor), placement search and
 writing; the labelling time against a bare ``cv2.connectedComponentsWithAlgorithm`` over the same
-channels; and the wall time of ten variants with ``--jobs 2``.
+channels; and the wall time of ten variants with ``--jobs 2``. ``--scaling`` prints instead ten variants
+at about 64 / 226 / 951 / 2,102 objects on one 3001 x 3001 map, with ratios to the smallest.
+
+    python benchmarks/bench_manipulate.py [WORK_DIR]
+    python benchmarks/bench_manipulate.py --scaling
 """
 from __future__ import annotations
 
@@ -27,10 +31,9 @@ MOVABLE = ["chair", "table", "cabinet", "sofa", "bed", "chest_of_drawers", "plan
            "tv_monitor", "bathtub", "counter", "shelving", "seating", "furniture", "appliances"]
 
 
-def mp3d_like_floor(seed: int = 0, rooms: int = 8, room_cells: int = 100) -> SOM:
-    """A 2001 x 2001 map holding a rooms x rooms grid of 5 m rooms with doors and ~5 objects per room."""
+def mp3d_like_floor(seed: int = 0, rooms: int = 8, room_cells: int = 100, n: int = 2001) -> SOM:
+    """An n x n map holding a rooms x rooms grid of 5 m rooms with doors and ~5 objects per room."""
     rng = np.random.default_rng(seed)
-    n = 2001
     d = np.zeros((n, n, C + 1), np.uint8)
     side = rooms * room_cells
     o = (n - side) // 2
@@ -154,6 +157,37 @@ def main(work: Path) -> dict:
     }
 
 
+#: Room grids of the scaling run: about 64, 226, 951 and 2,102 objects on one 3001 x 3001 map.
+SCALING_ROOMS = (4, 8, 16, 24)
+
+
+def scaling(n: int = 3001, rooms: tuple[int, ...] = SCALING_ROOMS, variants: int = 10) -> dict:
+    """Ten variants (labelling once, then ``make_variant`` in this process, no writing) per object count.
+
+    The ratio of each count's time to the smallest count's, measured in the same run, is the figure:
+    manipulate should grow with the object count (times a log), not with its square.
+    """
+    out = []
+    for k in rooms:
+        som = mp3d_like_floor(rooms=k, n=n)
+        t0, c0 = time.perf_counter(), time.process_time()
+        model = prepare_floor(som)
+        ops = sum(len(make_variant(model, v, 0).som.variant.ops) for v in range(variants))
+        out.append({"rooms": k * k, "objects": len(model.objects), "ops": ops,
+                    "ten_variants_wall_s": r(time.perf_counter() - t0),
+                    "ten_variants_cpu_s": r(time.process_time() - c0)})
+        del som, model
+    base = out[0]
+    for row in out:
+        row["ratio_cpu_vs_smallest"] = r(row["ten_variants_cpu_s"] / base["ten_variants_cpu_s"])
+        row["objects_ratio"] = r(row["objects"] / base["objects"])
+    return {"map": [n, n, C + 1], "variants": variants, "load_average_1min": round(os.getloadavg()[0], 2),
+            "runs": out}
+
+
 if __name__ == "__main__":
+    if sys.argv[1:2] == ["--scaling"]:
+        print(json.dumps(scaling(), indent=1))
+        sys.exit(0)
     with tempfile.TemporaryDirectory() as tmp:
         print(json.dumps(main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tmp)), indent=1))

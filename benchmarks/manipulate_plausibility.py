@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from somgen.errors import SomgenError
 from somgen.manipulate.variants import make_variant, prepare_floor
 from somgen.som.io import read_som
 
@@ -62,10 +63,14 @@ def floor_figures(path: Path, truth_dir: Path, variants: int = 10) -> dict:
 
 
 def main(soms: Path, truth_dir: Path) -> dict:
-    floors = {f"{p.parent.parent.name}/{p.parent.name}": floor_figures(p, truth_dir)
-              for p in sorted(soms.glob("*/floor_*/som.h5"))}
+    floors, skipped = {}, []
+    for p in sorted(soms.glob("*/floor_*/som.h5")):
+        try:
+            floors[f"{p.parent.parent.name}/{p.parent.name}"] = floor_figures(p, truth_dir)
+        except SomgenError:                     # a floor with nothing to manipulate (an empty attic)
+            skipped.append(f"{p.parent.parent.name}/{p.parent.name}")
     ratio = [f["objects"] / f["true_pieces"] for f in floors.values() if f["true_pieces"]]
-    return {"floors": floors, "total_objects": sum(f["objects"] for f in floors.values()),
+    return {"floors": floors, "skipped": skipped, "total_objects": sum(f["objects"] for f in floors.values()),
             "total_true_pieces": sum(f["true_pieces"] or 0 for f in floors.values()),
             "mean_objects_per_piece": round(float(np.mean(ratio)), 3) if ratio else None,
             "moves_planned": sum(f["moves_planned"] for f in floors.values()),

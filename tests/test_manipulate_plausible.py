@@ -200,3 +200,48 @@ def test_a_piece_against_a_wall_is_placed_against_a_wall():
             at_wall[op["class"]] += bool(near.any())
     assert moved["chest_of_drawers"] == 12 and at_wall["chest_of_drawers"] == 12
     assert at_wall["chair"] < moved["chair"]           # a piece in the open may land in the open
+
+
+def test_four_touching_desks_with_instance_ids_are_four_objects(tmp_path):
+    from somgen import read_som, write_som
+
+    d = room()
+    d[20:40, 20:100, ch("table")] = 220               # four 1 m desks in a row, touching
+    layer = np.zeros(d.shape[:2], np.uint32)
+
+    def code(i: int, cls: str = "table") -> int:                 # som/instances.py: id * (C + 1) + class + 1
+        return i * (C + 1) + ch(cls) + 1
+
+    for i in range(4):
+        layer[20:40, 20 + 20 * i:40 + 20 * i] = code(11 + i)
+    layer[25:30, 25:30] = code(40, "tv_monitor")     # a monitor's id over a desk: not a table piece
+    d[60:70, 20:30, ch("table")] = 220                # one more desk seen as two pieces 1 m apart
+    d[60:70, 50:60, ch("table")] = 220
+    layer[60:70, 20:30] = layer[60:70, 50:60] = code(30)
+    som = SOM(d, d[..., C] > 127, MapGrid(0.0, 0.0, RES, d.shape[:2]), PRESET, {"scene_id": "desks.glb"},
+              instances=layer)
+    path = write_som(tmp_path / "som.h5", som)
+    back = read_som(path)
+    assert np.array_equal(back.instances, layer)
+    tables = [o for o in find_objects(back) if o.class_name == "table"]
+    assert [(o.bbox, o.area) for o in tables] == [((20, 20 + 20 * i, 40, 40 + 20 * i), 400) for i in range(4)] + [
+        ((60, 20, 70, 60), 200)]
+    no_layer = [o for o in find_objects(back, instances=False) if o.class_name == "table"]
+    assert len(no_layer) == 3
+
+
+@pytest.mark.slow
+def test_build_som_writes_the_instance_layer_of_a_synthetic_house(tmp_path):
+    import json
+
+    from somgen.scene.synth import synth_house
+    from somgen.som.build import build_som
+
+    synth_house(seed=0, out=tmp_path / "h" / "h.glb")
+    (som,) = build_som(tmp_path / "h" / "h.glb", tmp_path / "soms", progress=False)
+    assert som.instances is not None
+    truth = json.loads((tmp_path / "h" / "h.truth.json").read_text())
+    movable = {som.preset.classes[c].name for c in som.preset.channels_with_action("removal", "displacement")}
+    pieces = [o for o in truth["objects"] if o["class"] in movable]
+    objects = [o for o in find_objects(som) if o.action in ("removal", "displacement")]
+    assert abs(len(objects) - len(pieces)) <= 0.1 * len(pieces)

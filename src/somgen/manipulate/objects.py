@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from ..som.container import SOM
 from ..windows import nonzero_window
@@ -88,12 +89,17 @@ def content_bbox(data: np.ndarray) -> tuple[int, int, int, int] | None:
     return None if window is None else (window[0].start, window[1].start, window[0].stop, window[1].stop)
 
 
-def label_channel(mask: np.ndarray, min_area_cells: int,
-                  gap: int = 0) -> list[tuple[tuple[int, int, int, int], np.ndarray]]:
+def label_channel(mask: np.ndarray, min_area_cells: int, gap: int = 0, instances: np.ndarray | None = None,
+                  channel: int | None = None,
+                  num_classes: int | None = None) -> list[tuple[tuple[int, int, int, int], np.ndarray]]:
     """Components of a uint8 0/1 mask as ``(bbox, cropped bool mask)`` in raster order, small ones dropped.
 
     ``gap``: fragments separated by at most this many empty cells are one component (distance grouping:
     the labels of the mask dilated by ``ceil(gap / 2)`` cells, kept on the mask's own cells only).
+    ``instances`` (same shape, 0 = unknown): the cells of one instance are one component wherever they
+    lie, and never one with another instance's cells; cells of no instance are grouped as above. With
+    ``channel`` and ``num_classes``, ``instances`` holds the codes of som/instances.py and only the codes
+    of that class count (a monitor's id over the desk it stands on does not split the desk).
     One ``cv2.connectedComponentsWithAlgorithm`` pass, then work on the object cells only: the cells in
     row-major order, stably sorted by label, give each component's area, box and first cell at once.
     """
@@ -103,9 +109,16 @@ def label_channel(mask: np.ndarray, min_area_cells: int,
     if n <= 1:
         return []
     xy = cv2.findNonZero(mask).reshape(-1, 2).astype(np.int64)   # row-major: a label's first cell comes first
-    labs = labels[xy[:, 1], xy[:, 0]]
+    labs = labels[xy[:, 1], xy[:, 0]].astype(np.int64)
+    if instances is not None:
+        inst = instances[xy[:, 1], xy[:, 0]].astype(np.int64)
+        if channel is not None:
+            inst[inst % (num_classes + 1) != channel + 1] = 0
+        inst = _fill_unknown(labs, inst, xy[:, 1], xy[:, 0])
+        labs = np.where(inst > 0, inst + n, labs)
+    uniq, labs = np.unique(labs, return_inverse=True)            # dense labels 0..k-1 of the mask's cells
     order = np.argsort(labs, kind="stable")
-    starts = np.searchsorted(labs[order], np.arange(1, n))
+    starts = np.searchsorted(labs[order], np.arange(uniq.size))
     area = np.diff(np.append(starts, labs.size))
     rows, cols = xy[order, 1], xy[order, 0]
     cells = rows * mask.shape[1] + cols
@@ -121,6 +134,43 @@ def label_channel(mask: np.ndarray, min_area_cells: int,
         m[rows[sl] - r0, cols[sl] - c0] = True
         out.append(((r0, c0, r1, c1), m))
     return out
+
+
+#: Cells of no instance take the instance found within this many cells (grey dilation), before the
+#: most frequent one of their group.
+FILL_STEPS = 6
+
+
+def _fill_unknown(groups: np.ndarray, inst: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Cells of no instance (0) take a nearby instance of the same mask, else their group's most frequent one."""
+    known = inst > 0
+    if not known.any() or known.all():
+        return inst
+    m = FILL_STEPS
+    r0, c0 = int(rows[~known].min()) - m, int(cols[~known].min()) - m
+    h, w = int(rows[~known].max()) + m + 1 - r0, int(cols[~known].max()) + m + 1 - c0
+    near = (rows >= r0) & (rows < r0 + h) & (cols >= c0) & (cols < c0 + w)
+    img = np.zeros((h, w), np.int64)
+    inside = np.zeros((h, w), bool)
+    rr, cc = rows[near] - r0, cols[near] - c0
+    img[rr, cc], inside[rr, cc] = inst[near], True
+    for _ in range(m):
+        hole = inside & (img == 0)
+        if not hole.any():
+            break
+        img[hole] = ndimage.grey_dilation(img, size=(3, 3))[hole]
+    inst = inst.copy()
+    inst[near] = img[rr, cc]
+    known = inst > 0
+    if known.all():
+        return inst
+    pairs, counts = np.unique(np.stack([groups[known], inst[known]]), axis=1, return_counts=True)
+    order = np.lexsort((-counts, pairs[0]))                      # by group, most cells first
+    pairs = pairs[:, order]
+    first = np.flatnonzero(np.diff(pairs[0], prepend=-1) != 0)
+    best = np.zeros(int(groups.max()) + 1, np.int64)
+    best[pairs[0, first]] = pairs[1, first]
+    return np.where(known, inst, best[groups])
 
 
 def _link_overlaps(objects: list[SomObject], touch: int = 1) -> None:
@@ -159,10 +209,11 @@ def _link_overlaps(objects: list[SomObject], touch: int = 1) -> None:
 def find_objects(som: SOM, tau: float = 0.5, min_area_cells: int = 16,
                  actions: tuple[str, ...] = CHANGEABLE_ACTIONS,
                  bbox: tuple[int, int, int, int] | None = None, touch: int = 1,
-                 gap: int = DEFAULT_GAP) -> list[SomObject]:
+                 gap: int = DEFAULT_GAP, instances: bool = True) -> list[SomObject]:
     """All objects of the channels whose action is in ``actions``, ordered by (channel, id).
 
     ``gap``: fragments of one channel at most this many cells apart are one object (:func:`label_channel`).
+    ``instances``: split and join objects by the SOM's instance layer where it has one.
 
     ``bbox`` restricts the labelling to a crop known to hold every non-zero cell (see :func:`content_bbox`);
     bounding boxes in the result are always in full-map cells. ``touch``: see :func:`_link_overlaps`.
@@ -174,6 +225,7 @@ def find_objects(som: SOM, tau: float = 0.5, min_area_cells: int = 16,
             return []
     r0, c0, r1, c1 = bbox
     crop = som.data[r0:r1, c0:c1]
+    layer = som.instances[r0:r1, c0:c1] if instances and som.instances is not None else None
     objects: list[SomObject] = []
     for c in som.preset.channels_with_action(*actions):
         channel = crop[..., c]
@@ -181,7 +233,7 @@ def find_objects(som: SOM, tau: float = 0.5, min_area_cells: int = 16,
         if not mask.any():
             continue
         spec = som.preset.classes[c]
-        for k, ((br0, bc0, br1, bc1), m) in enumerate(label_channel(mask, min_area_cells, gap), start=1):
+        for k, ((br0, bc0, br1, bc1), m) in enumerate(label_channel(mask, min_area_cells, gap, layer, c, som.num_classes), start=1):
             objects.append(SomObject(c, spec.name, spec.action, k, (br0 + r0, bc0 + c0, br1 + r0, bc1 + c0), m))
     _link_overlaps(objects, touch)
     return objects

@@ -33,6 +33,7 @@ from ..scene.load import scene_base
 from ..scene.mesh import LabelledMesh
 from ..scene.replica import replica_scene_dir
 from .container import SOM
+from .instances import instance_layer
 from .io import read_attrs, read_som, write_som
 
 #: Metres of map kept around the floor's extent (``map_size="auto"``) and voted into on fixed-size maps.
@@ -184,7 +185,12 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
                "rays": int(fc.rays), "resolution": grid.resolution}
     full_meta = {**(meta or {}), "floor_index": int(floor.index), "floor_height": float(floor.floor_y),
                  "h_max": float(settings.h_max), "h_obstacle": float(settings.h_obstacle), "capture": capture}
-    som = SOM(data, navigable, grid, mesh.preset, full_meta)
+    layer = instance_layer(mesh, floor.floor_y, window, settings.h_obstacle, settings.h_max)
+    instances = None
+    if layer is not None:
+        instances = np.zeros(grid.shape, np.uint32)
+        instances[rs, cs] = np.where(data[rs, cs, :len(mesh.preset)].any(axis=-1), layer, 0)
+    som = SOM(data, navigable, grid, mesh.preset, full_meta, instances=instances)
     seconds["som"] = time.perf_counter() - t2
     explorable = fc.votes.explorable
     record = {

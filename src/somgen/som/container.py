@@ -57,6 +57,8 @@ class SOM:
         meta: the remaining file attributes (``floor_index``, ``floor_height``, ``h_max``, ``h_obstacle``,
             ``scene_id``, ``source_sha256``, ``capture``...).
         variant: set for manipulated variants.
+        instances: optional ``(H, W)`` uint32 instance id + 1 of each cell's object (0: none), where the
+            scene names its objects (som/instances.py); manipulate splits and joins objects by it.
     """
 
     data: np.ndarray
@@ -65,6 +67,7 @@ class SOM:
     preset: Preset
     meta: dict = field(default_factory=dict)
     variant: VariantInfo | None = None
+    instances: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         h, w = self.grid.shape
@@ -73,6 +76,10 @@ class SOM:
         if self.navigable.shape != (h, w):
             raise ValueError(f"navigable must be {(h, w)}, got {self.navigable.shape}")
         self.navigable = self.navigable.astype(bool, copy=False)
+        if self.instances is not None:
+            if self.instances.shape != (h, w):
+                raise ValueError(f"instances must be {(h, w)}, got {self.instances.shape}")
+            self.instances = self.instances.astype(np.uint32, copy=False)
 
     # ---------------------------------------------------------------- construction
     @classmethod
@@ -88,7 +95,8 @@ class SOM:
     def copy(self) -> "SOM":
         return replace(self, data=self.data.copy(), navigable=self.navigable.copy(), meta=dict(self.meta),
                        variant=None if self.variant is None else replace(self.variant, diff=self.variant.diff.copy(),
-                                                                         ops=list(self.variant.ops)))
+                                                                         ops=list(self.variant.ops)),
+                       instances=None if self.instances is None else self.instances.copy())
 
     # ---------------------------------------------------------------- views
     @property

@@ -66,6 +66,8 @@ def write_som(path: str | os.PathLike, som: SOM) -> Path:
         with h5py.File(tmp, "w", libver=("earliest", "v110"), track_order=False) as f:
             _dataset(f, "som", som.data, (min(CHUNK, h), min(CHUNK, w), c1))
             _dataset(f, "navigable", som.navigable.astype(bool), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
+            if som.instances is not None:
+                _dataset(f, "instances", som.instances.astype(np.uint32), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
             attrs = {
                 "format": FORMAT,
                 "format_version": np.int64(FORMAT_VERSION),
@@ -198,6 +200,12 @@ def read_som(path: str | os.PathLike) -> SOM:
                 ops = json.loads(ops_raw.decode("utf-8") if isinstance(ops_raw, bytes) else ops_raw)
                 variant = VariantInfo(int(attrs["variant_index"]), int(attrs["seed"]), str(attrs["original"]),
                                       ops, f["diff"][()])
+            instances = None
+            if "instances" in f:
+                ds = f["instances"]
+                if not isinstance(ds, h5py.Dataset) or ds.shape != data.shape[:2] or ds.dtype.kind != "u":
+                    raise _bad(path, f"dataset 'instances' is not unsigned {data.shape[:2]}")
+                instances = ds[()]
         except (OSError, ValueError) as exc:
             raise _bad(path, f"cannot read its data ({exc.__class__.__name__}; truncated?)") from None
     grid = grid_from_attrs(attrs)
@@ -206,4 +214,4 @@ def read_som(path: str | os.PathLike) -> SOM:
     for k in ("capture",):
         if isinstance(meta.get(k), str):
             meta[k] = json.loads(meta[k])
-    return SOM(data, navigable, grid, _preset_from_attrs(attrs), meta, variant)
+    return SOM(data, navigable, grid, _preset_from_attrs(attrs), meta, variant, instances)

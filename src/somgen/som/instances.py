@@ -1,0 +1,53 @@
+"""The instance layer of a SOM: which scene object (instance id) each cell's obstacle belongs to.
+
+Scenes that name their objects (glTF nodes, MP3D ``.house`` objects, HM3D semantic ids, Sweet Home 3D
+pieces) give every face an instance id (``LabelledMesh.face_instance``) and a class. The layer is the top-down
+raster of the faces of changeable classes within the obstacle band ``[h_obstacle, h_max]`` above the
+floor: each instance's footprint is the convex hull of its faces there (one ``cv2.fillConvexPoly`` per
+instance); where footprints overlap the smaller one wins (a cushion on its sofa, a chair under a table). Stored as ``instance id + 1`` (0: no instance) on the cells where some class
+has a vote, so manipulate can split touching pieces and join fragments of one piece (docs/format.md).
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..grid import MapGrid
+from ..manipulate.objects import CHANGEABLE_ACTIONS
+from ..scene.mesh import LabelledMesh
+
+SHIFT = 4   # fillPoly's fractional bits: vertices at 1/16 cell
+
+
+def instance_layer(mesh: LabelledMesh, floor_y: float, grid: MapGrid, h_obstacle: float, h_max: float) -> np.ndarray | None:
+    """``(H, W)`` uint32 instance codes of the changeable faces in the band over ``grid``; None if the scene has none."""
+    changeable = np.isin(mesh.face_class, mesh.preset.channels_with_action(*CHANGEABLE_ACTIONS))
+    ys = mesh.vertices[mesh.faces, 1]
+    band = (ys.max(axis=1) > floor_y + h_obstacle) & (ys.min(axis=1) < floor_y + h_max)
+    sel = np.flatnonzero(changeable & band & (mesh.face_instance >= 0))
+    if sel.size == 0:
+        return None
+    tri = mesh.vertices[mesh.faces[sel]]
+    row, col = grid.world_to_continuous(tri[..., 0], tri[..., 2])
+    pts = np.rint(np.stack([col - 0.5, row - 0.5], axis=-1) * (1 << SHIFT)).astype(np.int32)
+    inst, cls = mesh.face_instance[sel], mesh.face_class[sel]
+    order = np.argsort(inst, kind="stable")
+    inst, pts, cls = inst[order], pts[order], cls[order]
+    ids, starts = np.unique(inst, return_index=True)
+    modulus = len(mesh.preset) + 1
+    ends = np.append(starts[1:], inst.size)
+    lo, hi = np.minimum.reduceat(pts.min(axis=1), starts), np.maximum.reduceat(pts.max(axis=1), starts)
+    area = np.prod(np.maximum(hi - lo, 1).astype(np.float64), axis=1)
+    if (int(ids.max()) + 1) * modulus >= 2**31:
+        raise ValueError("instance ids too large for the instance layer")
+    layer = np.zeros(grid.shape, np.int32)
+    for i in np.argsort(-area, kind="stable"):                # the largest first: smaller pieces on top win
+        hull = cv2.convexHull(pts[starts[i]:ends[i]].reshape(-1, 2))
+        major = int(np.bincount(cls[starts[i]:ends[i]]).argmax())
+        cv2.fillConvexPoly(layer, hull, int(ids[i]) * modulus + major + 1, lineType=cv2.LINE_8, shift=SHIFT)
+    return layer.astype(np.uint32)
+
+
+def code_class(codes: np.ndarray, num_classes: int) -> np.ndarray:
+    """Class index of instance codes (-1 for 0, no instance)."""
+    return codes.astype(np.int64) % (num_classes + 1) - 1

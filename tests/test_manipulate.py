@@ -475,7 +475,7 @@ def test_moves_stay_in_their_room_unless_asked(home):
     rates = {"per_class": {"chair": 1.0}, "removal": 0.0, "displacement": 0.0, "move_fraction": 1.0}
     sides = {}
     for same_room in (True, False):
-        model = prepare_floor(home, placement={"same_room": same_room, "max_move_m": 7.0})
+        model = prepare_floor(home, placement={"same_room": same_room, "max_move_m": 7.0, "other_room": 0.0})
         sides[same_room] = set()
         for k in range(12):
             for op in make_variant(model, k, 0, rates=rates).som.variant.ops:

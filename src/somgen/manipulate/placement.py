@@ -290,15 +290,17 @@ class Workspace:
 
         The object must already be cleared from its old place. On success the patch is pasted there.
         ``region`` (bool, crop-sized) restricts the place; ``rooms``/``room`` keep it in that room (label) but
-        for ``other_room`` of the moves, and a move that finds no place in its room is retried in any room
-        within reach. An object that stood against a wall is placed against a wall where one is free.
+        for ``other_room`` of the moves, and (if ``other_room > 0``) a move that finds no place in its room is
+        retried in any room within reach. A piece that stood against a wall goes against a wall if it can.
         """
         cfg = self.cfg
         rejected: Counter = Counter()
         oc = np.array(np.nonzero(mask), dtype=np.float64).mean(axis=1) + (bbox[0], bbox[1])
         at_wall = cfg.against_wall and self.walls is not None and self._near_wall((bbox[0], bbox[1]), mask)
         in_room = rooms is not None and room > 0 and rng.random() >= cfg.other_room
-        stages = [(in_room, at_wall), (in_room, False), (False, at_wall), (False, False)]
+        stages = [(in_room, at_wall), (in_room, False)]
+        if cfg.other_room > 0 or rooms is None or room == 0:
+            stages += [(False, at_wall), (False, False)]
         tries = 0
         for stage in dict.fromkeys(stages):
             found = self._search(channel, bbox, mask, patch, rng, oc, region, rooms if stage[0] else None, room,
@@ -316,6 +318,21 @@ class Workspace:
         grown = cv2.dilate(np.pad(mask.view(np.uint8), m), disk(m))
         grown = grown[r0 - (at[0] - m):, c0 - (at[1] - m):][:win.shape[0], :win.shape[1]]
         return bool(np.any(win & (grown > 0)))
+
+    @staticmethod
+    def _fits(window: np.ndarray, kernel: np.ndarray, exact: bool) -> np.ndarray:
+        """Where the kernel (top-left anchor) covers only True cells of ``window``.
+
+        ``exact=False``: the kernel's bounding box must (a separable box erosion, O(cells)), a sufficient
+        test that finds most places; ``exact=True``: the correlation with the kernel (``cv2.filter2D``).
+        """
+        kh, kw = kernel.shape
+        if not exact:
+            return cv2.erode(window.view(np.uint8), np.ones((kh, kw), np.uint8), anchor=(0, 0),
+                             borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
+        score = cv2.filter2D(window.astype(np.float32), cv2.CV_32F, kernel.astype(np.float32), anchor=(0, 0),
+                             borderType=cv2.BORDER_CONSTANT)
+        return score >= float(kernel.sum()) - 0.5
 
     def _search(self, channel: int, bbox, mask: np.ndarray, patch: np.ndarray, rng: np.random.Generator,
                 oc: np.ndarray, region: np.ndarray | None, rooms: np.ndarray | None, room: int, at_wall: bool,
@@ -339,23 +356,28 @@ class Workspace:
                 window &= region[win]
             if rooms is not None:
                 window &= rooms[win] == room
-            window = window.astype(np.float32)
-            score = cv2.filter2D(window, cv2.CV_32F, kernel.astype(np.float32), anchor=(0, 0),
-                                 borderType=cv2.BORDER_CONSTANT)
-            ok = score >= float(kernel.sum()) - 0.5
+            near = None
             if at_wall:
-                band = grown_footprint(mk, cl + 1).astype(np.float32)
-                walls = self.walls[win].astype(np.float32)
-                touch = cv2.filter2D(walls, cv2.CV_32F, band, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT)
-                near = np.zeros_like(ok)                  # the band's top-left is one cell above-left of the kernel's
-                near[1:, 1:] = touch[:-1, :-1] > 0.5
-                ok &= near
-            rr, cc = np.nonzero(ok)
+                # any wall cell in the box of the footprint grown by the clearance + 1 (its top-left one cell
+                # above-left of the kernel's): a box dilation, O(cells) whatever the footprint's size
+                touch = cv2.dilate(self.walls[win].view(np.uint8), np.ones((kh + 2, kw + 2), np.uint8),
+                                   anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+                near = np.zeros(window.shape, bool)
+                near[1:, 1:] = touch[:-1, :-1] > 0
             centre = np.array(np.nonzero(mk), dtype=np.float64).mean(axis=1)
-            top, left = rr + w0r + cl, cc + w0c + cl
-            dist = np.hypot(top + centre[0] - oc[0], left + centre[1] - oc[1]) * self.res
-            inside = (dist >= cfg.min_move_m) & (dist <= cfg.max_move_m)
-            top, left, dist = top[inside], left[inside], dist[inside]
+            for exact in (False, True):               # the box test first; the exact one only if it finds none
+                if exact and kernel.all():
+                    break
+                ok = self._fits(window, kernel, exact)
+                if near is not None:
+                    ok &= near
+                rr, cc = np.nonzero(ok)
+                top, left = rr + w0r + cl, cc + w0c + cl
+                dist = np.hypot(top + centre[0] - oc[0], left + centre[1] - oc[1]) * self.res
+                inside = (dist >= cfg.min_move_m) & (dist <= cfg.max_move_m)
+                top, left, dist = top[inside], left[inside], dist[inside]
+                if top.size:
+                    break
             if top.size == 0:
                 rejected[NO_FREE_PLACE] += 1
                 continue
@@ -367,7 +389,7 @@ class Workspace:
                 tries += 1
                 r, c = int(top[i]), int(left[i])
                 under = window[r - cl - w0r:r - cl - w0r + kh, c - cl - w0c:c - cl - w0c + kw]
-                if under.shape != kernel.shape or np.any((kernel > 0) & (under < 0.5)):
+                if under.shape != kernel.shape or np.any((kernel > 0) & ~under):
                     rejected[NO_FREE_PLACE] += 1
                     continue
                 if box_overlap_iou((bbox[0], bbox[1]), mask, (r, c), mk) >= cfg.iou_max:

@@ -143,6 +143,15 @@ def _op(obj: SomObject, model: FloorModel, action: str, reason: str, **extra) ->
     return rec
 
 
+def crop_digest(data: np.ndarray, crop: tuple[int, int, int, int]) -> str:
+    """SHA-256 of ``data`` on ``crop`` in row-major order, hashed row by row (no copy of the crop)."""
+    r0, c0, r1, c1 = crop
+    h = hashlib.sha256()
+    for row in data[r0:r1, c0:c1]:
+        h.update(row.data if row.flags.c_contiguous else np.ascontiguousarray(row).data)
+    return h.hexdigest()
+
+
 @dataclass
 class VariantResult:
     """A computed variant plus what its summary line and the benchmark need."""
@@ -228,7 +237,7 @@ def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int 
 
     diff = np.zeros(som.shape, dtype=np.int8)
     diff[r0:r1, c0:c1] = model.obstacle.astype(np.int8) - ws.obstacle.astype(np.int8)
-    digest = hashlib.sha256(np.ascontiguousarray(data[r0:r1, c0:c1]).data).hexdigest()
+    digest = crop_digest(data, model.crop)
     changed = any(op["action"] != "left" for op in ops)
     meta = dict(som.meta)
     meta["manipulation"] = {"digest": digest, "attempt": attempt, "tau": model.tau,

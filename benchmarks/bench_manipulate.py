@@ -168,6 +168,9 @@ def scaling(n: int = 3001, rooms: tuple[int, ...] = SCALING_ROOMS, variants: int
     manipulate should grow with the object count (times a log), not with its square.
     """
     out = []
+    warm = mp3d_like_floor(rooms=rooms[0], n=n)       # first-use costs (imports, page faults) out of the runs
+    make_variant(prepare_floor(warm), 0, 0)
+    del warm
     for k in rooms:
         som = mp3d_like_floor(rooms=k, n=n)
         t0, c0 = time.perf_counter(), time.process_time()

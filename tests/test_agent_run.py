@@ -166,7 +166,7 @@ def test_render_trajectory_draws_the_path(data, tmp_path):
     out = run_agent(data / "episodes.json.gz", "frontier", tmp_path / "pred", steps=150, progress=False)
     som = read_som(data / "h/floor_0/som.h5")
     png = render_trajectory(data / "h/floor_0/som.h5", out / "trajectories" / "0.npz", tmp_path / "t.png",
-                            prediction=out / "0.npz", scale=3, crop=False)
+                            prediction=out / "0.npz", scale=3, crop=False, legend=False)
     img = np.asarray(Image.open(png).convert("RGB"))
     assert img.shape == (som.shape[0] * 3, som.shape[1] * 3, 3)
     traj = load(out / "trajectories" / "0.npz")["true_pose"]

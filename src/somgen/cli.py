@@ -51,38 +51,72 @@ def echo(ctx: Context, message: str) -> None:
 
 
 @cli.command()
-@click.argument("file", type=click.Path(dir_okay=False))
+@click.argument("file", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @pass_ctx
 def info(ctx: Context, file: str, as_json: bool) -> None:
-    """Summarise a SOM or variant file: grid, classes with object counts and areas, occupancy."""
+    """Summarise a SOM or variant file (a variant: its ops and change statistics), or the variants of a folder."""
     import json
 
+    from .manipulate.stats import change_stats, folder_stats, format_ops
+    from .som.io import read_som
     from .som.summary import summarise_som, format_summary
 
+    if Path(file).is_dir():
+        stats = folder_stats(file)
+        click.echo(json.dumps(stats, indent=1) if as_json else "\n".join(
+            [f"{file}: {stats['all']['variants']} variants"] + [f"  {k}: {v}" for k, v in stats["all"].items()]
+            + [f"  out of range: {', '.join(stats['out_of_range']) or 'none'}"]))
+        return
     summary = summarise_som(file)
-    click.echo(json.dumps(summary, indent=1) if as_json else format_summary(summary))
+    som = read_som(file) if summary["kind"] == "variant" else None
+    if som is not None:
+        summary["change_stats"] = change_stats(som)
+    click.echo(json.dumps(summary, indent=1) if as_json else "\n".join(
+        [format_summary(summary)] + (["  ops (object, op, from x, z, to x, z):", *format_ops(som)] if som else [])))
 
 
 @cli.command()
-@click.argument("file", type=click.Path(dir_okay=False))
+@click.argument("file", type=click.Path())
 @click.option("--out", "-o", required=True, type=click.Path(dir_okay=False), help="PNG to write.")
 @click.option("--no-crop", is_flag=True, help="Draw the whole grid, not just the explorable area.")
 @click.option("--navigable", is_flag=True, help="Shade the navigable floor.")
 @click.option("--trajectory", type=click.Path(dir_okay=False), help="An agent trajectory .npz to draw over the map.")
+@click.option("--episode", help="FILE is a predictions folder (or <id>.npz): draw this episode's found, missed and false changes.")
+@click.option("--episodes", "episodes_file", type=click.Path(dir_okay=False), help="The episode file (with --episode).")
+@click.option("--data-root", type=click.Path(file_okay=False), help="Folder that info.som_path is relative to (with --episode).")
 @pass_ctx
-def render(ctx: Context, file: str, out: str, no_crop: bool, navigable: bool, trajectory: str | None) -> None:
-    """Render a SOM or variant (with its diff) to a PNG; optionally an agent trajectory over it."""
+def render(ctx: Context, file: str, out: str, no_crop: bool, navigable: bool, trajectory: str | None,
+           episode: str | None, episodes_file: str | None, data_root: str | None) -> None:
+    """Render a SOM or variant (its changes) to a PNG, a trajectory over it, a prediction, or a floor folder's
+    variants as a contact sheet (FILE a folder)."""
+    if episode is not None:
+        if not episodes_file:
+            raise click.UsageError("--episode needs --episodes EPISODES_FILE")
+        from .render.changes import render_prediction
+
+        counts = render_prediction(file, episode, episodes_file, out, data_root)[1]
+        echo(ctx, f"wrote {out}: episode {episode}, {counts['found']} changed cells found, "
+                  f"{counts['missed']} missed, {counts['false']} false")
+        return
+    if Path(file).is_dir():
+        from .render.changes import contact_sheet
+
+        contact_sheet(file, out)
+        echo(ctx, f"wrote {out}: the variants of {file}")
+        return
     if trajectory:
         if navigable:
             raise click.UsageError("--navigable shades a SOM render; it does not apply with --trajectory")
-        from .render.trajectory import render_trajectory
+        from .render.trajectory import map_name, render_trajectory
+        from .som.io import read_som
 
         render_trajectory(file, trajectory, out, crop=not no_crop)
-    else:
-        from .render.som import render_som
+        echo(ctx, f"wrote {out}: the trajectory over {map_name(read_som(file), file)}")
+        return
+    from .render.som import render_som
 
-        render_som(file, out, crop=not no_crop, show_navigable=navigable)
+    render_som(file, out, crop=not no_crop, show_navigable=navigable)
     echo(ctx, f"wrote {out}")
 
 

@@ -88,7 +88,8 @@ def world_from_soms(gt, m0, where: str | os.PathLike = "") -> World:
         raise SomgenError(where, "the SOM and its outdated map have no explorable cell",
                           "rebuild the SOM with 'somgen build-som'")
     crop = gt.grid.crop(r.start, c.start, r.stop - r.start, c.stop - c.start)
-    gt_c, m0_c = (replace(s, data=s.data[box], navigable=s.navigable[box], grid=crop, variant=None)
+    gt_c, m0_c = (replace(s, data=s.data[box], navigable=s.navigable[box], grid=crop, variant=None,
+                          instances=None if s.instances is None else s.instances[box])
                   for s in (gt, m0))
     shape = gt.shape
     obstacles, explorable = np.zeros(shape, bool), np.zeros(shape, bool)

@@ -1,5 +1,6 @@
-"""PNG renders of SOMs (class colours, legend, explorable area shaded) and of variants (their diff over the
-original in the paper's colours: red for changed cells, dark grey for unchanged obstacles)."""
+"""PNG renders of SOMs (class colours, legend, scale bar, explorable area shaded) and of variants (their diff
+over the original: red where an object was removed or moved away, green where a moved object now stands,
+dark grey for unchanged obstacles)."""
 from __future__ import annotations
 
 import os
@@ -18,7 +19,8 @@ UNEXPLORED = np.array([255, 255, 255], dtype=np.uint8)
 EXPLORABLE = np.array([232, 232, 232], dtype=np.uint8)
 NAVIGABLE = np.array([214, 226, 240], dtype=np.uint8)
 OBSTACLE_GREY = np.array([80, 80, 80], dtype=np.uint8)
-CHANGED_RED = np.array([220, 30, 30], dtype=np.uint8)
+CHANGED_RED = np.array([220, 30, 30], dtype=np.uint8)      # diff +1: removed (or moved away) in the variant
+ADDED_GREEN = np.array([30, 170, 60], dtype=np.uint8)      # diff -1: a moved object's new place
 _WHITE_LIKE = 245
 
 
@@ -56,13 +58,14 @@ def class_image(som: SOM, show_navigable: bool = False) -> np.ndarray:
 
 
 def diff_image(variant: SOM, original: SOM) -> np.ndarray:
-    """``(H, W, 3)`` uint8 in the paper's style: changed cells red, unchanged obstacles dark grey."""
+    """``(H, W, 3)`` uint8: removed cells (diff +1) red, added ones (diff -1) green, unchanged obstacles dark grey."""
     diff = variant.variant.diff if variant.variant is not None else (
         binarise(original.occupancy()).astype(np.int8) - binarise(variant.occupancy()).astype(np.int8))
     img = np.broadcast_to(UNEXPLORED, variant.shape + (3,)).copy()
     img[original.explorable] = EXPLORABLE
     img[original.obstacles() & variant.obstacles()] = OBSTACLE_GREY
-    img[diff != 0] = CHANGED_RED
+    img[diff == 1] = CHANGED_RED
+    img[diff == -1] = ADDED_GREEN
     return img
 
 
@@ -73,25 +76,57 @@ def _font(size: int) -> ImageFont.ImageFont:
         return ImageFont.load_default()
 
 
+def upscale_factor(shape: tuple[int, ...], min_side: int = 400, max_side: int = 2400) -> int:
+    """Whole pixels per cell so that a render is at least ``min_side`` and at most ``max_side`` pixels."""
+    h, w = shape[:2]
+    return max(1, min(min_side // max(min(h, w), 1), max_side // max(h, w, 1)))
+
+
 def _upscale(img: np.ndarray, min_side: int = 400, max_side: int = 2400) -> Image.Image:
     h, w = img.shape[:2]
-    scale = max(1, min(min_side // max(min(h, w), 1), max_side // max(h, w, 1)))
+    scale = upscale_factor(img.shape, min_side, max_side)
     pil = Image.fromarray(img)
     return pil.resize((w * scale, h * scale), Image.NEAREST) if scale > 1 else pil
 
 
-def _with_legend(panels: list[tuple[str, Image.Image]], entries: list[tuple[str, tuple[int, int, int]]]) -> Image.Image:
+def scale_bar_metres(pixels_per_m: float, target_px: int = 120) -> float:
+    """A round length (1, 2, 5 x 10^k m) drawn about ``target_px`` pixels long."""
+    raw = target_px / pixels_per_m
+    base = 10 ** np.floor(np.log10(raw))
+    return float(max(m * base for m in (1, 2, 5) if m * base <= raw) if raw >= base else base)
+
+
+def draw_scale_bar(draw: ImageDraw.ImageDraw, x: int, y: int, pixels_per_m: float) -> int:
+    """A black bar with its length in metres at (x, y); returns its height in pixels."""
+    metres = scale_bar_metres(pixels_per_m)
+    length = int(round(metres * pixels_per_m))
+    draw.rectangle([x, y + 4, x + length, y + 9], fill=(0, 0, 0))
+    draw.text((x + length + 6, y), f"{metres:g} m", fill=(0, 0, 0), font=_font(14))
+    return 16
+
+
+def with_legend(panels: list[tuple[str, Image.Image]], entries: list[tuple[str, tuple[int, int, int]]],
+                pixels_per_m: float | None = None, title: str | None = None) -> Image.Image:
+    """Panels side by side with their titles, a legend of colour swatches, a scale bar and a title line."""
     font = _font(14)
     pad, sw, line = 8, 14, 18
     legend_w = 10 + max([sw + 8 + int(font.getlength(t)) for t, _ in entries] or [0]) + pad if entries else 0
-    title_h = 22
+    head = 22 if title else 0
+    title_h = 22 + head
+    bar_h = 24 if pixels_per_m else 0
     width = sum(p.width for _, p in panels) + pad * (len(panels) + 1) + legend_w
-    height = max(max(p.height for _, p in panels) + title_h + 2 * pad, len(entries) * line + 2 * pad + title_h)
+    if title:
+        width = max(width, int(font.getlength(title)) + 2 * pad)
+    height = max(max(p.height for _, p in panels) + title_h + 2 * pad + bar_h, len(entries) * line + 2 * pad + title_h)
     canvas = Image.new("RGB", (width, height), (255, 255, 255))
     draw = ImageDraw.Draw(canvas)
+    if title:
+        draw.text((pad, pad), title, fill=(0, 0, 0), font=font)
     x = pad
-    for title, panel in panels:
-        draw.text((x, pad), title, fill=(0, 0, 0), font=font)
+    if pixels_per_m:
+        draw_scale_bar(draw, pad, pad + title_h + max(p.height for _, p in panels) + 6, pixels_per_m)
+    for name, panel in panels:
+        draw.text((x, pad + head), name, fill=(0, 0, 0), font=font)
         canvas.paste(panel, (x, pad + title_h))
         draw.rectangle([x - 1, pad + title_h - 1, x + panel.width, pad + title_h + panel.height], outline=(160, 160, 160))
         x += panel.width + pad
@@ -132,13 +167,15 @@ def render_som(file: str | os.PathLike | SOM, out: str | os.PathLike, crop: bool
                 raise SomgenError(None, "rendering an in-memory variant needs its original", "pass original=")
             original = _original_of(som, Path(file))
         panels_src = [("outdated map (variant %d)" % som.variant.variant_index, class_image(som, show_navigable)),
-                      ("changes (red) over the real layout", diff_image(som, original))]
+                      ("changes over the real layout", diff_image(som, original))]
     rs, cs = crop_box(som.explorable) if crop else (slice(None), slice(None))
     panels = [(title, _upscale(img[rs, cs])) for title, img in panels_src]
     entries = _legend_entries(som) if legend else []
     if som.variant is not None and legend:
-        entries += [("changed", tuple(CHANGED_RED)), ("unchanged obstacle", tuple(OBSTACLE_GREY))]
-    image = _with_legend(panels, entries)
+        entries += [("removed / moved away", tuple(CHANGED_RED)), ("moved here", tuple(ADDED_GREEN)),
+                    ("unchanged obstacle", tuple(OBSTACLE_GREY))]
+    ppm = upscale_factor(panels_src[0][1][rs, cs].shape) / som.grid.resolution
+    image = with_legend(panels, entries, ppm)
     out = Path(out)
     with atomic_path(out, suffix=".png") as tmp:
         image.save(tmp, format="PNG")

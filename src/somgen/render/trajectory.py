@@ -3,7 +3,9 @@
 The background is the SOM's map (obstacles dark grey, explorable space light grey, outside white); if
 a prediction is given, the cells the agent saw are tinted blue. The true path is red, the agent's own
 estimate (noisy localisation) blue, the start a green disc and the end a black one. Image rows follow
-map rows (+Z down), columns map columns (+X right), like the other renders.
+map rows (+Z down), columns map columns (+X right), like the other renders. :func:`render_trajectory`
+adds a title naming the episode and the map drawn on (the real floor or an outdated variant), a legend
+and a scale bar.
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ from ..atomic import atomic_path
 from ..errors import SomgenError
 from ..som.container import SOM
 from ..som.io import read_som
-from .som import EXPLORABLE, OBSTACLE_GREY, UNEXPLORED, crop_box
+from .som import EXPLORABLE, OBSTACLE_GREY, UNEXPLORED, crop_box, with_legend
 
 SEEN_TINT = np.array([170, 205, 245], dtype=np.uint8)
 TRUE_PATH = (220, 30, 30)
@@ -93,7 +95,21 @@ def trajectory_image(som: SOM, trajectory, prediction=None, scale: int = 2, crop
     return pil
 
 
-def _som_of_trajectory(trajectory, episodes, data_root) -> SOM:
+LEGEND = [("true path", TRUE_PATH), ("estimated path", ESTIMATED_PATH), ("start", START), ("end", END),
+          ("seen by the agent", tuple(int(v) for v in SEEN_TINT)), ("obstacle", tuple(int(v) for v in OBSTACLE_GREY)),
+          ("explorable (free)", tuple(int(v) for v in EXPLORABLE))]
+
+
+def map_name(som: SOM, path=None) -> str:
+    """What a render is drawn on: the SOM's file (or scene and floor), and whether it is an outdated variant."""
+    where = ("/".join(Path(path).parts[-3:]) if path is not None
+             else f"{som.meta.get('scene_id', 'SOM')} floor {som.meta.get('floor_index', 0)}")
+    if som.variant is not None:
+        return f"{where} (outdated map: variant {som.variant.variant_index})"
+    return f"{where} (real floor)"
+
+
+def _som_of_trajectory(trajectory, episodes, data_root) -> tuple[SOM, Path]:
     """The ground-truth SOM named by a trajectory's ``meta.som_path``, under ``data_root`` (or the root
     that :func:`somgen.episodes.io.resolve_data_root` finds for ``episodes``)."""
     import json
@@ -111,11 +127,12 @@ def _som_of_trajectory(trajectory, episodes, data_root) -> SOM:
         if episodes is None:
             raise SomgenError(where, "no SOM given for the trajectory", "pass the SOM, or the episode file / data root")
         data_root = resolve_data_root(episodes, read_episodes(episodes))
-    return read_som(Path(data_root) / rel)
+    return read_som(Path(data_root) / rel), Path(data_root) / rel
 
 
 def render_trajectory(som_or_path, trajectory, out_png: str | os.PathLike, prediction="auto", scale: int = 2,
-                      crop: bool = True, show_estimate: bool = True, episodes=None, data_root=None) -> Path:
+                      crop: bool = True, show_estimate: bool = True, episodes=None, data_root=None,
+                      legend: bool = True) -> Path:
     """Draw ``trajectory`` (a ``trajectories/<id>.npz`` path or its arrays) over the SOM and write ``out_png``.
 
     Args:
@@ -126,17 +143,22 @@ def render_trajectory(som_or_path, trajectory, out_png: str | os.PathLike, predi
         scale: pixels per map cell.
         crop: draw only the explorable area's box.
         show_estimate: also draw the agent's own pose estimate when it differs from the truth.
+        legend: add the title (episode, map drawn on), the legend and a scale bar around the map.
     """
+    path = None
     if isinstance(som_or_path, SOM):
         som = som_or_path
     elif som_or_path is None:
-        som = _som_of_trajectory(trajectory, episodes, data_root)
+        som, path = _som_of_trajectory(trajectory, episodes, data_root)
     else:
-        som = read_som(som_or_path)
+        som, path = read_som(som_or_path), som_or_path
     if isinstance(prediction, str) and prediction == "auto":
         beside = None if isinstance(trajectory, Mapping) else Path(trajectory).parent.parent / Path(trajectory).name
         prediction = beside if beside is not None and beside.is_file() else None
     pil = trajectory_image(som, trajectory, prediction, scale, crop, show_estimate)
+    if legend:
+        name = "episode" if isinstance(trajectory, Mapping) else f"episode {Path(trajectory).stem}"
+        pil = with_legend([("", pil)], LEGEND, scale / som.grid.resolution, f"{name} over {map_name(som, path)}")
     out = Path(out_png)
     with atomic_path(out, suffix=".png.tmp") as tmp:
         pil.save(tmp, format="PNG")

@@ -6,12 +6,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import run_cli
 from PIL import Image
 
-from somgen import SOM, MapGrid, load_preset, write_som
-from cli_helpers import run_cli
-from somgen import read_som
-from somgen.manipulate.stats import RANGES, change_stats, folder_stats, move_distance, out_of_range, summarise
+from somgen import SOM, MapGrid, load_preset, read_som, write_som
+from somgen.manipulate.stats import (
+    RANGES,
+    change_stats,
+    folder_stats,
+    move_distance,
+    out_of_range,
+    summarise,
+)
 from somgen.manipulate.variants import make_variant, manipulate_files, prepare_floor
 from somgen.render.changes import FALSE, FOUND, MISSED, contact_sheet, prediction_image
 from somgen.render.som import ADDED_GREEN, CHANGED_RED, diff_image, scale_bar_metres
@@ -143,3 +149,15 @@ def test_synthetic_houses_and_shared_homes_stay_in_the_documented_ranges(tmp_pat
     manipulate_files(soms, variants=10, progress=False)
     stats = folder_stats(tmp_path / "soms")
     assert stats["out_of_range"] == [], stats["all"]
+
+
+def test_the_floor_summary_reports_the_share_of_moves_fallen_back(tmp_path):
+    floor = tmp_path / "chairs" / "floor_0"
+    floor.mkdir(parents=True)
+    write_som(floor / "som.h5", two_chairs_and_a_bed())
+    rates = {"removal": 0.0, "displacement": 1.0, "move_fraction": 1.0, "keep_one_per_class": False}
+    run = manipulate_files([floor / "som.h5"], variants=2, progress=False, rates=rates,
+                           placement={"min_move_m": 7.5, "max_move_m": 8.0})     # nowhere that far in a 8 x 6 m room
+    (summary,) = run["floors"]
+    assert summary["moves_fell_back_share"] == 1.0
+    assert all(r["moves_planned"] == r["moves_fell_back"] == 3 for r in summary["per_variant"])

@@ -261,6 +261,8 @@ def variant_record(variant: SOM, file: str | None = None) -> dict:
             "changes": sum(v for k, v in counts.items() if k != "left"),
             **{a: counts.get(a, 0) for a in ("removed", "moved", "removed_with", "left")},
             "cells_added": int((diff == 1).sum()), "cells_removed": int((diff == -1).sum()),
+            "moves_planned": sum(1 for op in ops if op["action"] == "moved" or "for a move" in op["reason"]),
+            "moves_fell_back": sum(1 for op in ops if op["action"] == "removed" and op["reason"] == FELL_BACK),
             "rejected_moves": dict(sorted(rejected.items()))}
 
 
@@ -487,6 +489,8 @@ def _write_summary(fi: int, floor: _Floor, s: _Settings, results: dict, duplicat
                "min_area_cells": s.min_area_cells, "rates": s.rates, "placement": s.placement,
                "objects_per_class": objects, "per_variant": records,
                "changes_per_variant": [r["changes"] for r in records],
+               "moves_fell_back_share": round(sum(r.get("moves_fell_back", 0) for r in records)
+                                              / max(1, sum(r.get("moves_planned", 0) for r in records)), 4),
                "rejected_moves": dict(sorted(rejected.items())), "duplicates": duplicates}
     write_text_atomic(path, json.dumps(summary, indent=1, sort_keys=True) + "\n")
     return summary

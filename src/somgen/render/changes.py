@@ -18,8 +18,18 @@ from PIL import Image, ImageDraw
 from ..atomic import atomic_path
 from ..errors import SomgenError
 from ..som.io import read_som
-from .som import (ADDED_GREEN, CHANGED_RED, EXPLORABLE, OBSTACLE_GREY, UNEXPLORED, _font, crop_box, diff_image,
-                  upscale_factor, with_legend)
+from .som import (
+    ADDED_GREEN,
+    CHANGED_RED,
+    EXPLORABLE,
+    OBSTACLE_GREY,
+    UNEXPLORED,
+    _font,
+    crop_box,
+    diff_image,
+    upscale_factor,
+    with_legend,
+)
 
 FOUND = (30, 170, 60)
 MISSED = (220, 30, 30)

@@ -2,7 +2,8 @@
 
 For every ``<soms>/<scene>/floor_<k>/som.h5`` with a truth file (a synthetic house's ``NAME.truth.json``
 or a Sweet Home 3D import report ``NAME.import.json``, found under ``--truth``), prints one JSON object:
-per floor the true movable pieces (Removal/Displacement classes), the movable objects found, their ratio
+per floor the true movable pieces (Removal/Displacement classes, reaching into the obstacle band and
+covering at least 0.04 m2: the ones a SOM can show), the movable objects found, their ratio
 (objects per true piece), and over ten variants (seed 0, defaults) the planned moves, the moves that fell
 back to removal, the median move distance and the dependents removed with another object.
 
@@ -25,15 +26,29 @@ from somgen.som.io import read_som
 MOVABLE = ("removal", "displacement")
 
 
+def _visible(bottom: float, top: float, area_m2: float, floor_y: float) -> bool:
+    """A piece the SOM can show: it reaches into the obstacle band [0.2, 1.5] m and covers >= 0.04 m2."""
+    return bottom < floor_y + 1.5 and top > floor_y + 0.2 and area_m2 >= 0.04
+
+
 def true_pieces(truth_dir: Path, scene: str, floor: int, movable: set[str]) -> int | None:
-    """Movable pieces of the scene's floor according to its truth file, or None if there is none."""
+    """Movable pieces of the scene's floor the SOM can show, from its truth file; None if there is none."""
     for path in truth_dir.rglob(f"{scene}.truth.json"):
-        objs = json.loads(path.read_text())["objects"]
-        return sum(1 for o in objs if o["class"] in movable and int(o.get("storey", 0)) == floor)
+        truth = json.loads(path.read_text())
+        return sum(1 for o in truth["objects"] if o["class"] in movable and int(o.get("storey", 0)) == floor
+                   and _visible(o["bbox_min"][1], o["bbox_max"][1],
+                                (o["bbox_max"][0] - o["bbox_min"][0]) * (o["bbox_max"][2] - o["bbox_min"][2]), 0.0))
     for path in truth_dir.rglob(f"{scene}.import.json"):
         rep = json.loads(path.read_text())
-        levels = {lv["index"]: lv.get("floor_index") for lv in rep["levels"]}
-        return sum(1 for p in rep["pieces"] if p["class"] in movable and levels.get(p["level"]) == floor)
+        levels = {lv["index"]: lv for lv in rep["levels"]}
+        count = 0
+        for p in rep["pieces"]:
+            lv = levels.get(p["level"])
+            if p["class"] not in movable or lv is None or lv.get("floor_index") != floor:
+                continue
+            w, d, h = p["size_wdh"]
+            count += _visible(p["bottom_y"], p["bottom_y"] + h, w * d, float(lv["floor_y"]))
+        return count
     return None
 
 

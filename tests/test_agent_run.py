@@ -198,6 +198,7 @@ def test_render_cli_draws_a_trajectory_and_bad_trajectories_are_one_line(data, t
     code, stdout, err = run_cli(capsys, "render", data / "h/floor_0/som.h5", "--trajectory", traj,
                                 "--out", tmp_path / "t.png")
     assert code == 0, err
+    assert "the trajectory over h/floor_0/som.h5 (real floor)" in stdout
     direct = render_trajectory(data / "h/floor_0/som.h5", traj, tmp_path / "d.png")
     np.testing.assert_array_equal(np.asarray(Image.open(tmp_path / "t.png")), np.asarray(Image.open(direct)))
     arrays = load(traj)

@@ -9,7 +9,8 @@ change:
   the footprint, so inside the window ``W`` = footprint grown by radius + 1 the ring of ``W`` is unchanged.
   If the cells of every old piece that remain in ``W`` form one 8-connected piece inside ``W``, no piece
   is split (a path leaving ``W`` re-enters through the unchanged ring, which that one local piece joins).
-  Otherwise (rare: a move near a narrow passage or a loop), the whole floor is labelled once to decide.
+  Otherwise (rare: a move near a narrow passage or a loop), that piece is labelled on its own box (kept
+  per label) to decide.
 - *Freeing* cells (an object lifted): pieces may merge; the local pieces of ``W`` join the old pieces they
   touch through a union-find table over the labels, so the labels outside ``W`` are never rewritten.
 """
@@ -40,13 +41,30 @@ class FreePieces:
                  agent: np.ndarray) -> None:
         self._free, self.shape, self._agent = free, shape, agent
         self._pad = agent.shape[0] // 2
-        self.global_checks = 0
+        self.piece_checks = 0
         self.relabel()
 
-    def relabel(self, solid: tuple[int, int, np.ndarray] | None = None) -> None:
-        """Label the whole floor again (once per variant, and for the rare undecided local check)."""
-        n, self.labels = _label(self._eroded((0, 0, *self.shape), solid))
+    def relabel(self) -> None:
+        """Label the whole floor (once per variant), with each label's box ``(r0, c0, r1, c1)``."""
+        free = self._eroded((0, 0, *self.shape)).view(np.uint8)
+        n, self.labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(free, 8, cv2.CV_32S, cv2.CCL_SPAGHETTI)
+        x, y, w, h = (stats[:, i].astype(np.int64) for i in range(4))
+        self.boxes = np.stack([y, x, y + h, x + w], axis=1)
         self.root = np.arange(n, dtype=np.int32)
+
+    def _grow_boxes(self, labels: np.ndarray, win: Window) -> None:
+        """Labels written on ``win`` now own cells there: grow their boxes to hold it."""
+        labs = labels[labels > 0]
+        if labs.size:
+            b = self.boxes[labs]
+            b[:, :2] = np.minimum(b[:, :2], win[:2])
+            b[:, 2:] = np.maximum(b[:, 2:], win[2:])
+            self.boxes[labs] = b
+
+    def _piece_box(self, root: int) -> Window:
+        """A box holding every cell of the piece ``root`` (the union of its labels' boxes)."""
+        b = self.boxes[np.flatnonzero(self.root == root)]
+        return int(b[:, 0].min()), int(b[:, 1].min()), int(b[:, 2].max()), int(b[:, 3].max())
 
     def _eroded(self, win: Window, solid: tuple[int, int, np.ndarray] | None = None) -> np.ndarray:
         """Eroded free space on ``win``, exact: computed on the window grown by the radius, 0 beyond the crop."""
@@ -87,23 +105,26 @@ class FreePieces:
         _, local, pairs = self._pairs(win, after)
         roots, count = np.unique(pairs[:, 1], return_counts=True)
         if np.any(count > 1):
-            self.global_checks += 1
-            return self._global_split(row, col, solid, roots[count > 1])
+            self.piece_checks += 1
+            if any(self._piece_splits(int(r), (row, col, solid)) for r in roots[count > 1]):
+                return True
         lookup = np.zeros(int(local.max()) + 1 if local.size else 1, np.int32)
         lookup[pairs[:, 0]] = pairs[:, 1]
         self.labels[win[0]:win[2], win[1]:win[3]] = lookup[local]
+        self._grow_boxes(pairs[:, 1], win)
         return False
 
-    def _global_split(self, row: int, col: int, solid: np.ndarray, suspects: np.ndarray) -> bool:
-        """Decide on the whole floor whether a piece among ``suspects`` (roots) falls apart; relabel if not."""
-        old_root = self.root[self.labels]
-        _, new = _label(self._eroded((0, 0, *self.shape), (row, col, solid)))
-        for r in suspects:
-            if np.unique(new[(old_root == r) & (new > 0)]).size > 1:
-                return True
-        self.labels = new
-        self.root = np.arange(int(new.max()) + 1, dtype=np.int32)
-        return False
+    def _piece_splits(self, root: int, solid: tuple[int, int, np.ndarray]) -> bool:
+        """Whether the piece ``root`` falls apart with ``solid`` blocked, decided on the piece's box.
+
+        Exact: every cell of the piece lies in its box, and a path between two of its cells runs through
+        cells of the piece only (other pieces are not connected to it).
+        """
+        box = self._piece_box(root)
+        after = self._eroded(box, solid)
+        _, local = _label(after)
+        mine = (self.root[self.labels[box[0]:box[2], box[1]:box[3]]] == root) & after
+        return np.unique(local[mine]).size > 1
 
     def freed(self, row: int, col: int, h: int, w: int) -> None:
         """Cells of (row, col, h, w) may have become free: grow and merge the pieces around them."""
@@ -116,9 +137,11 @@ class FreePieces:
             if group.size == 0:
                 target[lab] = self.root.size
                 self.root = np.append(self.root, np.int32(self.root.size))
+                self.boxes = np.append(self.boxes, [win], axis=0)
                 continue
             keep = int(group.min())
             if group.size > 1:
                 self.root[np.isin(self.root, group)] = keep
             target[lab] = keep
         self.labels[win[0]:win[2], win[1]:win[3]] = target[local]
+        self._grow_boxes(target, win)

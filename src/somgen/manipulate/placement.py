@@ -384,8 +384,10 @@ class Workspace:
             # Efraimidis-Spirakis weighted order: a candidate at distance d weighs exp(-d / scale) / d, so
             # the distances drawn follow exp(-d / scale) on [min_move_m, max_move_m] (times what is free).
             weight = np.exp(-(dist - cfg.min_move_m) / cfg.move_scale_m) / np.maximum(dist, self.res)
-            keys = np.log(rng.random(top.size)) / weight
-            for i in np.argsort(-keys, kind="stable")[: budget - tries]:
+            keys = -np.log(rng.random(top.size)) / weight          # the smallest keys come first
+            m = budget - tries
+            first = np.argpartition(keys, m)[:m] if keys.size > m else np.arange(keys.size)
+            for i in first[np.argsort(keys[first], kind="stable")]:
                 tries += 1
                 r, c = int(top[i]), int(left[i])
                 under = window[r - cl - w0r:r - cl - w0r + kh, c - cl - w0c:c - cl - w0c + kw]

@@ -161,7 +161,7 @@ def main(work: Path) -> dict:
 SCALING_ROOMS = (4, 8, 16, 24)
 
 
-def scaling(n: int = 3001, rooms: tuple[int, ...] = SCALING_ROOMS, variants: int = 10) -> dict:
+def scaling(n: int = 3001, rooms: tuple[int, ...] = SCALING_ROOMS, variants: int = 10, repeat: int = 2) -> dict:
     """Ten variants (labelling once, then ``make_variant`` in this process, no writing) per object count.
 
     The ratio of each count's time to the smallest count's, measured in the same run, is the figure:
@@ -173,18 +173,21 @@ def scaling(n: int = 3001, rooms: tuple[int, ...] = SCALING_ROOMS, variants: int
     del warm
     for k in rooms:
         som = mp3d_like_floor(rooms=k, n=n)
-        t0, c0 = time.perf_counter(), time.process_time()
-        model = prepare_floor(som)
-        ops = sum(len(make_variant(model, v, 0).som.variant.ops) for v in range(variants))
+        walls, cpus = [], []
+        for _ in range(repeat):                       # the best of ``repeat``: robust to a loaded machine
+            t0, c0 = time.perf_counter(), time.process_time()
+            model = prepare_floor(som)
+            ops = sum(len(make_variant(model, v, 0).som.variant.ops) for v in range(variants))
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
         out.append({"rooms": k * k, "objects": len(model.objects), "ops": ops,
-                    "ten_variants_wall_s": r(time.perf_counter() - t0),
-                    "ten_variants_cpu_s": r(time.process_time() - c0)})
+                    "ten_variants_wall_s": r(min(walls)), "ten_variants_cpu_s": r(min(cpus))})
         del som, model
     base = out[0]
     for row in out:
         row["ratio_cpu_vs_smallest"] = r(row["ten_variants_cpu_s"] / base["ten_variants_cpu_s"])
         row["objects_ratio"] = r(row["objects"] / base["objects"])
-    return {"map": [n, n, C + 1], "variants": variants, "load_average_1min": round(os.getloadavg()[0], 2),
+    return {"map": [n, n, C + 1], "variants": variants, "repeat": repeat, "load_average_1min": round(os.getloadavg()[0], 2),
             "runs": out}
 
 

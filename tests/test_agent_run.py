@@ -167,7 +167,7 @@ def test_render_trajectory_draws_the_path(data, tmp_path):
     out = run_agent(data / "episodes.json.gz", "frontier", tmp_path / "pred", steps=150, progress=False)
     som = read_som(data / "h/floor_0/som.h5")
     png = render_trajectory(data / "h/floor_0/som.h5", out / "trajectories" / "0.npz", tmp_path / "t.png",
-                            prediction=out / "0.npz", scale=3, crop=False)
+                            prediction=out / "0.npz", scale=3, crop=False, legend=False)
     img = np.asarray(Image.open(png).convert("RGB"))
     assert img.shape == (som.shape[0] * 3, som.shape[1] * 3, 3)
     traj = load(out / "trajectories" / "0.npz")["true_pose"]
@@ -199,6 +199,7 @@ def test_render_cli_draws_a_trajectory_and_bad_trajectories_are_one_line(data, t
     code, stdout, err = run_cli(capsys, "render", data / "h/floor_0/som.h5", "--trajectory", traj,
                                 "--out", tmp_path / "t.png")
     assert code == 0, err
+    assert "the trajectory over h/floor_0/som.h5 (real floor)" in stdout
     direct = render_trajectory(data / "h/floor_0/som.h5", traj, tmp_path / "d.png")
     np.testing.assert_array_equal(np.asarray(Image.open(tmp_path / "t.png")), np.asarray(Image.open(direct)))
     arrays = load(traj)

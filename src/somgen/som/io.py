@@ -82,6 +82,8 @@ def write_som(path: str | os.PathLike, som: SOM) -> Path:
                        track_order=False) as f:
             _dataset(f, "som", som.data, (min(CHUNK, h), min(CHUNK, w), c1))
             _dataset(f, "navigable", som.navigable.astype(bool), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
+            if som.instances is not None:
+                _dataset(f, "instances", som.instances.astype(np.uint32), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
             attrs = {
                 "format": FORMAT,
                 "format_version": np.int64(FORMAT_VERSION),
@@ -259,6 +261,12 @@ def read_som(path: str | os.PathLike) -> SOM:
                     raise ValueError("ops is not a list")
                 variant = VariantInfo(int(attrs["variant_index"]), int(attrs["seed"]), str(attrs["original"]),
                                       ops, f["diff"][()])
+            instances = None
+            if "instances" in f:
+                ds = f["instances"]
+                if not isinstance(ds, h5py.Dataset) or ds.shape != data.shape[:2] or ds.dtype.kind != "u":
+                    raise _bad(path, f"dataset 'instances' is not unsigned {data.shape[:2]}")
+                instances = ds[()]
         except (OSError, ValueError, TypeError, KeyError) as exc:
             raise _bad(path, f"cannot read its data ({exc.__class__.__name__}; truncated?)") from None
     grid = grid_from_attrs(attrs)
@@ -268,4 +276,4 @@ def read_som(path: str | os.PathLike) -> SOM:
         preset = _preset_from_attrs(attrs)
     except (ValueError, TypeError) as exc:
         raise _bad(path, f"class attributes do not form a preset ({exc})") from None
-    return SOM(data, navigable, grid, preset, meta, variant)
+    return SOM(data, navigable, grid, preset, meta, variant, instances)

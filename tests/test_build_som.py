@@ -266,9 +266,9 @@ def test_cli_builds(room, tmp_path, capsys):
 
 def _bad(tmp_path, capsys, *args):
     code, out, err = run_cli(capsys, "build-som", *args, "--image-size", "16x16", "--out", tmp_path / "out")
-    lines = [line for line in err.splitlines() if line.strip()]
+    lines = [line for line in err.splitlines() if line.strip().startswith("somgen: error")]
     assert code == 1, err
-    assert len(lines) == 1 and lines[0].startswith("somgen: error: "), err
+    assert len(lines) == 1 and err.rstrip().endswith(lines[0]), err
     assert not list((tmp_path / "out").rglob("som.h5"))
     return lines[0]
 

@@ -257,11 +257,17 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
 @click.option("--scene-root", type=click.Path(file_okay=False), help="Folder scene_id is relative to [default: <folder>/<file>].")
 @click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True, help="Worker processes over floors.")
 @click.option("--overwrite", is_flag=True, help="Rebuild floors whose som.h5 already exists.")
+# issue 12: real scenes (docs/build-som.md "Real scenes")
+@click.option("--outdoor", is_flag=True, help="Keep open ground: no indoor mask, no indoor/enclosure floor checks.")
+@click.option("--paper-captures", is_flag=True, help="The paper's captures exactly: no coverage views, no tall-furniture fill.")
+@click.option("--exclude", multiple=True, metavar="PATTERN", help="Drop nodes whose name matches (regex; repeatable).")
+@click.option("--keep-non-physical", is_flag=True, help="Keep IFC spaces, openings, annotations and grids.")
+@click.option("--strict-labels", is_flag=True, help="Fail when any triangle's label is unknown.")
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @pass_ctx
 def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labels, floor, up, map_size, resolution,
                   headings, camera_height, hfov, image_size, max_depth, agent_height, agent_radius, scene_root, jobs,
-                  overwrite, out) -> None:
+                  overwrite, outdoor, paper_captures, exclude, keep_non_physical, strict_labels, out) -> None:
     """Build one Semantic Occupancy Map per floor of each SCENE: OUT/<scene>/floor_<k>/som.h5."""
     from .som.build import build_som, parse_cli_options, som_path, scene_name
 
@@ -272,7 +278,9 @@ def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labe
         soms = build_som(scene, out, semantics=semantics, preset=preset, labels=labels, floor=floor, up=up,
                          resolution=resolution, camera_height=camera_height, hfov=hfov, max_depth=max_depth,
                          h_max=agent_height, agent_height=agent_height, agent_radius=agent_radius,
-                         scene_root=scene_root, jobs=jobs, overwrite=overwrite, progress=ctx.progress, **opts)
+                         scene_root=scene_root, jobs=jobs, overwrite=overwrite, progress=ctx.progress,
+                         outdoor=outdoor, paper_captures=paper_captures, exclude=list(exclude),
+                         keep_non_physical=keep_non_physical, strict_labels=strict_labels, **opts)
         for som in soms:
             occ = int(som.obstacles().sum())
             echo(ctx, f"{som_path(out, scene_name(som.meta['scene_id']), som.meta['floor_index'])}: "

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import os
 import re
+import unicodedata
 from collections import Counter
 from functools import lru_cache
 from importlib import resources
@@ -25,9 +26,23 @@ _WORD = re.compile(r"[a-z]+")
 _NOISE = {"ikea", "mesh", "obj", "node", "geometry", "group", "model", "object", "instance", "ifc", "teks", "etekscom"}
 
 
+_UMLAUTS = str.maketrans({"ä": "ae", "ö": "oe", "ü": "ue", "Ä": "Ae", "Ö": "Oe", "Ü": "Ue", "ß": "ss"})
+#: Classes a material name alone may never give a node: a separate node named only by its material
+#: ("DarkBrownWoodMat", "WoodFloorMat") is furniture far more often than structure.
+STRUCTURAL = frozenset({"floor", "wall", "ceiling"})
+_IFC = re.compile(r"^\s*(Ifc[A-Z][A-Za-z]*)(?::([A-Z_]+))?\s*(?:\|(.*))?$")
+
+
+def fold(raw: str) -> str:
+    """``raw`` with umlauts spelled out (ä -> ae) and other accents dropped (canapé -> canape)."""
+    text = unicodedata.normalize("NFKD", str(raw).translate(_UMLAUTS))
+    return "".join(ch for ch in text if not unicodedata.combining(ch))
+
+
 def normalise(raw: str) -> list[str]:
-    """Lower-case words of a raw label: camelCase split, digits and punctuation dropped, noise words removed."""
-    text = _CAMEL.sub(" ", str(raw)).lower()
+    """Lower-case words of a raw label: accents folded, camelCase split, digits and punctuation dropped,
+    noise words removed."""
+    text = _CAMEL.sub(" ", fold(raw)).lower()
     words = [w for w in _WORD.findall(text) if len(w) > 1]
     kept = [w for w in words if w not in _NOISE]
     return kept or words
@@ -73,6 +88,45 @@ def _synonyms() -> dict[str, str]:
         word, target = line.split("\t")
         out[_key(word)] = target.strip()
     return out
+
+
+@lru_cache(maxsize=1)
+def _ifc_table() -> list[tuple[str, str | None, bool, str]]:
+    """Rows of ``data/labels/ifc_entities.tsv``: (entity lower-case, predefined type or None, prefix?, class)."""
+    text = resources.files("somgen").joinpath("data/labels/ifc_entities.tsv").read_text(encoding="utf-8")
+    rows = []
+    for line in text.splitlines():
+        if not line.strip() or line.startswith("#") or line.startswith("entity\t"):
+            continue
+        entity, target = line.split("\t")[:2]
+        entity, _, predefined = entity.partition(":")
+        rows.append((entity.rstrip("*").lower(), predefined or None, entity.endswith("*"), target.strip()))
+    return rows
+
+
+def ifc_entity_class(raw: str) -> tuple[str, str] | None:
+    """IFC-style name ``IfcEntity[:PREDEFINED][|name|id]`` -> ``(entity, class)``, or None for other names.
+
+    ``class`` is an mpcat40 name, ``"drop"`` (not physical: IfcSpace, IfcOpeningElement, annotations,
+    grids) or ``"name:CLASS"`` (decide by the element's own name, CLASS when that says nothing), from
+    ``data/labels/ifc_entities.tsv``. An IFC entity the table lacks gives ``(entity, "name:misc")``.
+    The lead's IFC importer can pass ``"IfcSlab:ROOF"`` style names straight in.
+    """
+    m = _IFC.match(str(raw))
+    if m is None:
+        return None
+    entity, predefined = m.group(1), m.group(2)
+    low = entity.lower()
+    for name, pre, prefix, target in _ifc_table():
+        if (low == name or (prefix and low.startswith(name))) and (pre is None or pre == predefined):
+            return entity, target
+    return entity, "name:misc"
+
+
+def is_non_physical(raw: str) -> bool:
+    """True for IFC-style names of entities that are not physical (spaces, openings, annotations, grids)."""
+    hit = ifc_entity_class(raw)
+    return hit is not None and hit[1] == "drop"
 
 
 def load_rules(path: str | os.PathLike) -> list[tuple[str, str]]:
@@ -141,7 +195,24 @@ class LabelMapper:
         for pattern, idx in self.rules:
             if pattern.search(raw):
                 return idx
-        words = normalise(raw)
+        ifc = ifc_entity_class(raw)
+        if ifc is not None:
+            return self._resolve_ifc(raw, ifc[1])
+        return self._resolve_words(normalise(raw))
+
+    def _resolve_ifc(self, raw: str, target: str) -> int | None:
+        """An IFC-style name: its entity's class, or its own name first for ``name:CLASS`` entities."""
+        if target == "drop":
+            return None
+        if target.startswith("name:"):
+            own = raw.split("|")[1] if "|" in raw else ""
+            idx = self._resolve_words(normalise(own)) if own.strip() else None
+            if idx is not None:
+                return idx
+            target = target[5:]
+        return self._to_preset(target)
+
+    def _resolve_words(self, words: list[str]) -> int | None:
         synonyms, table = _synonyms(), _category_table()
         for phrase in _phrases(words):
             for candidate in (phrase, phrase[:-1] if phrase.endswith("s") else None):

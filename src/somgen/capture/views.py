@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from ..grid import MapGrid
 from .camera import PinholeCamera, ViewBlock
+from .coverage import ALL_HEADINGS, MAX_EXTRA_POINTS, coverage_points
 from .lattice import DEFAULT_HEADINGS, LATTICE_STEP, Captures, capture_poses
 from .raycast import MAX_RAYS_PER_CALL, SceneCaster, iter_batches, views_per_batch
 from .vote import H_MIN, VoteAccumulator
@@ -37,6 +38,8 @@ class CaptureSettings:
     h_max: float = 1.5
     h_obstacle: float = 0.2
     max_rays_per_call: int = MAX_RAYS_PER_CALL
+    coverage: bool = True  # extra views where navigable floor went unobserved (off: the paper's procedure)
+    fill_tall: bool = True  # fill unobserved holes inside tall furniture (off: the paper's procedure)
     agent: dict = field(default_factory=lambda: {"agent_height": 1.5, "agent_radius": 0.1, "max_climb": 0.2,
                                                  "max_slope_deg": 45.0})
 
@@ -74,6 +77,7 @@ class FloorCapture:
     rays: int
     seconds: dict  # wall-clock seconds per stage
     cpu_seconds: dict  # process CPU seconds per stage (all threads): the work, whatever else runs
+    coverage: dict = field(default_factory=dict)  # unobserved navigable cells before/after the extra views
 
 
 def capture_floor(caster: SceneCaster, floor_y: float, grid: MapGrid, navigable: np.ndarray, window: MapGrid,
@@ -86,14 +90,46 @@ def capture_floor(caster: SceneCaster, floor_y: float, grid: MapGrid, navigable:
     p = camera.num_pixels
     per = views_per_batch(p, len(settings.headings), settings.max_rays_per_call)
     block = ViewBlock(camera, settings.headings, min(per, max(len(caps), len(settings.headings))))
+    extra_views = MAX_EXTRA_POINTS * len(ALL_HEADINGS) if settings.coverage else 0
     acc = VoteAccumulator(window, num_classes, floor_y, settings.h_max, settings.h_obstacle, settings.h_min,
-                          settings.max_depth, max_views=len(caps))
+                          settings.max_depth, max_views=len(caps) + extra_views)
     seconds = {"lattice": time.perf_counter() - t0, "rays": 0.0, "raycast": 0.0, "vote": 0.0}
     cpu = {"rays": 0.0, "raycast": 0.0, "vote": 0.0}
-    with tqdm(total=len(caps), desc=desc, unit="view", disable=not progress, leave=False) as bar:
-        for batch in iter_batches(len(caps), block.views_per_batch):
+    _cast(caster, block, acc, caps.positions, seconds, cpu, progress, desc)
+    rays = len(caps) * p
+    coverage: dict = {}
+    if settings.coverage:
+        rs, cs = _slices(grid, window)
+        nav = np.asarray(navigable, dtype=bool)[rs, cs]
+        before = int((nav & ~acc.explorable).sum())
+        pts = coverage_points(window, nav, acc.explorable)
+        if len(pts):
+            pos = np.empty((len(pts), 3))
+            pos[:, 0], pos[:, 1], pos[:, 2] = pts[:, 0], floor_y + settings.camera_height, pts[:, 1]
+            pos = np.repeat(pos, len(ALL_HEADINGS), axis=0)
+            per = views_per_batch(p, len(ALL_HEADINGS), settings.max_rays_per_call)
+            full = ViewBlock(camera, ALL_HEADINGS, min(per, len(pos)))
+            _cast(caster, full, acc, pos, seconds, cpu, progress, desc + " (coverage)")
+            rays += len(pos) * p
+        coverage = {"navigable_cells": int(nav.sum()), "unobserved_lattice": before,
+                    "unobserved": int((nav & ~acc.explorable).sum()), "extra_points": int(len(pts)),
+                    "extra_views": int(len(pts) * len(ALL_HEADINGS))}
+    return FloorCapture(acc, caps, rays, seconds, cpu, coverage)
+
+
+def _slices(grid: MapGrid, window: MapGrid) -> tuple[slice, slice]:
+    """Rows and columns of ``grid`` that the crop ``window`` covers."""
+    r0, c0 = grid.world_to_cell(window.origin_x + window.resolution / 2, window.origin_z + window.resolution / 2)
+    return slice(int(r0), int(r0) + window.shape[0]), slice(int(c0), int(c0) + window.shape[1])
+
+
+def _cast(caster: SceneCaster, block: ViewBlock, acc: VoteAccumulator, positions: np.ndarray, seconds: dict,
+          cpu: dict, progress: bool, desc: str) -> None:
+    """Cast the views at ``positions`` (all of ``block``'s headings at each point, in order) and vote them."""
+    with tqdm(total=len(positions), desc=desc, unit="view", disable=not progress, leave=False) as bar:
+        for batch in iter_batches(len(positions), block.views_per_batch):
             t1, c1 = time.perf_counter(), time.process_time()
-            rays = block.batch(caps.positions[batch])
+            rays = block.batch(positions[batch])
             t2, c2 = time.perf_counter(), time.process_time()
             depth, faces = caster.cast(rays.rays)
             t3, c3 = time.perf_counter(), time.process_time()
@@ -104,4 +140,3 @@ def capture_floor(caster: SceneCaster, floor_y: float, grid: MapGrid, navigable:
                 seconds[key] += b - a
                 cpu[key] += cb - ca
             bar.update(batch.stop - batch.start)
-    return FloorCapture(acc, caps, len(caps) * p, seconds, cpu)

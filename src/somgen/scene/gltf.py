@@ -4,10 +4,19 @@ Each node of the trimesh scene graph is one object instance; its triangles are m
 by the node's world transform. Its label is the first of (node name, mesh name, material name) that
 the :class:`~somgen.labels.LabelMapper` resolves (``IKEA_chair_PELLO``, ``Sofa.003``,
 ``IfcFurniture|Armchair``, ``sofa_3``); when none does, the node name is counted as unknown.
+
+A material name is weaker evidence than a node name: it never makes a node floor, wall or ceiling
+(:data:`~somgen.labels.STRUCTURAL`; "DarkBrownWoodMat" on a console is not a floor), and every class it
+did decide is reported (``material_labels``). Nodes whose name or mesh name matches an ``exclude``
+pattern (case-insensitive regular expression) are dropped, and so are IFC-style nodes of entities that
+are not physical (IfcSpace, IfcOpeningElement, annotations, grids; ``keep_non_physical`` keeps them):
+they would be ray-cast as solid boxes and seal the doorways. Both are counted in ``excluded_nodes``.
 """
 from __future__ import annotations
 
 import os
+import re
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -15,7 +24,7 @@ from typing import Iterator
 import numpy as np
 
 from ..errors import SomgenError
-from ..labels import LabelMapper
+from ..labels import STRUCTURAL, LabelMapper, is_non_physical
 from .assemble import LabelTable, assemble, require_file, to_world
 from .mesh import LabelledMesh
 
@@ -89,19 +98,72 @@ def concatenate(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray,
     return vertices, faces, np.repeat(np.arange(len(parts)), nf)
 
 
-def load_named(path: str | os.PathLike, preset="mp3d", labels=None, up: str | None = None) -> LabelledMesh:
+def excluded(nm: NodeMesh, patterns: list[re.Pattern], keep_non_physical: bool = False) -> str | None:
+    """Why a node is dropped (``"exclude <pattern>"``, ``"non-physical"``), or None to keep it."""
+    for pat in patterns:
+        if pat.search(nm.node) or pat.search(nm.geometry):
+            return f"exclude {pat.pattern}"
+    if not keep_non_physical and (is_non_physical(nm.node) or is_non_physical(nm.geometry)):
+        return "non-physical"
+    return None
+
+
+def compile_patterns(exclude) -> list[re.Pattern]:
+    """``--exclude`` patterns (a string or a list of strings) as case-insensitive regular expressions."""
+    items = [exclude] if isinstance(exclude, str) else list(exclude or [])
+    out = []
+    for pattern in items:
+        try:
+            out.append(re.compile(pattern, re.IGNORECASE))
+        except re.error as exc:
+            raise SomgenError(None, f"--exclude {pattern!r} is not a regular expression ({exc})",
+                              "give e.g. --exclude 'IfcSpace|Helper'") from None
+    return out
+
+
+def label_node(mapper: LabelMapper, nm: NodeMesh) -> tuple[str | None, str | None]:
+    """The name that labels a node, and the material name when only it did (None, None: unknown)."""
+    for c in (nm.node, nm.geometry):
+        if c and mapper.resolve(c) is not None:
+            return c, None
+    if nm.material:
+        idx = mapper.resolve(nm.material)
+        if idx is not None and mapper.preset.classes[idx].name not in STRUCTURAL:
+            return nm.material, nm.material
+    return None, None
+
+
+def load_named(path: str | os.PathLike, preset="mp3d", labels=None, up: str | None = None, exclude=None,
+               keep_non_physical: bool = False) -> LabelledMesh:
     """Load a named-node scene (see the module docstring); one instance per node, ids 0, 1, ... in graph order."""
     up = up or default_up(path)
     mapper = LabelMapper(preset, labels)
+    patterns = compile_patterns(exclude)
     table = LabelTable(mapper)
     parts, rows, names = [], [], {}
-    for k, nm in enumerate(iter_nodes(path, up)):
-        candidates = [c for c in (nm.node, nm.geometry, nm.material) if c]
-        chosen = next((c for c in candidates if mapper.resolve(c) is not None), None)
-        rows.append(table.add_name(chosen) if chosen else table.add(candidates[0] if candidates else "", None))
-        names[k] = chosen or (candidates[0] if candidates else "")
+    dropped: dict[str, dict] = {}
+    by_material: Counter[str] = Counter()
+    refused: Counter[str] = Counter()
+    for nm in iter_nodes(path, up):
+        why = excluded(nm, patterns, keep_non_physical)
+        if why is not None:
+            d = dropped.setdefault(nm.node, {"reason": why, "faces": 0})
+            d["faces"] += int(len(nm.faces))
+            continue
+        chosen, material = label_node(mapper, nm)
+        if material is not None:
+            by_material[f"{material} -> {mapper.preset.classes[mapper.resolve(material)].name}"] += len(nm.faces)
+        elif chosen is None and nm.material and mapper.resolve(nm.material) is not None:
+            refused[nm.material] += len(nm.faces)
+        first = next((c for c in (nm.node, nm.geometry, nm.material) if c), "")
+        rows.append(table.add_name(chosen) if chosen else table.add(first, None))
+        names[len(parts)] = chosen or first
         parts.append((nm.vertices, nm.faces))
+    if not parts and dropped:
+        raise SomgenError(path, f"every node was excluded ({len(dropped)} nodes)", "loosen --exclude")
     vertices, faces, part = concatenate(parts)
     face_label = np.asarray(rows, dtype=np.int64)[part] if rows else np.zeros(0, dtype=np.int64)
     return assemble(path, "named-nodes", [path], vertices, faces, face_label, part, table, up,
-                    instance_names=names, extra={"nodes": len(parts)})
+                    instance_names=names, extra={"nodes": len(parts), "excluded_nodes": dropped,
+                                                 "material_labels": dict(by_material),
+                                                 "material_refused": dict(refused)})

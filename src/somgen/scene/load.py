@@ -99,7 +99,7 @@ def _ply_faces(p: Path):
     return read_ply(p)[2]
 
 
-def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMesh:
+def _dispatch(p: Path, semantics: Path | None, preset, labels, up, named: dict | None = None) -> LabelledMesh:
     from .gltf import load_named
     from .mp3d import OBJECT_PROPS, SEGMENT_PROPS, CATEGORY_PROP, face_property
     from .plylabels import has_label_property, load_ply_labels
@@ -151,7 +151,7 @@ def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMe
         ids = face_property(face, OBJECT_PROPS + SEGMENT_PROPS + (CATEGORY_PROP,))[0]
         if ids is not None and p.with_name(base + ".house").is_file():
             return _mp3d(p, p.with_name(base + ".house"), preset, labels, up)
-    return load_named(p, preset, labels, up)
+    return load_named(p, preset, labels, up, **(named or {}))
 
 
 def read_levels_json(path: str | os.PathLike) -> list[Level]:
@@ -178,7 +178,7 @@ def levels_sidecar(path: Path) -> Path | None:
 
 
 def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = None, preset="mp3d",
-               labels=None, up: str | None = None) -> LabelledMesh:
+               labels=None, up: str | None = None, exclude=None, keep_non_physical: bool = False) -> LabelledMesh:
     """Load a scene in any supported form (see the module docstring and docs/scenes.md).
 
     Args:
@@ -188,6 +188,8 @@ def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = No
         preset: class preset (name, file or :class:`~somgen.presets.Preset`) the face classes refer to.
         labels: user ``pattern -> class`` rules (a file path or a list of pairs) that win over everything.
         up: ``"y"`` or ``"z"``: the file's up axis, overriding the form's default.
+        exclude, keep_non_physical: named-node scenes only: node name patterns to drop, and whether
+            IFC spaces/openings/annotations are kept (see :mod:`somgen.scene.gltf`).
 
     Returns a :class:`LabelledMesh` in the world frame (+Y up) whose ``report`` holds ``form``,
     ``files``, ``faces``, ``unknown_labels`` (raw label -> faces) and ``face_counts``.
@@ -199,7 +201,8 @@ def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = No
         raise SomgenError(p, "no such scene file", "check the path")
     if p.is_dir():
         p = _from_folder(p)
-    mesh = _dispatch(p, Path(semantics) if semantics is not None else None, preset, labels, up)
+    named = {"exclude": exclude, "keep_non_physical": keep_non_physical}
+    mesh = _dispatch(p, Path(semantics) if semantics is not None else None, preset, labels, up, named)
     sidecar = levels_sidecar(p)
     if sidecar is not None:
         mesh.levels = read_levels_json(sidecar)

@@ -229,11 +229,12 @@ def clearance_kernel(radius_cells: float) -> np.ndarray:
 
 def navigable_mask(mesh: LabelledMesh, floor: Floor, grid: MapGrid, agent_height: float = 1.5,
                    agent_radius: float = 0.1, max_climb: float = 0.2, max_slope_deg: float = 45.0,
-                   connected: bool = True) -> np.ndarray:
+                   connected: bool = True, allowed: np.ndarray | None = None, layers: dict | None = None) -> np.ndarray:
     """(H, W) bool navigable cells of ``floor`` on ``grid`` (see the module docstring).
 
-    ``connected=False`` skips step 3 (all walkable, unobstructed cells). Raises SomgenError naming
-    the scene when no cell is navigable.
+    ``connected=False`` skips step 3 (all walkable, unobstructed cells). ``allowed`` (H, W) bool limits
+    the cells before step 3 (the indoor mask). ``layers``, when given, receives the ``walkable`` and
+    ``blocked`` (obstructed) masks. Raises SomgenError naming the scene when no cell is navigable.
     """
     import cv2
 
@@ -243,6 +244,10 @@ def navigable_mask(mesh: LabelledMesh, floor: Floor, grid: MapGrid, agent_height
         kernel = clearance_kernel(agent_radius / grid.resolution)
         obstacles = cv2.dilate(obstacles.astype(np.uint8), kernel).astype(bool)
     free = walk & ~obstacles
+    if layers is not None:
+        layers.update(walkable=walk, blocked=obstacles)
+    if allowed is not None:
+        free &= allowed
     if connected and free.any():
         count, labels, stats, _ = cv2.connectedComponentsWithStats(free.astype(np.uint8), connectivity=8)
         largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -25,6 +26,7 @@ import numpy as np
 from ..atomic import write_text_atomic
 from ..capture.lattice import DEFAULT_HEADINGS, LATTICE_STEP
 from ..capture.raycast import MAX_RAYS_PER_CALL, SceneCaster
+from ..capture.coverage import fill_tall
 from ..capture.views import CaptureSettings, capture_floor
 from ..errors import SomgenError
 from ..grid import MapGrid
@@ -34,6 +36,10 @@ from ..scene.mesh import LabelledMesh
 from ..scene.replica import replica_scene_dir
 from .container import SOM
 from .io import read_attrs, read_som, write_som
+from .labelreport import report_labels
+from .quality import floor_quality
+
+log = logging.getLogger("somgen")
 
 #: Metres of map kept around the floor's extent (``map_size="auto"``) and voted into on fixed-size maps.
 MARGIN = 1.0
@@ -153,9 +159,16 @@ def vote_window(grid: MapGrid, extent: tuple[float, float, float, float]) -> tup
 
 def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = CaptureSettings(),
                 map_size="auto", resolution: float = 0.05, meta: dict | None = None,
-                caster: SceneCaster | None = None, progress: bool = False, desc: str = "captures"
-                ) -> tuple[SOM, dict]:
-    """The SOM of one floor of ``mesh`` and a report record (counts and seconds per stage)."""
+                caster: SceneCaster | None = None, progress: bool = False, desc: str = "captures",
+                outdoor: bool = False, force: bool = True) -> tuple[SOM | None, dict]:
+    """The SOM of one floor of ``mesh`` and a report record (counts and seconds per stage).
+
+    Explorable and navigable space are limited to the indoor mask (:mod:`somgen.scene.indoor`) unless
+    ``outdoor``. The floor is checked by :func:`somgen.scene.floorcheck.check_floor`; a floor that
+    fails is returned as ``(None, record)`` unless ``force`` (then the failures become doubts).
+    """
+    from ..scene.floorcheck import check_floor, level_share
+    from ..scene.indoor import ceiling_heights, indoor_from_heights, indoor_mask
     from ..scene.navigable import floor_extent, navigable_mask
 
     path = mesh.report.get("path")
@@ -164,7 +177,23 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
     t0 = time.perf_counter()
     extent = floor_extent(mesh, floor, agent["max_climb"], agent["max_slope_deg"])
     base = MapGrid.fit(*extent, resolution=resolution, margin=MARGIN, size="auto")
-    nav0 = navigable_mask(mesh, floor, base, **agent)
+    heights = ceiling_heights(mesh, floor, base, agent["agent_height"])
+    layers: dict = {}
+    try:
+        nav0 = navigable_mask(mesh, floor, base, **agent, allowed=None if outdoor else
+                              indoor_from_heights(heights, base.resolution), layers=layers)
+        failure = None
+    except SomgenError as exc:
+        nav0, failure = None, exc
+    level = level_share(mesh, floor, agent["max_climb"], agent["max_slope_deg"])
+    check = check_floor(floor.index, level, nav0, layers, heights, base.resolution, indoor=not outdoor)
+    record = {"index": int(floor.index), "floor_y": float(floor.floor_y), "check": check.to_dict()}
+    if not check.kept and not force:
+        return None, record
+    if failure is not None:
+        raise failure
+    if not check.kept:
+        check.doubts = [f"forced (--floor {floor.index}): {r}" for r in check.reasons] + check.doubts
     try:
         grid, navigable = place_map(base, nav0, map_size)
     except SomgenError as exc:
@@ -179,16 +208,23 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
     seconds.update(fc.seconds)
     t2 = time.perf_counter()
     data = np.zeros(grid.shape + (len(mesh.preset) + 1,), dtype=np.uint8)
-    data[rs, cs] = fc.votes.quantised()
+    voted = fc.votes.quantised()
+    indoor = None if outdoor else indoor_mask(mesh, floor, window, agent["agent_height"])
+    if indoor is not None:
+        voted[~indoor] = 0
+    filled = fill_tall(voted, navigable[rs, cs], len(mesh.preset), grid.resolution) if settings.fill_tall else 0
+    data[rs, cs] = voted
     capture = {**settings.to_dict(), "lattice_points": int(len(fc.captures.points)), "views": int(len(fc.captures)),
-               "rays": int(fc.rays), "resolution": grid.resolution}
+               "rays": int(fc.rays), "resolution": grid.resolution, "indoor_only": not outdoor}
+    som = SOM(data, navigable, grid, mesh.preset, {})
+    quality = floor_quality(som, fc.coverage, check, filled, not outdoor)
     full_meta = {**(meta or {}), "floor_index": int(floor.index), "floor_height": float(floor.floor_y),
-                 "h_max": float(settings.h_max), "h_obstacle": float(settings.h_obstacle), "capture": capture}
-    som = SOM(data, navigable, grid, mesh.preset, full_meta)
+                 "h_max": float(settings.h_max), "h_obstacle": float(settings.h_obstacle), "capture": capture,
+                 "quality": quality}
+    som.meta = full_meta
     seconds["som"] = time.perf_counter() - t2
-    explorable = fc.votes.explorable
-    record = {
-        "index": int(floor.index), "floor_y": float(floor.floor_y),
+    explorable = data[..., len(mesh.preset)] > 127
+    record.update({
         "top_y": None if not np.isfinite(floor.top_y) else float(floor.top_y), "area_m2": float(floor.area_m2),
         "extent": [float(v) for v in extent], "map_shape": list(grid.shape),
         "origin_xz": [grid.origin_x, grid.origin_z],
@@ -196,9 +232,10 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
         "lattice_points": int(len(fc.captures.points)), "captures": int(len(fc.captures)), "rays": int(fc.rays),
         "points_in_band": int(fc.votes.points_in_band), "explorable_cells": int(explorable.sum()),
         "occupied_cells": int((som.occupancy() > 0.5).sum()),
+        "coverage": fc.coverage, "filled_cells": filled, "quality": quality,
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
         "cpu_seconds": {k: round(v, 4) for k, v in fc.cpu_seconds.items()},
-    }
+    })
     return som, record
 
 
@@ -219,8 +256,11 @@ def _previous_records(report: Path) -> dict[int, dict]:
 
 
 def _floor_job(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings, map_size, resolution: float, meta: dict,
-               out: Path, progress: bool, desc: str, caster: SceneCaster | None = None) -> tuple[SOM, dict]:
-    som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc)
+               out: Path, progress: bool, desc: str, caster: SceneCaster | None = None, outdoor: bool = False,
+               force: bool = True) -> tuple[SOM | None, dict]:
+    som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc, outdoor, force)
+    if som is None:
+        return None, record
     t = time.perf_counter()
     write_som(out, som)
     record["seconds"]["write"] = round(time.perf_counter() - t, 4)
@@ -249,7 +289,9 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
               agent_height: float = 1.5, agent_radius: float = 0.1, max_climb: float = 0.2,
               max_slope_deg: float = 45.0, lattice_step: float = LATTICE_STEP,
               max_rays_per_call: int = MAX_RAYS_PER_CALL, scene_root: str | os.PathLike | None = None,
-              jobs: int = 1, overwrite: bool = False, progress: bool = True) -> list[SOM]:
+              jobs: int = 1, overwrite: bool = False, progress: bool = True, outdoor: bool = False,
+              paper_captures: bool = False, exclude=None, keep_non_physical: bool = False,
+              strict_labels: bool = False) -> list[SOM]:
     """Build the SOM of each floor of ``scene`` into ``out_dir/<scene>/floor_<k>/som.h5``.
 
     Args:
@@ -263,9 +305,15 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         scene_root: folder that ``scene_id`` is relative to (default: ``<folder>/<file>``).
         jobs: floors built in parallel processes.
         overwrite: rebuild floors whose ``som.h5`` already exists.
+        outdoor: keep open ground (no indoor mask, no indoor/enclosure floor rules).
+        paper_captures: the paper's captures exactly (no coverage captures, no tall-furniture fill).
+        exclude, keep_non_physical: node patterns to drop / keep IFC spaces and openings (named nodes).
+        strict_labels: fail when any triangle's label is unknown.
 
-    Returns the SOMs in floor order (read back from disk for skipped floors). Raises SomgenError on
-    bad input; a failed floor leaves no ``som.h5``.
+    Floors failing the checks of :mod:`somgen.scene.floorcheck` are dropped (a stderr line, and
+    ``floors_dropped`` in the build report) unless ``floor`` names them. Returns the SOMs of the
+    kept floors in floor order (read back from disk for skipped floors). Raises SomgenError on bad
+    input; a failed floor leaves no ``som.h5``.
     """
     from ..scene.floors import find_floors
     from ..scene.load import load_scene
@@ -278,6 +326,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         settings = CaptureSettings(lattice_step=lattice_step, headings=tuple(headings), camera_height=camera_height,
                                    hfov=hfov, width=width, height=height, max_depth=max_depth, h_max=h_max,
                                    h_obstacle=h_obstacle, max_rays_per_call=max_rays_per_call,
+                                   coverage=not paper_captures, fill_tall=not paper_captures,
                                    agent={"agent_height": agent_height, "agent_radius": agent_radius,
                                           "max_climb": max_climb, "max_slope_deg": max_slope_deg})
         settings.camera  # validates image size and field of view
@@ -287,13 +336,16 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         raise SomgenError(out_dir, "the output folder is a file", "give --out a folder")
     seconds: dict[str, float] = {}
     t = time.perf_counter()
-    mesh = load_scene(scene, semantics=semantics, preset=preset, labels=labels, up=up)
+    mesh = load_scene(scene, semantics=semantics, preset=preset, labels=labels, up=up, exclude=exclude,
+                      keep_non_physical=keep_non_physical)
     seconds["load"] = time.perf_counter() - t
     source = Path(scene) if Path(scene).is_file() else Path(mesh.report.get("path", scene))
     name = scene_name(source)
+    labels_report = report_labels(mesh, name, strict_labels)
     t = time.perf_counter()
     floors = find_floors(mesh, agent_height=agent_height, max_climb=max_climb, max_slope_deg=max_slope_deg)
     chosen = _select(floors, floor, source)
+    force = floor not in (None, "all")
     seconds["floors"] = time.perf_counter() - t
     meta = {"scene_id": scene_id(source, scene_root), "source_sha256": sha256_of(source)}
     results: dict[int, tuple[SOM, dict]] = {}
@@ -310,22 +362,33 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     if jobs > 1 and len(todo) > 1:
         with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=get_context("spawn")) as pool:
             futures = {f.index: pool.submit(_floor_job, mesh, f, settings, map_size, resolution, meta, out,
-                                            False, f"{name} floor {f.index}") for f, out in todo}
+                                            False, f"{name} floor {f.index}", None, outdoor, force) for f, out in todo}
             for k, fut in futures.items():
                 results[k] = fut.result()
     elif todo:
         caster = SceneCaster(mesh)
         for f, out in todo:
             results[f.index] = _floor_job(mesh, f, settings, map_size, resolution, meta, out, progress,
-                                          f"{name} floor {f.index}", caster)
+                                          f"{name} floor {f.index}", caster, outdoor, force)
     seconds["build_floors"] = time.perf_counter() - t
     seconds["total"] = time.perf_counter() - t_start
-    ordered = [results[f.index] for f in chosen]
+    dropped = [rec for f in chosen if (rec := results[f.index][1]).get("check", {}).get("kept") is False
+               and results[f.index][0] is None]
+    for rec in dropped:
+        log.warning("%s: floor %d (y = %.2f m) dropped: %s; force it with --floor %d", name, rec["index"],
+                    rec["floor_y"], "; ".join(rec["check"]["reasons"]), rec["index"])
+    ordered = [results[f.index] for f in chosen if results[f.index][0] is not None]
+    for _, rec in ordered:
+        for w in rec.get("quality", {}).get("warnings", []):
+            log.warning("%s: floor %d: %s", name, rec["index"], w)
     report = {
         "scene": os.fspath(source), "scene_name": name, **meta, "form": mesh.report.get("form"),
         "files": mesh.report.get("files", []), "up": mesh.report.get("up"), "preset": mesh.preset.name,
         "faces": int(len(mesh.faces)), "faces_per_class": mesh.face_counts(),
-        "unknown_labels": mesh.report.get("unknown_labels", {}),
+        "unknown_labels": mesh.report.get("unknown_labels", {}), "labels": labels_report,
+        "floors_dropped": [{"index": r["index"], "floor_y": r["floor_y"], "reasons": r["check"]["reasons"],
+                            "figures": r["check"]["figures"]} for r in dropped],
+        "outdoor": bool(outdoor), "paper_captures": bool(paper_captures),
         "floors_found": [{"index": int(f.index), "floor_y": float(f.floor_y), "area_m2": float(f.area_m2)} for f in floors],
         "floors": [rec for _, rec in ordered],
         "captures": int(sum(rec.get("captures", 0) for _, rec in ordered)),
@@ -335,4 +398,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
     }
     write_text_atomic(Path(out_dir) / name / REPORT_NAME, json.dumps(report, indent=1, sort_keys=True) + "\n")
+    if not ordered:
+        why = "; ".join(f"floor {r['index']}: {', '.join(r['check']['reasons'])}" for r in dropped)
+        raise SomgenError(source, f"no floor passed the floor checks ({why})",
+                          "force one with --floor K, or pass --outdoor if the scene has no ceilings")
     return [som for som, _ in ordered]

@@ -1,6 +1,7 @@
 """``somgen info``: a human summary of a SOM or variant file."""
 from __future__ import annotations
 
+import json
 import os
 
 import cv2
@@ -8,6 +9,7 @@ import numpy as np
 
 from ..manipulate.objects import tau_threshold
 from .io import read_som
+from .quality import format_quality
 
 
 def summarise_som(path: str | os.PathLike, tau: float = 0.5) -> dict:
@@ -38,6 +40,9 @@ def summarise_som(path: str | os.PathLike, tau: float = 0.5) -> dict:
         "classes": classes,
         **{k: som.meta[k] for k in ("scene_id", "floor_index", "floor_height") if k in som.meta},
     }
+    quality = som.meta.get("quality")
+    if quality is not None:
+        out["quality"] = json.loads(quality) if isinstance(quality, str) else quality
     if som.variant:
         out.update(variant_index=som.variant.variant_index, seed=som.variant.seed, original=som.variant.original,
                    changes=len(som.variant.ops), diff_added=int((som.variant.diff == 1).sum()),
@@ -60,4 +65,6 @@ def format_summary(s: dict) -> str:
     lines.append(f"  {'class':<18}{'action':<16}{'objects':>8}{'area m2':>10}")
     for c in s["classes"]:
         lines.append(f"  {c['name']:<18}{c['action']:<16}{c['objects']:>8}{c['area_m2']:>10.2f}")
+    if "quality" in s:
+        lines += format_quality(s["quality"])
     return "\n".join(lines)

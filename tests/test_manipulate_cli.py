@@ -138,16 +138,26 @@ def test_a_variant_given_as_input(tmp_path, capsys):
     assert len(err.strip().splitlines()) == 1
 
 
-def test_no_movable_objects_writes_nothing(tmp_path, capsys):
+def test_a_floor_without_movable_objects_is_skipped_and_the_others_get_variants(tmp_path, capsys, caplog):
     bare = synthetic_home()
     keep = [c for c, spec in enumerate(bare.preset.classes) if spec.action in ("no_op", "empty")]
     drop = [c for c in range(len(bare.preset)) if c not in keep]
     bare.data[..., drop] = 0
-    som = floor_dir(tmp_path, som=bare)
+    bare.meta["floor_index"] = 1
+    good = floor_dir(tmp_path, floor=0)
+    som = floor_dir(tmp_path, floor=1, som=bare)
     for jobs in ("1", "2"):
-        code, _, err = run_cli(["manipulate", str(som), "--jobs", jobs], capsys)
-        assert code == 1 and "no movable objects" in err and str(som) in err
-        assert sorted(p.name for p in som.parent.iterdir()) == ["som.h5"]
+        code, _, err = run_cli(["manipulate", str(good), str(som), "--variants", "2", "--jobs", jobs], capsys)
+        assert code == 0, err
+        assert f"{som}: skipped, no variants: 0 movable object(s)" in caplog.text
+        assert sorted(p.name for p in som.parent.iterdir()) == ["manipulate_skipped.json", "som.h5"]
+        record = json.loads((som.parent / "manipulate_skipped.json").read_text())
+        assert record["skipped"] and record["movable_objects"] == 0 and record["som"] == "som.h5"
+        assert (good.parent / "variant_01.h5").is_file() and not (good.parent / "manipulate_skipped.json").exists()
+    code, _, err = run_cli(["manipulate", str(good), "--min-objects", "1000", "--variants", "2"], capsys)
+    assert code == 0 and (good.parent / "manipulate_skipped.json").is_file()
+    code, _, err = run_cli(["manipulate", str(good), "--variants", "2"], capsys)
+    assert code == 0 and not (good.parent / "manipulate_skipped.json").exists()
 
 
 def test_two_inputs_into_one_folder_are_refused(tmp_path, capsys):

@@ -76,7 +76,8 @@ def test_a_stairwell_is_neither_floor_nor_navigable_upstairs(tmp_path):
     hole = (x > x0 + 0.1) & (x < x1 - 0.1) & (z > z0 + 0.1) & (z < z1 - 0.1)
     room = (x > 0.4) & (x < x0 - 0.4) & (z > 0.4) & (z < 2.6) & ~((x > 1.4) & (x < 2.6))  # clear of the bed
     assert hole.sum() > 300 and room.sum() > 300
-    assert not som.navigable[hole].any() and not som.explorable[hole].any()
+    # never navigable; what the views see of it (more with the coverage views) are the stairs, never free floor
+    assert not som.navigable[hole].any() and not (som.explorable[hole] & ~som.obstacles()[hole]).any()
     assert som.navigable[room].mean() > 0.95
     # the agents' simulator does not walk over it
     from somgen.agent.sim import Simulator

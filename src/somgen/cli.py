@@ -220,9 +220,11 @@ def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None
               help="YAML/JSON with 'rates' and 'placement' settings (docs/manipulate.md).")
 @click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes over floors and variants.")
 @click.option("--overwrite", is_flag=True, help="Remake variants that are already complete.")
+@click.option("--min-objects", type=click.IntRange(1), default=1, show_default=True,
+              help="Floors with fewer movable objects are skipped (recorded in manipulate_skipped.json).")
 @pass_ctx
 def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, out: str | None, tau: float,
-               min_area: int, config: str | None, jobs: int, overwrite: bool) -> None:
+               min_area: int, config: str | None, jobs: int, overwrite: bool, min_objects: int) -> None:
     """Write variant_00.h5 ... outdated layouts (objects removed or moved) of each floor's SOM."""
     import os
 
@@ -231,8 +233,11 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
 
     rates, placement = load_config(config) if config else (None, None)
     run = manipulate_files(list(soms), variants=variants, seed=seed, out_dir=out, tau=tau, min_area_cells=min_area,
-                           rates=rates, placement=placement, jobs=jobs, overwrite=overwrite, progress=ctx.progress)
-    for som, floor, paths in zip(soms, run["floors"], run["paths"]):
+                           rates=rates, placement=placement, jobs=jobs, overwrite=overwrite, progress=ctx.progress,
+                           min_objects=min_objects)
+    for rec in run["skipped"]:
+        echo(ctx, f"{rec['path']}: skipped ({rec['reason']})")
+    for som, floor, paths in zip(run["sources"], run["floors"], run["paths"]):
         changes = floor["changes_per_variant"]
         echo(ctx, f"{som}: {len(paths)} variants in {os.path.dirname(paths[0]) or '.'} "
                   f"({min(changes)}-{max(changes)} changes each)")

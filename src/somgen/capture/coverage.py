@@ -10,8 +10,10 @@ points (evenly thinned, deterministic), each with all twelve headings 0, 30, ...
 
 *Tall furniture.* A wardrobe taller than the band is seen only from the side: its cells form a ring
 around cells no view observed. A hole of class c's occupied cells (``p_c > 0.5``) is filled with c
-(``p_c = 1``, explorable) when every cell of the hole is unobserved, none is navigable and the hole is
-at most :data:`MAX_FILL_M2`; holes anything saw into, or that an agent can stand in, are left alone.
+(``p_c = 1``, explorable) when c is a movable class (Removal or Displacement: furniture, never walls,
+stairs or railings, whose holes are stairwells and shafts), every cell of the hole is unobserved, none
+is navigable and the hole is at most :data:`MAX_FILL_M2`; holes anything saw into, or that an agent
+can stand in, are left alone.
 """
 from __future__ import annotations
 
@@ -47,16 +49,18 @@ def coverage_points(window: MapGrid, navigable: np.ndarray, observed: np.ndarray
     return pts
 
 
-def fill_tall(data: np.ndarray, navigable: np.ndarray, num_classes: int, resolution: float,
+def fill_tall(data: np.ndarray, navigable: np.ndarray, classes: list[int], resolution: float,
               max_fill_m2: float = MAX_FILL_M2) -> int:
-    """Fill the unobserved holes of each class's occupied cells in uint8 SOM ``data`` in place; returns cells filled."""
+    """Fill the unobserved holes of the occupied cells of each of ``classes`` (channel indices, the movable
+    classes) in uint8 SOM ``data`` (explorable last) in place; returns the cells filled."""
     import cv2
     from scipy.ndimage import binary_fill_holes
 
+    num_classes = data.shape[-1] - 1
     explorable = data[..., num_classes] > 127
     max_cells = max_fill_m2 / resolution ** 2
     filled = 0
-    for c in range(num_classes):
+    for c in classes:
         mask = data[..., c] > 127
         if not mask.any():
             continue

@@ -17,6 +17,7 @@ from typing import Iterator
 from tqdm import tqdm
 
 from ..errors import SomgenError
+from ..manipulate.skip import read_skipped
 from ..som.io import read_attrs
 from . import floor as floor_io
 from .sample import floor_rng, sample_starts, start_mask
@@ -116,14 +117,37 @@ def _plan_custom(soms: Path, episodes_per_floor: int | None) -> Plan:
     return Plan("custom", "custom", scenes)
 
 
-def _check_variants(plan: Plan) -> None:
-    """Every floor has its manipulated variants (they are what an episode hands the agent)."""
+def _check_variants(plan: Plan, allow_missing: bool = False) -> Plan:
+    """Every floor has its manipulated variants (they are what an episode hands the agent).
+
+    Floors that ``manipulate`` skipped (``manipulate_skipped.json``: no movable objects) are left out
+    with a warning on the custom split or with ``allow_missing``; on a paper split they are an error
+    naming each one. Floors not manipulated yet are an error naming the command that makes them.
+    """
     lacking = [j for _, jobs in plan.scenes for j in jobs if not floor_io.find_variants(j.som.parent)]
-    if lacking:
-        first = lacking[0].som
-        raise SomgenError(first.parent, f"{len(lacking)} floor(s) have no variant_XX.h5: "
-                          f"{_listing([f'{j.scene}/floor_{j.floor}' for j in lacking])}",
-                          f"make them with 'somgen manipulate {first}' (and likewise for each listed floor)")
+    if not lacking:
+        return plan
+    skipped = [j for j in lacking if read_skipped(j.som.parent) is not None]
+    todo = [j for j in lacking if read_skipped(j.som.parent) is None]
+    if todo:
+        first = todo[0].som
+        raise SomgenError(first.parent, f"{len(todo)} floor(s) have no variant_XX.h5: "
+                          f"{_listing([f'{j.scene}/floor_{j.floor}' for j in todo])}",
+                          f"make them with 'somgen manipulate {' '.join(str(j.som) for j in todo[:_LIST])}'"
+                          + (" (and the other listed floors)" if len(todo) > _LIST else ""))
+    names = _listing([f"{j.scene}/floor_{j.floor}" for j in skipped])
+    if plan.dataset != "custom" and not allow_missing:
+        raise SomgenError(skipped[0].som.parent, f"{len(skipped)} floor(s) of the {plan.folder} split were skipped by "
+                          f"manipulate (too few movable objects, see manipulate_skipped.json): {names}",
+                          "pass --allow-missing to leave them out (the split is then not the paper's)")
+    log.warning("leaving out %d floor(s) that manipulate skipped (too few movable objects): %s", len(skipped), names)
+    drop = {(j.scene, j.floor) for j in skipped}
+    scenes = [(s, kept) for s, jobs in plan.scenes if (kept := [j for j in jobs if (j.scene, j.floor) not in drop])]
+    if not scenes:
+        raise SomgenError(skipped[0].som.parent, "every floor was skipped by manipulate (too few movable objects)",
+                          "there is nothing to make episodes of: rebuild the SOMs with labels that name the "
+                          "furniture (--labels) or use other scenes")
+    return Plan(plan.dataset, plan.folder, scenes)
 
 
 def _scene_task(args: tuple) -> tuple[str, int, bytes]:
@@ -166,8 +190,7 @@ def plan_episodes(split: str, soms: str | os.PathLike, episodes_per_floor: int |
         plan = _plan_custom(soms, episodes_per_floor)
     else:
         plan = _plan_paper(split, soms, episodes_per_floor, allow_missing)
-    _check_variants(plan)
-    return plan
+    return _check_variants(plan, allow_missing)
 
 
 def _run(tasks: list[tuple], jobs: int) -> Iterator[tuple[str, int, bytes]]:

@@ -35,6 +35,7 @@ from .objects import SomObject, content_bbox, find_objects, tau_threshold
 from .placement import (PlacementConfig, Placement, Workspace, keepout_mask, load_placement, object_patch,
                         room_labels, room_of)
 from .rules import MOVABLE_ACTIONS, ChangeRates, dependents, load_rates, plan_changes
+from .skip import MIN_OBJECTS, NoMovableObjects, clear_skipped, movable_count, skip_record
 
 log = logging.getLogger("somgen")
 
@@ -111,7 +112,7 @@ def prepare_floor(som: SOM, tau: float = 0.5, min_area_cells: int = DEFAULT_MIN_
     crop = content_bbox(som.data)
     objects = [] if crop is None else find_objects(som, tau, min_area_cells, bbox=crop)
     if not any(o.action in MOVABLE_ACTIONS for o in objects):
-        raise SomgenError(source, f"no movable objects (no Removal or Displacement component of at least "
+        raise NoMovableObjects(source, f"no movable objects (no Removal or Displacement component of at least "
                           f"{min_area_cells} cells with p >= {tau})",
                           "nothing to manipulate on this floor: check the preset's actions or lower min_area_cells")
     r0, c0, r1, c1 = crop
@@ -341,17 +342,29 @@ def _floors(paths: list, out_dir) -> list[_Floor]:
 def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=None, tau: float = 0.5,
                      min_area_cells: int = DEFAULT_MIN_AREA, rates: ChangeRates | dict | None = None,
                      placement: PlacementConfig | dict | None = None, overwrite: bool = False, jobs: int = 1,
-                     progress: bool = True, keep: bool = False) -> dict:
+                     progress: bool = True, keep: bool = False, min_objects: int = MIN_OBJECTS) -> dict:
     """Write ``variant_XX.h5`` files and a summary for each SOM file; the engine of the CLI and of ``manipulate``.
 
-    Returns ``{"floors": [summary, ...], "timings": {...}, "variants": {(floor, k): SOM}, "paths": [[variant
-    path, ...] per floor]}`` (SOMs only with ``keep`` and ``jobs == 1``).
+    Floors with fewer than ``min_objects`` movable objects are skipped with a warning and a
+    ``manipulate_skipped.json`` record (:mod:`somgen.manipulate.skip`). Returns ``{"floors": [summary,
+    ...], "timings": {...}, "variants": {(floor, k): SOM}, "paths": [[variant path, ...] per floor],
+    "sources": [som path per floor], "skipped": [record per skipped floor]}`` (SOMs only with ``keep``
+    and ``jobs == 1``); the lists other than ``skipped`` hold the floors that got variants.
     """
     _check_variant_count(variants)
     _check_objects_settings(tau, min_area_cells)
     s = _Settings(int(variants), int(seed), float(tau), int(min_area_cells), load_rates(rates).to_dict(),
                   load_placement(placement).to_dict())
-    floors = _floors(list(paths), out_dir)
+    floors, skipped = [], []
+    for f in _floors(list(paths), out_dir):
+        count = movable_count(f.source, s.tau, s.min_area_cells)
+        if count < min_objects:
+            rec = {**skip_record(f.out_dir, f.original, count, min_objects, s.tau, s.min_area_cells), "path": f.source}
+            log.warning("%s: skipped, no variants: %s", f.source, rec["reason"])
+            skipped.append(rec)
+        else:
+            clear_skipped(f.out_dir)
+            floors.append(f)
     results: dict = {}
     todo = []
     for fi, floor in enumerate(floors):
@@ -417,7 +430,8 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
                 duplicates.append({"index": k, "same_as": same_as})
         summaries.append(_write_summary(fi, floor, s, results, duplicates))
     return {"floors": summaries, "timings": dict(timings), "variants": kept, "paths": [
-        [str(Path(f.out_dir) / variant_name(k)) for k in range(variants)] for f in floors]}
+        [str(Path(f.out_dir) / variant_name(k)) for k in range(variants)] for f in floors],
+        "sources": [f.source for f in floors], "skipped": skipped}
 
 
 def settle_variant(k: int, out: dict, attempt: int, retry: Callable[[int], dict], seen: dict, source,
@@ -489,6 +503,9 @@ def manipulate(som, variants: int = 10, seed: int = 0, out_dir=None, tau: float 
     if isinstance(som, (str, os.PathLike)):
         run = manipulate_files([som], variants, seed, out_dir, tau, min_area_cells, rates, placement,
                                overwrite, jobs, progress, keep=True)
+        if run["skipped"]:
+            raise NoMovableObjects(som, f"skipped: {run['skipped'][0]['reason']}",
+                                   "nothing to manipulate on this floor: lower min_area_cells or leave the floor out")
         return [run["variants"].get((0, k)) or read_som(p) for k, p in enumerate(run["paths"][0])]
     if not isinstance(som, SOM):
         raise SomgenError(None, f"expected a SOM or a path to som.h5, got {type(som).__name__}", "pass read_som(path)")

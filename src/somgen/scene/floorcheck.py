@@ -4,14 +4,20 @@ A floor is kept when all of these hold (:class:`FloorRules` has the numbers):
 
 - *horizontal*: at least ``min_level_share`` (50 %) of its walkable surface is within ``level_deg``
   (5 deg) of level: a sloped roof or a ramp is not a storey;
+- *a floor, not furniture*: under ``max_furniture_share`` (50 %) of its walkable surface belongs to
+  classes that can be moved or removed (shelving, beds, tables): shelf tops are not a storey;
+- *not empty*: at least ``min_standing_m2`` (1 m2) of walls, doors, windows or objects (anything but
+  floor, ceiling/roof and void) overlaps its body band over its extent: an attic under a roof and
+  a hidden level with nothing on it are not storeys (an empty room with walls is kept);
+- *indoor* (unless ``--outdoor``): it has at least ``min_area_m2`` (4 m2) of navigable indoor area
+  (:mod:`somgen.scene.indoor`): open ground, a ground box outside the building, a flat roof and an
+  empty level with nothing above fail (``ceiling_share``, the covered share of its walkable cells, is
+  reported with the reason);
 - *headroom*: on at most ``max_low_share`` (50 %) of its navigable area is there a surface closer than
-  ``min_headroom`` (1.8 m) above the floor: furniture tops and crawl spaces under a building fail;
-- *indoor* (unless ``--outdoor``): a ceiling or roof covers at least ``min_ceiling_share`` (5 %) of its
-  walkable cells, and its navigable indoor area is at least ``min_area_m2`` (4 m2): open ground,
-  roofs and empty hidden levels fail;
-- *enclosed* (unless ``--outdoor``): at least ``min_enclosure`` (25 %) of the cells just outside its
-  navigable area are obstructed (walls, furniture), not drop-offs; under ``doubt_enclosure`` (50 %)
-  the floor is kept but doubtful.
+  ``min_headroom`` (1.8 m) above the floor: crawl spaces and attics under a sloped roof fail;
+- *enclosed* (unless ``--outdoor``): at most ``max_dropoff`` (50 %) of the cells just outside its
+  navigable area are drop-offs (neither walkable at floor height nor obstructed); over
+  ``doubt_dropoff`` (25 %) the floor is kept but doubtful.
 
 A dropped or doubtful floor gets one line on stderr and its reasons in the build report. Floors keep
 the index :func:`somgen.scene.floors.find_floors` gave them (dropping one never renumbers the others).
@@ -29,12 +35,13 @@ class FloorRules:
 
     min_level_share: float = 0.5
     level_deg: float = 5.0
+    max_furniture_share: float = 0.5
+    min_standing_m2: float = 1.0
     min_headroom: float = 1.8
     max_low_share: float = 0.5
-    min_ceiling_share: float = 0.05
     min_area_m2: float = 4.0
-    min_enclosure: float = 0.25
-    doubt_enclosure: float = 0.5
+    max_dropoff: float = 0.5
+    doubt_dropoff: float = 0.25
 
 
 @dataclass
@@ -51,70 +58,100 @@ class FloorCheck:
         return asdict(self)
 
 
-def level_share(mesh, floor, max_climb: float = 0.2, max_slope_deg: float = 45.0, level_deg: float = 5.0) -> float:
-    """Share of the walkable area within ``max_climb`` of the floor that is within ``level_deg`` of level."""
+def surface_shares(mesh, floor, max_climb: float = 0.2, max_slope_deg: float = 45.0,
+                   level_deg: float = 5.0) -> tuple[float, float]:
+    """Of the walkable area within ``max_climb`` of the floor: the share within ``level_deg`` of level,
+    and the share whose class can be moved or removed (furniture)."""
     from .floors import face_geometry, walkable_faces
 
     idx, cen, areas = walkable_faces(mesh, max_slope_deg)
     near = np.abs(cen[:, 1] - floor.floor_y) <= max_climb
     total = float(areas[near].sum())
     if total <= 0:
-        return 0.0
-    level = face_geometry(mesh).normals[idx[near], 1] >= np.cos(np.radians(level_deg))
-    return float(areas[near][level].sum()) / total
+        return 0.0, 0.0
+    faces = idx[near]
+    level = face_geometry(mesh).normals[faces, 1] >= np.cos(np.radians(level_deg))
+    movable = np.array([c.movable for c in mesh.preset.classes], dtype=bool)[mesh.face_class[faces]]
+    return float(areas[near][level].sum()) / total, float(areas[near][movable].sum()) / total
 
 
-def enclosure_share(navigable: np.ndarray, blocked: np.ndarray) -> float:
-    """Share of the 8-neighbour ring just outside ``navigable`` that is ``blocked`` (0 when there is no ring)."""
+#: Classes that do not make a floor "not empty": its own slab, the roof over it, and void (MP3D "remove").
+NOT_STANDING = frozenset({"floor", "ceiling", "void"})
+
+
+def standing_area(mesh, floor, extent: tuple[float, float, float, float], max_climb: float = 0.2,
+                  agent_height: float = 1.5) -> float:
+    """Area of triangles other than :data:`NOT_STANDING` overlapping the floor's body band over ``extent``."""
+    from .floors import face_geometry
+
+    geo = face_geometry(mesh)
+    xmin, zmin, xmax, zmax = extent
+    lo, hi = floor.floor_y + max_climb, floor.floor_y + agent_height
+    cen = geo.centroids
+    other = ~np.isin(np.array(mesh.preset.names), list(NOT_STANDING))[mesh.face_class]
+    sel = (other & (geo.ymax > lo) & (geo.ymin < hi) & (cen[:, 0] >= xmin) & (cen[:, 0] <= xmax)
+           & (cen[:, 2] >= zmin) & (cen[:, 2] <= zmax))
+    return float(geo.areas[sel].sum())
+
+
+def dropoff_share(navigable: np.ndarray, walkable: np.ndarray, blocked: np.ndarray) -> float:
+    """Share of the 8-neighbour ring just outside ``navigable`` that is neither walkable nor blocked."""
     import cv2
 
     ring = cv2.dilate(navigable.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & ~navigable
-    return float(blocked[ring].mean()) if ring.any() else 0.0
+    return float((~walkable[ring] & ~blocked[ring]).mean()) if ring.any() else 1.0
 
 
-def check_floor(index: int, level: float, navigable: np.ndarray | None, layers: dict, heights: np.ndarray | None,
-                resolution: float, indoor: bool = True, rules: FloorRules = FloorRules()) -> FloorCheck:
+def check_floor(index: int, shares: tuple[float, float], navigable: np.ndarray | None, layers: dict,
+                heights: np.ndarray | None, resolution: float, indoor: bool = True,
+                rules: FloorRules = FloorRules(), standing_m2: float | None = None) -> FloorCheck:
     """Apply the rules to one floor's figures.
 
-    ``navigable`` is the floor's navigable area (None: no navigable cell at all), ``layers`` the
-    ``walkable``/``blocked`` masks of :func:`somgen.scene.navigable.navigable_mask`, ``heights`` the
-    :func:`somgen.scene.indoor.ceiling_heights` of the same grid (None with ``indoor=False``),
-    ``level`` the :func:`level_share`.
+    ``shares`` are :func:`surface_shares`, ``navigable`` the floor's navigable area (None: no navigable
+    cell at all), ``layers`` the ``walkable``/``blocked`` masks of
+    :func:`somgen.scene.navigable.navigable_mask` and ``heights`` the
+    :func:`somgen.scene.indoor.ceiling_heights` on the same grid, ``standing_m2`` the
+    :func:`standing_area` (None: not checked).
     """
+    from .indoor import MAX_CEILING
+
     c = FloorCheck(index)
     fig = c.figures
-    fig["level_share"] = round(level, 4)
+    level, furniture = shares
+    fig["level_share"], fig["furniture_share"] = round(level, 4), round(furniture, 4)
     if level < rules.min_level_share:
         c.reasons.append(f"not horizontal: only {100 * level:.0f}% of its surface is level (a sloped roof or ramp)")
+    if furniture >= rules.max_furniture_share:
+        c.reasons.append(f"a furniture top: {100 * furniture:.0f}% of its surface is movable objects")
+    if standing_m2 is not None:
+        fig["standing_m2"] = round(standing_m2, 3)
+        if standing_m2 < rules.min_standing_m2:
+            c.reasons.append(f"empty: only {standing_m2:.2f} m2 of walls or objects stand on it (an attic or a "
+                             "hidden level)")
     walk = layers.get("walkable")
-    if indoor and heights is not None and walk is not None and walk.any():
-        covered = float((np.isfinite(heights[walk]) & (heights[walk] <= 8.0)).mean())
+    covered = None
+    if heights is not None and walk is not None and walk.any():
+        covered = float((heights[walk] <= MAX_CEILING).mean())
         fig["ceiling_share"] = round(covered, 4)
-        if covered < rules.min_ceiling_share:
-            c.reasons.append(f"no ceiling or roof above it ({100 * covered:.0f}% covered: open ground, a roof or "
-                             "an empty level)")
-    if navigable is None or not navigable.any():
-        fig["navigable_m2"] = 0.0
-        c.reasons.append("no navigable indoor area" if indoor else "no navigable area")
-        c.kept = False
-        return c
-    area = float(navigable.sum()) * resolution ** 2
+    area = 0.0 if navigable is None else float(navigable.sum()) * resolution ** 2
     fig["navigable_m2"] = round(area, 3)
-    if heights is not None:
-        low = float((heights[navigable] < rules.min_headroom).mean())
-        fig["low_headroom_share"] = round(low, 4)
-        if low > rules.max_low_share:
-            c.reasons.append(f"no headroom: a surface lies within {rules.min_headroom:g} m above {100 * low:.0f}% "
-                             "of it (a furniture top or a crawl space)")
-    if indoor:
-        if area < rules.min_area_m2:
-            c.reasons.append(f"only {area:.1f} m2 of navigable indoor area (a floor needs {rules.min_area_m2:g})")
-        enclosed = enclosure_share(navigable, layers["blocked"])
-        fig["enclosure_share"] = round(enclosed, 4)
-        if enclosed < rules.min_enclosure:
-            c.reasons.append(f"not enclosed: only {100 * enclosed:.0f}% of its border is walls or furniture "
-                             "(the rest drops off)")
-        elif enclosed < rules.doubt_enclosure:
-            c.doubts.append(f"weakly enclosed: {100 * enclosed:.0f}% of its border is walls or furniture")
+    where = "indoor " if indoor else ""
+    if area < rules.min_area_m2:
+        sky = f"; a ceiling or roof covers {100 * covered:.0f}% of its walkable surface" if indoor and covered is not None else ""
+        c.reasons.append(f"only {area:.1f} m2 of navigable {where}area (a floor needs {rules.min_area_m2:g}{sky})")
+    if navigable is not None and navigable.any():
+        if heights is not None:
+            low = float((heights[navigable] < rules.min_headroom).mean())
+            fig["low_headroom_share"] = round(low, 4)
+            if low > rules.max_low_share:
+                c.reasons.append(f"no headroom: a surface lies within {rules.min_headroom:g} m above {100 * low:.0f}% "
+                                 "of it (a crawl space or an attic)")
+        if indoor:
+            drop = dropoff_share(navigable, walk, layers["blocked"])
+            fig["dropoff_share"] = round(drop, 4)
+            if drop > rules.max_dropoff:
+                c.reasons.append(f"not enclosed: {100 * drop:.0f}% of its border drops off (no walls or furniture)")
+            elif drop > rules.doubt_dropoff:
+                c.doubts.append(f"weakly enclosed: {100 * drop:.0f}% of its border drops off")
     c.kept = not c.reasons
     return c

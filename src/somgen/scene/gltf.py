@@ -98,6 +98,9 @@ def concatenate(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray,
     return vertices, faces, np.repeat(np.arange(len(parts)), nf)
 
 
+_MATERIAL_NOISE = {"mat", "material", "materials", "mtl"}
+
+
 def excluded(nm: NodeMesh, patterns: list[re.Pattern], keep_non_physical: bool = False) -> str | None:
     """Why a node is dropped (``"exclude <pattern>"``, ``"non-physical"``), or None to keep it."""
     for pat in patterns:
@@ -127,10 +130,17 @@ def label_node(mapper: LabelMapper, nm: NodeMesh) -> tuple[str | None, str | Non
         if c and mapper.resolve(c) is not None:
             return c, None
     if nm.material:
-        idx = mapper.resolve(nm.material)
+        idx = mapper.resolve(material_words(nm.material))
         if idx is not None and mapper.preset.classes[idx].name not in STRUCTURAL:
-            return nm.material, nm.material
+            return material_words(nm.material), nm.material
     return None, None
+
+
+def material_words(material: str) -> str:
+    """A material name without its ``Mat``/``Material``/``Mtl`` words ("WhiteRiceLampMat" -> "White Rice Lamp"),
+    which would otherwise read as a floor mat."""
+    return " ".join(w for w in re.split(r"[^A-Za-z]+|(?<=[a-z])(?=[A-Z])", material)
+                    if w and w.lower() not in _MATERIAL_NOISE)
 
 
 def load_named(path: str | os.PathLike, preset="mp3d", labels=None, up: str | None = None, exclude=None,
@@ -152,8 +162,8 @@ def load_named(path: str | os.PathLike, preset="mp3d", labels=None, up: str | No
             continue
         chosen, material = label_node(mapper, nm)
         if material is not None:
-            by_material[f"{material} -> {mapper.preset.classes[mapper.resolve(material)].name}"] += len(nm.faces)
-        elif chosen is None and nm.material and mapper.resolve(nm.material) is not None:
+            by_material[f"{material} -> {mapper.preset.classes[mapper.resolve(chosen)].name}"] += len(nm.faces)
+        elif chosen is None and nm.material and mapper.resolve(material_words(nm.material)) is not None:
             refused[nm.material] += len(nm.faces)
         first = next((c for c in (nm.node, nm.geometry, nm.material) if c), "")
         rows.append(table.add_name(chosen) if chosen else table.add(first, None))

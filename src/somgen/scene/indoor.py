@@ -1,15 +1,19 @@
-"""Indoor space of a floor: the cells with a ceiling or roof above them (DESIGN.md's explorable and
-navigable layers are limited to it unless ``--outdoor``).
+"""Indoor space of a floor: cells under a ceiling or roof, or enclosed by them and by walls and railings
+(DESIGN.md's explorable and navigable layers are limited to it unless ``--outdoor``).
 
-Rule: a ray is cast straight up from ``floor_y + agent_height`` at every cell centre; a cell has a
-*ceiling* when it hits a surface within ``max_ceiling`` (8 m) of the floor (open3d hits faces from
-either side, so a ray starting inside a wall or a wardrobe hits its top). The indoor mask is the
-ceiling mask with its enclosed holes filled (stairwells, light wells, scan gaps in a ceiling) and
-grown by :data:`INDOOR_MARGIN` (exterior walls whose top a cell-centre ray misses).
+Rule: a ray is cast straight up from ``floor_y + agent_height`` at every cell centre; a cell is
+*covered* when it hits a surface within ``max_ceiling`` (8 m) of the floor (open3d hits faces from
+either side, so a ray starting inside a wall or a wardrobe hits its top). The *obstacles* are the
+cells touched by geometry in the body band (:func:`somgen.scene.navigable.obstacle_cells`). The indoor
+mask is the covered cells and the obstacles, with every region they enclose filled in (stairwells, scan
+gaps in a ceiling, a balcony closed by its railing, a courtyard), keeping only the parts that hold
+covered cells (garden furniture and fences standing alone are not indoor), grown by
+:data:`INDOOR_MARGIN` (exterior walls whose top a cell-centre ray misses).
 
-Failure cases (docs/choices.md): a covered terrace, a carport or a tree canopy counts as indoor; an
-atrium or courtyard open to the sky that reaches the building's edge, or a scene exported without
-ceilings, counts as outdoor (the floor is then dropped as "no ceiling above it": use ``--outdoor``).
+Failure cases (docs/choices.md): a covered terrace, a carport, a tree canopy and a garden closed all
+round by a fence or hedge count as indoor; an open balcony without a railing, or a scene exported
+without ceilings, counts as outdoor (the floor is then dropped for lack of navigable indoor area: use
+``--outdoor``).
 """
 from __future__ import annotations
 
@@ -38,21 +42,32 @@ def ceiling_heights(mesh: LabelledMesh, floor: Floor, grid: MapGrid, start: floa
     return start + t.reshape(grid.shape).astype(np.float64)
 
 
-def indoor_from_heights(heights: np.ndarray, resolution: float, max_ceiling: float = MAX_CEILING) -> np.ndarray:
-    """The indoor mask of the module docstring from :func:`ceiling_heights`."""
+def indoor_from(heights: np.ndarray, obstacles: np.ndarray, resolution: float,
+                max_ceiling: float = MAX_CEILING) -> np.ndarray:
+    """The indoor mask of the module docstring from :func:`ceiling_heights` and the band obstacles."""
     import cv2
     from scipy.ndimage import binary_fill_holes
 
     covered = np.isfinite(heights) & (heights <= max_ceiling)
-    indoor = binary_fill_holes(covered)
+    if not covered.any():
+        return covered
+    filled = binary_fill_holes(covered | obstacles)
+    n, labels = cv2.connectedComponents(filled.astype(np.uint8), connectivity=8)
+    keep = np.bincount(labels[covered], minlength=n) > 0
+    keep[0] = False
+    indoor = keep[labels]
     r = int(np.ceil(INDOOR_MARGIN / resolution))
-    if r > 0 and indoor.any():
+    if r > 0:
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         indoor = cv2.dilate(indoor.astype(np.uint8), kernel).astype(bool)
     return indoor
 
 
-def indoor_mask(mesh: LabelledMesh, floor: Floor, grid: MapGrid, start: float = 1.5,
-                max_ceiling: float = MAX_CEILING) -> np.ndarray:
-    """(H, W) bool indoor cells of ``floor`` on ``grid`` (see the module docstring)."""
-    return indoor_from_heights(ceiling_heights(mesh, floor, grid, start), grid.resolution, max_ceiling)
+def resample(mask: np.ndarray, source: MapGrid, target: MapGrid) -> np.ndarray:
+    """``mask`` on ``source`` read at the cell centres of ``target`` (same resolution; False outside)."""
+    x, z = target.cell_centres()
+    r, c = source.world_to_cell(x, z)
+    inside = source.contains(r, c)
+    out = np.zeros(target.shape, dtype=bool)
+    out[inside] = mask[r[inside], c[inside]]
+    return out

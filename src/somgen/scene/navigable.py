@@ -229,23 +229,26 @@ def clearance_kernel(radius_cells: float) -> np.ndarray:
 
 def navigable_mask(mesh: LabelledMesh, floor: Floor, grid: MapGrid, agent_height: float = 1.5,
                    agent_radius: float = 0.1, max_climb: float = 0.2, max_slope_deg: float = 45.0,
-                   connected: bool = True, allowed: np.ndarray | None = None, layers: dict | None = None) -> np.ndarray:
+                   connected: bool = True, allowed=None, layers: dict | None = None) -> np.ndarray:
     """(H, W) bool navigable cells of ``floor`` on ``grid`` (see the module docstring).
 
-    ``connected=False`` skips step 3 (all walkable, unobstructed cells). ``allowed`` (H, W) bool limits
-    the cells before step 3 (the indoor mask). ``layers``, when given, receives the ``walkable`` and
-    ``blocked`` (obstructed) masks. Raises SomgenError naming the scene when no cell is navigable.
+    ``connected=False`` skips step 3 (all walkable, unobstructed cells). ``allowed`` limits the cells
+    before step 3 (the indoor mask): an (H, W) bool mask, or a function of the touched-cell mask that
+    returns one. ``layers``, when given, receives the ``walkable``, ``blocked`` (obstructed) and
+    ``allowed`` masks. Raises SomgenError naming the scene when no cell is navigable.
     """
     import cv2
 
     walk = walkable_cells(mesh, floor, grid, max_climb, max_slope_deg)
     obstacles = obstacle_cells(mesh, grid, floor.floor_y + max_climb, floor.floor_y + agent_height)
+    if callable(allowed):
+        allowed = allowed(obstacles)
     if agent_radius > 0:
         kernel = clearance_kernel(agent_radius / grid.resolution)
         obstacles = cv2.dilate(obstacles.astype(np.uint8), kernel).astype(bool)
     free = walk & ~obstacles
     if layers is not None:
-        layers.update(walkable=walk, blocked=obstacles)
+        layers.update(walkable=walk, blocked=obstacles, allowed=allowed)
     if allowed is not None:
         free &= allowed
     if connected and free.any():

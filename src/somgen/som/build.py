@@ -167,8 +167,8 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
     ``outdoor``. The floor is checked by :func:`somgen.scene.floorcheck.check_floor`; a floor that
     fails is returned as ``(None, record)`` unless ``force`` (then the failures become doubts).
     """
-    from ..scene.floorcheck import check_floor, level_share
-    from ..scene.indoor import ceiling_heights, indoor_from_heights, indoor_mask
+    from ..scene.floorcheck import check_floor, standing_area, surface_shares
+    from ..scene.indoor import ceiling_heights, indoor_from, resample
     from ..scene.navigable import floor_extent, navigable_mask
 
     path = mesh.report.get("path")
@@ -180,13 +180,15 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
     heights = ceiling_heights(mesh, floor, base, agent["agent_height"])
     layers: dict = {}
     try:
-        nav0 = navigable_mask(mesh, floor, base, **agent, allowed=None if outdoor else
-                              indoor_from_heights(heights, base.resolution), layers=layers)
+        nav0 = navigable_mask(mesh, floor, base, **agent, layers=layers, allowed=None if outdoor else
+                              (lambda obstacles: indoor_from(heights, obstacles, base.resolution)))
         failure = None
     except SomgenError as exc:
         nav0, failure = None, exc
-    level = level_share(mesh, floor, agent["max_climb"], agent["max_slope_deg"])
-    check = check_floor(floor.index, level, nav0, layers, heights, base.resolution, indoor=not outdoor)
+    shares = surface_shares(mesh, floor, agent["max_climb"], agent["max_slope_deg"])
+    standing = standing_area(mesh, floor, extent, agent["max_climb"], agent["agent_height"])
+    check = check_floor(floor.index, shares, nav0, layers, heights, base.resolution, indoor=not outdoor,
+                        standing_m2=standing)
     record = {"index": int(floor.index), "floor_y": float(floor.floor_y), "check": check.to_dict()}
     if not check.kept and not force:
         return None, record
@@ -209,10 +211,11 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
     t2 = time.perf_counter()
     data = np.zeros(grid.shape + (len(mesh.preset) + 1,), dtype=np.uint8)
     voted = fc.votes.quantised()
-    indoor = None if outdoor else indoor_mask(mesh, floor, window, agent["agent_height"])
+    indoor = None if outdoor or layers.get("allowed") is None else resample(layers["allowed"], base, window)
     if indoor is not None:
         voted[~indoor] = 0
-    filled = fill_tall(voted, navigable[rs, cs], len(mesh.preset), grid.resolution) if settings.fill_tall else 0
+    movable = [c for c, spec in enumerate(mesh.preset.classes) if spec.movable]
+    filled = fill_tall(voted, navigable[rs, cs], movable, grid.resolution) if settings.fill_tall else 0
     data[rs, cs] = voted
     capture = {**settings.to_dict(), "lattice_points": int(len(fc.captures.points)), "views": int(len(fc.captures)),
                "rays": int(fc.rays), "resolution": grid.resolution, "indoor_only": not outdoor}

@@ -33,7 +33,7 @@ class SceneBuilder:
         if material:
             mesh.visual = trimesh.visual.TextureVisuals(material=trimesh.visual.material.PBRMaterial(name=material))
         self.count += 1
-        node = node or f"{name}_{self.count}"
+        node = node or (f"{name}|{self.count}" if name.startswith("Ifc") else f"{name}_{self.count}")
         self.scene.add_geometry(mesh, node_name=node, geom_name=node)
 
     def room(self, x0, z0, x1, z1, y=0.0, height=2.6, doors=(), names=("floor", "ceiling", "wall"),
@@ -149,14 +149,16 @@ def two_storeys_one_empty(d: Path) -> Path:
 
 
 def wc_flat(d: Path) -> Path:
-    """A 5 x 4 m room with a 1 x 1.5 m WC off it behind a door (a toilet inside), seen only through the door."""
+    """A 5 x 4 m room with a 1.4 x 1 m WC off its +x wall behind a door (a toilet at its far end): the
+    paper's headings (0-180: -z, -x, +z) never look into it."""
     s = SceneBuilder()
-    s.room(0, 0, 5, 4, doors=[("x1", 0.75)])
-    s.box("wall", (5.0, 0, 1.5), (6.1, 2.6, 1.6))
-    s.box("wall", (6.0, 0, -0.1), (6.1, 2.6, 1.5))
-    s.box("floor", (5.0, -0.1, -0.1), (6.1, 0.0, 1.6))
-    s.box("ceiling", (5.0, 2.6, -0.1), (6.1, 2.7, 1.6))
-    s.box("toilet", (5.45, 0, 0.05), (5.95, 0.4, 0.65))
+    s.room(0, 0, 5, 4, doors=[("x1", 0.5)])
+    s.box("wall", (5.0, 0, -0.1), (6.6, 2.6, 0.0))
+    s.box("wall", (5.0, 0, 1.0), (6.6, 2.6, 1.1))
+    s.box("wall", (6.5, 0, 0.0), (6.6, 2.6, 1.0))
+    s.box("floor", (5.0, -0.1, -0.1), (6.6, 0.0, 1.1))
+    s.box("ceiling", (5.0, 2.6, -0.1), (6.6, 2.7, 1.1))
+    s.box("toilet", (5.95, 0, 0.2), (6.45, 0.4, 0.8))
     s.furnish(-0.5, -0.5)
     return s.write(d / "wc_flat.glb")
 
@@ -193,3 +195,16 @@ def ifc_house(d: Path) -> Path:
 def roof_levels(d: Path) -> Path:
     """:func:`roof_house` with the Sweet Home 3D style hidden "Roof" level."""
     return roof_house(d, hidden_level=True)
+
+
+def wardrobe_room(d: Path) -> Path:
+    """A 6 x 5 m room with a free-standing 1.2 x 0.6 x 2.2 m wardrobe: taller than the band, seen only from the side."""
+    s = SceneBuilder()
+    s.room(0, 0, 6, 5)
+    s.box("cabinet", (2.4, 0, 2.2), (3.6, 2.2, 2.8), node="wardrobe_1")
+    s.box("bed", (0.3, 0, 0.3), (1.9, 0.5, 2.3))
+    return s.write(d / "wardrobe.glb")
+
+
+#: House footprint of the house fixtures (walls included), for "nothing outside" checks.
+HOUSE = (-WALL, -WALL, 6 + WALL, 5 + WALL)

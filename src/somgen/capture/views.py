@@ -102,7 +102,7 @@ def capture_floor(caster: SceneCaster, floor_y: float, grid: MapGrid, navigable:
         rs, cs = _slices(grid, window)
         nav = np.asarray(navigable, dtype=bool)[rs, cs]
         before = int((nav & ~acc.explorable).sum())
-        pts = coverage_points(window, nav, acc.explorable)
+        pts = coverage_points(window, nav, acc.explorable, len(caps.points))
         if len(pts):
             pos = np.empty((len(pts), 3))
             pos[:, 0], pos[:, 1], pos[:, 2] = pts[:, 0], floor_y + settings.camera_height, pts[:, 1]

@@ -79,7 +79,8 @@ def test_synthetic_house_in_replica_form_equals_its_mp3d_form(tmp_path):
 
 def test_build_som_names_replica_scenes_by_their_folder(tmp_path):
     scene = replica_room(tmp_path)
-    som = build_som(scene, tmp_path / "soms", progress=False, lattice_step=1.0, width=32, height=32)[0]
+    # the synthetic room has no ceiling: keep it as open ground
+    som = build_som(scene, tmp_path / "soms", progress=False, lattice_step=1.0, width=32, height=32, outdoor=True)[0]
     assert (tmp_path / "soms" / "room_0" / "floor_0" / "som.h5").is_file()
     assert som.meta["scene_id"] == "room_0/habitat/mesh_semantic.ply"
     assert som.channel("table").max() > 0.5 and som.channel("bed").max() > 0.5

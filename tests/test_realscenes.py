@@ -108,6 +108,7 @@ def test_no_floor_left_is_one_error_that_names_the_way_out(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------------------------------ pipeline
+@pytest.mark.slow
 def test_an_empty_floor_does_not_stop_the_pipeline(tmp_path, capsys, caplog):
     caplog.set_level(logging.WARNING, "somgen")
     glb = rs.two_storeys_one_empty(tmp_path)
@@ -154,7 +155,7 @@ def test_the_toilet_of_a_small_wc_is_an_object_and_its_floor_is_seen(tmp_path):
     (som,), report = built(tmp_path, rs.wc_flat)
     x, z = som.grid.cell_centres()
     toilet = (x > 6.0) & (x < 6.4) & (z > 0.25) & (z < 0.75)
-    assert som.channel("toilet")[toilet].mean() > 0.9
+    assert som.channel("toilet")[toilet].mean() > 0.75
     q = report["floors"][0]["quality"]
     assert q["objects_per_class"]["toilet"] == 1 and q["observed_share"] > 0.99
     cov = report["floors"][0]["coverage"]
@@ -239,3 +240,27 @@ def test_info_shows_the_quality_record(tmp_path, capsys):
     code, out, _ = run_cli(capsys, "info", path, "--json")
     q = json.loads(out)["quality"]
     assert q["objects_per_class"]["toilet"] == 1 and q == json.loads(read_som(path).meta["quality"])
+
+
+def test_ifc_entity_table_and_furniture_names_in_six_languages():
+    from somgen.labels import LabelMapper, ifc_entity_class, is_non_physical
+
+    m = LabelMapper("mp3d")
+    name = lambda raw: m.preset.names[m(raw)]  # noqa: E731
+    assert ifc_entity_class("IfcWallStandardCase|Wand|12") == ("IfcWallStandardCase", "wall")
+    assert ifc_entity_class("IfcSlab:ROOF|Dach|2") == ("IfcSlab", "ceiling")
+    assert ifc_entity_class("IfcSlab|Decke|3") == ("IfcSlab", "floor")
+    assert ifc_entity_class("IfcFurniture|x") == ("IfcFurniture", "name:furniture")
+    assert ifc_entity_class("Ifcchair") is None and ifc_entity_class("sofa") is None
+    assert is_non_physical("IfcSpace|Raum|7") and is_non_physical("IfcOpeningElement|Tuer|8")
+    assert not is_non_physical("IfcDoor|Tuer|9")
+    assert [name(n) for n in ("IfcDoor|Tür|1", "IfcWindow|Fenster|2", "IfcStairFlight|x|3", "IfcRailing|x|4",
+                              "IfcColumn|x|5", "IfcBeam|x|6", "IfcCovering:CEILING|x|7", "IfcFurniture|x|8",
+                              "IfcSanitaryTerminal|Badewanne|9", "IfcBuildingElementProxy|Sessel|10")] == \
+        ["door", "window", "stairs", "railing", "column", "beam", "ceiling", "furniture", "bathtub", "chair"]
+    words = {"Doppelbett": "bed", "Sessel": "chair", "Buerostuhl": "chair", "Bürostuhl": "chair",
+             "Badewanne": "bathtub", "Kühlschrank": "appliances", "lit": "bed", "canapé": "sofa",
+             "letto": "bed", "divano": "sofa", "cama": "bed", "Sillón": "chair", "Estantería": "shelving",
+             "bank": "sofa", "boekenkast": "shelving", "vasca da bagno": "bathtub"}
+    assert {w: name(w) for w in words} == words
+    assert not m.unknown

@@ -124,16 +124,18 @@ def compile_patterns(exclude) -> list[re.Pattern]:
     return out
 
 
-def label_node(mapper: LabelMapper, nm: NodeMesh) -> tuple[str | None, str | None]:
-    """The name that labels a node, and the material name when only it did (None, None: unknown)."""
+def label_node(mapper: LabelMapper, nm: NodeMesh) -> tuple[str | None, int | None, bool]:
+    """The name that labels a node, its class and whether only the material name said it ((None, None, False):
+    unknown)."""
     for c in (nm.node, nm.geometry):
-        if c and mapper.resolve(c) is not None:
-            return c, None
+        idx = mapper.resolve(c) if c else None
+        if idx is not None:
+            return c, idx, False
     if nm.material:
         idx = mapper.resolve(material_words(nm.material))
         if idx is not None and mapper.preset.classes[idx].name not in STRUCTURAL:
-            return material_words(nm.material), nm.material
-    return None, None
+            return nm.material, idx, True
+    return None, None, False
 
 
 def material_words(material: str) -> str:
@@ -160,13 +162,13 @@ def load_named(path: str | os.PathLike, preset="mp3d", labels=None, up: str | No
             d = dropped.setdefault(nm.node, {"reason": why, "faces": 0})
             d["faces"] += int(len(nm.faces))
             continue
-        chosen, material = label_node(mapper, nm)
-        if material is not None:
-            by_material[f"{material} -> {mapper.preset.classes[mapper.resolve(chosen)].name}"] += len(nm.faces)
+        chosen, idx, by_mat = label_node(mapper, nm)
+        if by_mat:
+            by_material[f"{chosen} -> {mapper.preset.classes[idx].name}"] += len(nm.faces)
         elif chosen is None and nm.material and mapper.resolve(material_words(nm.material)) is not None:
             refused[nm.material] += len(nm.faces)
         first = next((c for c in (nm.node, nm.geometry, nm.material) if c), "")
-        rows.append(table.add_name(chosen) if chosen else table.add(first, None))
+        rows.append(table.add(chosen, idx) if chosen else table.add(first, None))
         names[len(parts)] = chosen or first
         parts.append((nm.vertices, nm.faces))
     if not parts and dropped:

@@ -208,3 +208,13 @@ def wardrobe_room(d: Path) -> Path:
 
 #: House footprint of the house fixtures (walls included), for "nothing outside" checks.
 HOUSE = (-WALL, -WALL, 6 + WALL, 5 + WALL)
+
+
+def house_without_ceiling(d: Path) -> Path:
+    """:func:`house_on_ground` drawn without a ceiling, as simulator buildings often are."""
+    s = SceneBuilder()
+    s.box("floor", (-12, -0.2, -12), (18, -0.0, 18), node="ground_floor_plane")
+    s.room(0, 0, 6, 5, doors=[("z1", 3.0)], ceiling=False)
+    s.furnish(0, 0)
+    s.box("table", (2.0, 0, 8.0), (3.2, 0.75, 9.0), node="garden_table")
+    return s.write(d / "house_open.glb")

@@ -264,3 +264,11 @@ def test_ifc_entity_table_and_furniture_names_in_six_languages():
              "bank": "sofa", "boekenkast": "shelving", "vasca da bagno": "bathtub"}
     assert {w: name(w) for w in words} == words
     assert not m.unknown
+
+
+def test_a_house_drawn_without_ceilings_is_indoor_by_its_walls(tmp_path):
+    (som,), report = built(tmp_path, rs.house_without_ceiling)
+    out = outside(som)
+    assert som.navigable.sum() * 0.05 ** 2 > 15 and not som.explorable[out].any() and not som.obstacles()[out].any()
+    q = report["floors"][0]["quality"]
+    assert q["indoor_rule"] == "walls" and q["warnings"][0].startswith("no ceiling found")

@@ -10,10 +10,15 @@ gaps in a ceiling, a balcony closed by its railing, a courtyard), keeping only t
 covered cells (garden furniture and fences standing alone are not indoor), grown by
 :data:`INDOOR_MARGIN` (exterior walls whose top a cell-centre ray misses).
 
+A floor with no ceiling at all (under :data:`MIN_COVERED_M2` covered: simulator buildings drawn
+without ceilings) falls back to the *walls* rule: the obstacles closed over gaps up to
+:data:`DOOR_GAP` wide (doorways), with every region they enclose filled in, keeping only the parts
+that enclose something.
+
 Failure cases (docs/choices.md): a covered terrace, a carport, a tree canopy and a garden closed all
-round by a fence or hedge count as indoor; an open balcony without a railing, or a scene exported
-without ceilings, counts as outdoor (the floor is then dropped for lack of navigable indoor area: use
-``--outdoor``).
+round by a fence or hedge count as indoor; an open balcony without a railing counts as outdoor; under
+the walls rule, a building whose outer openings are wider than :data:`DOOR_GAP` leaks into the garden
+and a room with an opening that wide is outdoor (``--outdoor`` keeps everything).
 """
 from __future__ import annotations
 
@@ -27,6 +32,10 @@ from .mesh import LabelledMesh
 MAX_CEILING = 8.0
 #: Metres the ceiling mask is grown by, so that exterior walls are inside.
 INDOOR_MARGIN = 0.1
+#: Less covered area than this (m2) on a floor: no ceilings, use the walls rule.
+MIN_COVERED_M2 = 4.0
+#: Widest opening (m) the walls rule closes (doorways, French windows).
+DOOR_GAP = 1.6
 
 
 def ceiling_heights(mesh: LabelledMesh, floor: Floor, grid: MapGrid, start: float = 1.5) -> np.ndarray:
@@ -42,6 +51,12 @@ def ceiling_heights(mesh: LabelledMesh, floor: Floor, grid: MapGrid, start: floa
     return start + t.reshape(grid.shape).astype(np.float64)
 
 
+def indoor_rule(heights: np.ndarray, resolution: float, max_ceiling: float = MAX_CEILING) -> str:
+    """``"ceiling"``, or ``"walls"`` when the floor has under :data:`MIN_COVERED_M2` of covered cells."""
+    covered = np.isfinite(heights) & (heights <= max_ceiling)
+    return "ceiling" if covered.sum() * resolution ** 2 >= MIN_COVERED_M2 else "walls"
+
+
 def indoor_from(heights: np.ndarray, obstacles: np.ndarray, resolution: float,
                 max_ceiling: float = MAX_CEILING) -> np.ndarray:
     """The indoor mask of the module docstring from :func:`ceiling_heights` and the band obstacles."""
@@ -49,8 +64,17 @@ def indoor_from(heights: np.ndarray, obstacles: np.ndarray, resolution: float,
     from scipy.ndimage import binary_fill_holes
 
     covered = np.isfinite(heights) & (heights <= max_ceiling)
-    if not covered.any():
-        return covered
+    if indoor_rule(heights, resolution, max_ceiling) == "walls":
+        r = int(np.ceil(DOOR_GAP / 2 / resolution))
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        pad = r + 1
+        closed = cv2.morphologyEx(np.pad(obstacles, pad).astype(np.uint8), cv2.MORPH_CLOSE, kernel)[pad:-pad, pad:-pad]
+        closed = closed.astype(bool)
+        filled = binary_fill_holes(closed)
+        n, labels = cv2.connectedComponents(filled.astype(np.uint8), connectivity=8)
+        keep = np.bincount(labels[filled & ~closed], minlength=n) > 0  # only what encloses something
+        keep[0] = False
+        return keep[labels]
     filled = binary_fill_holes(covered | obstacles)
     n, labels = cv2.connectedComponents(filled.astype(np.uint8), connectivity=8)
     keep = np.bincount(labels[covered], minlength=n) > 0

@@ -168,7 +168,7 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
     fails is returned as ``(None, record)`` unless ``force`` (then the failures become doubts).
     """
     from ..scene.floorcheck import check_floor, standing_area, surface_shares
-    from ..scene.indoor import ceiling_heights, indoor_from, resample
+    from ..scene.indoor import ceiling_heights, indoor_from, indoor_rule, resample
     from ..scene.navigable import floor_extent, navigable_mask
 
     path = mesh.report.get("path")
@@ -218,9 +218,13 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
     filled = fill_tall(voted, navigable[rs, cs], movable, grid.resolution) if settings.fill_tall else 0
     data[rs, cs] = voted
     capture = {**settings.to_dict(), "lattice_points": int(len(fc.captures.points)), "views": int(len(fc.captures)),
-               "rays": int(fc.rays), "resolution": grid.resolution, "indoor_only": not outdoor}
+               "rays": int(fc.rays), "resolution": grid.resolution, "indoor_only": not outdoor,
+               "indoor_rule": None if outdoor else indoor_rule(heights, base.resolution)}
     som = SOM(data, navigable, grid, mesh.preset, {})
     quality = floor_quality(som, fc.coverage, check, filled, not outdoor)
+    quality["indoor_rule"] = capture["indoor_rule"]
+    if capture["indoor_rule"] == "walls":
+        quality["warnings"].append("no ceiling found: indoor space is what walls enclose (gaps up to 1.6 m closed)")
     full_meta = {**(meta or {}), "floor_index": int(floor.index), "floor_height": float(floor.floor_y),
                  "h_max": float(settings.h_max), "h_obstacle": float(settings.h_obstacle), "capture": capture,
                  "quality": quality}

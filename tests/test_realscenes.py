@@ -11,9 +11,9 @@ import logging
 
 import numpy as np
 import pytest
-
 import realscenes as rs
 from cli_helpers import run_cli
+
 from somgen import build_som, load_scene, read_som
 from somgen.errors import SomgenError
 from somgen.som.build import REPORT_NAME
@@ -134,7 +134,7 @@ def test_an_empty_floor_does_not_stop_the_pipeline(tmp_path, capsys, caplog):
 
 
 def test_a_paper_split_names_the_skipped_floors_and_allow_missing_leaves_them_out(tmp_path):
-    from somgen.episodes.make import Plan, FloorJob, _check_variants
+    from somgen.episodes.make import FloorJob, Plan, _check_variants
 
     glb = rs.two_storeys_one_empty(tmp_path)
     build_som(glb, tmp_path / "soms", **FAST)
@@ -246,7 +246,7 @@ def test_ifc_entity_table_and_furniture_names_in_six_languages():
     from somgen.labels import LabelMapper, ifc_entity_class, is_non_physical
 
     m = LabelMapper("mp3d")
-    name = lambda raw: m.preset.names[m(raw)]  # noqa: E731
+    name = lambda raw: m.preset.names[m(raw)]
     assert ifc_entity_class("IfcWallStandardCase|Wand|12") == ("IfcWallStandardCase", "wall")
     assert ifc_entity_class("IfcSlab:ROOF|Dach|2") == ("IfcSlab", "ceiling")
     assert ifc_entity_class("IfcSlab|Decke|3") == ("IfcSlab", "floor")

@@ -18,8 +18,8 @@ from importlib import resources
 from pathlib import Path
 
 from .errors import SomgenError
-from .textfiles import read_yaml_or_json
 from .presets import Preset, load_preset
+from .textfiles import read_yaml_or_json
 
 _CAMEL = re.compile(r"(?<=[a-z])(?=[A-Z])")
 _WORD = re.compile(r"[a-z]+")
@@ -96,7 +96,7 @@ def _ifc_table() -> list[tuple[str, str | None, bool, str]]:
     text = resources.files("somgen").joinpath("data/labels/ifc_entities.tsv").read_text(encoding="utf-8")
     rows = []
     for line in text.splitlines():
-        if not line.strip() or line.startswith("#") or line.startswith("entity\t"):
+        if not line.strip() or line.startswith(("#", "entity\t")):
             continue
         entity, target = line.split("\t")[:2]
         entity, _, predefined = entity.partition(":")

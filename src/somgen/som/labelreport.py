@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import logging
 
-
 from ..errors import SomgenError
 from ..scene.floors import face_geometry
 from ..scene.mesh import LabelledMesh

@@ -23,7 +23,7 @@ def objects_per_class(som, min_cells: int = MIN_OBJECT_CELLS) -> dict[str, int]:
         mask = som.data[..., c] > 127
         if not mask.any():
             continue
-        n, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+        _, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
         k = int((stats[1:, cv2.CC_STAT_AREA] >= min_cells).sum())
         if k:
             out[spec.name] = k

@@ -147,11 +147,12 @@ def test_rerun_skips_same_model_and_refuses_another(tmp_path):
 
 
 def test_entity_rules_prefer_the_most_specific_row():
-    assert rule_for(["IfcSlab", "IfcBuildingElement"], "ROOF").cls == "ceiling"
-    assert rule_for(["IfcSlab", "IfcBuildingElement"], None).cls == "floor"
-    assert rule_for(["IfcWallStandardCase", "IfcWall"], None).cls == "wall"
-    assert rule_for(["IfcSanitaryTerminal", "IfcFlowTerminal"], "BATH").cls == "bathtub"
-    assert rule_for(["IfcSpace"], None).how == "drop"
+    assert rule_for(["IfcSlab", "IfcBuildingElement"], "ROOF") == "ceiling"
+    assert rule_for(["IfcSlab", "IfcBuildingElement"], None) == "floor"
+    assert rule_for(["IfcWallStandardCase", "IfcWall"], None) == "wall"
+    assert rule_for(["IfcSanitaryTerminal", "IfcFlowTerminal"], "BATH") == "bathtub"
+    assert rule_for(["IfcFurniture", "IfcFurnishingElement"], None) == "name:furniture"
+    assert rule_for(["IfcSpace"], None) == "drop"
     assert rule_for(["IfcNothingKnown"], None) is None
 
 

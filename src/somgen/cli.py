@@ -382,9 +382,11 @@ def train(ctx: Context, episodes: str, reward: str, steps: int, out: str, seed: 
 @jobs_option("Worker processes over floors and variants.")
 @overwrite_option("Remake variants made from another SOM or other settings (else refused; matching ones are kept).")
 @keep_going_option
+@click.option("--min-objects", type=click.IntRange(1), default=1, show_default=True,
+              help="Floors with fewer movable objects are skipped (recorded in manipulate_skipped.json).")
 @pass_ctx
 def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, out: str | None, tau: float,
-               min_area: int, config: str | None, jobs: int, overwrite: bool, keep_going: bool) -> None:
+               min_area: int, config: str | None, jobs: int, overwrite: bool, keep_going: bool, min_objects: int) -> None:
     """Write variant_00.h5 ... outdated layouts (objects removed or moved) of each floor's SOM."""
     import os
 
@@ -394,8 +396,10 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
     rates, placement = load_config(config) if config else (None, None)
     run = manipulate_files(list(soms), variants=variants, seed=seed, out_dir=out, tau=tau, min_area_cells=min_area,
                            rates=rates, placement=placement, jobs=jobs, overwrite=overwrite, progress=ctx.progress,
-                           keep_going=keep_going)
-    for som, floor, paths in zip(soms, run["floors"], run["paths"]):
+                           keep_going=keep_going, min_objects=min_objects)
+    for rec in run["skipped"]:
+        echo(ctx, f"{rec['path']}: skipped ({rec['reason']})")
+    for som, floor, paths in zip(run["sources"], run["floors"], run["paths"]):
         changes = floor["changes_per_variant"]
         echo(ctx, f"{som}: {len(paths)} variants in {os.path.dirname(paths[0]) or '.'} "
                   f"({min(changes)}-{max(changes)} changes each)")
@@ -422,11 +426,16 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
 @jobs_option("Worker processes over floors.")
 @overwrite_option("Rebuild floors whose som.h5 was made from other inputs or settings (else refused; matching ones are kept).")
 @keep_going_option
+@click.option("--outdoor", is_flag=True, help="Keep open ground: no indoor mask, no indoor/enclosure floor checks.")
+@click.option("--paper-captures", is_flag=True, help="The paper's captures exactly: no coverage views, no tall-furniture fill.")
+@click.option("--exclude", multiple=True, metavar="PATTERN", help="Drop nodes whose name matches (regex; repeatable).")
+@click.option("--keep-non-physical", is_flag=True, help="Keep IFC spaces, openings, annotations and grids.")
+@click.option("--strict-labels", is_flag=True, help="Fail when any triangle's label is unknown.")
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @pass_ctx
 def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labels, floor, up, map_size, resolution,
                   headings, camera_height, hfov, image_size, max_depth, agent_height, agent_radius, scene_root, jobs,
-                  overwrite, keep_going, out) -> None:
+                  overwrite, keep_going, outdoor, paper_captures, exclude, keep_non_physical, strict_labels, out) -> None:
     """Build one Semantic Occupancy Map per floor of each SCENE: OUT/<scene>/floor_<k>/som.h5."""
     from .som.build import build_som, parse_cli_options
     from .stages import run_tasks
@@ -440,7 +449,8 @@ def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labe
                          resolution=resolution, camera_height=camera_height, hfov=hfov, max_depth=max_depth,
                          h_max=agent_height, agent_height=agent_height, agent_radius=agent_radius,
                          scene_root=scene_root, jobs=jobs, overwrite=overwrite, progress=ctx.progress,
-                         keep_going=keep_going, **opts)
+                         keep_going=keep_going, outdoor=outdoor, paper_captures=paper_captures, exclude=list(exclude),
+                         keep_non_physical=keep_non_physical, strict_labels=strict_labels, **opts)
         for som, path in zip(soms, soms.paths):
             occ = int(som.obstacles().sum())
             echo(ctx, f"{path}: {som.shape[0]} x {som.shape[1]} cells, {int(som.explorable.sum())} explorable, {occ} occupied")

@@ -1,7 +1,8 @@
 """The registry of scene formats that :func:`somgen.scene.load.load_scene` detects from a file alone.
 
 Each format is a ``detect(path) -> bool`` (cheap: names, partner files beside it, a PLY header) and a
-``load(path, preset, labels, up) -> LabelledMesh``. :data:`FORMATS` is tried in order and the first
+``load(path, preset, labels, up, **options) -> LabelledMesh`` (``options``: ``exclude`` and
+``keep_non_physical``, which only named-node scenes use). :data:`FORMATS` is tried in order and the first
 format whose ``detect`` is true loads the scene (the style of trimesh's ``mesh_loaders``); ``named``
 (labels from node names, any ``.glb/.gltf/.obj/.ply``) is the fallback. ``semantics=`` (a semantic file
 given by the user) bypasses detection and decides the form alone (see ``load._dispatch``).
@@ -59,7 +60,7 @@ def hm3d_detect(p: Path) -> bool:
             and p.with_name(base + ".semantic.glb").is_file() and p.with_name(base + ".semantic.txt").is_file())
 
 
-def hm3d_load(p: Path, preset, labels, up) -> LabelledMesh:
+def hm3d_load(p: Path, preset, labels, up, **options) -> LabelledMesh:
     from .load import _hm3d
 
     base = _base(p)
@@ -77,7 +78,7 @@ def gibson_detect(p: Path) -> bool:
                                      and p.with_name(_base(p) + ".scn").is_file())
 
 
-def gibson_load(p: Path, preset, labels, up) -> LabelledMesh:
+def gibson_load(p: Path, preset, labels, up, **options) -> LabelledMesh:
     from .load import _gibson
 
     base = _base(p)
@@ -92,7 +93,7 @@ def replica_detect(p: Path) -> bool:
     return _name(p).endswith("_semantic.ply") and info_beside(p) is not None
 
 
-def replica_load(p: Path, preset, labels, up) -> LabelledMesh:
+def replica_load(p: Path, preset, labels, up, **options) -> LabelledMesh:
     from .load import _replica
     from .replica import info_beside
 
@@ -110,7 +111,7 @@ def ply_labels_detect(p: Path) -> bool:
     return name.endswith(".ply") and not name.endswith("_semantic.ply") and has_label_property(ply_face(p))
 
 
-def ply_labels_load(p: Path, preset, labels, up) -> LabelledMesh:
+def ply_labels_load(p: Path, preset, labels, up, **options) -> LabelledMesh:
     from .plylabels import load_ply_labels
 
     return load_ply_labels(p, preset, labels, up)
@@ -132,7 +133,7 @@ def mp3d_detect(p: Path) -> bool:
     return False
 
 
-def mp3d_load(p: Path, preset, labels, up) -> LabelledMesh:
+def mp3d_load(p: Path, preset, labels, up, **options) -> LabelledMesh:
     from .load import _mp3d
 
     name, base = _name(p), _base(p)
@@ -152,10 +153,10 @@ def named_detect(p: Path) -> bool:
     return True
 
 
-def named_load(p: Path, preset, labels, up) -> LabelledMesh:
+def named_load(p: Path, preset, labels, up, **options) -> LabelledMesh:
     from .gltf import load_named
 
-    return load_named(p, preset, labels, up)
+    return load_named(p, preset, labels, up, **options)
 
 
 #: The formats in detection order (the first whose ``detect`` is true loads the file).

@@ -11,23 +11,19 @@ writes, as the Sweet Home 3D importer does, so that ``build-som`` needs nothing 
 - ``<stem>.import.json``: the report (elements per entity and class, the labelled share, every element
   whose class came from no name, dropped non-physical elements, storeys, timings).
 
-Classes come from ``data/labels/ifc_entities.tsv`` (entity and predefined type; furniture and other
-name-typed elements by their ``Name``, ``ObjectType`` and type-object name, matched in several languages).
+Classes come from ``data/labels/ifc_entities.tsv`` (shared with the labelling of IFC-style node names:
+entity and predefined type; furniture and other name-typed elements by their ``Name``, ``ObjectType`` and type-object name, matched in several languages).
 Spaces, opening elements, annotations and grids never become geometry; openings are cut out of their
 walls by ifcopenshell; doors (and windows that reach the floor) become thin open leaves so doorways stay
 passable. See ``docs/ifc.md``.
 """
 from __future__ import annotations
 
-import csv
 import hashlib
 import json
 import logging
 import os
 import time
-from dataclasses import dataclass
-from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +32,7 @@ from tqdm import tqdm
 
 from ..atomic import write_text_atomic
 from ..errors import SomgenError
-from ..labels import LabelMapper
+from ..labels import LabelMapper, ifc_table_class
 from .mesh import z_up_to_y_up
 from .sweethome3d import _Node, _write_glb
 
@@ -52,34 +48,13 @@ _VAGUE = {None, "", "NOTDEFINED", "USERDEFINED"}
 FORMAT_VERSION = 1
 
 
-@dataclass(frozen=True)
-class EntityRule:
-    """One row of ``ifc_entities.tsv``."""
-
-    entity: str
-    predefined: str
-    cls: str | None
-    how: str
-
-
-@lru_cache(maxsize=1)
-def entity_rules() -> dict[tuple[str, str], EntityRule]:
-    """``(entity, predefined type or '*') -> rule`` from the bundled table."""
-    text = resources.files("somgen").joinpath("data/labels/ifc_entities.tsv").read_text(encoding="utf-8")
-    rules: dict[tuple[str, str], EntityRule] = {}
-    for row in csv.reader((ln for ln in text.splitlines() if ln.strip() and not ln.startswith("#")), delimiter="\t"):
-        entity, predefined, cls, how = (c.strip() for c in row)
-        rules[(entity.lower(), predefined.upper())] = EntityRule(entity, predefined, None if cls == "-" else cls, how)
-    return rules
-
-
-def rule_for(entities: list[str], predefined: str | None) -> EntityRule | None:
-    """The most specific rule for an element whose class chain (most specific first) is ``entities``."""
-    table = entity_rules()
+def rule_for(entities: list[str], predefined: str | None) -> str | None:
+    """The ``data/labels/ifc_entities.tsv`` class (``drop``, ``name:CLASS`` or a class) of an element whose class
+    chain (most specific first) is ``entities``: the first entity of the chain the table knows decides."""
     for entity in entities:
-        for key in ((entity.lower(), (predefined or "").upper()), (entity.lower(), "*")):
-            if key in table:
-                return table[key]
+        target = ifc_table_class(entity, predefined)
+        if target is not None:
+            return target
     return None
 
 
@@ -129,18 +104,18 @@ def classify(element, schema, mapper: LabelMapper) -> tuple[str | None, str]:
     import ifcopenshell.util.element as ue
 
     predefined = ue.get_predefined_type(element)
-    rule = rule_for(_class_chain(element, schema), None if predefined in _VAGUE else predefined)
-    if rule is None:
+    target = rule_for(_class_chain(element, schema), None if predefined in _VAGUE else predefined)
+    if target is None:
         return None, "unknown"
-    if rule.how == "drop":
+    if target == "drop":
         return None, "drop"
-    if rule.how == "entity":
-        return rule.cls, "entity"
+    if not target.startswith("name:"):
+        return target, "entity"
     for name in _names(element):
         idx = mapper.resolve(name)
         if idx is not None and idx != mapper.preset.unknown_index:
             return mapper.preset.classes[idx].name, "name"
-    return (rule.cls, "fallback") if rule.cls else (None, "unknown")
+    return target[5:], "fallback"
 
 
 def sidecar_paths(out: str | os.PathLike) -> dict[str, Path]:

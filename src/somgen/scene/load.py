@@ -108,7 +108,7 @@ def _replica(ply: Path, info: Path, preset, labels, up) -> LabelledMesh:
     return load_replica(ply, info, preset, labels, up)
 
 
-def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMesh:
+def _dispatch(p: Path, semantics: Path | None, preset, labels, up, named: dict | None = None) -> LabelledMesh:
     from .plylabels import load_ply_labels
 
     base = scene_base(p)
@@ -136,7 +136,7 @@ def _dispatch(p: Path, semantics: Path | None, preset, labels, up) -> LabelledMe
                           "give a .house, a _semantic.ply, a .semantic.txt or Replica's info_semantic.json")
     from .formats import detect_format
 
-    return detect_format(p).load(p, preset, labels, up)
+    return detect_format(p).load(p, preset, labels, up, **(named or {}))
 
 
 def read_levels_json(path: str | os.PathLike) -> list[Level]:
@@ -163,7 +163,7 @@ def levels_sidecar(path: Path) -> Path | None:
 
 
 def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = None, preset="mp3d",
-               labels=None, up: str | None = None) -> LabelledMesh:
+               labels=None, up: str | None = None, exclude=None, keep_non_physical: bool = False) -> LabelledMesh:
     """Load a scene in any supported form (see the module docstring and docs/scenes.md).
 
     Args:
@@ -173,6 +173,8 @@ def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = No
         preset: class preset (name, file or :class:`~somgen.presets.Preset`) the face classes refer to.
         labels: user ``pattern -> class`` rules (a file path or a list of pairs) that win over everything.
         up: ``"y"`` or ``"z"``: the file's up axis, overriding the form's default.
+        exclude, keep_non_physical: named-node scenes only: node name patterns to drop, and whether
+            IFC spaces/openings/annotations are kept (see :mod:`somgen.scene.gltf`).
 
     Returns a :class:`LabelledMesh` in the world frame (+Y up) whose ``report`` holds ``form``,
     ``files``, ``faces``, ``unknown_labels`` (raw label -> faces) and ``face_counts``.
@@ -184,7 +186,8 @@ def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = No
         raise SomgenError(p, "no such scene file", "check the path")
     if p.is_dir():
         p = _from_folder(p)
-    mesh = _dispatch(p, Path(semantics) if semantics is not None else None, preset, labels, up)
+    named = {"exclude": exclude, "keep_non_physical": keep_non_physical}
+    mesh = _dispatch(p, Path(semantics) if semantics is not None else None, preset, labels, up, named)
     if len(mesh.vertices) and not (np.abs(mesh.vertices) <= MAX_COORD).all():  # NaN and inf fail too
         raise SomgenError(p, f"vertex coordinates are not finite numbers within {MAX_COORD:g} m",
                           "fix the scene file (damaged, or not in metres?)")

@@ -13,6 +13,8 @@ Re-running skips floors whose ``som.h5`` exists and reads as a valid SOM, unless
 from __future__ import annotations
 
 import json
+import logging
+from dataclasses import replace
 import os
 import time
 from pathlib import Path
@@ -24,6 +26,7 @@ from .. import layout
 from ..atomic import write_text_atomic
 from ..capture.lattice import DEFAULT_HEADINGS, LATTICE_STEP
 from ..capture.raycast import MAX_RAYS_PER_CALL, SceneCaster
+from ..capture.coverage import fill_tall
 from ..capture.views import CaptureSettings, capture_floor
 from ..errors import SomgenError
 from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
@@ -38,6 +41,10 @@ from ..validate import check_bytes, integer, number
 from .container import SOM
 from .instances import instance_layer
 from .io import read_attrs, read_som, write_som
+from .labelreport import report_labels
+from .quality import floor_quality
+
+log = logging.getLogger("somgen")
 
 #: Metres of map kept around the floor's extent (``map_size="auto"``) and voted into on fixed-size maps.
 MARGIN = 1.0
@@ -142,9 +149,17 @@ def vote_window(grid: MapGrid, extent: tuple[float, float, float, float]) -> tup
 
 def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | None = None,
                 map_size="auto", resolution: float = D.RESOLUTION, meta: dict | None = None,
-                caster: SceneCaster | None = None, progress: bool = False, desc: str = "captures"
-                ) -> tuple[SOM, dict]:
-    """The SOM of one floor of ``mesh`` and a report record (counts and seconds per stage)."""
+                caster: SceneCaster | None = None, progress: bool = False, desc: str = "captures",
+                outdoor: bool = False, force: bool = True) -> tuple[SOM | None, dict]:
+    """The SOM of one floor of ``mesh`` and a report record (counts and seconds per stage).
+
+    Explorable and navigable space are limited to the indoor mask (:mod:`somgen.scene.indoor`) unless
+    ``outdoor``. The floor is checked by :func:`somgen.scene.floorcheck.check_floor`; a floor that
+    fails is returned as ``(None, record)`` unless ``force`` (then the failures become doubts).
+    """
+    from ..scene.floorcheck import check_floor, standing_area, surface_shares
+    from ..scene.indoor import ceiling_heights, indoor_from, indoor_rule, resample
+
     from ..scene.navigable import floor_extent, navigable_mask
 
     path = mesh.report.get("path")
@@ -159,7 +174,26 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
     rows, cols = base.shape if fixed is None else (max(base.shape[0], fixed), max(base.shape[1], fixed))
     check_bytes(rows * cols * (len(mesh.preset) + 1) * CELL_BYTES,
                 f"floor {floor.index}'s {rows} x {cols} map at {resolution:g} m", path)
-    nav0 = navigable_mask(mesh, floor, base, **agent)
+    heights = ceiling_heights(mesh, floor, base, agent["agent_height"])
+    layers: dict = {}
+    try:
+        nav0 = navigable_mask(mesh, floor, base, **agent, layers=layers, allowed=None if outdoor else
+                              (lambda obstacles: indoor_from(heights, obstacles, base.resolution)))
+        failure = None
+    except SomgenError as exc:
+        nav0, failure = None, exc
+    shares = surface_shares(mesh, floor, agent["max_climb"], agent["max_slope_deg"])
+    standing = standing_area(mesh, floor, extent, agent["max_climb"], agent["agent_height"])
+    check = check_floor(floor.index, shares, nav0, layers, heights, base.resolution, indoor=not outdoor,
+                        standing_m2=standing)
+    record = {"index": int(floor.index), "floor_y": float(floor.floor_y), "check": check.to_dict()}
+    if not check.kept and not force:
+        return None, record
+    if failure is not None:
+        raise failure
+    if not check.kept:
+        check.doubts = [f"forced (--floor {floor.index}): {r}" for r in check.reasons] + check.doubts
+
     try:
         grid, navigable = place_map(base, nav0, map_size)
     except SomgenError as exc:
@@ -174,21 +208,32 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
     seconds.update(fc.seconds)
     t2 = time.perf_counter()
     data = np.zeros(grid.shape + (len(mesh.preset) + 1,), dtype=np.uint8)
-    data[rs, cs] = fc.votes.quantised()
+    voted = fc.votes.quantised()
+    indoor = None if outdoor or layers.get("allowed") is None else resample(layers["allowed"], base, window)
+    if indoor is not None:
+        voted[~indoor] = 0
+    movable = [c for c, spec in enumerate(mesh.preset.classes) if spec.movable]
+    filled = fill_tall(voted, navigable[rs, cs], movable, grid.resolution) if settings.fill_tall else 0
+    data[rs, cs] = voted
     capture = {**settings.to_dict(), "lattice_points": int(len(fc.captures.points)), "views": int(len(fc.captures)),
-               "rays": int(fc.rays), "resolution": grid.resolution}
+               "rays": int(fc.rays), "resolution": grid.resolution, "indoor_only": not outdoor,
+               "indoor_rule": None if outdoor else indoor_rule(heights, base.resolution)}
+    som = SOM(data, navigable, grid, mesh.preset, {})
+    quality = floor_quality(som, fc.coverage, check, filled, not outdoor)
+    quality["indoor_rule"] = capture["indoor_rule"]
+    if capture["indoor_rule"] == "walls":
+        quality["warnings"].append("no ceiling found: indoor space is what walls enclose (gaps up to 1.6 m closed)")
     full_meta = {**(meta or {}), "floor_index": int(floor.index), "floor_height": float(floor.floor_y),
-                 "h_max": float(settings.h_max), "h_obstacle": float(settings.h_obstacle), "capture": capture}
+                 "h_max": float(settings.h_max), "h_obstacle": float(settings.h_obstacle), "capture": capture,
+                 "quality": quality}
+    som.meta = full_meta
     layer = instance_layer(mesh, floor.floor_y, window, settings.h_obstacle, settings.h_max)
-    instances = None
     if layer is not None:
-        instances = np.zeros(grid.shape, np.uint32)
-        instances[rs, cs] = np.where(data[rs, cs, :len(mesh.preset)].any(axis=-1), layer, 0)
-    som = SOM(data, navigable, grid, mesh.preset, full_meta, instances=instances)
+        som.instances = np.zeros(grid.shape, np.uint32)
+        som.instances[rs, cs] = np.where(data[rs, cs, :len(mesh.preset)].any(axis=-1), layer, 0)
     seconds["som"] = time.perf_counter() - t2
-    explorable = fc.votes.explorable
-    record = {
-        "index": int(floor.index), "floor_y": float(floor.floor_y),
+    explorable = data[..., len(mesh.preset)] > 127
+    record.update({
         "top_y": None if not np.isfinite(floor.top_y) else float(floor.top_y), "area_m2": float(floor.area_m2),
         "extent": [float(v) for v in extent], "map_shape": list(grid.shape),
         "origin_xz": [grid.origin_x, grid.origin_z],
@@ -196,9 +241,11 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
         "lattice_points": int(len(fc.captures.points)), "captures": int(len(fc.captures)), "rays": int(fc.rays),
         "points_in_band": int(fc.votes.points_in_band), "explorable_cells": int(explorable.sum()),
         "occupied_cells": int(som.obstacles().sum()),
+        "coverage": fc.coverage, "filled_cells": filled, "quality": quality,
+
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
         "cpu_seconds": {k: round(v, 4) for k, v in fc.cpu_seconds.items()},
-    }
+    })
     return som, record
 
 
@@ -226,11 +273,12 @@ def _is_file(value) -> bool:
 
 
 def floor_fingerprint(inputs: dict[str, str], settings: CaptureSettings, floor: int, resolution: float, map_size,
-                      preset: str, up, scene_id_: str) -> Fingerprint:
-    """The fingerprint of one floor's som.h5: the scene files' hashes and every setting that decides the map."""
+                      preset: str, up, scene_id_: str, scene_options: dict | None = None) -> Fingerprint:
+    """The fingerprint of one floor's som.h5: the scene files' hashes and every setting that decides the map
+    (``scene_options``: outdoor, the excluded node patterns, keep_non_physical)."""
     return Fingerprint("build-som", {"capture": settings.to_dict(), "floor": int(floor), "resolution": float(resolution),
-                                     "map_size": map_size, "preset": preset, "up": up, "scene_id": scene_id_},
-                       inputs)
+                                     "map_size": map_size, "preset": preset, "up": up, "scene_id": scene_id_,
+                                     **(scene_options or {})}, inputs)
 
 
 def _previous_records(report: Path) -> dict[int, dict]:
@@ -250,8 +298,11 @@ def _floor_task(args: tuple) -> tuple[SOM, dict]:
 
 
 def _floor_job(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings, map_size, resolution: float, meta: dict,
-               out: Path, progress: bool, desc: str, caster: SceneCaster | None = None) -> tuple[SOM, dict]:
-    som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc)
+               out: Path, progress: bool, desc: str, caster: SceneCaster | None = None, outdoor: bool = False,
+               force: bool = True) -> tuple[SOM | None, dict]:
+    som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc, outdoor, force)
+    if som is None:
+        return None, record
     t = time.perf_counter()
     write_som(out, som)
     record["seconds"]["write"] = round(time.perf_counter() - t, 4)
@@ -292,7 +343,9 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
               max_slope_deg: float = D.MAX_SLOPE_DEG, lattice_step: float = LATTICE_STEP,
               max_rays_per_call: int = MAX_RAYS_PER_CALL, scene_root: str | os.PathLike | None = None,
               jobs: int = 1, overwrite: bool = False, progress: bool = True, keep_going: bool = False,
-              executor=None, capture: CaptureSettings | None = None) -> BuiltSoms:
+              executor=None, capture: CaptureSettings | None = None, outdoor: bool = False,
+              paper_captures: bool = False, exclude=None, keep_non_physical: bool = False,
+              strict_labels: bool = False) -> BuiltSoms:
     """Build the SOM of each floor of ``scene`` into ``out_dir/<scene>/floor_<k>/som.h5``.
 
     Args:
@@ -310,9 +363,15 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         capture: all the capture and agent settings as one :class:`CaptureSettings`; when given, it replaces
             the keywords headings ... max_slope_deg (which stay for callers that pass them one by one).
         keep_going: build the other floors when one fails, then raise :class:`somgen.stages.TasksFailed`.
+        paper_captures: the paper's captures exactly (no coverage captures, no tall-furniture fill).
+        exclude, keep_non_physical: node patterns to drop / keep IFC spaces and openings (named nodes).
+        strict_labels: fail when any triangle's label is unknown.
 
-    Returns the SOMs in floor order (read back from disk for skipped floors). Raises SomgenError on
-    bad input; a failed floor leaves no ``som.h5``.
+
+    Floors failing the checks of :mod:`somgen.scene.floorcheck` are dropped (a stderr line, and
+    ``floors_dropped`` in the build report) unless ``floor`` names them. Returns the SOMs of the
+    kept floors in floor order (read back from disk for skipped floors). Raises SomgenError on bad
+    input; a failed floor leaves no ``som.h5``.
     """
     from ..scene.floors import find_floors
     from ..scene.load import load_scene
@@ -333,6 +392,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
             height=height, max_depth=max_depth, h_max=h_max, h_obstacle=h_obstacle,
             max_rays_per_call=max_rays_per_call, agent={"agent_height": agent_height, "agent_radius": agent_radius,
                                                         "max_climb": max_climb, "max_slope_deg": max_slope_deg})
+        if paper_captures:
+            settings = replace(settings, coverage=False, fill_tall=False)
         _ = settings.camera  # validates image size and field of view
     except ValueError as exc:
         raise SomgenError(None, f"bad capture settings: {exc}", "see somgen build-som --help") from None
@@ -340,15 +401,19 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         raise SomgenError(out_dir, "the output folder is a file", "give --out a folder")
     seconds: dict[str, float] = {}
     t = time.perf_counter()
-    mesh = load_scene(scene, semantics=semantics, preset=preset, labels=labels, up=up)
+    mesh = load_scene(scene, semantics=semantics, preset=preset, labels=labels, up=up, exclude=exclude,
+                      keep_non_physical=keep_non_physical)
     seconds["load"] = time.perf_counter() - t
     source = Path(scene) if Path(scene).is_file() else Path(mesh.report.get("path", scene))
     name = scene_name(source)
+    labels_report = report_labels(mesh, name, strict_labels)
     t = time.perf_counter()
     agent = settings.agent
     floors = find_floors(mesh, agent_height=agent["agent_height"], max_climb=agent["max_climb"],
                          max_slope_deg=agent["max_slope_deg"])
     chosen = _select(floors, floor, source)
+    force = floor not in (None, "all")
+    scene_options = {"outdoor": bool(outdoor), "exclude": sorted(exclude or []), "keep_non_physical": bool(keep_non_physical)}
     seconds["floors"] = time.perf_counter() - t
     with output_lock(layout.scene_dir(out_dir, name), [REPORT_NAME]):
         inputs = input_hashes(mesh, source, labels, preset)
@@ -364,7 +429,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
             out = som_path(out_dir, name, f.index)
             clean_orphans(out.parent, [SOM_NAME])
             fp = floor_fingerprint(inputs, settings, f.index, resolution, map_size, mesh.preset.name,
-                                   mesh.report.get("up"), sid)
+                                   mesh.report.get("up"), sid, scene_options)
             prints[f.index] = fp
             complete, recorded = _recorded(out)
             if resume(out, complete, recorded, fp, overwrite):
@@ -376,7 +441,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         serial = jobs <= 1 or len(todo) <= 1
         caster = SceneCaster(mesh) if serial and todo else None
         tasks = [(mesh, f, settings, map_size, resolution, _with(meta, prints[f.index]), out, progress,
-                  f"{name} floor {f.index}", caster) for f, out in todo]
+                  f"{name} floor {f.index}", caster, outdoor, force) for f, out in todo]
         failed: TasksFailed | None = None
         try:
             built = run_tasks(_floor_task, tasks, jobs=jobs, executor=executor, desc=f"build-som {name}", unit="floor",
@@ -389,15 +454,27 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
                 results[f.index] = res
         seconds["build_floors"] = time.perf_counter() - t
         seconds["total"] = time.perf_counter() - t_start
-        chosen = [f for f in chosen if f.index in results]
+        dropped = [rec for f in chosen if f.index in results and results[f.index][0] is None
+                   and (rec := results[f.index][1]).get("check", {}).get("kept") is False]
+        for rec in dropped:
+            log.warning("%s: floor %d (y = %.2f m) dropped: %s; force it with --floor %d", name, rec["index"],
+                        rec["floor_y"], "; ".join(rec["check"]["reasons"]), rec["index"])
+            som_path(out_dir, name, rec["index"]).unlink(missing_ok=True)   # an older build of it is stale now
+        chosen = [f for f in chosen if f.index in results and results[f.index][0] is not None]
         ordered = [results[f.index] for f in chosen]
+        for _, rec in ordered:
+            for w in rec.get("quality", {}).get("warnings", []):
+                log.warning("%s: floor %d: %s", name, rec["index"], w)
         for f, (_, rec) in zip(chosen, ordered):
             rec[FINGERPRINT] = prints[f.index].digest
         report = {
             "scene": os.fspath(source), "scene_name": name, **meta, "form": mesh.report.get("form"),
             "files": mesh.report.get("files", []), "up": mesh.report.get("up"), "preset": mesh.preset.name,
             "faces": int(len(mesh.faces)), "faces_per_class": mesh.face_counts(),
-            "unknown_labels": mesh.report.get("unknown_labels", {}),
+            "unknown_labels": mesh.report.get("unknown_labels", {}), "labels": labels_report,
+            "floors_dropped": [{"index": r["index"], "floor_y": r["floor_y"], "reasons": r["check"]["reasons"],
+                                "figures": r["check"]["figures"]} for r in dropped],
+            "outdoor": bool(outdoor), "paper_captures": bool(paper_captures),
             "floors_found": [{"index": int(f.index), "floor_y": float(f.floor_y), "area_m2": float(f.area_m2)} for f in floors],
             "floors": [rec for _, rec in ordered],
             "captures": int(sum(rec.get("captures", 0) for _, rec in ordered)),
@@ -410,4 +487,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         write_text_atomic(report_path, json.dumps(report, indent=1, sort_keys=True) + "\n")
         if failed is not None:
             raise failed
+        if not ordered and dropped:
+            why = "; ".join(f"floor {r['index']}: {', '.join(r['check']['reasons'])}" for r in dropped)
+            raise SomgenError(source, f"no floor passed the floor checks ({why})",
+                              "force one with --floor K, or pass --outdoor if the scene has no ceilings")
         return BuiltSoms([som for som, _ in ordered], [som_path(out_dir, name, f.index) for f in chosen], report_path)

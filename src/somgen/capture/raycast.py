@@ -1,20 +1,19 @@
-"""Depth + semantic views by ray casting a :class:`LabelledMesh` with open3d's ``RaycastingScene``.
+"""Depth + semantic views by ray casting a :class:`LabelledMesh` with one of the :mod:`.engines`.
 
 A view's depth is the ray parameter of the first hit along rays whose component along the optical axis
 is 1 (:mod:`somgen.capture.camera`), i.e. z-depth as Habitat's depth sensor reports it; its semantic value
-is the class of the triangle hit. Many views go through one ``cast_rays`` call (open3d spreads them over
-all cores); :func:`views_per_batch` bounds the rays per call so memory stays bounded on any floor.
+is the class of the triangle hit. Many views go through one engine call (spread over the cores);
+:func:`views_per_batch` bounds the rays per call so memory stays bounded on any floor.
 """
 from __future__ import annotations
 
 from typing import Iterator
 
 import numpy as np
-import open3d as o3d
 
 from ..scene.mesh import LabelledMesh
-from ..scene.navigable import raycasting_scene
 from .camera import PinholeCamera, view_rays
+from .engines import Caster, make_caster, resolve
 
 #: Class value of pixels whose ray hits nothing.
 MISS = -1
@@ -23,28 +22,37 @@ MAX_RAYS_PER_CALL = 1 << 20
 
 
 class SceneCaster:
-    """A mesh ready for ray casting, with a lookup from hit triangle to class."""
+    """A mesh ready for ray casting by ``engine`` (``auto``: the fastest here), with a lookup from hit
+    triangle to class. ``threads`` bounds the engine's threads (default: the cores)."""
 
-    def __init__(self, mesh: LabelledMesh) -> None:
-        # The same acceleration structure that floors and the navigable area already built for this mesh.
-        self.scene = raycasting_scene(mesh)
+    def __init__(self, mesh: LabelledMesh, engine: str = "auto", threads: int | None = None) -> None:
+        self.engine: Caster
+        if resolve(engine) == "open3d":
+            from ..scene.navigable import raycasting_scene
+            from .engines.o3d import Open3DCaster
+
+            # The same acceleration structure that floors and the navigable area already built for this mesh.
+            self.engine = Open3DCaster(mesh.vertices, mesh.faces, threads, scene=raycasting_scene(mesh))
+        else:
+            self.engine = make_caster(mesh.vertices, mesh.faces, engine, threads)
         # One extra slot, read for a miss (any id >= the number of faces).
         # The narrowest integer type that holds every class: a small lookup table stays in cache.
         dtype = np.int8 if len(mesh.preset) <= 127 else np.int16 if len(mesh.preset) <= 32767 else np.int32
         self.face_class = np.append(mesh.face_class.astype(dtype), dtype(MISS))
         self.num_faces = len(mesh.faces)
 
-    def cast_raw(self, rays: np.ndarray) -> dict:
-        """open3d's own result for ``(N, 6)`` float32 rays (the baseline the benchmark times)."""
-        return self.scene.cast_rays(o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, dtype=np.float32)))
+    @property
+    def far_limits(self) -> bool:
+        """Whether :meth:`cast` honours per-ray far limits."""
+        return self.engine.far_limits
 
-    def cast(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(depth, face)`` per ray: float32 ray parameter (inf on a miss) and uint32 hit triangle.
 
-        A miss has triangle id ``2^32 - 1``; :attr:`face_class` maps it to :data:`MISS`.
+        A miss has triangle id ``2^32 - 1``; :attr:`face_class` maps it to :data:`MISS`. With ``tfar``
+        (and an engine with :attr:`far_limits`), hits beyond ``tfar`` are misses.
         """
-        out = self.cast_raw(rays)
-        return out["t_hit"].numpy(), out["primitive_ids"].numpy()
+        return self.engine.cast(rays, tfar if self.far_limits else None)
 
     def classes(self, faces: np.ndarray) -> np.ndarray:
         """Class of each hit triangle id (:data:`MISS` for a miss)."""

@@ -95,7 +95,7 @@ def capture_floor(caster: SceneCaster, floor_y: float, grid: MapGrid, navigable:
             t1, c1 = time.perf_counter(), time.process_time()
             rays = block.batch(caps.positions[batch])
             t2, c2 = time.perf_counter(), time.process_time()
-            depth, faces = caster.cast(rays.rays)
+            depth, faces = caster.cast(rays.rays, acc.far_limits(rays) if caster.far_limits else None)
             t3, c3 = time.perf_counter(), time.process_time()
             acc.add(rays, depth, faces, caster.face_class)
             t4, c4 = time.perf_counter(), time.process_time()

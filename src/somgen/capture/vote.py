@@ -160,6 +160,13 @@ class VoteAccumulator:
             drow, dcol = make_steps()
         return lo, hi, ch, drow, dcol
 
+    def far_limits(self, batch: RayBatch) -> np.ndarray:
+        """Per ray, a depth past which no hit can vote: just beyond where the ray leaves the height band
+        (or max_depth), -1 where it never enters the band. Casting with it as ``tfar`` changes no vote:
+        a hit beyond it would be dropped by :meth:`add` anyway."""
+        lo, hi = self._batch_constants(batch)[:2]
+        return np.where(hi >= lo, hi * np.float32(1 + 1e-5) + np.float32(1e-6), np.float32(-1.0))
+
     def add(self, batch: RayBatch, depth: np.ndarray, labels: np.ndarray, lookup: np.ndarray | None = None) -> None:
         """Vote the views of one ray-cast batch.
 

@@ -1,0 +1,83 @@
+"""Ray engines behind one :class:`Caster` interface: first hit (ray parameter, triangle) of many rays.
+
+Engines, fastest first (``auto`` takes the first that works here; docs/build-som.md has the measurements):
+
+- ``embree-packet``: Embree 4 (the library the ``embreex`` wheel ships) traced 16 coherent rays at a time
+  by a small C kernel (:mod:`.packet`), compiled once with the system C compiler and cached; threads
+  share the rays (the call releases the GIL).
+- ``embree``: the same Embree through ``embreex``'s own one-ray-at-a-time loop (no compiler needed).
+- ``open3d``: open3d's ``RaycastingScene`` (the original engine, kept as the fallback; no far limits).
+- ``warp``: NVIDIA Warp's BVH on a CUDA GPU (:mod:`.gpu`), taken by ``auto`` only when one is present.
+
+Every engine returns the same thing for the same rays up to the last bits of the hit parameter: float32
+``t`` (inf on a miss) and uint32 triangle ids (``2^32 - 1`` on a miss). An engine with
+:attr:`Caster.far_limits` honours a per-ray ``tfar``: a hit beyond it is a miss, which is how the
+captures stop paying for geometry past the point where a ray leaves the height band.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ...errors import SomgenError
+
+#: Triangle id of a miss.
+NO_HIT = np.uint32(0xFFFFFFFF)
+#: Engine names, in the order ``auto`` tries them.
+ENGINES = ("warp", "embree-packet", "embree", "open3d")
+
+
+class Caster:
+    """First hits of rays against one triangle mesh, built once (the BVH) and cast many times."""
+
+    name = "?"
+    #: Whether :meth:`cast` honours ``tfar``.
+    far_limits = False
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, threads: int | None = None) -> None:
+        raise NotImplementedError
+
+    def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(t, triangle)`` of ``(N, 6)`` float32 rays ``[origin, direction]``; ``tfar`` ``(N,)`` bounds t."""
+        raise NotImplementedError
+
+
+def engine_class(name: str) -> type[Caster]:
+    """The class of engine ``name`` (ImportError/OSError when it cannot run here)."""
+    if name == "open3d":
+        from .o3d import Open3DCaster
+        return Open3DCaster
+    if name == "embree":
+        from .embree import EmbreeCaster
+        return EmbreeCaster
+    if name == "embree-packet":
+        from .packet import PacketCaster
+        return PacketCaster
+    if name == "warp":
+        from .gpu import WarpCaster
+        return WarpCaster
+    raise SomgenError(None, f"unknown ray engine {name!r}", f"give one of auto, {', '.join(ENGINES)}")
+
+
+def available(name: str) -> bool:
+    """Whether engine ``name`` can run on this machine."""
+    try:
+        cls = engine_class(name)
+    except (ImportError, OSError, RuntimeError):
+        return False
+    return bool(getattr(cls, "usable", lambda: True)())
+
+
+def resolve(engine: str = "auto") -> str:
+    """The engine ``auto`` stands for here (the first of :data:`ENGINES` available), or ``engine`` itself."""
+    if engine != "auto":
+        engine_class(engine)  # unknown names fail here
+        return engine
+    for name in ENGINES:
+        if available(name):
+            return name
+    raise SomgenError(None, "no ray engine can run here", "install open3d or embreex")
+
+
+def make_caster(vertices: np.ndarray, faces: np.ndarray, engine: str = "auto", threads: int | None = None) -> Caster:
+    """Engine ``engine`` (``auto``: the fastest available) built on the mesh's triangles."""
+    return engine_class(resolve(engine))(vertices, faces, threads)

@@ -257,11 +257,14 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
 @click.option("--scene-root", type=click.Path(file_okay=False), help="Folder scene_id is relative to [default: <folder>/<file>].")
 @click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True, help="Worker processes over floors.")
 @click.option("--overwrite", is_flag=True, help="Rebuild floors whose som.h5 already exists.")
+@click.option("--engine", type=click.Choice(["auto", "embree-packet", "embree", "open3d", "warp"]), default="auto",
+              show_default=True, help="Ray engine (auto: the fastest available; docs/build-som.md).")
+@click.option("--threads", type=click.IntRange(1), default=None, help="Threads for ray casting and voting [default: the cores].")
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @pass_ctx
 def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labels, floor, up, map_size, resolution,
                   headings, camera_height, hfov, image_size, max_depth, agent_height, agent_radius, scene_root, jobs,
-                  overwrite, out) -> None:
+                  overwrite, engine, threads, out) -> None:
     """Build one Semantic Occupancy Map per floor of each SCENE: OUT/<scene>/floor_<k>/som.h5."""
     from .som.build import build_som, parse_cli_options, som_path, scene_name
 
@@ -272,7 +275,8 @@ def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labe
         soms = build_som(scene, out, semantics=semantics, preset=preset, labels=labels, floor=floor, up=up,
                          resolution=resolution, camera_height=camera_height, hfov=hfov, max_depth=max_depth,
                          h_max=agent_height, agent_height=agent_height, agent_radius=agent_radius,
-                         scene_root=scene_root, jobs=jobs, overwrite=overwrite, progress=ctx.progress, **opts)
+                         scene_root=scene_root, jobs=jobs, overwrite=overwrite, progress=ctx.progress,
+                         engine=engine, threads=threads, **opts)
         for som in soms:
             occ = int(som.obstacles().sum())
             echo(ctx, f"{som_path(out, scene_name(som.meta['scene_id']), som.meta['floor_index'])}: "

@@ -13,11 +13,22 @@ from concurrent.futures import ThreadPoolExecutor
 #: At most this many threads.
 MAX_THREADS = 8
 _POOLS: dict[int, ThreadPoolExecutor] = {}
+_LIMIT: list[int] = []
 
 
 def default_threads() -> int:
-    """The number of cores, at most :data:`MAX_THREADS`."""
+    """The number of cores, at most :data:`MAX_THREADS` (or what :func:`set_threads` chose)."""
+    if _LIMIT:
+        return _LIMIT[-1]
     return max(1, min(os.cpu_count() or 1, MAX_THREADS))
+
+
+def set_threads(threads: int | None) -> None:
+    """Make :func:`default_threads` return ``threads`` in this process (None: the cores again); build-som's
+    ``--threads``, and each ``--jobs`` worker's share of the cores."""
+    _LIMIT.clear()
+    if threads is not None:
+        _LIMIT.append(max(1, min(int(threads), MAX_THREADS)))
 
 
 def pool(workers: int) -> ThreadPoolExecutor:

@@ -153,8 +153,8 @@ def vote_window(grid: MapGrid, extent: tuple[float, float, float, float]) -> tup
 
 def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = CaptureSettings(),
                 map_size="auto", resolution: float = 0.05, meta: dict | None = None,
-                caster: SceneCaster | None = None, progress: bool = False, desc: str = "captures"
-                ) -> tuple[SOM, dict]:
+                caster: SceneCaster | None = None, progress: bool = False, desc: str = "captures",
+                engine: str = "auto") -> tuple[SOM, dict]:
     """The SOM of one floor of ``mesh`` and a report record (counts and seconds per stage)."""
     from ..scene.navigable import floor_extent, navigable_mask
 
@@ -173,7 +173,7 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings = Ca
     seconds["navigable"] = time.perf_counter() - t0
     if caster is None:
         t1 = time.perf_counter()
-        caster = SceneCaster(mesh)
+        caster = SceneCaster(mesh, engine)
         seconds["scene"] = time.perf_counter() - t1
     fc = capture_floor(caster, floor.floor_y, grid, navigable, window, len(mesh.preset), settings, progress, desc)
     seconds.update(fc.seconds)
@@ -220,11 +220,24 @@ def _previous_records(report: Path) -> dict[int, dict]:
 
 def _floor_job(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings, map_size, resolution: float, meta: dict,
                out: Path, progress: bool, desc: str, caster: SceneCaster | None = None) -> tuple[SOM, dict]:
+    if mesh is None:  # in a --jobs worker: the mesh and its BVH that the worker built once
+        mesh, caster = _WORKER["mesh"], _WORKER["caster"]
     som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc)
     t = time.perf_counter()
     write_som(out, som)
     record["seconds"]["write"] = round(time.perf_counter() - t, 4)
     return som, record
+
+
+_WORKER: dict = {}
+
+
+def _init_worker(mesh: LabelledMesh, engine: str, threads: int) -> None:
+    """A ``--jobs`` worker: its share of the cores, and the mesh and BVH once for all the floors it builds."""
+    from ..capture.threads import set_threads
+
+    set_threads(threads)
+    _WORKER.update(mesh=mesh, caster=SceneCaster(mesh, engine, threads))
 
 
 # ---------------------------------------------------------------------------------------- a scene
@@ -249,7 +262,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
               agent_height: float = 1.5, agent_radius: float = 0.1, max_climb: float = 0.2,
               max_slope_deg: float = 45.0, lattice_step: float = LATTICE_STEP,
               max_rays_per_call: int = MAX_RAYS_PER_CALL, scene_root: str | os.PathLike | None = None,
-              jobs: int = 1, overwrite: bool = False, progress: bool = True) -> list[SOM]:
+              jobs: int = 1, overwrite: bool = False, progress: bool = True, engine: str = "auto",
+              threads: int | None = None) -> list[SOM]:
     """Build the SOM of each floor of ``scene`` into ``out_dir/<scene>/floor_<k>/som.h5``.
 
     Args:
@@ -261,16 +275,23 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         h_max, h_obstacle: the height band of DESIGN.md; agent_*: the navigable area (Habitat defaults).
         max_rays_per_call: rays per open3d call (bounds memory; the result does not depend on it).
         scene_root: folder that ``scene_id`` is relative to (default: ``<folder>/<file>``).
-        jobs: floors built in parallel processes.
+        jobs: floors built in parallel processes (each gets ``threads / jobs`` of the threads).
+        engine: the ray engine (:mod:`somgen.capture.engines`; ``auto``: the fastest available).
+        threads: threads of the engine and the capture's array work (default: the cores).
         overwrite: rebuild floors whose ``som.h5`` already exists.
 
     Returns the SOMs in floor order (read back from disk for skipped floors). Raises SomgenError on
     bad input; a failed floor leaves no ``som.h5``.
     """
+    from ..capture.engines import resolve
+    from ..capture.threads import default_threads, set_threads
     from ..scene.floors import find_floors
     from ..scene.load import load_scene
 
     t_start = time.perf_counter()
+    engine = resolve(engine)
+    if threads is not None and threads < 1:
+        raise SomgenError(None, f"--threads {threads} is not a positive number", "give e.g. --threads 2")
     if not resolution > 0:
         raise SomgenError(None, f"--resolution {resolution} is not a positive cell size", "give e.g. --resolution 0.05")
     map_size = map_size_option(map_size)
@@ -307,17 +328,27 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         else:
             todo.append((f, out))
     t = time.perf_counter()
-    if jobs > 1 and len(todo) > 1:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=get_context("spawn")) as pool:
-            futures = {f.index: pool.submit(_floor_job, mesh, f, settings, map_size, resolution, meta, out,
+    total_threads = int(threads) if threads is not None else default_threads()
+    workers = min(jobs, len(todo), total_threads)
+    if workers > 1:
+        share = max(1, total_threads // workers)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_init_worker,
+                                 initargs=(mesh, engine, share)) as pool:
+            futures = {f.index: pool.submit(_floor_job, None, f, settings, map_size, resolution, meta, out,
                                             False, f"{name} floor {f.index}") for f, out in todo}
             for k, fut in futures.items():
                 results[k] = fut.result()
     elif todo:
-        caster = SceneCaster(mesh)
-        for f, out in todo:
-            results[f.index] = _floor_job(mesh, f, settings, map_size, resolution, meta, out, progress,
-                                          f"{name} floor {f.index}", caster)
+        set_threads(threads)
+        try:
+            t_bvh = time.perf_counter()
+            caster = SceneCaster(mesh, engine, threads)
+            seconds["bvh"] = time.perf_counter() - t_bvh
+            for f, out in todo:
+                results[f.index] = _floor_job(mesh, f, settings, map_size, resolution, meta, out, progress,
+                                              f"{name} floor {f.index}", caster)
+        finally:
+            set_threads(None)
     seconds["build_floors"] = time.perf_counter() - t
     seconds["total"] = time.perf_counter() - t_start
     ordered = [results[f.index] for f in chosen]
@@ -331,7 +362,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         "captures": int(sum(rec.get("captures", 0) for _, rec in ordered)),
         "rays": int(sum(rec.get("rays", 0) for _, rec in ordered)),
         "capture_settings": settings.to_dict(), "max_rays_per_call": settings.max_rays_per_call,
-        "map_size": map_size,
+        "map_size": map_size, "engine": engine, "threads": total_threads, "workers": max(1, workers),
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
     }
     write_text_atomic(Path(out_dir) / name / REPORT_NAME, json.dumps(report, indent=1, sort_keys=True) + "\n")

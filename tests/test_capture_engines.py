@@ -1,0 +1,173 @@
+"""Ray engines behind one Caster: the same hits as open3d, far limits that change no map, the compiled
+packet kernel's cache, engine and thread options of build-som, and the GPU engine where a GPU is."""
+import json
+
+import numpy as np
+import pytest
+
+from boxscenes import boxes_mesh
+from somgen import SomgenError
+from somgen.capture import engines
+from somgen.capture.camera import PinholeCamera, ViewBlock
+from somgen.capture.engines import NO_HIT, make_caster
+from somgen.capture.threads import default_threads, set_threads
+from somgen.som.build import build_som
+
+
+def _importable(name: str) -> bool:
+    try:
+        engines.engine_class(name)
+        return True
+    except (ImportError, OSError):
+        return False
+
+
+CPU_ENGINES = [e for e in ("open3d", "embree", "embree-packet") if engines.available(e)]
+if _importable("warp"):
+    CPU_ENGINES.append("warp")  # on Warp's CPU device where there is no GPU
+
+
+@pytest.fixture(scope="module")
+def scene():
+    mesh = boxes_mesh([
+        ("wall", (-20, -20, -5.1), (20, 20, -5.0)),    # 5 m in front at heading 0
+        ("door", (-3.1, -20, -4.99), (-3.0, 20, 20)),  # 3 m to the left (-X), seen at heading 90
+        ("floor", (-20, -0.1, -4.99), (20, 0.0, 20)),
+        ("chair", (1.0, 0.0, -2.0), (1.5, 0.8, -1.5)),
+    ])
+    cam = PinholeCamera(24, 20, 90.0)
+    headings = (0.0, 60.0, 120.0, 180.0)
+    pos = np.repeat([[0.0, 1.25, 0.0], [-1.0, 1.25, 2.0], [2.0, 1.25, -3.0]], 4, axis=0)
+    rays = ViewBlock(cam, headings, 12).batch(pos).rays.copy()
+    return mesh, rays
+
+
+@pytest.mark.parametrize("name", CPU_ENGINES)
+def test_engines_hit_what_open3d_hits(scene, name):
+    mesh, rays = scene
+    t0, f0 = make_caster(mesh.vertices, mesh.faces, "open3d").cast(rays)
+    t, f = make_caster(mesh.vertices, mesh.faces, name).cast(rays)
+    assert t.dtype == np.float32 and f.dtype == np.uint32
+    hit = np.isfinite(t0)
+    assert 0.3 < hit.mean() < 1.0  # the fixture has both hits and misses
+    np.testing.assert_array_equal(np.isfinite(t), hit)
+    # The same box everywhere; the same triangle except on the diagonal two triangles of a box face share.
+    box = np.append(mesh.face_instance, -1)
+    np.testing.assert_array_equal(box[np.minimum(f, len(box) - 1)], box[np.minimum(f0, len(box) - 1)])
+    assert (f == f0).mean() > 0.99
+    np.testing.assert_allclose(t[hit], t0[hit], rtol=1e-5)
+    assert (f[~hit] == NO_HIT).all()
+
+
+@pytest.mark.parametrize("name", [e for e in CPU_ENGINES if e != "open3d"])
+def test_far_limits_make_farther_hits_misses(scene, name):
+    mesh, _ = scene
+    caster = make_caster(mesh.vertices, mesh.faces, name)
+    assert caster.far_limits
+    ray = np.array([[0.0, 1.25, 0.0, 0.0, 0.0, -1.0]] * 3, np.float32)  # straight at the wall, 5 m away
+    t, f = caster.cast(ray, np.array([4.9, 5.1, -1.0], np.float32))
+    assert np.isinf(t[0]) and f[0] == NO_HIT  # the wall lies beyond the limit
+    assert t[1] == pytest.approx(5.0, rel=1e-6) and f[1] != NO_HIT
+    assert np.isinf(t[2]) and f[2] == NO_HIT  # a negative limit: not traced
+
+
+def test_unknown_engine_is_one_line_error(tmp_path):
+    with pytest.raises(SomgenError, match="unknown ray engine 'nope'"):
+        build_som(tmp_path / "missing.glb", tmp_path, engine="nope")
+    assert engines.resolve("open3d") == "open3d"
+    assert engines.resolve("auto") in engines.ENGINES
+
+
+@pytest.fixture(scope="module")
+def house(tmp_path_factory):
+    from somgen.scene.synth import synth_house
+
+    root = tmp_path_factory.mktemp("engines")
+    return synth_house(1, storeys=2, out=root / "house" / "house.glb")
+
+
+OPTS = {"width": 48, "height": 48, "progress": False}
+
+
+def _bytes(out, k=0):
+    return (out / "house" / f"floor_{k}" / "som.h5").read_bytes()
+
+
+@pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+def test_far_limits_and_engines_give_the_same_som_bytes(house, tmp_path, monkeypatch):
+    build_som(house.path, tmp_path / "clipped", engine="embree-packet", floor=0, **OPTS)
+    report = json.loads((tmp_path / "clipped" / "house" / "build_report.json").read_text())
+    assert report["engine"] == "embree-packet" and report["seconds"]["bvh"] > 0
+    with monkeypatch.context() as m:  # the same engine casting every ray to its first hit, unbounded
+        m.setattr(engines.packet.PacketCaster, "far_limits", False)
+        build_som(house.path, tmp_path / "full", engine="embree-packet", floor=0, **OPTS)
+    assert _bytes(tmp_path / "clipped") == _bytes(tmp_path / "full")
+    # Another engine differs only where two coincident surfaces tie for the first hit (a door flush with its
+    # wall, a rug on the floor; 0.05 % of rays here): the stated tolerance of docs/build-som.md.
+    (a,) = build_som(house.path, tmp_path / "clipped", engine="embree-packet", floor=0, **OPTS)
+    (b,) = build_som(house.path, tmp_path / "open3d", engine="open3d", floor=0, **OPTS)
+    differ = (a.data != b.data).any(-1)
+    assert 0 < differ.mean() < 0.01
+    assert (a.explorable != b.explorable).mean() <= 0.0005
+
+
+def test_jobs_split_the_threads(house, tmp_path):
+    opts = {**OPTS, "width": 16, "height": 16, "headings": (0, 90, 180)}
+    build_som(house.path, tmp_path / "one", jobs=1, threads=2, **opts)
+    build_som(house.path, tmp_path / "two", jobs=2, threads=2, **opts)
+    for k in (0, 1):
+        assert _bytes(tmp_path / "one", k) == _bytes(tmp_path / "two", k)
+    one = json.loads((tmp_path / "one" / "house" / "build_report.json").read_text())
+    two = json.loads((tmp_path / "two" / "house" / "build_report.json").read_text())
+    assert (one["workers"], one["threads"]) == (1, 2) and (two["workers"], two["threads"]) == (2, 2)
+    build_som(house.path, tmp_path / "capped", jobs=2, threads=1, overwrite=True, **opts)
+    capped = json.loads((tmp_path / "capped" / "house" / "build_report.json").read_text())
+    assert capped["workers"] == 1  # never more processes than threads: --jobs cannot oversubscribe the cores
+
+
+def test_set_threads_overrides_the_cores():
+    cores = default_threads()
+    set_threads(1)
+    try:
+        assert default_threads() == 1
+    finally:
+        set_threads(None)
+    assert default_threads() == cores
+
+
+@pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+def test_packet_kernel_is_compiled_once_into_the_cache(tmp_path, monkeypatch):
+    from somgen.capture.engines import packet
+
+    monkeypatch.setenv("SOMGEN_CACHE", str(tmp_path))
+    path = packet.build_kernel()
+    assert path.parent == tmp_path and path.name.startswith("embree_packet-") and path.stat().st_size > 0
+    mtime = path.stat().st_mtime_ns
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))  # a cached kernel needs no compiler
+    assert packet.build_kernel() == path and path.stat().st_mtime_ns == mtime
+    monkeypatch.setenv("SOMGEN_CACHE", str(tmp_path / "empty"))
+    with pytest.raises(OSError, match="cannot compile|No such file"):
+        packet.build_kernel()
+
+
+def _cuda() -> bool:
+    try:
+        import warp as wp
+
+        wp.config.quiet = True
+        wp.init()
+        return wp.get_cuda_device_count() > 0
+    except ImportError:
+        return False
+
+
+@pytest.mark.skipif(not _cuda(), reason="no CUDA GPU")
+def test_gpu_engine_matches_open3d_and_is_chosen_by_auto(scene):
+    mesh, rays = scene
+    t0, f0 = make_caster(mesh.vertices, mesh.faces, "open3d").cast(rays)
+    caster = make_caster(mesh.vertices, mesh.faces, "warp")
+    assert caster.device.startswith("cuda") and engines.resolve("auto") == "warp"
+    t, f = caster.cast(rays)
+    np.testing.assert_array_equal(f, f0)
+    hit = np.isfinite(t0)
+    np.testing.assert_allclose(t[hit], t0[hit], rtol=1e-5)

@@ -420,3 +420,21 @@ def test_real_obj_groups_with_rules(shared_data, tmp_path):
     mesh = load_scene(obj, labels=rules)
     assert mesh.report["nodes"] >= 3
     assert set(counts_by_class(mesh)) <= {"chair", "unlabeled"} and counts_by_class(mesh)["chair"] > 0
+
+
+def test_glb_textures_are_not_decoded_but_material_names_are_kept(tmp_path):
+    """Decoding textures was nearly all of a textured GLB's load time, and no label comes from a texture."""
+    from PIL import Image
+
+    from somgen.scene.gltf import read_scene
+
+    box = trimesh.creation.box(extents=(1, 1, 1))
+    image = Image.fromarray(np.full((64, 64, 3), 120, np.uint8))
+    material = trimesh.visual.material.PBRMaterial(name="Wood_Chair", baseColorTexture=image)
+    box.visual = trimesh.visual.TextureVisuals(uv=np.zeros((len(box.vertices), 2)), material=material)
+    trimesh.Scene({"Cube.003": box}).export(tmp_path / "t.glb")
+    geom = next(iter(read_scene(tmp_path / "t.glb").geometry.values()))
+    assert geom.visual.material.name == "Wood_Chair" and geom.visual.material.baseColorTexture is None
+    decoded = next(iter(read_scene(tmp_path / "t.glb", textures=True).geometry.values()))
+    assert decoded.visual.material.baseColorTexture is not None
+    assert counts_by_class(load_scene(tmp_path / "t.glb")) == {"chair": 12}

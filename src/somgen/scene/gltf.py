@@ -8,6 +8,7 @@ the :class:`~somgen.labels.LabelMapper` resolves (``IKEA_chair_PELLO``, ``Sofa.0
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -42,8 +43,26 @@ def default_up(path: str | os.PathLike) -> str:
     return DEFAULT_UP.get(Path(path).suffix.lower(), "y")
 
 
-def read_scene(path: str | os.PathLike):
-    """``trimesh.Scene`` of ``path``; SomgenError naming the file if it is missing or unreadable."""
+@contextmanager
+def _without_textures():
+    """trimesh's glTF reader with its image decoding switched off: somgen reads triangles and names only,
+    and decoding textures was 95-99 % of the load time of textured GLBs (materials keep their names)."""
+    from trimesh.exchange import gltf
+
+    original = getattr(gltf, "_parse_textures", None)
+    if original is None:
+        yield
+        return
+    gltf._parse_textures = lambda *args, **kwargs: None
+    try:
+        yield
+    finally:
+        gltf._parse_textures = original
+
+
+def read_scene(path: str | os.PathLike, textures: bool = False):
+    """``trimesh.Scene`` of ``path`` (textures decoded only when asked); SomgenError naming the file if it is
+    missing or unreadable."""
     import trimesh
 
     p = require_file(path)
@@ -54,18 +73,20 @@ def read_scene(path: str | os.PathLike):
     if p.suffix.lower() == ".obj":
         kwargs.update(split_objects=True, split_groups=True, group_material=False)
     try:
-        scene = trimesh.load(os.fspath(p), force="scene", **kwargs)
+        with nullcontext() if textures else _without_textures():
+            scene = trimesh.load(os.fspath(p), force="scene", **kwargs)
     except Exception as exc:  # noqa: BLE001 - any parser failure is a bad input file
         msg = f"cannot read the mesh ({exc.__class__.__name__}: {exc})".replace("\n", " ")
         raise SomgenError(p, msg[:300], "check that it is a valid GLB/glTF/OBJ/PLY file") from None
     return scene
 
 
-def iter_nodes(path: str | os.PathLike, up: str) -> Iterator[NodeMesh]:
-    """Triangle-carrying nodes of the scene at ``path``, world-transformed and converted to +Y up."""
+def iter_nodes(path: str | os.PathLike, up: str, textures: bool = False) -> Iterator[NodeMesh]:
+    """Triangle-carrying nodes of the scene at ``path``, world-transformed and converted to +Y up
+    (``textures``: decode images too, for labels baked in a texture)."""
     import trimesh
 
-    scene = read_scene(path)
+    scene = read_scene(path, textures)
     for node in scene.graph.nodes_geometry:
         transform, geom_name = scene.graph[node]
         geom = scene.geometry.get(geom_name)

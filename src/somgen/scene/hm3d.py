@@ -76,7 +76,7 @@ def load_hm3d(glb: str | os.PathLike, txt: str | os.PathLike, preset="mp3d", lab
         colour_id[rgb] = oid
         names[oid] = name
     parts, colours = [], []
-    for nm in iter_nodes(glb, up):
+    for nm in iter_nodes(glb, up, textures=True):  # semantic colours may be baked in a texture
         parts.append((nm.vertices, nm.faces))
         colours.append(face_rgb(vertex_rgb(nm.geom), nm.faces))
     vertices, faces, _ = concatenate(parts)

@@ -307,15 +307,16 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     if Path(out_dir).exists() and not Path(out_dir).is_dir():
         raise SomgenError(out_dir, "the output folder is a file", "give --out a folder")
     seconds: dict[str, float] = {}
-    t = time.perf_counter()
+    cpu: dict[str, float] = {}  # process CPU seconds (all threads) of the scene-wide stages
+    t, c = time.perf_counter(), time.process_time()
     mesh = load_scene(scene, semantics=semantics, preset=preset, labels=labels, up=up)
-    seconds["load"] = time.perf_counter() - t
+    seconds["load"], cpu["load"] = time.perf_counter() - t, time.process_time() - c
     source = Path(scene) if Path(scene).is_file() else Path(mesh.report.get("path", scene))
     name = scene_name(source)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     floors = find_floors(mesh, agent_height=agent_height, max_climb=max_climb, max_slope_deg=max_slope_deg)
     chosen = _select(floors, floor, source)
-    seconds["floors"] = time.perf_counter() - t
+    seconds["floors"], cpu["floors"] = time.perf_counter() - t, time.process_time() - c
     meta = {"scene_id": scene_id(source, scene_root), "source_sha256": sha256_of(source)}
     results: dict[int, tuple[SOM, dict]] = {}
     todo = []
@@ -341,9 +342,9 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     elif todo:
         set_threads(threads)
         try:
-            t_bvh = time.perf_counter()
+            t_bvh, c_bvh = time.perf_counter(), time.process_time()
             caster = SceneCaster(mesh, engine, threads)
-            seconds["bvh"] = time.perf_counter() - t_bvh
+            seconds["bvh"], cpu["bvh"] = time.perf_counter() - t_bvh, time.process_time() - c_bvh
             for f, out in todo:
                 results[f.index] = _floor_job(mesh, f, settings, map_size, resolution, meta, out, progress,
                                               f"{name} floor {f.index}", caster)
@@ -364,6 +365,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         "capture_settings": settings.to_dict(), "max_rays_per_call": settings.max_rays_per_call,
         "map_size": map_size, "engine": engine, "threads": total_threads, "workers": max(1, workers),
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
+        "cpu_seconds": {k: round(v, 4) for k, v in cpu.items()},
     }
     write_text_atomic(Path(out_dir) / name / REPORT_NAME, json.dumps(report, indent=1, sort_keys=True) + "\n")
     return [som for som, _ in ordered]

@@ -12,6 +12,7 @@ Re-running skips floors whose ``som.h5`` exists and reads as a valid SOM, unless
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import json
 import os
@@ -218,10 +219,10 @@ def _previous_records(report: Path) -> dict[int, dict]:
         return {}
 
 
-def _floor_job(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings, map_size, resolution: float, meta: dict,
-               out: Path, progress: bool, desc: str, caster: SceneCaster | None = None) -> tuple[SOM, dict]:
-    if mesh is None:  # in a --jobs worker: the mesh and its BVH that the worker built once
-        mesh, caster = _WORKER["mesh"], _WORKER["caster"]
+def _floor_job(mesh: LabelledMesh | tuple, floor: Floor, settings: CaptureSettings, map_size, resolution: float,
+               meta: dict, out: Path, progress: bool, desc: str, caster: SceneCaster | None = None) -> tuple[SOM, dict]:
+    if isinstance(mesh, tuple):  # in a --jobs worker: how to load the scene, once per worker and scene
+        mesh, caster = _worker_scene(*mesh)
     som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc)
     t = time.perf_counter()
     write_som(out, som)
@@ -230,14 +231,40 @@ def _floor_job(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings, map_
 
 
 _WORKER: dict = {}
+_POOLS: dict = {}
 
 
-def _init_worker(mesh: LabelledMesh, engine: str, threads: int) -> None:
-    """A ``--jobs`` worker: its share of the cores, and the mesh and BVH once for all the floors it builds."""
+def _init_worker(threads: int) -> None:
+    """A ``--jobs`` worker process: its share of the threads."""
     from ..capture.threads import set_threads
 
     set_threads(threads)
-    _WORKER.update(mesh=mesh, caster=SceneCaster(mesh, engine, threads))
+
+
+def _worker_scene(key: tuple, load: dict, engine: str, threads: int) -> tuple[LabelledMesh, SceneCaster]:
+    """The mesh and BVH of scene ``key`` in this worker, loaded and built once for all its floors (the
+    last scene only is kept)."""
+    from ..scene.load import load_scene
+
+    if _WORKER.get("key") != key:
+        _WORKER.clear()
+        mesh = load_scene(**load)
+        _WORKER.update(key=key, mesh=mesh, caster=SceneCaster(mesh, engine, threads))
+    return _WORKER["mesh"], _WORKER["caster"]
+
+
+def _pool(workers: int, threads: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` spawned processes, kept for the next scenes of the same command: a worker's
+    start (imports) is paid once, not per scene."""
+    key = (workers, threads)
+    if key not in _POOLS:
+        for old in _POOLS.values():
+            old.shutdown()
+        _POOLS.clear()
+        _POOLS[key] = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                                          initializer=_init_worker, initargs=(threads,))
+        atexit.register(_POOLS[key].shutdown)
+    return _POOLS[key]
 
 
 # ---------------------------------------------------------------------------------------- a scene
@@ -333,12 +360,13 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     workers = min(jobs, len(todo), total_threads)
     if workers > 1:
         share = max(1, total_threads // workers)
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_init_worker,
-                                 initargs=(mesh, engine, share)) as pool:
-            futures = {f.index: pool.submit(_floor_job, None, f, settings, map_size, resolution, meta, out,
-                                            False, f"{name} floor {f.index}") for f, out in todo}
-            for k, fut in futures.items():
-                results[k] = fut.result()
+        load = {"path": scene, "semantics": semantics, "preset": preset, "labels": labels, "up": up}
+        task = ((meta["source_sha256"], repr(sorted(load.items(), key=str))), load, engine, share)
+        pool = _pool(workers, share)
+        futures = {f.index: pool.submit(_floor_job, task, f, settings, map_size, resolution, meta, out,
+                                        False, f"{name} floor {f.index}") for f, out in todo}
+        for k, fut in futures.items():
+            results[k] = fut.result()
     elif todo:
         set_threads(threads)
         try:

@@ -58,8 +58,21 @@ def engine_class(name: str) -> type[Caster]:
     raise SomgenError(None, f"unknown ray engine {name!r}", f"give one of auto, {', '.join(ENGINES)}")
 
 
+def cuda_driver() -> bool:
+    """Whether a CUDA driver library loads here (checked before importing Warp, which warns without one)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL("libcuda.so.1")
+        return True
+    except OSError:
+        return False
+
+
 def available(name: str) -> bool:
-    """Whether engine ``name`` can run on this machine."""
+    """Whether engine ``name`` can run on this machine (``warp``: only with a CUDA GPU)."""
+    if name == "warp" and not cuda_driver():
+        return False
     try:
         cls = engine_class(name)
     except (ImportError, OSError, RuntimeError):

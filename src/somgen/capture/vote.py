@@ -53,6 +53,11 @@ def _add_counts(target: np.ndarray, index: np.ndarray) -> None:
     target[s[starts]] += lengths.astype(target.dtype)
 
 
+def _far(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Far limits from band bounds: just beyond ``hi`` (float32 rounding), -1 where ``hi < lo``."""
+    return np.where(hi >= lo, hi * np.float32(1 + 1e-5) + np.float32(1e-6), np.float32(-1.0))
+
+
 def _group_starts(sorted_keys: np.ndarray) -> np.ndarray:
     return _runs(sorted_keys)[0]
 
@@ -165,7 +170,11 @@ class VoteAccumulator:
         (or max_depth), -1 where it never enters the band. Casting with it as ``tfar`` changes no vote:
         a hit beyond it would be dropped by :meth:`add` anyway."""
         lo, hi = self._batch_constants(batch)[:2]
-        return np.where(hi >= lo, hi * np.float32(1 + 1e-5) + np.float32(1e-6), np.float32(-1.0))
+        block, heights = batch.block, batch.origins[:, 1] - self.floor_y
+        if block is None or not bool(np.all(heights == heights[0])):
+            return _far(lo, hi)
+        key = ("band", self.h_min, self.h_max, self.max_depth, float(heights[0]))  # made by _batch_constants
+        return block.cached(("far",) + key, lambda: _far(*block.cached(key, None)))[: len(lo)]
 
     def add(self, batch: RayBatch, depth: np.ndarray, labels: np.ndarray, lookup: np.ndarray | None = None) -> None:
         """Vote the views of one ray-cast batch.

@@ -1,0 +1,79 @@
+"""The vote against a memory-bandwidth bound, on the build's own rays and hits; prints JSON.
+
+Rays and hits: build-som's batches of the quick benchmark floor (:func:`bench_build_som.make_floor`),
+cast with the captures' far limits by the default engine. ``ns_per_ray`` is :meth:`VoteAccumulator.add`'s
+process CPU time per ray (one thread, so that it is the work). The bound: a fused vote must at least
+read each ray's depth and hit triangle once (8 bytes); ``bandwidth_gb_s`` is this machine's streaming
+rate measured in the same run in CPU seconds (``np.add`` of two float32 arrays into a third, 12 bytes per element, one
+thread), and ``bound_ns_per_ray`` = 8 bytes / that rate. Usage: ``python benchmarks/bench_vote.py``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_build_som import make_floor  # noqa: E402
+
+
+def main(argv: list[str]) -> None:
+    from somgen.capture.camera import ViewBlock
+    from somgen.capture.lattice import capture_poses
+    from somgen.capture.raycast import SceneCaster, iter_batches, views_per_batch
+    from somgen.capture.threads import set_threads
+    from somgen.capture.views import CaptureSettings
+    from somgen.capture.vote import VoteAccumulator
+    from somgen.grid import MapGrid
+    from somgen.scene.floors import find_floors
+    from somgen.scene.navigable import floor_extent, navigable_mask
+
+    set_threads(1)
+    load = [os.getloadavg()[0]]
+    mesh = make_floor(size=(8.0, 6.0), rooms=(2, 1), objects_per_room=10)
+    floor = find_floors(mesh)[0]
+    s = CaptureSettings()
+    grid = MapGrid.fit(*floor_extent(mesh, floor), resolution=0.05, margin=1.0, size="auto")
+    caps = capture_poses(grid, navigable_mask(mesh, floor, grid, **s.agent), floor.floor_y, s.camera_height,
+                         s.headings, s.lattice_step)
+    block = ViewBlock(s.camera, s.headings, views_per_batch(s.camera.num_pixels, len(s.headings)))
+    caster = SceneCaster(mesh)
+    acc = VoteAccumulator(grid, len(mesh.preset), floor.floor_y, threads=1)
+    slices = list(iter_batches(len(caps), block.views_per_batch))
+    hits = []
+    for sl in slices:  # cast first, so that the timed loop below is the vote alone
+        batch = block.batch(caps.positions[sl])
+        hits.append(caster.cast(batch.rays, acc.far_limits(batch)))
+    rounds = []
+    for _ in range(3):
+        acc = VoteAccumulator(grid, len(mesh.preset), floor.floor_y, threads=1)
+        cpu = 0.0
+        for sl, (t, f) in zip(slices, hits):
+            batch = block.batch(caps.positions[sl])
+            c = time.process_time()
+            acc.add(batch, t, f, caster.face_class)
+            cpu += time.process_time() - c
+        rounds.append(cpu)
+    n = len(caps) * s.camera.num_pixels
+    a = np.ones(1 << 24, np.float32)
+    b, out = a.copy(), np.empty_like(a)
+    c = time.process_time()
+    for _ in range(5):
+        np.add(a, b, out=out)
+    bw = 5 * 12 * len(a) / (time.process_time() - c) / 1e9
+    ns = min(rounds) / n * 1e9
+    bound = 8 / bw
+    load.append(os.getloadavg()[0])
+    print(json.dumps({"rays": n, "engine": caster.engine.name, "ns_per_ray": round(ns, 2),
+                      "bandwidth_gb_s": round(bw, 2), "bound_ns_per_ray": round(bound, 2),
+                      "ratio_to_bound": round(ns / bound, 2), "points_in_band_share": round(acc.points_in_band / n, 3),
+                      "target_ratio_max": 4, "load_average": [round(x, 2) for x in load], "cpus": os.cpu_count()},
+                     indent=1))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

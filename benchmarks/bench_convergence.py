@@ -8,8 +8,8 @@ explorable cells, the mean absolute difference of the class probabilities over e
 what each build cost (rays, CPU seconds of the whole build). Prints one JSON object; docs/build-som.md
 quotes it.
 
-Scenes: synthetic houses (seeds 0 and 3, one storey) and the real MORSE building of shared/data when
-present. Usage: ``python benchmarks/bench_convergence.py [--quick]``.
+Scenes: synthetic houses (seeds 0 and 3, one storey). The real MORSE building of shared/data is left
+out: its 1,180 m2 floor needs 2.1 G rays for the reference alone. Usage: ``python benchmarks/bench_convergence.py [--quick]``.
 """
 from __future__ import annotations
 
@@ -25,7 +25,6 @@ import numpy as np
 SIZES = (64, 128, 192, 256)
 LATTICES = (0.25, 1.0)
 REFERENCE = (256, 0.5)
-MORSE = Path(__file__).resolve().parents[2] / "shared" / "data" / "morse" / "indoor-1.glb"
 
 
 def _build(scene, out: Path, size: int, step: float, **kw):
@@ -76,8 +75,6 @@ def main(argv: list[str]) -> None:
         for seed in ((0,) if quick else (0, 3)):
             house = synth_house(seed, out=root / f"synth_{seed}" / f"synth_{seed}.glb")
             out[f"synth_{seed}"] = study(house.path, root / f"b{seed}", sizes, lattices)
-        if MORSE.exists() and not quick:
-            out["morse_indoor_1"] = study(MORSE, root / "morse", sizes, lattices, floor=0)
     load.append(os.getloadavg()[0])
     print(json.dumps({"reference": {"image": REFERENCE[0], "lattice_m": REFERENCE[1]}, "scenes": out,
                       "load_average": [round(x, 2) for x in load], "cpus": os.cpu_count()}, indent=1))

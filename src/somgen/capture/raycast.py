@@ -27,12 +27,10 @@ class SceneCaster:
 
     def __init__(self, mesh: LabelledMesh, engine: str = "auto", threads: int | None = None) -> None:
         self.engine: Caster
-        if resolve(engine) == "open3d":
-            from ..scene.navigable import raycasting_scene
-            from .engines.o3d import Open3DCaster
+        if resolve(engine) == resolve("auto"):
+            from ..scene.navigable import mesh_caster
 
-            # The same acceleration structure that floors and the navigable area already built for this mesh.
-            self.engine = Open3DCaster(mesh.vertices, mesh.faces, threads, scene=raycasting_scene(mesh))
+            self.engine = mesh_caster(mesh)  # the BVH that floors and the navigable area already built
         else:
             self.engine = make_caster(mesh.vertices, mesh.faces, engine, threads)
         # One extra slot, read for a miss (any id >= the number of faces).

@@ -162,15 +162,13 @@ def _sample_points(tri: np.ndarray, areas: np.ndarray, n: int, rng: np.random.Ge
 def _clear_fraction(mesh: LabelledMesh, tri: np.ndarray, areas: np.ndarray, agent_height: float,
                     max_climb: float, samples: int) -> float:
     """Fraction of a surface with ``agent_height`` of free space above (anything below ``max_climb`` ignored)."""
-    import open3d as o3d
-
-    from .navigable import raycasting_scene
+    from .navigable import mesh_caster
 
     pts = _sample_points(tri, areas, samples, np.random.default_rng(0))
     rays = np.zeros((len(pts), 6), dtype=np.float32)
     rays[:, :3] = pts + np.array([0.0, max_climb, 0.0])
     rays[:, 4] = 1.0
-    t = raycasting_scene(mesh).cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+    t = mesh_caster(mesh).cast(rays)[0]
     return float(np.mean(t >= agent_height - max_climb))
 
 

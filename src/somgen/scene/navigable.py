@@ -5,7 +5,7 @@ max climb 0.2 m, max slope 45 deg):
 
 1. *walkable*: a ray cast straight down from ``floor_y + max_climb`` at the cell centre first hits an
    upward-facing triangle (normal within ``max_slope_deg`` of +Y, from its winding) no lower than
-   ``floor_y - max_climb``; all cells in one open3d ``RaycastingScene`` call;
+   ``floor_y - max_climb``; all cells in one call of the mesh's ray engine (:func:`mesh_caster`);
 2. *unobstructed*: no geometry lies in the body band ``(floor_y + max_climb, floor_y + agent_height)``
    within ``agent_radius`` of the cell. Every triangle overlapping the band is clipped to it, projected
    on the floor plane and rasterised conservatively (every cell its projection touches; vertical walls
@@ -36,6 +36,39 @@ TOUCH_TOL = 1e-4
 HEIGHT_TOL = 1e-5
 
 _SCENES: dict[int, tuple[np.ndarray, np.ndarray, object]] = {}
+_CASTERS: dict[int, tuple[np.ndarray, np.ndarray, object]] = {}
+
+
+def mesh_caster(mesh: LabelledMesh):
+    """The default ray engine (:func:`somgen.capture.engines.make_caster`, ``auto``) built on ``mesh``'s
+    triangles once per mesh object: floors, the navigable area and the captures share its one BVH."""
+    from ..capture.engines import make_caster, resolve
+
+    key = id(mesh)
+    hit = _CASTERS.get(key)
+    if hit is not None and hit[0] is mesh.vertices and hit[1] is mesh.faces:
+        return hit[2]
+    if resolve() == "open3d":
+        from ..capture.engines.o3d import Open3DCaster
+
+        caster = Open3DCaster(mesh.vertices, mesh.faces, scene=raycasting_scene(mesh))
+    else:
+        caster = make_caster(mesh.vertices, mesh.faces)
+    if hit is None:
+        weakref.finalize(mesh, _CASTERS.pop, key, None)
+    _CASTERS[key] = (mesh.vertices, mesh.faces, caster)
+    return caster
+
+
+def face_normal_y(mesh: LabelledMesh, faces: np.ndarray) -> np.ndarray:
+    """Y component of the unit normal (from the winding) of each triangle id in ``faces`` (0 for a miss)."""
+    ok = faces < len(mesh.faces)
+    out = np.zeros(len(faces), dtype=np.float64)
+    tri = mesh.vertices[mesh.faces[faces[ok]]]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out[ok] = np.nan_to_num(n[:, 1] / np.linalg.norm(n, axis=1))
+    return out
 
 
 def raycasting_scene(mesh: LabelledMesh):
@@ -73,8 +106,6 @@ def walkable_cells(mesh: LabelledMesh, floor: Floor, grid: MapGrid, max_climb: f
 
     Rays are cast only over the cells of the floor's walkable extent (all of them in one call).
     """
-    import open3d as o3d
-
     out = np.zeros(grid.shape, dtype=bool)
     try:
         xmin, zmin, xmax, zmax = floor_extent(mesh, floor, max_climb, max_slope_deg)
@@ -90,9 +121,9 @@ def walkable_cells(mesh: LabelledMesh, floor: Floor, grid: MapGrid, max_climb: f
     top = floor.floor_y + max_climb + 1e-4
     rays = np.zeros(sub.shape + (6,), dtype=np.float32)
     rays[..., 0], rays[..., 1], rays[..., 2], rays[..., 4] = x, top, z, -1.0
-    hit = raycasting_scene(mesh).cast_rays(o3d.core.Tensor(rays.reshape(-1, 6)))
-    t = hit["t_hit"].numpy().reshape(sub.shape)
-    ny = hit["primitive_normals"].numpy()[:, 1].reshape(sub.shape)
+    t, faces = mesh_caster(mesh).cast(rays.reshape(-1, 6))
+    t = t.reshape(sub.shape)
+    ny = face_normal_y(mesh, faces).reshape(sub.shape)
     with np.errstate(invalid="ignore"):
         out[r0:r1 + 1, c0:c1 + 1] = (np.isfinite(t) & (top - t >= floor.floor_y - max_climb)
                                      & (ny >= np.cos(np.radians(max_slope_deg)) - 1e-6))

@@ -98,13 +98,18 @@ class PacketCaster(Caster):
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, threads: int | None = None) -> None:
         self._lib = kernel()
-        self.threads = max(1, int(threads if threads is not None else default_threads()))
+        self._threads = threads
         v = np.ascontiguousarray(vertices, dtype=np.float32)
         f = np.ascontiguousarray(faces, dtype=np.uint32)
         self._device = self._lib.somgen_device()
         self._scene = self._lib.somgen_scene(self._device, v.ctypes.data, len(v), f.ctypes.data, len(f), 1)
         if not self._scene or self._lib.somgen_error(self._device):
             raise OSError(f"Embree could not build the scene (error {self._lib.somgen_error(self._device)})")
+
+    @property
+    def threads(self) -> int:
+        """Threads per cast: as built, else :func:`default_threads` at the time of the cast."""
+        return max(1, int(self._threads if self._threads is not None else default_threads()))
 
     def __del__(self) -> None:
         lib = getattr(self, "_lib", None)

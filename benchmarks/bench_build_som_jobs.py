@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_build_som import _arg, _stats, _timed  # noqa: E402
+from bench_build_som import _arg, _stats, _timed
 
 
 def main(argv: list[str]) -> None:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_build_som import make_floor  # noqa: E402
+from bench_build_som import make_floor
 
 
 def _arg(argv, name, default):
@@ -117,7 +117,7 @@ def main(argv: list[str]) -> None:
                       "hit_agreement": round(agreement(results[(e, clip)], clip), 6),
                       "bvh_seconds": round(build[e]["wall"], 3), "bvh_cpu_seconds": round(build[e]["cpu"], 3)})
     load.append(os.getloadavg()[0])
-    print(json.dumps({"triangles": int(len(mesh.faces)), "rays": n, "floor_rays": floor_rays, "rounds": rounds,
+    print(json.dumps({"triangles": len(mesh.faces), "rays": n, "floor_rays": floor_rays, "rounds": rounds,
                       "threads": threads or os.cpu_count(), "engines": table,
                       "load_average": [round(x, 2) for x in load], "cpus": os.cpu_count()}, indent=1))
 

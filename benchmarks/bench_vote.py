@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_build_som import make_floor  # noqa: E402
+from bench_build_som import make_floor
 
 
 def main(argv: list[str]) -> None:

@@ -4,8 +4,8 @@ import json
 
 import numpy as np
 import pytest
-
 from boxscenes import boxes_mesh
+
 from somgen import SomgenError
 from somgen.capture import engines
 from somgen.capture.camera import PinholeCamera, ViewBlock

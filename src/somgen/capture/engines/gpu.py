@@ -7,7 +7,6 @@ Needs the ``somgen[gpu]`` extra (``warp-lang``).
 from __future__ import annotations
 
 import numpy as np
-
 import warp as wp
 
 from . import NO_HIT, Caster

@@ -61,7 +61,7 @@ def build_kernel() -> Path:
         out = Path(tmp) / target.name
         cmd = [cc, *FLAGS, str(SOURCE), "-o", str(out), f"-L{lib.parent}", f"-l:{lib.name}",
                f"-Wl,-rpath,{lib.parent}"]
-        res = subprocess.run(cmd, capture_output=True, text=True)
+        res = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if res.returncode != 0:
             raise OSError(f"cannot compile the Embree packet kernel: {res.stderr.strip()[:300]}")
         os.replace(out, target)  # atomic: concurrent builders leave one complete file

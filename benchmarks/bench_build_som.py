@@ -149,7 +149,8 @@ def cast_alone(scene: str, engine: str, threads: int | None) -> None:
 
     from somgen.capture.camera import ViewBlock
     from somgen.capture.lattice import capture_poses
-    from somgen.capture.raycast import SceneCaster, iter_batches, views_per_batch
+    from somgen.capture.engines import make_caster
+    from somgen.capture.raycast import iter_batches, views_per_batch
     from somgen.capture.threads import set_threads
     from somgen.capture.views import CaptureSettings
     from somgen.capture.vote import VoteAccumulator
@@ -172,7 +173,7 @@ def cast_alone(scene: str, engine: str, threads: int | None) -> None:
     block = ViewBlock(s.camera, s.headings, min(views_per_batch(p, len(s.headings), s.max_rays_per_call), len(caps)))
     acc = VoteAccumulator(window, len(mesh.preset), floor.floor_y, s.h_max, s.h_obstacle, s.h_min, s.max_depth)
     t, c = time.perf_counter(), time.process_time()
-    caster = SceneCaster(mesh, engine, threads)
+    caster = make_caster(mesh.vertices, mesh.faces, engine, threads)  # its own BVH, timed (floors built one too)
     bvh_wall, bvh_cpu = time.perf_counter() - t, time.process_time() - c
     wall = cpu = 0.0
     for sl in iter_batches(len(caps), block.views_per_batch):
@@ -183,7 +184,7 @@ def cast_alone(scene: str, engine: str, threads: int | None) -> None:
         wall += time.perf_counter() - t
         cpu += time.process_time() - c
     print(json.dumps({"rays": int(len(caps) * p), "wall": wall, "cpu": cpu, "bvh_wall": bvh_wall, "bvh_cpu": bvh_cpu,
-                      "engine": caster.engine.name,
+                      "engine": caster.name,
                       "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
 
 

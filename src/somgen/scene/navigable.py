@@ -35,6 +35,9 @@ TOUCH_TOL = 1e-4
 #: Triangles reaching less than this (metres) into the body band do not count as in it, for the same reason.
 HEIGHT_TOL = 1e-5
 
+#: Triangles rasterised at a time by :func:`obstacle_cells` (bounds its memory, not its result).
+TRIANGLES_PER_CHUNK = 1 << 18
+
 _SCENES: dict[int, tuple[np.ndarray, np.ndarray, object]] = {}
 _CASTERS: dict[int, tuple[np.ndarray, np.ndarray, object]] = {}
 
@@ -172,7 +175,10 @@ def obstacle_cells(mesh: LabelledMesh, grid: MapGrid, lo: float, hi: float, max_
     sel = sel[(tri[:, :, 0].max(axis=1) >= gx0) & (tri[:, :, 0].min(axis=1) <= gx1)
               & (tri[:, :, 2].max(axis=1) >= gz0) & (tri[:, :, 2].min(axis=1) <= gz1)]
     inside = (geo.ymin[sel] >= lo) & (geo.ymax[sel] <= hi)
-    for part, clip in ((sel[inside], False), (sel[~inside], True)):
+    # Triangles go in chunks: the cells touched are a union, and memory stays bounded on any mesh.
+    chunks = [(sub, clip) for part, clip in ((sel[inside], False), (sel[~inside], True))
+              for sub in np.array_split(part, max(1, -(-len(part) // TRIANGLES_PER_CHUNK)))]
+    for part, clip in chunks:
         if len(part):
             tri = mesh.vertices[mesh.faces[part]]
             if clip:

@@ -222,3 +222,17 @@ def test_clearance_kernel_blocks_cells_closer_than_the_radius():
     five = np.ones((5, 5), np.uint8)
     five[[0, 0, 4, 4], [0, 4, 0, 4]] = 0  # the corners' squares are 2.12 cells away, the rest at most 1.58
     np.testing.assert_array_equal(clearance_kernel(R / 0.05), five)
+
+
+def test_obstacle_cells_do_not_depend_on_the_chunk_size(monkeypatch):
+    """Band triangles are rasterised in chunks to bound memory; the touched cells are a union."""
+    from boxscenes import boxes_mesh, room_boxes
+    from somgen.scene import navigable
+
+    mesh = boxes_mesh(room_boxes() + [("chair", (1.0, 0.0, 1.0), (1.5, 0.9, 1.6)), ("table", (3, 0, 2), (4.2, 0.75, 3))])
+    grid = MapGrid.fit(-0.5, -0.5, 6.5, 5.5, 0.05)
+    whole = navigable.obstacle_cells(mesh, grid, 0.2, 1.5)
+    monkeypatch.setattr(navigable, "TRIANGLES_PER_CHUNK", 5)
+    chunked = navigable.obstacle_cells(mesh, grid, 0.2, 1.5)
+    assert whole.sum() > 1000
+    np.testing.assert_array_equal(chunked, whole)

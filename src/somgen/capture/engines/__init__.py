@@ -83,7 +83,16 @@ def available(name: str) -> bool:
 def resolve(engine: str = "auto") -> str:
     """The engine ``auto`` stands for here (the first of :data:`ENGINES` available), or ``engine`` itself."""
     if engine != "auto":
-        engine_class(engine)  # unknown names fail here
+        try:
+            cls = engine_class(engine)  # unknown names fail here
+            usable = engine == "warp" or getattr(cls, "usable", lambda: True)()  # warp runs on its CPU device too
+        except (ImportError, OSError, RuntimeError) as exc:
+            usable, why = False, f"{exc.__class__.__name__}: {exc}"
+        else:
+            why = "it cannot be built here"
+        if not usable:
+            raise SomgenError(None, f"the ray engine {engine!r} cannot run here ({why})",
+                              "give --engine auto (warp needs the somgen[gpu] extra, embree-packet a C compiler)")
         return engine
     for name in ENGINES:
         if available(name):

@@ -227,6 +227,7 @@ def test_clearance_kernel_blocks_cells_closer_than_the_radius():
 def test_obstacle_cells_do_not_depend_on_the_chunk_size(monkeypatch):
     """Band triangles are rasterised in chunks to bound memory; the touched cells are a union."""
     from boxscenes import boxes_mesh, room_boxes
+
     from somgen.scene import navigable
 
     mesh = boxes_mesh(room_boxes() + [("chair", (1.0, 0.0, 1.0), (1.5, 0.9, 1.6)), ("table", (3, 0, 2), (4.2, 0.75, 3))])

@@ -431,11 +431,16 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
 @click.option("--exclude", multiple=True, metavar="PATTERN", help="Drop nodes whose name matches (regex; repeatable).")
 @click.option("--keep-non-physical", is_flag=True, help="Keep IFC spaces, openings, annotations and grids.")
 @click.option("--strict-labels", is_flag=True, help="Fail when any triangle's label is unknown.")
+@click.option("--engine", type=click.Choice(["auto", "embree-packet", "embree", "open3d", "warp"]), default="auto",
+              show_default=True, help="Ray engine (auto: the fastest available; docs/build-som.md).")
+@click.option("--threads", type=click.IntRange(1), default=None, help="Threads for ray casting and voting [default: the cores].")
+
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder.")
 @pass_ctx
 def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labels, floor, up, map_size, resolution,
                   headings, camera_height, hfov, image_size, max_depth, agent_height, agent_radius, scene_root, jobs,
-                  overwrite, keep_going, outdoor, paper_captures, exclude, keep_non_physical, strict_labels, out) -> None:
+                  overwrite, keep_going, outdoor, paper_captures, exclude, keep_non_physical, strict_labels, engine,
+                  threads, out) -> None:
     """Build one Semantic Occupancy Map per floor of each SCENE: OUT/<scene>/floor_<k>/som.h5."""
     from .som.build import build_som, parse_cli_options
     from .stages import run_tasks
@@ -450,7 +455,8 @@ def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labe
                          h_max=agent_height, agent_height=agent_height, agent_radius=agent_radius,
                          scene_root=scene_root, jobs=jobs, overwrite=overwrite, progress=ctx.progress,
                          keep_going=keep_going, outdoor=outdoor, paper_captures=paper_captures, exclude=list(exclude),
-                         keep_non_physical=keep_non_physical, strict_labels=strict_labels, **opts)
+                         keep_non_physical=keep_non_physical, strict_labels=strict_labels, engine=engine,
+                         threads=threads, **opts)
         for som, path in zip(soms, soms.paths):
             occ = int(som.obstacles().sum())
             echo(ctx, f"{path}: {som.shape[0]} x {som.shape[1]} cells, {int(som.explorable.sum())} explorable, {occ} occupied")

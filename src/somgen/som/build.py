@@ -12,6 +12,10 @@ Re-running skips floors whose ``som.h5`` exists and reads as a valid SOM, unless
 """
 from __future__ import annotations
 
+import atexit
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+
 import json
 import logging
 from dataclasses import replace
@@ -36,7 +40,7 @@ from ..scene.habitat_paths import habitat_scene
 from ..scene.load import scene_base
 from ..scene.mesh import LabelledMesh
 from ..locks import clean_orphans, output_lock
-from ..stages import TasksFailed, run_tasks
+from ..stages import START_METHOD, TasksFailed, run_tasks
 from ..validate import check_bytes, integer, number
 from .container import SOM
 from .instances import instance_layer
@@ -150,7 +154,7 @@ def vote_window(grid: MapGrid, extent: tuple[float, float, float, float]) -> tup
 def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | None = None,
                 map_size="auto", resolution: float = D.RESOLUTION, meta: dict | None = None,
                 caster: SceneCaster | None = None, progress: bool = False, desc: str = "captures",
-                outdoor: bool = False, force: bool = True) -> tuple[SOM | None, dict]:
+                outdoor: bool = False, force: bool = True, engine: str = "auto") -> tuple[SOM | None, dict]:
     """The SOM of one floor of ``mesh`` and a report record (counts and seconds per stage).
 
     Explorable and navigable space are limited to the indoor mask (:mod:`somgen.scene.indoor`) unless
@@ -202,7 +206,7 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
     seconds["navigable"] = time.perf_counter() - t0
     if caster is None:
         t1 = time.perf_counter()
-        caster = SceneCaster(mesh)
+        caster = SceneCaster(mesh, engine)
         seconds["scene"] = time.perf_counter() - t1
     fc = capture_floor(caster, floor.floor_y, grid, navigable, window, len(mesh.preset), settings, progress, desc)
     seconds.update(fc.seconds)
@@ -297,9 +301,11 @@ def _floor_task(args: tuple) -> tuple[SOM, dict]:
     return _floor_job(*args)
 
 
-def _floor_job(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings, map_size, resolution: float, meta: dict,
-               out: Path, progress: bool, desc: str, caster: SceneCaster | None = None, outdoor: bool = False,
+def _floor_job(mesh: LabelledMesh | tuple, floor: Floor, settings: CaptureSettings, map_size, resolution: float,
+               meta: dict, out: Path, progress: bool, desc: str, caster: SceneCaster | None = None, outdoor: bool = False,
                force: bool = True) -> tuple[SOM | None, dict]:
+    if isinstance(mesh, tuple):  # in a --jobs worker: how to load the scene, once per worker and scene
+        mesh, caster = _worker_scene(*mesh)
     som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc, outdoor, force)
     if som is None:
         return None, record
@@ -307,6 +313,43 @@ def _floor_job(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings, map_
     write_som(out, som)
     record["seconds"]["write"] = round(time.perf_counter() - t, 4)
     return som, record
+
+
+_WORKER: dict = {}
+_POOLS: dict = {}
+
+
+def _init_worker(threads: int) -> None:
+    """A ``--jobs`` worker process: its share of the threads."""
+    from ..capture.threads import set_threads
+
+    set_threads(threads)
+
+
+def _worker_scene(key: tuple, load: dict, engine: str, threads: int) -> tuple[LabelledMesh, SceneCaster]:
+    """The mesh and BVH of scene ``key`` in this worker, loaded and built once for all its floors (the
+    last scene only is kept)."""
+    from ..scene.load import load_scene
+
+    if _WORKER.get("key") != key:
+        _WORKER.clear()
+        mesh = load_scene(**load)
+        _WORKER.update(key=key, mesh=mesh, caster=SceneCaster(mesh, engine, threads))
+    return _WORKER["mesh"], _WORKER["caster"]
+
+
+def _pool(workers: int, threads: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` spawned processes, kept for the next scenes of the same command: a worker's
+    start (imports) is paid once, not per scene."""
+    key = (workers, threads)
+    if key not in _POOLS:
+        for old in _POOLS.values():
+            old.shutdown()
+        _POOLS.clear()
+        _POOLS[key] = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(START_METHOD),
+                                          initializer=_init_worker, initargs=(threads,))
+        atexit.register(_POOLS[key].shutdown)
+    return _POOLS[key]
 
 
 # ---------------------------------------------------------------------------------------- a scene
@@ -345,7 +388,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
               jobs: int = 1, overwrite: bool = False, progress: bool = True, keep_going: bool = False,
               executor=None, capture: CaptureSettings | None = None, outdoor: bool = False,
               paper_captures: bool = False, exclude=None, keep_non_physical: bool = False,
-              strict_labels: bool = False) -> BuiltSoms:
+              strict_labels: bool = False, engine: str = "auto", threads: int | None = None) -> BuiltSoms:
     """Build the SOM of each floor of ``scene`` into ``out_dir/<scene>/floor_<k>/som.h5``.
 
     Args:
@@ -366,6 +409,9 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         paper_captures: the paper's captures exactly (no coverage captures, no tall-furniture fill).
         exclude, keep_non_physical: node patterns to drop / keep IFC spaces and openings (named nodes).
         strict_labels: fail when any triangle's label is unknown.
+        engine: the ray engine (:mod:`somgen.capture.engines`; ``auto``: the fastest available).
+        threads: threads of the engine and the capture's array work (default: the cores); ``jobs`` workers
+            get ``threads / jobs`` each.
 
 
     Floors failing the checks of :mod:`somgen.scene.floorcheck` are dropped (a stderr line, and
@@ -373,6 +419,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     kept floors in floor order (read back from disk for skipped floors). Raises SomgenError on bad
     input; a failed floor leaves no ``som.h5``.
     """
+    from ..capture.engines import resolve
+    from ..capture.threads import default_threads, set_threads
     from ..scene.floors import find_floors
     from ..scene.load import load_scene
 
@@ -385,6 +433,9 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     agent_radius = number(agent_radius, "agent_radius", 0.0, 5.0)
     width, height = integer(width, "image width", 1, 8192), integer(height, "image height", 1, 8192)
     check_bytes(width * height * RAY_BYTES, f"a {width} x {height} capture")
+    engine = resolve(engine)
+    if threads is not None:
+        threads = integer(threads, "threads", 1, 1024)
     map_size = map_size_option(map_size)
     try:
         settings = capture if capture is not None else CaptureSettings(
@@ -400,21 +451,23 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     if Path(out_dir).exists() and not Path(out_dir).is_dir():
         raise SomgenError(out_dir, "the output folder is a file", "give --out a folder")
     seconds: dict[str, float] = {}
-    t = time.perf_counter()
-    mesh = load_scene(scene, semantics=semantics, preset=preset, labels=labels, up=up, exclude=exclude,
-                      keep_non_physical=keep_non_physical)
-    seconds["load"] = time.perf_counter() - t
+    cpu: dict[str, float] = {}  # process CPU seconds (all threads) of the scene-wide stages
+    t, c = time.perf_counter(), time.process_time()
+    load = {"path": scene, "semantics": semantics, "preset": preset, "labels": labels, "up": up,
+            "exclude": exclude, "keep_non_physical": keep_non_physical}
+    mesh = load_scene(**load)
+    seconds["load"], cpu["load"] = time.perf_counter() - t, time.process_time() - c
     source = Path(scene) if Path(scene).is_file() else Path(mesh.report.get("path", scene))
     name = scene_name(source)
     labels_report = report_labels(mesh, name, strict_labels)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     agent = settings.agent
     floors = find_floors(mesh, agent_height=agent["agent_height"], max_climb=agent["max_climb"],
                          max_slope_deg=agent["max_slope_deg"])
     chosen = _select(floors, floor, source)
     force = floor not in (None, "all")
     scene_options = {"outdoor": bool(outdoor), "exclude": sorted(exclude or []), "keep_non_physical": bool(keep_non_physical)}
-    seconds["floors"] = time.perf_counter() - t
+    seconds["floors"], cpu["floors"] = time.perf_counter() - t, time.process_time() - c
     with output_lock(layout.scene_dir(out_dir, name), [REPORT_NAME]):
         inputs = input_hashes(mesh, source, labels, preset)
         sid, dataset_config = habitat_scene(source, mesh.report.get("form"), scene_root)
@@ -429,7 +482,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
             out = som_path(out_dir, name, f.index)
             clean_orphans(out.parent, [SOM_NAME])
             fp = floor_fingerprint(inputs, settings, f.index, resolution, map_size, mesh.preset.name,
-                                   mesh.report.get("up"), sid, scene_options)
+                                   mesh.report.get("up"), sid, {**scene_options, "engine": engine})
             prints[f.index] = fp
             complete, recorded = _recorded(out)
             if resume(out, complete, recorded, fp, overwrite):
@@ -438,17 +491,31 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
             else:
                 todo.append((f, out))
         t = time.perf_counter()
-        serial = jobs <= 1 or len(todo) <= 1
-        caster = SceneCaster(mesh) if serial and todo else None
-        tasks = [(mesh, f, settings, map_size, resolution, _with(meta, prints[f.index]), out, progress,
+        total_threads = int(threads) if threads is not None else default_threads()
+        workers = min(jobs, len(todo), total_threads)
+        serial = executor is None and workers <= 1
+        caster, pool, scene_arg = None, executor, mesh
+        if serial and todo:
+            set_threads(threads)
+            t_bvh, c_bvh = time.perf_counter(), time.process_time()
+            caster = SceneCaster(mesh, engine, threads)
+            seconds["bvh"], cpu["bvh"] = time.perf_counter() - t_bvh, time.process_time() - c_bvh
+        elif todo:  # workers load the scene and build its BVH once each, with a share of the threads
+            share = max(1, total_threads // max(1, workers))
+            scene_arg = ((meta["source_sha256"], repr(sorted(load.items(), key=str))), load, engine, share)
+            pool = executor if executor is not None else _pool(workers, share)
+        tasks = [(scene_arg, f, settings, map_size, resolution, _with(meta, prints[f.index]), out, progress and serial,
                   f"{name} floor {f.index}", caster, outdoor, force) for f, out in todo]
         failed: TasksFailed | None = None
         try:
-            built = run_tasks(_floor_task, tasks, jobs=jobs, executor=executor, desc=f"build-som {name}", unit="floor",
-                              progress=progress and not serial, keep_going=keep_going,
+            built = run_tasks(_floor_task, tasks, jobs=jobs, executor=None if serial else pool, desc=f"build-som {name}",
+                              unit="floor", progress=progress and not serial, keep_going=keep_going,
                               labels=[f"{name} floor {f.index}" for f, _ in todo])
         except TasksFailed as exc:          # keep_going: report the floors that were built, then fail
             failed, built = exc, exc.results
+        finally:
+            if serial and todo:
+                set_threads(None)
         for (f, _), res in zip(todo, built):
             if res is not None:
                 results[f.index] = res
@@ -480,8 +547,9 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
             "captures": int(sum(rec.get("captures", 0) for _, rec in ordered)),
             "rays": int(sum(rec.get("rays", 0) for _, rec in ordered)),
             "capture_settings": settings.to_dict(), "max_rays_per_call": settings.max_rays_per_call,
-            "map_size": map_size, "inputs": inputs,
-            "seconds": {k: round(v, 4) for k, v in seconds.items()},
+            "map_size": map_size, "inputs": inputs, "engine": engine, "threads": total_threads,
+            "workers": max(1, workers), "seconds": {k: round(v, 4) for k, v in seconds.items()},
+            "cpu_seconds": {k: round(v, 4) for k, v in cpu.items()},
         }
         report_path = layout.build_report_path(out_dir, name)
         write_text_atomic(report_path, json.dumps(report, indent=1, sort_keys=True) + "\n")

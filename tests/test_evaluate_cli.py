@@ -13,8 +13,10 @@ import numpy as np
 import pytest
 
 import somgen
+from cli_helpers import run_cli
 from somgen import SOM, MapGrid, VariantInfo, load_preset, read_som, write_som
 from somgen.cli import main
+from somgen.errors import SomgenError
 from somgen.evaluate.run import evaluate
 from somgen.evaluate.truth import floor_truth, outdated_obstacles, window_obstacles
 
@@ -151,10 +153,10 @@ def test_cli_writes_the_four_outputs_with_expected_numbers(dataset, tmp_path, ca
     assert run["pooled"]["acc"] == pytest.approx((10 + 0 + 9 + 8) / 49, abs=1e-6)
 
     table = (out / "table.md").read_text().splitlines()
-    assert table[2] == "| Run | Seen [%] | Acc. | IoU+ | IoU- | IoU | mAcc. | mIoU+ | mIoU- | mIoU |"
+    assert table[2] == "| Run | Seen [%] (navigable) | Seen [%] (explorable) | Acc. | IoU+ | IoU- | IoU | mAcc. | mIoU+ | mIoU- | mIoU |"
     acc = 100 * np.mean([1, 0, 9 / 13, 0.8])
     macc = 100 * np.mean([1, 0, 9 / 13, 1])
-    assert table[4] == f"| agent | 62.5 | {acc:.1f} | 75.0 | 37.5 | {acc:.1f} | {macc:.1f} | 75.0 | 50.0 | {macc:.1f} |"
+    assert table[4] == f"| agent (Seen self-reported) | 62.5 | 62.5 | {acc:.1f} | 75.0 | 37.5 | {acc:.1f} | {macc:.1f} | 75.0 | 50.0 | {macc:.1f} |"
 
     curves = _read_csv(out / "curves.csv")
     assert [int(c["step"]) for c in curves] == [10, 15, 20]
@@ -169,7 +171,7 @@ def test_several_runs_in_one_table(dataset, tmp_path):
     assert summary["runs"]["oracle"]["mean"]["acc"] == pytest.approx(1.0)
     assert summary["runs"]["oracle"]["mean"]["seen"] == pytest.approx(1.0)
     table = (tmp_path / "table.md").read_text().splitlines()
-    assert table[4].startswith("| agent | 62.5 |") and table[5].startswith("| oracle | **100.0** | **100.0** |")
+    assert table[4].startswith("| agent (Seen self-reported) | 62.5 |") and table[5].startswith("| oracle (Seen self-reported) | **100.0** | **100.0** | **100.0** |")
     assert summary["curves"] == ["agent"]  # the oracle run has no snapshots
     runs = {r["run"] for r in _read_csv(tmp_path / "per_episode.csv")}
     assert runs == {"agent", "oracle"}
@@ -293,13 +295,29 @@ def test_outdated_map_from_diff_equals_full_read(dataset, tmp_path):
     for i in (0, 1):
         full = read_som(folder / f"variant_{i:02d}.h5").obstacles()[floor.window]
         np.testing.assert_array_equal(outdated_obstacles(str(folder / f"variant_{i:02d}.h5"), str(folder / "som.h5"), floor), full)
-    # a variant whose diff disagrees with the SOM (a different original) is read in full
+    # a variant whose stored diff disagrees with its data (stale) is refused, naming the file
     v = read_som(folder / "variant_00.h5")
-    v.variant.diff = np.ones_like(v.variant.diff)
+    changed = int(np.count_nonzero(v.variant.diff))
+    assert changed > 0
+    v.variant.diff = np.zeros_like(v.variant.diff)
     write_som(tmp_path / "bad.h5", v)
     shutil.copy(folder / "som.h5", tmp_path / "som.h5")
-    np.testing.assert_array_equal(outdated_obstacles(str(tmp_path / "bad.h5"), str(tmp_path / "som.h5"), floor),
-                                  v.obstacles()[floor.window])
+    with pytest.raises(SomgenError, match=rf"bad.h5: its stored diff disagrees .* in {changed} cells \(stale diff\)"):
+        outdated_obstacles(str(tmp_path / "bad.h5"), str(tmp_path / "som.h5"), floor)
+
+
+def test_evaluate_refuses_a_stale_diff_in_one_line(dataset, tmp_path, capsys):
+    root, ep_file, agent, oracle = dataset
+    copy = tmp_path / "data"
+    shutil.copytree(root, copy)
+    root, ep_file, agent = copy, copy / ep_file.relative_to(root), copy / agent.relative_to(root)
+    variant = root / "soms" / "house_a" / "floor_0" / "variant_00.h5"
+    v = read_som(variant)
+    v.variant.diff = np.zeros_like(v.variant.diff)
+    write_som(variant, v)
+    code, _, err = run_cli(capsys, "--quiet", "evaluate", agent, "--episodes", ep_file, "--out", tmp_path / "e")
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code != 0 and len(lines) == 1 and str(variant) in lines[0] and "stale diff" in lines[0]
 
 
 def test_window_obstacles_threshold_matches_occupancy():

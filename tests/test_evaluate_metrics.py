@@ -44,7 +44,7 @@ def test_prediction_equal_to_truth_scores_one():
 
 def test_prediction_equal_to_outdated_map_scores_zero():
     m = change_metrics(GT, M0, M0, E)
-    assert all(m[k] == 0.0 for k in METRICS if k != "seen")
+    assert all(m[k] == 0.0 for k in METRICS if not k.startswith("seen"))
     assert m["i_plus"] == m["i_minus"] == 0
 
 
@@ -90,7 +90,7 @@ def test_m_metrics_ignore_unseen_cells():
 
 def test_no_change_episode_scores_zero_not_nan():
     m = change_metrics(M0, M0, M0, E)
-    assert all(m[k] == 0.0 for k in METRICS if k != "seen")
+    assert all(m[k] == 0.0 for k in METRICS if not k.startswith("seen"))
     m = change_metrics(M0, M0, ~M0, E, np.zeros_like(E))
     assert all(np.isfinite(m[k]) and m[k] == 0.0 for k in METRICS)
     empty = change_metrics(GT, M0, GT, np.zeros_like(E))
@@ -139,6 +139,7 @@ def reference(gt, m0, pred, e, seen):
         out[prefix + "iou"] = (ip + im) / (up + um + EPS)
     n_e = sum(1 for i in range(h) for j in range(w) if e[i][j])
     out["seen"] = sum(1 for i in range(h) for j in range(w) if e[i][j] and seen[i][j]) / n_e if n_e else 0.0
+    out["seen_explorable"] = out["seen"]  # no navigable mask given: N = E
     out["correct"] = sum(1 for i in range(h) for j in range(w) if e[i][j] and (pred[i][j] > 0.5) == (gt[i][j] > 0.5))
     return out
 

@@ -17,6 +17,7 @@ from typing import Iterator
 from tqdm import tqdm
 
 from ..errors import SomgenError
+from ..hashing import file_digest
 from ..som.io import read_attrs
 from . import floor as floor_io
 from .sample import floor_rng, sample_starts, start_mask
@@ -142,7 +143,7 @@ def _scene_task(args: tuple) -> tuple[str, int, bytes]:
         starts = sample_starts(mask, fm.grid, fm.floor_height, job.count, floor_rng(seed, scene, job.floor))
         ep = FloorEpisodes(scene, fm.scene_id or scene, job.floor, job.som.relative_to(root).as_posix(),
                            [v.relative_to(root).as_posix() for v in variants], starts.positions, starts.headings,
-                           time_budget)
+                           time_budget, file_digest(job.som), tuple(file_digest(v) for v in variants))
         texts.append(format_floor(ep, starts.rotations))
     return scene, sum(job.count for job in jobs), scene_member(texts, content, first)
 

@@ -44,6 +44,8 @@ class FloorEpisodes:
     positions: np.ndarray   # (n, 3)
     headings: np.ndarray    # (n,)
     time_budget: int
+    som_sha256: str = ""    # content hashes (somgen.hashing.file_digest); empty: not recorded
+    variant_sha256s: tuple[str, ...] = ()
 
 
 def _lit(value: str) -> str:
@@ -64,6 +66,7 @@ def format_floor(ep: FloorEpisodes, rotations: np.ndarray) -> str:
     template = ('{"episode_id":' + _lit(f"{ep.scene}_{ep.floor}_")[:-1] + '%d","scene_id":' + _lit(ep.scene_id) +
                 ',"start_position":[%.4f,%.4f,%.4f],"start_rotation":[0.0,%.7f,0.0,%.7f],"goals":[],'
                 '"info":{"floor":' + str(int(ep.floor)) + ',"variant":%d,"som_path":' + _lit(ep.som_path) +
+                (',"som_sha256":' + _lit(ep.som_sha256) if ep.som_sha256 else '') +
                 ',"manipulated_map_path":%s,"time_budget":' + str(int(ep.time_budget)) +
                 ',"scene":' + _lit(ep.scene) + ',"heading":%.6f}},')
     nv = len(ep.variant_paths)
@@ -74,7 +77,9 @@ def format_floor(ep: FloorEpisodes, rotations: np.ndarray) -> str:
     values[4::9] = rotations[:, 1].tolist()
     values[5::9] = rotations[:, 3].tolist()
     values[6::9] = (list(range(nv)) * repeat)[:n]
-    values[7::9] = ([json.dumps(p) for p in ep.variant_paths] * repeat)[:n]
+    hashes = ep.variant_sha256s or ("",) * nv
+    values[7::9] = ([json.dumps(p) + (',"manipulated_map_sha256":' + json.dumps(h) if h else "")
+                     for p, h in zip(ep.variant_paths, hashes)] * repeat)[:n]
     values[8::9] = ep.headings.tolist()
     return ((template * n) % tuple(values))[:-1]
 

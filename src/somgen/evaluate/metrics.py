@@ -16,7 +16,9 @@ both). A prediction adds one bit per cell, ``B(M_T)``, and the seen mask another
 
 Metrics (``eps = 1e-8``): ``IoU+ = I+/(U+ + eps)``, ``IoU- = I-/(U- + eps)``,
 ``IoU = (I+ + I-)/(U+ + U- + eps)``, ``Acc = (I+ + I-)/(|A_gt| + |R_gt| + eps)``,
-``Seen = |seen & E|/|E|`` (0 when E is empty); an episode without changes scores 0, not NaN.
+``Seen = |seen & N|/|N|`` over the navigable area N (the paper's "percentage of navigable area"; N is
+E where no navigable mask is known) and ``Seen_E = |seen & E|/|E|`` over the explorable space (both 0
+when empty); an episode without changes scores 0, not NaN.
 """
 from __future__ import annotations
 
@@ -29,18 +31,18 @@ from ..windows import nonzero_window
 EPS = 1e-8
 
 #: Metric names in the order of the paper's tables (fractions in [0, 1]; tables show x100).
-METRICS: tuple[str, ...] = ("seen", "acc", "iou_plus", "iou_minus", "iou", "macc", "miou_plus", "miou_minus", "miou")
+METRICS: tuple[str, ...] = ("seen", "seen_explorable", "acc", "iou_plus", "iou_minus", "iou", "macc", "miou_plus", "miou_minus", "miou")
 
 #: Labels of :data:`METRICS` as printed in the paper's tables.
 METRIC_LABELS: dict[str, str] = {
-    "seen": "Seen [%]", "acc": "Acc.", "iou_plus": "IoU+", "iou_minus": "IoU-", "iou": "IoU",
+    "seen": "Seen [%] (navigable)", "seen_explorable": "Seen [%] (explorable)", "acc": "Acc.", "iou_plus": "IoU+", "iou_minus": "IoU-", "iou": "IoU",
     "macc": "mAcc.", "miou_plus": "mIoU+", "miou_minus": "mIoU-", "miou": "mIoU",
 }
 
 #: Raw counts (cells) from which the metrics follow; ``m_*`` are restricted to seen cells.
 #: ``correct`` counts the cells of E where ``B(M_T) = B(M*)`` (the difference reward's sum).
 COUNTS: tuple[str, ...] = (
-    "explorable", "seen_cells", "correct",
+    "explorable", "seen_cells", "navigable", "seen_navigable", "correct",
     "added_gt", "removed_gt", "added_pred", "removed_pred", "i_plus", "u_plus", "i_minus", "u_minus",
     "m_added_gt", "m_removed_gt", "m_added_pred", "m_removed_pred", "m_i_plus", "m_u_plus", "m_i_minus", "m_u_minus",
 )
@@ -74,29 +76,36 @@ class ChangeTruth:
         shape: the full map shape ``(H, W)``.
         window: the (rows, cols) slices of E's bounding box; cells outside it never count.
         code4: ``4 * category`` per cell of the window, uint8 (``OUT`` outside E).
+        navigable: bool cells of the navigable area inside E in the window (None: E itself).
     """
 
     shape: tuple[int, int]
     window: tuple[slice, slice]
     code4: np.ndarray
+    navigable: np.ndarray | None = None
 
     @classmethod
-    def from_maps(cls, gt_occ: np.ndarray, m0_occ: np.ndarray, explorable: np.ndarray) -> "ChangeTruth":
-        """From M* and M0 (probabilities or bool, binarised with ``B``) and the explorable mask E (bool or > 0.5)."""
+    def from_maps(cls, gt_occ: np.ndarray, m0_occ: np.ndarray, explorable: np.ndarray,
+                  navigable: np.ndarray | None = None) -> "ChangeTruth":
+        """From M* and M0 (probabilities or bool, binarised with ``B``), the explorable mask E and
+        optionally the navigable area (bool or > 0.5; None: Seen counts over E)."""
         gt, m0, e = binary(gt_occ), binary(m0_occ), binary(explorable)
         if not gt.shape == m0.shape == e.shape or gt.ndim != 2:
             raise ValueError(f"M*, M0 and E must be (H, W) maps of one shape, got {gt.shape}, {m0.shape}, {e.shape}")
         window = explorable_window(e)
-        return cls.from_window(gt.shape, window, gt[window], m0[window], e[window])
+        nav = None if navigable is None else binary(navigable)[window]
+        return cls.from_window(gt.shape, window, gt[window], m0[window], e[window], nav)
 
     @classmethod
     def from_window(cls, shape: tuple[int, int], window: tuple[slice, slice], gt_obstacles: np.ndarray,
-                    m0_obstacles: np.ndarray, explorable: np.ndarray) -> "ChangeTruth":
-        """From ``B(M*)``, ``B(M0)`` and E cut to ``window`` (which must hold every cell of E)."""
+                    m0_obstacles: np.ndarray, explorable: np.ndarray,
+                    navigable: np.ndarray | None = None) -> "ChangeTruth":
+        """From ``B(M*)``, ``B(M0)``, E (and the navigable area) cut to ``window`` (which must hold every cell of E)."""
         gt, m0, e = (np.asarray(a, dtype=bool) for a in (gt_obstacles, m0_obstacles, explorable))
         code = (m0.view(np.uint8) << 1) | gt.view(np.uint8)  # FF 0, ADD 1, REM 2, OO 3
         code[~e] = OUT
-        return cls((int(shape[0]), int(shape[1])), window, (code << 2).astype(np.uint8))
+        nav = None if navigable is None else np.asarray(navigable, dtype=bool) & e
+        return cls((int(shape[0]), int(shape[1])), window, (code << 2).astype(np.uint8), nav)
 
     # ------------------------------------------------------------------ counting
     def _crop(self, a: np.ndarray | None, name: str) -> np.ndarray | None:
@@ -133,7 +142,16 @@ class ChangeTruth:
 
     def counts(self, pred_occ: np.ndarray, seen: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The raw counts of :data:`COUNTS` (int64 scalars, or ``(K,)`` arrays for a stack)."""
-        return counts_from_histogram(self.histogram(pred_occ, seen))
+        out = counts_from_histogram(self.histogram(pred_occ, seen))
+        if self.navigable is not None:
+            nav = self.navigable
+            out["navigable"] = np.broadcast_to(np.int64(np.count_nonzero(nav)), np.shape(out["explorable"])).copy()
+            if seen is None:
+                out["seen_navigable"] = out["navigable"].copy()
+            else:
+                s = self._crop(seen, "seen")
+                out["seen_navigable"] = np.count_nonzero(s & nav, axis=(-2, -1)).astype(np.int64)
+        return {k: out[k] for k in COUNTS}
 
     def correct_cells(self, occ: np.ndarray) -> np.ndarray:
         """Cells of E where ``B(occ) = B(M*)``: ``sum 1[M = M*]`` of the paper's difference reward."""
@@ -158,6 +176,7 @@ def counts_from_histogram(h: np.ndarray) -> dict[str, np.ndarray]:
            + h[..., OO, 1, :].sum(-1)}
     out.update(block(h.sum(axis=-1), ""))
     out.update(block(h[..., 1], "m_"))
+    out["navigable"], out["seen_navigable"] = out["explorable"], out["seen_cells"]  # N = E unless known
     return {k: out[k] for k in COUNTS}
 
 
@@ -166,8 +185,10 @@ def metrics_from_counts(counts: dict) -> dict[str, np.ndarray]:
 
     Summed counts give *pooled* metrics; the paper's tables average per-episode metrics instead.
     """
-    c = {k: np.asarray(counts[k], dtype=np.float64) for k in COUNTS if k != "correct"}
-    out = {"seen": c["seen_cells"] / np.maximum(c["explorable"], 1.0)}
+    c = {k: np.asarray(counts[k], dtype=np.float64) for k in COUNTS if k != "correct" and k in counts}
+    nav = c.get("navigable", c["explorable"])
+    out = {"seen": c.get("seen_navigable", c["seen_cells"]) / np.maximum(nav, 1.0),
+           "seen_explorable": c["seen_cells"] / np.maximum(c["explorable"], 1.0)}
     for prefix, name in (("", ""), ("m_", "m")):
         ip, im, up, um = (c[f"{prefix}{k}"] for k in ("i_plus", "i_minus", "u_plus", "u_minus"))
         changed = c[f"{prefix}added_gt"] + c[f"{prefix}removed_gt"]

@@ -21,7 +21,8 @@ import numpy as np
 from ..atomic import atomic_path, write_text_atomic
 from .metrics import COUNTS, METRIC_LABELS, METRICS, metrics_from_counts
 
-EPISODE_FIELDS: tuple[str, ...] = ("run", "episode_id", "scene_id", "floor", "variant", "missing", "snapshots")
+EPISODE_FIELDS: tuple[str, ...] = ("run", "episode_id", "scene_id", "floor", "variant", "missing", "snapshots",
+                                   "seen_source")
 OUTPUTS = ("per_episode.csv", "summary.json", "table.md")
 CURVE_OUTPUTS = ("curves.csv", "curves.png")
 
@@ -54,6 +55,7 @@ def run_summary(rows: list[dict]) -> dict:
         "episodes": n,
         "missing": sum(bool(r["missing"]) for r in rows),
         "with_snapshots": sum(int(r["snapshots"]) > 0 for r in rows),
+        "seen_self_reported": sum(r.get("seen_source") == "self-reported" for r in rows),
         "episodes_with_changes": sum(c > 0 for c in changes),
         "changed_cells": int(sum(changes)),
         "added_cells": totals["added_gt"],

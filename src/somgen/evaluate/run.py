@@ -3,6 +3,11 @@
 For every episode, M* and E come from ``info.som_path`` and M0 from ``info.manipulated_map_path`` (both
 relative to the data root); the prediction is ``PRED_DIR/<episode_id>.npz`` (other files and folders in
 PRED_DIR are ignored). Episodes are processed grouped by floor, so each SOM is read once per worker.
+
+Seen comes from the agent's true path when the run folder holds its trajectory and sensor model
+(:mod:`.visibility`); rows scored with the agent's own mask are marked ``self-reported``. Episodes that
+recorded their maps' content hashes (``info.som_sha256``, ``info.manipulated_map_sha256``) are refused
+when a map no longer has them.
 """
 from __future__ import annotations
 
@@ -20,10 +25,12 @@ from tqdm import tqdm
 from ..atomic import write_text_atomic
 from ..episodes.io import read_episodes, resolve_data_root
 from ..errors import SomgenError
+from ..hashing import cached_digest
 from . import report
 from .metrics import COUNTS, METRICS, ChangeTruth, metrics_from_counts
 from .predictions import Prediction, empty_prediction, prediction_path, read_prediction
-from .truth import episode_truth
+from .truth import episode_truth, floor_truth
+from .visibility import SELF_REPORTED, TRUE_PATH, path_visibility, read_true_path, sensor_model
 
 log = logging.getLogger("somgen")
 
@@ -39,6 +46,8 @@ class EpisodeRef:
     variant: object
     som_path: str
     variant_path: str
+    som_sha256: str = ""
+    variant_sha256: str = ""
 
 
 def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list[EpisodeRef]:
@@ -55,8 +64,20 @@ def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list
                               "give every episode a unique episode_id")
         seen_ids.add(eid)
         refs.append(EpisodeRef(i, eid, str(ep.get("scene_id", "")), info.get("floor"), info.get("variant"),
-                               str(root / info["som_path"]), str(root / info["manipulated_map_path"])))
+                               str(root / info["som_path"]), str(root / info["manipulated_map_path"]),
+                               str(info.get("som_sha256") or ""), str(info.get("manipulated_map_sha256") or "")))
     return refs
+
+
+def check_hashes(episodes_file: Path, refs: list[EpisodeRef]) -> None:
+    """Refuse an episode whose SOM or outdated map changed since the episode file recorded its hash."""
+    for ref in refs:
+        for path, recorded, key in ((ref.som_path, ref.som_sha256, "som_sha256"),
+                                    (ref.variant_path, ref.variant_sha256, "manipulated_map_sha256")):
+            if recorded and Path(path).is_file() and cached_digest(path) != recorded:
+                raise SomgenError(path, f"its content differs from what episode {ref.episode_id} of {episodes_file} "
+                                  f"recorded (info.{key})", "regenerate the episodes with 'somgen episodes' "
+                                  "(and re-run the agents), or restore the map they were made from")
 
 
 def _tasks(refs: list[EpisodeRef], jobs: int) -> list[list[EpisodeRef]]:
@@ -85,20 +106,44 @@ def score_prediction(truth: ChangeTruth, pred: Prediction) -> tuple[dict, tuple[
     return row, curve
 
 
-def _score_task(task: list[EpisodeRef], runs: list[tuple[str, str]], data_root: str, allow_missing: bool) -> list:
+def true_path_seen(ref: EpisodeRef, pred: Prediction, pred_dir: str, model: dict | None) -> str:
+    """Replace the prediction's seen masks by what was visible from the true path, if the run has one.
+
+    Returns the row's ``seen_source``: :data:`TRUE_PATH` or :data:`SELF_REPORTED`.
+    """
+    poses = None if model is None or pred.missing else \
+        read_true_path(Path(pred_dir) / "trajectories" / f"{ref.episode_id}.npz", ref.episode_id)
+    if poses is None:
+        return SELF_REPORTED
+    floor = floor_truth(ref.som_path)
+    seen_w, steps_w = path_visibility(floor, poses, model, pred.steps)
+    seen = np.zeros(floor.shape, dtype=bool)
+    seen[floor.window] = seen_w
+    pred.seen = seen
+    if steps_w is not None:
+        stack = np.zeros((len(steps_w), *floor.shape), dtype=bool)
+        stack[(slice(None), *floor.window)] = steps_w
+        pred.seen_steps = stack
+    return TRUE_PATH
+
+
+def _score_task(task: list[EpisodeRef], runs: list[tuple[str, str, dict | None]], data_root: str,
+                allow_missing: bool) -> list:
     """Score every run's prediction of every episode in ``task`` (runs in a worker process)."""
     out = []
     for ref in task:
         truth = episode_truth(ref.som_path, ref.variant_path, data_root)
-        for name, pred_dir in runs:
+        for name, pred_dir, model in runs:
             path = prediction_path(pred_dir, ref.episode_id)
             if allow_missing and not path.is_file():
                 pred = empty_prediction(truth.shape)
             else:
                 pred = read_prediction(path, truth.shape, ref.episode_id)
+            source = true_path_seen(ref, pred, pred_dir, model)
             row, curve = score_prediction(truth, pred)
             row.update(run=name, episode_id=ref.episode_id, scene_id=ref.scene_id, floor=ref.floor,
-                       variant=ref.variant, missing=pred.missing, snapshots=0 if curve is None else len(curve[0]))
+                       variant=ref.variant, missing=pred.missing, snapshots=0 if curve is None else len(curve[0]),
+                       seen_source=source)
             out.append((ref.index, row, curve))
     return out
 
@@ -151,7 +196,9 @@ def _fingerprint(episodes_file: Path, root: Path, refs: list[EpisodeRef], runs: 
         "version": __version__, "allow_missing": allow_missing, "root": str(root.resolve()),
         "episodes": [_stat(episodes_file)] + ([_stat(p) for p in sorted(content.glob("*.json.gz"))] if content.is_dir() else []),
         "maps": [_stat(p) for p in sorted({r.som_path for r in refs} | {r.variant_path for r in refs})],
-        "runs": [[name, str(Path(d).resolve()), [_stat(prediction_path(d, r.episode_id)) for r in refs]] for name, d in runs],
+        "runs": [[name, str(Path(d).resolve()), _stat(Path(d) / "run.json"),
+                  [_stat(prediction_path(d, r.episode_id)) for r in refs],
+                  [_stat(Path(d) / "trajectories" / f"{r.episode_id}.npz") for r in refs]] for name, d in runs],
     }
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
 
@@ -193,7 +240,9 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
     root = resolve_data_root(episodes_file, eps, data_root)
     refs = _episode_refs(episodes_file, eps, root)
     named = _runs(predictions, runs)
+    check_hashes(episodes_file, refs)
     missing = _check_missing(refs, named, allow_missing)
+    scored = [(name, d, sensor_model(d)) for name, d in named]
     fingerprint = _fingerprint(episodes_file, root, refs, named, allow_missing)
     if not overwrite:
         done = _up_to_date(out_dir, fingerprint)
@@ -209,11 +258,11 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
     with tqdm(total=len(refs), desc="evaluate", unit="episode", disable=not progress) as bar:
         if jobs <= 1 or len(tasks) <= 1:
             for task in tasks:
-                results.extend(_score_task(task, named, str(root), allow_missing))
+                results.extend(_score_task(task, scored, str(root), allow_missing))
                 bar.update(len(task))
         else:
             with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
-                futures = {pool.submit(_score_task, t, named, str(root), allow_missing): t for t in tasks}
+                futures = {pool.submit(_score_task, t, scored, str(root), allow_missing): t for t in tasks}
                 try:
                     for fut in cf.as_completed(futures):
                         results.extend(fut.result())
@@ -240,10 +289,14 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
         "fingerprint": fingerprint,
     }
     caption = (f"Spot the Difference on {episodes_file.name}: {len(refs)} episode{'s' * (len(refs) != 1)}, "
-               "metrics x100 averaged over episodes.")
+               "metrics x100 averaged over episodes. Seen (navigable) is the share of the navigable area seen "
+               "(the paper's Seen), Seen (explorable) the share of the explorable space; both are replayed from "
+               "the agent's true path unless the run is marked self-reported (no trajectory: its own mask).")
+    labels = {n: n + (" (Seen self-reported)" if any(r["seen_source"] == SELF_REPORTED for r in per_run_rows[n]) else "")
+              for n in summary["runs"]}
     out_dir.mkdir(parents=True, exist_ok=True)
     report.write_per_episode(out_dir / "per_episode.csv", rows)
-    write_text_atomic(out_dir / "table.md", report.format_table({n: s["mean"] for n, s in summary["runs"].items()}, caption))
+    write_text_atomic(out_dir / "table.md", report.format_table({labels[n]: s["mean"] for n, s in summary["runs"].items()}, caption))
     if curve_data:
         report.write_curves(out_dir, curve_data)
     else:

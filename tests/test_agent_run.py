@@ -14,6 +14,7 @@ from cli_helpers import run_cli
 from somgen import SomgenError, read_som, write_som
 from somgen.agent.gridworld import outdated_variant, rooms_som
 from somgen.agent.run import run_agent
+from somgen.evaluate.predictions import read_prediction
 from somgen.render.trajectory import END, START, TRUE_PATH, render_trajectory
 
 
@@ -50,10 +51,13 @@ def test_outputs_in_the_evaluate_format(data, tmp_path):
     gt = read_som(data / "h/floor_0/som.h5")
     for eid in ("0", "1", "2"):
         p = load(out / f"{eid}.npz")
-        assert p["occupancy"].shape == gt.shape and p["occupancy"].dtype == np.float32
+        assert p["occupancy"].shape == gt.shape and p["occupancy"].dtype == np.bool_
         assert p["seen"].dtype == np.bool_ and p["seen"].any()
         assert p["steps"].tolist() == [0, 50, 100, 120]
-        assert p["occupancy_steps"].shape == (4, *gt.shape) and p["seen_steps"].dtype == np.bool_
+        assert p["occupancy_steps_bits"].shape == (4, gt.shape[0], -(-gt.shape[1] // 8))
+        snaps = read_prediction(out / f"{eid}.npz", gt.shape, eid)
+        np.testing.assert_array_equal(snaps.seen_steps[-1], p["seen"])
+        np.testing.assert_array_equal(snaps.occupancy_steps[-1], p["occupancy"])
         t = load(out / "trajectories" / f"{eid}.npz")
         assert t["true_pose"].shape == (121, 3) and t["actions"].shape == (120,) and t["collisions"].dtype == np.bool_
         meta = json.loads(str(t["meta"]))

@@ -116,3 +116,33 @@ def test_missing_and_unreadable_files(tmp_path):
     (tmp_path / "4.npz").write_bytes(b"not a zip")
     with pytest.raises(SomgenError, match="episode 4: not a readable .npz"):
         read_prediction(tmp_path / "4.npz", SHAPE, "4")
+
+
+def test_bit_packed_maps_and_snapshots_read_like_bool(tmp_path, occ):
+    from somgen.evaluate.predictions import pack_prediction
+
+    rng = np.random.default_rng(3)
+    seen_s = rng.random((3, *SHAPE)) < 0.5  # W = 7: one padding bit per packed row
+    occ_s = rng.random((3, *SHAPE)) < 0.5
+    arrays = pack_prediction({"occupancy": occ, "seen": seen_s[-1], "steps": np.array([0, 50, 60]),
+                              "occupancy_steps": occ_s, "seen_steps": seen_s})
+    assert arrays["occupancy"].dtype == bool and arrays["seen_steps_bits"].shape == (3, 5, 1)
+    np.savez_compressed(tmp_path / "a.npz", **arrays)
+    np.savez(tmp_path / "b.npz", occupancy_bits=np.packbits(occ > 0.5, axis=-1) | 1,  # padding bits set: ignored
+             seen_bits=np.packbits(seen_s[0], axis=-1))
+    p = read_prediction(tmp_path / "a.npz", SHAPE, "a")
+    np.testing.assert_array_equal(p.occupancy, occ > 0.5)
+    np.testing.assert_array_equal(p.occupancy_steps, occ_s)
+    np.testing.assert_array_equal(p.seen_steps, seen_s)
+    q = read_prediction(tmp_path / "b.npz", SHAPE, "b")
+    np.testing.assert_array_equal(q.occupancy, occ > 0.5)
+    np.testing.assert_array_equal(q.seen, seen_s[0])
+
+
+def test_bad_packed_and_uint8_maps_are_refused(tmp_path, occ):
+    np.savez(tmp_path / "a.npz", occupancy_bits=np.zeros((5, 2), np.uint8), seen=np.ones(SHAPE, bool))
+    with pytest.raises(SomgenError, match=r"'occupancy_bits' is uint8 \(5, 2\), expected uint8 \(\.\.\., 5, 1\)"):
+        read_prediction(tmp_path / "a.npz", SHAPE, "a")
+    np.savez(tmp_path / "b.npz", occupancy=np.full(SHAPE, 255, np.uint8), seen=np.ones(SHAPE, bool))
+    with pytest.raises(SomgenError, match=r"'occupancy' has values in \[255, 255\], outside \[0, 1\]"):
+        read_prediction(tmp_path / "b.npz", SHAPE, "b")

@@ -3,8 +3,9 @@
 For each episode the real environment is the ground-truth SOM (``info.som_path``) and the agent's
 starting map is the outdated variant (``info.manipulated_map_path``). Outputs, on the episode's SOM grid:
 
-- ``OUT/<episode_id>.npz``: ``occupancy`` (H, W) float32, ``seen`` (H, W) bool, ``steps`` (K,),
-  ``occupancy_steps`` and ``seen_steps`` (K, H, W) bool: snapshots every 50 steps, step 0 included;
+- ``OUT/<episode_id>.npz``: ``occupancy`` (H, W) bool (``B`` of the agent's map), ``seen`` (H, W) bool,
+  ``steps`` (K,), ``occupancy_steps_bits`` and ``seen_steps_bits``: the (K, H, W) bool snapshots every 50
+  steps (step 0 included), bit-packed along rows (:func:`somgen.evaluate.predictions.pack_prediction`);
 - ``OUT/trajectories/<episode_id>.npz``: ``true_pose`` and ``estimated_pose`` (T + 1, 3) as
   ``(x, z, heading)``, ``actions`` (T,) int8 (0 forward, 1 left, 2 right), ``collisions`` (T,) bool, ``meta``
   (JSON text);
@@ -32,6 +33,7 @@ from tqdm import tqdm
 
 from ..atomic import atomic_path, write_text_atomic
 from ..errors import SomgenError
+from ..evaluate.predictions import pack_prediction
 from ..grid import MapGrid
 from ..som.io import grid_from_attrs, read_attrs, read_som
 from .mapper import Mapper, expand_snapshots
@@ -214,7 +216,7 @@ def _run_one(task: dict) -> str:
             "som_path": ep["info"]["som_path"], "manipulated_map_path": ep["info"]["manipulated_map_path"]}
     trajectory["meta"] = np.array(json.dumps(meta, sort_keys=True))
     _save_npz(out / "trajectories" / f"{ep['episode_id']}.npz", trajectory)
-    _save_npz(out / f"{ep['episode_id']}.npz", prediction)
+    _save_npz(out / f"{ep['episode_id']}.npz", pack_prediction(prediction))
     return ep["episode_id"]
 
 

@@ -10,6 +10,12 @@ Accepted keys, all on the episode's SOM grid ``(H, W)``:
   ``occupancy_steps`` ``(K, H, W)`` and ``seen_steps`` ``(K, H, W)`` (all three or none), or with the
   OccAnt-style ``map_steps`` ``(K, H, W, 2)`` or ``(K, 2, H, W)``.
 
+Any of ``occupancy``, ``seen``, ``occupancy_steps`` and ``seen_steps`` may instead come bit-packed as
+``<key>_bits``: ``np.packbits(B(a), axis=-1)``, uint8 of shape ``(..., H, ceil(W / 8))`` (big bit order,
+padding bits ignored), 1/8 of a bool map and 1/32 of a float32 one to decompress. Bool and uint8 (0/1)
+maps are read without a range scan. The bundled agents write ``occupancy``/``seen`` as bool and the
+snapshots bit-packed (:func:`pack_prediction`).
+
 Everything is binarised on reading (``B(p) = p > 0.5``); a bad file raises :class:`SomgenError` naming
 the episode and the file. Compressed (``np.savez_compressed``) and plain ``.npz`` both work.
 """
@@ -25,6 +31,22 @@ import numpy as np
 from ..errors import SomgenError
 
 _TODO = "write it as np.savez(path, occupancy=(H, W) in [0, 1], seen=(H, W) bool) on the episode's SOM grid"
+#: Keys that may be stored bit-packed as ``<key>_bits``.
+PACKABLE = ("occupancy", "seen", "occupancy_steps", "seen_steps")
+BITS = "_bits"
+
+
+def pack_prediction(arrays: dict) -> dict:
+    """The arrays of a prediction as the agents write them: final maps bool, snapshot stacks bit-packed."""
+    out = {}
+    for key, a in arrays.items():
+        if key in ("occupancy_steps", "seen_steps"):
+            out[key + BITS] = np.packbits(np.asarray(a) > 0.5, axis=-1)
+        elif key in ("occupancy", "seen"):
+            out[key] = np.asarray(a) > 0.5
+        else:
+            out[key] = a
+    return out
 
 
 @dataclass
@@ -76,6 +98,10 @@ class _Checker:
             raise self.fail(f"'{key}' has shape {a.shape}, expected {shape} (the episode's SOM grid is {self.shape})")
         if a.dtype == np.bool_:
             return a
+        if a.dtype == np.uint8:  # 0/1 bytes: a bool view after one bound check, no float comparison
+            if a.size and a.max() > 1:
+                raise self.fail(f"'{key}' has values in [{a.min()}, {a.max()}], outside [0, 1]")
+            return a.view(np.bool_)
         if a.dtype.kind not in "iuf":
             raise self.fail(f"'{key}' has dtype {a.dtype}, expected bool or numbers in [0, 1]")
         if a.size:
@@ -85,6 +111,14 @@ class _Checker:
             if lo < 0 or hi > 1:
                 raise self.fail(f"'{key}' has values in [{lo:g}, {hi:g}], outside [0, 1]")
         return a > 0.5
+
+    def unpack(self, a: np.ndarray, key: str) -> np.ndarray:
+        """A bit-packed ``(..., H, ceil(W / 8))`` uint8 array as bool ``(..., H, W)``."""
+        h, w = self.shape
+        if a.dtype != np.uint8 or a.ndim < 2 or a.shape[-2:] != (h, -(-w // 8)):
+            raise self.fail(f"'{key}' is {a.dtype} {a.shape}, expected uint8 (..., {h}, {-(-w // 8)}) "
+                            "from np.packbits(mask, axis=-1)")
+        return np.unpackbits(a, axis=-1, count=w).view(np.bool_)
 
     def two_channel(self, m: np.ndarray, key: str, lead: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """An OccAnt map ``lead + (H, W, 2)`` or ``lead + (2, H, W)`` as binarised (occupied, explored)."""
@@ -110,6 +144,10 @@ def read_prediction(path: str | os.PathLike, shape: tuple[int, int], episode_id:
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise chk.fail(f"not a readable .npz file ({exc.__class__.__name__})") from None
     h, w = chk.shape
+    for key in PACKABLE:
+        packed = arrays.pop(key + BITS, None)
+        if packed is not None:
+            arrays.setdefault(key, chk.unpack(packed, key + BITS))
     if "occupancy" in arrays:
         occ = chk.binary(arrays["occupancy"], "occupancy", (h, w))
         if "seen" not in arrays:

@@ -8,7 +8,11 @@ Prints one JSON object:
   a prediction .npz (float32 compressed / plain, bool compressed);
 - ``full``: a real run of :func:`somgen.evaluate` over N episodes (default 610, like MP3D test) on
   26 floors x 10 variants x 610 prediction files (hard links of one written set, so the disk holds a
-  single copy), with ``jobs`` workers: wall seconds, seconds per episode and peak memory.
+  single copy), with ``jobs`` workers: wall seconds, seconds per episode and peak memory, for
+  predictions written as the agents now write them (bool maps, :func:`pack_prediction`, deflate level 1)
+  and, as the baseline of the same run (``full_before``), as float32 ``np.savez_compressed`` files (the
+  agents' earlier format); ``full_speedup`` is their ratio and ``target_6s_met`` says whether the
+  packed run took under 6 s.
 
 Usage: ``python benchmarks/bench_evaluate.py [--episodes N] [--jobs J] [--keep DIR]``.
 """
@@ -30,7 +34,8 @@ import numpy as np
 
 from somgen import SOM, MapGrid, VariantInfo, load_preset, read_som, write_som
 from somgen.evaluate.metrics import EPS, ChangeTruth
-from somgen.evaluate.predictions import read_prediction
+from somgen.agent.run import _save_npz
+from somgen.evaluate.predictions import pack_prediction, read_prediction
 from somgen.evaluate.truth import floor_truth, outdated_obstacles
 from somgen.som.io import read_variant_diff
 
@@ -88,6 +93,7 @@ def baseline_metrics(gt, m0, pred, e, seen) -> dict:
 
 
 def full_run(work: Path, som_file: Path, variant_file: Path, pred_file: Path, episodes: int, jobs: int) -> dict:
+    work.mkdir(parents=True, exist_ok=True)
     """Lay out 26 floors x 10 variants x ``episodes`` predictions as hard links, then evaluate."""
     from somgen.evaluate.run import evaluate
 
@@ -172,11 +178,12 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--keep", type=Path, help="work folder to keep (default: a temporary one)")
     ap.add_argument("--full-run-in", type=Path, help=argparse.SUPPRESS)  # internal: the full run, in a fresh process
+    ap.add_argument("--pred", default="pred_agent.npz", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.full_run_in:
         data = args.full_run_in / "data"
-        print(json.dumps(full_run(args.full_run_in / "full", data / "som.h5", data / "variant_00.h5", data / "pred.npz",
-                                  args.episodes, args.jobs)))
+        print(json.dumps(full_run(args.full_run_in / f"full_{args.pred[:-4]}", data / "som.h5", data / "variant_00.h5",
+                                  data / args.pred, args.episodes, args.jobs)))
         return
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
@@ -198,6 +205,9 @@ def main() -> None:
         np.savez_compressed(pred_file, occupancy=occ, seen=seen)
         np.savez(data / "pred_plain.npz", occupancy=occ, seen=seen)
         np.savez_compressed(data / "pred_bool.npz", occupancy=occ > 0.5, seen=seen)
+        _save_npz(data / "pred_agent.npz", pack_prediction({"occupancy": occ, "seen": seen}))
+        np.savez_compressed(data / "pred_bits.npz", occupancy_bits=np.packbits(occ > 0.5, axis=-1),
+                            seen_bits=np.packbits(seen, axis=-1))
 
         truth = ChangeTruth.from_maps(gt, m0, e)
         pred_b = occ > 0.5
@@ -225,16 +235,22 @@ def main() -> None:
             "read_pred_f32_compressed_s": round(_timeit(lambda: read_prediction(pred_file, (N, N), "0")), 4),
             "read_pred_f32_plain_s": round(_timeit(lambda: read_prediction(data / "pred_plain.npz", (N, N), "0")), 4),
             "read_pred_bool_compressed_s": round(_timeit(lambda: read_prediction(data / "pred_bool.npz", (N, N), "0")), 4),
-            "pred_file_mb": {k: round(os.path.getsize(data / k) / 1e6, 2) for k in ("pred.npz", "pred_plain.npz", "pred_bool.npz")},
+            "read_pred_agent_format_s": round(_timeit(lambda: read_prediction(data / "pred_agent.npz", (N, N), "0")), 4),
+            "read_pred_bits_compressed_s": round(_timeit(lambda: read_prediction(data / "pred_bits.npz", (N, N), "0")), 4),
+            "pred_file_mb": {k: round(os.path.getsize(data / k) / 1e6, 2)
+                             for k in ("pred.npz", "pred_plain.npz", "pred_bool.npz", "pred_agent.npz", "pred_bits.npz")},
         }
         figures["episode_with_reading_warm_s"] = round(
             figures["read_pred_f32_compressed_s"] + figures["metrics_s"], 4)
         del som, variant, gt, e, m0, occ, seen, truth, pred_b, snaps, seen_snaps
-        if args.episodes > 0:  # in a fresh process, so that its memory is the evaluation's alone
-            (work / "full").mkdir()
-            res = subprocess.run([sys.executable, __file__, "--full-run-in", str(work), "--episodes", str(args.episodes),
-                                  "--jobs", str(args.jobs)], check=True, capture_output=True, text=True)
-            figures["full"] = json.loads(res.stdout)
+        if args.episodes > 0:  # in a fresh process each, so that its memory is the evaluation's alone
+            for key, pred in (("full_before", "pred.npz"), ("full", "pred_agent.npz")):
+                res = subprocess.run([sys.executable, __file__, "--full-run-in", str(work), "--episodes", str(args.episodes),
+                                      "--jobs", str(args.jobs), "--pred", pred], check=True, capture_output=True, text=True)
+                figures[key] = json.loads(res.stdout)
+            figures["full_speedup"] = round(figures["full_before"]["wall_s"] / figures["full"]["wall_s"], 2)
+            figures["target_6s_met"] = bool(figures["full"]["wall_s"] < 6.0)
+            figures["load_1min"] = os.getloadavg()[0]
         print(json.dumps(figures, indent=1))
     sys.stdout.flush()
 

@@ -36,6 +36,8 @@ from ..errors import SomgenError
 from ..evaluate.predictions import pack_prediction
 from ..grid import MapGrid
 from ..som.io import grid_from_attrs, read_attrs, read_som
+from .correction import CORRECTIONS, ScanMatcher, range_points
+from .depth import DepthSensor
 from .mapper import Mapper, expand_snapshots
 from .planner import aligned_roi
 from .policies import POLICIES, PRIOR_WEIGHTS, AgentState, GoalPolicy, make_policy
@@ -132,20 +134,50 @@ def _snap_start(sim: Simulator, grid: MapGrid, x: float, z: float) -> tuple[floa
     return float(sx), float(sz)
 
 
+class RangeObserver:
+    """The 2-D range sensor (:mod:`.sensor`) on the ground truth's codes, with the depth sensor's interface."""
+
+    def __init__(self, world: World, sensor_range: float) -> None:
+        self.sensor, self.codes, self.grid = RangeSensor(world.grid.resolution, sensor_range), world.codes, world.grid
+
+    def observe(self, pose: Pose):
+        return self.sensor.cast(self.codes, self.grid, pose)
+
+    def project(self, scan, grid: MapGrid, pose: Pose):
+        free, occ = self.sensor.project(scan, grid, pose)
+        return free, occ, self.sensor.footprint(grid, pose)
+
+    def points(self, scan, pose: Pose) -> np.ndarray:
+        return range_points(self.sensor, scan, pose)
+
+    def footprint(self, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
+        return self.sensor.footprint(grid, pose)
+
+
 def run_episode(world: World, start: Pose, policy: str, pose: str = "oracle", steps: int = DEFAULT_BUDGET,
                 seed: int | np.random.SeedSequence = 0, sensor_range: float = 2.5,
-                snapshot_every: int = SNAPSHOT_EVERY, noise: ActuationNoise | None = None) -> tuple[dict, dict]:
+                snapshot_every: int = SNAPSHOT_EVERY, noise: ActuationNoise | None = None,
+                depth: DepthSensor | None = None, correction: str = "icp") -> tuple[dict, dict]:
     """Run one episode; returns ``(prediction arrays, trajectory arrays)`` (see the module docstring).
 
-    ``seed`` (an int or a SeedSequence) gives two independent streams: the policy's and the actuation noise's.
+    ``seed`` (an int or a SeedSequence) gives three independent streams: the policy's, the actuation
+    noise's and the depth noise's. ``depth``: observe with this depth camera instead of the range sensor
+    (its ``map_range`` then plays the part of ``sensor_range``). ``correction``: ``icp`` aligns each
+    observation with the map under noisy pose (:mod:`.correction`), ``none`` keeps dead reckoning.
     """
+    if correction not in CORRECTIONS:
+        raise SomgenError(None, f"unknown pose correction {correction!r}", f"use one of {', '.join(CORRECTIONS)}")
     seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
     policy_rng, noise_rng = (np.random.default_rng(s) for s in seq.spawn(2))
     grid = world.grid
     sim = Simulator(world.obstacles, world.explorable, grid, navigable=world.navigable)
     sx, sz = _snap_start(sim, grid, start.x, start.z)
     start = Pose(sx, sz, start.heading)
-    sensor = RangeSensor(grid.resolution, sensor_range)
+    if depth is not None:
+        depth.rng = np.random.default_rng(seq.spawn(1)[0])
+        sensor_range = depth.settings.map_range
+    sensor = depth if depth is not None else RangeObserver(world, sensor_range)
+    matcher = ScanMatcher() if pose == "noisy" and correction == "icp" else None
     loc = Localiser(sim, start, pose, noise_rng, noise)
     mapper = Mapper(world.initial)
     factor = GoalPolicy.factor  # the planner's coarse cell: the ROI must be a multiple of it
@@ -165,8 +197,12 @@ def run_episode(world: World, start: Pose, policy: str, pose: str = "oracle", st
     snapshots = []
     collided = False
     for t in range(steps + 1):
-        scan = sensor.cast(world.codes, grid, loc.true)
-        mapper.update(*sensor.project(scan, grid, loc.estimate), box=sensor.footprint(grid, loc.estimate))
+        obs = sensor.observe(loc.true)
+        if matcher is not None and t > 0:
+            box = _clip_box(sensor.footprint(grid, loc.estimate), grid.shape)
+            loc.estimate = matcher.correct(loc.estimate, sensor.points(obs, loc.estimate), world.initial, grid, box)
+        free, occ, box = sensor.project(obs, grid, loc.estimate)
+        mapper.update(free, occ, box=box)
         true_pose[t] = loc.true.as_tuple()
         est_pose[t] = loc.estimate.as_tuple()
         if t % snapshot_every == 0 or t == steps:
@@ -181,6 +217,11 @@ def run_episode(world: World, start: Pose, policy: str, pose: str = "oracle", st
                   "occupancy_steps": occ_steps, "seen_steps": seen_steps}
     trajectory = {"true_pose": true_pose, "estimated_pose": est_pose, "actions": actions, "collisions": collisions}
     return prediction, trajectory
+
+
+def _clip_box(box: tuple[int, int, int, int], shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    r0, r1, c0, c1 = box
+    return max(r0, 0), min(r1, shape[0]), max(c0, 0), min(c1, shape[1])
 
 
 def episode_seed(seed: int, episode_id: str) -> np.random.SeedSequence:

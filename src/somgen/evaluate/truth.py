@@ -7,7 +7,7 @@ Only the bounding box of E (the *window*) is kept: no cell outside E ever counts
 
 ``B(M0)`` is read from the variant's own data inside the window (HDF5 reads only the chunks there).
 When the variant's ``original`` is the episode's SOM, its stored ``diff = B(M*) - B(M0)`` (DESIGN.md)
-must equal what the two maps give, in the window and outside it (all zero there); a variant whose diff
+must equal what the two maps give in the window (the only cells that count); a variant whose diff
 disagrees (a stale or hand-edited file) is refused with one line naming it, rather than scored.
 
 The floor also keeps what the evaluator needs to replay visibility from an agent's true path
@@ -101,8 +101,7 @@ def outdated_obstacles(variant_path: str, som_path: str, floor: FloorTruth, data
     if original and any(_same_file(base / original, Path(som_path)) for base in bases):
         inside = diff[floor.window]
         expected = floor.obstacles.view(np.int8) - m0.view(np.int8)
-        wrong = int(np.count_nonzero(inside != expected))
-        wrong += int(np.count_nonzero(diff)) - int(np.count_nonzero(inside))  # outside E nothing can differ
+        wrong = int(np.count_nonzero(inside != expected))  # outside the window no cell ever counts
         if wrong:
             raise SomgenError(variant_path, f"its stored diff disagrees with B(original) - B(variant) in {wrong} cells "
                               "(stale diff)", "regenerate this variant with 'somgen manipulate'")

@@ -1,0 +1,212 @@
+"""An egocentric depth camera in the scene's mesh, and the mapper's projection of its images.
+
+``somgen agent --sensor depth`` renders, at every step, the paper's observation from the agent's *true*
+pose: a pinhole depth image (and, optionally, the semantic class of every pixel) ray cast in the
+scene's mesh with open3d, with build-som's camera model (:class:`somgen.capture.views.CaptureSettings`:
+HFOV 90 degrees, 1.25 m above the floor, 0-10 m, 128 x 128 by default). The agent's mapper then
+projects the image with its *estimated* pose exactly as build-som votes a capture
+(:class:`somgen.capture.vote.VoteAccumulator`, one view, the SOM's height band): a cell with a point in
+``[h_min, h_max]`` is observed, occupied if a point lies above ``h_obstacle``, free otherwise. Points
+deeper than ``map_range`` (z-depth 2.5 m, the paper's local map) are not projected. So the agent makes a real agent's
+mapping errors: floor closer than ~1.25 m is below the field of view, occluded cells stay unknown, thin
+structures may fall between pixels, objects near the band's edges come and go.
+
+Depth noise models (``--depth-noise``, applied to the rendered z-depth ``d`` before projection):
+
+- ``none``: exact depth;
+- ``gaussian``: ``d + N(0, (sigma * d)^2)``, i.e. a relative error of ``sigma`` (default 0.02);
+- ``kinect``: ``d + N(0, (sigma * d^2)^2)``, an error growing with the square of depth like a structured-
+  light sensor's (``sigma`` 0.0075 / m at 1 m, ~3 cm at 2 m); both drop no pixel (misses stay misses).
+
+The scene's mesh is found from the episode (:func:`scene_mesh_path`).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from ..capture.camera import PinholeCamera, RayBatch, view_rays
+from ..capture.vote import H_MIN, VoteAccumulator
+from ..errors import SomgenError
+from ..grid import MapGrid
+from .sim import Pose
+
+SENSORS = ("range", "depth")
+DEPTH_NOISES = ("none", "gaussian", "kinect")
+DEFAULT_SIGMA = {"none": 0.0, "gaussian": 0.02, "kinect": 0.0075}
+
+
+@dataclass(frozen=True)
+class DepthSettings:
+    """The camera, the height band of the projection and the noise model (recorded in ``run.json``)."""
+
+    width: int = 128
+    height: int = 128
+    hfov: float = 90.0
+    camera_height: float = 1.25
+    max_depth: float = 10.0
+    map_range: float = 2.5
+    h_min: float = H_MIN
+    h_max: float = 1.5
+    h_obstacle: float = 0.2
+    noise: str = "none"
+    sigma: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.noise not in DEPTH_NOISES:
+            raise SomgenError(None, f"unknown depth noise {self.noise!r}", f"use one of {', '.join(DEPTH_NOISES)}")
+        if not (self.map_range > 0 and self.max_depth > 0 and self.camera_height > 0):
+            raise SomgenError(None, "depth camera height, range and map range must be positive", "see somgen agent --help")
+        if self.sigma is None:
+            object.__setattr__(self, "sigma", DEFAULT_SIGMA[self.noise])
+        if not self.sigma >= 0:
+            raise SomgenError(None, f"depth noise sigma {self.sigma} is negative", "pass --depth-sigma 0 or more")
+
+    @property
+    def camera(self) -> PinholeCamera:
+        return PinholeCamera(self.width, self.height, self.hfov)
+
+    @classmethod
+    def from_som(cls, som_meta: dict, **overrides) -> "DepthSettings":
+        """The settings of the SOM's own captures (camera, band) with ``overrides`` (noise, map range...)."""
+        cap = som_meta.get("capture") if isinstance(som_meta.get("capture"), dict) else {}
+        keys = ("width", "height", "hfov", "camera_height", "max_depth", "h_min", "h_max", "h_obstacle")
+        base = {k: cap[k] for k in keys if k in cap}
+        return cls(**{**base, **{k: v for k, v in overrides.items() if v is not None}})
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+def add_noise(depth: np.ndarray, settings: DepthSettings, rng: np.random.Generator) -> np.ndarray:
+    """``depth`` with the settings' noise model (misses, ``inf``, stay misses)."""
+    if settings.noise == "none" or settings.sigma == 0:
+        return depth
+    hit = np.isfinite(depth)
+    d = depth[hit].astype(np.float64)
+    scale = settings.sigma * (d if settings.noise == "gaussian" else d * d)
+    out = depth.copy()
+    out[hit] = np.maximum(d + rng.normal(0.0, 1.0, d.shape) * scale, 0.0).astype(depth.dtype)
+    return out
+
+
+class DepthSensor:
+    """Renders depth at the true pose in a :class:`~somgen.capture.raycast.SceneCaster` and projects it.
+
+    Args:
+        caster: the scene's mesh, ready for ray casting.
+        floor_y: the floor's height in the world (the SOM's ``floor_height``).
+        settings: camera, band and noise.
+        rng: the noise stream.
+    """
+
+    def __init__(self, caster, floor_y: float, settings: DepthSettings = DepthSettings(),
+                 rng: np.random.Generator | None = None) -> None:
+        self.caster, self.floor_y, self.settings = caster, float(floor_y), settings
+        self.camera = settings.camera
+        self.directions = self.camera.directions()
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.no_class = np.zeros(caster.num_faces + 1, dtype=np.int8)  # the mapper votes occupancy only
+
+    def rays(self, pose: Pose) -> np.ndarray:
+        """``(P, 6)`` rays of the camera at ``pose`` (pixels column-major, unit optical-axis component)."""
+        position = np.array([[pose.x, self.floor_y + self.settings.camera_height, pose.z]])
+        return view_rays(self.camera, position, np.array([math.degrees(pose.heading)]), self.directions)
+
+    def render(self, pose: Pose, semantics: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+        """Flat z-depth ``(P,)`` float32 from ``pose`` (inf on a miss, noise applied), and the class of each
+        pixel (:data:`~somgen.capture.raycast.MISS` on a miss) if ``semantics``; see
+        :meth:`PinholeCamera.image` for the ``(H, W)`` layout."""
+        depth, faces = self.caster.cast(self.rays(pose))
+        depth = add_noise(depth, self.settings, self.rng)
+        return depth, (self.caster.classes(faces) if semantics else None)
+
+    def observe(self, pose: Pose) -> np.ndarray:
+        """The depth image from the true ``pose`` (what :meth:`project` and :meth:`points` take)."""
+        return self.render(pose)[0]
+
+    def points(self, depth: np.ndarray, pose: Pose) -> np.ndarray:
+        """``(N, 2)`` world (x, z) of the image's obstacle points (in the band, above ``h_obstacle``, within
+        ``map_range``), placed with ``pose``: what pose correction aligns with the map."""
+        s = self.settings
+        rays = self.rays(pose)
+        keep = np.isfinite(depth) & (depth <= s.map_range)
+        d, r = depth[keep].astype(np.float64), rays[keep].astype(np.float64)
+        h = r[:, 1] + d * r[:, 4] - self.floor_y
+        obstacle = (h > s.h_obstacle) & (h <= s.h_max)
+        d, r = d[obstacle], r[obstacle]
+        return np.stack([r[:, 0] + d * r[:, 3], r[:, 2] + d * r[:, 5]], axis=1)
+
+    def footprint(self, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
+        """Half-open cell box ``(r0, r1, c0, c1)`` around ``pose`` holding every projected point, clipped to the grid."""
+        r, c = grid.world_to_cell(pose.x, pose.z)
+        reach = self.settings.map_range / math.cos(math.radians(self.settings.hfov) / 2.0)  # z-depth -> distance
+        k = int(math.ceil(reach / grid.resolution)) + 1
+        h, w = grid.shape
+        return max(int(r) - k, 0), min(int(r) + k + 1, h), max(int(c) - k, 0), min(int(c) + k + 1, w)
+
+    def project(self, depth: np.ndarray, grid: MapGrid, pose: Pose) -> tuple[tuple[np.ndarray, np.ndarray],
+                                                                          tuple[np.ndarray, np.ndarray],
+                                                                          tuple[int, int, int, int]]:
+        """Cells the image observed, placed with ``pose``: ``((free rows, cols), (occupied rows, cols), box)``.
+
+        One view voted by build-som's :class:`VoteAccumulator` on the grid around ``pose``.
+        """
+        box = self.footprint(grid, pose)
+        r0, r1, c0, c1 = box
+        window = grid.crop(r0, c0, max(r1 - r0, 0), max(c1 - c0, 0))
+        s = self.settings
+        acc = VoteAccumulator(window, 1, self.floor_y, s.h_max, s.h_obstacle, s.h_min, min(s.map_range, s.max_depth),
+                              max_views=1, threads=1)
+        if window.shape[0] and window.shape[1]:
+            acc.add(RayBatch.from_rays(self.rays(pose), self.camera.num_pixels), depth,
+                    np.zeros(len(depth), dtype=np.intp), self.no_class)
+        seen = acc.explorable
+        occupied = (acc.votes[:, 0] > 0).reshape(window.shape)
+        fr, fc = np.nonzero(seen & ~occupied)
+        orow, ocol = np.nonzero(occupied)
+        return (fr + r0, fc + c0), (orow + r0, ocol + c0), box
+
+
+def scene_mesh_path(scene_id: str, som_path: str | os.PathLike, scene_root: str | os.PathLike | None = None) -> Path:
+    """The mesh of an episode: ``scene_root / scene_id`` with ``--scene-root``, else the scene file that
+    build-som recorded in ``<soms>/<scene>/build_report.json`` (``scene``) beside the SOM's floor folder."""
+    if scene_root is not None:
+        path = Path(scene_root) / scene_id
+        if not path.is_file():
+            raise SomgenError(path, f"no scene mesh for scene_id {scene_id!r} under --scene-root",
+                              "pass the folder the scene_ids are relative to as --scene-root")
+        return path
+    report = Path(som_path).parent.parent / "build_report.json"
+    try:
+        scene = json.loads(report.read_text()).get("scene")
+    except (OSError, ValueError, AttributeError):
+        scene = None
+    if not scene or not Path(scene).is_file():
+        raise SomgenError(som_path, f"the mesh of scene_id {scene_id!r} was not found "
+                          f"({report.name} {'names no existing scene' if report.is_file() else 'is missing'})",
+                          "pass --scene-root (the folder scene_id is relative to) or use --sensor range")
+    return Path(scene)
+
+
+@lru_cache(maxsize=1)
+def load_caster(mesh_path: str, preset: str, up: str | None = None):
+    """The mesh at ``mesh_path`` loaded and ready for ray casting (cached: episodes share scenes)."""
+    from ..capture.raycast import SceneCaster
+    from ..scene.load import load_scene
+
+    return SceneCaster(load_scene(mesh_path, preset=preset, up=up))
+
+
+def report_up(som_path: str | os.PathLike) -> str | None:
+    """The up axis build-som recorded for the SOM's scene (None: the form's default)."""
+    try:
+        return json.loads((Path(som_path).parent.parent / "build_report.json").read_text()).get("up")
+    except (OSError, ValueError, AttributeError):
+        return None

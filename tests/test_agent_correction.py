@@ -1,0 +1,50 @@
+"""Pose correction: ICP recovers a known offset and keeps noisy-pose drift bounded on a long episode."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from somgen.agent.correction import ScanMatcher
+from somgen.agent.gridworld import outdated_variant, rooms_som
+from somgen.agent.run import run_episode, world_from_soms
+from somgen.agent.sim import Pose
+from somgen.grid import MapGrid
+
+
+def _place(ex, ez, p: Pose):
+    """Egocentric (x right-ish, z) -> world with pose ``p`` (yaw about +Y, as the camera rotations)."""
+    c, s = math.cos(p.heading), math.sin(p.heading)
+    return p.x + c * ex + s * ez, p.z - s * ex + c * ez
+
+
+def test_icp_recovers_a_known_pose_error():
+    grid = MapGrid(0.0, 0.0, 0.05, (100, 100))
+    occ = np.zeros((100, 100), np.float32)
+    occ[20, 20:80] = occ[20:80, 20] = 1.0  # two walls meeting in a corner
+    occ[50:60, 60] = occ[70, 40:50] = 1.0  # and two short ones
+    x, z = grid.cell_to_world(*np.nonzero(occ))
+    true = Pose(2.5, 2.5, 0.3)
+    c, s = math.cos(true.heading), math.sin(true.heading)
+    ex, ez = c * (x - true.x) - s * (z - true.z), s * (x - true.x) + c * (z - true.z)
+    estimate = Pose(2.55, 2.47, 0.3 + math.radians(2.0))  # 5.8 cm and 2 degrees off
+    points = np.stack(_place(ex, ez, estimate), axis=1)
+    out = ScanMatcher().correct(estimate, points, occ, grid, (0, 100, 0, 100))
+    assert math.hypot(out.x - true.x, out.z - true.z) < 1e-3 and abs(out.heading - true.heading) < 1e-3
+    # an implausible correction (here 0.5 m) is refused: the estimate is kept
+    far = Pose(3.0, 2.5, 0.3)
+    assert ScanMatcher().correct(far, np.stack(_place(ex, ez, far), axis=1), occ, grid, (0, 100, 0, 100)) == far
+
+
+@pytest.mark.slow
+def test_correction_keeps_drift_bounded_on_a_long_episode():
+    gt = rooms_som((240, 240), rooms=(3, 3), room_size=3.5, seed=2)
+    world = world_from_soms(gt, outdated_variant(gt, seed=1))
+    drift = {}
+    for mode in ("none", "icp"):
+        _, traj = run_episode(world, Pose(-3.5, -3.5, 0.5), "frontier", "noisy", 1000, seed=0, correction=mode)
+        drift[mode] = np.hypot(*(traj["true_pose"][:, :2] - traj["estimated_pose"][:, :2]).T)
+    # measured: uncorrected max 4.19 m (final 1.12 m); corrected max 0.38 m, median ~2 cm
+    assert drift["none"].max() > 2.0
+    assert drift["icp"].max() < 0.5 and np.median(drift["icp"]) < 0.05

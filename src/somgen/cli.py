@@ -191,19 +191,35 @@ def episodes(ctx: Context, split: str, soms: str, episodes_per_floor: int | None
               help="Localisation: exact, or Gaussian actuation noise with dead reckoning.")
 @click.option("--steps", type=int, default=None, help="Steps per episode [default: each episode's info.time_budget].")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed; each episode's streams come from (seed, episode_id).")
-@click.option("--sensor-range", type=float, default=2.5, show_default=True, help="Range sensor reach in metres.")
+@click.option("--sensor-range", type=float, default=2.5, show_default=True,
+              help="Range sensor reach in metres (with --sensor depth: the mapper's projection range, z-depth).")
+@click.option("--sensor", type=click.Choice(["range", "depth"]), default="range", show_default=True,
+              help="range: 2-D rays in the ground-truth SOM (fast); depth: a depth camera ray cast in the scene's "
+                   "mesh, projected like build-som's captures.")
+@click.option("--scene-root", type=click.Path(file_okay=False),
+              help="With --sensor depth: folder the episodes' scene_id is relative to [default: the scene file "
+                   "recorded in the SOM's build_report.json].")
+@click.option("--depth-noise", type=click.Choice(["none", "gaussian", "kinect"]), default="none", show_default=True,
+              help="Depth noise model: gaussian d + N(0, (sigma d)^2), kinect d + N(0, (sigma d^2)^2).")
+@click.option("--depth-sigma", type=float, default=None, help="Sigma of --depth-noise [default: 0.02 gaussian, 0.0075 kinect].")
+@click.option("--image-size", type=click.IntRange(8, 1024), default=128, show_default=True, help="Depth image width = height.")
+@click.option("--pose-correction", type=click.Choice(["icp", "none"]), default="icp", show_default=True,
+              help="With --pose noisy: align each observation with the outdated map (open3d ICP), or none (dead reckoning).")
 @click.option("--data-root", type=click.Path(file_okay=False), help="Folder that info.som_path is relative to.")
 @click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes over episodes.")
 @click.option("--overwrite", is_flag=True, help="Recompute finished episodes.")
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Predictions folder.")
 @pass_ctx
 def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None, seed: int, sensor_range: float,
-          data_root: str | None, jobs: int, overwrite: bool, out: str) -> None:
+          sensor: str, scene_root: str | None, depth_noise: str, depth_sigma: float | None, image_size: int,
+          pose_correction: str, data_root: str | None, jobs: int, overwrite: bool, out: str) -> None:
     """Run a bundled baseline agent on every episode and write its predictions and trajectories."""
     from .agent.run import run_agent
 
     path = run_agent(episodes, policy, out, pose=pose, steps=steps, seed=seed, data_root=data_root, jobs=jobs,
-                     sensor_range=sensor_range, overwrite=overwrite, progress=ctx.progress)
+                     sensor_range=sensor_range, overwrite=overwrite, progress=ctx.progress, sensor=sensor,
+                     scene_root=scene_root, depth_noise=depth_noise, depth_sigma=depth_sigma, image_size=image_size,
+                     correction=pose_correction)
     echo(ctx, f"wrote predictions to {path} (trajectories in {path / 'trajectories'})")
 
 

@@ -196,17 +196,34 @@ def scene_mesh_path(scene_id: str, som_path: str | os.PathLike, scene_root: str 
 
 
 @lru_cache(maxsize=1)
-def load_caster(mesh_path: str, preset: str, up: str | None = None):
-    """The mesh at ``mesh_path`` loaded and ready for ray casting (cached: episodes share scenes)."""
+def load_caster(mesh_path: str, som_path: str):
+    """The mesh at ``mesh_path`` loaded with the SOM's preset and up axis, ready for ray casting (cached:
+    episodes of a floor share it)."""
     from ..capture.raycast import SceneCaster
     from ..scene.load import load_scene
+    from ..som.io import _preset_from_attrs, read_attrs
 
-    return SceneCaster(load_scene(mesh_path, preset=preset, up=up))
+    return SceneCaster(load_scene(mesh_path, preset=_preset_from_attrs(read_attrs(som_path)), up=report_up(som_path)))
 
 
 def report_up(som_path: str | os.PathLike) -> str | None:
     """The up axis build-som recorded for the SOM's scene (None: the form's default)."""
     try:
-        return json.loads((Path(som_path).parent.parent / "build_report.json").read_text()).get("up")
+        up = json.loads((Path(som_path).parent.parent / "build_report.json").read_text()).get("up")
     except (OSError, ValueError, AttributeError):
         return None
+    return up if up in ("y", "z") else None
+
+
+def depth_sensor(mesh_path: str | os.PathLike, som_path: str | os.PathLike, **overrides) -> DepthSensor:
+    """A :class:`DepthSensor` in the mesh at ``mesh_path`` on the floor of the SOM at ``som_path``, with the
+    SOM's capture settings and ``overrides`` (``noise``, ``sigma``, ``map_range``, ``width``, ``height``)."""
+    from ..som.io import read_attrs
+
+    attrs = read_attrs(som_path)
+    meta = dict(attrs)
+    if isinstance(meta.get("capture"), str):
+        meta["capture"] = json.loads(meta["capture"])
+    floor_y = float(attrs.get("floor_height", 0.0))
+    return DepthSensor(load_caster(os.fspath(mesh_path), os.fspath(som_path)), floor_y,
+                       DepthSettings.from_som(meta, **overrides))

@@ -37,7 +37,7 @@ from ..evaluate.predictions import pack_prediction
 from ..grid import MapGrid
 from ..som.io import grid_from_attrs, read_attrs, read_som
 from .correction import CORRECTIONS, ScanMatcher, range_points
-from .depth import DepthSensor
+from .depth import SENSORS, DepthSensor, DepthSettings, depth_sensor, scene_mesh_path
 from .mapper import Mapper, expand_snapshots
 from .planner import aligned_roi
 from .policies import POLICIES, PRIOR_WEIGHTS, AgentState, GoalPolicy, make_policy
@@ -250,11 +250,16 @@ def _run_one(task: dict) -> str:
     """Worker: run and write one episode (top-level so that processes can pickle it)."""
     ep, out = task["episode"], Path(task["out"])
     world = _load_world(task["som_path"], task["variant_path"])
+    depth = None
+    if task["sensor"] == "depth":
+        depth = depth_sensor(task["mesh"], task["som_path"], **task["depth"])
     prediction, trajectory = run_episode(world, _episode_start(ep), task["policy"], task["pose"], task["steps"],
-                                         episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"])
+                                         episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"],
+                                         depth=depth, correction=task["correction"])
     meta = {"episode_id": ep["episode_id"], "scene_id": ep.get("scene_id"), "policy": task["policy"],
             "pose": task["pose"], "seed": task["seed"], "steps": task["steps"], "actions": list(ACTION_NAMES),
-            "som_path": ep["info"]["som_path"], "manipulated_map_path": ep["info"]["manipulated_map_path"]}
+            "som_path": ep["info"]["som_path"], "manipulated_map_path": ep["info"]["manipulated_map_path"],
+            "sensor": task["sensor"], "mesh": task["mesh"], "correction": task["correction"]}
     trajectory["meta"] = np.array(json.dumps(meta, sort_keys=True))
     _save_npz(out / "trajectories" / f"{ep['episode_id']}.npz", trajectory)
     _save_npz(out / f"{ep['episode_id']}.npz", pack_prediction(prediction))
@@ -302,7 +307,8 @@ def _is_number(v) -> bool:
 
 def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int | None = None, seed: int = 0,
               data_root=None, jobs: int = 1, sensor_range: float = 2.5, overwrite: bool = False,
-              progress: bool = True) -> Path:
+              progress: bool = True, sensor: str = "range", scene_root=None, depth_noise: str = "none",
+              depth_sigma: float | None = None, image_size: int = 128, correction: str = "icp") -> Path:
     """Run ``policy`` on every episode and write predictions to ``out_dir``; returns ``out_dir``.
 
     Args:
@@ -312,8 +318,15 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         steps: steps per episode; default each episode's ``info.time_budget`` (1000).
         seed: base seed; each episode's streams come from (seed, episode_id).
         jobs: worker processes over episodes (results do not depend on it).
-        sensor_range: range sensor reach in metres.
+        sensor_range: range sensor reach in metres; with ``sensor="depth"`` the mapper's projection range.
         overwrite: recompute finished episodes (and accept other settings in ``out_dir``).
+        sensor: ``range`` (2-D rays in the ground-truth SOM, fast) or ``depth`` (a depth camera in the
+            scene's mesh, :mod:`somgen.agent.depth`).
+        scene_root: the folder episodes' ``scene_id`` is relative to (depth only; default: the scene file
+            build-som recorded in ``build_report.json``).
+        depth_noise, depth_sigma: the depth noise model (``none``, ``gaussian``, ``kinect``) and its sigma.
+        image_size: depth image width = height in pixels.
+        correction: ``icp`` (pose correction under noisy pose, :mod:`somgen.agent.correction`) or ``none``.
     """
     from ..episodes.io import read_episodes, resolve_data_root
 
@@ -342,9 +355,23 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
     if len(set(ids)) != len(ids):
         raise SomgenError(source, "episode ids are not unique", "write episodes with 'somgen episodes'")
 
+    if sensor not in SENSORS:
+        raise SomgenError(None, f"unknown sensor {sensor!r}", f"use one of {', '.join(SENSORS)}")
+    if correction not in CORRECTIONS:
+        raise SomgenError(None, f"unknown pose correction {correction!r}", f"use one of {', '.join(CORRECTIONS)}")
+    depth = {"noise": depth_noise, "sigma": depth_sigma, "map_range": float(sensor_range),
+             "width": int(image_size), "height": int(image_size)}
+    meshes = {}
+    if sensor == "depth":
+        DepthSettings(**depth)  # validates
+        for ep in eps:
+            meshes[ep["episode_id"]] = str(scene_mesh_path(str(ep.get("scene_id", "")), root / ep["info"]["som_path"],
+                                                           scene_root))
     out = Path(out_dir)
     settings = {"policy": policy, "pose": pose, "steps": steps, "seed": int(seed), "sensor_range": float(sensor_range),
-                "noise": ActuationNoise().to_dict() if pose == "noisy" else None}
+                "noise": ActuationNoise().to_dict() if pose == "noisy" else None, "sensor": sensor, "hfov": 90.0,
+                "correction": correction if pose == "noisy" else None,
+                "depth": DepthSettings(**depth).to_dict() if sensor == "depth" else None}
     run_file = out / "run.json"
     if run_file.is_file() and not overwrite:
         try:
@@ -370,7 +397,8 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         budget = steps if steps is not None else int(ep["info"].get("time_budget", DEFAULT_BUDGET))
         tasks.append({"episode": ep, "out": str(out), "som_path": str(root / ep["info"]["som_path"]),
                       "variant_path": str(root / ep["info"]["manipulated_map_path"]), "policy": policy,
-                      "pose": pose, "steps": budget, "seed": int(seed), "sensor_range": float(sensor_range)})
+                      "pose": pose, "steps": budget, "seed": int(seed), "sensor_range": float(sensor_range),
+                      "sensor": sensor, "mesh": meshes.get(ep["episode_id"]), "depth": depth, "correction": correction})
     bar = tqdm(total=len(tasks), desc=f"agent {policy}", unit="episode", disable=not progress)
     if jobs > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:

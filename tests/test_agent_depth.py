@@ -1,0 +1,107 @@
+"""The depth camera: analytic depths in a box room, its noise models, and a depth-mapping agent's map
+of the synthetic house measured against the house's SOM."""
+from __future__ import annotations
+
+import gzip
+import json
+import math
+
+import numpy as np
+import pytest
+
+from boxscenes import boxes_mesh, room_boxes
+from somgen.agent.depth import DepthSensor, DepthSettings, scene_mesh_path
+from somgen.agent.sim import Pose
+from somgen.capture.raycast import SceneCaster
+from somgen.errors import SomgenError
+
+
+@pytest.fixture(scope="module")
+def room():
+    """A 6 m x 5 m room, floor at y = 0, ceiling at 2.6 m, seen from its centre at 1.25 m."""
+    return SceneCaster(boxes_mesh(room_boxes()))
+
+
+def analytic_depth(camera, front: float, side: float) -> np.ndarray:
+    """z-depth of every pixel (column-major) looking straight at a wall ``front`` away, with side walls
+    ``side`` to the left and right: the nearest of the front wall, a side wall, the floor 1.25 m below
+    and the ceiling 1.35 m above (a ray ``(a, -b, -1)`` reaches a plane at distance D across it at D / |component|)."""
+    dirs = camera.directions()
+    lateral, down = np.abs(dirs[:, 0]), -dirs[:, 1]
+    with np.errstate(divide="ignore"):
+        floor = np.where(down > 0, 1.25 / down, np.inf)
+        ceiling = np.where(down < 0, 1.35 / -down, np.inf)
+        sides = side / lateral
+    return np.minimum.reduce([floor, ceiling, sides, np.full(len(dirs), front)])
+
+
+@pytest.mark.parametrize("heading, front, side", [(0.0, 2.5, 3.0), (math.pi / 2, 3.0, 2.5), (math.pi, 2.5, 3.0),
+                                                  (-math.pi / 2, 3.0, 2.5)])
+def test_depth_in_a_box_room_equals_the_analytic_distances(room, heading, front, side):
+    sensor = DepthSensor(room, 0.0, DepthSettings())
+    depth, classes = sensor.render(Pose(3.0, 2.5, heading), semantics=True)
+    expected = analytic_depth(sensor.camera, front, side)
+    np.testing.assert_allclose(depth, expected, rtol=1e-5, atol=1e-5)
+    assert depth.shape == (128 * 128,) and np.isfinite(depth).all()
+    assert set(np.unique(classes)) == {1, 2, 17}  # wall, floor, ceiling (mp3d ids)
+
+
+@pytest.mark.parametrize("noise, sigma, power", [("gaussian", 0.02, 1), ("kinect", 0.0075, 2)])
+def test_depth_noise_models_have_the_documented_spread(room, noise, sigma, power):
+    exact = DepthSensor(room, 0.0, DepthSettings()).render(Pose(3.0, 2.5, 0.0))[0]
+    noisy = DepthSensor(room, 0.0, DepthSettings(noise=noise), np.random.default_rng(0)).render(Pose(3.0, 2.5, 0.0))[0]
+    z = (noisy - exact) / (sigma * exact.astype(np.float64) ** power)
+    assert abs(z.mean()) < 0.05 and z.std() == pytest.approx(1.0, abs=0.05)
+
+
+def test_projection_marks_the_wall_occupied_and_the_floor_before_it_free(room):
+    from somgen.grid import MapGrid
+
+    grid = MapGrid(0.0, 0.0, 0.05, (100, 120))  # x 0..6, z 0..5
+    sensor = DepthSensor(room, 0.0, DepthSettings(map_range=3.0))
+    pose = Pose(3.0, 2.5, 0.0)  # looking at the wall z = 0, 2.5 m away
+    (fr, fc), (orow, ocol), _ = sensor.project(sensor.observe(pose), grid, pose)
+    assert set(orow.tolist()) == {0}  # the wall's face is in row 0 (z in [0, 0.05))
+    # free: the rows where the image's floor pixels land, z = 2.5 - 1.25 / b for pixel rows b > 0.5 (nearer
+    # than 1.26 m the floor is below the view; row 1 falls between two pixel rows)
+    b = (np.arange(64, 128) + 0.5 - 64) / 64
+    rows = np.floor((2.5 - 1.25 / b[b > 0.5]) / 0.05).astype(int)
+    assert set(fr.tolist()) == set(rows.tolist()) - {0} and min(rows) == 0 and 1 not in rows and max(rows) == 24
+    np.testing.assert_array_equal(np.intersect1d(fr * 120 + fc, orow * 120 + ocol), [])
+
+
+def test_a_missing_mesh_is_one_line(tmp_path):
+    with pytest.raises(SomgenError, match="no scene mesh for scene_id 'a/b.glb' under --scene-root"):
+        scene_mesh_path("a/b.glb", tmp_path / "soms/x/floor_0/som.h5", tmp_path)
+    with pytest.raises(SomgenError, match=r"build_report.json is missing\); pass --scene-root"):
+        scene_mesh_path("a/b.glb", tmp_path / "soms/x/floor_0/som.h5")
+
+
+@pytest.mark.slow
+def test_depth_agent_maps_the_synthetic_house_with_measured_error(tmp_path):
+    import somgen
+    from somgen.agent.run import run_agent
+    from somgen.episodes.make import make_episodes
+
+    house = somgen.synth_house(seed=0, out=tmp_path / "scenes" / "synth_0" / "synth_0.glb")
+    soms = tmp_path / "soms"
+    somgen.build_som(house.path, soms, progress=False)
+    som_path = next(soms.glob("*/floor_*/som.h5"))
+    somgen.manipulate(som_path, variants=1, seed=0, progress=False)
+    episodes = make_episodes("custom", soms, tmp_path / "ep" / "custom.json.gz", episodes_per_floor=1, seed=0,
+                             progress=False)
+    pred = run_agent(episodes, "frontier", tmp_path / "depth", steps=200, sensor="depth", progress=False)
+    gt = somgen.read_som(som_path)
+    with np.load(next(pred.glob("*.npz"))) as z:
+        occ, seen = z["occupancy"], z["seen"]
+    e = gt.explorable
+    walls_and_furniture = gt.obstacles() & e & seen
+    mapped = occ & e & seen
+    iou = (walls_and_furniture & mapped).sum() / (walls_and_furniture | mapped).sum()
+    agree = (occ == gt.obstacles())[seen & e].mean()
+    # measured on this house (200 frontier steps): obstacle IoU 0.79, cell agreement 0.96 on seen cells
+    assert 0.6 < iou < 0.98 and agree > 0.9
+    run = json.loads((pred / "run.json").read_text())
+    assert run["sensor"] == "depth" and run["depth"]["width"] == 128 and run["depth"]["hfov"] == 90.0
+    with np.load(pred / "trajectories" / next(pred.glob("*.npz")).name) as t:
+        assert json.loads(str(t["meta"]))["mesh"].endswith("synth_0.glb")

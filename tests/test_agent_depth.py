@@ -81,6 +81,7 @@ def test_a_missing_mesh_is_one_line(tmp_path):
 def test_depth_agent_maps_the_synthetic_house_with_measured_error(tmp_path):
     import somgen
     from somgen.agent.run import run_agent
+    from somgen.episodes.io import read_episodes, resolve_data_root
     from somgen.episodes.make import make_episodes
 
     house = somgen.synth_house(seed=0, out=tmp_path / "scenes" / "synth_0" / "synth_0.glb")
@@ -88,9 +89,10 @@ def test_depth_agent_maps_the_synthetic_house_with_measured_error(tmp_path):
     somgen.build_som(house.path, soms, progress=False)
     som_path = next(soms.glob("*/floor_*/som.h5"))
     somgen.manipulate(som_path, variants=1, seed=0, progress=False)
-    episodes = make_episodes("custom", soms, tmp_path / "ep" / "custom.json.gz", episodes_per_floor=1, seed=0,
-                             progress=False)
-    pred = run_agent(episodes, "frontier", tmp_path / "depth", steps=200, sensor="depth", progress=False)
+    ep_file = make_episodes("custom", soms, tmp_path / "ep" / "custom.json.gz", seed=0, progress=False)
+    eps = read_episodes(ep_file)
+    pred = run_agent(eps[:1], "frontier", tmp_path / "depth", steps=200, sensor="depth",
+                     data_root=resolve_data_root(ep_file, eps, None), progress=False)
     gt = somgen.read_som(som_path)
     with np.load(next(pred.glob("*.npz"))) as z:
         occ, seen = z["occupancy"], z["seen"]
@@ -99,8 +101,9 @@ def test_depth_agent_maps_the_synthetic_house_with_measured_error(tmp_path):
     mapped = occ & e & seen
     iou = (walls_and_furniture & mapped).sum() / (walls_and_furniture | mapped).sum()
     agree = (occ == gt.obstacles())[seen & e].mean()
-    # measured on this house (200 frontier steps): obstacle IoU 0.79, cell agreement 0.96 on seen cells
-    assert 0.6 < iou < 0.98 and agree > 0.9
+    # measured on this house (200 frontier steps): obstacle IoU 0.853, cell agreement 0.976 on seen cells:
+    # close to the SOM, not equal to it (a range sensor on the SOM itself would score 1.0)
+    assert 0.8 < iou < 0.95 and 0.95 < agree < 0.995, (iou, agree)
     run = json.loads((pred / "run.json").read_text())
     assert run["sensor"] == "depth" and run["depth"]["width"] == 128 and run["depth"]["hfov"] == 90.0
     with np.load(pred / "trajectories" / next(pred.glob("*.npz")).name) as t:

@@ -9,8 +9,11 @@ floor) -> ``run_agent`` for each policy and agent seed (oracle pose unless ``--p
 smaller budget). Per group and policy the JSON gives the mean over agent seeds and each seed's value,
 and the per-home Seen/Acc; ``--markdown`` also prints the tables of the docs.
 
-Usage: ``python benchmarks/baselines.py [--seeds 0 1 2] [--jobs 2] [--work DIR] [--markdown]``
-(about 15 minutes per agent seed on 2 cores; a ``--work`` folder is reused by a re-run).
+Usage: ``python benchmarks/baselines.py [--seeds 0 1 2] [--jobs 2] [--work DIR] [--markdown]
+[--sensor range|depth] [--pose oracle|noisy] [--per-floor N]`` (about 15 minutes per agent seed on 2
+cores with the range sensor; a ``--work`` folder is reused by a re-run). ``--sensor depth`` renders
+each step in the home's mesh (:mod:`somgen.agent.depth`); ``--per-floor N`` keeps the first N of each
+floor's 10 episodes, to fit a time budget.
 """
 from __future__ import annotations
 
@@ -30,7 +33,7 @@ from somgen.episodes.make import make_episodes
 POLICIES = ("random", "frontier", "prior", "frontier+prior")
 SYNTH_SEEDS = (0, 1, 2)
 SH3D_HOMES = ("3BedroomApartment", "2BedroomApartment", "4BedroomHouse")
-METRICS = ("seen", "acc", "iou_plus", "iou_minus", "iou")
+METRICS = ("seen", "seen_explorable", "acc", "iou_plus", "iou_minus", "iou", "macc", "miou")
 AT_STEPS = (250, 500)
 
 
@@ -86,21 +89,43 @@ def per_home(per_episode_csv: Path) -> dict[str, dict[str, dict[str, float]]]:
             for run, homes in acc.items()}
 
 
-def run_group(work: Path, group: str, seeds: list[int], pose: str, jobs: int, steps: int | None = None) -> dict:
+def first_per_floor(episodes: Path, k: int) -> Path:
+    """An episode file with the first ``k`` episodes of every floor of ``episodes`` (beside it)."""
+    import gzip
+
+    from somgen.episodes.io import read_episodes
+
+    kept, count = [], {}
+    for ep in read_episodes(episodes):
+        key = ep["info"]["som_path"]
+        count[key] = count.get(key, 0) + 1
+        if count[key] <= k:
+            kept.append(ep)
+    out = episodes.parent / f"first{k}_per_floor.json.gz"
+    with gzip.open(out, "wt") as fh:
+        json.dump({"episodes": kept}, fh)
+    return out
+
+
+def run_group(work: Path, group: str, seeds: list[int], pose: str, jobs: int, steps: int | None = None,
+              sensor: str = "range", per_floor: int | None = None) -> dict:
     """Every policy and agent seed on one group; per-seed metrics and their means."""
     soms = group_scenes(work, group)
     episodes = make_episodes("custom", soms, work / group / "episodes" / "custom.json.gz", episodes_per_floor=10,
                              seed=0, progress=False)
+    if per_floor is not None and per_floor < 10:
+        episodes = first_per_floor(episodes, per_floor)
     per_seed: dict[str, list[dict]] = {p: [] for p in POLICIES}
     homes: dict[str, list[dict]] = {p: [] for p in POLICIES}
     for seed in seeds:
         runs = {}
         for policy in POLICIES:
-            pred = work / group / "predictions" / f"{pose}_seed{seed}_steps{steps or 'T'}" / policy.replace("+", "_")
+            tag = f"{sensor}_{pose}_seed{seed}_steps{steps or 'T'}_n{per_floor or 10}"
+            pred = work / group / "predictions" / tag / policy.replace("+", "_")
             somgen.run_agent(episodes, policy, pred, pose=pose, steps=steps, seed=seed, data_root=soms, jobs=jobs,
-                             progress=False)
+                             progress=False, sensor=sensor)
             runs[policy] = pred
-        ev = work / group / "evaluation" / f"{pose}_seed{seed}_steps{steps or 'T'}"
+        ev = work / group / "evaluation" / tag
         summary = somgen.evaluate(None, episodes, ev, data_root=soms, runs=runs, jobs=jobs, progress=False)
         at = curve_at(ev / "curves.csv", AT_STEPS)
         home = per_home(ev / "per_episode.csv")
@@ -125,7 +150,8 @@ def run_group(work: Path, group: str, seeds: list[int], pose: str, jobs: int, st
 def markdown(results: dict) -> str:
     """The tables of docs/baselines.md (x100, one decimal; the best of each column in bold)."""
     cols = [*METRICS, *(f"{m}@{k}" for k in AT_STEPS for m in ("seen", "acc"))]
-    heads = ["Seen [%]", "Acc", "IoU+", "IoU-", "IoU", *(f"{m}@{k}" for k in AT_STEPS for m in ("Seen", "Acc"))]
+    heads = ["Seen [%] (navigable)", "Seen [%] (explorable)", "Acc", "IoU+", "IoU-", "IoU", "mAcc", "mIoU",
+             *(f"{m}@{k}" for k in AT_STEPS for m in ("Seen", "Acc"))]
     lines = []
     for group, res in results["groups"].items():
         pol = res["policies"]
@@ -154,15 +180,19 @@ def main() -> None:
     ap.add_argument("--groups", nargs="+", default=["synthetic", "sweethome3d"], choices=["synthetic", "sweethome3d"])
     ap.add_argument("--pose", default="oracle", choices=["oracle", "noisy"])
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--sensor", default="range", choices=["range", "depth"], help="the agents' sensor")
+    ap.add_argument("--per-floor", type=int, default=None, help="use only the first N of each floor's 10 episodes")
     ap.add_argument("--steps", type=int, default=None, help="agent steps (default: the episodes' budget, 1000)")
     ap.add_argument("--work", type=Path, default=None, help="working folder (kept; default: a temporary one)")
     ap.add_argument("--markdown", action="store_true", help="also print the tables as Markdown on stderr")
     args = ap.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="somgen_baselines_"))
     t0 = time.perf_counter()
-    results = {"seeds": args.seeds, "pose": args.pose, "steps": args.steps or "time_budget", "groups": {}}
+    results = {"seeds": args.seeds, "pose": args.pose, "sensor": args.sensor, "steps": args.steps or "time_budget",
+               "episodes_per_floor": args.per_floor or 10, "groups": {}}
     for group in args.groups:
-        results["groups"][group] = run_group(work, group, args.seeds, args.pose, args.jobs, args.steps)
+        results["groups"][group] = run_group(work, group, args.seeds, args.pose, args.jobs, args.steps, args.sensor,
+                                             args.per_floor)
     results["seconds"] = round(time.perf_counter() - t0, 1)
     results["work"] = str(work)
     print(json.dumps(results, indent=1))

@@ -108,3 +108,12 @@ def test_depth_agent_maps_the_synthetic_house_with_measured_error(tmp_path):
     assert run["sensor"] == "depth" and run["depth"]["width"] == 128 and run["depth"]["hfov"] == 90.0
     with np.load(pred / "trajectories" / next(pred.glob("*.npz")).name) as t:
         assert json.loads(str(t["meta"]))["mesh"].endswith("synth_0.glb")
+
+
+def test_rays_are_the_capture_cameras_rays(room):
+    from somgen.capture.camera import view_rays
+
+    sensor = DepthSensor(room, 0.3, DepthSettings(width=16, height=12))
+    for pose in (Pose(1.0, 2.0, 0.0), Pose(-3.0, 0.5, 2.1), Pose(0.0, 0.0, -1.2)):
+        expected = view_rays(sensor.camera, np.array([[pose.x, 0.3 + 1.25, pose.z]]), np.array([math.degrees(pose.heading)]))
+        np.testing.assert_allclose(sensor.rays(pose), expected, atol=1e-6)

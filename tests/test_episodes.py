@@ -15,6 +15,7 @@ from somgen.episodes.io import iter_episodes, read_episodes, resolve_data_root
 from somgen.episodes.sample import floor_rng, heading_quaternions, sample_starts, start_mask
 from somgen.episodes.splits import floor_counts, load_split
 from somgen.errors import SomgenError
+from somgen.hashing import file_digest
 from somgen.presets import ClassSpec, Preset
 
 from cli_helpers import run_cli
@@ -157,6 +158,8 @@ def test_episode_schema_and_info(custom_root, custom_episodes):
         assert info["som_path"] == f"{info['scene']}/floor_{info['floor']}/som.h5"
         assert info["manipulated_map_path"] == f"{info['scene']}/floor_{info['floor']}/variant_{info['variant']:02d}.h5"
         assert (custom_root / info["manipulated_map_path"]).is_file()
+        assert info["som_sha256"] == file_digest(custom_root / info["som_path"])
+        assert info["manipulated_map_sha256"] == file_digest(custom_root / info["manipulated_map_path"])
         assert e["scene_id"] == f"mp3d/{info['scene']}/{info['scene']}.glb"
         t = info["heading"]
         np.testing.assert_allclose(e["start_rotation"], [0, np.sin(t / 2), 0, np.cos(t / 2)], atol=1e-6)

@@ -347,3 +347,27 @@ def test_window_obstacles_does_not_wrap_for_many_classes():
     data[0, 0, 257] = 1            # channel sum 65536: 0 in uint16
     fake = SimpleNamespace(data=data, num_classes=258)
     np.testing.assert_array_equal(window_obstacles(fake, (slice(0, 1), slice(0, 2))), [[True, False]])
+
+
+def test_a_map_changed_since_the_episodes_were_written_is_refused(dataset, tmp_path):
+    from somgen.hashing import file_digest
+
+    root, ep_file, agent, oracle = dataset
+    with gzip.open(ep_file, "rt") as f:
+        eps = json.load(f)["episodes"]
+    for ep in eps:
+        ep["info"]["som_sha256"] = file_digest(root / ep["info"]["som_path"])
+        ep["info"]["manipulated_map_sha256"] = file_digest(root / ep["info"]["manipulated_map_path"])
+    good = tmp_path / "good" / "test.json.gz"
+    good.parent.mkdir()
+    with gzip.open(good, "wt") as f:
+        json.dump({"episodes": eps}, f)
+    assert evaluate(agent, good, tmp_path / "e1", data_root=root, progress=False)["num_episodes"] == 4
+    eps[2]["info"]["manipulated_map_sha256"] = "0" * 64  # as if house_b's variant had been re-made since
+    bad = tmp_path / "bad" / "test.json.gz"
+    bad.parent.mkdir()
+    with gzip.open(bad, "wt") as f:
+        json.dump({"episodes": eps}, f)
+    with pytest.raises(SomgenError, match=r"house_b/floor_0/variant_00.h5: its content differs from what episode ep2 "
+                                          r"of .* recorded \(info.manipulated_map_sha256\)"):
+        evaluate(agent, bad, tmp_path / "e2", data_root=root, progress=False)

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..capture.camera import PinholeCamera, RayBatch, view_rays
+from ..capture.camera import PinholeCamera, RayBatch
 from ..capture.vote import H_MIN, VoteAccumulator
 from ..errors import SomgenError
 from ..grid import MapGrid
@@ -111,13 +111,31 @@ class DepthSensor:
         self.caster, self.floor_y, self.settings = caster, float(floor_y), settings
         self.camera = settings.camera
         self.directions = self.camera.directions()
+        self._columns = tuple(np.ascontiguousarray(self.directions[:, i]) for i in range(3))
+        self._last: tuple | None = None
+        self._band: dict = {}  # the band's depth bounds per ray: a yaw leaves every ray's dy unchanged
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.no_class = np.zeros(caster.num_faces + 1, dtype=np.int8)  # the mapper votes occupancy only
 
     def rays(self, pose: Pose) -> np.ndarray:
-        """``(P, 6)`` rays of the camera at ``pose`` (pixels column-major, unit optical-axis component)."""
-        position = np.array([[pose.x, self.floor_y + self.settings.camera_height, pose.z]])
-        return view_rays(self.camera, position, np.array([math.degrees(pose.heading)]), self.directions)
+        """``(P, 6)`` float32 rays of the camera at ``pose`` (pixels column-major, unit optical-axis component).
+
+        The same rays as :func:`somgen.capture.camera.view_rays`; a yaw only mixes x and z, so they are
+        made from the camera-frame columns without a matrix product, and the last pose's rays are kept
+        (an oracle agent renders and projects from the same pose).
+        """
+        key = (pose.x, pose.z, pose.heading)
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        c, s = math.cos(pose.heading), math.sin(pose.heading)
+        rays = np.empty((len(self.directions), 6), dtype=np.float32)
+        rays[:, 0], rays[:, 1], rays[:, 2] = pose.x, self.floor_y + self.settings.camera_height, pose.z
+        dx, dy, dz = self._columns
+        rays[:, 3] = c * dx + s * dz
+        rays[:, 4] = dy
+        rays[:, 5] = c * dz - s * dx
+        self._last = (key, rays)
+        return rays
 
     def render(self, pose: Pose, semantics: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """Flat z-depth ``(P,)`` float32 from ``pose`` (inf on a miss, noise applied), and the class of each
@@ -162,8 +180,9 @@ class DepthSensor:
         r0, r1, c0, c1 = box
         window = grid.crop(r0, c0, max(r1 - r0, 0), max(c1 - c0, 0))
         s = self.settings
-        acc = VoteAccumulator(window, 1, self.floor_y, s.h_max, s.h_obstacle, s.h_min, min(s.map_range, s.max_depth),
-                              max_views=1, threads=1)
+        acc = _OneView(window, 1, self.floor_y, s.h_max, s.h_obstacle, s.h_min, min(s.map_range, s.max_depth),
+                       max_views=1, threads=1)
+        acc.memo = self._band
         if window.shape[0] and window.shape[1]:
             acc.add(RayBatch.from_rays(self.rays(pose), self.camera.num_pixels), depth,
                     np.zeros(len(depth), dtype=np.intp), self.no_class)
@@ -172,6 +191,19 @@ class DepthSensor:
         fr, fc = np.nonzero(seen & ~occupied)
         orow, ocol = np.nonzero(occupied)
         return (fr + r0, fc + c0), (orow + r0, ocol + c0), box
+
+
+class _OneView(VoteAccumulator):
+    """build-som's vote for the views of one camera whose rays differ only by yaw and position: the
+    depth bounds of the height band depend on each ray's vertical direction alone, so they are kept."""
+
+    memo: dict
+
+    def band_bounds(self, dy: np.ndarray, camera_height) -> tuple[np.ndarray, np.ndarray]:
+        key = (float(np.asarray(camera_height).flat[0]), np.asarray(camera_height).size, len(dy))
+        if key not in self.memo:
+            self.memo[key] = super().band_bounds(dy, camera_height)
+        return self.memo[key]
 
 
 def scene_mesh_path(scene_id: str, som_path: str | os.PathLike, scene_root: str | os.PathLike | None = None) -> Path:

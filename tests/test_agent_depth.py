@@ -2,7 +2,6 @@
 of the synthetic house measured against the house's SOM."""
 from __future__ import annotations
 
-import gzip
 import json
 import math
 
@@ -13,6 +12,7 @@ from boxscenes import boxes_mesh, room_boxes
 from somgen.agent.depth import DepthSensor, DepthSettings, scene_mesh_path
 from somgen.agent.sim import Pose
 from somgen.capture.raycast import SceneCaster
+from somgen.capture.views import CaptureSettings
 from somgen.errors import SomgenError
 
 
@@ -105,7 +105,7 @@ def test_depth_agent_maps_the_synthetic_house_with_measured_error(tmp_path):
     # close to the SOM, not equal to it (a range sensor on the SOM itself would score 1.0)
     assert 0.8 < iou < 0.95 and 0.95 < agree < 0.995, (iou, agree)
     run = json.loads((pred / "run.json").read_text())
-    assert run["sensor"] == "depth" and run["depth"]["width"] == 128 and run["depth"]["hfov"] == 90.0
+    assert run["sensor"] == "depth" and run["depth"]["capture"]["width"] == 128 and run["hfov"] == 90.0
     with np.load(pred / "trajectories" / next(pred.glob("*.npz")).name) as t:
         assert json.loads(str(t["meta"]))["mesh"].endswith("synth_0.glb")
 
@@ -113,7 +113,7 @@ def test_depth_agent_maps_the_synthetic_house_with_measured_error(tmp_path):
 def test_rays_are_the_capture_cameras_rays(room):
     from somgen.capture.camera import view_rays
 
-    sensor = DepthSensor(room, 0.3, DepthSettings(width=16, height=12))
+    sensor = DepthSensor(room, 0.3, DepthSettings(CaptureSettings(width=16, height=12)))
     for pose in (Pose(1.0, 2.0, 0.0), Pose(-3.0, 0.5, 2.1), Pose(0.0, 0.0, -1.2)):
         expected = view_rays(sensor.camera, np.array([[pose.x, 0.3 + 1.25, pose.z]]), np.array([math.degrees(pose.heading)]))
         np.testing.assert_allclose(sensor.rays(pose), expected, atol=1e-6)

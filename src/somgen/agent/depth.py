@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from ..capture.camera import PinholeCamera, RayBatch
-from ..capture.vote import H_MIN, VoteAccumulator
+from ..capture.views import CaptureSettings
+from ..capture.vote import VoteAccumulator
 from ..errors import SomgenError
 from ..grid import MapGrid
 from .sim import Pose
@@ -44,25 +45,19 @@ DEFAULT_SIGMA = {"none": 0.0, "gaussian": 0.02, "kinect": 0.0075}
 
 @dataclass(frozen=True)
 class DepthSettings:
-    """The camera, the height band of the projection and the noise model (recorded in ``run.json``)."""
+    """build-som's camera and height band (``capture``), the projection range and the noise model
+    (recorded in ``run.json``)."""
 
-    width: int = 128
-    height: int = 128
-    hfov: float = 90.0
-    camera_height: float = 1.25
-    max_depth: float = 10.0
+    capture: CaptureSettings = CaptureSettings()
     map_range: float = 2.5
-    h_min: float = H_MIN
-    h_max: float = 1.5
-    h_obstacle: float = 0.2
     noise: str = "none"
     sigma: float | None = None
 
     def __post_init__(self) -> None:
         if self.noise not in DEPTH_NOISES:
             raise SomgenError(None, f"unknown depth noise {self.noise!r}", f"use one of {', '.join(DEPTH_NOISES)}")
-        if not (self.map_range > 0 and self.max_depth > 0 and self.camera_height > 0):
-            raise SomgenError(None, "depth camera height, range and map range must be positive", "see somgen agent --help")
+        if not self.map_range > 0:
+            raise SomgenError(None, f"the depth mapper's range {self.map_range} is not positive", "pass --sensor-range > 0")
         if self.sigma is None:
             object.__setattr__(self, "sigma", DEFAULT_SIGMA[self.noise])
         if not self.sigma >= 0:
@@ -70,18 +65,23 @@ class DepthSettings:
 
     @property
     def camera(self) -> PinholeCamera:
-        return PinholeCamera(self.width, self.height, self.hfov)
+        return self.capture.camera
 
     @classmethod
-    def from_som(cls, som_meta: dict, **overrides) -> "DepthSettings":
-        """The settings of the SOM's own captures (camera, band) with ``overrides`` (noise, map range...)."""
+    def from_som(cls, som_meta: dict, width: int | None = None, height: int | None = None, **overrides) -> "DepthSettings":
+        """The camera and band of the SOM's own captures (its ``capture`` attribute), an image of
+        ``width x height`` if given, and ``overrides`` (``map_range``, ``noise``, ``sigma``)."""
         cap = som_meta.get("capture") if isinstance(som_meta.get("capture"), dict) else {}
-        keys = ("width", "height", "hfov", "camera_height", "max_depth", "h_min", "h_max", "h_obstacle")
-        base = {k: cap[k] for k in keys if k in cap}
-        return cls(**{**base, **{k: v for k, v in overrides.items() if v is not None}})
+        known = {k: v for k, v in cap.items() if k in CaptureSettings.__dataclass_fields__}
+        size = {k: v for k, v in (("width", width), ("height", height)) if v is not None}
+        try:
+            capture = CaptureSettings(**{**known, **size})
+        except (TypeError, ValueError) as exc:
+            raise SomgenError(None, f"bad depth camera settings: {exc}", "see somgen agent --help") from None
+        return cls(capture, **{k: v for k, v in overrides.items() if v is not None})
 
     def to_dict(self) -> dict:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+        return {"capture": self.capture.to_dict(), "map_range": self.map_range, "noise": self.noise, "sigma": self.sigma}
 
 
 def add_noise(depth: np.ndarray, settings: DepthSettings, rng: np.random.Generator) -> np.ndarray:
@@ -129,7 +129,7 @@ class DepthSensor:
             return self._last[1]
         c, s = math.cos(pose.heading), math.sin(pose.heading)
         rays = np.empty((len(self.directions), 6), dtype=np.float32)
-        rays[:, 0], rays[:, 1], rays[:, 2] = pose.x, self.floor_y + self.settings.camera_height, pose.z
+        rays[:, 0], rays[:, 1], rays[:, 2] = pose.x, self.floor_y + self.settings.capture.camera_height, pose.z
         dx, dy, dz = self._columns
         rays[:, 3] = c * dx + s * dz
         rays[:, 4] = dy
@@ -152,19 +152,19 @@ class DepthSensor:
     def points(self, depth: np.ndarray, pose: Pose) -> np.ndarray:
         """``(N, 2)`` world (x, z) of the image's obstacle points (in the band, above ``h_obstacle``, within
         ``map_range``), placed with ``pose``: what pose correction aligns with the map."""
-        s = self.settings
+        s, c = self.settings, self.settings.capture
         rays = self.rays(pose)
         keep = np.isfinite(depth) & (depth <= s.map_range)
         d, r = depth[keep].astype(np.float64), rays[keep].astype(np.float64)
         h = r[:, 1] + d * r[:, 4] - self.floor_y
-        obstacle = (h > s.h_obstacle) & (h <= s.h_max)
+        obstacle = (h > c.h_obstacle) & (h <= c.h_max)
         d, r = d[obstacle], r[obstacle]
         return np.stack([r[:, 0] + d * r[:, 3], r[:, 2] + d * r[:, 5]], axis=1)
 
     def footprint(self, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
         """Half-open cell box ``(r0, r1, c0, c1)`` around ``pose`` holding every projected point, clipped to the grid."""
         r, c = grid.world_to_cell(pose.x, pose.z)
-        reach = self.settings.map_range / math.cos(math.radians(self.settings.hfov) / 2.0)  # z-depth -> distance
+        reach = self.settings.map_range / math.cos(math.radians(self.settings.capture.hfov) / 2.0)  # z-depth -> distance
         k = int(math.ceil(reach / grid.resolution)) + 1
         h, w = grid.shape
         return max(int(r) - k, 0), min(int(r) + k + 1, h), max(int(c) - k, 0), min(int(c) + k + 1, w)
@@ -179,8 +179,8 @@ class DepthSensor:
         box = self.footprint(grid, pose)
         r0, r1, c0, c1 = box
         window = grid.crop(r0, c0, max(r1 - r0, 0), max(c1 - c0, 0))
-        s = self.settings
-        acc = _OneView(window, 1, self.floor_y, s.h_max, s.h_obstacle, s.h_min, min(s.map_range, s.max_depth),
+        s, c = self.settings, self.settings.capture
+        acc = _OneView(window, 1, self.floor_y, c.h_max, c.h_obstacle, c.h_min, min(s.map_range, c.max_depth),
                        max_views=1, threads=1)
         acc.memo = self._band
         if window.shape[0] and window.shape[1]:

@@ -363,15 +363,16 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
              "width": int(image_size), "height": int(image_size)}
     meshes = {}
     if sensor == "depth":
-        DepthSettings(**depth)  # validates
+        DepthSettings.from_som({}, **depth)  # validates
         for ep in eps:
             meshes[ep["episode_id"]] = str(scene_mesh_path(str(ep.get("scene_id", "")), root / ep["info"]["som_path"],
                                                            scene_root))
     out = Path(out_dir)
     settings = {"policy": policy, "pose": pose, "steps": steps, "seed": int(seed), "sensor_range": float(sensor_range),
-                "noise": ActuationNoise().to_dict() if pose == "noisy" else None, "sensor": sensor, "hfov": 90.0,
+                "noise": ActuationNoise().to_dict() if pose == "noisy" else None, "sensor": sensor,
+                "hfov": DepthSettings.from_som({}, **depth).capture.hfov if sensor == "depth" else 90.0,
                 "correction": correction if pose == "noisy" else None,
-                "depth": DepthSettings(**depth).to_dict() if sensor == "depth" else None}
+                "depth": DepthSettings.from_som({}, **depth).to_dict() if sensor == "depth" else None}
     run_file = out / "run.json"
     if run_file.is_file() and not overwrite:
         try:

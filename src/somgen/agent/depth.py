@@ -58,9 +58,9 @@ class DepthSettings:
             raise SomgenError(None, f"unknown depth noise {self.noise!r}", f"use one of {', '.join(DEPTH_NOISES)}")
         if not self.map_range > 0:
             raise SomgenError(None, f"the depth mapper's range {self.map_range} is not positive", "pass --sensor-range > 0")
-        if self.sigma is None:
-            object.__setattr__(self, "sigma", DEFAULT_SIGMA[self.noise])
-        if not self.sigma >= 0:
+        sigma = DEFAULT_SIGMA[self.noise] if self.sigma is None else float(self.sigma)
+        object.__setattr__(self, "sigma", sigma)
+        if not sigma >= 0:
             raise SomgenError(None, f"depth noise sigma {self.sigma} is negative", "pass --depth-sigma 0 or more")
 
     @property
@@ -71,7 +71,8 @@ class DepthSettings:
     def from_som(cls, som_meta: dict, width: int | None = None, height: int | None = None, **overrides) -> "DepthSettings":
         """The camera and band of the SOM's own captures (its ``capture`` attribute), an image of
         ``width x height`` if given, and ``overrides`` (``map_range``, ``noise``, ``sigma``)."""
-        cap = som_meta.get("capture") if isinstance(som_meta.get("capture"), dict) else {}
+        recorded = som_meta.get("capture")
+        cap: dict = recorded if isinstance(recorded, dict) else {}
         known = {k: v for k, v in cap.items() if k in CaptureSettings.__dataclass_fields__}
         size = {k: v for k, v in (("width", width), ("height", height)) if v is not None}
         try:

@@ -39,14 +39,13 @@ def sensor_model(pred_dir: str | os.PathLike) -> dict | None:
         return None
     try:
         run = json.loads(path.read_text())
-        model = {"sensor": str(run.get("sensor", "range")), "sensor_range": float(run["sensor_range"]),
-                 "hfov": float(run.get("hfov", 90.0))}
+        sensor, reach, hfov = str(run.get("sensor", "range")), float(run["sensor_range"]), float(run.get("hfov", 90.0))
     except (OSError, ValueError, KeyError, TypeError):
         raise SomgenError(path, "is not a readable run.json with a sensor_range",
                           "re-run the agent with 'somgen agent', or remove run.json to score its own seen masks") from None
-    if not (model["sensor_range"] > 0 and 0 < model["hfov"] <= 360):
-        raise SomgenError(path, f"sensor model {model} has no positive range and field of view", "re-run the agent")
-    return model
+    if not (reach > 0 and 0 < hfov <= 360):
+        raise SomgenError(path, f"sensor range {reach} or field of view {hfov} is out of bounds", "re-run the agent")
+    return {"sensor": sensor, "sensor_range": reach, "hfov": hfov}
 
 
 def read_true_path(path: str | os.PathLike, episode_id: str) -> np.ndarray | None:
@@ -74,6 +73,8 @@ def path_visibility(floor: FloorTruth, poses: np.ndarray, model: dict,
     holds what poses ``0..s`` saw, like the agent's own ``seen_steps``.
     """
     grid, codes = floor.grid, floor.codes
+    if grid is None or codes is None:
+        raise ValueError("the floor truth has no ray-casting codes (made by floor_truth)")
     sensor = RangeSensor(grid.resolution, model["sensor_range"], model["hfov"])
     seen = np.zeros(codes.shape, dtype=bool)
     flat = seen.reshape(-1)

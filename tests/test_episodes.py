@@ -434,9 +434,10 @@ def test_a_failed_run_leaves_the_previous_output_intact(custom_root, tmp_path, m
 
 def test_data_root_found_above_or_beside_the_episode_file(tmp_path, monkeypatch):
     soms = tmp_path / "work" / "soms"
-    (soms / "house" / "floor_0").mkdir(parents=True)
-    (soms / "house" / "floor_0" / "som.h5").write_bytes(b"")
-    eps = [{"episode_id": "0", "info": {"som_path": "house/floor_0/som.h5"}}]
+    # a scene name no other test uses: the search also looks into the folders beside the temporary ones
+    (soms / "house_root_search" / "floor_0").mkdir(parents=True)
+    (soms / "house_root_search" / "floor_0" / "som.h5").write_bytes(b"")
+    eps = [{"episode_id": "0", "info": {"som_path": "house_root_search/floor_0/som.h5"}}]
     beside = tmp_path / "work" / "episodes" / "custom.json.gz"       # work/episodes beside work/soms
     assert resolve_data_root(beside, eps) == soms
     inside = soms / "v1" / "custom.json.gz"                            # under the data root itself

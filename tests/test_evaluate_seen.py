@@ -39,8 +39,8 @@ def write_floor(folder, obstacles, e, nav) -> None:
     write_som(folder / "variant_00.h5", variant)
 
 
-def write_episode(path, eid="ep") -> None:
-    ep = {"episode_id": eid, "scene_id": "rooms/rooms.glb", "start_position": [0.6, 0.0, 0.72],
+def write_episode(path, eid="ep", start=(0.6, 0.0, 0.72)) -> None:
+    ep = {"episode_id": eid, "scene_id": "rooms/rooms.glb", "start_position": list(start),
           "start_rotation": [0.0, 0.0, 0.0, 1.0], "goals": [],
           "info": {"floor": 0, "variant": 0, "som_path": "h/floor_0/som.h5",
                    "manipulated_map_path": "h/floor_0/variant_00.h5", "time_budget": 10}}
@@ -112,12 +112,7 @@ def test_replay_reproduces_an_oracle_range_agents_own_mask(tmp_path):
     gt = rooms_som((140, 140), rooms=(2, 2), room_size=3.0, seed=4)
     write_som(tmp_path / "h/floor_0/som.h5", gt)
     write_som(tmp_path / "h/floor_0/variant_00.h5", outdated_variant(gt, seed=1))
-    ep = {"episode_id": "0", "scene_id": "g/rooms.glb", "start_position": [-1.5, 0.0, -1.5],
-          "start_rotation": [0.0, 0.0, 0.0, 1.0], "goals": [],
-          "info": {"floor": 0, "variant": 0, "som_path": "h/floor_0/som.h5",
-                   "manipulated_map_path": "h/floor_0/variant_00.h5", "time_budget": 1000}}
-    with gzip.open(tmp_path / "episodes.json.gz", "wt") as f:
-        json.dump({"episodes": [ep]}, f)
+    write_episode(tmp_path / "episodes.json.gz", "0", (-1.5, 0.0, -1.5))
     pred = run_agent(tmp_path / "episodes.json.gz", "frontier", tmp_path / "pred", steps=150, progress=False)
     with np.load(pred / "0.npz") as z:
         own = z["seen"] & gt.explorable

@@ -3,8 +3,9 @@
 For each episode the real environment is the ground-truth SOM (``info.som_path``) and the agent's
 starting map is the outdated variant (``info.manipulated_map_path``). Outputs, on the episode's SOM grid:
 
-- ``OUT/<episode_id>.npz``: ``occupancy`` (H, W) float32, ``seen`` (H, W) bool, ``steps`` (K,),
-  ``occupancy_steps`` and ``seen_steps`` (K, H, W) bool: snapshots every 50 steps, step 0 included;
+- ``OUT/<episode_id>.npz``: ``occupancy`` (H, W) bool (``B`` of the agent's map), ``seen`` (H, W) bool,
+  ``steps`` (K,), ``occupancy_steps_bits`` and ``seen_steps_bits``: the (K, H, W) bool snapshots every 50
+  steps (step 0 included), bit-packed along rows (:func:`somgen.evaluate.predictions.pack_prediction`);
 - ``OUT/trajectories/<episode_id>.npz``: ``true_pose`` and ``estimated_pose`` (T + 1, 3) as
   ``(x, z, heading)``, ``actions`` (T,) int8 (0 forward, 1 left, 2 right), ``collisions`` (T,) bool, ``meta``
   (JSON text);
@@ -32,11 +33,16 @@ from ..atomic import atomic_path, write_text_atomic
 from ..episodes.record import DEFAULT_TIME_BUDGET, SOM_PATH, VARIANT_PATH, Episode
 from ..errors import SomgenError
 from ..stages import run_tasks
+from ..evaluate.predictions import pack_prediction
+
 from ..grid import MapGrid
 from ..locks import clean_orphans, output_lock
 from ..som.container import binarise
 from ..som.io import grid_from_attrs, read_attrs, read_som
 from ..validate import integer, number
+from .correction import CORRECTIONS, ScanMatcher, range_points
+from .depth import SENSORS, DepthSensor, DepthSettings, depth_sensor, scene_mesh_path
+
 from .mapper import Mapper, expand_snapshots
 from .planner import aligned_roi
 from .plugins import is_plugin, load_policy, run_plugin_episode
@@ -134,20 +140,50 @@ def snap_start(sim: Simulator, grid: MapGrid, x: float, z: float) -> tuple[float
     return float(sx), float(sz)
 
 
+class RangeObserver:
+    """The 2-D range sensor (:mod:`.sensor`) on the ground truth's codes, with the depth sensor's interface."""
+
+    def __init__(self, world: World, sensor_range: float) -> None:
+        self.sensor, self.codes, self.grid = RangeSensor(world.grid.resolution, sensor_range), world.codes, world.grid
+
+    def observe(self, pose: Pose):
+        return self.sensor.cast(self.codes, self.grid, pose)
+
+    def project(self, scan, grid: MapGrid, pose: Pose):
+        free, occ = self.sensor.project(scan, grid, pose)
+        return free, occ, self.sensor.footprint(grid, pose)
+
+    def points(self, scan, pose: Pose) -> np.ndarray:
+        return range_points(self.sensor, scan, pose)
+
+    def footprint(self, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
+        return self.sensor.footprint(grid, pose)
+
+
 def run_episode(world: World, start: Pose, policy: str, pose: str = "oracle", steps: int = DEFAULT_BUDGET,
                 seed: int | np.random.SeedSequence = 0, sensor_range: float = 2.5,
-                snapshot_every: int = SNAPSHOT_EVERY, noise: ActuationNoise | None = None) -> tuple[dict, dict]:
+                snapshot_every: int = SNAPSHOT_EVERY, noise: ActuationNoise | None = None,
+                depth: DepthSensor | None = None, correction: str = "icp") -> tuple[dict, dict]:
     """Run one episode; returns ``(prediction arrays, trajectory arrays)`` (see the module docstring).
 
-    ``seed`` (an int or a SeedSequence) gives two independent streams: the policy's and the actuation noise's.
+    ``seed`` (an int or a SeedSequence) gives three independent streams: the policy's, the actuation
+    noise's and the depth noise's. ``depth``: observe with this depth camera instead of the range sensor
+    (its ``map_range`` then plays the part of ``sensor_range``). ``correction``: ``icp`` aligns each
+    observation with the map under noisy pose (:mod:`.correction`), ``none`` keeps dead reckoning.
     """
+    if correction not in CORRECTIONS:
+        raise SomgenError(None, f"unknown pose correction {correction!r}", f"use one of {', '.join(CORRECTIONS)}")
     seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
     policy_rng, noise_rng = (np.random.default_rng(s) for s in seq.spawn(2))
     grid = world.grid
     sim = Simulator(world.obstacles, world.explorable, grid, navigable=world.navigable)
     sx, sz = snap_start(sim, grid, start.x, start.z)
     start = Pose(sx, sz, start.heading)
-    sensor = RangeSensor(grid.resolution, sensor_range)
+    if depth is not None:
+        depth.rng = np.random.default_rng(seq.spawn(1)[0])
+        sensor_range = depth.settings.map_range
+    sensor = depth if depth is not None else RangeObserver(world, sensor_range)
+    matcher = ScanMatcher() if pose == "noisy" and correction == "icp" else None
     loc = Localiser(sim, start, pose, noise_rng, noise)
     mapper = Mapper(world.initial)
     factor = GoalPolicy.factor  # the planner's coarse cell: the ROI must be a multiple of it
@@ -167,8 +203,12 @@ def run_episode(world: World, start: Pose, policy: str, pose: str = "oracle", st
     snapshots = []
     collided = False
     for t in range(steps + 1):
-        scan = sensor.cast(world.codes, grid, loc.true)
-        mapper.update(*sensor.project(scan, grid, loc.estimate), box=sensor.footprint(grid, loc.estimate))
+        obs = sensor.observe(loc.true)
+        if matcher is not None and t > 0:
+            box = _clip_box(sensor.footprint(grid, loc.estimate), grid.shape)
+            loc.estimate = matcher.correct(loc.estimate, sensor.points(obs, loc.estimate), world.initial, grid, box)
+        free, occ, box = sensor.project(obs, grid, loc.estimate)
+        mapper.update(free, occ, box=box)
         true_pose[t] = loc.true.as_tuple()
         est_pose[t] = loc.estimate.as_tuple()
         if t % snapshot_every == 0 or t == steps:
@@ -183,6 +223,11 @@ def run_episode(world: World, start: Pose, policy: str, pose: str = "oracle", st
                   "occupancy_steps": occ_steps, "seen_steps": seen_steps}
     trajectory = {"true_pose": true_pose, "estimated_pose": est_pose, "actions": actions, "collisions": collisions}
     return prediction, trajectory
+
+
+def _clip_box(box: tuple[int, int, int, int], shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    r0, r1, c0, c1 = box
+    return max(r0, 0), min(r1, shape[0]), max(c0, 0), min(c1, shape[1])
 
 
 def episode_seed(seed: int, episode_id: str) -> np.random.SeedSequence:
@@ -216,14 +261,17 @@ def _run_one(task: dict) -> str:
                                                     episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"])
     else:
         world = _load_world(task["som_path"], task["variant_path"])
+        depth = depth_sensor(task["mesh"], task["som_path"], **task["depth"]) if task["sensor"] == "depth" else None
         prediction, trajectory = run_episode(world, _episode_start(ep), task["policy"], task["pose"], task["steps"],
-                                             episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"])
+                                             episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"],
+                                             depth=depth, correction=task["correction"])
     meta = {"episode_id": ep["episode_id"], "scene_id": ep.get("scene_id"), "policy": task["policy"],
             "pose": task["pose"], "seed": task["seed"], "steps": task["steps"], "actions": list(ACTION_NAMES),
-            SOM_PATH: ep["info"][SOM_PATH], VARIANT_PATH: ep["info"][VARIANT_PATH]}
+            SOM_PATH: ep["info"][SOM_PATH], VARIANT_PATH: ep["info"][VARIANT_PATH],
+            "sensor": task["sensor"], "mesh": task["mesh"], "correction": task["correction"]}
     trajectory["meta"] = np.array(json.dumps(meta, sort_keys=True))
     _save_npz(layout.trajectory_path(out, ep["episode_id"]), trajectory)
-    _save_npz(layout.prediction_path(out, ep["episode_id"]), prediction)
+    _save_npz(layout.prediction_path(out, ep["episode_id"]), pack_prediction(prediction))
     return ep["episode_id"]
 
 
@@ -255,7 +303,9 @@ def _check_episode(ep: dict, root: Path, source) -> Episode:
 
 def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int | None = None, seed: int = 0,
               data_root=None, jobs: int = 1, sensor_range: float = 2.5, overwrite: bool = False,
-              progress: bool = True, keep_going: bool = False, executor=None) -> Path:
+              progress: bool = True, keep_going: bool = False, executor=None, sensor: str = "range",
+              scene_root=None, depth_noise: str = "none", depth_sigma: float | None = None, image_size: int = 128,
+              correction: str = "icp") -> Path:
     """Run ``policy`` on every episode and write predictions to ``out_dir``; returns ``out_dir``.
 
     Args:
@@ -266,10 +316,18 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         steps: steps per episode; default each episode's ``info.time_budget`` (1000).
         seed: base seed; each episode's streams come from (seed, episode_id).
         jobs: worker processes over episodes (results do not depend on it).
-        sensor_range: range sensor reach in metres.
+        sensor_range: range sensor reach in metres; with ``sensor="depth"`` the mapper's projection range.
         overwrite: recompute finished episodes (and accept other settings in ``out_dir``).
         keep_going: run the other episodes when one fails, then raise :class:`somgen.stages.TasksFailed`.
         executor: any concurrent.futures.Executor to run the episodes on instead of ``jobs`` local processes.
+        sensor: ``range`` (2-D rays in the ground-truth SOM, fast) or ``depth`` (a depth camera in the
+            scene's mesh, :mod:`somgen.agent.depth`).
+        scene_root: the folder episodes' ``scene_id`` is relative to (depth only; default: the scene file
+            build-som recorded in ``build_report.json``).
+        depth_noise, depth_sigma: the depth noise model (``none``, ``gaussian``, ``kinect``) and its sigma.
+        image_size: depth image width = height in pixels.
+        correction: ``icp`` (pose correction under noisy pose, :mod:`somgen.agent.correction`) or ``none``.
+
     """
     from ..episodes.io import read_episodes, resolve_data_root
 
@@ -299,9 +357,24 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
     if len(set(ids)) != len(ids):
         raise SomgenError(source, "episode ids are not unique", "write episodes with 'somgen episodes'")
 
+    if sensor not in SENSORS:
+        raise SomgenError(None, f"unknown sensor {sensor!r}", f"use one of {', '.join(SENSORS)}")
+    if correction not in CORRECTIONS:
+        raise SomgenError(None, f"unknown pose correction {correction!r}", f"use one of {', '.join(CORRECTIONS)}")
+    depth = {"noise": depth_noise, "sigma": depth_sigma, "map_range": float(sensor_range),
+             "width": int(image_size), "height": int(image_size)}
+    meshes = {}
+    if sensor == "depth":
+        DepthSettings.from_som({}, **depth)  # validates
+        for ep in eps:
+            meshes[ep["episode_id"]] = str(scene_mesh_path(str(ep.get("scene_id", "")), root / ep["info"]["som_path"],
+                                                           scene_root))
     out = Path(out_dir)
     settings = {"policy": policy, "pose": pose, "steps": steps, "seed": int(seed), "sensor_range": float(sensor_range),
-                "noise": ActuationNoise().to_dict() if pose == "noisy" else None}
+                "noise": ActuationNoise().to_dict() if pose == "noisy" else None, "sensor": sensor,
+                "hfov": DepthSettings.from_som({}, **depth).capture.hfov if sensor == "depth" else 90.0,
+                "correction": correction if pose == "noisy" else None,
+                "depth": DepthSettings.from_som({}, **depth).to_dict() if sensor == "depth" else None}
     with output_lock(out, ["*.npz", layout.RUN_NAME]):
         clean_orphans(out / layout.TRAJECTORIES_DIR, ["*.npz"])
         run_file = layout.run_settings_path(out)
@@ -329,7 +402,9 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
             budget = steps if steps is not None else int(ep["info"].get("time_budget", DEFAULT_BUDGET))
             tasks.append({"episode": ep, "out": str(out), "som_path": str(root / ep["info"]["som_path"]),
                           "variant_path": str(root / ep["info"][VARIANT_PATH]), "policy": policy,
-                          "pose": pose, "steps": budget, "seed": int(seed), "sensor_range": float(sensor_range)})
+                          "pose": pose, "steps": budget, "seed": int(seed), "sensor_range": float(sensor_range),
+                          "sensor": sensor, "mesh": meshes.get(ep["episode_id"]), "depth": depth,
+                          "correction": correction})
         run_tasks(_run_one, tasks, jobs=jobs, executor=executor, desc=f"agent {policy}", unit="episode",
                   progress=progress, keep_going=keep_going, labels=[f"episode {t['episode']['episode_id']}" for t in tasks])
         return out

@@ -17,6 +17,7 @@ from .. import defaults as D
 from ..errors import SomgenError
 from ..layout import DATASETS_ROOT as DATASETS_ROOT  # re-exported
 from ..layout import FLOOR_DIR_RE, SOM_NAME, default_episodes_path, som_path
+from ..hashing import file_digest
 from ..manipulate.skip import read_skipped
 from ..som.io import grid_from_attrs, read_attrs
 from ..locks import output_lock
@@ -178,7 +179,8 @@ def _scene_task(args: tuple) -> tuple[str, int, bytes]:
         headings = np.concatenate([given_head, starts.headings])
         ep = FloorEpisodes(scene, fm.scene_id or scene, job.floor, job.som.relative_to(root).as_posix(),
                            [v.relative_to(root).as_posix() for v in variants], positions, headings,
-                           time_budget, fm.scene_dataset_config, pointnav_goal)
+                           time_budget, fm.scene_dataset_config, pointnav_goal, file_digest(job.som),
+                           tuple(file_digest(v) for v in variants))
         texts.append(format_floor(ep, heading_quaternions(headings)))
     return scene, sum(job.count for job in jobs), scene_member(texts, content, first)
 

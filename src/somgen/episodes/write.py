@@ -49,6 +49,8 @@ class FloorEpisodes:
     time_budget: int
     scene_dataset_config: str | None = None   # HM3D's config; None: habitat's "default" (key not written)
     pointnav_goal: bool = False               # write one goal at the start (stock PointNav measures need goals[0])
+    som_sha256: str = ""    # content hashes (somgen.hashing.file_digest); empty: not recorded
+    variant_sha256s: tuple[str, ...] = ()
 
 
 def _lit(value: str) -> str:
@@ -73,6 +75,7 @@ def format_floor(ep: FloorEpisodes, rotations: np.ndarray) -> str:
     template = ('{"episode_id":' + _lit(f"{ep.scene}_{ep.floor}_")[:-1] + '%d","scene_id":' + _lit(ep.scene_id) +
                 config + ',"start_position":[%.4f,%.4f,%.4f],"start_rotation":[0.0,%.7f,0.0,%.7f],"goals":' + goals +
                 ',"info":{"floor":' + str(int(ep.floor)) + ',"variant":%d,"som_path":' + _lit(ep.som_path) +
+                (',"som_sha256":' + _lit(ep.som_sha256) if ep.som_sha256 else '') +
                 ',"manipulated_map_path":%s,"time_budget":' + str(int(ep.time_budget)) +
                 ',"scene":' + _lit(ep.scene) + ',"heading":%.6f}},')
     nv = len(ep.variant_paths)
@@ -81,8 +84,10 @@ def format_floor(ep: FloorEpisodes, rotations: np.ndarray) -> str:
     columns: list = [range(n), *xyz, rotations[:, 1].tolist(), rotations[:, 3].tolist()]
     if ep.pointnav_goal:
         columns += xyz
-    columns += [(list(range(nv)) * repeat)[:n], ([json.dumps(p) for p in ep.variant_paths] * repeat)[:n],
-                ep.headings.tolist()]
+    hashes = ep.variant_sha256s or ("",) * nv
+    variant_texts = [json.dumps(p) + (',"manipulated_map_sha256":' + json.dumps(h) if h else "")
+                     for p, h in zip(ep.variant_paths, hashes)]
+    columns += [(list(range(nv)) * repeat)[:n], (variant_texts * repeat)[:n], ep.headings.tolist()]
     stride = len(columns)
     values: list = [None] * (stride * n)
     for k, column in enumerate(columns):

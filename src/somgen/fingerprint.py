@@ -18,6 +18,7 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+from .hashing import file_digest
 from .errors import OutputExistsError
 
 #: Version of the fingerprint record itself and of somgen's output formats it vouches for; bump it when
@@ -27,13 +28,8 @@ FORMAT_VERSION = 1
 KEY = "fingerprint"
 
 
-def file_sha256(path: str | os.PathLike) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+#: Hex SHA-256 of a file's bytes (one implementation: :func:`somgen.hashing.file_digest`).
+file_sha256 = file_digest
 
 
 def canonical(value: Any) -> Any:

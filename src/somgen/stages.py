@@ -30,7 +30,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from .errors import SomgenError
+from .errors import SomgenError, SomgenValueError
 
 #: The start method of every somgen worker process.
 START_METHOD = "spawn"
@@ -56,7 +56,7 @@ class TasksFailed(SomgenError):
 def check_jobs(jobs: int) -> int:
     """``jobs`` as an int >= 1, or the SomgenError of ``--jobs``."""
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise SomgenError(None, f"jobs must be a whole number >= 1, got {jobs!r}", "give e.g. --jobs 2")
+        raise SomgenValueError(None, f"jobs must be a whole number >= 1, got {jobs!r}", "give e.g. --jobs 2")
     return jobs
 
 

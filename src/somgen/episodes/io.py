@@ -15,7 +15,7 @@ import os
 from pathlib import Path
 from typing import Iterator
 
-from ..errors import SomgenError
+from ..errors import SomgenError, SomgenFileNotFoundError
 
 
 def _load_json_gz(path: Path) -> dict:
@@ -39,7 +39,7 @@ def iter_episodes(path: str | os.PathLike) -> Iterator[dict]:
     """Episodes of a split file; if a ``content/`` folder sits beside it, those per-scene files follow."""
     path = Path(path)
     if not path.is_file():
-        raise SomgenError(path, "no such episode file", "run 'somgen episodes' first")
+        raise SomgenFileNotFoundError(path, "no such episode file", "run 'somgen episodes' first")
     yield from _load_json_gz(path)["episodes"]
     content = path.parent / "content"
     if content.is_dir():

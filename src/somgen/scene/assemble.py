@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SomgenError
+from ..errors import SomgenError, SomgenFileNotFoundError
 from ..labels import LabelMapper
 from .mesh import LabelledMesh, Level, z_up_to_y_up
 
@@ -39,7 +39,7 @@ def require_file(path: str | os.PathLike, what: str = "scene file") -> Path:
     """``path`` as a Path, or a SomgenError naming it when it is not a readable file."""
     p = Path(path)
     if not p.exists():
-        raise SomgenError(p, f"no such {what}", "check the path")
+        raise SomgenFileNotFoundError(p, f"no such {what}", "check the path")
     if not p.is_file():
         raise SomgenError(p, f"{what} is not a file", "give the path of a file")
     return p

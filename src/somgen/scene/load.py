@@ -28,7 +28,7 @@ import math
 import os
 from pathlib import Path
 
-from ..errors import SomgenError
+from ..errors import SomgenError, SomgenFileNotFoundError
 from .assemble import require_file
 from .mesh import LabelledMesh, Level
 from .replica import INFO_NAME, PLY_NAME as REPLICA_PLY, replica_scene_dir
@@ -164,7 +164,7 @@ def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = No
         raise SomgenError(None, f"unknown up axis {up!r}", "use --up y or --up z")
     p = Path(path)
     if not p.exists():
-        raise SomgenError(p, "no such scene file", "check the path")
+        raise SomgenFileNotFoundError(p, "no such scene file", "check the path")
     if p.is_dir():
         p = _from_folder(p)
     mesh = _dispatch(p, Path(semantics) if semantics is not None else None, preset, labels, up)

@@ -13,7 +13,7 @@ import h5py
 import numpy as np
 
 from ..atomic import atomic_path
-from ..errors import SomgenError
+from ..errors import SomgenError, SomgenFileNotFoundError
 from ..grid import MapGrid
 from ..presets import ClassSpec, Preset
 from ..windows import nonzero_window
@@ -121,7 +121,7 @@ def read_attrs(path: str | os.PathLike) -> dict:
 def _open(path) -> h5py.File:
     p = Path(path)
     if not p.exists():
-        raise SomgenError(p, "no such file", "check the path")
+        raise SomgenFileNotFoundError(p, "no such file", "check the path")
     try:
         return h5py.File(p, "r")
     except OSError:

@@ -215,3 +215,20 @@ def test_render_cli_draws_a_trajectory_and_bad_trajectories_are_one_line(data, t
     code, _, err = run_cli(capsys, "render", data / "h/floor_0/som.h5", "--trajectory", bad, "--out", tmp_path / "y.png")
     assert code == 1 and len(err.strip().splitlines()) == 1 and str(bad) in err
     assert not (tmp_path / "x.png").exists() and not (tmp_path / "y.png").exists()
+
+
+def test_predictions_of_other_episodes_or_maps_are_refused(data, tmp_path, capsys):
+    import shutil
+
+    root = tmp_path / "root"
+    shutil.copytree(data, root)
+    out = tmp_path / "pred"
+    args = ["-q", "agent", "--episodes", root / "episodes.json.gz", "--policy", "random", "--steps", "20", "--out", out]
+    assert run_cli(capsys, *args)[0] == 0
+    stamp = os.stat(out / "1.npz").st_mtime_ns
+    assert run_cli(capsys, *args)[0] == 0 and os.stat(out / "1.npz").st_mtime_ns == stamp   # same inputs: kept
+    write_som(root / "h/floor_0/variant_00.h5", outdated_variant(rooms_som((140, 140), rooms=(2, 2), room_size=3.0,
+                                                                           seed=4), seed=2))
+    code, _, err = run_cli(capsys, *args)
+    assert code == 1 and "inputs=" in err and "--overwrite" in err and len(err.strip().splitlines()) == 1
+    assert run_cli(capsys, *args, "--overwrite")[0] == 0 and os.stat(out / "1.npz").st_mtime_ns != stamp

@@ -8,7 +8,8 @@ starting map is the outdated variant (``info.manipulated_map_path``). Outputs, o
 - ``OUT/trajectories/<episode_id>.npz``: ``true_pose`` and ``estimated_pose`` (T + 1, 3) as
   ``(x, z, heading)``, ``actions`` (T,) int8 (0 forward, 1 left, 2 right), ``collisions`` (T,) bool, ``meta``
   (JSON text);
-- ``OUT/run.json``: the settings, so that a re-run with other settings is refused rather than mixed in.
+- ``OUT/run.json``: the settings and a hash of the episodes and maps, so that a re-run with other settings or
+  inputs is refused rather than mixed in.
 
 Files are written atomically and the prediction last, so an existing prediction marks a finished
 episode; re-runs skip those. Each episode's random streams come from (seed, episode_id) alone.
@@ -31,6 +32,7 @@ from .. import layout
 from ..atomic import atomic_path, write_text_atomic
 from ..episodes.record import DEFAULT_TIME_BUDGET, SOM_PATH, VARIANT_PATH, Episode
 from ..errors import SomgenError
+from ..fingerprint import file_sha256
 from ..stages import run_tasks
 from ..grid import MapGrid
 from ..locks import clean_orphans, output_lock
@@ -239,6 +241,20 @@ def _check_episode(ep: dict, root: Path, source) -> Episode:
     return rec
 
 
+def _inputs_digest(records: list[Episode], root: Path) -> str:
+    """One hash of the episodes (their JSON) and of the content of every map they name: predictions made
+    from other episodes or maps are never kept as if they were of these."""
+    h = hashlib.sha256(json.dumps([r.raw for r in records], sort_keys=True).encode("utf-8"))
+    for path in sorted({p for r in records for p in r.maps(root)}):
+        h.update(file_sha256(path).encode("ascii"))
+    return h.hexdigest()
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text[:13] + "...'" if isinstance(value, str) and len(value) == 64 else text
+
+
 def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int | None = None, seed: int = 0,
               data_root=None, jobs: int = 1, sensor_range: float = 2.5, overwrite: bool = False,
               progress: bool = True, keep_going: bool = False, executor=None) -> Path:
@@ -284,7 +300,8 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
 
     out = Path(out_dir)
     settings = {"policy": policy, "pose": pose, "steps": steps, "seed": int(seed), "sensor_range": float(sensor_range),
-                "noise": ActuationNoise().to_dict() if pose == "noisy" else None}
+                "noise": ActuationNoise().to_dict() if pose == "noisy" else None,
+                "inputs": _inputs_digest(records, root)}
     with output_lock(out, ["*.npz", layout.RUN_NAME]):
         clean_orphans(out / layout.TRAJECTORIES_DIR, ["*.npz"])
         run_file = layout.run_settings_path(out)
@@ -295,7 +312,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
                 previous = None
             if previous != settings:
                 if isinstance(previous, dict):
-                    diff = ", ".join(f"{k}={previous.get(k)!r} (now {settings[k]!r})" for k in settings
+                    diff = ", ".join(f"{k}={_short(previous.get(k))} (now {_short(settings[k])})" for k in settings
                                      if previous.get(k) != settings[k])
                 else:
                     diff = "an unreadable run.json"

@@ -34,7 +34,7 @@ def test_keep_going_runs_the_others_and_lists_the_failures(jobs):
     assert exc.results == [0, None, 2, None, 4]
     assert exc.line() == ("2 of 5 floors failed: f1: item1.h5: is odd; give an even one; f3: item3.h5: is odd; "
                           "give an even one; fix them and run again (finished outputs are kept)")
-    with pytest.raises(SomgenError, match=r"^item1.h5: is odd; give an even one$"):
+    with pytest.raises(SomgenError, match=r"^item[13].h5: is odd; give an even one$"):   # the first to fail
         run_tasks(h.fail_on_odd, range(5), jobs=jobs)
 
 

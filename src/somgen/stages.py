@@ -201,6 +201,8 @@ def iter_tasks(fn: Callable[[Any], Any], tasks: Iterable[Any], *, jobs: int = 1,
     finally:
         outer.close()
     if failures:
+        order = {name: k for k, name in enumerate(names)}
+        failures.sort(key=lambda f: order.get(f[0], 0))        # task order, whatever order they finished in
         shown = "; ".join(f"{name}: {line}" for name, line in failures[:5])
         more = f" and {len(failures) - 5} more" if len(failures) > 5 else ""
         raise TasksFailed(None, f"{len(failures)} of {len(tasks)} {unit}s failed: {shown}{more}",

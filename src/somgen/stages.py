@@ -30,7 +30,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from .errors import SomgenError
+from .errors import SomgenError, SomgenValueError
 
 #: The start method of every somgen worker process.
 START_METHOD = "spawn"
@@ -56,7 +56,7 @@ class TasksFailed(SomgenError):
 def check_jobs(jobs: int) -> int:
     """``jobs`` as an int >= 1, or the SomgenError of ``--jobs``."""
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise SomgenError(None, f"jobs must be a whole number >= 1, got {jobs!r}", "give e.g. --jobs 2")
+        raise SomgenValueError(None, f"jobs must be a whole number >= 1, got {jobs!r}", "give e.g. --jobs 2")
     return jobs
 
 
@@ -201,6 +201,8 @@ def iter_tasks(fn: Callable[[Any], Any], tasks: Iterable[Any], *, jobs: int = 1,
     finally:
         outer.close()
     if failures:
+        order = {name: k for k, name in enumerate(names)}
+        failures.sort(key=lambda f: order.get(f[0], 0))        # task order, whatever order they finished in
         shown = "; ".join(f"{name}: {line}" for name, line in failures[:5])
         more = f" and {len(failures) - 5} more" if len(failures) > 5 else ""
         raise TasksFailed(None, f"{len(failures)} of {len(tasks)} {unit}s failed: {shown}{more}",

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SomgenError
+from .errors import SomgenError, SomgenFileNotFoundError
 from .validate import check_bytes, human_bytes, max_memory
 
 _CHUNK = 1 << 20
@@ -29,7 +29,7 @@ def regular_file(path: str | os.PathLike, what: str = "file", todo: str = "check
     try:
         st = os.stat(p)
     except FileNotFoundError:
-        raise SomgenError(p, f"no such {what}", todo) from None
+        raise SomgenFileNotFoundError(p, f"no such {what}", todo) from None
     except OSError as exc:
         raise SomgenError(p, f"cannot read the {what} ({exc.strerror})", todo) from None
     if stat.S_ISDIR(st.st_mode):

@@ -183,7 +183,7 @@ def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = No
         raise SomgenError(None, f"unknown up axis {up!r}", "use --up y or --up z")
     p = Path(path)
     if not p.exists():
-        raise SomgenError(p, "no such scene file", "check the path")
+        raise SomgenFileNotFoundError(p, "no such scene file", "check the path")
     if p.is_dir():
         p = _from_folder(p)
     named = {"exclude": exclude, "keep_non_physical": keep_non_physical}

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SomgenError
+from ..errors import SomgenError, SomgenFileNotFoundError
 from .assemble import require_file
 from .mesh import LabelledMesh, Level
 from .replica import INFO_NAME, PLY_NAME as REPLICA_PLY, replica_scene_dir

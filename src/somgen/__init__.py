@@ -27,6 +27,7 @@ _LAZY = {
     "evaluate": "somgen.evaluate.run",
     "run_agent": "somgen.agent.run",
     "render_som": "somgen.render.som",
+    "browse": "somgen.browse",
 }
 
 __all__ = [

@@ -154,6 +154,19 @@ def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: 
 
 
 @cli.command()
+@click.argument("data_root", type=click.Path(file_okay=False))
+@click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Folder of the site (index.html).")
+@click.option("--max-trajectories", type=click.IntRange(0, 1000), default=6, show_default=True,
+              help="Trajectory pictures per agent run and floor.")
+@pass_ctx
+def browse(ctx: Context, data_root: str, out: str, max_trajectories: int) -> None:
+    """Write a static HTML site of a dataset: SOMs, variants and their ops, episode starts, evaluations, trajectories."""
+    from .browse import browse as browse_site
+
+    echo(ctx, f"wrote {browse_site(data_root, out, max_trajectories=max_trajectories, progress=ctx.progress)}")
+
+
+@cli.command()
 @click.option("--split", required=True, type=click.Choice(["train", "val", "test", "gibson-val", "custom"]),
               help="A split of the paper's tables, or custom (every som.h5 under --soms).")
 @click.option("--soms", required=True, type=click.Path(file_okay=False),

@@ -8,30 +8,26 @@ from __future__ import annotations
 
 import logging
 import os
-import re
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
-
-from tqdm import tqdm
 
 from ..errors import SomgenError
+from ..layout import DATASETS_ROOT as DATASETS_ROOT  # re-exported
+from ..layout import FLOOR_DIR_RE, SOM_NAME, default_episodes_path, som_path
 from ..som.io import read_attrs
+from ..stages import iter_tasks
 from . import floor as floor_io
 from .sample import floor_rng, sample_starts, start_mask
 from .splits import MIN_PER_FLOOR, SPLIT_NAMES, check_episodes_per_floor, floor_counts, load_split
-from .write import FloorEpisodes, SplitWriter, check_layout, format_floor, scene_member
+from ..fingerprint import Fingerprint, file_sha256, resume
+from .write import FloorEpisodes, SplitWriter, check_layout, format_floor, read_fingerprint, scene_member
 
 log = logging.getLogger("somgen")
 
-#: Default root of written datasets, habitat style: ``<root>/<dataset>/v1/<split>/<split>.json.gz``.
-DATASETS_ROOT = Path("data/datasets/spot_the_difference")
 #: Splits with more episodes than this use the ``content/<scene>.json.gz`` layout when ``content=None``.
 CONTENT_THRESHOLD = 100_000
 #: The paper's time budget T, in agent steps.
 TIME_BUDGET = 1000
-_FLOOR_DIR = re.compile(r"^floor_(\d+)$")
 _LIST = 5
 
 
@@ -70,7 +66,7 @@ def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, all
     for spec in split.scans:
         counts = ([episodes_per_floor] * len(spec.floors) if episodes_per_floor
                   else floor_counts(spec.episodes, len(spec.floors), split.floor_multiple))
-        jobs = [FloorJob(spec.scan, f, soms / spec.scan / f"floor_{f}" / "som.h5", n) for f, n in zip(spec.floors, counts)]
+        jobs = [FloorJob(spec.scan, f, som_path(soms, spec.scan, f), n) for f, n in zip(spec.floors, counts)]
         present = [j for j in jobs if j.som.is_file()]
         if not present:
             missing.append(f"{spec.scan} (all {len(jobs)} floors)")
@@ -89,7 +85,7 @@ def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, all
 
 
 def _custom_floor(som: Path) -> int:
-    m = _FLOOR_DIR.match(som.parent.name)
+    m = FLOOR_DIR_RE.match(som.parent.name)
     if m:
         return int(m.group(1))
     index = read_attrs(som).get("floor_index")
@@ -102,7 +98,7 @@ def _custom_floor(som: Path) -> int:
 def _plan_custom(soms: Path, episodes_per_floor: int | None) -> Plan:
     per_floor = episodes_per_floor or MIN_PER_FLOOR
     by_scene: dict[str, dict[int, Path]] = {}
-    for som in sorted(soms.rglob("som.h5")):
+    for som in sorted(soms.rglob(SOM_NAME)):
         parent = som.parent.parent
         scene = soms.resolve().name if parent == soms else parent.relative_to(soms).as_posix().replace("/", "__")
         floor = _custom_floor(som)
@@ -149,7 +145,7 @@ def _scene_task(args: tuple) -> tuple[str, int, bytes]:
 
 def default_out(dataset: str, folder: str) -> Path:
     """``data/datasets/spot_the_difference/<dataset>/v1/<split>/<split>.json.gz`` (relative to the cwd)."""
-    return DATASETS_ROOT / dataset / "v1" / folder / f"{folder}.json.gz"
+    return default_episodes_path(dataset, folder)
 
 
 def plan_episodes(split: str, soms: str | os.PathLike, episodes_per_floor: int | None = None,
@@ -170,18 +166,21 @@ def plan_episodes(split: str, soms: str | os.PathLike, episodes_per_floor: int |
     return plan
 
 
-def _run(tasks: list[tuple], jobs: int) -> Iterator[tuple[str, int, bytes]]:
-    if jobs <= 1:
-        yield from map(_scene_task, tasks)
-        return
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        yield from pool.map(_scene_task, tasks)
+def episodes_fingerprint(plan: Plan, root: Path, **settings) -> Fingerprint:
+    """The split file's fingerprint: its settings, the plan's counts and every SOM's and variant's content hash."""
+    inputs = {}
+    for _, jobs in plan.scenes:
+        for job in jobs:
+            for p in [job.som, *floor_io.find_variants(job.som.parent)]:
+                inputs[p.relative_to(root).as_posix()] = file_sha256(p)
+    counts = {f"{j.scene}/{j.floor}": j.count for _, jobs in plan.scenes for j in jobs}
+    return Fingerprint("episodes", {**settings, "episodes_per_floor": counts}, inputs)
 
 
 def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLike | None = None,
                   episodes_per_floor: int | None = None, seed: int = 0, allow_missing: bool = False,
                   clearance: float = 0.2, time_budget: int = TIME_BUDGET, content: bool | None = None,
-                  progress: bool = True, jobs: int = 1, overwrite: bool = False) -> Path:
+                  progress: bool = True, jobs: int = 1, overwrite: bool = False, executor=None) -> Path:
     """Write the episodes of ``split`` for the SOMs under ``soms_dir``; returns the episode file.
 
     Args:
@@ -198,26 +197,30 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
         time_budget: ``info.time_budget`` in agent steps (the paper's T = 1000).
         content: habitat's ``content/<scene>.json.gz`` layout; ``None`` picks it for train or more than
             100 000 episodes.
-        jobs: worker processes over scenes (the output does not depend on it).
-        overwrite: rewrite an existing output instead of keeping it.
+        jobs: worker processes over scenes (or ``executor``; the output does not depend on it).
+        overwrite: rewrite an existing output made from other inputs or settings (else refused; one of the
+            same fingerprint is kept).
     """
     soms = Path(soms_dir)
     plan = plan_episodes(split, soms, episodes_per_floor, allow_missing)
     out = Path(out) if out is not None else default_out(plan.dataset, plan.folder)
-    if out.exists() and not overwrite:
-        log.info("%s exists, kept (use --overwrite to rewrite it)", out)
-        return out
     if int(seed) < 0:
         raise SomgenError(None, f"seed {seed} is negative", "give a seed >= 0")
     use_content = (split == "train" or plan.num_episodes > CONTENT_THRESHOLD) if content is None else bool(content)
+    fp = episodes_fingerprint(plan, soms, split=split, seed=int(seed), clearance=float(clearance),
+                              time_budget=int(time_budget), content=use_content)
+    if resume(out, *read_fingerprint(out), fp, overwrite):
+        log.info("%s is up to date, kept (use --overwrite to rewrite it)", out)
+        return out
     check_layout(out, use_content)
     tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0)
              for i, (scene, scene_jobs) in enumerate(plan.scenes)]
-    with SplitWriter(out, use_content) as writer, \
-            tqdm(total=plan.num_episodes, unit="ep", desc=f"episodes {split}", disable=not progress) as bar:
-        for scene, count, member in _run(tasks, int(jobs)):
+    members = iter_tasks(_scene_task, tasks, jobs=int(jobs), executor=executor, desc=f"episodes {split}", unit="ep",
+                         progress=progress, labels=[f"scene {scene}" for scene, _ in plan.scenes],
+                         weights=[sum(j.count for j in scene_jobs) for _, scene_jobs in plan.scenes])
+    with SplitWriter(out, use_content, fp.to_dict()) as writer:
+        for scene, _, member in members:
             writer.add(scene, member)
-            bar.update(count)
     log.info("wrote %d episodes on %d floors of %d scenes to %s", plan.num_episodes,
              sum(len(j) for _, j in plan.scenes), len(plan.scenes), out)
     return out

@@ -15,12 +15,10 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import multiprocessing
 import os
 import time
 from collections import Counter
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,7 +26,11 @@ import numpy as np
 from tqdm import tqdm
 
 from ..atomic import write_text_atomic
+from ..layout import MANIPULATE_SUMMARY_NAME, variant_path
+from ..layout import variant_name as variant_name  # re-exported: callers import it from here
 from ..errors import SomgenError
+from ..stages import TasksFailed, run_tasks
+from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
 from ..som.container import SOM, VariantInfo, obstacle_mask
 from ..som.io import read_attrs, read_som, write_som
 from .objects import SomObject, content_bbox, find_objects, tau_threshold
@@ -38,14 +40,9 @@ from .rules import MOVABLE_ACTIONS, ChangeRates, dependents, load_rates, plan_ch
 
 log = logging.getLogger("somgen")
 
-SUMMARY_NAME = "manipulate_summary.json"
+SUMMARY_NAME = MANIPULATE_SUMMARY_NAME
 MAX_ATTEMPTS = 16
 DEFAULT_MIN_AREA = 16
-
-
-def variant_name(k: int) -> str:
-    """File name of variant ``k`` of a floor: ``variant_00.h5`` ..."""
-    return f"variant_{k:02d}.h5"
 
 
 def variant_rng(seed: int, scene_id: str, floor_index: int, variant_index: int, attempt: int = 0) -> np.random.Generator:
@@ -216,7 +213,7 @@ def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int 
     diff[r0:r1, c0:c1] = model.obstacle.astype(np.int8) - ws.obstacle.astype(np.int8)
     digest = hashlib.sha256(np.ascontiguousarray(data[r0:r1, c0:c1]).data).hexdigest()
     changed = any(op["action"] != "left" for op in ops)
-    meta = dict(som.meta)
+    meta = {k: v for k, v in som.meta.items() if k != FINGERPRINT}   # the original's is not the variant's
     meta["manipulation"] = {"digest": digest, "attempt": attempt, "tau": model.tau,
                             "min_area_cells": model.min_area_cells, "rates": rates.to_dict(),
                             "placement": model.placement.to_dict()}
@@ -232,8 +229,7 @@ def variant_record(variant: SOM, file: str | None = None) -> dict:
     rejected: Counter = Counter()
     for op in ops:
         rejected.update(op.get("rejected") or {})
-    manip = variant.meta.get("manipulation")
-    manip = json.loads(manip) if isinstance(manip, str) else (manip or {})
+    manip = variant.meta.get("manipulation") or {}
     return {"index": variant.variant.variant_index, "file": file, "attempt": manip.get("attempt"),
             "changes": sum(v for k, v in counts.items() if k != "left"),
             **{a: counts.get(a, 0) for a in ("removed", "moved", "removed_with", "left")},
@@ -252,11 +248,20 @@ class _Settings:
     placement: dict
 
 
+    def fingerprint(self, k: int | None, som_sha256: str) -> Fingerprint:
+        """The fingerprint of variant ``k`` (None: the floor's summary) of a floor whose som.h5 hashes to ``som_sha256``."""
+        which = {"variants": self.variants} if k is None else {"variant_index": int(k)}
+        return Fingerprint("manipulate", {**which, "seed": self.seed, "tau": self.tau,
+                                          "min_area_cells": self.min_area_cells, "rates": self.rates,
+                                          "placement": self.placement}, {"som.h5": som_sha256})
+
+
 @dataclass(frozen=True)
 class _Floor:
     source: str
     out_dir: str
     original: str
+    sha256: str = ""
 
 
 _CACHE: dict = {}
@@ -284,7 +289,8 @@ def _task(floor: _Floor, k: int, attempt: int, s: _Settings, keep: bool, write: 
            "write_s": 0.0, "objects": model.objects_per_class()}
     if res.changed and write and res.digest not in avoid:
         t1 = time.perf_counter()
-        path = Path(floor.out_dir) / variant_name(k)
+        path = variant_path(floor.out_dir, k)
+        res.som.meta[FINGERPRINT] = s.fingerprint(k, floor.sha256).to_dict()
         write_som(path, res.som)
         out["write_s"] = time.perf_counter() - t1
         out["record"] = variant_record(res.som, path.name)
@@ -293,28 +299,21 @@ def _task(floor: _Floor, k: int, attempt: int, s: _Settings, keep: bool, write: 
     return out
 
 
-def _init_worker() -> None:
-    """One OpenCV thread per worker process: the processes already fill the cores."""
-    import cv2
-
-    cv2.setNumThreads(1)
+def _variant_task(args: tuple) -> dict:
+    return _task(*args)
 
 
-def _existing(path: Path, k: int, seed: int, overwrite: bool) -> dict | None:
-    """Digest and summary line of a complete variant file already there, or None if it must be (re)made."""
-    if overwrite or not path.exists():
-        return None
+def _existing(path: Path, fp: Fingerprint, overwrite: bool) -> dict | None:
+    """Digest and summary line of a complete variant file of fingerprint ``fp`` already there, or None if it
+    must be (re)made; a complete variant made differently is refused by the resume rule."""
     try:
-        attrs = read_attrs(path)
+        attrs = read_attrs(path) if path.exists() else None
     except SomgenError:
+        attrs = None
+    if not resume(path, attrs is not None, (attrs or {}).get(FINGERPRINT), fp, overwrite):
         return None
-    if attrs.get("variant_index") != k:
-        return None
-    if attrs.get("seed") != seed:
-        raise SomgenError(path, f"exists and was made with seed {attrs.get('seed')}, not {seed}",
-                          "use --overwrite to replace it or --out to write elsewhere")
     som = read_som(path)
-    manip = json.loads(som.meta["manipulation"]) if isinstance(som.meta.get("manipulation"), str) else {}
+    manip = som.meta.get("manipulation") or {}
     return {"digest": manip.get("digest"), "changed": True, "record": variant_record(som, path.name), "skipped": True}
 
 
@@ -334,18 +333,19 @@ def _floors(paths: list, out_dir) -> list[_Floor]:
                               "give SOMs in distinct <scene>/floor_<k> folders or run them separately")
         seen[key] = p
         original = os.path.relpath(os.path.abspath(p), os.path.abspath(dest))
-        floors.append(_Floor(str(p), str(dest), Path(original).as_posix()))
+        floors.append(_Floor(str(p), str(dest), Path(original).as_posix(), file_sha256(p)))
     return floors
 
 
 def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=None, tau: float = 0.5,
                      min_area_cells: int = DEFAULT_MIN_AREA, rates: ChangeRates | dict | None = None,
                      placement: PlacementConfig | dict | None = None, overwrite: bool = False, jobs: int = 1,
-                     progress: bool = True, keep: bool = False) -> dict:
+                     progress: bool = True, keep: bool = False, keep_going: bool = False, executor=None) -> dict:
     """Write ``variant_XX.h5`` files and a summary for each SOM file; the engine of the CLI and of ``manipulate``.
 
     Returns ``{"floors": [summary, ...], "timings": {...}, "variants": {(floor, k): SOM}, "paths": [[variant
-    path, ...] per floor]}`` (SOMs only with ``keep`` and ``jobs == 1``).
+    path, ...] per floor]}`` (SOMs only with ``keep`` and ``jobs == 1``). With ``keep_going`` the other floors
+    are made when one fails, then :class:`somgen.stages.TasksFailed` lists the failures.
     """
     _check_variant_count(variants)
     _check_objects_settings(tau, min_area_cells)
@@ -356,7 +356,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
     todo = []
     for fi, floor in enumerate(floors):
         for k in range(variants):
-            done = _existing(Path(floor.out_dir) / variant_name(k), k, s.seed, overwrite)
+            done = _existing(variant_path(floor.out_dir, k), s.fingerprint(k, floor.sha256), overwrite)
             if done is None:
                 todo.append((fi, k))
             else:
@@ -378,29 +378,22 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
         out["attempt"] = attempt
         return out
 
-    bar = tqdm(total=len(todo), desc="manipulate", unit="variant", disable=not progress)
-    if jobs > 1 and len(todo) > 1:
-        ctx = multiprocessing.get_context("spawn")      # no fork of a parent whose OpenCV threads are running
-        with ProcessPoolExecutor(max_workers=int(jobs), mp_context=ctx, initializer=_init_worker) as pool:
-            futures = {pool.submit(_task, floors[fi], k, 0, s, False): (fi, k) for fi, k in todo}
-            try:
-                for fut in futures:
-                    fi, k = futures[fut]
-                    absorb(fi, k, fut.result())
-                    results[fi, k]["attempt"] = 0
-                    bar.update(1)
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
-    else:
-        for fi, k in todo:
-            absorb(fi, k, run_serial(fi, k, 0))
-            bar.update(1)
-    bar.close()
+    failed: TasksFailed | None = None
+    try:
+        outs = run_tasks(_variant_task, [(floors[fi], k, 0, s, keep_here) for fi, k in todo], jobs=int(jobs),
+                         executor=executor, desc="manipulate", unit="variant", progress=progress,
+                         keep_going=keep_going, labels=[f"{floors[fi].source} variant {k}" for fi, k in todo])
+    except TasksFailed as exc:
+        failed, outs = exc, exc.results
+    bad_floors = {fi for (fi, _), out in zip(todo, outs) if out is None}
+    for (fi, k), out in zip(todo, outs):
+        if out is not None:
+            absorb(fi, k, {**out, "attempt": 0})
 
     summaries = []
     for fi, floor in enumerate(floors):
+        if fi in bad_floors:
+            continue
         seen: dict = {}
         duplicates = []
         for k in range(variants):
@@ -416,8 +409,10 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
             if same_as is not None:
                 duplicates.append({"index": k, "same_as": same_as})
         summaries.append(_write_summary(fi, floor, s, results, duplicates))
+    if failed is not None:
+        raise failed
     return {"floors": summaries, "timings": dict(timings), "variants": kept, "paths": [
-        [str(Path(f.out_dir) / variant_name(k)) for k in range(variants)] for f in floors]}
+        [str(variant_path(f.out_dir, k)) for k in range(variants)] for f in floors]}
 
 
 def settle_variant(k: int, out: dict, attempt: int, retry: Callable[[int], dict], seen: dict, source,
@@ -464,7 +459,8 @@ def _write_summary(fi: int, floor: _Floor, s: _Settings, results: dict, duplicat
                "min_area_cells": s.min_area_cells, "rates": s.rates, "placement": s.placement,
                "objects_per_class": objects, "per_variant": records,
                "changes_per_variant": [r["changes"] for r in records],
-               "rejected_moves": dict(sorted(rejected.items())), "duplicates": duplicates}
+               "rejected_moves": dict(sorted(rejected.items())), "duplicates": duplicates,
+               FINGERPRINT: s.fingerprint(None, floor.sha256).to_dict()}
     write_text_atomic(path, json.dumps(summary, indent=1, sort_keys=True) + "\n")
     return summary
 
@@ -497,6 +493,9 @@ def manipulate(som, variants: int = 10, seed: int = 0, out_dir=None, tau: float 
                           "give the floor's som.h5")
     _check_variant_count(variants)
     model = prepare_floor(som, tau, min_area_cells, placement)
+    settings = _Settings(int(variants), int(seed), float(tau), int(min_area_cells), load_rates(rates).to_dict(),
+                         model.placement.to_dict())
+    som_digest = hashlib.sha256(np.ascontiguousarray(som.data).data).hexdigest()
     out, seen = [], {}
     for k in tqdm(range(variants), desc="manipulate", unit="variant", disable=not progress):
         def attempt_(attempt: int, k=k) -> dict:
@@ -505,8 +504,10 @@ def manipulate(som, variants: int = 10, seed: int = 0, out_dir=None, tau: float 
 
         res = settle_variant(k, attempt_(0), 0, attempt_, seen, None, variants)[0]["res"]
         if out_dir is not None:
-            path = Path(out_dir) / variant_name(k)
-            if overwrite or _existing(path, k, int(seed), False) is None:
+            path = variant_path(out_dir, k)
+            fp = settings.fingerprint(k, som_digest)
+            if _existing(path, fp, overwrite) is None:
+                res.som.meta[FINGERPRINT] = fp.to_dict()
                 write_som(path, res.som)
         out.append(res.som)
     return out

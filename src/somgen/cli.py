@@ -156,6 +156,44 @@ def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: 
 
 
 @cli.command()
+@click.argument("scenes", nargs=-1)
+@click.option("--manifest", "manifest_file", type=click.Path(dir_okay=False), default=None,
+              help="A YAML/JSON list of scenes with their semantics, labels, preset, floor, up (see docs/dataset.md).")
+@click.option("--data-root", default="somgen-data", show_default=True, type=click.Path(file_okay=False),
+              help="Where scenes/, soms/, episodes/, predictions/, evaluation/ and manifest.json go.")
+@click.option("--variants", type=click.IntRange(1, 100), default=10, show_default=True, help="Variants per floor.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of manipulate and episodes.")
+@click.option("--episodes-per-floor", type=click.IntRange(10), default=10, show_default=True,
+              help="Episodes per floor of the custom split (a multiple of 10).")
+@click.option("--map-size", default="auto", show_default=True, help="auto, mp3d (2001), gibson (961) or cells.")
+@click.option("--lattice-step", type=click.FloatRange(0.05, 10.0), default=0.5, show_default=True,
+              help="Capture lattice step in metres.")
+@click.option("--image-size", type=click.IntRange(8, 1024), default=128, show_default=True, help="Capture pixels a side.")
+@click.option("--agents", default="", help="Comma-separated policies to run and evaluate (e.g. frontier,prior).")
+@click.option("--steps", type=click.IntRange(1), default=None, help="Agent steps per episode (default: time budget).")
+@jobs_option("Worker processes (local) or Dask workers (a LocalCluster).")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True,
+              help="Run the tasks in local processes or on Dask (somgen[dask]).")
+@click.option("--scheduler", default=None, help="A running Dask scheduler to use, e.g. tcp://host:8786 (implies dask).")
+@pass_ctx
+def dataset(ctx: Context, scenes: tuple[str, ...], manifest_file: str | None, data_root: str, variants: int, seed: int,
+            episodes_per_floor: int, map_size: str, lattice_step: float, image_size: int, agents: str,
+            steps: int | None, jobs: int, executor: str, scheduler: str | None) -> None:
+    """Build a whole dataset: import, build-som, manipulate, episodes (and agents + evaluate) over many scenes."""
+    from .dataset import DatasetSettings, build_dataset, expand_scenes, read_manifest
+
+    specs = (read_manifest(manifest_file) if manifest_file else []) + expand_scenes(list(scenes))
+    settings = DatasetSettings(variants=variants, seed=seed, episodes_per_floor=episodes_per_floor, map_size=map_size,
+                               lattice_step=lattice_step, image_size=image_size,
+                               policies=tuple(p for p in agents.split(",") if p), steps=steps)
+    manifest = build_dataset(specs, data_root, settings, jobs=jobs, executor=executor, scheduler=scheduler,
+                             progress=ctx.progress)
+    c = manifest["counts"]
+    echo(ctx, f"{Path(data_root) / 'manifest.json'}: {c['scenes']} scenes, {c['floors']} floors, {c['variants']} variants, "
+              f"{c['episodes']} episodes in {manifest['seconds']:.1f} s")
+
+
+@cli.command()
 @click.argument("data_root", type=click.Path(file_okay=False))
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Folder of the site (index.html).")
 @click.option("--max-trajectories", type=click.IntRange(0, 1000), default=6, show_default=True,

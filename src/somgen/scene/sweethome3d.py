@@ -121,9 +121,11 @@ def _build_piece_node(piece: Sh3dPiece, node_name: str, lib: ModelLibrary, eleva
                       open_door: bool, warnings: list[str]) -> _Node:
     parts = lib.parts(piece.model)
     if parts is None:
-        msg = f"{node_name}: model {piece.model or '(none)'} not found or unreadable; replaced by its box"
-        log.warning(msg)
-        warnings.append(msg)
+        # an open door or French window without its model is left out (its box would close the doorway)
+        fix = "left out (open)" if open_door else "replaced by its box"
+        warnings.append(f"{node_name}: model {piece.model or '(none)'} not found or unreadable; {fix}")
+        if open_door:
+            return _Node(node_name, np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros((0, 4), np.uint8))
         parts = unit_box_parts()
     placed = place_parts(parts, piece, elevation, drop_openings=open_door)
     verts, faces, colors, nv = [], [], [], 0
@@ -215,6 +217,11 @@ def import_sweethome3d(home: str | os.PathLike, out: str | os.PathLike, resource
             })
     finally:
         lib.close()
+    missing = [w for w in warnings if "not found or unreadable" in w]
+    if missing:
+        log.warning("%s: %d of %d models not found or unreadable (replaced by their boxes, open doors left out); "
+                    "the report lists them; pass the furniture folder with --resources", sh.source.name, len(missing),
+                    len(pieces_report))
     for k, wall in enumerate(sh.walls):
         level = level_of(wall.level)
         bottom = level.elevation - level.floor_thickness  # down to the slab's bottom: doorways keep a threshold

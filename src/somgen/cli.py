@@ -14,7 +14,8 @@ import click
 
 from . import __version__
 from . import defaults as D
-from .options import add_common_options, jobs_option, keep_going_option, overwrite_option
+from .options import add_common_options, data_root_option, jobs_option, keep_going_option, overwrite_option, shard_option
+from .errors import SomgenError
 from .translate import as_somgen_error
 from .validate import ByteSize, FiniteFloat, memory_limit_scope, set_max_memory
 
@@ -148,20 +149,28 @@ def demo(ctx: Context, out: str, seed: int, episodes_per_floor: int, steps: int 
 
 @cli.command()
 @click.argument("predictions", required=False, type=click.Path(file_okay=False))
-@click.option("--episodes", "-e", required=True, type=click.Path(dir_okay=False), help="Episode file (.json.gz).")
+@click.option("--episodes", "-e", type=click.Path(dir_okay=False), default=None,
+              help="Episode file (.json.gz) [default: the one PREDICTIONS/run.json records].")
 @click.option("--data-root", type=click.Path(file_okay=False), help="Folder that info.som_path is relative to.")
 @click.option("--run", "run_specs", multiple=True, metavar="NAME=DIR", help="Another prediction folder to compare (repeatable).")
 @click.option("--allow-missing", is_flag=True, help="Score missing predictions as empty maps instead of failing.")
-@click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder for the report.")
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
+              help="Output folder for the report [default: <root>/evaluation/<run> for <root>/predictions/<run>, "
+                   "else PREDICTIONS/evaluation; with --shard, a shard-I-of-N folder inside].")
 @jobs_option()
 @overwrite_option("Recompute even if the report of the same inputs exists.")
+@shard_option
 @pass_ctx
-def evaluate(ctx: Context, predictions: str | None, episodes: str, data_root: str | None, run_specs: tuple[str, ...],
-             allow_missing: bool, out: str, jobs: int, overwrite: bool) -> None:
+def evaluate(ctx: Context, predictions: str | None, episodes: str | None, data_root: str | None,
+             run_specs: tuple[str, ...], allow_missing: bool, out: str | None, jobs: int, overwrite: bool,
+             shard: str | None) -> None:
     """Score agents' predicted maps: per-episode CSV, summary JSON, a table like the paper's and curves."""
     from pathlib import Path
 
     from .evaluate.run import evaluate as run_evaluate
+
+    from .project import episodes_of_run, evaluation_dir
+    from .shard import parse_shard
 
     runs = {}
     for spec in run_specs:
@@ -169,8 +178,18 @@ def evaluate(ctx: Context, predictions: str | None, episodes: str, data_root: st
         if not sep or not name or not folder:
             raise click.BadParameter(f"{spec!r} is not NAME=DIR", param_hint="--run")
         runs[name] = folder
+    part = parse_shard(shard)
+    first = predictions or next(iter(runs.values()), None)
+    if episodes is None:
+        if first is None:
+            raise click.UsageError("give a predictions folder or --episodes")
+        episodes = str(episodes_of_run(first))
+    if out is None:
+        if first is None:
+            raise click.UsageError("give --out (no predictions folder to write beside)")
+        out = str(evaluation_dir(Path(first)) / (f"shard-{part[0]}-of-{part[1]}" if part else ""))
     summary = run_evaluate(predictions, episodes, out, data_root=data_root, runs=runs, allow_missing=allow_missing,
-                           jobs=jobs, progress=ctx.progress, overwrite=overwrite)
+                           jobs=jobs, progress=ctx.progress, overwrite=overwrite, shard=part)
     echo(ctx, (Path(out) / "table.md").read_text().rstrip())
     echo(ctx, f"wrote {out}/per_episode.csv, summary.json, table.md" + (", curves.csv, curves.png" if summary["curves"] else ""))
 
@@ -269,8 +288,9 @@ def browse(ctx: Context, data_root: str, out: str, max_trajectories: int) -> Non
 @cli.command()
 @click.option("--split", required=True, type=click.Choice(["train", "val", "test", "gibson-val", "custom"]),
               help="A split of the paper's tables, or custom (every som.h5 under --soms).")
-@click.option("--soms", required=True, type=click.Path(file_okay=False),
-              help="Data root: <scene>/floor_<k>/som.h5 with variant_XX.h5 beside each.")
+@click.option("--soms", type=click.Path(file_okay=False), default=None,
+              help="SOM root: <scene>/floor_<k>/som.h5 with variant_XX.h5 beside each [default: <data root>/soms].")
+@data_root_option
 @click.option("--episodes-per-floor", type=click.IntRange(10, 10**6), default=None,
               help="Fixed episodes per floor (>= 10, a multiple of 10); default: the paper's tables (custom: 10).")
 @click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True, help="Random seed.")
@@ -282,7 +302,8 @@ def browse(ctx: Context, data_root: str, out: str, max_trajectories: int) -> Non
 @jobs_option("Worker processes over scenes.")
 @overwrite_option("Rewrite an episode file made from other SOMs, variants or settings (else refused).")
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
-              help="Split file; default data/datasets/spot_the_difference/<dataset>/v1/<split>/<split>.json.gz.")
+              help="Split file [default: <data root>/episodes/<split>.json.gz; with --soms, "
+                   "data/datasets/spot_the_difference/<dataset>/v1/<split>/<split>.json.gz].")
 @click.option("--starts-from", type=click.Path(dir_okay=False), default=None,
               help="Habitat episode file whose starts/headings are used first (the paper's exploration/PointGoal "
                    "episodes); sampling fills the rest.")
@@ -290,11 +311,18 @@ def browse(ctx: Context, data_root: str, out: str, max_trajectories: int) -> Non
 @click.option("--floor-map", type=click.Path(dir_okay=False), default=None,
               help='JSON {"<scan>": {"<paper floor>": <somgen floor>}} for the paper\'s splits (docs/datasets.md).')
 @pass_ctx
-def episodes(ctx: Context, split: str, soms: str, episodes_per_floor: int | None, seed: int, allow_missing: bool,
-             clearance: float, time_budget: int, layout: str, jobs: int, overwrite: bool, out: str | None,
-             starts_from: str | None = None, pointnav_goal: bool = False, floor_map: str | None = None) -> None:
+def episodes(ctx: Context, split: str, soms: str | None, project_root: str | None, episodes_per_floor: int | None,
+             seed: int, allow_missing: bool, clearance: float, time_budget: int, layout: str, jobs: int, overwrite: bool,
+             out: str | None, starts_from: str | None = None, pointnav_goal: bool = False,
+             floor_map: str | None = None) -> None:
     """Write habitat PointNav-v1 episodes of a split (start, heading, variant per episode)."""
     from .episodes.make import make_episodes
+    from .project import data_root, episodes_file, soms_dir
+
+    if soms is None:
+        root = data_root(project_root)
+        soms = str(soms_dir(root))
+        out = out or str(episodes_file(root, split))
 
     content = {"auto": None, "single": False, "content": True}[layout]
     path = make_episodes(split, soms, out, episodes_per_floor=episodes_per_floor, seed=seed, allow_missing=allow_missing,
@@ -385,18 +413,20 @@ def _policy_spec(value: str) -> str:
 @jobs_option("Worker processes over episodes.")
 @overwrite_option("Recompute finished episodes.")
 @keep_going_option
+@shard_option
 @click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Predictions folder.")
 @pass_ctx
 def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None, seed: int, sensor_range: float,
           sensor: str, scene_root: str | None, depth_noise: str, depth_sigma: float | None, image_size: int,
-          pose_correction: str, data_root: str | None, jobs: int, overwrite: bool, keep_going: bool, out: str) -> None:
+          pose_correction: str, data_root: str | None, jobs: int, overwrite: bool, keep_going: bool, shard: str | None,
+          out: str) -> None:
     """Run a baseline or plug-in agent on every episode and write its predictions and trajectories."""
     from .agent.run import run_agent
 
     path = run_agent(episodes, policy, out, pose=pose, steps=steps, seed=seed, data_root=data_root, jobs=jobs,
                      sensor_range=sensor_range, overwrite=overwrite, progress=ctx.progress, keep_going=keep_going,
                      sensor=sensor, scene_root=scene_root, depth_noise=depth_noise, depth_sigma=depth_sigma,
-                     image_size=image_size, correction=pose_correction)
+                     image_size=image_size, correction=pose_correction, shard=shard)
     echo(ctx, f"wrote predictions to {path} (trajectories in {path / 'trajectories'})")
 
 
@@ -436,7 +466,8 @@ def train(ctx: Context, episodes: str, reward: str, steps: int, out: str, seed: 
 
 
 @cli.command()
-@click.argument("soms", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("soms", nargs=-1, type=click.Path())
+@data_root_option
 @click.option("--variants", "-n", type=click.IntRange(1), default=10, show_default=True, help="Variants per floor.")
 @click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True,
               help="Seed; each variant's stream comes from (seed, scene, floor, variant).")
@@ -452,13 +483,24 @@ def train(ctx: Context, episodes: str, reward: str, steps: int, out: str, seed: 
 @click.option("--min-objects", type=click.IntRange(1), default=1, show_default=True,
               help="Floors with fewer movable objects are skipped (recorded in manipulate_skipped.json).")
 @pass_ctx
-def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, out: str | None, tau: float,
-               min_area: int, config: str | None, jobs: int, overwrite: bool, keep_going: bool, min_objects: int) -> None:
-    """Write variant_00.h5 ... outdated layouts (objects removed or moved) of each floor's SOM."""
+def manipulate(ctx: Context, soms: tuple[str, ...], project_root: str | None, variants: int, seed: int, out: str | None,
+               tau: float, min_area: int, config: str | None, jobs: int, overwrite: bool, keep_going: bool,
+               min_objects: int) -> None:
+    """Write variant_00.h5 ... outdated layouts (objects removed or moved) of each floor's SOM.
+
+    SOMS are som.h5 files or folders (every som.h5 below them); none: every SOM under <data root>/soms that
+    has no variants yet."""
     import os
 
     from .manipulate.rules import load_config
     from .manipulate.variants import manipulate_files
+    from .project import data_root, soms_below
+
+    found = soms_below(list(soms), data_root(project_root))
+    if not found:
+        where = ", ".join(soms) if soms else f"{data_root(project_root) / 'soms'} (SOMs without variants)"
+        raise SomgenError(None, f"no som.h5 found in {where}", "build SOMs first with 'somgen build-som SCENE'")
+    soms = tuple(str(p) for p in found)
 
     rates, placement = load_config(config) if config else (None, None)
     run = manipulate_files(list(soms), variants=variants, seed=seed, out_dir=out, tau=tau, min_area_cells=min_area,
@@ -502,15 +544,20 @@ def manipulate(ctx: Context, soms: tuple[str, ...], variants: int, seed: int, ou
               show_default=True, help="Ray engine (auto: the fastest available; docs/build-som.md).")
 @click.option("--threads", type=click.IntRange(1), default=None, help="Threads for ray casting and voting [default: the cores].")
 
-@click.option("--out", "-o", required=True, type=click.Path(file_okay=False), help="Output folder.")
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
+              help="Output folder [default: <data root>/soms].")
+@data_root_option
 @pass_ctx
-def build_som_cmd(ctx: Context, scenes: tuple[str, ...], semantics, preset, labels, floor, up, map_size, resolution,
+def build_som_cmd(ctx: Context, scenes: tuple[str, ...], project_root: str | None, semantics, preset, labels, floor, up, map_size, resolution,
                   headings, camera_height, hfov, image_size, max_depth, agent_height, agent_radius, scene_root, jobs,
                   overwrite, keep_going, outdoor, paper_captures, exclude, keep_non_physical, strict_labels, engine,
                   threads, out) -> None:
     """Build one Semantic Occupancy Map per floor of each SCENE: OUT/<scene>/floor_<k>/som.h5."""
+    from .project import data_root, soms_dir
     from .som.build import build_som, parse_cli_options
     from .stages import run_tasks
+
+    out = out or str(soms_dir(data_root(project_root)))
 
     if semantics and len(scenes) > 1:
         raise click.UsageError("--semantics applies to a single scene")

@@ -21,6 +21,14 @@ def overwrite_option(help: str = "Rebuild outputs made from other inputs or sett
     return click.option("--overwrite", is_flag=True, help=help)
 
 
+data_root_option = click.option(
+    "--data-root", "project_root", type=click.Path(file_okay=False), default=None,
+    help="Project data root with soms/, episodes/, predictions/, evaluation/ [default: $SOMGEN_DATA_ROOT, "
+         "data_root in ./somgen.toml, else ./somgen-data].")
+
+shard_option = click.option(
+    "--shard", default=None, metavar="I/N", help="Only every N-th episode starting at I (0 <= I < N), for job arrays.")
+
 keep_going_option = click.option(
     "--keep-going", is_flag=True,
     help="Go on past failed scenes/floors/episodes; list the failures at the end and exit with status 1.")

@@ -63,3 +63,34 @@ def evaluation_dir(predictions: Path) -> Path:
     if predictions.parent.name == PREDICTIONS:
         return predictions.parent.parent / EVALUATION / predictions.name
     return predictions / EVALUATION
+
+
+def soms_below(paths: list[str], root: Path) -> list[Path]:
+    """The SOM files ``manipulate`` works on: each file given; every ``som.h5`` below each folder given; with
+    nothing given, every ``som.h5`` under ``<root>/soms`` that has no variant yet."""
+    from .layout import SOM_NAME
+
+    if not paths:
+        below = sorted(soms_dir(root).rglob(SOM_NAME)) if soms_dir(root).is_dir() else []
+        return [p for p in below if not any(p.parent.glob("variant_*.h5"))]
+    out: list[Path] = []
+    for given in map(Path, paths):
+        out += sorted(given.rglob(SOM_NAME)) if given.is_dir() else [given]
+    return out
+
+
+def episodes_of_run(predictions: str | os.PathLike) -> Path:
+    """The episode file a predictions folder was made from (``run.json``'s ``episodes_file``)."""
+    import json
+
+    from .layout import run_settings_path
+
+    run = run_settings_path(predictions)
+    try:
+        recorded = json.loads(run.read_text(encoding="utf-8")).get("episodes_file")
+    except (OSError, ValueError, AttributeError):
+        recorded = None
+    if not isinstance(recorded, str) or not recorded:
+        raise SomgenError(run, "does not name the episode file the predictions were made from",
+                          "pass --episodes FILE (or re-run 'somgen agent', which records it)")
+    return Path(recorded)

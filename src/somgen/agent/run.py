@@ -41,6 +41,7 @@ from ..grid import MapGrid
 from ..locks import clean_orphans, output_lock
 from ..som.container import binarise
 from ..som.io import grid_from_attrs, read_attrs, read_som
+from ..shard import parse_shard, select_shard
 from ..validate import integer, number
 from .correction import CORRECTIONS, ScanMatcher, range_points
 from .depth import SENSORS, DepthSensor, DepthSettings, depth_sensor, scene_mesh_path
@@ -321,7 +322,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
               data_root=None, jobs: int = 1, sensor_range: float = 2.5, overwrite: bool = False,
               progress: bool = True, keep_going: bool = False, executor=None, sensor: str = "range",
               scene_root=None, depth_noise: str = "none", depth_sigma: float | None = None, image_size: int = 128,
-              correction: str = "icp") -> Path:
+              correction: str = "icp", shard: str | tuple[int, int] | None = None) -> Path:
     """Run ``policy`` on every episode and write predictions to ``out_dir``; returns ``out_dir``.
 
     Args:
@@ -343,6 +344,8 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         depth_noise, depth_sigma: the depth noise model (``none``, ``gaussian``, ``kinect``) and its sigma.
         image_size: depth image width = height in pixels.
         correction: ``icp`` (pose correction under noisy pose, :mod:`somgen.agent.correction`) or ``none``.
+        shard: ``"i/n"`` or ``(i, n)``: run only episodes ``i, i + n, ...`` (job arrays); every shard writes the
+            same ``run.json``, so shards fill one predictions folder.
 
     """
     from ..episodes.io import read_episodes, resolve_data_root
@@ -391,7 +394,8 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
                 "hfov": DepthSettings.from_som({}, **depth).capture.hfov if sensor == "depth" else 90.0,
                 "correction": correction if pose == "noisy" else None,
                 "depth": DepthSettings.from_som({}, **depth).to_dict() if sensor == "depth" else None,
-                "inputs": _inputs_digest(records, root)}
+                "inputs": _inputs_digest(records, root),
+                "episodes_file": str(Path(source).resolve()) if isinstance(episodes, (str, os.PathLike)) else None}
     with output_lock(out, ["*.npz", layout.RUN_NAME]):
         clean_orphans(out / layout.TRAJECTORIES_DIR, ["*.npz"])
         run_file = layout.run_settings_path(out)
@@ -412,7 +416,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         write_text_atomic(run_file, json.dumps(settings, sort_keys=True, indent=1) + "\n")
 
         tasks = []
-        for ep in eps:
+        for ep in select_shard(eps, parse_shard(shard)):
             if not overwrite and layout.prediction_path(out, ep["episode_id"]).is_file() \
                     and layout.trajectory_path(out, ep["episode_id"]).is_file():
                 continue

@@ -27,6 +27,7 @@ from ..episodes.record import read_records
 from ..errors import SomgenError
 from ..hashing import cached_digest
 from ..locks import output_lock
+from ..shard import parse_shard, select_shard
 from ..stages import run_tasks
 from . import report
 from .metrics import COUNTS, METRICS, ChangeTruth, metrics_from_counts
@@ -217,7 +218,7 @@ def _up_to_date(out_dir: Path, fingerprint: str) -> dict | None:
 def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike, out_dir: str | os.PathLike,
              data_root: str | os.PathLike | None = None, runs: dict[str, str | os.PathLike] | None = None,
              allow_missing: bool = False, jobs: int = 1, progress: bool = True, overwrite: bool = False,
-             executor=None) -> dict:
+             executor=None, shard: str | tuple[int, int] | None = None) -> dict:
     """Score one or more prediction folders on an episode file and write the report to ``out_dir``.
 
     Args:
@@ -231,6 +232,7 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
         jobs: worker processes (results do not depend on it).
         progress: show a tqdm bar on stderr.
         overwrite: recompute even if ``out_dir`` already holds the report of the same inputs.
+        shard: ``"i/n"`` or ``(i, n)``: score only episodes ``i, i + n, ...`` of the file (job arrays).
 
     Returns:
         The content of ``summary.json``: per run, the mean metrics (fractions; x100 in the table),
@@ -239,7 +241,7 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
     episodes_file, out_dir = Path(episodes), Path(out_dir)
     eps = read_episodes(episodes_file)
     root = resolve_data_root(episodes_file, eps, data_root)
-    refs = _episode_refs(episodes_file, eps, root)
+    refs = select_shard(_episode_refs(episodes_file, eps, root), parse_shard(shard))
     named = _runs(predictions, runs)
     check_hashes(episodes_file, refs)
     missing = _check_missing(refs, named, allow_missing)

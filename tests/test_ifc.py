@@ -156,7 +156,7 @@ def test_entity_rules_prefer_the_most_specific_row():
     assert rule_for(["IfcNothingKnown"], None) is None
 
 
-@pytest.mark.parametrize("name, cls", [("Doppelbett", "bed"), ("Kleiderschrank", "furniture"), ("Esstisch", "table"),
+@pytest.mark.parametrize("name, cls", [("Doppelbett", "bed"), ("Kleiderschrank", "cabinet"), ("Esstisch", "table"),
                                        ("Bürostuhl", "chair"), ("Buerostuhl", "chair"), ("Canapé", "sofa"),
                                        ("letto matrimoniale", "bed"), ("Mesita de noche", "chest_of_drawers"),
                                        ("Boekenkast", "shelving"), ("Fußboden", "floor"), ("Nachttisch", "chest_of_drawers")])

@@ -41,11 +41,14 @@ def floor(tmp_path_factory):
     return root / "soms"
 
 
+#: The last object of a class may go: the tiny test house has one object of most classes.
+ANY_REMOVAL = Path(__file__).parent / "configs" / "any_removal.json"
 #: Files whose appearance marks a kill point of each stage: the lock taken, a temporary being written, a first output.
 POINTS = {"manipulate": [".somgen.lock", ".variant_0*", "variant_01.h5"],
           "episodes": [".somgen.lock", ".content.*", "content"]}
 STAGES = {
-    "manipulate": lambda soms: ["manipulate", soms / "house" / "floor_0" / "som.h5", "-n", "6", "--min-area", "4"],
+    "manipulate": lambda soms: ["manipulate", soms / "house" / "floor_0" / "som.h5", "-n", "6", "--min-area", "4",
+                                "--config", ANY_REMOVAL],
     "episodes": lambda soms: ["episodes", "--split", "custom", "--soms", soms, "--episodes-per-floor", "500",
                               "--layout", "content", "--out", soms / "eps" / "custom.json.gz"],
 }
@@ -94,8 +97,8 @@ def test_sigkill_at_several_points_then_rerun_equals_an_uninterrupted_run(floor,
 def test_two_runs_into_one_folder_never_mix(floor, tmp_path):
     work = _prepared(floor, tmp_path / "two", "manipulate")
     som = work / "house" / "floor_0" / "som.h5"
-    a = _somgen("manipulate", som, "-n", "6", "--min-area", "4", "--seed", "1")
-    b = _somgen("manipulate", som, "-n", "6", "--min-area", "4", "--seed", "2")
+    a = _somgen("manipulate", som, "-n", "6", "--min-area", "4", "--config", ANY_REMOVAL, "--seed", "1")
+    b = _somgen("manipulate", som, "-n", "6", "--min-area", "4", "--config", ANY_REMOVAL, "--seed", "2")
     codes = sorted([a.wait(), b.wait()])
     errs = a.stderr.read() + b.stderr.read()
     assert codes == [0, 1], errs                                     # one wins, the other waits, then refuses
@@ -106,8 +109,8 @@ def test_two_runs_into_one_folder_never_mix(floor, tmp_path):
     seeds = {read_attrs(som.parent / f"variant_{k:02d}.h5")["fingerprint"]["settings"]["seed"] for k in range(6)}
     assert seeds == {summary["seed"]} and summary["fingerprint"]["settings"]["seed"] == summary["seed"]
     # the same run twice at once: the second waits for the first and then skips
-    c = _somgen("manipulate", som, "-n", "6", "--min-area", "4", "--seed", str(summary["seed"]), "--overwrite")
-    d = _somgen("manipulate", som, "-n", "6", "--min-area", "4", "--seed", str(summary["seed"]))
+    c = _somgen("manipulate", som, "-n", "6", "--min-area", "4", "--config", ANY_REMOVAL, "--seed", str(summary["seed"]), "--overwrite")
+    d = _somgen("manipulate", som, "-n", "6", "--min-area", "4", "--config", ANY_REMOVAL, "--seed", str(summary["seed"]))
     assert (c.wait(), d.wait()) == (0, 0)
     assert not [p for p in som.parent.iterdir() if p.name.startswith(".")]
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -13,6 +14,7 @@ from somgen.errors import SomgenError
 
 ROOM = room_boxes(0, 0, 5, 4) + [("chair", (1.0, 0.0, 1.0), (1.6, 0.8, 1.6)), ("table", (3.0, 0.0, 2.0), (4.2, 0.75, 3.0)),
                                  ("sofa", (0.5, 0.0, 2.6), (2.5, 0.8, 3.4))]
+ANY_REMOVAL = Path(__file__).parent / "configs" / "any_removal.json"   # the tiny house has one object per class
 FAST = ["--headings", "0,90,180", "--image-size", "24x24"]
 
 
@@ -82,18 +84,18 @@ def test_rebuilt_som_refuses_its_old_variants(scene, tmp_path, capsys):
     out = tmp_path / "out"
     som = out / "house" / "floor_0" / "som.h5"
     assert run_cli(capsys, "-q", "build-som", scene, *FAST, "--out", out)[0] == 0
-    code, _, err = run_cli(capsys, "-q", "manipulate", som, "--variants", "2", "--min-area", "4")
+    code, _, err = run_cli(capsys, "-q", "manipulate", som, "--variants", "2", "--min-area", "4", "--config", ANY_REMOVAL)
     assert code == 0, err
     variant = som.parent / "variant_00.h5"
     stamp = variant.stat().st_mtime_ns
-    assert run_cli(capsys, "-q", "manipulate", som, "--variants", "2", "--min-area", "4")[0] == 0
+    assert run_cli(capsys, "-q", "manipulate", som, "--variants", "2", "--min-area", "4", "--config", ANY_REMOVAL)[0] == 0
     assert variant.stat().st_mtime_ns == stamp                                   # same settings: skipped
-    code, _, err = run_cli(capsys, "manipulate", som, "--variants", "2", "--min-area", "5", "--tau", "0.6")
+    code, _, err = run_cli(capsys, "manipulate", som, "--variants", "2", "--min-area", "5", "--tau", "0.6", "--config", ANY_REMOVAL)
     assert code == 1 and "setting min_area_cells: 4 -> 5" in _err_line(err) and "setting tau: 0.5 -> 0.6" in err
     assert run_cli(capsys, "-q", "build-som", scene, *FAST, "--resolution", "0.1", "--overwrite", "--out", out)[0] == 0
-    code, _, err = run_cli(capsys, "manipulate", som, "--variants", "2", "--min-area", "4")
+    code, _, err = run_cli(capsys, "manipulate", som, "--variants", "2", "--min-area", "4", "--config", ANY_REMOVAL)
     assert code == 1 and "input som.h5: content changed" in _err_line(err)
-    assert run_cli(capsys, "-q", "manipulate", som, "--variants", "2", "--min-area", "4", "--overwrite")[0] == 0
+    assert run_cli(capsys, "-q", "manipulate", som, "--variants", "2", "--min-area", "4", "--config", ANY_REMOVAL, "--overwrite")[0] == 0
     v = read_som(variant)
     assert v.grid.resolution == 0.1 and v.meta["fingerprint"]["stage"] == "manipulate"
     assert isinstance(v.meta["manipulation"], dict) and v.meta["manipulation"]["min_area_cells"] == 4
@@ -119,7 +121,7 @@ def test_quiet_after_the_subcommand_and_keep_going_builds_the_good_scenes(scene,
 def test_manipulate_jobs_2_shows_progress(scene, tmp_path, capsys):
     out = tmp_path / "out"
     assert run_cli(capsys, "-q", "build-som", scene, *FAST, "--out", out)[0] == 0
-    code, _, err = run_cli(capsys, "manipulate", out / "house" / "floor_0" / "som.h5", "-n", "3", "--min-area", "4",
+    code, _, err = run_cli(capsys, "manipulate", out / "house" / "floor_0" / "som.h5", "-n", "3", "--min-area", "4", "--config", ANY_REMOVAL,
                            "--jobs", "2")
     assert code == 0 and "manipulate: " in err and "variant" in err
 
@@ -140,4 +142,4 @@ def test_build_som_takes_capture_settings_and_the_keywords_still_work(scene, tmp
                                      "demo"])
 def test_every_jobs_option_refuses_less_than_one(command, capsys):
     code, _, err = run_cli(capsys, *command.split(), "--jobs", "-5")
-    assert code == 2 and "'--jobs'" in err and "-5 is not in the range x>=1" in err
+    assert code == 2 and "'--jobs'" in err and "-5 is not in the range 1<=x<=1024" in err

@@ -143,7 +143,7 @@ def read_prediction(path: str | os.PathLike, shape: tuple[int, int], episode_id:
         raise chk.fail("no prediction file", "run the agent on this episode, or pass --allow-missing to score it as an empty map")
     try:
         with NpzReader(path, ".npz file", _TODO) as z:  # only the known keys, each size-checked before reading
-            arrays = {k: z[k] for k in _KEYS if k in z}
+            arrays = {k: z[k] for k in (*_KEYS, *(p + BITS for p in PACKABLE)) if k in z}
     except SomgenError as exc:
         raise chk.fail(exc.what, exc.todo) from None
     h, w = chk.shape

@@ -46,7 +46,7 @@ HOUSE_TRUTH: tuple[Piece, ...] = (
     Piece("Badewanne", "IfcSanitaryTerminal", "BATH", "bathtub", 0, 5.4, 4.9, 1.7, 0.8, 0.6),
     Piece("Lavabo", "IfcSanitaryTerminal", "WASHHANDBASIN", "sink", 0, 7.2, 2.2, 0.5, 0.4, 0.85),
     Piece("Doppelbett", "IfcFurniture", None, "bed", 1, 0.6, 3.4, 1.6, 2.0, 0.5),
-    Piece("Armoire", "IfcFurniture", None, "furniture", 1, 0.4, 0.4, 1.2, 0.6, 2.0),
+    Piece("Armoire", "IfcFurniture", None, "cabinet", 1, 0.4, 0.4, 1.2, 0.6, 2.0),
     Piece("Table de chevet", "IfcFurniture", None, "chest_of_drawers", 1, 2.4, 5.0, 0.5, 0.4, 0.5),
     Piece("Schreibtisch", "IfcFurniture", None, "table", 1, 5.6, 5.0, 1.4, 0.7, 0.75),
     Piece("Bürostuhl", "IfcFurniture", None, "chair", 1, 6.0, 4.0, 0.6, 0.6, 1.0),

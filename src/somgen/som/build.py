@@ -508,7 +508,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
                   f"{name} floor {f.index}", caster, outdoor, force) for f, out in todo]
         failed: TasksFailed | None = None
         try:
-            built = run_tasks(_floor_task, tasks, jobs=jobs, executor=None if serial else pool, desc=f"build-som {name}",
+            built = run_tasks(_floor_task, tasks, jobs=1 if serial else jobs, executor=None if serial else pool,
+                              desc=f"build-som {name}",
                               unit="floor", progress=progress and not serial, keep_going=keep_going,
                               labels=[f"{name} floor {f.index}" for f, _ in todo])
         except TasksFailed as exc:          # keep_going: report the floors that were built, then fail

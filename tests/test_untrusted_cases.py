@@ -77,7 +77,8 @@ def ws(tmp_path_factory):
     write_glb(w / "scene/room.glb", room_boxes(0, 0, 4, 3) + [("sofa", (1, 0, 1), (2, 0.8, 1.8)),
                                                               ("chair", (3, 0, 0.5), (3.5, 0.9, 1.0))])
     steps = [["build-som", w / "scene/room.glb", "--out", w / "soms", "--headings", "0,90", "--image-size", "32x32"],
-             ["manipulate", w / "soms/room/floor_0/som.h5"],
+             ["manipulate", w / "soms/room/floor_0/som.h5",  # one object per class: the last one may go
+              "--config", Path(__file__).parent / "configs" / "any_removal.json"],
              ["episodes", "--split", "custom", "--soms", w / "soms", "--out", w / "ep/custom.json.gz"]]
     for argv in steps:
         with pytest.raises(SystemExit) as exc:

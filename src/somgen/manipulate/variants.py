@@ -16,6 +16,7 @@ import hashlib
 import json
 import logging
 import os
+import dataclasses
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -45,6 +46,8 @@ log = logging.getLogger("somgen")
 
 SUMMARY_NAME = MANIPULATE_SUMMARY_NAME
 MAX_ATTEMPTS = 16
+#: Attempts after which keep_one_per_class is relaxed for a variant that could change nothing else.
+RELAX_AFTER = MAX_ATTEMPTS // 2
 #: The ``reason`` of a planned move that found no place and became a removal.
 FELL_BACK = "sampled for a move but no valid place was found"
 DEFAULT_MIN_AREA = D.MIN_AREA_CELLS
@@ -168,6 +171,10 @@ def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int 
     """Build one variant of ``model``'s floor (in memory); see the module docstring for the rules."""
     t0 = time.perf_counter()
     rates = load_rates(rates)
+    if attempt >= RELAX_AFTER and rates.keep_one_per_class:
+        # a floor where nothing else could change (one object per class, no room to move): the last object of a
+        # class may go after RELAX_AFTER attempts rather than the floor failing
+        rates = dataclasses.replace(rates, keep_one_per_class=False)
     som, C = model.som, model.som.num_classes
     rng = variant_rng(seed, model.scene_id, model.floor_index, variant_index, attempt)
     data = som.data.copy()

@@ -33,6 +33,7 @@ from tqdm import tqdm
 from ..atomic import write_text_atomic
 from ..errors import SomgenError
 from ..labels import LabelMapper, ifc_table_class
+from ..untrusted import regular_file
 from .mesh import z_up_to_y_up
 from .sweethome3d import _Node, _write_glb
 
@@ -236,6 +237,8 @@ def import_ifc(model: str | os.PathLike, out: str | os.PathLike, preset: str = "
     if out.suffix.lower() != ".glb":
         raise SomgenError(out, "the output scene must be a .glb file", "name the output <scene>.glb")
     side = sidecar_paths(out)
+    if model.exists():
+        model = regular_file(model, "IFC file", "give the path of an .ifc file")  # before reading: no FIFO
     fingerprint = {"format": FORMAT_VERSION, "model_sha256": _digest(model) if model.is_file() else None,
                    "preset": preset}
     if out.is_file() and side["report"].is_file() and not overwrite:

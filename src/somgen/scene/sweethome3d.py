@@ -32,6 +32,7 @@ from tqdm import tqdm
 from ..atomic import atomic_path, write_text_atomic
 from ..errors import SomgenError
 from ..locks import output_lock
+from ..untrusted import regular_file
 from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
 from ..labels import LabelMapper, normalise
 from .sh3d_geometry import ceiling_surface, cut_hole, floor_slab, opening_of, staircase_hole, wall_mesh
@@ -153,8 +154,9 @@ def _write_glb(nodes: list[_Node], out: Path) -> None:
 
 def import_fingerprint(home: str | os.PathLike, resources: str | os.PathLike | None) -> Fingerprint:
     """What an import is made of: the home file's content hash and the resources folder it reads models from."""
+    home = regular_file(home, "Sweet Home 3D home", "give a Home.xml or .sh3d file")  # before reading: no FIFO
     return Fingerprint("import-sweethome3d", {"resources": None if resources is None else os.fspath(Path(resources).resolve())},
-                       {Path(home).name: file_sha256(home)})
+                       {home.name: file_sha256(home)})
 
 
 def _recorded(report: Path) -> dict | None:

@@ -272,6 +272,9 @@ def read_som(path: str | os.PathLike) -> SOM:
     grid = grid_from_attrs(attrs)
     skip = set(_CORE_ATTRS) | set(_VARIANT_ATTRS) | {"shape"}
     meta = {k: v for k, v in attrs.items() if k not in skip}
+    bad_json = next((k for k in JSON_ATTRS if isinstance(meta.get(k), str)), None)
+    if bad_json is not None:   # _decode leaves text that is not JSON as it is; a reader of the map refuses it
+        raise _bad(path, f"attribute {bad_json} is not JSON")
     try:
         preset = _preset_from_attrs(attrs)
     except (ValueError, TypeError) as exc:

@@ -3,7 +3,7 @@
 A synthetic 4 x 4-room floor (16 m x 16 m) is drawn straight into a 2001 x 2001 grid (the MP3D preset's
 100 m map). The baseline of the same run is the same environment's step followed by what a naive wrapper
 does instead of the windowed counts: copy the agent's full maps before the step and score the rewards with
-:mod:`somgen.evaluate.rewards` on the full maps. Times are CPU seconds of one process (one core), which a
+:mod:`somgen.evaluation.rewards` on the full maps. Times are CPU seconds of one process (one core), which a
 busy machine does not inflate. Prints one JSON object.
 Usage: ``python benchmarks/bench_env.py [--steps 1000]``.
 """
@@ -21,7 +21,7 @@ import numpy as np
 from somgen import write_som
 from somgen.agent.gridworld import outdated_variant, rooms_som
 from somgen.env import SpotTheDifferenceEnv
-from somgen.evaluate.rewards import coverage_reward, difference_reward
+from somgen.evaluation.rewards import coverage_reward, difference_reward
 
 
 def big_floor(root: Path, shape: int = 2001) -> Path:

@@ -33,10 +33,10 @@ from pathlib import Path
 import numpy as np
 
 from somgen import SOM, MapGrid, VariantInfo, load_preset, read_som, write_som
-from somgen.evaluate.metrics import EPS, ChangeTruth
+from somgen.evaluation.metrics import EPS, ChangeTruth
 from somgen.agent.run import _save_npz
-from somgen.evaluate.predictions import pack_prediction, read_prediction
-from somgen.evaluate.truth import floor_truth, outdated_obstacles
+from somgen.evaluation.predictions import pack_prediction, read_prediction
+from somgen.evaluation.truth import floor_truth, outdated_obstacles
 from somgen.som.io import read_variant_diff
 
 N = 2001
@@ -95,7 +95,7 @@ def baseline_metrics(gt, m0, pred, e, seen) -> dict:
 def full_run(work: Path, som_file: Path, variant_file: Path, pred_file: Path, episodes: int, jobs: int) -> dict:
     work.mkdir(parents=True, exist_ok=True)
     """Lay out 26 floors x 10 variants x ``episodes`` predictions as hard links, then evaluate."""
-    from somgen.evaluate.run import evaluate
+    from somgen.evaluation.run import evaluate
 
     floors, variants = 26, 10
     eps = []

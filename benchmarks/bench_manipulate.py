@@ -22,8 +22,8 @@ import cv2
 import numpy as np
 
 from somgen import SOM, MapGrid, load_preset, write_som
-from somgen.manipulate.objects import content_bbox, find_objects, tau_threshold
-from somgen.manipulate.variants import make_variant, manipulate_files, prepare_floor
+from somgen.manipulation.objects import content_bbox, find_objects, tau_threshold
+from somgen.manipulation.variants import make_variant, manipulate_files, prepare_floor
 
 PRESET = load_preset("mp3d")
 C = len(PRESET)

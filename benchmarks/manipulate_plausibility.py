@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from somgen.errors import SomgenError
-from somgen.manipulate.variants import make_variant, prepare_floor
+from somgen.manipulation.variants import make_variant, prepare_floor
 from somgen.som.io import read_som
 
 MOVABLE = ("removal", "displacement")

@@ -17,8 +17,8 @@ import numpy as np
 
 import somgen
 from somgen import SOM, MapGrid, VariantInfo, load_preset, write_som
-from somgen.evaluate.metrics import change_metrics
-from somgen.evaluate.rewards import DifferenceReward, coverage_reward
+from somgen.evaluation.metrics import change_metrics
+from somgen.evaluation.rewards import DifferenceReward, coverage_reward
 
 
 def build(root: Path) -> Path:

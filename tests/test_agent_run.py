@@ -14,7 +14,7 @@ from cli_helpers import run_cli
 from somgen import SomgenError, read_som, write_som
 from somgen.agent.gridworld import outdated_variant, rooms_som
 from somgen.agent.run import run_agent
-from somgen.evaluate.predictions import read_prediction
+from somgen.evaluation.predictions import read_prediction
 from somgen.render.trajectory import END, START, TRUE_PATH, render_trajectory
 
 
@@ -69,7 +69,7 @@ def test_outputs_in_the_evaluate_format(data, tmp_path):
 
 
 def test_the_evaluator_reads_the_predictions(data, tmp_path):
-    from somgen.evaluate import predictions as evaluate
+    from somgen.evaluation import predictions as evaluate
     out = run_agent(data / "episodes.json.gz", "prior", tmp_path / "pred", steps=60, progress=False)
     gt = read_som(data / "h/floor_0/som.h5")
     pred = evaluate.read_prediction(out / "0.npz", gt.shape, "0")

@@ -11,7 +11,7 @@ import pytest
 from cli_helpers import run_cli
 from somgen import build_som, make_episodes, manipulate, run_agent
 from somgen.browse import browse
-from somgen.evaluate.run import evaluate
+from somgen.evaluation.run import evaluate
 from somgen.scene.synth import synth_house
 from somgen.som.io import read_som
 

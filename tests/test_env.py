@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 from somgen import SomgenError, read_som
 from somgen.env import ENV_ID, REWARDS, SpotTheDifferenceEnv, max_pool, window
-from somgen.evaluate.rewards import (
+from somgen.evaluation.rewards import (
     AnticipationReward,
     anticipated_correct,
     anticipation_reward,

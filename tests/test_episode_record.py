@@ -33,7 +33,7 @@ def test_bad_episodes_are_one_line_value_errors(change, what):
 
 
 def test_evaluate_and_agent_use_the_same_rule():
-    from somgen.evaluate.run import _episode_refs
+    from somgen.evaluation.run import _episode_refs
 
     with pytest.raises(SomgenError, match="no valid start_position"):     # evaluate used to accept it
         _episode_refs("e.json.gz", [{**GOOD, "start_position": None}], "/data")

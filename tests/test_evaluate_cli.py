@@ -2,6 +2,8 @@
 then `somgen evaluate` writes per_episode.csv, summary.json, table.md and curves with known numbers."""
 from __future__ import annotations
 
+import types
+
 import csv
 import gzip
 import json
@@ -17,8 +19,8 @@ from cli_helpers import run_cli
 from somgen import SOM, MapGrid, VariantInfo, load_preset, read_som, write_som
 from somgen.cli import main
 from somgen.errors import SomgenError
-from somgen.evaluate.run import evaluate
-from somgen.evaluate.truth import floor_truth, outdated_obstacles, window_obstacles
+from somgen.evaluation.run import evaluate
+from somgen.evaluation.truth import floor_truth, outdated_obstacles, window_obstacles
 
 PRESET = load_preset("gibson")
 CHAIR = PRESET.index("chair")
@@ -187,10 +189,13 @@ def test_jobs_do_not_change_results(dataset, tmp_path):
 
 def test_public_api_name(dataset, tmp_path):
     root, ep_file, agent, oracle = dataset
-    from somgen.evaluate import evaluate as exported
+    from somgen.evaluation import evaluate as exported
 
     assert exported is evaluate
-    for i in range(2):  # the lazy name, then the (callable) package bound to somgen.evaluate by the import
+    import somgen.evaluation.run  # noqa: F401  (importing the package does not rebind somgen.evaluate)
+    import somgen.manipulation.variants  # noqa: F401
+    assert isinstance(somgen.evaluate, types.FunctionType) and isinstance(somgen.manipulate, types.FunctionType)
+    for i in range(2):
         summary = somgen.evaluate(oracle, ep_file, tmp_path / str(i), progress=False)
         assert summary["runs"]["oracle"]["mean"]["iou"] == pytest.approx(1.0)
 
@@ -216,7 +221,7 @@ def test_rerun_skips_until_an_input_changes(dataset, tmp_path, monkeypatch):
     evaluate(pred, ep_file, tmp_path / "out", progress=False)
     first = (tmp_path / "out" / "summary.json").read_text()
 
-    import somgen.evaluate.run as run_mod
+    import somgen.evaluation.run as run_mod
 
     def boom(*args, **kwargs):
         raise AssertionError("recomputed an up-to-date evaluation")

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
-from somgen.evaluate.metrics import (COUNTS, EPS, METRICS, ChangeTruth, change_metrics, change_metrics_batch,
+from somgen.evaluation.metrics import (COUNTS, EPS, METRICS, ChangeTruth, change_metrics, change_metrics_batch,
                                      metrics_from_counts)
-from somgen.evaluate.rewards import (CoverageReward, DifferenceReward, correct_cells, coverage_reward,
+from somgen.evaluation.rewards import (CoverageReward, DifferenceReward, correct_cells, coverage_reward,
                                      difference_reward)
 
 
@@ -183,7 +183,7 @@ def test_batched_metrics_match_reference(ep):
 
 
 def test_batched_form_is_chunked_without_changing_results(monkeypatch):
-    import somgen.evaluate.metrics as metrics
+    import somgen.evaluation.metrics as metrics
 
     rng = np.random.default_rng(3)
     gt, m0, e = rng.random((9, 11)), rng.random((9, 11)), rng.random((9, 11)) > 0.3

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from somgen.errors import SomgenError
-from somgen.evaluate.predictions import empty_prediction, prediction_path, read_prediction
+from somgen.evaluation.predictions import empty_prediction, prediction_path, read_prediction
 
 SHAPE = (5, 7)
 
@@ -119,7 +119,7 @@ def test_missing_and_unreadable_files(tmp_path):
 
 
 def test_bit_packed_maps_and_snapshots_read_like_bool(tmp_path, occ):
-    from somgen.evaluate.predictions import pack_prediction
+    from somgen.evaluation.predictions import pack_prediction
 
     rng = np.random.default_rng(3)
     seen_s = rng.random((3, *SHAPE)) < 0.5  # W = 7: one padding bit per packed row

@@ -11,7 +11,7 @@ import pytest
 from somgen import SOM, MapGrid, VariantInfo, load_preset, write_som
 from somgen.agent.gridworld import outdated_variant, rooms_som
 from somgen.agent.run import run_agent
-from somgen.evaluate.run import evaluate
+from somgen.evaluation.run import evaluate
 
 PRESET = load_preset("mp3d")
 WALL = PRESET.index("wall")

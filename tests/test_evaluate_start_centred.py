@@ -11,7 +11,7 @@ from somfactory import box_som, variant_of
 
 from somgen import MapGrid, evaluate, make_episodes, write_som
 from somgen.episodes.io import read_episodes
-from somgen.evaluate.predictions import start_centred_to_grid
+from somgen.evaluation.predictions import start_centred_to_grid
 
 GRID = MapGrid(-2.0, -1.5, 0.05, (60, 80))
 

@@ -79,7 +79,7 @@ def _read(kind: str, path: Path):
 
         return read_episodes(path)
     if kind == "prediction":
-        from somgen.evaluate.predictions import read_prediction
+        from somgen.evaluation.predictions import read_prediction
 
         return read_prediction(path, SHAPE, "0")
     if kind == "trajectory":

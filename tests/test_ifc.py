@@ -18,7 +18,7 @@ import ifcopenshell  # noqa: E402,F401  (the extra somgen[ifc]; make test instal
 from cli_helpers import run_cli  # noqa: E402
 from somgen import build_som, make_episodes, manipulate, run_agent  # noqa: E402
 from somgen.errors import SomgenError  # noqa: E402
-from somgen.evaluate.run import evaluate  # noqa: E402
+from somgen.evaluation.run import evaluate  # noqa: E402
 from somgen.labels import LabelMapper  # noqa: E402
 from somgen.scene.ifc import import_ifc, rule_for, sidecar_paths  # noqa: E402
 from somgen.scene.ifc_fixture import DOORS, HOUSE_TRUTH, ROOMS, write_ifc_house  # noqa: E402

@@ -11,11 +11,11 @@ from scipy import ndimage
 import somgen
 from somgen import SOM, MapGrid, load_preset, write_som
 from somgen.errors import SomgenError
-from somgen.manipulate.objects import find_objects, label_channel, tau_threshold
-from somgen.manipulate.placement import PlacementConfig, Workspace, disk, grown_footprint, keepout_mask
+from somgen.manipulation.objects import find_objects, label_channel, tau_threshold
+from somgen.manipulation.placement import PlacementConfig, Workspace, disk, grown_footprint, keepout_mask
 from somgen.som.container import obstacle_mask as obstacles
-from somgen.manipulate.rules import ChangeRates, plan_changes
-from somgen.manipulate.variants import make_variant, prepare_floor, variant_rng
+from somgen.manipulation.rules import ChangeRates, plan_changes
+from somgen.manipulation.variants import make_variant, prepare_floor, variant_rng
 
 PRESET = load_preset("mp3d")
 C = len(PRESET)
@@ -506,7 +506,7 @@ def test_in_memory_som_needs_at_least_one_variant(home):
 
 @pytest.mark.parametrize("names", ["door", 5, ["door", 3]])
 def test_keepout_classes_must_be_a_list_of_names(names):
-    from somgen.manipulate.placement import load_placement
+    from somgen.manipulation.placement import load_placement
 
     with pytest.raises(SomgenError, match="keepout_classes must be a list"):
         load_placement({"keepout_classes": names})

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from somgen import SOM, MapGrid, load_preset
-from somgen.manipulate.objects import find_objects, label_channel
-from somgen.manipulate.pieces import FreePieces
-from somgen.manipulate.placement import PlacementConfig, disk
-from somgen.manipulate.rules import on_top
-from somgen.manipulate.variants import make_variant, prepare_floor
+from somgen.manipulation.objects import find_objects, label_channel
+from somgen.manipulation.pieces import FreePieces
+from somgen.manipulation.placement import PlacementConfig, disk
+from somgen.manipulation.rules import on_top
+from somgen.manipulation.variants import make_variant, prepare_floor
 
 PRESET = load_preset("mp3d")
 C = len(PRESET)

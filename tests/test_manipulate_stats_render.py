@@ -10,7 +10,7 @@ from cli_helpers import run_cli
 from PIL import Image
 
 from somgen import SOM, MapGrid, load_preset, read_som, write_som
-from somgen.manipulate.stats import (
+from somgen.manipulation.stats import (
     RANGES,
     change_stats,
     folder_stats,
@@ -18,7 +18,7 @@ from somgen.manipulate.stats import (
     out_of_range,
     summarise,
 )
-from somgen.manipulate.variants import make_variant, manipulate_files, prepare_floor
+from somgen.manipulation.variants import make_variant, manipulate_files, prepare_floor
 from somgen.render.changes import FALSE, FOUND, MISSED, contact_sheet, prediction_image
 from somgen.render.som import ADDED_GREEN, CHANGED_RED, diff_image, scale_bar_metres
 from somgen.render.trajectory import map_name

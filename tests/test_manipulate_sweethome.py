@@ -6,8 +6,8 @@ import pytest
 
 import somgen
 from conftest import SWEETHOME
-from somgen.manipulate.objects import find_objects
-from somgen.manipulate.placement import PlacementConfig, keepout_mask
+from somgen.manipulation.objects import find_objects
+from somgen.manipulation.placement import PlacementConfig, keepout_mask
 from test_manipulate import check_variant
 
 CFG = PlacementConfig()

@@ -139,7 +139,7 @@ def test_a_paper_split_names_the_skipped_floors_and_allow_missing_leaves_them_ou
     glb = rs.two_storeys_one_empty(tmp_path)
     build_som(glb, tmp_path / "soms", **FAST)
     floors = sorted((tmp_path / "soms").glob("two_storeys/floor_*/som.h5"))
-    from somgen.manipulate.variants import manipulate_files
+    from somgen.manipulation.variants import manipulate_files
 
     manipulate_files([str(f) for f in floors], variants=1, progress=False)
     plan = Plan("mp3d", "val", [("two_storeys", [FloorJob("two_storeys", k, f, 10) for k, f in enumerate(floors)])])

@@ -138,7 +138,7 @@ def starts_image(som_path: Path, starts: list[tuple[str, list[float]]], out: Pat
     rows, cols = crop_box(som.explorable)
     scale = max(1, 400 // max(1, img[rows, cols].shape[0]))
     pic = Image.fromarray(np.ascontiguousarray(img[rows, cols])).resize(
-        (img[rows, cols].shape[1] * scale, img[rows, cols].shape[0] * scale), Image.NEAREST)
+        (img[rows, cols].shape[1] * scale, img[rows, cols].shape[0] * scale), Image.Resampling.NEAREST)
     draw = ImageDraw.Draw(pic)
     r0, c0 = rows.start or 0, cols.start or 0
     for _, pos in starts:

@@ -67,7 +67,7 @@ def info(ctx: Context, file: str, as_json: bool) -> None:
     """Summarise a SOM or variant file (a variant: its ops and change statistics), or the variants of a folder."""
     import json
 
-    from .manipulate.stats import change_stats, folder_stats, format_ops
+    from .manipulation.stats import change_stats, folder_stats, format_ops
     from .som.io import read_som
     from .som.summary import summarise_som, format_summary
 
@@ -167,7 +167,7 @@ def evaluate(ctx: Context, predictions: str | None, episodes: str | None, data_r
     """Score agents' predicted maps: per-episode CSV, summary JSON, a table like the paper's and curves."""
     from pathlib import Path
 
-    from .evaluate.run import evaluate as run_evaluate
+    from .evaluation.run import evaluate as run_evaluate
 
     from .project import episodes_of_run, evaluation_dir
     from .shard import parse_shard
@@ -492,8 +492,8 @@ def manipulate(ctx: Context, soms: tuple[str, ...], project_root: str | None, va
     has no variants yet."""
     import os
 
-    from .manipulate.rules import load_config
-    from .manipulate.variants import manipulate_files
+    from .manipulation.rules import load_config
+    from .manipulation.variants import manipulate_files
     from .project import data_root, soms_below
 
     found = soms_below(list(soms), data_root(project_root))

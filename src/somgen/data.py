@@ -105,7 +105,7 @@ class MapPairs:
         r0, c0 = r - self.window // 2, c - self.window // 2
         return r0, r0 + self.window, c0, c0 + self.window
 
-    def _maps(self, path: Path, box) -> np.ndarray:
+    def _maps(self, path: Path, box: tuple[int, int, int, int]) -> np.ndarray:
         with h5py.File(path, "r") as f:
             if self.occupancy:
                 data = _read_window(f["som"], *box)

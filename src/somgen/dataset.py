@@ -100,10 +100,11 @@ def read_manifest(path: str | os.PathLike) -> list[SceneSpec]:
         extra = set(item) - known
         if extra:
             raise SomgenError(p, f"scene {k}: unknown key(s) {', '.join(sorted(extra))}", f"use: {', '.join(sorted(known))}")
-        spec = {key: (str(v) if v is not None else None) for key, v in item.items()}
+        spec: dict[str, Any] = {key: (str(v) if v is not None else None) for key, v in item.items()}
         for key in ("path", "semantics", "labels", "resources"):
-            if spec.get(key):
-                spec[key] = str((p.parent / spec[key]) if not os.path.isabs(spec[key]) else spec[key])
+            value = spec.get(key)
+            if value:
+                spec[key] = value if os.path.isabs(value) else str(p.parent / value)
         specs.append(SceneSpec(**spec))
     return specs
 
@@ -161,7 +162,7 @@ def _manipulate_task(task: tuple[str, DatasetSettings]) -> tuple[list[str], str]
     """manipulate of one floor; returns (variant paths, built|kept|skipped: reason)."""
     som_path, s = task
     from .layout import variant_path
-    from .manipulate.variants import manipulate
+    from .manipulation.variants import manipulate
 
     expected = [variant_path(Path(som_path).parent, k) for k in range(s.variants)]
     before = _mtimes(expected)
@@ -234,10 +235,10 @@ def build_dataset(scenes: list[SceneSpec], data_root: str | os.PathLike, setting
         episodes = make_episodes("custom", soms_dir, root / "episodes" / "custom.json.gz",
                                  episodes_per_floor=s.episodes_per_floor, seed=s.seed, allow_missing=True,
                                  progress=progress)
-    runs = {}
+    runs: dict[str, str | os.PathLike] = {}
     if episodes is not None and s.policies:
         from .agent.run import run_agent
-        from .evaluate.run import evaluate
+        from .evaluation.run import evaluate
 
         for policy in s.policies:
             runs[policy] = run_agent(episodes, policy, root / "predictions" / policy.replace("+", "_"), steps=s.steps,

@@ -26,8 +26,8 @@ def demo(out_dir: str | os.PathLike = "demo-out", seed: int = 0, episodes_per_fl
     from .episodes.make import make_episodes
     from .episodes.splits import check_episodes_per_floor
     from .errors import SomgenError
-    from .evaluate.run import evaluate
-    from .manipulate.variants import manipulate
+    from .evaluation.run import evaluate
+    from .manipulation.variants import manipulate
     from .render.som import render_som
     from .render.trajectory import render_trajectory
     from .scene.synth import synth_house

@@ -13,7 +13,7 @@ agent-centred, north-up crop of ``G * local_scale`` cells max-pooled to G x G, c
 square box max-pooled to G x G, each with M0's occupancy, M_t's occupancy (``round(255 p)``), explored
 cells (255) and the agent's position (255). The reward is ``beta1 * r_exp + beta2 * r_diff``
 (:data:`REWARDS`): ``r_exp`` the coverage or anticipation reward in m^2, ``r_diff`` the difference reward in
-cells, all counted with :mod:`somgen.evaluate.rewards` on the window a scan can change, so a step never
+cells, all counted with :mod:`somgen.evaluation.rewards` on the window a scan can change, so a step never
 touches a full map. ``info`` holds the step's metrics.
 """
 from __future__ import annotations
@@ -22,14 +22,14 @@ import math
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar
+from typing import Any
 
 import cv2
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .agent.mapper import Mapper, expand_snapshots
+from .agent.mapper import Mapper, Snapshot, expand_snapshots
 from .agent.planner import aligned_roi
 from .agent.policies import AgentState, GoalPolicy
 from .agent.pose import POSE_MODES, Localiser
@@ -43,7 +43,7 @@ from .agent.run import (
 from .agent.sensor import RangeSensor
 from .agent.sim import Pose, Simulator, heading_from_quaternion, outside
 from .errors import SomgenError
-from .evaluate.rewards import anticipation_reward, coverage_reward, difference_reward
+from .evaluation.rewards import anticipation_reward, coverage_reward, difference_reward
 
 ENV_ID = "somgen/SpotTheDifference-v0"
 ACTION_MODES = ("global", "low")
@@ -154,7 +154,7 @@ class SpotTheDifferenceEnv(gym.Env):
         cache_floors: floors kept in memory at once.
     """
 
-    metadata: ClassVar[dict] = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": []}
 
     def __init__(self, episodes, data_root=None, reward: str | RewardSpec = "cr+dr", action_mode: str = "global",
                  obs_size: int = 64, local_scale: int = 4, goal_every: int = 25, pose: str = "oracle",
@@ -194,7 +194,7 @@ class SpotTheDifferenceEnv(gym.Env):
         from .som.io import read_som
 
         info = ep.get("info") or {}
-        paths = tuple(str(self.root / info.get(k, "")) for k in ("som_path", "manipulated_map_path"))
+        paths = (str(self.root / info.get("som_path", "")), str(self.root / info.get("manipulated_map_path", "")))
         if paths in self._floors:
             self._floors.move_to_end(paths)
             return self._floors[paths]
@@ -238,15 +238,24 @@ class SpotTheDifferenceEnv(gym.Env):
         self.totals = {"r_exp": 0.0, "r_diff": 0.0, "reward": 0.0}
         self.m_t_global = floor.m0_global.copy()
         self.seen_global = np.zeros_like(floor.m0_global)
-        self.poses, self.estimates, self.actions, self.hits = [], [], [], []
-        self.snapshots = []
+        self.poses: list[tuple[float, float, float]] = []
+        self.estimates: list[tuple[float, float, float]] = []
+        self.actions: list[int] = []
+        self.hits: list[bool] = []
+        self.snapshots: list[Snapshot] = []
         self._observe()
         return self._observation(), self._info(0.0, 0.0)
 
     # ------------------------------------------------------------------ stepping
+    def _current(self) -> _Floor:
+        """The floor of the running episode (set by :meth:`reset`)."""
+        assert self.floor is not None, "call reset() first"
+        return self.floor
+
     def _observe(self) -> tuple[float, float]:
         """Scan from the true pose, map with the estimate; returns ``(r_exp, r_diff)`` of the scan."""
-        floor, grid, sensor, mapper = self.floor, self.floor.world.grid, self.floor.sensor, self.floor.mapper
+        floor = self._current()
+        grid, sensor, mapper = floor.world.grid, floor.sensor, floor.mapper
         scan = sensor.cast(floor.world.codes, grid, self.loc.true)
         h, w = grid.shape
         r0, r1, c0, c1 = sensor.footprint(grid, self.loc.estimate)
@@ -271,7 +280,8 @@ class SpotTheDifferenceEnv(gym.Env):
 
     def _update_global(self, r0: int, r1: int, c0: int, c1: int) -> None:
         """Re-pool the global-view blocks that the cells ``[r0:r1, c0:c1]`` fall in."""
-        floor, k, (br, bc) = self.floor, self.floor.pool, self.floor.box0
+        floor = self._current()
+        k, (br, bc) = floor.pool, floor.box0
         g = self.obs_size
         i0, i1 = max((r0 - br) // k, 0), min((r1 - 1 - br) // k + 1, g)
         j0, j1 = max((c0 - bc) // k, 0), min((c1 - 1 - bc) // k + 1, g)
@@ -315,19 +325,23 @@ class SpotTheDifferenceEnv(gym.Env):
     def _goal_cell(self, action) -> tuple[float, float]:
         """World (x, z) of the centre of global-view cell ``action = (row, col)``."""
         i, j = (int(v) for v in np.asarray(action).reshape(-1)[:2])
-        k, (br, bc) = self.floor.pool, self.floor.box0
-        x, z = self.floor.world.grid.cell_to_world(br + i * k + (k - 1) / 2.0, bc + j * k + (k - 1) / 2.0)
+        floor = self._current()
+        k, (br, bc) = floor.pool, floor.box0
+        x, z = floor.world.grid.cell_to_world(br + i * k + (k - 1) / 2.0, bc + j * k + (k - 1) / 2.0)
         return float(x), float(z)
 
     # ------------------------------------------------------------------ observations
     def _observation(self) -> np.ndarray:
         g, s = self.obs_size, self.local_scale
-        floor, grid, est = self.floor, self.floor.world.grid, self.loc.estimate
+        floor = self._current()
+        grid, est = floor.world.grid, self.loc.estimate
         r, c = (int(v) for v in grid.world_to_cell(est.x, est.z))
         half = g * s // 2
         r0, c0 = r - half, c - half
         r1, c1 = r0 + g * s, c0 + g * s
-        obs = np.zeros(self.observation_space.shape, np.uint8)
+        shape = self.observation_space.shape
+        assert shape is not None
+        obs = np.zeros(shape, np.uint8)
         obs[0] = max_pool(window(floor.m0_u8, r0, r1, c0, c1), s)
         occ = window(floor.mapper.occupancy, r0, r1, c0, c1)
         obs[1] = np.round(max_pool(occ, s) * 255).astype(np.uint8)
@@ -348,13 +362,14 @@ class SpotTheDifferenceEnv(gym.Env):
     # ------------------------------------------------------------------ outputs
     def prediction(self) -> dict:
         """The episode's prediction arrays (``somgen agent``'s format; snapshots only with ``record=True``)."""
-        mapper = self.floor.mapper
+        floor = self._current()
+        mapper = floor.mapper
         pred = {"occupancy": mapper.occupancy.copy(), "seen": mapper.seen.copy()}
         if self.record:
             snaps = list(self.snapshots)
             if not snaps or snaps[-1].step != self.t:
                 snaps.append(mapper.snapshot(self.t))
-            steps, occ, seen = expand_snapshots(snaps, self.floor.world.initial)
+            steps, occ, seen = expand_snapshots(snaps, floor.world.initial)
             pred.update(steps=steps, occupancy_steps=occ, seen_steps=seen)
         return pred
 

@@ -11,7 +11,7 @@ import traceback
 from .errors import SomgenError
 from .validate import human_bytes, max_memory
 
-_OS_TODO = {
+_OS_TODO: dict[int | None, tuple[str, str]] = {
     errno.ENOSPC: ("no space left on the device", "free disk space or write to another folder"),
     errno.EDQUOT: ("disk quota exceeded", "free disk space or write to another folder"),
     errno.EFBIG: ("file too large for this file system or process limit", "write to another folder or raise the limit"),

@@ -39,6 +39,7 @@ def load_policy(spec: str):
             if not path.is_file():
                 raise SomgenError(path, "policy file not found", "pass --policy path/to/file.py:Class")
             mod_spec = importlib.util.spec_from_file_location(path.stem, path)
+            assert mod_spec is not None and mod_spec.loader is not None, "a .py path always has a loader"
             module = importlib.util.module_from_spec(mod_spec)
             mod_spec.loader.exec_module(module)
         else:

@@ -5,7 +5,7 @@ starting map is the outdated variant (``info.manipulated_map_path``). Outputs, o
 
 - ``OUT/<episode_id>.npz``: ``occupancy`` (H, W) bool (``B`` of the agent's map), ``seen`` (H, W) bool,
   ``steps`` (K,), ``occupancy_steps_bits`` and ``seen_steps_bits``: the (K, H, W) bool snapshots every 50
-  steps (step 0 included), bit-packed along rows (:func:`somgen.evaluate.predictions.pack_prediction`);
+  steps (step 0 included), bit-packed along rows (:func:`somgen.evaluation.predictions.pack_prediction`);
 - ``OUT/trajectories/<episode_id>.npz``: ``true_pose`` and ``estimated_pose`` (T + 1, 3) as
   ``(x, z, heading)``, ``actions`` (T,) int8 (0 forward, 1 left, 2 right), ``collisions`` (T,) bool, ``meta``
   (JSON text);
@@ -35,7 +35,7 @@ from ..episodes.record import DEFAULT_TIME_BUDGET, SOM_PATH, VARIANT_PATH, Episo
 from ..errors import SomgenError
 from ..fingerprint import file_sha256
 from ..stages import run_tasks
-from ..evaluate.predictions import pack_prediction
+from ..evaluation.predictions import pack_prediction
 
 from ..grid import MapGrid
 from ..locks import clean_orphans, output_lock

@@ -18,7 +18,7 @@ from ..errors import SomgenError
 from ..layout import DATASETS_ROOT as DATASETS_ROOT  # re-exported
 from ..layout import FLOOR_DIR_RE, SOM_NAME, default_episodes_path, som_path
 from ..hashing import file_digest
-from ..manipulate.skip import read_skipped
+from ..manipulation.skip import read_skipped
 from ..som.io import grid_from_attrs, read_attrs
 from ..locks import output_lock
 from ..stages import iter_tasks

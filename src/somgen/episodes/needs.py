@@ -61,9 +61,10 @@ def format_needs(needs: dict) -> str:
     head = f"{needs['split']} ({needs['dataset']}): {totals['scans']} scans, {totals['floors']} floors, "
     lines = [head + f"{totals['episodes']} episodes"]
     width = max(len(r["scan"]) for r in needs["scans"])
+    def mark(items: list[dict]) -> str:
+        return "" if items[0]["present"] is None else f"{sum(1 for i in items if i['present'])}/{len(items)}"
+
     for r in needs["scans"]:
-        mark = lambda items: ("" if items[0]["present"] is None
-                              else f"{sum(1 for i in items if i['present'])}/{len(items)}")
         files, soms = mark(r["files"]), mark(r["soms"])
         mapped = ["" if x["floor"] == x["som_floor"] else f"(->{x['som_floor']})" for x in r["soms"]]
         floors = ",".join(f"{x['floor']}{m}" for x, m in zip(r["soms"], mapped))

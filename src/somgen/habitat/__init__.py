@@ -8,7 +8,7 @@ Importing this package registers, through ``habitat.core.registry`` and hydra's 
   (:meth:`~.task.SpotTheDifferenceTask.set_prediction`);
 - measures ``SpotSeen``, ``SpotAcc``, ``SpotIoUPlus``, ``SpotIoUMinus``, ``SpotIoU`` and the masked
   ``SpotMAcc``, ``SpotMIoUPlus``, ``SpotMIoUMinus``, ``SpotMIoU`` (:mod:`.measures`), computed by somgen's
-  evaluator code (:func:`somgen.evaluate.truth.episode_truth`, :func:`somgen.evaluate.metrics.metrics_from_counts`);
+  evaluator code (:func:`somgen.evaluation.truth.episode_truth`, :func:`somgen.evaluation.metrics.metrics_from_counts`);
 - sensor ``OutdatedMapSensor`` (:mod:`.sensor`): the episode's outdated map M0;
 - config nodes ``habitat/task: spot_the_difference``, ``habitat/task/measurements: spot_*`` and
   ``habitat/task/lab_sensors: outdated_map_sensor`` (:mod:`.config`), so a YAML config names them.
@@ -24,4 +24,4 @@ from . import config, dataset, measures, sensor, task  # noqa: F401  (registrati
 
 def example_config() -> str:
     """Path of the packaged example YAML config (``habitat.get_config`` accepts it)."""
-    return str(resources.files("somgen.habitat").joinpath("configs", "spot_the_difference.yaml"))
+    return str(resources.files("somgen.habitat").joinpath("configs").joinpath("spot_the_difference.yaml"))

@@ -1,9 +1,9 @@
 """The paper's metrics as habitat measures, computed by the evaluator's own code.
 
 Each measure reads the episode's ground truth M* (``info.som_path``) and outdated map M0
-(``info.manipulated_map_path``) through :func:`somgen.evaluate.truth.episode_truth` and the agent's map from
+(``info.manipulated_map_path``) through :func:`somgen.evaluation.truth.episode_truth` and the agent's map from
 the task (:class:`~somgen.habitat.task.PredictionHolder`), and takes one value of
-:func:`somgen.evaluate.metrics.metrics_from_counts`: exactly what ``somgen evaluate`` reports for the same
+:func:`somgen.evaluation.metrics.metrics_from_counts`: exactly what ``somgen evaluate`` reports for the same
 maps (fractions in [0, 1]; the tables print x100). Without a prediction a measure is 0.
 """
 from __future__ import annotations
@@ -14,10 +14,10 @@ from typing import Any
 from habitat.core.embodied_task import Measure
 from habitat.core.registry import registry
 
-from ..evaluate.metrics import metrics_from_counts
-from ..evaluate.truth import episode_truth
+from ..evaluation.metrics import metrics_from_counts
+from ..evaluation.truth import episode_truth
 
-#: habitat measure name -> somgen metric key (:data:`somgen.evaluate.metrics.METRICS`).
+#: habitat measure name -> somgen metric key (:data:`somgen.evaluation.metrics.METRICS`).
 MEASURES: dict[str, str] = {
     "SpotSeen": "seen", "SpotAcc": "acc", "SpotIoUPlus": "iou_plus", "SpotIoUMinus": "iou_minus", "SpotIoU": "iou",
     "SpotMAcc": "macc", "SpotMIoUPlus": "miou_plus", "SpotMIoUMinus": "miou_minus", "SpotMIoU": "miou",

@@ -5,10 +5,10 @@ from .deps import require
 
 require()
 
-import torch
-from torch.utils.data import Dataset
+import torch  # noqa: E402  (after the one-line check that the extra is installed)
+from torch.utils.data import Dataset  # noqa: E402
 
-from ..data import MapPairs
+from ..data import MapPairs  # noqa: E402
 
 
 class TorchMapPairs(Dataset):

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 from ..errors import SomgenError
 from .deps import require
 
-PAPER_PPO = {"learning_rate": 2.5e-4, "clip_range": 0.2, "ent_coef": 1e-3, "vf_coef": 0.5, "gamma": 0.99,
-             "gae_lambda": 0.95, "n_epochs": 4, "max_grad_norm": 0.5}
+PAPER_PPO: dict[str, Any] = {"learning_rate": 2.5e-4, "clip_range": 0.2, "ent_coef": 1e-3, "vf_coef": 0.5,
+                             "gamma": 0.99, "gae_lambda": 0.95, "n_epochs": 4, "max_grad_norm": 0.5}
 MINI_BATCHES = 4
 ADAM_EPS = 1e-5
 
@@ -71,13 +72,14 @@ def train(episodes, out_dir, reward: str = "cr+dr", steps: int = 100_000, seed: 
     if steps < 1 or n_envs < 1:
         raise SomgenError(None, f"steps ({steps}) and n_envs ({n_envs}) must be positive", "pass --steps 1 or more")
     spec = reward_spec(reward)
-    env_kwargs = {"episodes": str(episodes), "data_root": None if data_root is None else str(data_root),
+    env_kwargs: dict[str, Any] = {"episodes": str(episodes), "data_root": None if data_root is None else str(data_root),
                   "reward": str(reward).lower(), "action_mode": action_mode, "obs_size": int(obs_size),
                   "local_scale": int(local_scale), "goal_every": int(goal_every), "max_steps": max_steps,
                   "pose": pose, "sensor_range": float(sensor_range)}
     SpotTheDifferenceEnv(**env_kwargs)  # bad settings fail here, in one line
     rollout = n_steps or (20 if action_mode == "global" else 20 * int(goal_every))
-    ppo = dict(PAPER_PPO, n_steps=int(rollout), batch_size=max(int(rollout) * n_envs // MINI_BATCHES, 2))
+    ppo: dict[str, Any] = dict(PAPER_PPO, n_steps=int(rollout),
+                               batch_size=max(int(rollout) * n_envs // MINI_BATCHES, 2))
     torch.set_num_threads(1)
     vec = make_vec_env(SpotTheDifferenceEnv, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs,
                        vec_env_cls=SubprocVecEnv if subprocess and n_envs > 1 else DummyVecEnv)

@@ -37,6 +37,12 @@ FALSE = (245, 150, 20)
 SEEN = (205, 222, 245)
 
 
+def _rgb(colour) -> tuple[int, int, int]:
+    """An RGB colour (array or sequence) as a tuple of three ints."""
+    r, g, b = (int(v) for v in colour)
+    return r, g, b
+
+
 def prediction_image(gt: np.ndarray, m0: np.ndarray, explorable: np.ndarray, pred: np.ndarray,
                      seen: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
     """``(H, W, 3)`` uint8 picture and the counts ``{"found", "missed", "false"}`` (bool maps of one shape)."""
@@ -65,7 +71,7 @@ def render_prediction(prediction, episode_id: str, episodes_file, out_png: str |
                       data_root=None) -> tuple[Path, dict]:
     """Draw episode ``episode_id``'s prediction (a predictions folder or its ``<id>.npz``) against the truth."""
     from ..episodes.io import read_episodes, resolve_data_root
-    from ..evaluate.predictions import prediction_path, read_prediction
+    from ..evaluation.predictions import prediction_path, read_prediction
 
     ep = _episode(episodes_file, episode_id)
     info = ep.get("info") or {}
@@ -79,11 +85,11 @@ def render_prediction(prediction, episode_id: str, episodes_file, out_png: str |
     rs, cs = crop_box(real.explorable)
     crop = img[rs, cs]
     scale = upscale_factor(crop.shape)
-    panel = Image.fromarray(crop).resize((crop.shape[1] * scale, crop.shape[0] * scale), Image.NEAREST)
+    panel = Image.fromarray(crop).resize((crop.shape[1] * scale, crop.shape[0] * scale), Image.Resampling.NEAREST)
     entries = [(f"found change ({counts['found']})", FOUND), (f"missed change ({counts['missed']})", MISSED),
                (f"false change ({counts['false']})", FALSE), ("seen by the agent", SEEN),
-               ("unchanged obstacle", tuple(int(v) for v in OBSTACLE_GREY)),
-               ("explorable (free)", tuple(int(v) for v in EXPLORABLE))]
+               ("unchanged obstacle", _rgb(OBSTACLE_GREY)),
+               ("explorable (free)", _rgb(EXPLORABLE))]
     title = f"episode {episode_id}: {pred_file.parent.name}/{pred_file.name} on {info['manipulated_map_path']}"
     image = with_legend([("", panel)], entries, scale / real.grid.resolution, title)
     out = Path(out_png)
@@ -100,19 +106,23 @@ def contact_sheet(floor_dir: str | os.PathLike, out_png: str | os.PathLike, colu
     if not files:
         raise SomgenError(floor, "holds no variant_*.h5 files", "run 'somgen manipulate' on its som.h5 first")
     variants = [read_som(f) for f in files]
-    original = read_som((floor / variants[0].variant.original).resolve())
+    first = variants[0].variant
+    assert first is not None
+    original = read_som((floor / first.original).resolve())
     rs, cs = crop_box(original.explorable)
     h, w = original.explorable[rs, cs].shape
     scale = max(1, thumb // max(h, w))
     pad, head = 8, 20
     cells = []
     for v in variants:
+        assert v.variant is not None
         counts = {a: sum(op["action"] == a for op in v.variant.ops) for a in ("removed", "moved", "removed_with")}
         label = f"variant {v.variant.variant_index}: {counts['removed']} removed, {counts['moved']} moved"
         if counts["removed_with"]:
             label += f", {counts['removed_with']} with"
         img = diff_image(v, original)[rs, cs]
-        cells.append((label, Image.fromarray(img).resize((img.shape[1] * scale, img.shape[0] * scale), Image.NEAREST)))
+        thumb_img = Image.fromarray(img).resize((img.shape[1] * scale, img.shape[0] * scale), Image.Resampling.NEAREST)
+        cells.append((label, thumb_img))
     cw, chh = cells[0][1].width, cells[0][1].height
     rows = (len(cells) + columns - 1) // columns
     sheet = Image.new("RGB", (columns * (cw + pad) + pad, rows * (chh + head + pad) + pad), (255, 255, 255))
@@ -121,9 +131,9 @@ def contact_sheet(floor_dir: str | os.PathLike, out_png: str | os.PathLike, colu
         x, y = pad + (i % columns) * (cw + pad), pad + (i // columns) * (chh + head + pad)
         draw.text((x, y), label, fill=(0, 0, 0), font=_font(13))
         sheet.paste(im, (x, y + head))
-    entries = [("removed / moved away", tuple(int(v) for v in CHANGED_RED)),
-               ("moved here", tuple(int(v) for v in ADDED_GREEN)),
-               ("unchanged obstacle", tuple(int(v) for v in OBSTACLE_GREY))]
+    entries = [("removed / moved away", _rgb(CHANGED_RED)),
+               ("moved here", _rgb(ADDED_GREEN)),
+               ("unchanged obstacle", _rgb(OBSTACLE_GREY))]
     image = with_legend([("", sheet)], entries, scale / original.grid.resolution,
                         f"{floor.parent.name}/{floor.name}: {len(variants)} variants over the real layout")
     out = Path(out_png)

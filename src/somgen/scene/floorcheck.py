@@ -147,6 +147,7 @@ def check_floor(index: int, shares: tuple[float, float], navigable: np.ndarray |
                 c.reasons.append(f"no headroom: a surface lies within {rules.min_headroom:g} m above {100 * low:.0f}% "
                                  "of it (a crawl space or an attic)")
         if indoor:
+            assert walk is not None, "layers has a 'walkable' mask wherever a floor is navigable"
             drop = dropoff_share(navigable, walk, layers["blocked"])
             fig["dropoff_share"] = round(drop, 4)
             if drop > rules.max_dropoff:

@@ -263,7 +263,9 @@ def import_ifc(model: str | os.PathLike, out: str | os.PathLike, preset: str = "
     decl_schema = wrapper.schema_by_name(schema)
     storeys = _storeys(f, scale)
     storey_index = {s["id"]: k for k, s in enumerate(storeys)}
-    kept, dropped, unknown = [], {}, []
+    kept: list = []
+    dropped: dict[str, int] = {}
+    unknown: list[dict[str, Any]] = []
     per_entity: dict[str, int] = {}
     how_counts: dict[str, int] = {}
     classes: dict[int, tuple[str, str]] = {}
@@ -320,7 +322,7 @@ def import_ifc(model: str | os.PathLike, out: str | os.PathLike, preset: str = "
         rooms.append({"name": sp.LongName or sp.Name or "", "number": sp.Name or "", "guid": sp.GlobalId,
                       "storey": _storey_of(sp, storey_index), "triangles_xz": _space_triangles(world, faces)})
     used = sorted({p["storey"] for p in pieces if p["storey"] is not None})
-    levels = []
+    levels: list[dict[str, Any]] = []
     for k in used:
         tops = [t for t in floor_tops.get(k, []) if abs(t - storeys[k]["elevation"]) <= 0.5]
         floor_y = float(np.median(tops)) if tops else storeys[k]["elevation"]

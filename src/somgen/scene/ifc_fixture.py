@@ -82,8 +82,8 @@ class _Writer:
             user = self.f.create_entity("IfcPersonAndOrganization", ThePerson=person, TheOrganization=org)
             app = self.f.create_entity("IfcApplication", ApplicationDeveloper=org, Version="1",
                                        ApplicationFullName="somgen fixture", ApplicationIdentifier="somgen")
-            owner.get_user = lambda f: user
-            owner.get_application = lambda f: app
+            owner.get_user = lambda ifc: user  # type: ignore[assignment]  # ifcopenshell's hook for the owner
+            owner.get_application = lambda ifc: app  # type: ignore[assignment]
         self.project = self.run("root.create_entity", ifc_class="IfcProject", name="Haus")
         length = self.run("unit.add_si_unit", unit_type="LENGTHUNIT", prefix="MILLI" if unit == "mm" else None)
         self.run("unit.assign_unit", units=[length])
@@ -186,7 +186,8 @@ def write_ifc_house(path: str | os.PathLike, schema: str = "IFC4", unit: str = "
     # is left whole (the fixture checks labels and doorways, not stair navigation).
     stair = w.run("root.create_entity", ifc_class="IfcStair", name="Treppe", predefined_type="STRAIGHT_RUN_STAIR")
     w.place(stair, 0.2, 0.3, 0.0)
-    verts, faces = [], []
+    verts: list[tuple[float, float, float]] = []
+    faces: list[list[int]] = []
     for i in range(16):
         v, f = _box(0.0, i * 0.1, 0.0, 0.9, (i + 1) * 0.1, (i + 1) * 0.18)
         faces += [[j + len(verts) for j in face] for face in f]

@@ -47,7 +47,9 @@ def ceiling_heights(mesh: LabelledMesh, floor: Floor, grid: MapGrid, start: floa
     x, z = grid.cell_centres()
     rays = np.zeros(grid.shape + (6,), dtype=np.float32)
     rays[..., 0], rays[..., 1], rays[..., 2], rays[..., 4] = x, floor.floor_y + start, z, 1.0
-    t = raycasting_scene(mesh).cast_rays(o3d.core.Tensor(rays.reshape(-1, 6)))["t_hit"].numpy()
+    # open3d's stubs list Tensor(ndarray) overloads for a few array types only; float32 works at runtime
+    query = o3d.core.Tensor(rays.reshape(-1, 6))  # type: ignore[call-overload]
+    t = raycasting_scene(mesh).cast_rays(query)["t_hit"].numpy()
     return start + t.reshape(grid.shape).astype(np.float64)
 
 
@@ -68,8 +70,8 @@ def indoor_from(heights: np.ndarray, obstacles: np.ndarray, resolution: float,
         r = int(np.ceil(DOOR_GAP / 2 / resolution))
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         pad = r + 1
-        closed = cv2.morphologyEx(np.pad(obstacles, pad).astype(np.uint8), cv2.MORPH_CLOSE, kernel)[pad:-pad, pad:-pad]
-        closed = closed.astype(bool)
+        closed = cv2.morphologyEx(np.pad(obstacles, pad).astype(np.uint8), cv2.MORPH_CLOSE,
+                                  kernel)[pad:-pad, pad:-pad].astype(bool)
         filled = binary_fill_holes(closed)
         n, labels = cv2.connectedComponents(filled.astype(np.uint8), connectivity=8)
         keep = np.bincount(labels[filled & ~closed], minlength=n) > 0  # only what encloses something

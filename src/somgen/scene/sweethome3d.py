@@ -154,7 +154,7 @@ def _write_glb(nodes: list[_Node], out: Path) -> None:
 
 def import_fingerprint(home: str | os.PathLike, resources: str | os.PathLike | None) -> Fingerprint:
     """What an import is made of: the home file's content hash and the resources folder it reads models from."""
-    home = regular_file(home, "Sweet Home 3D home", "give a Home.xml or .sh3d file")  # before reading: no FIFO
+    home = regular_file(home, "file", "give a Home.xml or .sh3d file")  # before reading: no FIFO
     return Fingerprint("import-sweethome3d", {"resources": None if resources is None else os.fspath(Path(resources).resolve())},
                        {home.name: file_sha256(home)})
 

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from ..grid import MapGrid
-from ..manipulate.objects import CHANGEABLE_ACTIONS
+from ..manipulation.objects import CHANGEABLE_ACTIONS
 from ..scene.mesh import LabelledMesh
 
 SHIFT = 4   # fillPoly's fractional bits: vertices at 1/16 cell

@@ -7,7 +7,7 @@ import os
 import cv2
 import numpy as np
 
-from ..manipulate.objects import tau_threshold
+from ..manipulation.objects import tau_threshold
 from .io import read_som
 from .quality import format_quality
 

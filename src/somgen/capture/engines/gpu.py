@@ -11,15 +11,18 @@ import warp as wp
 
 from . import NO_HIT, Caster
 
-wp.config.quiet = True
+wp.config.quiet = True  # type: ignore[attr-defined]  # in warp>=1.5 (our floor); newer stubs dropped it
 wp.set_module_options({"enable_backward": False})  # forward queries only
 #: tfar given to rays without a far limit.
 UNBOUNDED = 1.0e30
 
 
 @wp.kernel
-def _cast(mesh: wp.uint64, rays: wp.array2d(dtype=wp.float32), far: wp.array(dtype=wp.float32),
-          t_out: wp.array(dtype=wp.float32), f_out: wp.array(dtype=wp.uint32)):
+def _cast(mesh: wp.uint64,
+          rays: wp.array2d(dtype=wp.float32),  # type: ignore[valid-type]  # Warp kernel DSL annotation
+          far: wp.array(dtype=wp.float32),  # type: ignore[valid-type]  # Warp kernel DSL annotation
+          t_out: wp.array(dtype=wp.float32),  # type: ignore[valid-type]  # Warp kernel DSL annotation
+          f_out: wp.array(dtype=wp.uint32)):  # type: ignore[valid-type]  # Warp kernel DSL annotation
     i = wp.tid()
     o = wp.vec3(rays[i, 0], rays[i, 1], rays[i, 2])
     d = wp.vec3(rays[i, 3], rays[i, 4], rays[i, 5])
@@ -27,9 +30,9 @@ def _cast(mesh: wp.uint64, rays: wp.array2d(dtype=wp.float32), far: wp.array(dty
     f_out[i] = wp.uint32(0xFFFFFFFF)
     if far[i] >= 0.0:
         q = wp.mesh_query_ray(mesh, o, d, far[i])
-        if q.result:
-            t_out[i] = q.t
-            f_out[i] = wp.uint32(q.face)
+        if q.result:  # type: ignore[attr-defined]  # Warp stubs omit MeshQueryRay's fields
+            t_out[i] = q.t  # type: ignore[attr-defined]
+            f_out[i] = wp.uint32(q.face)  # type: ignore[attr-defined]
 
 
 class WarpCaster(Caster):

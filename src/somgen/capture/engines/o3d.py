@@ -16,8 +16,9 @@ class Open3DCaster(Caster):
         self._o3d = o3d
         if scene is None:
             scene = o3d.t.geometry.RaycastingScene()
-            scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, dtype=np.float32)),
-                                o3d.core.Tensor(np.asarray(faces, dtype=np.uint32)))
+            # open3d's stubs list Tensor(ndarray) overloads for a few dtypes only; it accepts these at runtime
+            scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, dtype=np.float32)),  # type: ignore[call-overload]
+                                o3d.core.Tensor(np.asarray(faces, dtype=np.uint32)))  # type: ignore[call-overload]
         self.scene = scene
 
     def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

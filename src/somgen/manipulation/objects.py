@@ -109,6 +109,7 @@ def label_channel(mask: np.ndarray, min_area_cells: int, gap: int = 0, instances
     if instances is not None:
         inst = instances[xy[:, 1], xy[:, 0]].astype(np.int64)
         if channel is not None:
+            assert num_classes is not None, "channel needs num_classes"
             inst[inst % (num_classes + 1) != channel + 1] = 0
         inst = _fill_unknown(labs, inst, xy[:, 1], xy[:, 0])
         labs = np.where(inst > 0, inst + n, labs)

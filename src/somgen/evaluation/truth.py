@@ -11,7 +11,7 @@ must equal what the two maps give in the window (the only cells that count); a v
 disagrees (a stale or hand-edited file) is refused with one line naming it, rather than scored.
 
 The floor also keeps what the evaluator needs to replay visibility from an agent's true path
-(:mod:`somgen.evaluate.visibility`): the ray-casting codes of M* and the window's grid.
+(:mod:`somgen.evaluation.visibility`): the ray-casting codes of M* and the window's grid.
 """
 from __future__ import annotations
 

@@ -110,6 +110,7 @@ def folder_stats(folder: str | os.PathLike) -> dict:
 def format_ops(variant: SOM) -> list[str]:
     """One line per op: object, class, op, from (x, z) and to (x, z)."""
     lines = []
+    assert variant.variant is not None, "not a manipulated variant"
     for op in variant.variant.ops:
         src = "({:.2f}, {:.2f})".format(*op["centre_before_xz"]) if op.get("centre_before_xz") else "-"
         dst = "({:.2f}, {:.2f})".format(*op["centre_after_xz"]) if op.get("centre_after_xz") else "-"

@@ -42,7 +42,7 @@ BITS = "_bits"
 
 def pack_prediction(arrays: dict) -> dict:
     """The arrays of a prediction as the agents write them: final maps bool, snapshot stacks bit-packed."""
-    out = {}
+    out: dict[str, np.ndarray] = {}
     for key, a in arrays.items():
         if key in ("occupancy_steps", "seen_steps"):
             out[key + BITS] = np.packbits(np.asarray(a) > 0.5, axis=-1)
@@ -92,7 +92,7 @@ class _Checker:
     def __init__(self, path: Path, episode_id: str, shape: tuple[int, int]) -> None:
         self.path, self.episode_id, self.shape = path, episode_id, tuple(shape)
 
-    def fail(self, what: str, todo: str = _TODO) -> SomgenError:
+    def fail(self, what: str, todo: str | None = _TODO) -> SomgenError:
         return SomgenError(self.path, f"episode {self.episode_id}: {what}", todo)
 
     def binary(self, a: np.ndarray, key: str, shape: tuple[int, ...]) -> np.ndarray:

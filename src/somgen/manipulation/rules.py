@@ -133,7 +133,7 @@ def footprint(obj: SomObject, margin: int = 1) -> np.ndarray:
     """
     mask = np.pad(obj.mask.view(np.uint8), margin)
     pts = cv2.findNonZero(mask)
-    hull = np.zeros_like(mask)
+    hull: np.ndarray = np.zeros_like(mask)
     cv2.fillConvexPoly(hull, cv2.convexHull(pts), 1)
     if margin:
         hull = cv2.dilate(hull, np.ones((2 * margin + 1, 2 * margin + 1), np.uint8))

@@ -13,7 +13,7 @@
   where ``K_t`` are the cells the agent holds a belief about (observed or anticipated by a model). A cell
   counts only once the agent knows it and only while its belief is right, so wrong beliefs cost reward.
 
-The counting is :class:`somgen.evaluate.metrics.ChangeTruth`'s, the same code as the metrics.
+The counting is :class:`somgen.evaluation.metrics.ChangeTruth`'s, the same code as the metrics.
 """
 from __future__ import annotations
 
@@ -122,8 +122,10 @@ class AnticipationReward:
 
     def reset(self, initial_occ: np.ndarray | None = None, initial_known: np.ndarray | None = None) -> None:
         """Start an episode (``initial_known`` None: the agent knows no cell yet)."""
-        known = initial_known is not None and initial_occ is not None
-        self._last = anticipated_correct(initial_occ, initial_known, self._gt, self._e) if known else 0
+        if initial_known is not None and initial_occ is not None:
+            self._last = anticipated_correct(initial_occ, initial_known, self._gt, self._e)
+        else:
+            self._last = 0
 
     def __call__(self, occ: np.ndarray, known: np.ndarray) -> float:
         """The reward for the map ``M_t = occ`` known on ``known`` (observed or anticipated cells)."""

@@ -380,7 +380,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
     """Write ``variant_XX.h5`` files and a summary for each SOM file; the engine of the CLI and of ``manipulate``.
 
     Floors with fewer than ``min_objects`` movable objects are skipped with a warning and a
-    ``manipulate_skipped.json`` record (:mod:`somgen.manipulate.skip`). Returns ``{"floors": [summary,
+    ``manipulate_skipped.json`` record (:mod:`somgen.manipulation.skip`). Returns ``{"floors": [summary,
     ...], "timings": {...}, "variants": {(floor, k): SOM}, "paths": [[variant path, ...] per floor],
     "sources": [som path per floor], "skipped": [record per skipped floor]}`` (SOMs only with ``keep``
     and ``jobs == 1``); the lists other than ``skipped`` hold the floors that got variants. With

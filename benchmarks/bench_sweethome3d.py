@@ -23,8 +23,8 @@ from pathlib import Path
 import trimesh
 
 from somgen.render.som import render_som
-from somgen.scene.sh3d_check import check_pieces
-from somgen.scene.sh3d_models import clear_model_cache
+from somgen.scene.sweethome3d.check import check_pieces
+from somgen.scene.sweethome3d.models import clear_model_cache
 from somgen.scene.sweethome3d import import_sweethome3d, sidecar_paths
 from somgen.som.build import build_som
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from somgen import build_som, import_ifc
 from somgen.scene.ifc import sidecar_paths
-from somgen.scene.ifc_fixture import write_ifc_house
+from somgen.scene.ifc.fixture import write_ifc_house
 
 
 def main(out_dir: Path, model: Path | None) -> None:

@@ -90,8 +90,8 @@ def _read(kind: str, path: Path):
         from somgen.scene.load import load_scene
 
         return load_scene(path)
-    from somgen.scene.sh3d_models import ModelLibrary
-    from somgen.scene.sh3d_parse import read_home
+    from somgen.scene.sweethome3d.models import ModelLibrary
+    from somgen.scene.sweethome3d.parse import read_home
 
     home = read_home(path)
     lib = ModelLibrary(home)

@@ -21,7 +21,7 @@ from somgen.errors import SomgenError  # noqa: E402
 from somgen.evaluation.run import evaluate  # noqa: E402
 from somgen.labels import LabelMapper  # noqa: E402
 from somgen.scene.ifc import import_ifc, rule_for, sidecar_paths  # noqa: E402
-from somgen.scene.ifc_fixture import DOORS, HOUSE_TRUTH, ROOMS, write_ifc_house  # noqa: E402
+from somgen.scene.ifc.fixture import DOORS, HOUSE_TRUTH, ROOMS, write_ifc_house  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 

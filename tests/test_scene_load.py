@@ -427,7 +427,7 @@ def test_gibson_form_of_the_synthetic_house(tmp_path):
     """The Gibson form (per-face ushort object_id + .scn) gives the named-nodes classes on every annotated
     object; walls, floors and ceilings carry id 0 as in 3DSceneGraph and count as unlabelled."""
     from somgen.scene.synth import synth_house
-    from somgen.scene.synth_export import gibson_id
+    from somgen.scene.synth.export import gibson_id
 
     house = synth_house(seed=3, out=tmp_path / "h.glb")
     header = house.gibson_ply.read_bytes().split(b"end_header")[0].decode()
@@ -452,7 +452,7 @@ def test_gibson_scn_follows_habitat_sim(tmp_path):
     """``class_`` names the category (first appearance order is irrelevant), ids above 10000 are skipped,
     faces whose id has no object are unlabelled; the gibson preset maps the names."""
     from somgen.scene.gibson import parse_scn
-    from somgen.scene.synth_ply import ply_bytes
+    from somgen.scene.synth.ply import ply_bytes
 
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
     faces = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])

@@ -11,8 +11,8 @@ from conftest import SWEETHOME
 from sh3d_helpers import (HOME, MARKER_OBJ, MODELS, RES, STAIR_HOLE, STAIRS, TWO_LEVELS, glb_nodes, sidecars, to_local,
                           triangles_in_box, write_home)
 from somgen import LabelMapper, SomgenError, import_sweethome3d
-from somgen.scene.sh3d_geometry import cut_hole, floor_slab, staircase_hole, svg_path_points, triangulate_polygon, wall_chords
-from somgen.scene.sh3d_parse import Sh3dPiece, Sh3dWall
+from somgen.scene.sweethome3d.geometry import cut_hole, floor_slab, staircase_hole, svg_path_points, triangulate_polygon, wall_chords
+from somgen.scene.sweethome3d.parse import Sh3dPiece, Sh3dWall
 
 @pytest.fixture(scope="module")
 def synthetic(tmp_path_factory):
@@ -297,7 +297,7 @@ def test_cli_imports_and_fails_in_one_line(tmp_path, capsys):
 
 def test_sloping_wall_with_a_window():
     """A wall 3 m high at its start and 1 m at its end keeps its slope above a window it lets through."""
-    from somgen.scene.sh3d_geometry import Opening, wall_mesh
+    from somgen.scene.sweethome3d.geometry import Opening, wall_mesh
 
     wall = Sh3dWall("w", (0.0, 0.0), (400.0, 0.0), 10.0, 300.0, 100.0, None, None)
     window = Opening(np.array([[150, -5], [150, 5], [250, -5], [250, 5]], float), np.array([1.0, 0.0]), 50.0, 150.0)

@@ -16,7 +16,7 @@ import numpy as np
 from sh3d_helpers import STAIR_HOLE, STAIRS, TWO_LEVELS, sidecars, write_home
 from somgen import build_som, import_sweethome3d, make_episodes, manipulate, run_agent
 from somgen.evaluation.run import evaluate
-from somgen.scene.sh3d_check import check_pieces, footprint
+from somgen.scene.sweethome3d.check import check_pieces, footprint
 
 
 @pytest.fixture(scope="module")

@@ -16,9 +16,9 @@ import trimesh
 import somgen
 from somgen import LabelMapper, MapGrid, SomgenError, load_preset
 from somgen.scene.synth import REQUIRED_CLASSES, house_grid, read_truth, synth_house, truth_masks
-from somgen.scene.synth_export import hm3d_color, load_glb
-from somgen.scene.synth_model import polygon_inside, rects_overlap
-from somgen.scene.synth_ply import ply_bytes, read_ply
+from somgen.scene.synth.export import hm3d_color, load_glb
+from somgen.scene.synth.model import polygon_inside, rects_overlap
+from somgen.scene.synth.ply import ply_bytes, read_ply
 
 from cli_helpers import run_cli
 

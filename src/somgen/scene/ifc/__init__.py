@@ -30,12 +30,12 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from ..atomic import write_text_atomic
-from ..errors import SomgenError
-from ..labels import LabelMapper, ifc_table_class
-from ..untrusted import regular_file
-from .mesh import z_up_to_y_up
-from .sweethome3d import _Node, _write_glb
+from ...atomic import write_text_atomic
+from ...errors import SomgenError
+from ...labels import LabelMapper, ifc_table_class
+from ...untrusted import regular_file
+from ..mesh import z_up_to_y_up
+from ..sweethome3d import _Node, _write_glb
 
 log = logging.getLogger("somgen")
 

@@ -18,9 +18,9 @@ from importlib import resources
 import numpy as np
 import trimesh
 
-from ..presets import Preset
-from .synth_model import SynthObject, SynthStorey
-from .synth_ply import ply_bytes
+from ...presets import Preset
+from .model import SynthObject, SynthStorey
+from .ply import ply_bytes
 
 #: Odd multiplier: ``id -> (id * K) mod 2**24`` is a bijection, so HM3D colours are unique and never 000000.
 _COLOUR_K = 0x9E3779

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from .polygons import ear_clip
-from .sh3d_parse import Sh3dPiece, Sh3dWall
+from ..polygons import ear_clip
+from .parse import Sh3dPiece, Sh3dWall
 
 #: Largest angle (radians) of one straight chord approximating a round wall.
 ARC_STEP = np.pi / 24

@@ -15,16 +15,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..atomic import write_bytes_atomic
-from ..errors import SomgenError
-from ..grid import MapGrid
-from ..presets import load_preset
-from .synth_export import export_forms, hm3d_color, hm3d_id
-from .synth_furnish import Unfurnishable, furnish_storey
-from .synth_layout import (ObjectSink, StoreyPlan, add_ceiling, build_stairs, build_structure, choose_stairs,
+from ... import __version__
+from ...atomic import write_bytes_atomic
+from ...errors import SomgenError
+from ...grid import MapGrid
+from ...presets import load_preset
+from .export import export_forms, hm3d_color, hm3d_id
+from .furnish import Unfurnishable, furnish_storey
+from .layout import (ObjectSink, StoreyPlan, add_ceiling, build_stairs, build_structure, choose_stairs,
                            make_storey, snap)
-from .synth_model import SynthObject, SynthRoom, SynthStorey, fill_polygons
+from .model import SynthObject, SynthRoom, SynthStorey, fill_polygons
 
 TRUTH_FORMAT = "somgen-synth-truth"
 TRUTH_VERSION = 1
@@ -82,8 +82,8 @@ class SynthHouse:
 
     def to_labelled_mesh(self, preset="mp3d"):
         """The house as a :class:`~somgen.scene.mesh.LabelledMesh` (world frame, classes of ``preset``)."""
-        from ..labels import LabelMapper
-        from .mesh import LabelledMesh, Level
+        from ...labels import LabelMapper
+        from ..mesh import LabelledMesh, Level
 
         mapper = LabelMapper(preset)
         verts, faces, fcls, finst, base = [], [], [], [], 0

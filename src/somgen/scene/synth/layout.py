@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .synth_model import SynthObject, draw_uniform
+from .model import SynthObject, draw_uniform
 
 WALL_HEIGHT = 2.6
 STOREY_HEIGHT = 3.0

@@ -15,11 +15,11 @@ import math
 import cv2
 import numpy as np
 
-from ..grid import MapGrid
-from .synth_catalogue import BED_TOP, KINDS, SOFA_ARM, SOFA_BACK, SOFA_SEAT
-from .synth_layout import (DOOR_CLEAR_DEPTH, WALL_HEIGHT, ObjectSink, Rect, Room, Stairs, StoreyPlan,
+from ...grid import MapGrid
+from .catalogue import BED_TOP, KINDS, SOFA_ARM, SOFA_BACK, SOFA_SEAT
+from .layout import (DOOR_CLEAR_DEPTH, WALL_HEIGHT, ObjectSink, Rect, Room, Stairs, StoreyPlan,
                            rect_minus, rect_overlap)
-from .synth_model import SynthObject, draw_uniform, fill_polygons
+from .model import SynthObject, draw_uniform, fill_polygons
 
 CELL = 0.05
 #: Erosion radii of the per-room connectivity check: the agent radius (0.1 m) and a margin above it

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..som.container import SOM
+from ...som.container import SOM
 
 MOVABLE_ACTIONS = ("removal", "displacement", "overlap_removal")
 

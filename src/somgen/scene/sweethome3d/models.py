@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from ..errors import SomgenError
-from ..untrusted import confined, read_zip_member
-from ..validate import max_memory
-from .sh3d_obj import GREY, ModelPart, read_obj, sibling_reader
-from .sh3d_parse import Sh3dHome, Sh3dPiece
+from ...errors import SomgenError
+from ...untrusted import confined, read_zip_member
+from ...validate import max_memory
+from .obj import GREY, ModelPart, read_obj, sibling_reader
+from .parse import Sh3dHome, Sh3dPiece
 
 log = logging.getLogger("somgen")
 

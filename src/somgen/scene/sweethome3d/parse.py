@@ -19,9 +19,9 @@ import numpy as np
 from defusedxml import DefusedXmlException
 from defusedxml.ElementTree import fromstring as defused_fromstring
 
-from ..errors import SomgenError
-from ..untrusted import read_zip_member, regular_file
-from ..validate import max_memory
+from ...errors import SomgenError
+from ...untrusted import read_zip_member, regular_file
+from ...validate import max_memory
 
 _TODO = "give a Home.xml or .sh3d"
 _PIECE_TAGS = {"pieceOfFurniture", "doorOrWindow", "light"}

@@ -29,15 +29,15 @@ import numpy as np
 import trimesh
 from tqdm import tqdm
 
-from ..atomic import atomic_path, write_text_atomic
-from ..errors import SomgenError
-from ..locks import output_lock
-from ..untrusted import regular_file
-from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
-from ..labels import LabelMapper, normalise
-from .sh3d_geometry import ceiling_surface, cut_hole, floor_slab, opening_of, staircase_hole, wall_mesh
-from .sh3d_models import ModelLibrary, place_parts, unit_box_parts
-from .sh3d_parse import Sh3dHome, Sh3dLevel, Sh3dPiece, read_home
+from ...atomic import atomic_path, write_text_atomic
+from ...errors import SomgenError
+from ...locks import output_lock
+from ...untrusted import regular_file
+from ...fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
+from ...labels import LabelMapper, normalise
+from .geometry import ceiling_surface, cut_hole, floor_slab, opening_of, staircase_hole, wall_mesh
+from .models import ModelLibrary, place_parts, unit_box_parts
+from .parse import Sh3dHome, Sh3dLevel, Sh3dPiece, read_home
 
 log = logging.getLogger("somgen")
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .polygons import triangulate_polygons
+from ..polygons import triangulate_polygons
 
 GREY = (160, 160, 160, 255)
 _AFTER_SLASH = re.compile(r"/\S*")  # the texture and normal indices of a face corner

@@ -167,3 +167,47 @@ def test_bad_settings_are_one_line_errors(data):
         SpotTheDifferenceEnv([{"episode_id": "x", "info": {"som_path": "no.h5", "manipulated_map_path": "no.h5"},
                                "start_position": [0, 0, 0], "start_rotation": [0, 0, 0, 1]}],
                              data_root=data["root"]).reset(seed=0)
+
+
+@pytest.fixture(scope="module")
+def house_episodes(tmp_path_factory):
+    from somgen import build_som, make_episodes, manipulate
+    from somgen.scene.synth import synth_house
+
+    root = tmp_path_factory.mktemp("depthenv")
+    synth_house(seed=3, out=root / "scene" / "house.glb")
+    soms = build_som(root / "scene" / "house.glb", root / "soms", progress=False, lattice_step=1.0, width=48, height=48)
+    manipulate(soms.paths[0], variants=1, seed=0, progress=False)
+    return make_episodes("custom", root / "soms", root / "episodes.json.gz", progress=False)
+
+
+def test_the_depth_camera_maps_what_the_mesh_shows(house_episodes):
+    """With sensor="depth" the agent's map comes from depth rendered in the scene's mesh (agent.depth), so it
+    differs from the range sensor's, and its obstacle cells lie on the SOM's obstacles."""
+    from scipy.ndimage import binary_dilation
+
+    from somgen.agent.depth import DepthSensor
+    from somgen.env import SpotTheDifferenceEnv
+
+    maps = {}
+    for sensor in ("range", "depth"):
+        env = SpotTheDifferenceEnv(house_episodes, action_mode="low", sensor=sensor)
+        env.reset(seed=0, options={"episode_id": env.episodes[0]["episode_id"]})
+        for _ in range(36):                      # a full turn in place, 10 degrees a step
+            env.step(1)
+        floor = env._current()
+        maps[sensor] = (floor.mapper.occupancy > 0.5) & floor.mapper.seen
+        if sensor == "depth":
+            assert isinstance(floor.sensor, DepthSensor)
+            truth = binary_dilation(floor.world.obstacles, iterations=1)
+        env.close()
+    occ = maps["depth"]
+    assert occ.sum() > 20 and not np.array_equal(occ, maps["range"])
+    assert (occ & truth).sum() / occ.sum() > 0.8
+
+
+def test_an_unknown_sensor_is_one_line(house_episodes):
+    from somgen.env import SpotTheDifferenceEnv
+
+    with pytest.raises(SomgenError, match="unknown sensor 'lidar'"):
+        SpotTheDifferenceEnv(house_episodes, sensor="lidar")

@@ -34,13 +34,14 @@ from .agent.planner import aligned_roi
 from .agent.policies import AgentState, GoalPolicy
 from .agent.pose import POSE_MODES, Localiser
 from .agent.run import (
+    RangeObserver,
     DEFAULT_BUDGET,
     SNAPSHOT_EVERY,
     World,
     snap_start,
     world_from_soms,
 )
-from .agent.sensor import RangeSensor
+from .agent.depth import SENSORS, DepthSensor, depth_sensor, scene_mesh_path
 from .agent.sim import Pose, Simulator, heading_from_quaternion, outside
 from .errors import SomgenError
 from .evaluation.rewards import anticipation_reward, coverage_reward, difference_reward
@@ -104,12 +105,13 @@ def max_pool(a: np.ndarray, k: int) -> np.ndarray:
 class _Floor:
     """What the environment keeps per (SOM, variant): the world, simulator, sensor, mapper and planning crops."""
 
-    def __init__(self, world: World, obs_size: int, sensor_range: float) -> None:
+    def __init__(self, world: World, obs_size: int, sensor_range: float, depth: DepthSensor | None = None) -> None:
         self.world = world
         grid = world.grid
         self.sim = Simulator(world.obstacles, world.explorable, grid, navigable=world.navigable)
         self.mapper = Mapper(world.initial)
-        self.sensor = RangeSensor(grid.resolution, sensor_range)
+        # the agents' sensor interface (observe, footprint, project): the 2-D range sensor or the depth camera
+        self.sensor: RangeObserver | DepthSensor = depth if depth is not None else RangeObserver(world, sensor_range)
         self.m0_u8 = np.round(world.initial * 255).astype(np.uint8)
         both = world.explorable0 | world.explorable
         factor = GoalPolicy.factor
@@ -148,7 +150,10 @@ class SpotTheDifferenceEnv(gym.Env):
         local_scale: the local crop covers ``obs_size * local_scale`` cells, max-pooled by this factor.
         goal_every: N, low-level steps per global action.
         pose: ``oracle`` or ``noisy`` (see :mod:`somgen.agent.pose`).
-        sensor_range: range sensor reach in metres.
+        sensor_range: range sensor reach in metres (with ``sensor="depth"``: the depth projection's range).
+        sensor: ``range`` (2-D rays in the ground-truth SOM, fast) or ``depth`` (a depth camera ray cast in the
+            scene's mesh, :mod:`somgen.agent.depth`; the mesh is found as ``somgen agent --sensor depth`` finds it).
+        scene_root: with ``sensor="depth"``: the folder episodes' ``scene_id`` is relative to.
         max_steps: low-level steps per episode (default each episode's ``info.time_budget``).
         record: keep map snapshots every 50 steps for :meth:`prediction` (``somgen agent`` sets it).
         cache_floors: floors kept in memory at once.
@@ -159,13 +164,16 @@ class SpotTheDifferenceEnv(gym.Env):
     def __init__(self, episodes, data_root=None, reward: str | RewardSpec = "cr+dr", action_mode: str = "global",
                  obs_size: int = 64, local_scale: int = 4, goal_every: int = 25, pose: str = "oracle",
                  sensor_range: float = 2.5, max_steps: int | None = None, record: bool = False,
-                 cache_floors: int = 2) -> None:
+                 cache_floors: int = 2, sensor: str = "range", scene_root=None) -> None:
         from .episodes.io import read_episodes, resolve_data_root
 
         if action_mode not in ACTION_MODES:
             raise SomgenError(None, f"unknown action mode {action_mode!r}", f"use one of {', '.join(ACTION_MODES)}")
         if pose not in POSE_MODES:
             raise SomgenError(None, f"unknown pose mode {pose!r}", f"use one of {', '.join(POSE_MODES)}")
+        if sensor not in SENSORS:
+            raise SomgenError(None, f"unknown sensor {sensor!r}", f"use one of {', '.join(SENSORS)}")
+        self.sensor_kind, self.scene_root = sensor, scene_root
         if obs_size < 8 or local_scale < 1 or goal_every < 1 or not sensor_range > 0:
             raise SomgenError(None, f"bad settings obs_size={obs_size}, local_scale={local_scale}, "
                               f"goal_every={goal_every}, sensor_range={sensor_range}",
@@ -202,8 +210,12 @@ class SpotTheDifferenceEnv(gym.Env):
             if not Path(p).is_file():
                 raise SomgenError(p, f"file of episode {ep.get('episode_id')} not found",
                                   "pass data_root (the folder given to 'somgen episodes --soms')")
+        depth = None
+        if self.sensor_kind == "depth":
+            mesh = scene_mesh_path(str(ep.get("scene_id", "")), paths[0], self.scene_root)
+            depth = depth_sensor(mesh, paths[0], map_range=self.sensor_range)
         floor = _Floor(world_from_soms(read_som(paths[0]), read_som(paths[1]), paths[1]), self.obs_size,
-                       self.sensor_range)
+                       self.sensor_range, depth)
         self._floors[paths] = floor
         while len(self._floors) > self.cache_floors:
             self._floors.popitem(last=False)
@@ -256,13 +268,14 @@ class SpotTheDifferenceEnv(gym.Env):
         """Scan from the true pose, map with the estimate; returns ``(r_exp, r_diff)`` of the scan."""
         floor = self._current()
         grid, sensor, mapper = floor.world.grid, floor.sensor, floor.mapper
-        scan = sensor.cast(floor.world.codes, grid, self.loc.true)
+        scan = sensor.observe(self.loc.true)
         h, w = grid.shape
         r0, r1, c0, c1 = sensor.footprint(grid, self.loc.estimate)
         r0, r1, c0, c1 = max(r0, 0), min(r1, h), max(c0, 0), min(c1, w)
         before_occ = mapper.occupancy[r0:r1, c0:c1] > 0.5
         before_seen = mapper.seen[r0:r1, c0:c1].copy()
-        mapper.update(*sensor.project(scan, grid, self.loc.estimate), box=(r0, r1, c0, c1))
+        free, occ, _ = sensor.project(scan, grid, self.loc.estimate)
+        mapper.update(free, occ, box=(r0, r1, c0, c1))
         after_occ, after_seen = mapper.occupancy[r0:r1, c0:c1], mapper.seen[r0:r1, c0:c1]
         world, area = floor.world, grid.resolution ** 2
         gt, e = world.obstacles[r0:r1, c0:c1], world.explorable[r0:r1, c0:c1]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -61,16 +63,29 @@ def test_rerun_keeps_everything(serial, scenes):
     assert digests(root) == before
 
 
-def test_local_processes_give_identical_outputs(serial, scenes, tmp_path):
+@pytest.fixture(scope="module")
+def fresh_serial(scenes, tmp_path_factory):
+    """The serial reference built in a new Python process (nothing left over from other tests in this one)."""
+    root = tmp_path_factory.mktemp("fresh")
+    code = ("import sys, json; from somgen.dataset import DatasetSettings, SceneSpec, build_dataset; "
+            "build_dataset([SceneSpec(path=p) for p in json.loads(sys.argv[1])], sys.argv[2], "
+            "DatasetSettings(**json.loads(sys.argv[3])), progress=False)")
+    settings = {k: getattr(SMALL, k) for k in ("variants", "seed", "episodes_per_floor", "lattice_step", "image_size")}
+    subprocess.run([sys.executable, "-c", code, json.dumps([s.path for s in scenes]), str(root), json.dumps(settings)],
+                   check=True, capture_output=True, timeout=600)
+    return root
+
+
+def test_local_processes_give_identical_outputs(fresh_serial, scenes, tmp_path):
     build_dataset(scenes, tmp_path, SMALL, jobs=2, progress=False)
-    assert digests(tmp_path) == digests(serial[0])
+    assert digests(tmp_path) == digests(fresh_serial)
 
 
 @pytest.mark.slow
-def test_dask_local_cluster_gives_identical_outputs(serial, scenes, tmp_path):
+def test_dask_local_cluster_gives_identical_outputs(fresh_serial, scenes, tmp_path):
     pytest.importorskip("distributed")
     build_dataset(scenes, tmp_path, SMALL, jobs=2, executor="dask", progress=False)
-    assert digests(tmp_path) == digests(serial[0])
+    assert digests(tmp_path) == digests(fresh_serial)
 
 
 def _die_once(task: tuple[str, int]) -> int:

@@ -17,7 +17,6 @@ from .. import defaults as D
 from ..errors import SomgenError
 from ..layout import DATASETS_ROOT as DATASETS_ROOT  # re-exported
 from ..layout import FLOOR_DIR_RE, SOM_NAME, default_episodes_path, som_path
-from ..hashing import file_digest
 from ..manipulation.skip import read_skipped
 from ..som.io import grid_from_attrs, read_attrs
 from ..locks import output_lock
@@ -161,7 +160,7 @@ def _check_variants(plan: Plan, allow_missing: bool = False) -> Plan:
 
 def _scene_task(args: tuple) -> tuple[str, int, bytes]:
     """Sample, format and compress one scene (runs in a worker process when jobs > 1)."""
-    scene, jobs, root, seed, clearance, time_budget, content, first, pointnav_goal = args
+    scene, jobs, root, seed, clearance, time_budget, content, first, pointnav_goal, digests = args
     texts = []
     for job in jobs:
         fm = floor_io.read_floor(job.som)
@@ -179,8 +178,9 @@ def _scene_task(args: tuple) -> tuple[str, int, bytes]:
         headings = np.concatenate([given_head, starts.headings])
         ep = FloorEpisodes(scene, fm.scene_id or scene, job.floor, job.som.relative_to(root).as_posix(),
                            [v.relative_to(root).as_posix() for v in variants], positions, headings,
-                           time_budget, fm.scene_dataset_config, pointnav_goal, file_digest(job.som),
-                           tuple(file_digest(v) for v in variants))
+                           time_budget, fm.scene_dataset_config, pointnav_goal,
+                           digests[job.som.relative_to(root).as_posix()],
+                           tuple(digests[v.relative_to(root).as_posix()] for v in variants))
         texts.append(format_floor(ep, heading_quaternions(headings)))
     return scene, sum(job.count for job in jobs), scene_member(texts, content, first)
 
@@ -310,8 +310,9 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
             return out
         check_layout(out, use_content)
         check_map_sizes(split, plan)
+        # the content hashes the fingerprint just computed go into the episode records (each file read once)
         tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0,
-                  bool(pointnav_goal))
+                  bool(pointnav_goal), dict(fp.inputs))
                  for i, (scene, scene_jobs) in enumerate(plan.scenes)]
         members = iter_tasks(_scene_task, tasks, jobs=int(jobs), executor=executor, desc=f"episodes {split}", unit="ep",
                              progress=progress, labels=[f"scene {scene}" for scene, _ in plan.scenes],

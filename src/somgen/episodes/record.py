@@ -64,6 +64,9 @@ class Episode:
         for key in (SOM_PATH, VARIANT_PATH):
             if not isinstance(info.get(key), str) or not info[key]:
                 raise SomgenValueError(source, f"episode {eid} has no info.{key}", _TODO)
+        if os.path.normpath(info[SOM_PATH]) == os.path.normpath(info[VARIANT_PATH]):
+            raise SomgenValueError(source, f"episode {eid}: info.{VARIANT_PATH} is not a manipulated variant (it is "
+                                   "the SOM)", "give a variant_XX.h5 made from the SOM by 'somgen manipulate'")
         for key, n in (("start_position", 3), ("start_rotation", 4)):
             value = ep.get(key)
             if not (isinstance(value, list) and len(value) == n and all(_is_number(v) for v in value)):

@@ -71,9 +71,6 @@ def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list
 def check_hashes(episodes_file: Path, refs: list[EpisodeRef]) -> None:
     """Refuse an episode whose SOM or outdated map changed since the episode file recorded its hash."""
     for ref in refs:
-        if Path(ref.variant_path).resolve() == Path(ref.som_path).resolve():
-            raise SomgenError(episodes_file, f"episode {ref.episode_id}: info.manipulated_map_path is not a manipulated "
-                              "variant (it is the SOM)", "give a variant_XX.h5 made from the SOM by 'somgen manipulate'")
         for path, recorded, key in ((ref.som_path, ref.som_sha256, "som_sha256"),
                                     (ref.variant_path, ref.variant_sha256, "manipulated_map_sha256")):
             if recorded and Path(path).is_file() and cached_digest(path) != recorded:

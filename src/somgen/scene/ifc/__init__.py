@@ -19,7 +19,6 @@ passable. See ``docs/ifc.md``.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import os
@@ -32,6 +31,7 @@ from tqdm import tqdm
 
 from ...atomic import write_text_atomic
 from ...errors import SomgenError
+from ...fingerprint import file_sha256
 from ...labels import LabelMapper, ifc_table_class
 from ...untrusted import regular_file
 from ..mesh import z_up_to_y_up
@@ -124,14 +124,6 @@ def sidecar_paths(out: str | os.PathLike) -> dict[str, Path]:
     out = Path(out)
     stem = out.with_suffix("")
     return {k: stem.with_name(f"{stem.name}.{k if k != 'report' else 'import'}.json") for k in ("levels", "rooms", "report")}
-
-
-def _digest(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _open(model: Path):
@@ -239,7 +231,7 @@ def import_ifc(model: str | os.PathLike, out: str | os.PathLike, preset: str = "
     side = sidecar_paths(out)
     if model.exists():
         model = regular_file(model, "IFC file", "give the path of an .ifc file")  # before reading: no FIFO
-    fingerprint = {"format": FORMAT_VERSION, "model_sha256": _digest(model) if model.is_file() else None,
+    fingerprint = {"format": FORMAT_VERSION, "model_sha256": file_sha256(model) if model.is_file() else None,
                    "preset": preset}
     if out.is_file() and side["report"].is_file() and not overwrite:
         try:

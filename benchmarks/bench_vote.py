@@ -2,7 +2,9 @@
 
 Rays and hits: build-som's batches of the quick benchmark floor (:func:`bench_build_som.make_floor`),
 cast with the captures' far limits by the default engine. ``ns_per_ray`` is :meth:`VoteAccumulator.add`'s
-process CPU time per ray (one thread, so that it is the work). The bound: a fused vote must at least
+process CPU time per ray (one thread, so that it is the work, best of 3 interleaved rounds), for the numpy
+vote (``fused=False``, the fallback and reference) and the compiled fused one, with whether their counts
+are identical. The bound: a fused vote must at least
 read each ray's depth and hit triangle once (8 bytes); ``bandwidth_gb_s`` is this machine's streaming
 rate measured in the same run in CPU seconds (``np.add`` of two float32 arrays into a third, 12 bytes per element, one
 thread), and ``bound_ns_per_ray`` = 8 bytes / that rate. Usage: ``python benchmarks/bench_vote.py``.
@@ -48,16 +50,19 @@ def main(argv: list[str]) -> None:
     for sl in slices:  # cast first, so that the timed loop below is the vote alone
         batch = block.batch(caps.positions[sl])
         hits.append(caster.cast(batch.rays, acc.far_limits(batch)))
-    rounds = []
-    for _ in range(3):
-        acc = VoteAccumulator(grid, len(mesh.preset), floor.floor_y, threads=1)
-        cpu = 0.0
-        for sl, (t, f) in zip(slices, hits):
-            batch = block.batch(caps.positions[sl])
-            c = time.process_time()
-            acc.add(batch, t, f, caster.face_class)
-            cpu += time.process_time() - c
-        rounds.append(cpu)
+    rounds: dict = {False: [], True: []}
+    counts = {}
+    for _ in range(3):  # the two votes interleaved, same batches
+        for fused in (False, True):
+            acc = VoteAccumulator(grid, len(mesh.preset), floor.floor_y, threads=1, fused=fused)
+            cpu = 0.0
+            for sl, (t, f) in zip(slices, hits):
+                batch = block.batch(caps.positions[sl])
+                c = time.process_time()
+                acc.add(batch, t, f, caster.face_class)
+                cpu += time.process_time() - c
+            rounds[fused].append(cpu)
+            counts[fused] = (acc.n_obs.copy(), acc.votes.copy(), acc.points_in_band)
     n = len(caps) * s.camera.num_pixels
     a = np.ones(1 << 24, np.float32)
     b, out = a.copy(), np.empty_like(a)
@@ -65,14 +70,20 @@ def main(argv: list[str]) -> None:
     for _ in range(5):
         np.add(a, b, out=out)
     bw = 5 * 12 * len(a) / (time.process_time() - c) / 1e9
-    ns = min(rounds) / n * 1e9
     bound = 8 / bw
+    votes = {}
+    for fused, name in ((False, "numpy"), (True, "fused")):
+        ns = min(rounds[fused]) / n * 1e9
+        votes[name] = {"ns_per_ray": round(ns, 2), "cpu_seconds": [round(x, 3) for x in rounds[fused]],
+                       "ratio_to_bound": round(ns / bound, 2)}
+    (o0, v0, b0), (o1, v1, b1) = counts[False], counts[True]
     load.append(os.getloadavg()[0])
-    print(json.dumps({"rays": n, "engine": caster.engine.name, "ns_per_ray": round(ns, 2),
+    print(json.dumps({"rays": n, "engine": caster.engine.name, "votes": votes,
+                      "fused_speedup": round(min(rounds[False]) / min(rounds[True]), 2),
+                      "identical_counts": bool(np.array_equal(o0, o1) and np.array_equal(v0, v1) and b0 == b1),
                       "bandwidth_gb_s": round(bw, 2), "bound_ns_per_ray": round(bound, 2),
-                      "ratio_to_bound": round(ns / bound, 2), "points_in_band_share": round(acc.points_in_band / n, 3),
-                      "target_ratio_max": 4, "load_average": [round(x, 2) for x in load], "cpus": os.cpu_count()},
-                     indent=1))
+                      "points_in_band_share": round(b1 / n, 3), "target_ratio_max": 4,
+                      "load_average": [round(x, 2) for x in load], "cpus": os.cpu_count()}, indent=1))
 
 
 if __name__ == "__main__":

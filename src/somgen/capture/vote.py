@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import SomgenOSError
 from ..grid import MapGrid
 from ..som.container import quantise
+from . import vote_native
 from .camera import RayBatch
 from .threads import default_threads, run, view_chunks
 
@@ -58,6 +60,14 @@ def _far(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.where(hi >= lo, hi * np.float32(1 + 1e-5) + np.float32(1e-6), np.float32(-1.0))
 
 
+def _pack(*columns: np.ndarray) -> np.ndarray:
+    """Per-ray columns side by side, ``(n, len(columns))`` float32 (one cache line holds a ray's all)."""
+    out = np.empty((len(columns[0]), len(columns)), dtype=np.float32)
+    for i, c in enumerate(columns):
+        out[:, i] = c
+    return out
+
+
 def _group_starts(sorted_keys: np.ndarray) -> np.ndarray:
     return _runs(sorted_keys)[0]
 
@@ -91,11 +101,13 @@ class VoteAccumulator:
         window: the grid the counts cover (the floor's extent within the map grid).
         n_obs: ``(rows * cols,)`` number of views that observed each cell.
         votes: ``(rows * cols, C)`` number of views that voted each class in each cell.
+        fused: the compiled vote (:mod:`.vote_native`), None for the numpy one. ``fused=None`` (default)
+            takes it where a C compiler is, ``False`` the numpy vote; both give the same counts.
     """
 
     def __init__(self, window: MapGrid, num_classes: int, floor_y: float, h_max: float = 1.5,
                  h_obstacle: float = 0.2, h_min: float = H_MIN, max_depth: float = 10.0,
-                 max_views: int | None = None, threads: int | None = None) -> None:
+                 max_views: int | None = None, threads: int | None = None, fused: bool | None = None) -> None:
         if not h_min <= h_obstacle <= h_max:
             raise ValueError(f"need h_min <= h_obstacle <= h_max, got {h_min}, {h_obstacle}, {h_max}")
         self.window = window
@@ -110,6 +122,11 @@ class VoteAccumulator:
         self.votes = np.zeros((n, self.num_classes), dtype=dtype)
         self.points_in_band = 0
         self.threads = max(1, int(threads if threads is not None else default_threads()))
+        lib = vote_native.kernel() if fused is not False else None
+        if fused and lib is None:
+            raise SomgenOSError(None, "the fused vote cannot be compiled here (no C compiler)",
+                                "install a C compiler (cc) or vote with fused=False")
+        self.fused = None if lib is None else vote_native.FusedVote(lib, n, self.num_classes)
 
     @property
     def num_cells(self) -> int:
@@ -187,11 +204,39 @@ class VoteAccumulator:
         """
         consts = self._batch_constants(batch)
         parts = max(1, min(self.threads, len(depth) // MIN_RAYS_PER_THREAD))
+        if self.fused is not None:
+            self.points_in_band += self.fused.add(self.n_obs, self.votes, self.window.shape, self.h_obstacle,
+                                                  self._packed(batch, consts), self._view_constants(batch, consts[2]),
+                                                  batch.pixels_per_view, depth, labels, lookup, parts)
+            return
         results = run(view_chunks(batch.num_views, parts),
                       lambda v0, v1: self._votes(batch, consts, depth, labels, lookup, v0, v1))
         self.points_in_band += sum(r[2] for r in results)
         _add_counts(self.n_obs, np.concatenate([r[0] for r in results]))
         _add_counts(self.votes.reshape(-1), np.concatenate([r[1] for r in results]))
+
+    def _packed(self, batch: RayBatch, consts) -> np.ndarray:
+        """The fused vote's per-ray constants ``(period, 5)`` (:data:`vote_native.CONSTANTS`): one cycle of
+        headings of a reusable block (made once per block), else every ray of the batch."""
+        lo, hi, ch, drow, dcol = consts
+        block = batch.block
+        if block is not None and np.ndim(ch) == 0:
+            period = len(block.headings) * batch.pixels_per_view
+            height = float(batch.origins[0, 1] - self.floor_y)  # the float64 height that made lo, hi
+            key = ("fused", self.h_min, self.h_max, self.max_depth, height, self.window.origin_x,
+                   self.window.origin_z, self.window.resolution)
+            if len(lo) >= period:
+                return block.cached(key, lambda: _pack(lo[:period], hi[:period], drow[:period], dcol[:period],
+                                                       block.directions[1, :period]))
+        return _pack(lo, hi, drow, dcol, batch.dy)
+
+    def _view_constants(self, batch: RayBatch, ch) -> np.ndarray:
+        """``(V, 3)`` float32 per view: continuous row and column of the origin, camera height."""
+        r0, c0 = self.window.world_to_continuous(batch.origins[:, 0], batch.origins[:, 2])
+        out = np.empty((batch.num_views, 3), dtype=np.float32)
+        out[:, 0], out[:, 1] = r0, c0
+        out[:, 2] = ch if np.ndim(ch) == 0 else ch[:: batch.pixels_per_view]
+        return out
 
     def _votes(self, batch: RayBatch, consts, depth, labels, lookup, v0: int, v1: int):
         """Views ``v0:v1`` of a batch -> (cell of every (view, cell) observation, flat cell * C + class of

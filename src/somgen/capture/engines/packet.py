@@ -2,27 +2,23 @@
 
 The kernel links against the Embree library inside the ``embreex`` wheel (so nothing but PyPI packages
 and the system C compiler are needed). It is compiled once per machine into somgen's cache folder
-(``$SOMGEN_CACHE`` or ``~/.cache/somgen``), named by a hash of its source, its compiler flags and the
-library, and loaded with ctypes, which releases the GIL during each call: :attr:`threads` Python threads
+by :func:`somgen.capture.native.build` (named by a hash of its source, its compiler flags and the
+library), and loaded with ctypes, which releases the GIL during each call: :attr:`threads` Python threads
 each cast a contiguous share of the rays. Embree's own threads (TBB) build the BVH.
 """
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .. import native
 from ..threads import default_threads, pool
 from . import Caster
 
 SOURCE = Path(__file__).with_name("embree_packet.c")
-FLAGS = ("-O2", "-shared", "-fPIC", "-std=c99")
+FLAGS = native.PORTABLE
 #: Rays per share below which a cast is not split over threads.
 MIN_RAYS_PER_THREAD = 1 << 14
 _LIB: ctypes.CDLL | None = None
@@ -38,34 +34,10 @@ def embree_library() -> Path:
     return libs[0]
 
 
-def cache_dir() -> Path:
-    return Path(os.environ.get("SOMGEN_CACHE") or Path.home() / ".cache" / "somgen")
-
-
-def compiler() -> str | None:
-    return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-
-
 def build_kernel() -> Path:
     """Path of the compiled kernel, compiling it first when it is not cached (OSError when it cannot)."""
     lib = embree_library()
-    cc = compiler()
-    if cc is None:
-        raise OSError("no C compiler (cc) to build the Embree packet kernel")
-    key = hashlib.sha256(SOURCE.read_bytes() + " ".join(FLAGS).encode() + str(lib).encode()).hexdigest()[:16]
-    target = cache_dir() / f"embree_packet-{key}.so"
-    if target.exists():
-        return target
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-        out = Path(tmp) / target.name
-        cmd = [cc, *FLAGS, str(SOURCE), "-o", str(out), f"-L{lib.parent}", f"-l:{lib.name}",
-               f"-Wl,-rpath,{lib.parent}"]
-        res = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if res.returncode != 0:
-            raise OSError(f"cannot compile the Embree packet kernel: {res.stderr.strip()[:300]}")
-        os.replace(out, target)  # atomic: concurrent builders leave one complete file
-    return target
+    return native.build(SOURCE, FLAGS, (f"-L{lib.parent}", f"-l:{lib.name}", f"-Wl,-rpath,{lib.parent}"))
 
 
 def kernel() -> ctypes.CDLL:

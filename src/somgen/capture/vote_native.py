@@ -1,0 +1,110 @@
+"""The fused vote: ``vote_kernel.c`` (one pass per view, no per-ray temporaries) through ctypes.
+
+Compiled and cached by :func:`somgen.capture.native.build` (no Embree needed). :class:`FusedVote` holds
+one scratch set per thread and votes a batch's views into the accumulator's counts in place; threads
+take contiguous ranges of views and add their counts atomically (integer additions commute, so the
+counts do not depend on the split). :mod:`somgen.capture.vote`'s numpy vote is the reference it equals.
+"""
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SomgenValueError
+from . import native
+from .threads import run, view_chunks
+
+SOURCE = Path(__file__).with_name("vote_kernel.c")
+#: Per-ray constants the kernel reads, in this order (``NCONST`` in the C source).
+CONSTANTS = ("lo", "hi", "drow", "dcol", "dy")
+#: Integer dtypes the kernel reads labels and lookups in, by its code (negative: unsigned).
+KINDS = {np.dtype(np.int8): 1, np.dtype(np.int16): 2, np.dtype(np.int32): 4, np.dtype(np.uint32): -4,
+         np.dtype(np.int64): 8}
+_LIB: list = []  # [] not tried yet, [None] cannot be built here, [CDLL]
+
+
+def kernel() -> ctypes.CDLL | None:
+    """The loaded vote kernel, or None where it cannot be compiled (no C compiler)."""
+    if not _LIB:
+        try:
+            lib = ctypes.CDLL(str(native.build(SOURCE)))
+        except OSError:
+            _LIB.append(None)
+            return None
+        sz, vp, i32, i64 = ctypes.c_size_t, ctypes.c_void_p, ctypes.c_int32, ctypes.c_int64
+        lib.somgen_vote.restype = i64
+        lib.somgen_vote.argtypes = [sz, sz, sz, sz, vp, vp, ctypes.c_int, vp, i64, ctypes.c_int, vp, vp,
+                                    i32, i32, i32, ctypes.c_float, vp, vp, ctypes.c_int, ctypes.c_int,
+                                    vp, vp, vp, vp, vp, vp, sz]
+        _LIB.append(lib)
+    return _LIB[0]
+
+
+def _ints(a: np.ndarray | None) -> tuple[np.ndarray | None, int]:
+    """``a`` as a contiguous array of a dtype the kernel reads, and that dtype's code (0 for None)."""
+    if a is None:
+        return None, 0
+    a = np.asarray(a)
+    if a.dtype not in KINDS:
+        a = a.astype(np.int64)
+    a = np.ascontiguousarray(a)
+    return a, KINDS[a.dtype]
+
+
+class FusedVote:
+    """The compiled vote of one :class:`~somgen.capture.vote.VoteAccumulator` (its counts, its scratch)."""
+
+    def __init__(self, lib: ctypes.CDLL, cells: int, num_classes: int) -> None:
+        self.lib, self.cells, self.num_classes = lib, int(cells), int(num_classes)
+        self._scratch: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
+
+    def scratch(self, part: int, pixels: int) -> tuple[np.ndarray, ...]:
+        """Thread ``part``'s scratch for views of ``pixels`` rays (made once, reset by the kernel)."""
+        key = (part, pixels)
+        if key not in self._scratch:
+            slots = min(pixels, self.cells)
+            self._scratch[key] = (np.zeros(2 * self.cells, np.uint32), np.zeros(1, np.uint32),
+                                  np.empty(slots, np.int32), np.empty(2 * slots, np.uint32),
+                                  np.empty(2 * pixels, np.int32), np.zeros(slots * self.num_classes, np.uint32))
+        return self._scratch[key]
+
+    def add(self, n_obs: np.ndarray, votes: np.ndarray, window_shape: tuple[int, int], h_obstacle: float,
+            consts: np.ndarray, views: np.ndarray, pixels: int, depth: np.ndarray, labels: np.ndarray,
+            lookup: np.ndarray | None, threads: int) -> int:
+        """Vote ``len(views)`` views into ``n_obs`` / ``votes`` in place; the number of points in the band.
+
+        ``consts`` ``(period, 5)`` float32 per-ray :data:`CONSTANTS` (ray i uses row ``i % period``),
+        ``views`` ``(V, 3)`` float32 (continuous row and column of the origin, camera height).
+        """
+        depth = np.ascontiguousarray(depth, dtype=np.float32)
+        labels_c, label_kind = _ints(labels)
+        lookup_c, lookup_kind = _ints(lookup)
+        period = len(consts)
+        rows, cols = window_shape
+        size = n_obs.dtype.itemsize
+        jobs = view_chunks(len(views), threads)
+
+        def part(i: int, v0: int, v1: int) -> int:
+            s = self.scratch(i, pixels)
+            assert labels_c is not None
+            return int(self.lib.somgen_vote(
+                v1 - v0, pixels, period, v0 * pixels, depth[v0 * pixels:].ctypes.data,
+                labels_c[v0 * pixels:].ctypes.data, label_kind,
+                None if lookup_c is None else lookup_c.ctypes.data, 0 if lookup_c is None else len(lookup_c),
+                lookup_kind, consts.ctypes.data, views[v0:].ctypes.data, rows, cols, self.num_classes,
+                h_obstacle, n_obs.ctypes.data, votes.ctypes.data, size, int(len(jobs) > 1),
+                *(a.ctypes.data for a in s), self.cells))
+
+        if not len(views):
+            return 0
+        order = {job: i for i, job in enumerate(jobs)}
+        results = run(jobs, lambda v0, v1: part(order[(v0, v1)], v0, v1))
+        if min(results) == -1:
+            raise SomgenValueError(None, f"a label indexes outside the class lookup of {0 if lookup_c is None else len(lookup_c)} entries",
+                                   "pass hit triangle ids of this mesh")
+        if min(results) == -2:
+            raise SomgenValueError(None, f"a class outside 0..{self.num_classes - 1}",
+                                   "pass labels (or a lookup) with classes of the preset")
+        return sum(results)

@@ -60,12 +60,9 @@ def _far(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.where(hi >= lo, hi * np.float32(1 + 1e-5) + np.float32(1e-6), np.float32(-1.0))
 
 
-def _pack(*columns: np.ndarray) -> np.ndarray:
-    """Per-ray columns side by side, ``(n, len(columns))`` float32 (one cache line holds a ray's all)."""
-    out = np.empty((len(columns[0]), len(columns)), dtype=np.float32)
-    for i, c in enumerate(columns):
-        out[:, i] = c
-    return out
+def _pack(*rows: np.ndarray) -> np.ndarray:
+    """Per-ray rows stacked, ``(len(rows), n)`` float32."""
+    return np.stack([np.asarray(r, dtype=np.float32) for r in rows])
 
 
 def _group_starts(sorted_keys: np.ndarray) -> np.ndarray:
@@ -202,6 +199,8 @@ class VoteAccumulator:
         Large batches are split over :attr:`threads` threads by views (numpy releases the GIL); the
         counts are sums, so they do not depend on the split.
         """
+        if batch.num_views == 0:
+            return
         consts = self._batch_constants(batch)
         parts = max(1, min(self.threads, len(depth) // MIN_RAYS_PER_THREAD))
         if self.fused is not None:
@@ -216,7 +215,7 @@ class VoteAccumulator:
         _add_counts(self.votes.reshape(-1), np.concatenate([r[1] for r in results]))
 
     def _packed(self, batch: RayBatch, consts) -> np.ndarray:
-        """The fused vote's per-ray constants ``(period, 5)`` (:data:`vote_native.CONSTANTS`): one cycle of
+        """The fused vote's per-ray constants ``(5, period)`` (:data:`vote_native.CONSTANTS`): one cycle of
         headings of a reusable block (made once per block), else every ray of the batch."""
         lo, hi, ch, drow, dcol = consts
         block = batch.block

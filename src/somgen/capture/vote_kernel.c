@@ -14,7 +14,11 @@
 #include <stdint.h>
 #include <string.h>
 
-/* Per ray of a period: band bounds lo, hi; cell steps drow, dcol; vertical direction dy. */
+/* Fields of a slot (a cell touched by the current view): its cell, the best class count so far and
+ * that class, its first class and that class's count. */
+enum { S_CELL, S_BEST_N, S_BEST_C, S_C1, S_N1, S_SIZE };
+
+/* Rows of the per-ray constants: band bounds lo, hi; cell steps drow, dcol; vertical direction dy. */
 enum { LO, HI, DROW, DCOL, DY, NCONST };
 
 static inline int64_t read_int(const void *a, int kind, size_t i) {
@@ -37,83 +41,168 @@ static inline void count(void *a, int size, int atomic, size_t i) {
     }
 }
 
+/* Pass 1 of a view, without branches: per ray its code, cell * 2 + (point above the obstacle height), or
+ * -1 for a point outside the band or the window. Depths outside the band are zeroed before they reach
+ * the cell (no inf into the integer conversion). SSE2 (every x86-64) does 4 rays at a time with the
+ * same IEEE float32 operations as the scalar loop, which does the rest and every other machine. */
+#ifdef __SSE2__
+#include <emmintrin.h>
+static inline __m128i mullo(__m128i a, __m128i b) { /* 32-bit a * b (SSE2 has only the 64-bit product) */
+    const __m128i even = _mm_mul_epu32(a, b), odd = _mm_mul_epu32(_mm_srli_si128(a, 4), _mm_srli_si128(b, 4));
+    return _mm_unpacklo_epi32(_mm_shuffle_epi32(even, _MM_SHUFFLE(0, 0, 2, 0)),
+                              _mm_shuffle_epi32(odd, _MM_SHUFFLE(0, 0, 2, 0)));
+}
+#endif
+
+static int64_t codes(size_t p, const float *restrict d, const float *restrict lo, const float *restrict hi,
+                     const float *restrict drow, const float *restrict dcol, const float *restrict dy, float r0,
+                     float c0, float ch, float frows, float fcols, int32_t cols, float h_obstacle,
+                     int32_t *restrict code) {
+    int64_t band = 0;
+    size_t i = 0;
+#ifdef __SSE2__
+    const __m128 vr0 = _mm_set1_ps(r0), vc0 = _mm_set1_ps(c0), vch = _mm_set1_ps(ch), zero = _mm_setzero_ps();
+    const __m128 vrows = _mm_set1_ps(frows), vcols = _mm_set1_ps(fcols), vhob = _mm_set1_ps(h_obstacle);
+    const __m128i icols = _mm_set1_epi32(cols), ones = _mm_set1_epi32(-1);
+    for (; i + 4 <= p; i += 4) {
+        const __m128 di = _mm_loadu_ps(d + i);
+        const __m128 in_band = _mm_and_ps(_mm_cmpge_ps(di, _mm_loadu_ps(lo + i)), _mm_cmple_ps(di, _mm_loadu_ps(hi + i)));
+        band += __builtin_popcount((unsigned)_mm_movemask_ps(in_band));
+        const __m128 dd = _mm_and_ps(in_band, di);
+        const __m128 row = _mm_add_ps(vr0, _mm_mul_ps(dd, _mm_loadu_ps(drow + i)));
+        const __m128 col = _mm_add_ps(vc0, _mm_mul_ps(dd, _mm_loadu_ps(dcol + i)));
+        const __m128 h = _mm_add_ps(vch, _mm_mul_ps(dd, _mm_loadu_ps(dy + i)));
+        __m128 ok = _mm_and_ps(in_band, _mm_and_ps(_mm_cmpge_ps(row, zero), _mm_cmplt_ps(row, vrows)));
+        ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmpge_ps(col, zero), _mm_cmplt_ps(col, vcols)));
+        const __m128i cell = _mm_add_epi32(mullo(_mm_cvttps_epi32(_mm_and_ps(ok, row)), icols),
+                                           _mm_cvttps_epi32(_mm_and_ps(ok, col)));
+        const __m128i ob = _mm_srli_epi32(_mm_castps_si128(_mm_cmpgt_ps(h, vhob)), 31);
+        const __m128i val = _mm_add_epi32(_mm_add_epi32(cell, cell), ob), m = _mm_castps_si128(ok);
+        _mm_storeu_si128((__m128i *)(code + i), _mm_or_si128(_mm_and_si128(m, val), _mm_andnot_si128(m, ones)));
+    }
+#endif
+    for (; i < p; i++) {
+        const float di = d[i];
+        const int in_band = (di >= lo[i]) & (di <= hi[i]);
+        band += in_band;
+        const float dd = in_band ? di : 0.0f;
+        const float row = r0 + dd * drow[i], col = c0 + dd * dcol[i];
+        const int ok = in_band & (row >= 0.0f) & (row < frows) & (col >= 0.0f) & (col < fcols);
+        const float h = ch + dd * dy[i];
+        const int32_t cell = (int32_t)(ok ? row : 0.0f) * cols + (int32_t)(ok ? col : 0.0f);
+        code[i] = ok ? 2 * cell + (h > h_obstacle) : -1;
+    }
+    return band;
+}
+
 /* Vote nviews views of p rays each. depth: (nviews * p) floats; labels: the class of each ray, or with a
  * lookup (lookup_kind != 0) an index into lookup (numpy rules: negative indices count from the end).
- * consts: (period, NCONST) floats, ray r of view v uses row (first + v * p + r) % period (p divides
- * period; first: the rays before this share of the batch). view: (nviews, 3)
- * floats: the view's continuous row and column of its origin and its camera height above the floor.
+ * consts: NCONST rows of period floats, ray r of view v uses column (first + v * p + r) % period (p
+ * divides period; first: the rays before this share of the batch). view: (nviews, 3) floats: the view's
+ * continuous row and column of its origin and its camera height above the floor.
  * Returns the number of points in the band, -1 for a label outside the lookup, -2 for a class outside
- * [0, classes). */
+ * [0, classes). Scratch, owned by the caller and reused across calls: mark (2 * cells: stamp of the view
+ * that last touched the cell, its slot in that view), token (the last stamp used), slot_of (S_SIZE per
+ * slot), records (2 per pixel: slot and class of a non-zero entry of counts), counts (slots * classes
+ * class counts beyond a slot's first class, all zero between views), code (p: pass 1's codes). */
 int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const float *depth, const void *labels,
                     int label_kind, const void *lookup, int64_t lookup_len, int lookup_kind,
                     const float *consts, const float *view, int32_t rows, int32_t cols, int32_t classes,
                     float h_obstacle, void *n_obs, void *votes, int count_size, int atomic,
-                    uint32_t *mark, uint32_t *token, int32_t *cell_of, uint32_t *best, int32_t *records,
-                    uint32_t *counts, size_t cells) {
-    /* Scratch, owned by the caller and reused across calls: mark (2 * cells: stamp of the view that last
-     * touched the cell, its slot in that view), token (the last stamp used), cell_of (slot -> cell),
-     * best (2 per slot: count and class), records (2 per pixel: slot and class of an obstacle point),
-     * counts (slots * classes, all zero between views). */
+                    uint32_t *mark, uint32_t *token, int32_t *slot_of, int32_t *records,
+                    uint32_t *counts, int32_t *code, size_t cells) {
     const float frows = (float)rows, fcols = (float)cols;
     int64_t band = 0;
-    for (size_t v = 0; v < nviews; v++) {
+    /* Views in heading-major order when the constants repeat (a block's cycle of headings): the
+     * constants of one heading stay in cache across its views. Counts are sums: the order is free. */
+    const size_t cycle = period / p;
+    const int by_heading = cycle > 1 && cycle <= nviews;
+    for (size_t step = 0; step < nviews; step++) {
+        size_t v = step;
+        if (by_heading) {
+            /* step -> the left-th of the views g, g + cycle, ... (one heading: the same constants) */
+            size_t per = nviews / cycle, extra = nviews % cycle, g = 0, left = step;
+            for (; g < cycle; g++) {
+                size_t here = per + (g < extra);
+                if (left < here) break;
+                left -= here;
+            }
+            v = g + left * cycle;
+        }
         uint32_t tok = ++*token;
         if (tok == 0) { /* wrapped after 2^32 views: forget every stamp */
             for (size_t c = 0; c < cells; c++) mark[2 * c] = 0;
             tok = ++*token;
         }
-        const float r0 = view[3 * v], c0 = view[3 * v + 1], ch = view[3 * v + 2];
-        const float *d = depth + v * p;
-        const float *k = consts + NCONST * ((first + v * p) % period);
-        size_t base = v * p;
-        int32_t slots = 0, nrec = 0, last_cell = -1, last_slot = -1;
-        for (size_t i = 0; i < p; i++, k += NCONST) {
-            const float di = d[i];
-            if (!(di >= k[LO] && di <= k[HI])) continue;
-            band++;
-            const float row = r0 + di * k[DROW], col = c0 + di * k[DCOL];
-            if (!(row >= 0.0f && row < frows && col >= 0.0f && col < fcols)) continue;
-            const int32_t cell = (int32_t)row * cols + (int32_t)col;
-            int32_t slot = last_slot;
-            if (cell != last_cell) {
+        const size_t base = v * p, col0 = (first + base) % period;
+        band += codes(p, depth + base, consts + LO * period + col0, consts + HI * period + col0,
+                      consts + DROW * period + col0, consts + DCOL * period + col0, consts + DY * period + col0,
+                      view[3 * v], view[3 * v + 1], view[3 * v + 2], frows, fcols, cols, h_obstacle, code);
+        /* Pass 2: first touch of each cell (stamp -> a slot), and the obstacle points' classes. Most
+         * cells see one class per view: a slot counts its first class itself (S_N1), other classes go to
+         * the per-slot class counts (reset through the records of them). A run of equal triangles (a
+         * wall's pixel column) is looked up once. */
+        int32_t slots = 0, nrec = 0, last = -1, slot = -1;
+        int64_t last_label = -1, c = -1;
+        for (size_t i = 0; i < p; i++) {
+            const int32_t ci = code[i];
+            if (ci < 0) continue;
+            const int32_t cell = ci >> 1;
+            if (cell != last) {
                 uint32_t *m = mark + 2 * (size_t)cell;
                 if (m[0] != tok) {
                     m[0] = tok;
                     m[1] = (uint32_t)slots;
-                    cell_of[slots] = cell;
-                    best[2 * slots] = 0;
-                    best[2 * slots + 1] = 0;
+                    int32_t *e = slot_of + S_SIZE * slots;
+                    e[S_CELL] = cell;
+                    e[S_BEST_N] = 0;
+                    e[S_C1] = -1;
                     slots++;
                 }
                 slot = (int32_t)m[1];
-                last_cell = cell;
-                last_slot = slot;
+                last = cell;
             }
-            const float h = ch + di * k[DY];
-            if (h > h_obstacle) {
-                int64_t c = read_int(labels, label_kind, base + i);
-                if (lookup_kind) {
-                    if (c < 0) c += lookup_len;
-                    if (c < 0 || c >= lookup_len) return -1;
-                    c = read_int(lookup, lookup_kind, (size_t)c);
+            if (ci & 1) {
+                const int64_t label = read_int(labels, label_kind, base + i);
+                if (label != last_label || c < 0) {
+                    c = label;
+                    if (lookup_kind) {
+                        if (c < 0) c += lookup_len;
+                        if (c < 0 || c >= lookup_len) return -1;
+                        c = read_int(lookup, lookup_kind, (size_t)c);
+                    }
+                    if (c < 0 || c >= classes) return -2;
+                    last_label = label;
                 }
-                if (c < 0 || c >= classes) return -2;
-                records[2 * nrec] = slot;
-                records[2 * nrec + 1] = (int32_t)c;
-                nrec++;
+                int32_t *e = slot_of + S_SIZE * slot;
+                int32_t n;
+                if (e[S_C1] == (int32_t)c) {
+                    n = ++e[S_N1];
+                } else if (e[S_C1] < 0) {
+                    e[S_C1] = (int32_t)c;
+                    n = e[S_N1] = 1;
+                } else {
+                    uint32_t *k = counts + (size_t)slot * classes + c;
+                    if (*k == 0) {
+                        records[2 * nrec] = slot;
+                        records[2 * nrec + 1] = (int32_t)c;
+                        nrec++;
+                    }
+                    n = (int32_t)++*k;
+                }
+                /* running majority: (largest count so far, lowest class with it), exact for any order */
+                if (n > e[S_BEST_N] || (n == e[S_BEST_N] && (int32_t)c < e[S_BEST_C])) {
+                    e[S_BEST_N] = n;
+                    e[S_BEST_C] = (int32_t)c;
+                }
             }
-        }
-        for (int32_t j = 0; j < nrec; j++) { /* running majority: ties go to the lowest class */
-            const int32_t s = records[2 * j], c = records[2 * j + 1];
-            const uint32_t n = ++counts[(size_t)s * classes + c];
-            uint32_t *b = best + 2 * s;
-            if (n > b[0] || (n == b[0] && (uint32_t)c < b[1])) { b[0] = n; b[1] = (uint32_t)c; }
         }
         for (int32_t j = 0; j < nrec; j++) counts[(size_t)records[2 * j] * classes + records[2 * j + 1]] = 0;
         for (int32_t s = 0; s < slots; s++) {
-            const size_t cell = (size_t)cell_of[s];
+            const int32_t *e = slot_of + S_SIZE * s;
+            const size_t cell = (size_t)e[S_CELL];
             count(n_obs, count_size, atomic, cell);
-            if (best[2 * s]) count(votes, count_size, atomic, cell * (size_t)classes + best[2 * s + 1]);
+            if (e[S_BEST_N]) count(votes, count_size, atomic, cell * (size_t)classes + (size_t)e[S_BEST_C]);
         }
     }
     return band;

@@ -22,6 +22,8 @@ CONSTANTS = ("lo", "hi", "drow", "dcol", "dy")
 #: Integer dtypes the kernel reads labels and lookups in, by its code (negative: unsigned).
 KINDS = {np.dtype(np.int8): 1, np.dtype(np.int16): 2, np.dtype(np.int32): 4, np.dtype(np.uint32): -4,
          np.dtype(np.int64): 8}
+#: Portable flags (-O3 vectorises the first pass with the SSE2 every x86-64 has).
+FLAGS = ("-O3",)
 _LIB: list = []  # [] not tried yet, [None] cannot be built here, [CDLL]
 
 
@@ -29,7 +31,7 @@ def kernel() -> ctypes.CDLL | None:
     """The loaded vote kernel, or None where it cannot be compiled (no C compiler)."""
     if not _LIB:
         try:
-            lib = ctypes.CDLL(str(native.build(SOURCE)))
+            lib = ctypes.CDLL(str(native.build(SOURCE, FLAGS)))
         except OSError:
             _LIB.append(None)
             return None
@@ -66,8 +68,8 @@ class FusedVote:
         if key not in self._scratch:
             slots = min(pixels, self.cells)
             self._scratch[key] = (np.zeros(2 * self.cells, np.uint32), np.zeros(1, np.uint32),
-                                  np.empty(slots, np.int32), np.empty(2 * slots, np.uint32),
-                                  np.empty(2 * pixels, np.int32), np.zeros(slots * self.num_classes, np.uint32))
+                                  np.empty(5 * slots, np.int32), np.empty(2 * pixels, np.int32),
+                                  np.zeros(slots * self.num_classes, np.uint32), np.empty(pixels, np.int32))
         return self._scratch[key]
 
     def add(self, n_obs: np.ndarray, votes: np.ndarray, window_shape: tuple[int, int], h_obstacle: float,
@@ -75,13 +77,13 @@ class FusedVote:
             lookup: np.ndarray | None, threads: int) -> int:
         """Vote ``len(views)`` views into ``n_obs`` / ``votes`` in place; the number of points in the band.
 
-        ``consts`` ``(period, 5)`` float32 per-ray :data:`CONSTANTS` (ray i uses row ``i % period``),
+        ``consts`` ``(5, period)`` float32 per-ray :data:`CONSTANTS` (ray i uses column ``i % period``),
         ``views`` ``(V, 3)`` float32 (continuous row and column of the origin, camera height).
         """
         depth = np.ascontiguousarray(depth, dtype=np.float32)
         labels_c, label_kind = _ints(labels)
         lookup_c, lookup_kind = _ints(lookup)
-        period = len(consts)
+        period = consts.shape[1]
         rows, cols = window_shape
         size = n_obs.dtype.itemsize
         jobs = view_chunks(len(views), threads)

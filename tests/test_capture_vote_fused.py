@@ -1,0 +1,169 @@
+"""The compiled fused vote equals the numpy vote (the reference) count for count, on random batches, edge
+cases and a real build (same SOM bytes), whatever the thread split."""
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from somgen import MapGrid
+from somgen.capture import vote_native
+from somgen.capture.camera import PinholeCamera, RayBatch, ViewBlock
+from somgen.capture.vote import VoteAccumulator
+from somgen.errors import SomgenValueError
+
+pytestmark = pytest.mark.skipif(vote_native.kernel() is None, reason="no C compiler for the fused vote")
+GRID = MapGrid(-2.0, -2.0, 0.25, (16, 20))
+C = 5
+
+
+def _pair(threads=1, max_views=None, **kw):
+    return [VoteAccumulator(GRID, C, 0.0, max_views=max_views, threads=threads, fused=f, **kw) for f in (False, True)]
+
+
+def _same(a, b):
+    assert a.n_obs.dtype == b.n_obs.dtype
+    np.testing.assert_array_equal(a.n_obs, b.n_obs)
+    np.testing.assert_array_equal(a.votes, b.votes)
+    assert a.points_in_band == b.points_in_band
+
+
+def _random_views(rng, views, pixels, heights=None):
+    """Rays from random origins (heights above the floor 0 .. 2 m) in random directions, hits at random depths
+    (some misses), landing inside and outside the window."""
+    origins = np.column_stack([rng.uniform(-3, 3.5, views), heights if heights is not None else
+                               rng.uniform(0.0, 2.0, views), rng.uniform(-3, 3.5, views)])
+    dirs = rng.normal(size=(views * pixels, 3))
+    rays = np.empty((views * pixels, 6), np.float32)
+    rays[:, :3] = np.repeat(origins, pixels, axis=0)
+    rays[:, 3:] = dirs
+    depth = rng.uniform(0, 4, views * pixels).astype(np.float32)
+    depth[rng.random(len(depth)) < 0.2] = np.inf
+    return RayBatch.from_rays(rays, pixels), depth
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_batches_give_the_same_counts(seed):
+    rng = np.random.default_rng(seed)
+    batch, depth = _random_views(rng, 30, 64)
+    faces = rng.integers(0, 200, len(depth)).astype(np.uint32)
+    lookup = rng.integers(0, C, 201).astype(np.int8)
+    a, b = _pair(max_views=100)
+    for acc in (a, b):
+        acc.add(batch, depth, faces, lookup)
+        acc.add(batch, depth[::-1].copy(), faces, lookup)  # a second batch into the same counts
+    _same(a, b)
+    assert a.n_obs.sum() > 100 and a.votes.sum() > 50  # both free and obstacle observations
+    c, d = _pair()  # labels without a lookup, int64, uint32 counts
+    for acc in (c, d):
+        acc.add(batch, depth, lookup[faces].astype(np.int64))
+    _same(c, d)
+    np.testing.assert_array_equal(a.n_obs[:0], c.n_obs[:0])
+
+
+def test_blocks_and_thread_splits_give_the_same_counts(monkeypatch):
+    """A reusable block (per-heading constants, heading-major order in C) split over 1 or 3 threads."""
+    from somgen.capture import vote
+
+    monkeypatch.setattr(vote, "MIN_RAYS_PER_THREAD", 16)
+    rng = np.random.default_rng(7)
+    cam = PinholeCamera(12, 10, 90.0)
+    block = ViewBlock(cam, (0.0, 60.0, 120.0), 9, threads=1)
+    pos = np.column_stack([rng.uniform(-1.5, 2.5, 8), np.full(8, 1.25), rng.uniform(-1.5, 2.5, 8)])
+    batch = block.batch(pos)  # 8 views: two full heading cycles and a partial one
+    depth = rng.uniform(0.2, 5, len(batch.dy)).astype(np.float32)
+    labels = rng.integers(0, C, len(depth))
+    results = []
+    for threads in (1, 3):
+        a, b = _pair(threads=threads, max_views=10)
+        for acc in (a, b):
+            acc.add(batch, depth, labels)
+        _same(a, b)
+        results.append(b)
+    _same(*results)
+    assert results[0].n_obs.sum() > 0
+
+
+def _one_view(points, origin=(0.0, 1.25, 0.0)):
+    """One view whose rays reach ``points`` (x, h, z) at depth 1."""
+    o = np.asarray(origin, np.float64)
+    rays = np.array([[*o, *(np.asarray(p) - o)] for p in points], np.float32)
+    return RayBatch.from_rays(rays, len(rays)), np.ones(len(rays), np.float32)
+
+
+def test_edge_cases_match():
+    # points on cell borders (x, z on multiples of 0.25), outside the window, heights at the band's edges
+    border = [(x, h, z) for x in (-2.0, -1.75, 0.0, 2.75, 3.0) for z in (-2.0, 0.25, 3.0) for h in
+              (-0.1, 0.2, 1.5, 1.5000001, -0.1000001, 0.7)]
+    batch, depth = _one_view(border)
+    labels = np.arange(len(depth)) % C
+    a, b = _pair()
+    for acc in (a, b):
+        acc.add(batch, depth, labels)
+    _same(a, b)
+    assert 0 < a.n_obs.sum() and a.points_in_band < len(depth)
+    # all misses; an empty batch
+    a, b = _pair()
+    for acc in (a, b):
+        acc.add(batch, np.full(len(depth), np.inf, np.float32), labels)
+        acc.add(RayBatch.from_rays(np.zeros((0, 6), np.float32), 4), np.zeros(0, np.float32), np.zeros(0, int))
+    _same(a, b)
+    assert a.n_obs.sum() == 0 and a.points_in_band == 0
+
+
+@pytest.mark.parametrize("order", [(1, 3, 3, 1), (3, 1, 1, 3), (2, 4, 4, 2, 0)])
+def test_ties_go_to_the_lowest_class(order):
+    """Two classes with as many points in one cell, in any ray order: the lower class gets the vote."""
+    batch, depth = _one_view([(0.1, 0.8, 0.1)] * len(order))
+    a, b = _pair()
+    for acc in (a, b):
+        acc.add(batch, depth, np.array(order))
+    _same(a, b)
+    cell = GRID.flat_index(*GRID.world_to_cell(0.1, 0.1))
+    lowest = 0 if 0 in order else min(order)
+    want = lowest if order.count(lowest) == max(order.count(c) for c in set(order)) else None
+    assert b.votes[cell].sum() == 1 and (want is None or b.votes[cell, want] == 1)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), views=st.integers(1, 6), pixels=st.integers(1, 40),
+       same_height=st.booleans(), miss=st.floats(0, 1))
+def test_any_batch_gives_the_same_counts(seed, views, pixels, same_height, miss):
+    rng = np.random.default_rng(seed)
+    batch, depth = _random_views(rng, views, pixels, np.full(views, 1.25) if same_height else None)
+    depth[rng.random(len(depth)) < miss] = np.inf
+    # depths that put points exactly on the band's edges and on cell borders
+    edge = rng.random(len(depth)) < 0.3
+    a0 = VoteAccumulator(GRID, C, 0.0)
+    lo, hi = a0.band_bounds(batch.dy, np.repeat(batch.origins[:, 1], pixels))
+    depth[edge] = np.where(rng.random(edge.sum()) < 0.5, lo[edge], hi[edge])
+    labels = rng.integers(0, 2, len(depth))  # two classes: many ties
+    a, b = _pair()
+    for acc in (a, b):
+        acc.add(batch, depth, labels)
+    _same(a, b)
+
+
+def test_bad_labels_are_one_line_errors():
+    batch, depth = _one_view([(0.1, 0.8, 0.1)])
+    acc = VoteAccumulator(GRID, C, 0.0, fused=True)
+    with pytest.raises(SomgenValueError, match="outside the class lookup of 3 entries"):
+        acc.add(batch, depth, np.array([7], np.uint32), np.zeros(3, np.int8))
+    with pytest.raises(SomgenValueError, match="a class outside 0..4"):
+        acc.add(batch, depth, np.array([C]))
+
+
+def test_a_real_build_gives_the_same_som_bytes(shared_data, tmp_path, monkeypatch):
+    """Sweet Home 3D's Studio example (a home drawn by people), imported and mapped with each vote."""
+    from somgen import import_sweethome3d
+    from somgen.som.build import build_som
+
+    glb = import_sweethome3d(shared_data / "sweethome3d/examples/Studio.xml", tmp_path / "studio" / "studio.glb",
+                             progress=False)
+    opts = {"width": 64, "height": 64, "progress": False}
+    build_som(glb, tmp_path / "fused", **opts)
+    monkeypatch.setattr(vote_native, "_LIB", [None])  # as without a compiler: the numpy vote
+    assert VoteAccumulator(GRID, C, 0.0).fused is None
+    build_som(glb, tmp_path / "numpy", **opts)
+    (f,) = (tmp_path / "fused").rglob("som.h5")
+    (n,) = (tmp_path / "numpy").rglob("som.h5")
+    assert f.read_bytes() == n.read_bytes()

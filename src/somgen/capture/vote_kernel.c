@@ -54,12 +54,53 @@ static inline __m128i mullo(__m128i a, __m128i b) { /* 32-bit a * b (SSE2 has on
 }
 #endif
 
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#define SOMGEN_AVX2 1
+/* The same as codes() 8 rays at a time, for CPUs with AVX2 (chosen at run time: the portable build
+ * runs anywhere). Separate multiply and add (no FMA): the same float32 results. */
+__attribute__((target("avx2"))) static int64_t codes_avx2(
+    size_t p, const float *restrict d, const float *restrict lo, const float *restrict hi,
+    const float *restrict drow, const float *restrict dcol, const float *restrict dy, float r0, float c0, float ch,
+    float frows, float fcols, int32_t cols, float h_obstacle, int32_t *restrict code, size_t *done) {
+    int64_t band = 0;
+    size_t i = 0;
+    const __m256 vr0 = _mm256_set1_ps(r0), vc0 = _mm256_set1_ps(c0), vch = _mm256_set1_ps(ch);
+    const __m256 zero = _mm256_setzero_ps(), vrows = _mm256_set1_ps(frows), vcols = _mm256_set1_ps(fcols);
+    const __m256 vhob = _mm256_set1_ps(h_obstacle);
+    const __m256i icols = _mm256_set1_epi32(cols), ones = _mm256_set1_epi32(-1);
+    for (; i + 8 <= p; i += 8) {
+        const __m256 di = _mm256_loadu_ps(d + i);
+        const __m256 in_band = _mm256_and_ps(_mm256_cmp_ps(di, _mm256_loadu_ps(lo + i), _CMP_GE_OQ),
+                                             _mm256_cmp_ps(di, _mm256_loadu_ps(hi + i), _CMP_LE_OQ));
+        band += __builtin_popcount((unsigned)_mm256_movemask_ps(in_band));
+        const __m256 dd = _mm256_and_ps(in_band, di);
+        const __m256 row = _mm256_add_ps(vr0, _mm256_mul_ps(dd, _mm256_loadu_ps(drow + i)));
+        const __m256 col = _mm256_add_ps(vc0, _mm256_mul_ps(dd, _mm256_loadu_ps(dcol + i)));
+        const __m256 h = _mm256_add_ps(vch, _mm256_mul_ps(dd, _mm256_loadu_ps(dy + i)));
+        __m256 ok = _mm256_and_ps(in_band, _mm256_and_ps(_mm256_cmp_ps(row, zero, _CMP_GE_OQ),
+                                                         _mm256_cmp_ps(row, vrows, _CMP_LT_OQ)));
+        ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_cmp_ps(col, zero, _CMP_GE_OQ), _mm256_cmp_ps(col, vcols, _CMP_LT_OQ)));
+        const __m256i cell = _mm256_add_epi32(_mm256_mullo_epi32(_mm256_cvttps_epi32(_mm256_and_ps(ok, row)), icols),
+                                              _mm256_cvttps_epi32(_mm256_and_ps(ok, col)));
+        const __m256i ob = _mm256_srli_epi32(_mm256_castps_si256(_mm256_cmp_ps(h, vhob, _CMP_GT_OQ)), 31);
+        const __m256i val = _mm256_add_epi32(_mm256_add_epi32(cell, cell), ob), m = _mm256_castps_si256(ok);
+        _mm256_storeu_si256((__m256i *)(code + i), _mm256_or_si256(_mm256_and_si256(m, val), _mm256_andnot_si256(m, ones)));
+    }
+    *done = i;
+    return band;
+}
+#endif
+
 static int64_t codes(size_t p, const float *restrict d, const float *restrict lo, const float *restrict hi,
                      const float *restrict drow, const float *restrict dcol, const float *restrict dy, float r0,
                      float c0, float ch, float frows, float fcols, int32_t cols, float h_obstacle,
                      int32_t *restrict code) {
     int64_t band = 0;
     size_t i = 0;
+#ifdef SOMGEN_AVX2
+    if (__builtin_cpu_supports("avx2")) band = codes_avx2(p, d, lo, hi, drow, dcol, dy, r0, c0, ch, frows, fcols, cols, h_obstacle, code, &i);
+#endif
 #ifdef __SSE2__
     const __m128 vr0 = _mm_set1_ps(r0), vc0 = _mm_set1_ps(c0), vch = _mm_set1_ps(ch), zero = _mm_setzero_ps();
     const __m128 vrows = _mm_set1_ps(frows), vcols = _mm_set1_ps(fcols), vhob = _mm_set1_ps(h_obstacle);

@@ -59,6 +59,36 @@ def test_engines_hit_what_open3d_hits(scene, name):
     assert (f[~hit] == NO_HIT).all()
 
 
+@pytest.mark.parametrize("name", CPU_ENGINES)
+def test_views_cast_from_origins_and_directions_equal_the_ray_array(scene, name):
+    """cast_views (rays made in C by embree-packet, a filled ray array elsewhere) hits exactly what cast
+    hits; the directions repeat after one cycle of headings, and a share may start mid-batch."""
+    mesh, rays = scene
+    caster = make_caster(mesh.vertices, mesh.faces, name)
+    far = np.where(np.arange(len(rays)) % 3 == 0, -1.0, np.where(np.arange(len(rays)) % 3 == 1, 4.0, 50.0))
+    far = far.astype(np.float32) if caster.far_limits else None
+    block = ViewBlock(PinholeCamera(24, 20, 90.0), (0.0, 60.0, 120.0, 180.0), 12)
+    pos = np.repeat([[0.0, 1.25, 0.0], [-1.0, 1.25, 2.0], [2.0, 1.25, -3.0]], 4, axis=0)
+    assert block.batch(pos, fill=False).rays.shape == (0, 6)
+    t0, f0 = caster.cast(rays, far)
+    t, f = caster.cast_views(pos, block.cycle, 480, far)
+    np.testing.assert_array_equal(f, f0)
+    np.testing.assert_array_equal(t, t0)
+    assert caster.makes_rays == (name == "embree-packet")
+
+
+@pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+def test_packets_of_8_and_16_rays_hit_the_same(scene, monkeypatch):
+    from somgen.capture.engines import packet
+
+    mesh, rays = scene
+    monkeypatch.setattr(packet, "MIN_RAYS_PER_THREAD", 64)  # several threads, shares of whole packets
+    hits = [packet.PacketCaster(mesh.vertices, mesh.faces, threads=3, width=w).cast(rays) for w in (8, 16)]
+    np.testing.assert_array_equal(hits[0][1], hits[1][1])
+    np.testing.assert_array_equal(hits[0][0], hits[1][0])
+    assert packet.packet_width() in (8, 16) and f"-DPACKET={packet.packet_width()}" in packet.flags()
+
+
 @pytest.mark.parametrize("name", [e for e in CPU_ENGINES if e != "open3d"])
 def test_far_limits_make_farther_hits_misses(scene, name):
     mesh, _ = scene
@@ -102,6 +132,10 @@ def test_far_limits_and_engines_give_the_same_som_bytes(house, tmp_path, monkeyp
         m.setattr(engines.packet.PacketCaster, "far_limits", False)
         build_som(house.path, tmp_path / "full", engine="embree-packet", floor=0, **OPTS)
     assert _bytes(tmp_path / "clipped") == _bytes(tmp_path / "full")
+    with monkeypatch.context() as m:  # the rays from a filled ray array instead of made in C
+        m.setattr(engines.packet.PacketCaster, "makes_rays", False)
+        build_som(house.path, tmp_path / "array", engine="embree-packet", floor=0, **OPTS)
+    assert _bytes(tmp_path / "clipped") == _bytes(tmp_path / "array")
     # Another engine differs only where two coincident surfaces tie for the first hit (a door flush with its
     # wall, a rug on the floor; 0.05 % of rays here): the stated tolerance of docs/build-som.md.
     (a,) = build_som(house.path, tmp_path / "clipped", engine="embree-packet", floor=0, **OPTS)

@@ -167,22 +167,34 @@ class ViewBlock:
         self.rays = np.empty((self.views_per_batch * p, 6), dtype=np.float32)
         self.rays[:, 3:] = self.directions.T
 
-    def batch(self, positions: np.ndarray) -> RayBatch:
-        """The rays of views at ``positions`` ``(V, 3)`` (V <= views_per_batch, starting at the first heading)."""
+    def batch(self, positions: np.ndarray, fill: bool = True) -> RayBatch:
+        """The rays of views at ``positions`` ``(V, 3)`` (V <= views_per_batch, starting at the first heading).
+
+        ``fill=False`` leaves the ray array out (``rays`` is then ``(0, 6)``): for an engine that makes the
+        rays itself from the origins and :attr:`directions` (:meth:`Caster.cast_views`).
+        """
         positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
         k, p = len(positions), self.camera.num_pixels
         if k > self.views_per_batch:
             raise ValueError(f"{k} views exceed the block's {self.views_per_batch}")
+        n = k * p
+        if not fill:
+            return RayBatch(self.rays[:0], positions, self.directions[0, :n], self.directions[1, :n],
+                            self.directions[2, :n], p, self)
         rays = self.rays[: k * p]
         per_view = rays.reshape(k, p, 6)
 
-        def fill(v0: int, v1: int) -> None:
+        def copy(v0: int, v1: int) -> None:
             for axis in range(3):  # one long strided copy per coordinate: ~3x faster than a (k, p, 3) broadcast
                 per_view[v0:v1, :, axis] = positions[v0:v1, axis, None]
 
-        run(view_chunks(k, self.threads), fill)
-        n = k * p
+        run(view_chunks(k, self.threads), copy)
         return RayBatch(rays, positions, self.directions[0, :n], self.directions[1, :n], self.directions[2, :n], p, self)
+
+    @property
+    def cycle(self) -> np.ndarray:
+        """``(3, headings * pixels)`` float32 directions of one cycle of headings (they repeat after it)."""
+        return self.directions[:, : len(self.headings) * self.camera.num_pixels]
 
     def cached(self, key, make):
         """Per-ray constants derived from the directions (e.g. depth bounds of the height band), made once."""

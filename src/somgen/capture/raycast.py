@@ -12,7 +12,7 @@ from typing import Iterator
 import numpy as np
 
 from ..scene.mesh import LabelledMesh
-from .camera import PinholeCamera, view_rays
+from .camera import PinholeCamera, RayBatch, view_rays
 from .engines import Caster, make_caster, resolve
 
 #: Class value of pixels whose ray hits nothing.
@@ -51,6 +51,19 @@ class SceneCaster:
         (and an engine with :attr:`far_limits`), hits beyond ``tfar`` are misses.
         """
         return self.engine.cast(rays, tfar if self.far_limits else None)
+
+    @property
+    def makes_rays(self) -> bool:
+        """Whether the engine makes a block's camera rays itself (:meth:`cast_batch` needs no ray array)."""
+        return self.engine.makes_rays
+
+    def cast_batch(self, batch: RayBatch, tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`cast` of a batch of views: from its block's origins and directions where the engine makes
+        rays (the batch may then come from ``ViewBlock.batch(..., fill=False)``), else from ``batch.rays``."""
+        far = tfar if self.far_limits else None
+        if batch.block is not None and self.makes_rays:
+            return self.engine.cast_views(batch.origins, batch.block.cycle, batch.pixels_per_view, far)
+        return self.engine.cast(batch.rays, far)
 
     def classes(self, faces: np.ndarray) -> np.ndarray:
         """Class of each hit triangle id (:data:`MISS` for a miss)."""

@@ -130,9 +130,9 @@ def _cast(caster: SceneCaster, block: ViewBlock, acc: VoteAccumulator, positions
     with stages.bar(len(positions), desc, "view", disable=not progress) as bar:
         for batch in iter_batches(len(positions), block.views_per_batch):
             t1, c1 = time.perf_counter(), time.process_time()
-            rays = block.batch(positions[batch])
+            rays = block.batch(positions[batch], fill=not caster.makes_rays)
             t2, c2 = time.perf_counter(), time.process_time()
-            depth, faces = caster.cast(rays.rays, acc.far_limits(rays) if caster.far_limits else None)
+            depth, faces = caster.cast_batch(rays, acc.far_limits(rays) if caster.far_limits else None)
             t3, c3 = time.perf_counter(), time.process_time()
             acc.add(rays, depth, faces, caster.face_class)
             t4, c4 = time.perf_counter(), time.process_time()

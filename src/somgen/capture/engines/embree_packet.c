@@ -22,19 +22,28 @@ extern void rtcCommitGeometry(RTCGeometry geometry);
 extern unsigned int rtcAttachGeometry(RTCScene scene, RTCGeometry geometry);
 extern void rtcReleaseGeometry(RTCGeometry geometry);
 extern void rtcCommitScene(RTCScene scene);
-extern void rtcIntersect16(const int *valid, RTCScene scene, void *rayhit, void *args);
 
 #define INVALID 0xFFFFFFFFu
+/* Rays per packet: 8 (rtcIntersect8, one AVX2 packet) or 16 (rtcIntersect16). */
+#ifndef PACKET
+#define PACKET 8
+#endif
+#if PACKET == 8
+#define INTERSECT rtcIntersect8
+#else
+#define INTERSECT rtcIntersect16
+#endif
+extern void INTERSECT(const int *valid, RTCScene scene, void *rayhit, void *args);
 
 typedef struct __attribute__((aligned(64))) {
-    float org_x[16], org_y[16], org_z[16], tnear[16];
-    float dir_x[16], dir_y[16], dir_z[16], time[16];
-    float tfar[16];
-    unsigned int mask[16], id[16], flags[16];
-    float Ng_x[16], Ng_y[16], Ng_z[16], u[16], v[16];
-    unsigned int primID[16], geomID[16];
-    unsigned int inst[8][16]; /* instID / instPrimID, room for any instance level count */
-} RayHit16;
+    float org_x[PACKET], org_y[PACKET], org_z[PACKET], tnear[PACKET];
+    float dir_x[PACKET], dir_y[PACKET], dir_z[PACKET], time[PACKET];
+    float tfar[PACKET];
+    unsigned int mask[PACKET], id[PACKET], flags[PACKET];
+    float Ng_x[PACKET], Ng_y[PACKET], Ng_z[PACKET], u[PACKET], v[PACKET];
+    unsigned int primID[PACKET], geomID[PACKET];
+    unsigned int inst[8][PACKET]; /* instID / instPrimID, room for any instance level count */
+} RayHitN;
 
 typedef struct {
     int flags;        /* RTCRayQueryFlags: 1 = coherent */
@@ -69,37 +78,89 @@ RTCScene somgen_scene(RTCDevice device, const float *vertices, size_t nv, const 
     return scene;
 }
 
+static void init_args(IntersectArgs *args, int coherent) {
+    memset(args, 0, sizeof(*args));
+    args->flags = coherent ? 1 : 0;
+    args->feature_mask = -1;
+}
+
+/* The constant fields of a packet (set once: Embree writes only tfar, Ng, u, v, primID, geomID). */
+static void init_packet(RayHitN *rh) {
+    for (int i = 0; i < PACKET; i++) {
+        rh->tnear[i] = 0.0f; rh->time[i] = 0.0f;
+        rh->mask[i] = INVALID; rh->id[i] = 0; rh->flags[i] = 0;
+    }
+}
+
+/* Trace one filled packet of m rays (tfar set, negative: not traced) and write its hits. */
+static void trace(RTCScene scene, RayHitN *rh, size_t m, IntersectArgs *args, const unsigned int *idx,
+                  float *t_out, unsigned int *prim_out) {
+    int valid[PACKET] __attribute__((aligned(64))), any = 0;
+    for (int i = 0; i < PACKET; i++) {
+        valid[i] = ((size_t)i < m && rh->tfar[i] >= 0.0f) ? -1 : 0;
+        any |= valid[i];
+        rh->geomID[i] = INVALID;
+        rh->primID[i] = INVALID;
+    }
+    if (any) INTERSECT(valid, scene, rh, args);
+    for (size_t i = 0; i < m; i++) {
+        const int hit = rh->geomID[i] != INVALID;
+        const size_t j = idx ? idx[i] : i;
+        t_out[j] = hit ? rh->tfar[i] : INFINITY;
+        prim_out[j] = hit ? rh->primID[i] : INVALID;
+    }
+}
+
 /* First hit of n rays (origin, direction as 6 floats each) within [0, tfar] (tfar NULL: unbounded).
  * t_out: ray parameter, inf on a miss; prim_out: triangle id, 0xFFFFFFFF on a miss. A ray whose tfar
  * is negative is not traced (a miss). */
 void somgen_cast(RTCScene scene, const float *rays, const float *tfar, size_t n, float *t_out,
                  unsigned int *prim_out, int coherent) {
-    RayHit16 rh;
-    int valid[16];
+    RayHitN rh;
     IntersectArgs args;
-    memset(&args, 0, sizeof(args));
-    args.flags = coherent ? 1 : 0;
-    args.feature_mask = -1;
-    for (size_t s = 0; s < n; s += 16) {
-        size_t m = n - s < 16 ? n - s : 16;
-        int any = 0;
-        for (size_t i = 0; i < 16; i++) {
-            float far = INFINITY;
-            if (i < m && tfar) far = tfar[s + i];
-            valid[i] = (i < m && far >= 0.0f) ? -1 : 0;
-            any |= valid[i];
-            const float *r = rays + 6 * (s + (i < m ? i : 0));
+    init_args(&args, coherent);
+    init_packet(&rh);
+    for (size_t s = 0; s < n; s += PACKET) {
+        const size_t m = n - s < PACKET ? n - s : PACKET;
+        for (size_t i = 0; i < PACKET; i++) {
+            const size_t k = s + (i < m ? i : 0);
+            const float *r = rays + 6 * k;
             rh.org_x[i] = r[0]; rh.org_y[i] = r[1]; rh.org_z[i] = r[2];
             rh.dir_x[i] = r[3]; rh.dir_y[i] = r[4]; rh.dir_z[i] = r[5];
-            rh.tnear[i] = 0.0f; rh.time[i] = 0.0f; rh.tfar[i] = far;
-            rh.mask[i] = INVALID; rh.id[i] = 0; rh.flags[i] = 0;
-            rh.geomID[i] = INVALID; rh.primID[i] = INVALID;
+            rh.tfar[i] = tfar ? tfar[k] : INFINITY;
         }
-        if (any) rtcIntersect16(valid, scene, &rh, &args);
-        for (size_t i = 0; i < m; i++) {
-            int hit = rh.geomID[i] != INVALID;
-            t_out[s + i] = hit ? rh.tfar[i] : INFINITY;
-            prim_out[s + i] = hit ? rh.primID[i] : INVALID;
+        trace(scene, &rh, m, &args, NULL, t_out + s, prim_out + s);
+    }
+}
+
+/* The rays of nviews camera views, made here: view v's origin (origins[3 v ..]) and the directions of
+ * its pixels, dirs: 3 rows (x, y, z) of period floats, ray r of view v taking column (first + v p + r)
+ * % period (a block's cycle of headings). order (p entries, or NULL for 0 .. p-1) lists a view's pixels
+ * in the order they are packed (e.g. 4 x 4 tiles): each ray's hit goes to its own index whatever the
+ * order. tfar, t_out, prim_out: per ray of these views, as in somgen_cast. */
+void somgen_cast_views(RTCScene scene, size_t nviews, size_t p, size_t period, size_t first, const float *origins,
+                       const float *dirs, const unsigned int *order, const float *tfar, float *t_out,
+                       unsigned int *prim_out, int coherent) {
+    RayHitN rh;
+    IntersectArgs args;
+    unsigned int idx[PACKET];
+    init_args(&args, coherent);
+    init_packet(&rh);
+    for (size_t v = 0; v < nviews; v++) {
+        const float ox = origins[3 * v], oy = origins[3 * v + 1], oz = origins[3 * v + 2];
+        const size_t base = v * p, col = (first + base) % period;
+        const float *dx = dirs + col, *dy = dirs + period + col, *dz = dirs + 2 * period + col;
+        for (int i = 0; i < PACKET; i++) { rh.org_x[i] = ox; rh.org_y[i] = oy; rh.org_z[i] = oz; }
+        for (size_t s = 0; s < p; s += PACKET) {
+            const size_t m = p - s < PACKET ? p - s : PACKET;
+            for (size_t i = 0; i < PACKET; i++) {
+                const unsigned int k = (unsigned int)(s + (i < m ? i : 0));
+                const unsigned int r = order ? order[k] : k;
+                idx[i] = r;
+                rh.dir_x[i] = dx[r]; rh.dir_y[i] = dy[r]; rh.dir_z[i] = dz[r];
+                rh.tfar[i] = tfar ? tfar[base + r] : INFINITY;
+            }
+            trace(scene, &rh, m, &args, idx, t_out + base, prim_out + base);
         }
     }
 }

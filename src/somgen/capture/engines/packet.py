@@ -1,10 +1,15 @@
-"""Embree 4 packets (``rtcIntersect16``) through a small C kernel, ``embree_packet.c`` beside this file.
+"""Embree 4 packets (``rtcIntersect8``, or ``16`` on AVX-512 CPUs) through a small C kernel,
+``embree_packet.c`` beside this file.
 
 The kernel links against the Embree library inside the ``embreex`` wheel (so nothing but PyPI packages
 and the system C compiler are needed). It is compiled once per machine into somgen's cache folder
 by :func:`somgen.capture.native.build` (named by a hash of its source, its compiler flags and the
 library), and loaded with ctypes, which releases the GIL during each call: :attr:`threads` Python threads
 each cast a contiguous share of the rays. Embree's own threads (TBB) build the BVH.
+
+Packets are as wide as the CPU's vectors (8 rays with AVX2, 16 with AVX-512: 16-ray packets on an AVX2
+CPU cost 1.3 x more, docs/build-som.md), and :meth:`PacketCaster.cast_views` makes the camera rays inside
+C from each view's origin and a block's shared directions, so no ``(N, 6)`` ray array is filled.
 """
 from __future__ import annotations
 
@@ -14,14 +19,32 @@ from pathlib import Path
 import numpy as np
 
 from .. import native
-from ..threads import default_threads, pool
+from ..threads import default_threads, run, view_chunks
 from . import Caster
 
 SOURCE = Path(__file__).with_name("embree_packet.c")
-FLAGS = native.PORTABLE
 #: Rays per share below which a cast is not split over threads.
 MIN_RAYS_PER_THREAD = 1 << 14
-_LIB: ctypes.CDLL | None = None
+#: Embree's build quality of the BVH: 1 (medium). 2 (high) casts within noise of it for 3 x the build time.
+QUALITY = 1
+_LIB: ctypes.CDLL | None = None  # the default width's kernel, once loaded
+_LIBS: dict[int, ctypes.CDLL] = {}
+
+
+def packet_width() -> int:
+    """Rays per packet: 16 where the CPU has AVX-512 (Embree's 16-wide packets), else 8 (AVX2 and less)."""
+    import importlib
+
+    try:
+        umath = importlib.import_module("numpy._core._multiarray_umath")
+    except ImportError:  # numpy < 2
+        umath = importlib.import_module("numpy.core._multiarray_umath")
+    return 16 if getattr(umath, "__cpu_features__", {}).get("AVX512F") else 8
+
+
+def flags(width: int | None = None) -> tuple[str, ...]:
+    """The kernel's compiler flags (portable optimisation and the packet width, part of the cache key)."""
+    return (*native.PORTABLE, f"-DPACKET={width or packet_width()}")
 
 
 def embree_library() -> Path:
@@ -34,31 +57,41 @@ def embree_library() -> Path:
     return libs[0]
 
 
-def build_kernel() -> Path:
+def build_kernel(width: int | None = None) -> Path:
     """Path of the compiled kernel, compiling it first when it is not cached (OSError when it cannot)."""
     lib = embree_library()
-    return native.build(SOURCE, FLAGS, (f"-L{lib.parent}", f"-l:{lib.name}", f"-Wl,-rpath,{lib.parent}"))
+    return native.build(SOURCE, flags(width), (f"-L{lib.parent}", f"-l:{lib.name}", f"-Wl,-rpath,{lib.parent}"))
 
 
-def kernel() -> ctypes.CDLL:
-    """The loaded kernel with its argument types declared."""
+def _load(path: Path) -> ctypes.CDLL:
+    lib = ctypes.CDLL(str(path))
+    vp, sz, i = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int
+    lib.somgen_device.restype = vp
+    lib.somgen_error.argtypes = [vp]
+    lib.somgen_scene.restype = vp
+    lib.somgen_scene.argtypes = [vp, vp, sz, vp, sz, i]
+    lib.somgen_cast.argtypes = [vp, vp, vp, sz, vp, vp, i]
+    lib.somgen_cast_views.argtypes = [vp, sz, sz, sz, sz, vp, vp, vp, vp, vp, vp, i]
+    lib.somgen_release.argtypes = [vp, vp]
+    return lib
+
+
+def kernel(width: int | None = None) -> ctypes.CDLL:
+    """The loaded kernel (packets of ``width`` rays, default :func:`packet_width`) with its argument types."""
     global _LIB
-    if _LIB is None:
-        lib = ctypes.CDLL(str(build_kernel()))
-        vp, sz = ctypes.c_void_p, ctypes.c_size_t
-        lib.somgen_device.restype = vp
-        lib.somgen_error.argtypes = [vp]
-        lib.somgen_scene.restype = vp
-        lib.somgen_scene.argtypes = [vp, vp, sz, vp, sz, ctypes.c_int]
-        lib.somgen_cast.argtypes = [vp, vp, vp, sz, vp, vp, ctypes.c_int]
-        lib.somgen_release.argtypes = [vp, vp]
-        _LIB = lib
-    return _LIB
+    if width is None or width == packet_width():
+        if _LIB is None:
+            _LIB = _load(build_kernel())
+        return _LIB
+    if width not in _LIBS:  # another width, for the benchmarks
+        _LIBS[width] = _load(build_kernel(width))
+    return _LIBS[width]
 
 
 class PacketCaster(Caster):
     name = "embree-packet"
     far_limits = True
+    makes_rays = True
 
     @staticmethod
     def usable() -> bool:
@@ -68,13 +101,14 @@ class PacketCaster(Caster):
         except OSError:
             return False
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, threads: int | None = None) -> None:
-        self._lib = kernel()
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, threads: int | None = None,
+                 width: int | None = None, quality: int = QUALITY) -> None:
+        self._lib = kernel(width)
         self._threads = threads
         v = np.ascontiguousarray(vertices, dtype=np.float32)
         f = np.ascontiguousarray(faces, dtype=np.uint32)
         self._device = self._lib.somgen_device()
-        self._scene = self._lib.somgen_scene(self._device, v.ctypes.data, len(v), f.ctypes.data, len(f), 1)
+        self._scene = self._lib.somgen_scene(self._device, v.ctypes.data, len(v), f.ctypes.data, len(f), int(quality))
         if not self._scene or self._lib.somgen_error(self._device):
             raise OSError(f"Embree could not build the scene (error {self._lib.somgen_error(self._device)})")
 
@@ -101,9 +135,27 @@ class PacketCaster(Caster):
 
         parts = max(1, min(self.threads, n // MIN_RAYS_PER_THREAD))
         edges = [(n * i // parts) // 16 * 16 for i in range(parts)] + [n]
-        jobs = [(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
-        if len(jobs) == 1:
-            part(*jobs[0])
-        else:
-            list(pool(len(jobs)).map(lambda j: part(*j), jobs))
+        run([(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a], part)
+        return t, prim
+
+    def cast_views(self, origins: np.ndarray, directions: np.ndarray, pixels: int,
+                   tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The rays made in C: no ray array is read (see :meth:`Caster.cast_views`)."""
+        org = np.ascontiguousarray(origins, dtype=np.float32).reshape(-1, 3)
+        dirs = np.ascontiguousarray(directions, dtype=np.float32)
+        period, v = dirs.shape[1], len(org)
+        if period % pixels:
+            raise ValueError(f"{period} directions are not whole views of {pixels} pixels")
+        n = v * pixels
+        far = None if tfar is None else np.ascontiguousarray(tfar, dtype=np.float32)
+        t = np.empty(n, dtype=np.float32)
+        prim = np.empty(n, dtype=np.uint32)
+
+        def part(v0: int, v1: int) -> None:
+            a = v0 * pixels
+            self._lib.somgen_cast_views(self._scene, v1 - v0, pixels, period, a, org[v0:].ctypes.data,
+                                        dirs.ctypes.data, None, None if far is None else far[a:].ctypes.data,
+                                        t[a:].ctypes.data, prim[a:].ctypes.data, 1)
+
+        run(view_chunks(v, max(1, min(self.threads, n // MIN_RAYS_PER_THREAD))), part)
         return t, prim

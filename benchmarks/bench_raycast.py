@@ -58,7 +58,7 @@ def build_rays(mesh, max_rays: int):
         block = ViewBlock(s.camera, s.headings, per)
         b = block.batch(caps.positions[sl])
         lo, hi = acc._batch_constants(b)[:2]
-        out.append((b.rays.copy(), acc.far_limits(b), lo, hi))
+        out.append((b.rays.copy(), acc.far_limits(b), lo, hi, b.origins.copy(), block.cycle.copy(), p))
     return out, int(len(caps) * p)
 
 
@@ -73,30 +73,43 @@ def main(argv: list[str]) -> None:
     batches, floor_rays = build_rays(mesh, _arg(argv, "--rays", 1 << 20 if quick else 8 << 20))
     n = sum(len(b[0]) for b in batches)
     engines = [e for e in reversed(ENGINES) if available(e)]
+    # Variants of the packet kernel, on the same rays: 16-ray packets, Embree's high-quality BVH.
+    variants = {}
+    if "embree-packet" in engines:
+        from somgen.capture.engines.packet import PacketCaster, packet_width
+
+        other = 16 if packet_width() == 8 else 8
+        variants = {f"embree-packet/{other}": lambda: PacketCaster(mesh.vertices, mesh.faces, threads, width=other),
+                    "embree-packet/high": lambda: PacketCaster(mesh.vertices, mesh.faces, threads, quality=2)}
     casters, build = {}, {}
-    for e in engines:
+    for e in engines + list(variants):
         t, c = time.perf_counter(), time.process_time()
-        casters[e] = make_caster(mesh.vertices, mesh.faces, e, threads)
+        casters[e] = variants[e]() if e in variants else make_caster(mesh.vertices, mesh.faces, e, threads)
         build[e] = {"wall": time.perf_counter() - t, "cpu": time.process_time() - c}
-    modes = [(e, False) for e in engines] + [(e, True) for e in engines if casters[e].far_limits]
+    # (caster, far limits, rays made by the engine from origins and directions: Caster.cast_views)
+    modes = [(e, False, False) for e in engines] + [(e, True, False) for e in engines if casters[e].far_limits]
+    modes += [(e, True, True) for e in engines if casters[e].makes_rays] + [(e, True, False) for e in variants]
     runs: dict = {m: [] for m in modes}
     results: dict = {}
     for _ in range(rounds):
-        for e, clip in modes:
+        for e, clip, views in modes:
             wall = cpu = 0.0
             hits = []
-            for rays, far, _lo, _hi in batches:
+            for rays, far, _lo, _hi, origins, cycle, p in batches:
                 t, c = time.perf_counter(), time.process_time()
-                hits.append(casters[e].cast(rays, far if clip else None))
+                if views:
+                    hits.append(casters[e].cast_views(origins, cycle, p, far))
+                else:
+                    hits.append(casters[e].cast(rays, far if clip else None))
                 wall += time.perf_counter() - t
                 cpu += time.process_time() - c
-            runs[(e, clip)].append((wall, cpu))
-            results[(e, clip)] = hits
-    ref = results[("open3d", False)]
+            runs[(e, clip, views)].append((wall, cpu))
+            results[(e, clip, views)] = hits
+    ref = results[("open3d", False, False)]
 
     def agreement(hits, clip: bool) -> float:
         same = 0
-        for (t, prim), (t0, prim0), (_r, _f, lo, hi) in zip(hits, ref, batches):
+        for (t, prim), (t0, prim0), (_r, _f, lo, hi, *_) in zip(hits, ref, batches):
             if clip:  # the vote sees (in band?, triangle if in band)
                 a, b = (t >= lo) & (t <= hi), (t0 >= lo) & (t0 <= hi)
                 same += int(np.count_nonzero((a == b) & (~a | (prim == prim0))))
@@ -105,16 +118,16 @@ def main(argv: list[str]) -> None:
         return same / n
 
     table = []
-    base_cpu = statistics.median(c for _, c in runs[("open3d", False)])
-    for e, clip in modes:
-        walls, cpus = [w for w, _ in runs[(e, clip)]], [c for _, c in runs[(e, clip)]]
+    base_cpu = statistics.median(c for _, c in runs[("open3d", False, False)])
+    for e, clip, views in modes:
+        walls, cpus = [w for w, _ in runs[(e, clip, views)]], [c for _, c in runs[(e, clip, views)]]
         mw, mc = statistics.median(walls), statistics.median(cpus)
-        table.append({"engine": e, "far_limits": clip, "mrays_per_core_s": round(n / mc / 1e6, 2),
+        table.append({"engine": e, "far_limits": clip, "rays_made_in_engine": views, "mrays_per_core_s": round(n / mc / 1e6, 2),
                       "mrays_per_s": round(n / mw / 1e6, 2), "cpu_seconds": round(mc, 3), "wall_seconds": round(mw, 3),
                       "cpu_spread": [round(min(cpus), 3), round(max(cpus), 3)],
                       "wall_spread": [round(min(walls), 3), round(max(walls), 3)],
                       "speed_vs_open3d_cpu": round(base_cpu / mc, 2),
-                      "hit_agreement": round(agreement(results[(e, clip)], clip), 6),
+                      "hit_agreement": round(agreement(results[(e, clip, views)], clip), 6),
                       "bvh_seconds": round(build[e]["wall"], 3), "bvh_cpu_seconds": round(build[e]["cpu"], 3)})
     load.append(os.getloadavg()[0])
     print(json.dumps({"triangles": len(mesh.faces), "rays": n, "floor_rays": floor_rays, "rounds": rounds,

@@ -7,7 +7,10 @@ lies in ``[h_min, h_max]`` (``[-0.1, 1.5]`` m) decide v's vote: none -> v did no
 index); otherwise a vote for free. Hits deeper than ``max_depth`` are dropped like a depth sensor's
 out-of-range pixels. ``p_c(x) = votes_c(x) / n_obs(x)``, ``explorable = n_obs > 0``.
 
-Everything is vectorised over the rays of many views at once: points outside the height band are
+Two implementations give the same counts: the fused compiled vote (:mod:`.vote_native`, one pass per
+view in C, the default where a C compiler is) and the numpy vote below (the fallback and the reference).
+
+In numpy, everything is vectorised over the rays of many views at once: points outside the height band are
 dropped first (only y is needed for that), the survivors get a cell id from :class:`MapGrid`, and the
 per-(view, cell, class) counts come from one sort of combined integer keys. Pixels are column-major, so
 consecutive points very often share a key (a wall column lands in one cell); runs of equal keys are

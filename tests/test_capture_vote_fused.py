@@ -143,6 +143,20 @@ def test_any_batch_gives_the_same_counts(seed, views, pixels, same_height, miss)
     _same(a, b)
 
 
+@pytest.mark.parametrize("path", ["-DSOMGEN_NO_AVX2", "-DSOMGEN_SCALAR"])
+def test_sse2_and_scalar_builds_give_the_same_counts(path, monkeypatch):
+    """The kernel as a CPU without AVX2 (SSE2, every x86-64) or any other machine (scalar) runs it."""
+    monkeypatch.setattr(vote_native, "_LIB", [vote_native.load((*vote_native.FLAGS, path))])
+    rng = np.random.default_rng(11)
+    batch, depth = _random_views(rng, 12, 37)  # 37: every path's tail of odd rays
+    labels = rng.integers(0, C, len(depth)).astype(np.int32)
+    a, b = _pair()
+    for acc in (a, b):
+        acc.add(batch, depth, labels)
+    _same(a, b)
+    assert a.n_obs.sum() > 20
+
+
 def test_bad_labels_are_one_line_errors():
     batch, depth = _one_view([(0.1, 0.8, 0.1)])
     acc = VoteAccumulator(GRID, C, 0.0, fused=True)

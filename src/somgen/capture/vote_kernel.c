@@ -44,8 +44,9 @@ static inline void count(void *a, int size, int atomic, size_t i) {
 /* Pass 1 of a view, without branches: per ray its code, cell * 2 + (point above the obstacle height), or
  * -1 for a point outside the band or the window. Depths outside the band are zeroed before they reach
  * the cell (no inf into the integer conversion). SSE2 (every x86-64) does 4 rays at a time with the
- * same IEEE float32 operations as the scalar loop, which does the rest and every other machine. */
-#ifdef __SSE2__
+ * same IEEE float32 operations as the scalar loop, which does the rest and every other machine
+ * (-DSOMGEN_NO_AVX2 / -DSOMGEN_SCALAR leave the wider paths out: the tests compare all three). */
+#if defined(__SSE2__) && !defined(SOMGEN_SCALAR)
 #include <emmintrin.h>
 static inline __m128i mullo(__m128i a, __m128i b) { /* 32-bit a * b (SSE2 has only the 64-bit product) */
     const __m128i even = _mm_mul_epu32(a, b), odd = _mm_mul_epu32(_mm_srli_si128(a, 4), _mm_srli_si128(b, 4));
@@ -54,7 +55,7 @@ static inline __m128i mullo(__m128i a, __m128i b) { /* 32-bit a * b (SSE2 has on
 }
 #endif
 
-#if defined(__x86_64__) && defined(__GNUC__)
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(SOMGEN_SCALAR) && !defined(SOMGEN_NO_AVX2)
 #include <immintrin.h>
 #define SOMGEN_AVX2 1
 /* The same as codes() 8 rays at a time, for CPUs with AVX2 (chosen at run time: the portable build
@@ -101,7 +102,7 @@ static int64_t codes(size_t p, const float *restrict d, const float *restrict lo
 #ifdef SOMGEN_AVX2
     if (__builtin_cpu_supports("avx2")) band = codes_avx2(p, d, lo, hi, drow, dcol, dy, r0, c0, ch, frows, fcols, cols, h_obstacle, code, &i);
 #endif
-#ifdef __SSE2__
+#if defined(__SSE2__) && !defined(SOMGEN_SCALAR)
     const __m128 vr0 = _mm_set1_ps(r0), vc0 = _mm_set1_ps(c0), vch = _mm_set1_ps(ch), zero = _mm_setzero_ps();
     const __m128 vrows = _mm_set1_ps(frows), vcols = _mm_set1_ps(fcols), vhob = _mm_set1_ps(h_obstacle);
     const __m128i icols = _mm_set1_epi32(cols), ones = _mm_set1_epi32(-1);

@@ -31,17 +31,21 @@ def kernel() -> ctypes.CDLL | None:
     """The loaded vote kernel, or None where it cannot be compiled (no C compiler)."""
     if not _LIB:
         try:
-            lib = ctypes.CDLL(str(native.build(SOURCE, FLAGS)))
+            _LIB.append(load(FLAGS))
         except OSError:
             _LIB.append(None)
-            return None
-        sz, vp, i32, i64 = ctypes.c_size_t, ctypes.c_void_p, ctypes.c_int32, ctypes.c_int64
-        lib.somgen_vote.restype = i64
-        lib.somgen_vote.argtypes = [sz, sz, sz, sz, vp, vp, ctypes.c_int, vp, i64, ctypes.c_int, vp, vp,
-                                    i32, i32, i32, ctypes.c_float, vp, vp, ctypes.c_int, ctypes.c_int,
-                                    vp, vp, vp, vp, vp, vp, sz]
-        _LIB.append(lib)
     return _LIB[0]
+
+
+def load(flags: tuple[str, ...]) -> ctypes.CDLL:
+    """The kernel compiled with ``flags`` (OSError when it cannot be), its argument types declared."""
+    lib = ctypes.CDLL(str(native.build(SOURCE, flags)))
+    sz, vp, i32, i64 = ctypes.c_size_t, ctypes.c_void_p, ctypes.c_int32, ctypes.c_int64
+    lib.somgen_vote.restype = i64
+    lib.somgen_vote.argtypes = [sz, sz, sz, sz, vp, vp, ctypes.c_int, vp, i64, ctypes.c_int, vp, vp,
+                                i32, i32, i32, ctypes.c_float, vp, vp, ctypes.c_int, ctypes.c_int,
+                                vp, vp, vp, vp, vp, vp, sz]
+    return lib
 
 
 def _ints(a: np.ndarray | None) -> tuple[np.ndarray | None, int]:

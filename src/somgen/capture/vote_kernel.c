@@ -197,7 +197,6 @@ int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const 
                     m[1] = (uint32_t)slots;
                     int32_t *e = slot_of + S_SIZE * slots;
                     e[S_CELL] = cell;
-                    e[S_BEST_N] = 0;
                     e[S_C1] = -1;
                     slots++;
                 }
@@ -217,12 +216,11 @@ int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const 
                     last_label = label;
                 }
                 int32_t *e = slot_of + S_SIZE * slot;
-                int32_t n;
                 if (e[S_C1] == (int32_t)c) {
-                    n = ++e[S_N1];
+                    e[S_N1]++;
                 } else if (e[S_C1] < 0) {
                     e[S_C1] = (int32_t)c;
-                    n = e[S_N1] = 1;
+                    e[S_N1] = 1;
                 } else {
                     uint32_t *k = counts + (size_t)slot * classes + c;
                     if (*k == 0) {
@@ -230,16 +228,27 @@ int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const 
                         records[2 * nrec + 1] = (int32_t)c;
                         nrec++;
                     }
-                    n = (int32_t)++*k;
-                }
-                /* running majority: (largest count so far, lowest class with it), exact for any order */
-                if (n > e[S_BEST_N] || (n == e[S_BEST_N] && (int32_t)c < e[S_BEST_C])) {
-                    e[S_BEST_N] = n;
-                    e[S_BEST_C] = (int32_t)c;
+                    ++*k;
                 }
             }
         }
-        for (int32_t j = 0; j < nrec; j++) counts[(size_t)records[2 * j] * classes + records[2 * j + 1]] = 0;
+        /* Majority per slot: its first class, then every other class it counted (ties: lowest class) */
+        for (int32_t s = 0; s < slots; s++) {
+            int32_t *e = slot_of + S_SIZE * s;
+            e[S_BEST_C] = e[S_C1];
+            e[S_BEST_N] = e[S_C1] < 0 ? 0 : e[S_N1];
+        }
+        for (int32_t j = 0; j < nrec; j++) {
+            const int32_t s = records[2 * j], c = records[2 * j + 1];
+            uint32_t *k = counts + (size_t)s * classes + c;
+            const int32_t n = (int32_t)*k;
+            int32_t *e = slot_of + S_SIZE * s;
+            if (n > e[S_BEST_N] || (n == e[S_BEST_N] && c < e[S_BEST_C])) {
+                e[S_BEST_N] = n;
+                e[S_BEST_C] = c;
+            }
+            *k = 0;
+        }
         for (int32_t s = 0; s < slots; s++) {
             const int32_t *e = slot_of + S_SIZE * s;
             const size_t cell = (size_t)e[S_CELL];

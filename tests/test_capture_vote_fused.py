@@ -157,6 +157,21 @@ def test_sse2_and_scalar_builds_give_the_same_counts(path, monkeypatch):
     assert a.n_obs.sum() > 20
 
 
+def test_float64_depths_are_voted_as_numpy_votes_them():
+    """numpy computes cells in float64 for float64 depths; the fused vote leaves such batches to it."""
+    rng = np.random.default_rng(5)
+    batch, _ = _random_views(rng, 6, 50, np.full(6, 1.25))
+    labels = rng.integers(0, C, 300)
+    _, hi = VoteAccumulator(GRID, C, 0.0).band_bounds(batch.dy, 1.25)
+    depth = hi.astype(np.float64) + 1e-9  # just past the band exit in float64; on it in float32
+    a, b = _pair()
+    for acc in (a, b):
+        acc.add(batch, depth, labels)
+    _same(a, b)
+    b.add(batch, depth.astype(np.float32), labels)  # in float32 those points vote
+    assert b.points_in_band > a.points_in_band
+
+
 def test_bad_labels_are_one_line_errors():
     batch, depth = _one_view([(0.1, 0.8, 0.1)])
     acc = VoteAccumulator(GRID, C, 0.0, fused=True)

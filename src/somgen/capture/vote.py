@@ -206,7 +206,7 @@ class VoteAccumulator:
             return
         consts = self._batch_constants(batch)
         parts = max(1, min(self.threads, len(depth) // MIN_RAYS_PER_THREAD))
-        if self.fused is not None:
+        if self.fused is not None and np.asarray(depth).dtype == np.float32:  # else numpy's float64 arithmetic
             self.points_in_band += self.fused.add(self.n_obs, self.votes, self.window.shape, self.h_obstacle,
                                                   self._packed(batch, consts), self._view_constants(batch, consts[2]),
                                                   batch.pixels_per_view, depth, labels, lookup, parts)

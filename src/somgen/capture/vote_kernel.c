@@ -137,6 +137,69 @@ static int64_t codes(size_t p, const float *restrict d, const float *restrict lo
     return band;
 }
 
+/* Pass 2 of a view: first touch of each cell (stamp -> a slot), and the obstacle points' classes. Most
+ * cells see one class per view: a slot counts its first class itself (S_N1), other classes go to the
+ * per-slot class counts (reset through the records of them). A run of equal triangles (a wall's pixel
+ * column) is looked up once. 0, or -1 / -2 as somgen_vote returns them. */
+static inline __attribute__((always_inline)) int touch(
+    size_t p, const int32_t *code, uint32_t *mark, uint32_t tok, int32_t *slot_of, const void *labels,
+    int label_kind, size_t base, const void *lookup, int64_t lookup_len, int lookup_kind, int32_t classes,
+    uint32_t *counts, int32_t *records, int32_t *slots_out, int32_t *nrec_out) {
+    int32_t slots = 0, nrec = 0, last = -1, slot = -1, err = 0;
+    int64_t last_label = -1, c = -1;
+    for (size_t i = 0; i < p && !err; i++) {
+        const int32_t ci = code[i];
+        if (ci < 0) continue;
+        const int32_t cell = ci >> 1;
+        if (cell != last) {
+            uint32_t *m = mark + 2 * (size_t)cell;
+            if (m[0] != tok) {
+                m[0] = tok;
+                m[1] = (uint32_t)slots;
+                int32_t *e = slot_of + S_SIZE * slots;
+                e[S_CELL] = cell;
+                e[S_C1] = -1;
+                slots++;
+            }
+            slot = (int32_t)m[1];
+            last = cell;
+        }
+        if (ci & 1) {
+            const int64_t label = read_int(labels, label_kind, base + i);
+            if (label != last_label || c < 0) {
+                c = label;
+                if (lookup_kind) {
+                    if (c < 0) c += lookup_len;
+                    if (c < 0 || c >= lookup_len) { err = -1; break; }
+                    c = read_int(lookup, lookup_kind, (size_t)c);
+                }
+                if (c < 0 || c >= classes) { err = -2; break; }
+                last_label = label;
+            }
+            int32_t *e = slot_of + S_SIZE * slot;
+            if (e[S_C1] == (int32_t)c) {
+                e[S_N1]++;
+            } else if (e[S_C1] < 0) {
+                e[S_C1] = (int32_t)c;
+                e[S_N1] = 1;
+            } else {
+                uint32_t *k = counts + (size_t)slot * classes + c;
+                if (*k == 0) {
+                    records[2 * nrec] = slot;
+                    records[2 * nrec + 1] = (int32_t)c;
+                    nrec++;
+                }
+                ++*k;
+            }
+        }
+    }
+    if (err) /* leave the scratch clean for the next call */
+        for (int32_t j = 0; j < nrec; j++) counts[(size_t)records[2 * j] * classes + records[2 * j + 1]] = 0;
+    *slots_out = slots;
+    *nrec_out = nrec;
+    return err;
+}
+
 /* Vote nviews views of p rays each. depth: (nviews * p) floats; labels: the class of each ray, or with a
  * lookup (lookup_kind != 0) an index into lookup (numpy rules: negative indices count from the end).
  * consts: NCONST rows of period floats, ray r of view v uses column (first + v * p + r) % period (p
@@ -180,58 +243,20 @@ int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const 
         band += codes(p, depth + base, consts + LO * period + col0, consts + HI * period + col0,
                       consts + DROW * period + col0, consts + DCOL * period + col0, consts + DY * period + col0,
                       view[3 * v], view[3 * v + 1], view[3 * v + 2], frows, fcols, cols, h_obstacle, code);
-        /* Pass 2: first touch of each cell (stamp -> a slot), and the obstacle points' classes. Most
-         * cells see one class per view: a slot counts its first class itself (S_N1), other classes go to
-         * the per-slot class counts (reset through the records of them). A run of equal triangles (a
-         * wall's pixel column) is looked up once. */
-        int32_t slots = 0, nrec = 0, last = -1, slot = -1;
-        int64_t last_label = -1, c = -1;
-        for (size_t i = 0; i < p; i++) {
-            const int32_t ci = code[i];
-            if (ci < 0) continue;
-            const int32_t cell = ci >> 1;
-            if (cell != last) {
-                uint32_t *m = mark + 2 * (size_t)cell;
-                if (m[0] != tok) {
-                    m[0] = tok;
-                    m[1] = (uint32_t)slots;
-                    int32_t *e = slot_of + S_SIZE * slots;
-                    e[S_CELL] = cell;
-                    e[S_C1] = -1;
-                    slots++;
-                }
-                slot = (int32_t)m[1];
-                last = cell;
-            }
-            if (ci & 1) {
-                const int64_t label = read_int(labels, label_kind, base + i);
-                if (label != last_label || c < 0) {
-                    c = label;
-                    if (lookup_kind) {
-                        if (c < 0) c += lookup_len;
-                        if (c < 0 || c >= lookup_len) return -1;
-                        c = read_int(lookup, lookup_kind, (size_t)c);
-                    }
-                    if (c < 0 || c >= classes) return -2;
-                    last_label = label;
-                }
-                int32_t *e = slot_of + S_SIZE * slot;
-                if (e[S_C1] == (int32_t)c) {
-                    e[S_N1]++;
-                } else if (e[S_C1] < 0) {
-                    e[S_C1] = (int32_t)c;
-                    e[S_N1] = 1;
-                } else {
-                    uint32_t *k = counts + (size_t)slot * classes + c;
-                    if (*k == 0) {
-                        records[2 * nrec] = slot;
-                        records[2 * nrec + 1] = (int32_t)c;
-                        nrec++;
-                    }
-                    ++*k;
-                }
-            }
-        }
+        /* Pass 2, inlined with the dtypes of build-som's labels (triangle ids and a class lookup) as
+         * constants, else generic. */
+        int32_t slots, nrec;
+        int err;
+        if (label_kind == -4 && lookup_kind == 1)
+            err = touch(p, code, mark, tok, slot_of, labels, -4, base, lookup, lookup_len, 1, classes, counts,
+                        records, &slots, &nrec);
+        else if (label_kind == -4 && lookup_kind == 2)
+            err = touch(p, code, mark, tok, slot_of, labels, -4, base, lookup, lookup_len, 2, classes, counts,
+                        records, &slots, &nrec);
+        else
+            err = touch(p, code, mark, tok, slot_of, labels, label_kind, base, lookup, lookup_len, lookup_kind,
+                        classes, counts, records, &slots, &nrec);
+        if (err) return err;
         /* Majority per slot: its first class, then every other class it counted (ties: lowest class) */
         for (int32_t s = 0; s < slots; s++) {
             int32_t *e = slot_of + S_SIZE * s;

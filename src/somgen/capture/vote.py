@@ -199,8 +199,9 @@ class VoteAccumulator:
         ``depth`` ``(V * P,)`` ray parameters (inf on a miss); ``labels`` ``(V * P,)`` the class of each hit,
         or, with ``lookup``, an index into it (e.g. the hit triangle and ``lookup`` the class per face), so
         that only the points that vote are looked up. Views are independent: a batch may hold any number.
-        Large batches are split over :attr:`threads` threads by views (numpy releases the GIL); the
-        counts are sums, so they do not depend on the split.
+        Large batches are split over :attr:`threads` threads by views (numpy and ctypes release the GIL);
+        the counts are sums, so they do not depend on the split. float32 depths go to the fused vote
+        when there is one, others to the numpy vote.
         """
         if batch.num_views == 0:
             return

@@ -302,22 +302,34 @@ class _Floor:
 _CACHE: dict = {}
 
 
-def _model_for(source: str, s: _Settings) -> tuple[FloorModel, bool]:
-    """The floor model of a SOM file, labelled once per process (one floor cached at a time), and whether it was new."""
-    st = os.stat(source)
-    key = (os.path.abspath(source), st.st_mtime_ns, st.st_size, s.tau, s.min_area_cells,
-           json.dumps(s.placement, sort_keys=True))
+def _freeze(model: FloorModel) -> FloorModel:
+    """Make the arrays of a cached model read-only: a variant that wrote into them would leak into the next."""
+    for a in (model.som.data, model.som.navigable, model.som.instances, model.keepout, model.obstacle, model.rooms,
+              model.walls, *(o.mask for o in model.objects)):
+        if a is not None:
+            a.flags.writeable = False
+    return model
+
+
+def _model_for(floor: _Floor, s: _Settings) -> tuple[FloorModel, bool]:
+    """The floor model of a SOM file, labelled once per process (one floor cached at a time), and whether it was new.
+
+    Keyed by the file's content hash (``floor.sha256``), not its size and modification time: a SOM rebuilt
+    in place within one clock tick with the same size was served from the old model (issue 15's flake).
+    """
+    key = (floor.sha256 or file_sha256(floor.source), s.tau, s.min_area_cells, json.dumps(s.placement, sort_keys=True))
     fresh = key not in _CACHE
     if fresh:
         _CACHE.clear()
-        _CACHE[key] = prepare_floor(read_som(source), s.tau, s.min_area_cells, s.placement, source=source)
+        som = read_som(floor.source)
+        _CACHE[key] = _freeze(prepare_floor(som, s.tau, s.min_area_cells, s.placement, source=floor.source))
     return _CACHE[key], fresh
 
 
 def _task(floor: _Floor, k: int, attempt: int, s: _Settings, keep: bool, write: bool = True,
           avoid: frozenset = frozenset()) -> dict:
     """Compute one variant attempt and write it if it changed something and its digest is not in ``avoid``."""
-    model, fresh = _model_for(floor.source, s)
+    model, fresh = _model_for(floor, s)
     label_s = model.label_s if fresh else 0.0
     res = make_variant(model, k, s.seed, attempt, s.rates, floor.original)
     out = {"digest": res.digest, "changed": res.changed, "label_s": label_s, "place_s": res.place_s,
@@ -501,7 +513,7 @@ def _write_summary(fi: int, floor: _Floor, s: _Settings, results: dict, duplicat
                 return json.loads(path.read_text())
             except ValueError:
                 pass
-        objects = _model_for(floor.source, s)[0].objects_per_class()
+        objects = _model_for(floor, s)[0].objects_per_class()
     records = [results[fi, k]["record"] for k in range(s.variants)]
     rejected: Counter = Counter()
     for r in records:

@@ -1,0 +1,128 @@
+"""Variants are byte-identical to those of the reference implementation (stored digests), and a process's
+state between calls (the floor-model cache, OpenCV's thread count) never changes them.
+
+The digests were recorded before manipulate was made incremental (issue 15): any speed work must keep them.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import somgen
+from somgen.manipulation import variants as variants_mod
+from somgen.som.io import write_som
+
+from test_manipulate import random_floor, synthetic_home
+
+RATES = {"removal": 0.3, "displacement": 0.5, "keep_one_per_class": False}
+
+
+def crowded_floor(rooms: int = 3, cells: int = 60, seed: int = 4) -> somgen.SOM:
+    """``rooms x rooms`` random floors side by side (doors between them): many objects, several rooms."""
+    tiles = [random_floor(seed + k) for k in range(rooms * rooms)]
+    h, w = tiles[0].data.shape[:2]
+    d = np.zeros((rooms * h, rooms * w, tiles[0].data.shape[2]), np.uint8)
+    for k, t in enumerate(tiles):
+        r, c = divmod(k, rooms)
+        d[r * h:(r + 1) * h, c * w:(c + 1) * w] = t.data
+    grid = somgen.MapGrid(0.0, 0.0, 0.05, d.shape[:2])
+    return somgen.SOM(d, d[..., -1] > 127, grid, tiles[0].preset, {"scene_id": "golden/crowded.glb", "floor_index": 0})
+
+
+def variant_digest(v: somgen.SOM) -> str:
+    """SHA-256 of a variant's data, diff, navigable mask, ops and manipulation record."""
+    h = hashlib.sha256()
+    for a in (v.data, v.variant.diff, v.navigable):
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(json.dumps([v.variant.ops, v.meta.get("manipulation")], sort_keys=True).encode())
+    return h.hexdigest()[:16]
+
+
+def floors() -> dict[str, somgen.SOM]:
+    return {"home": synthetic_home(), "crowded": crowded_floor()}
+GOLDEN = {
+    'home/default': ['c864b55b78519c6b', 'bef46c85443365b8', 'e142cdde775226a2', '7a0add0d7a535725', 'b0955307a11da299', '361e1f020fa32f6c', '2c2e9076d7d70f56', '2f34ed3699f30c72', '1051fadd8eb4c2ee', '5191d20154315224'],
+    'home/busy': ['aeda0a147ab86cf9', 'c4328672d9e4f4c2', '76f07c3523a1cb3e', 'e92cc0ee08f9730d', 'f4c774faf08c7cfd', '0878d7c43902b1a9', '67763475df30803e', 'bc9ddd6b25f967bb', '02a3d183b53237d6', '2cddd7fc05452e2b'],
+    'crowded/default': ['520091c5b6d57587', 'ad3be1dc8af046c8', 'f7c566ea278be6c4', 'a29a72a87cd483cc', '585be35fa6af44be', '6b717733b1038494', '346f0577d1d1bb5e', '0171b23d5545f8f0', 'bbbb64ce0329eb24', 'ad485eaad6359f3d'],
+    'crowded/busy': ['7f022fbfeebc3f3f', '54d6cea3b539e5d1', 'f6fa1eb8b20dd7af', 'bacbcecc092cdcb6', '95d237a145022938', '24774d019a50ba1d', 'b5b3799b48be415e', 'b867561129773187', '3254f5ae214d3a25', 'ef0b16c0e15327fd'],
+}
+
+
+@pytest.mark.parametrize("case", sorted(GOLDEN))
+def test_variants_match_the_stored_digests(case):
+    name, kind = case.split("/")
+    vs = somgen.manipulate(floors()[name], variants=10, seed=3, rates=RATES if kind == "busy" else None,
+                           progress=False)
+    assert [variant_digest(v) for v in vs] == GOLDEN[case]
+
+
+def test_opencv_threads_do_not_change_variants():
+    som = floors()["crowded"]
+    before = cv2.getNumThreads()
+    try:
+        cv2.setNumThreads(1)
+        one = [variant_digest(v) for v in somgen.manipulate(som, variants=3, seed=3, rates=RATES, progress=False)]
+    finally:
+        cv2.setNumThreads(before)
+    assert one == GOLDEN["crowded/busy"][:3]
+
+
+_FRESH = ("import sys, json; from somgen.manipulation.variants import manipulate_files; "
+          "manipulate_files([sys.argv[1]], variants=3, seed=3, rates=json.loads(sys.argv[2]), out_dir=sys.argv[3], "
+          "progress=False)")
+
+
+def _bytes(folder: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.glob("variant_*.h5"))}
+
+
+def test_one_process_in_any_order_gives_the_fresh_process_files(tmp_path):
+    """Floors manipulated one after another in one process (both orders, then again) give the bytes of a
+    fresh process per floor: nothing a call leaves behind (the floor-model cache) changes the next."""
+    srcs = {}
+    for name, som in floors().items():
+        srcs[name] = write_som(tmp_path / "in" / name / "floor_0" / "som.h5", som)
+        subprocess.run([sys.executable, "-c", _FRESH, str(srcs[name]), json.dumps(RATES), str(tmp_path / "fresh")],
+                       check=True, timeout=300)
+    fresh = {name: _bytes(tmp_path / "fresh" / name / "floor_0") for name in srcs}
+    for k, order in enumerate((["home", "crowded"], ["crowded", "home"], ["home", "crowded"])):
+        for name in order:
+            out = tmp_path / f"run{k}"
+            variants_mod.manipulate_files([srcs[name]], variants=3, seed=3, rates=RATES, out_dir=out, progress=False)
+            assert _bytes(out / name / "floor_0") == fresh[name], (k, name)
+
+
+def test_a_som_rewritten_in_place_is_labelled_again(tmp_path):
+    """The floor-model cache is keyed by the file's content: a SOM replaced by another of the same size and
+    modification time (a rebuild within one clock tick) is not served from the old model."""
+    som = floors()["crowded"]
+    path = write_som(tmp_path / "s" / "floor_0" / "som.h5", som)
+    first = variants_mod.manipulate(path, variants=2, seed=3, rates=RATES, progress=False)
+    st = path.stat()
+    other = som.copy()
+    other.meta["scene_id"] = "golden/crowdex.glb"          # same length: same file size, other random streams
+    write_som(path, other)
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert path.stat().st_size == st.st_size
+    again = variants_mod.manipulate(path, variants=2, seed=3, rates=RATES, progress=False, overwrite=True)
+    expected = somgen.manipulate(other, variants=2, seed=3, rates=RATES, progress=False)
+    assert [variant_digest(v) for v in again] == [variant_digest(v) for v in expected]
+    assert [variant_digest(v) for v in again] != [variant_digest(v) for v in first]
+
+
+def test_the_cached_floor_model_is_read_only(tmp_path):
+    """A variant that wrote into the floor model shared by the next variants would fail, not leak."""
+    path = write_som(tmp_path / "s" / "floor_0" / "som.h5", floors()["home"])
+    variants_mod.manipulate_files([path], variants=1, seed=3, progress=False)
+    (model,) = variants_mod._CACHE.values()
+    for a in (model.som.data, model.som.navigable, model.keepout, model.obstacle, model.rooms, model.walls,
+              *(o.mask for o in model.objects)):
+        assert a is None or not a.flags.writeable

@@ -10,6 +10,7 @@ row-major order comes first, and so on. Components smaller than ``min_area_cells
 """
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import cv2
@@ -83,6 +84,32 @@ def content_bbox(data: np.ndarray) -> tuple[int, int, int, int] | None:
     """
     window = nonzero_window(data)
     return None if window is None else (window[0].start, window[1].start, window[0].stop, window[1].stop)
+
+
+#: Rows of interleaved data transposed at a time by :func:`channel_masks` (a block stays in cache).
+BLOCK_ROWS = 32
+
+
+def channel_masks(data: np.ndarray, groups: Sequence[tuple[Sequence[int], int]]) -> list[np.ndarray]:
+    """For each ``(channels, threshold)`` of ``groups``: the bool mask ``sum(data[..., channels]) >= threshold``.
+
+    One pass over ``(h, w, K)`` uint8 data in blocks of rows, each transposed to channel planes in cache
+    (``cv2.transpose``): reading a channel of interleaved data on its own touches every byte of the data,
+    so thresholding many channels one by one reads the map that many times. Sums are exact (uint16/uint32).
+    """
+    h, w, k = data.shape
+    out = [np.zeros((h, w), bool) for _ in groups]
+    wide = [np.uint16 if len(ch) <= 257 else np.uint32 for ch, _ in groups]
+    for r in range(0, h, BLOCK_ROWS):
+        block = np.ascontiguousarray(data[r:r + BLOCK_ROWS]).reshape(-1, k)
+        planes = (cv2.transpose(block) if k > 1 else block.T).reshape(k, -1, w)
+        for (channels, thr), dest, dt in zip(groups, out, wide):
+            channels = list(channels)
+            if len(channels) == 1:
+                np.greater_equal(planes[channels[0]], thr, out=dest[r:r + BLOCK_ROWS])
+            elif channels:
+                np.greater_equal(planes[channels].sum(axis=0, dtype=dt), thr, out=dest[r:r + BLOCK_ROWS])
+    return out
 
 
 def label_channel(mask: np.ndarray, min_area_cells: int, gap: int = 0, instances: np.ndarray | None = None,
@@ -206,7 +233,8 @@ def _link_overlaps(objects: list[SomObject], touch: int = 1) -> None:
 def find_objects(som: SOM, tau: float = 0.5, min_area_cells: int = 16,
                  actions: tuple[str, ...] = CHANGEABLE_ACTIONS,
                  bbox: tuple[int, int, int, int] | None = None, touch: int = 1,
-                 gap: int = DEFAULT_GAP, instances: bool = True) -> list[SomObject]:
+                 gap: int = DEFAULT_GAP, instances: bool = True,
+                 masks: Mapping[int, np.ndarray] | None = None) -> list[SomObject]:
     """All objects of the channels whose action is in ``actions``, ordered by (channel, id).
 
     ``gap``: fragments of one channel at most this many cells apart are one object (:func:`label_channel`).
@@ -214,6 +242,7 @@ def find_objects(som: SOM, tau: float = 0.5, min_area_cells: int = 16,
 
     ``bbox`` restricts the labelling to a crop known to hold every non-zero cell (see :func:`content_bbox`);
     bounding boxes in the result are always in full-map cells. ``touch``: see :func:`_link_overlaps`.
+    ``masks``: channel -> bool ``p_c >= tau`` on that crop (:func:`channel_masks`), if the caller has them.
     """
     thr = tau_threshold(tau)
     if bbox is None:
@@ -225,8 +254,7 @@ def find_objects(som: SOM, tau: float = 0.5, min_area_cells: int = 16,
     layer = som.instances[r0:r1, c0:c1] if instances and som.instances is not None else None
     objects: list[SomObject] = []
     for c in som.preset.channels_with_action(*actions):
-        channel = crop[..., c]
-        mask = (channel >= thr).view(np.uint8)
+        mask = (crop[..., c] >= thr if masks is None else masks[c]).view(np.uint8)
         if not mask.any():
             continue
         spec = som.preset.classes[c]

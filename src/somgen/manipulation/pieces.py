@@ -17,6 +17,7 @@ change:
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -44,10 +45,20 @@ class FreePieces:
         self.piece_checks = 0
         self.relabel()
 
+    def copy(self, free: Callable[[int, int, int, int], np.ndarray]) -> FreePieces:
+        """An independent copy of these pieces reading the free cells through ``free`` (another workspace's
+        state, equal to this one's now): each variant starts from the floor's labelling without labelling it."""
+        twin = object.__new__(FreePieces)
+        twin._free, twin.shape, twin._agent, twin._pad = free, self.shape, self._agent, self._pad
+        twin.piece_checks = 0
+        twin.labels, twin.boxes, twin.root = self.labels.copy(), self.boxes.copy(), self.root.copy()
+        return twin
+
     def relabel(self) -> None:
         """Label the whole floor (once per variant), with each label's box ``(r0, c0, r1, c1)``."""
         free = self._eroded((0, 0, *self.shape)).view(np.uint8)
-        n, self.labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(free, 8, cv2.CV_32S, cv2.CCL_SPAGHETTI)
+        n, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(free, 8, cv2.CV_32S, cv2.CCL_SPAGHETTI)
+        self.labels: np.ndarray[Any, np.dtype[np.int32]] = np.asarray(labels, dtype=np.int32)
         x, y, w, h = (stats[:, i].astype(np.int64) for i in range(4))
         self.boxes = np.stack([y, x, y + h, x + w], axis=1)
         self.root = np.arange(n, dtype=np.int32)
@@ -92,7 +103,12 @@ class FreePieces:
         n, local = _label(after)
         old = self.root[self.labels[win[0]:win[2], win[1]:win[3]]]
         both = (local > 0) & (old > 0)
-        pairs = np.unique(np.stack([local[both], old[both]], axis=1), axis=0) if both.any() else np.zeros((0, 2), np.int32)
+        if not both.any():
+            return n, local, np.zeros((0, 2), np.int32)
+        # distinct pairs through one 1-D unique of local * R + root (sorted by local, then root, as before)
+        span = np.int64(self.root.size)
+        key = np.unique(local[both].astype(np.int64) * span + old[both])
+        pairs = np.stack([key // span, key % span], axis=1).astype(np.int32)
         return n, local, pairs
 
     def blocks_split(self, row: int, col: int, solid: np.ndarray) -> bool:

@@ -111,25 +111,45 @@ def grown_footprint(mask: np.ndarray, clearance: int) -> np.ndarray:
     return cv2.dilate(padded, disk(clearance)) if clearance > 0 else padded
 
 
-def keepout_mask(crop: np.ndarray, preset: Preset, cfg: PlacementConfig, thr: int, resolution: float) -> np.ndarray:
-    """Bool mask of the cells within ``keepout_m`` of a keep-out class cell (doors, stairs)."""
-    chans = [preset.index(n) for n in cfg.keepout_classes if preset.get(n) is not None]
+def keepout_channels(preset: Preset, cfg: PlacementConfig) -> list[int]:
+    """The channels of the keep-out classes the preset has."""
+    return [preset.index(n) for n in cfg.keepout_classes if preset.get(n) is not None]
+
+
+def keepout_mask(crop: np.ndarray, preset: Preset, cfg: PlacementConfig, thr: int, resolution: float,
+                 masks: dict[int, np.ndarray] | None = None) -> np.ndarray:
+    """Bool mask of the cells within ``keepout_m`` of a keep-out class cell (doors, stairs).
+
+    ``masks``: channel -> ``crop[..., c] >= thr`` for those channels, if known (same result).
+    """
+    chans = keepout_channels(preset, cfg)
     h, w = crop.shape[:2]
     if not chans:
         return np.zeros((h, w), dtype=bool)
     doors = np.zeros((h, w), dtype=bool)
     for c in chans:
-        doors |= crop[..., c] >= thr
+        doors |= crop[..., c] >= thr if masks is None else masks[c]
     if not doors.any():
         return doors
     dist = cv2.distanceTransform((~doors).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     return dist <= cfg.keepout_m / resolution
 
 
-def room_labels(crop: np.ndarray, preset: Preset, keepout: np.ndarray) -> np.ndarray:
-    """int32 labels of the rooms: pieces of explorable floor free of No-Op obstacles (walls...) and of keep-out bands."""
+def wall_mask(crop: np.ndarray, preset: Preset) -> np.ndarray | None:
+    """Bool mask of the No-Op obstacles (walls...): their channels sum above 127; None if the preset has none."""
     static = preset.channels_with_action("no_op", "empty")
-    walls = crop[..., static].sum(axis=-1, dtype=np.uint32) > 127 if static else np.zeros(crop.shape[:2], bool)
+    return crop[..., static].sum(axis=-1, dtype=np.uint32) > 127 if static else None
+
+
+def room_labels(crop: np.ndarray, preset: Preset, keepout: np.ndarray, walls: np.ndarray | None = None) -> np.ndarray:
+    """int32 labels of the rooms: pieces of explorable floor free of No-Op obstacles (walls...) and of keep-out bands.
+
+    ``walls``: :func:`wall_mask` of the crop if known.
+    """
+    if walls is None:
+        walls = wall_mask(crop, preset)
+    if walls is None:
+        walls = np.zeros(crop.shape[:2], bool)
     free = binarise(crop[..., len(preset)]) & ~walls & ~keepout
     return cv2.connectedComponents(free.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)[1]
 
@@ -177,13 +197,20 @@ class Workspace:
         cfg, resolution: placement rules and cell size.
         obstacle: the obstacle mask of ``data`` if known (copied).
         walls: bool mask of the No-Op obstacles (walls...), for placing pieces that stood against a wall.
+        explorable: ``binarise`` of the explorable channel if known (never edited, so it may be shared).
+        pieces: the :class:`FreePieces` of ``data`` as it is now, if known (copied): the first move then
+            needs no labelling of the whole floor, and every lift updates them locally.
+
+    Every edit's window (crop rows and columns) is appended to ``touched``, so a caller can undo a variant
+    on a reused buffer in time proportional to its edits.
     """
 
     def __init__(self, data: np.ndarray, num_classes: int, keepout: np.ndarray, cfg: PlacementConfig,
-                 resolution: float, obstacle: np.ndarray | None = None, walls: np.ndarray | None = None) -> None:
+                 resolution: float, obstacle: np.ndarray | None = None, walls: np.ndarray | None = None,
+                 explorable: np.ndarray | None = None, pieces: FreePieces | None = None) -> None:
         self.data = data
         self.C = num_classes
-        self.explorable = binarise(data[..., num_classes])
+        self.explorable = binarise(data[..., num_classes]) if explorable is None else explorable
         self.keepout = keepout
         self.cfg = cfg
         self.res = resolution
@@ -191,10 +218,15 @@ class Workspace:
         self.clearance = int(round(cfg.clearance_m / resolution))
         self._agent = disk(int(round(cfg.agent_radius_m / resolution)))
         self.walls = walls
-        self._pieces: FreePieces | None = None
+        self.touched: list[tuple[int, int, int, int]] = []
+        self._pieces: FreePieces | None = None if pieces is None else pieces.copy(self._free)
 
     # ------------------------------------------------------------ editing
+    def _free(self, r0: int, c0: int, r1: int, c1: int) -> np.ndarray:
+        return self.explorable[r0:r1, c0:c1] & ~self.obstacle[r0:r1, c0:c1]
+
     def _refresh(self, r0: int, c0: int, r1: int, c1: int) -> None:
+        self.touched.append((r0, c0, r1, c1))
         self.obstacle[r0:r1, c0:c1] = obstacle_mask(self.data[r0:r1, c0:c1], self.C)
 
     def clear(self, channel: int, row: int, col: int, mask: np.ndarray) -> None:
@@ -274,8 +306,7 @@ class Workspace:
     def pieces(self) -> FreePieces:
         """The incrementally kept pieces of the eroded free space (labelled on first use in this variant)."""
         if self._pieces is None:
-            self._pieces = FreePieces(lambda r0, c0, r1, c1: self.explorable[r0:r1, c0:c1] & ~self.obstacle[r0:r1, c0:c1],
-                                      self.obstacle.shape, self._agent)
+            self._pieces = FreePieces(self._free, self.obstacle.shape, self._agent)
         return self._pieces
 
     def lifted(self, row: int, col: int, mask: np.ndarray) -> None:

@@ -34,11 +34,12 @@ from ..errors import SomgenError
 from ..locks import output_locks
 from ..stages import TasksFailed, run_tasks
 from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
-from ..som.container import SOM, VariantInfo, obstacle_mask
+from ..som.container import SOM, VariantInfo
 from ..som.io import read_attrs, read_som, write_som
-from .objects import SomObject, content_bbox, find_objects, tau_threshold
-from .placement import (PlacementConfig, Placement, Workspace, keepout_mask, load_placement, object_patch,
-                        room_labels, room_of)
+from .objects import CHANGEABLE_ACTIONS, SomObject, channel_masks, content_bbox, find_objects, tau_threshold
+from .pieces import FreePieces
+from .placement import (PlacementConfig, Placement, Workspace, disk, keepout_mask, load_placement, object_patch,
+                        keepout_channels, room_labels, room_of)
 from .rules import MOVABLE_ACTIONS, ChangeRates, dependents, load_rates, plan_changes
 from .skip import MIN_OBJECTS, NoMovableObjects, clear_skipped, movable_count, skip_record
 
@@ -74,11 +75,41 @@ class FloorModel:
     placement: PlacementConfig
     rooms: np.ndarray | None = None
     walls: np.ndarray | None = None
+    explorable: np.ndarray | None = None
     label_s: float = 0.0
     by_key: dict = field(default_factory=dict)
 
+    _pieces: FreePieces | None = None
+    _scratch: np.ndarray | None = None
+    _touched: list = field(default_factory=list)
+
     def __post_init__(self) -> None:
         self.by_key = {o.key: o for o in self.objects}
+
+    def pieces(self) -> FreePieces:
+        """The pieces of the original's eroded free space (labelled once per floor; variants copy them)."""
+        if self._pieces is None:
+            explorable = self.explorable
+            free = explorable if explorable is not None else np.ones(self.obstacle.shape, bool)
+
+            def original(r0: int, c0: int, r1: int, c1: int) -> np.ndarray:
+                return free[r0:r1, c0:c1] & ~self.obstacle[r0:r1, c0:c1]
+
+            self._pieces = FreePieces(original, self.obstacle.shape, disk(int(round(self.placement.agent_radius_m
+                                                                               / self.som.grid.resolution))))
+        return self._pieces
+
+    def scratch(self) -> np.ndarray:
+        """A writable copy of the original's data, reused by every ``make_variant(reuse=True)``: the cells the
+        previous variant edited are put back (time proportional to its edits, not to the map)."""
+        if self._scratch is None:
+            self._scratch = self.som.data.copy()
+        else:
+            r0, c0 = self.crop[:2]
+            for a, b, c, d in self._touched:
+                self._scratch[a + r0:c + r0, b + c0:d + c0] = self.som.data[a + r0:c + r0, b + c0:d + c0]
+        self._touched = []
+        return self._scratch
 
     @property
     def scene_id(self) -> str:
@@ -108,6 +139,12 @@ def _check_objects_settings(tau: float, min_area_cells: int) -> None:
                           "use e.g. --min-area 16")
 
 
+def _no_movable(source, tau: float, min_area_cells: int) -> NoMovableObjects:
+    return NoMovableObjects(source, f"no movable objects (no Removal or Displacement component of at least "
+                            f"{min_area_cells} cells with p >= {tau})",
+                            "nothing to manipulate on this floor: check the preset's actions or lower min_area_cells")
+
+
 def prepare_floor(som: SOM, tau: float = D.TAU, min_area_cells: int = DEFAULT_MIN_AREA,
                   placement: PlacementConfig | dict | None = None, source=None) -> FloorModel:
     """Label the floor's objects once; raises SomgenError (naming ``source``) if none can change."""
@@ -115,20 +152,28 @@ def prepare_floor(som: SOM, tau: float = D.TAU, min_area_cells: int = DEFAULT_MI
     _check_objects_settings(tau, min_area_cells)
     cfg = load_placement(placement)
     crop = content_bbox(som.data)
-    objects = [] if crop is None else find_objects(som, tau, min_area_cells, bbox=crop)
-    if not any(o.action in MOVABLE_ACTIONS for o in objects):
-        raise NoMovableObjects(source, f"no movable objects (no Removal or Displacement component of at least "
-                          f"{min_area_cells} cells with p >= {tau})",
-                          "nothing to manipulate on this floor: check the preset's actions or lower min_area_cells")
+    if crop is None:
+        raise _no_movable(source, tau, min_area_cells)
     r0, c0, r1, c1 = crop
     data = som.data[r0:r1, c0:c1]
-    thr = tau_threshold(tau)
-    keepout = keepout_mask(data, som.preset, cfg, thr, som.grid.resolution)
-    rooms = room_labels(data, som.preset, keepout) if cfg.same_room else None
+    C, thr = som.num_classes, tau_threshold(tau)
+    labelled = som.preset.channels_with_action(*CHANGEABLE_ACTIONS)
+    doors = keepout_channels(som.preset, cfg)
     static = som.preset.channels_with_action("no_op", "empty")
-    walls = data[..., static].sum(axis=-1, dtype=np.uint32) > 127 if static else None
-    model = FloorModel(som, objects, crop, keepout, obstacle_mask(data, som.num_classes), tau, min_area_cells, cfg,
-                       rooms=rooms, walls=walls)
+    singles = sorted(set(labelled) | set(doors))
+    # one pass over the crop for every mask the floor model needs (docs/manipulate.md "Speed")
+    masks = channel_masks(data, [((c,), thr) for c in singles]
+                          + [(range(C), 128), ((C,), 128), (static, 128)])
+    by_channel = dict(zip(singles, masks))
+    obstacle, explorable, walls = masks[len(singles):]
+    objects = find_objects(som, tau, min_area_cells, bbox=crop, masks=by_channel)
+    if not any(o.action in MOVABLE_ACTIONS for o in objects):
+        raise _no_movable(source, tau, min_area_cells)
+    keepout = keepout_mask(data, som.preset, cfg, thr, som.grid.resolution, by_channel)
+    walls_or_none = walls if static else None
+    rooms = room_labels(data, som.preset, keepout, walls_or_none) if cfg.same_room else None
+    model = FloorModel(som, objects, crop, keepout, obstacle, tau, min_area_cells, cfg, rooms=rooms,
+                       walls=walls_or_none, explorable=explorable)
     model.label_s = time.perf_counter() - t0
     return model
 
@@ -167,8 +212,12 @@ class VariantResult:
 
 
 def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int = 0,
-                 rates: ChangeRates | dict | None = None, original: str = "som.h5") -> VariantResult:
-    """Build one variant of ``model``'s floor (in memory); see the module docstring for the rules."""
+                 rates: ChangeRates | dict | None = None, original: str = "som.h5", reuse: bool = False) -> VariantResult:
+    """Build one variant of ``model``'s floor (in memory); see the module docstring for the rules.
+
+    ``reuse``: the variant's data is the model's :meth:`FloorModel.scratch` buffer instead of a copy of the
+    map: valid only until the next ``reuse`` call on this model (for a caller that writes it and moves on).
+    """
     t0 = time.perf_counter()
     rates = load_rates(rates)
     if attempt >= RELAX_AFTER and rates.keep_one_per_class:
@@ -177,10 +226,12 @@ def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int 
         rates = dataclasses.replace(rates, keep_one_per_class=False)
     som, C = model.som, model.som.num_classes
     rng = variant_rng(seed, model.scene_id, model.floor_index, variant_index, attempt)
-    data = som.data.copy()
+    data = model.scratch() if reuse else som.data.copy()
     r0, c0, r1, c1 = model.crop
     ws = Workspace(data[r0:r1, c0:c1], C, model.keepout, model.placement, som.grid.resolution, model.obstacle,
-                   model.walls)
+                   model.walls, model.explorable, model.pieces())
+    if reuse:
+        model._touched = ws.touched
     offset = (r0, c0)
     gone: set = set()
     ops: list[dict] = []
@@ -305,7 +356,7 @@ _CACHE: dict = {}
 def _freeze(model: FloorModel) -> FloorModel:
     """Make the arrays of a cached model read-only: a variant that wrote into them would leak into the next."""
     for a in (model.som.data, model.som.navigable, model.som.instances, model.keepout, model.obstacle, model.rooms,
-              model.walls, *(o.mask for o in model.objects)):
+              model.walls, model.explorable, *(o.mask for o in model.objects)):
         if a is not None:
             a.flags.writeable = False
     return model
@@ -331,7 +382,7 @@ def _task(floor: _Floor, k: int, attempt: int, s: _Settings, keep: bool, write: 
     """Compute one variant attempt and write it if it changed something and its digest is not in ``avoid``."""
     model, fresh = _model_for(floor, s)
     label_s = model.label_s if fresh else 0.0
-    res = make_variant(model, k, s.seed, attempt, s.rates, floor.original)
+    res = make_variant(model, k, s.seed, attempt, s.rates, floor.original, reuse=not keep)
     out = {"digest": res.digest, "changed": res.changed, "label_s": label_s, "place_s": res.place_s,
            "write_s": 0.0, "objects": model.objects_per_class()}
     if res.changed and write and res.digest not in avoid:

@@ -36,7 +36,7 @@ from somgen import SOM, MapGrid, VariantInfo, load_preset, read_som, write_som
 from somgen.evaluation.metrics import EPS, ChangeTruth
 from somgen.agent.run import _save_npz
 from somgen.evaluation.predictions import pack_prediction, read_prediction
-from somgen.evaluation.truth import floor_truth, outdated_obstacles
+from somgen.evaluation.truth import clear_caches, floor_truth, outdated_obstacles
 from somgen.som.io import read_variant_diff
 
 N = 2001
@@ -219,8 +219,12 @@ def main() -> None:
         snap_s = _timeit(lambda: truth.counts(snaps, seen_snaps), 3)
 
         def read_floor():
-            floor_truth.cache_clear()
+            clear_caches()
             return floor_truth(str(data / "som.h5"))
+
+        def read_variant():
+            clear_caches()
+            return outdated_obstacles(str(data / "variant_00.h5"), str(data / "som.h5"), floor)
 
         floor = read_floor()
         figures = {
@@ -229,7 +233,7 @@ def main() -> None:
             "metrics_speedup_vs_baseline": round(base_s / metrics_s, 1),
             "truth_s": round(truth_s, 4), "snapshots10_s": round(snap_s, 4),
             "read_som_and_occupancy_s": round(_timeit(read_floor, 3), 3),
-            "read_variant_diff_fast_s": round(_timeit(lambda: outdated_obstacles(str(data / "variant_00.h5"), str(data / "som.h5"), floor), 3), 4),
+            "read_variant_diff_fast_s": round(_timeit(read_variant, 3), 4),
             "read_variant_full_s": round(_timeit(lambda: read_som(data / "variant_00.h5").obstacles(), 3), 3),
             "read_diff_only_s": round(_timeit(lambda: read_variant_diff(data / "variant_00.h5"), 3), 4),
             "read_pred_f32_compressed_s": round(_timeit(lambda: read_prediction(pred_file, (N, N), "0")), 4),

@@ -169,7 +169,7 @@ def scaling(n: int = 3001, rooms: tuple[int, ...] = SCALING_ROOMS, variants: int
     """
     out = []
     warm = mp3d_like_floor(rooms=rooms[0], n=n)       # first-use costs (imports, page faults) out of the runs
-    make_variant(prepare_floor(warm), 0, 0)
+    make_variant(prepare_floor(warm), 0, 0, reuse=True)
     del warm
     for k in rooms:
         som = mp3d_like_floor(rooms=k, n=n)
@@ -177,7 +177,8 @@ def scaling(n: int = 3001, rooms: tuple[int, ...] = SCALING_ROOMS, variants: int
         for _ in range(repeat):                       # the best of ``repeat``: robust to a loaded machine
             t0, c0 = time.perf_counter(), time.process_time()
             model = prepare_floor(som)
-            ops = sum(len(make_variant(model, v, 0).som.variant.ops) for v in range(variants))
+            # reuse: the scratch buffer manipulate_files uses (a variant is written before the next is made)
+            ops = sum(len(make_variant(model, v, 0, reuse=True).som.variant.ops) for v in range(variants))
             walls.append(time.perf_counter() - t0)
             cpus.append(time.process_time() - c0)
         out.append({"rooms": k * k, "objects": len(model.objects), "ops": ops,

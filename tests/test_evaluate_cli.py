@@ -214,12 +214,13 @@ def test_allow_missing_scores_empty_maps(dataset, tmp_path, capsys):
     assert float(row["iou"]) == pytest.approx(8 / 22, abs=1e-6) and float(row["macc"]) == 0 and float(row["seen"]) == 0
 
 
-def test_rerun_skips_until_an_input_changes(dataset, tmp_path, monkeypatch):
+def test_rerun_skips_until_an_input_changes_then_refuses_without_overwrite(dataset, tmp_path, monkeypatch, capsys):
     root, ep_file, agent, oracle = dataset
     pred = tmp_path / "pred"
     shutil.copytree(oracle, pred)
     evaluate(pred, ep_file, tmp_path / "out", progress=False)
     first = (tmp_path / "out" / "summary.json").read_text()
+    assert json.loads(first)["fingerprint"]["stage"] == "evaluate"
 
     import somgen.evaluation.run as run_mod
 
@@ -231,10 +232,33 @@ def test_rerun_skips_until_an_input_changes(dataset, tmp_path, monkeypatch):
     with pytest.raises(AssertionError):
         evaluate(pred, ep_file, tmp_path / "out", progress=False, overwrite=True)
     monkeypatch.undo()
+    st = (pred / "ep0.npz").stat()
     np.savez(pred / "ep0.npz", occupancy=np.zeros((10, 12), bool), seen=np.zeros((10, 12), bool))
-    os.utime(pred / "ep0.npz", ns=(1, 1))
-    summary = evaluate(pred, ep_file, tmp_path / "out", progress=False)
+    os.utime(pred / "ep0.npz", ns=(st.st_atime_ns, st.st_mtime_ns))          # same time stamp: content decides
+    code, _, err = run_cli(capsys, "-q", "evaluate", pred, "--episodes", ep_file, "--out", tmp_path / "out")
+    lines = err.strip().splitlines()
+    assert code == 1 and len(lines) == 1, err
+    assert "summary.json: exists but was made differently: input run pred predictions: content changed" in lines[0]
+    assert "--overwrite" in lines[0]
+    assert (tmp_path / "out" / "summary.json").read_text() == first          # the report was left as it was
+    summary = evaluate(pred, ep_file, tmp_path / "out", progress=False, overwrite=True)
     assert summary["runs"]["pred"]["mean"]["acc"] < 1
+    code, _, err = run_cli(capsys, "-q", "evaluate", pred, "--episodes", ep_file, "--out", tmp_path / "out", "--allow-missing")
+    assert code == 1 and "setting allow_missing: false -> true" in err
+
+
+def test_same_inputs_under_other_paths_are_the_same_report(dataset, tmp_path, monkeypatch):
+    root, ep_file, agent, oracle = dataset
+    evaluate(oracle, ep_file, tmp_path / "out", progress=False)
+    moved = tmp_path / "oracle"                                 # the run's folder name is its name
+    shutil.copytree(oracle, moved)
+    import somgen.evaluation.run as run_mod
+
+    def boom(*args, **kwargs):
+        raise AssertionError("recomputed an up-to-date evaluation")
+
+    monkeypatch.setattr(run_mod, "_score_task", boom)
+    evaluate(moved, ep_file, tmp_path / "out", progress=False)
 
 
 @pytest.mark.parametrize("case", ["shape", "nan", "range", "missing"])
@@ -339,7 +363,7 @@ def test_an_evaluation_without_snapshots_removes_stale_curves(dataset, tmp_path)
     root, ep_file, agent, oracle = dataset
     evaluate(agent, ep_file, tmp_path, progress=False)
     assert (tmp_path / "curves.csv").is_file() and (tmp_path / "curves.png").is_file()
-    summary = evaluate(oracle, ep_file, tmp_path, progress=False)        # the oracle run has no snapshots
+    summary = evaluate(oracle, ep_file, tmp_path, progress=False, overwrite=True)   # the oracle run has no snapshots
     assert summary["curves"] == []
     assert sorted(p.name for p in tmp_path.iterdir()) == ["per_episode.csv", "summary.json", "table.md"]
 

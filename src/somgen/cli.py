@@ -158,12 +158,13 @@ def demo(ctx: Context, out: str, seed: int, episodes_per_floor: int, steps: int 
               help="Output folder for the report [default: <root>/evaluation/<run> for <root>/predictions/<run>, "
                    "else PREDICTIONS/evaluation; with --shard, a shard-I-of-N folder inside].")
 @jobs_option()
-@overwrite_option("Recompute even if the report of the same inputs exists.")
+@overwrite_option("Recompute the report even if it exists (of the same inputs, or of others: refused without it).")
+@keep_going_option
 @shard_option
 @pass_ctx
 def evaluate(ctx: Context, predictions: str | None, episodes: str | None, data_root: str | None,
              run_specs: tuple[str, ...], allow_missing: bool, out: str | None, jobs: int, overwrite: bool,
-             shard: str | None) -> None:
+             keep_going: bool, shard: str | None) -> None:
     """Score agents' predicted maps: per-episode CSV, summary JSON, a table like the paper's and curves."""
     from pathlib import Path
 
@@ -189,7 +190,7 @@ def evaluate(ctx: Context, predictions: str | None, episodes: str | None, data_r
             raise click.UsageError("give --out (no predictions folder to write beside)")
         out = str(evaluation_dir(Path(first)) / (f"shard-{part[0]}-of-{part[1]}" if part else ""))
     summary = run_evaluate(predictions, episodes, out, data_root=data_root, runs=runs, allow_missing=allow_missing,
-                           jobs=jobs, progress=ctx.progress, overwrite=overwrite, shard=part)
+                           jobs=jobs, progress=ctx.progress, overwrite=overwrite, shard=part, keep_going=keep_going)
     echo(ctx, (Path(out) / "table.md").read_text().rstrip())
     echo(ctx, f"wrote {out}/per_episode.csv, summary.json, table.md" + (", curves.csv, curves.png" if summary["curves"] else ""))
 

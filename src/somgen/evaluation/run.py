@@ -2,12 +2,21 @@
 
 For every episode, M* and E come from ``info.som_path`` and M0 from ``info.manipulated_map_path`` (both
 relative to the data root); the prediction is ``PRED_DIR/<episode_id>.npz`` (other files and folders in
-PRED_DIR are ignored). Episodes are processed grouped by floor, so each SOM is read once per worker.
+PRED_DIR are ignored). Episodes are processed grouped by the content of their (SOM, variant) pair, so
+each worker decodes and verifies each map once (:mod:`.truth` caches by content hash).
 
 Seen comes from the agent's true path when the run folder holds its trajectory and sensor model
 (:mod:`.visibility`); rows scored with the agent's own mask are marked ``self-reported``. Episodes that
 recorded their maps' content hashes (``info.som_sha256``, ``info.manipulated_map_sha256``) are refused
 when a map no longer has them.
+
+Resume (docs/stages.md): the report records a :class:`somgen.fingerprint.Fingerprint` of its inputs'
+content (the episode file, every map, every run's predictions, trajectories and run.json) and settings.
+A re-run with the same fingerprint keeps the report; a different one is refused in one line naming
+what changed, unless ``overwrite``. ``summary.json`` is the report's commit record: it is removed before
+the other files are rewritten and written last, so a reader never takes files of two runs for one report.
+With ``keep_going`` an episode whose prediction (or maps) cannot be scored is listed at the end
+(:class:`somgen.stages.TasksFailed`) and the others are scored; such a report is never kept by a re-run.
 """
 from __future__ import annotations
 
@@ -25,10 +34,11 @@ from ..atomic import write_text_atomic
 from ..episodes.io import read_episodes, resolve_data_root
 from ..episodes.record import read_records
 from ..errors import SomgenError
+from ..fingerprint import Fingerprint, resume
 from ..hashing import cached_digest
 from ..locks import output_lock
 from ..shard import parse_shard, select_shard
-from ..stages import run_tasks
+from ..stages import TasksFailed, run_tasks
 from . import report
 from .metrics import COUNTS, METRICS, ChangeTruth, metrics_from_counts
 from ..som.io import grid_from_attrs, read_attrs
@@ -55,6 +65,16 @@ class EpisodeRef:
     start: tuple | None = None
     som_sha256: str = ""
     variant_sha256: str = ""
+    #: the maps' content hashes now (the cache keys of :mod:`.truth`; "" when a file is missing)
+    som_content: str = ""
+    variant_content: str = ""
+
+
+def _content(path: str) -> str:
+    try:
+        return cached_digest(path)
+    except OSError:
+        return ""
 
 
 def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list[EpisodeRef]:
@@ -62,9 +82,10 @@ def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list
     refs = []
     for i, r in enumerate(read_records(episodes, episodes_file)):
         info = r.raw.get("info") or {}
-        refs.append(EpisodeRef(i, r.episode_id, r.scene_id, r.floor, r.variant, *(str(p) for p in r.maps(root)),
+        som, variant = (str(p) for p in r.maps(root))
+        refs.append(EpisodeRef(i, r.episode_id, r.scene_id, r.floor, r.variant, som, variant,
                                episode_start(r.raw), str(info.get("som_sha256") or ""),
-                               str(info.get("manipulated_map_sha256") or "")))
+                               str(info.get("manipulated_map_sha256") or ""), _content(som), _content(variant)))
     return refs
 
 
@@ -73,23 +94,31 @@ def check_hashes(episodes_file: Path, refs: list[EpisodeRef]) -> None:
     for ref in refs:
         for path, recorded, key in ((ref.som_path, ref.som_sha256, "som_sha256"),
                                     (ref.variant_path, ref.variant_sha256, "manipulated_map_sha256")):
-            if recorded and Path(path).is_file() and cached_digest(path) != recorded:
+            now = ref.som_content if key == "som_sha256" else ref.variant_content
+            if recorded and now and now != recorded:
                 raise SomgenError(path, f"its content differs from what episode {ref.episode_id} of {episodes_file} "
                                   f"recorded (info.{key})", "regenerate the episodes with 'somgen episodes' "
                                   "(and re-run the agents), or restore the map they were made from")
 
 
 def _tasks(refs: list[EpisodeRef], jobs: int) -> list[list[EpisodeRef]]:
-    """Episodes grouped by floor, then variant (first-appearance order); big floors split for balance."""
-    by_floor: dict[str, list[EpisodeRef]] = {}
-    for r in refs:
-        by_floor.setdefault(r.som_path, []).append(r)
+    """Episodes grouped by floor content, then variant content (first-appearance order), cut into tasks of at
+    most ``limit`` for balance: a worker's tasks then mostly share maps it has already decoded."""
+    def floor_key(r: EpisodeRef) -> str:
+        return r.som_content or r.som_path
+
+    def variant_key(r: EpisodeRef) -> str:
+        return r.variant_content or r.variant_path
+
+    floors = {k: i for i, k in enumerate(dict.fromkeys(floor_key(r) for r in refs))}
+    variants = {k: i for i, k in enumerate(dict.fromkeys(variant_key(r) for r in refs))}
+    ordered = sorted(refs, key=lambda r: (floors[floor_key(r)], variants[variant_key(r)], r.index))
     limit = max(8, -(-len(refs) // (4 * max(1, jobs))))
-    tasks = []
-    for group in by_floor.values():
-        order = {v: i for i, v in enumerate(dict.fromkeys(r.variant_path for r in group))}
-        group = sorted(group, key=lambda r: (order[r.variant_path], r.index))
-        tasks.extend(group[i:i + limit] for i in range(0, len(group), limit))
+    tasks: list[list[EpisodeRef]] = []
+    for r in ordered:
+        if not tasks or len(tasks[-1]) >= limit or floor_key(tasks[-1][0]) != floor_key(r):
+            tasks.append([])
+        tasks[-1].append(r)
     return tasks
 
 
@@ -114,7 +143,7 @@ def true_path_seen(ref: EpisodeRef, pred: Prediction, pred_dir: str, model: dict
         read_true_path(Path(pred_dir) / "trajectories" / f"{ref.episode_id}.npz", ref.episode_id)
     if poses is None:
         return SELF_REPORTED
-    floor = floor_truth(ref.som_path)
+    floor = floor_truth(ref.som_path, ref.som_content or None)
     seen_w, steps_w = path_visibility(floor, poses, model, pred.steps)
     seen = np.zeros(floor.shape, dtype=bool)
     seen[floor.window] = seen_w
@@ -127,26 +156,47 @@ def true_path_seen(ref: EpisodeRef, pred: Prediction, pred_dir: str, model: dict
 
 
 def _score_task(task: list[EpisodeRef], runs: list[tuple[str, str, dict | None]], data_root: str,
-                allow_missing: bool) -> list:
-    """Score every run's prediction of every episode in ``task`` (runs in a worker process)."""
-    out = []
+                allow_missing: bool, keep_going: bool = False) -> list:
+    """Score every run's prediction of every episode in ``task`` (runs in a worker process).
+
+    Items are ``(index, row, curve)``; with ``keep_going`` an episode that cannot be scored for a run gives
+    ``(index, None, (run, error line))`` instead of stopping the task.
+    """
+    out: list = []
     for ref in task:
-        truth = episode_truth(ref.som_path, ref.variant_path, data_root)
+        try:
+            truth = episode_truth(ref.som_path, ref.variant_path, data_root, ref.som_content or None,
+                                  ref.variant_content or None)
+        except SomgenError as exc:
+            if not keep_going:
+                raise
+            out.extend((ref.index, None, (name, exc.line())) for name, _, _ in runs)
+            continue
         for name, pred_dir, model in runs:
-            path = prediction_path(pred_dir, ref.episode_id)
-            if allow_missing and not path.is_file():
-                pred = empty_prediction(truth.shape)
-            elif ref.start is not None and is_start_centred(path, truth.shape):
-                pred = read_start_centred(path, grid_from_attrs(read_attrs(ref.som_path)), *ref.start, ref.episode_id)
-            else:
-                pred = read_prediction(path, truth.shape, ref.episode_id)
-            source = true_path_seen(ref, pred, pred_dir, model)
-            row, curve = score_prediction(truth, pred)
-            row.update(run=name, episode_id=ref.episode_id, scene_id=ref.scene_id, floor=ref.floor,
-                       variant=ref.variant, missing=pred.missing, snapshots=0 if curve is None else len(curve[0]),
-                       seen_source=source)
-            out.append((ref.index, row, curve))
+            try:
+                out.append(_score_one(ref, truth, name, pred_dir, model, allow_missing))
+            except SomgenError as exc:
+                if not keep_going:
+                    raise
+                out.append((ref.index, None, (name, exc.line())))
     return out
+
+
+def _score_one(ref: EpisodeRef, truth: ChangeTruth, name: str, pred_dir: str, model: dict | None,
+               allow_missing: bool) -> tuple:
+    path = prediction_path(pred_dir, ref.episode_id)
+    if allow_missing and not path.is_file():
+        pred = empty_prediction(truth.shape)
+    elif ref.start is not None and is_start_centred(path, truth.shape):
+        pred = read_start_centred(path, grid_from_attrs(read_attrs(ref.som_path)), *ref.start, ref.episode_id)
+    else:
+        pred = read_prediction(path, truth.shape, ref.episode_id)
+    source = true_path_seen(ref, pred, pred_dir, model)
+    row, curve = score_prediction(truth, pred)
+    row.update(run=name, episode_id=ref.episode_id, scene_id=ref.scene_id, floor=ref.floor,
+               variant=ref.variant, missing=pred.missing, snapshots=0 if curve is None else len(curve[0]),
+               seen_source=source)
+    return ref.index, row, curve
 
 
 def _runs(predictions, runs) -> list[tuple[str, str]]:
@@ -180,45 +230,56 @@ def _check_missing(refs: list[EpisodeRef], runs: list[tuple[str, str]], allow_mi
     return counts
 
 
-def _stat(path: str | os.PathLike) -> list:
-    try:
-        st = os.stat(path)
-        return [os.fspath(path), st.st_size, st.st_mtime_ns]
-    except OSError:
-        return [os.fspath(path), None, None]
+def _digest_of(items: list) -> str:
+    """One hash of a list of (name, content hash) pairs: a group of inputs in the fingerprint."""
+    return hashlib.sha256(json.dumps(items, sort_keys=True).encode("utf-8")).hexdigest()
 
 
-def _fingerprint(episodes_file: Path, root: Path, refs: list[EpisodeRef], runs: list[tuple[str, str]], allow_missing: bool) -> str:
-    """A hash of every input's path, size and modification time: equal hashes mean nothing changed."""
-    from .. import __version__
+def _file_content(path: Path) -> str | None:
+    return cached_digest(path) if path.is_file() else None
 
+
+def evaluation_fingerprint(episodes_file: Path, root: Path, refs: list[EpisodeRef], runs: list[tuple[str, str]],
+                           allow_missing: bool, shard: tuple[int, int] | None) -> Fingerprint:
+    """What a report is made from: the content hashes of the episode file (and its ``content/``), of every
+    map, and per run of its predictions, trajectories and run.json; the settings (docs/stages.md)."""
     content = episodes_file.parent / "content"
-    inputs = {
-        "version": __version__, "allow_missing": allow_missing, "root": str(root.resolve()),
-        "episodes": [_stat(episodes_file)] + ([_stat(p) for p in sorted(content.glob("*.json.gz"))] if content.is_dir() else []),
-        "maps": [_stat(p) for p in sorted({r.som_path for r in refs} | {r.variant_path for r in refs})],
-        "runs": [[name, str(Path(d).resolve()), _stat(Path(d) / "run.json"),
-                  [_stat(prediction_path(d, r.episode_id)) for r in refs],
-                  [_stat(Path(d) / "trajectories" / f"{r.episode_id}.npz") for r in refs]] for name, d in runs],
-    }
-    return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
+    episodes = [episodes_file] + (sorted(content.glob("*.json.gz")) if content.is_dir() else [])
+    inputs = {"episodes": _digest_of([[p.name, cached_digest(p)] for p in episodes])}
+
+    def rel(path: str) -> str:
+        return os.path.relpath(path, root) if os.path.isabs(path) == root.is_absolute() else path
+
+    maps = sorted({(rel(r.som_path), r.som_content) for r in refs} | {(rel(r.variant_path), r.variant_content) for r in refs})
+    inputs["maps"] = _digest_of([list(m) for m in maps])
+    for name, d in runs:
+        folder = Path(d)
+        inputs[f"run {name} predictions"] = _digest_of(
+            [[r.episode_id, _file_content(prediction_path(folder, r.episode_id))] for r in refs])
+        inputs[f"run {name} trajectories"] = _digest_of(
+            [[r.episode_id, _file_content(folder / "trajectories" / f"{r.episode_id}.npz")] for r in refs])
+        inputs[f"run {name} run.json"] = _file_content(folder / "run.json") or "none"
+    settings = {"allow_missing": bool(allow_missing), "shard": list(shard) if shard else None,
+                "runs": [name for name, _ in runs]}
+    return Fingerprint("evaluate", settings, inputs)
 
 
-def _up_to_date(out_dir: Path, fingerprint: str) -> dict | None:
+def _finished(out_dir: Path) -> dict | None:
+    """The summary of a complete report in ``out_dir`` (every file it names there, no failed episodes), or None."""
     try:
         summary = json.loads((out_dir / "summary.json").read_text())
     except (OSError, ValueError):
         return None
+    if not isinstance(summary, dict) or summary.get("failed"):
+        return None
     needed = list(report.OUTPUTS) + (list(report.CURVE_OUTPUTS) if summary.get("curves") else [])
-    if summary.get("fingerprint") == fingerprint and all((out_dir / n).is_file() for n in needed):
-        return summary
-    return None
+    return summary if all((out_dir / n).is_file() for n in needed) else None
 
 
 def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike, out_dir: str | os.PathLike,
              data_root: str | os.PathLike | None = None, runs: dict[str, str | os.PathLike] | None = None,
              allow_missing: bool = False, jobs: int = 1, progress: bool = True, overwrite: bool = False,
-             executor=None, shard: str | tuple[int, int] | None = None) -> dict:
+             executor=None, shard: str | tuple[int, int] | None = None, keep_going: bool = False) -> dict:
     """Score one or more prediction folders on an episode file and write the report to ``out_dir``.
 
     Args:
@@ -231,8 +292,11 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
         allow_missing: score missing predictions as empty maps (occupancy 0, nothing seen) instead of failing.
         jobs: worker processes (results do not depend on it).
         progress: show a tqdm bar on stderr.
-        overwrite: recompute even if ``out_dir`` already holds the report of the same inputs.
+        overwrite: recompute even if ``out_dir`` already holds the report of the same inputs, or one made
+            from other inputs (refused otherwise, naming what changed).
         shard: ``"i/n"`` or ``(i, n)``: score only episodes ``i, i + n, ...`` of the file (job arrays).
+        keep_going: score the other episodes when some cannot be (a bad prediction file), write their
+            report, then raise :class:`somgen.stages.TasksFailed` listing the bad ones.
 
     Returns:
         The content of ``summary.json``: per run, the mean metrics (fractions; x100 in the table),
@@ -241,28 +305,36 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
     episodes_file, out_dir = Path(episodes), Path(out_dir)
     eps = read_episodes(episodes_file)
     root = resolve_data_root(episodes_file, eps, data_root)
-    refs = select_shard(_episode_refs(episodes_file, eps, root), parse_shard(shard))
+    part = parse_shard(shard)
+    refs = select_shard(_episode_refs(episodes_file, eps, root), part)
     named = _runs(predictions, runs)
     check_hashes(episodes_file, refs)
     missing = _check_missing(refs, named, allow_missing)
     scored = [(name, d, sensor_model(d)) for name, d in named]
-    fingerprint = _fingerprint(episodes_file, root, refs, named, allow_missing)
+    fingerprint = evaluation_fingerprint(episodes_file, root, refs, named, allow_missing, part)
     with output_lock(out_dir, [*report.OUTPUTS, *report.CURVE_OUTPUTS]):
-        if not overwrite:
-            done = _up_to_date(out_dir, fingerprint)
-            if done is not None:
-                log.info("evaluation in %s is up to date (use --overwrite to recompute)", out_dir)
-                return done
+        done = _finished(out_dir)
+        if resume(out_dir / "summary.json", done is not None, (done or {}).get("fingerprint"), fingerprint, overwrite):
+            log.info("evaluation in %s is up to date (use --overwrite to recompute)", out_dir)
+            assert done is not None
+            return done
         for name, n in missing.items():
             if n:
                 log.warning("run %s: %d of %d predictions missing, scored as empty maps", name, n, len(refs))
 
         results: list = []
+        failed: list[tuple[str, str]] = []
+        by_index = {r.index: r for r in refs}
         tasks = _tasks(refs, jobs)
-        score = functools.partial(_score_task, runs=scored, data_root=str(root), allow_missing=allow_missing)
-        for part in run_tasks(score, tasks, jobs=jobs, executor=executor, desc="evaluate", unit="episode",
-                              progress=progress, weights=[len(t) for t in tasks]):
-            results.extend(part)
+        score = functools.partial(_score_task, runs=scored, data_root=str(root), allow_missing=allow_missing,
+                                  keep_going=keep_going)
+        for part_results in run_tasks(score, tasks, jobs=jobs, executor=executor, desc="evaluate", unit="episode",
+                                      progress=progress, weights=[len(t) for t in tasks]):
+            for index, row, curve in part_results:
+                if row is None:
+                    failed.append((f"run {curve[0]} episode {by_index[index].episode_id}", curve[1]))
+                else:
+                    results.append((index, row, curve))
 
         order = {name: i for i, (name, _) in enumerate(named)}
         results.sort(key=lambda t: (order[t[1]["run"]], t[0]))
@@ -278,8 +350,10 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
             "units": "metrics are fractions in [0, 1] (table.md shows x100); counts are cells",
             "runs": {name: {"predictions": d, **report.run_summary(per_run_rows[name])} for name, d in named},
             "curves": sorted(curve_data),
-            "fingerprint": fingerprint,
+            "fingerprint": fingerprint.to_dict(),
         }
+        if failed:
+            summary["failed"] = [{"what": what, "error": line} for what, line in failed]
         caption = (f"Spot the Difference on {episodes_file.name}: {len(refs)} episode{'s' * (len(refs) != 1)}, "
                    "metrics x100 averaged over episodes. Seen (navigable) is the share of the navigable area seen "
                    "(the paper's Seen), Seen (explorable) the share of the explorable space; both are replayed from "
@@ -287,6 +361,7 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
         labels = {n: n + (" (Seen self-reported)" if any(r["seen_source"] == SELF_REPORTED for r in per_run_rows[n])
                           else "") for n in summary["runs"]}
         out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "summary.json").unlink(missing_ok=True)    # the commit record goes first, comes back last
         report.write_per_episode(out_dir / "per_episode.csv", rows)
         write_text_atomic(out_dir / "table.md", report.format_table({labels[n]: s["mean"] for n, s in summary["runs"].items()},
                                                                     caption))
@@ -295,4 +370,10 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
         else:
             report.remove_stale_curves(out_dir)
         report.write_summary(out_dir / "summary.json", summary)
-        return summary
+    if failed:
+        shown = "; ".join(f"{what}: {line}" for what, line in failed[:5])
+        more = f" and {len(failed) - 5} more" if len(failed) > 5 else ""
+        raise TasksFailed(out_dir / "summary.json", f"{len(failed)} of {len(refs) * len(named)} predictions could not "
+                          f"be scored (the others are in the report): {shown}{more}",
+                          "fix those files and run again", failures=failed)
+    return summary

@@ -400,3 +400,114 @@ def test_a_map_changed_since_the_episodes_were_written_is_refused(dataset, tmp_p
     with pytest.raises(SomgenError, match=r"house_b/floor_0/variant_00.h5: its content differs from what episode ep2 "
                                           r"of .* recorded \(info.manipulated_map_sha256\)"):
         evaluate(agent, bad, tmp_path / "e2", data_root=root, progress=False)
+
+
+def _nan_prediction(pred: Path, eid: str = "ep3") -> None:
+    occ = np.zeros((10, 12), np.float32)
+    occ[3, 3] = np.nan
+    np.savez(pred / f"{eid}.npz", occupancy=occ, seen=np.ones((10, 12), bool))
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_keep_going_scores_the_others_and_lists_the_bad_at_the_end(dataset, tmp_path, capsys, jobs):
+    root, ep_file, agent, oracle = dataset
+    pred = tmp_path / "pred"
+    shutil.copytree(oracle, pred)
+    _nan_prediction(pred)
+    out = tmp_path / "out"
+    code, _, err = run_cli(capsys, "-q", "evaluate", pred, "--episodes", ep_file, "--out", out, "--keep-going",
+                           "--jobs", jobs)
+    lines = err.strip().splitlines()
+    assert code == 1 and len(lines) == 1, err
+    assert "1 of 4 predictions could not be scored" in lines[0] and "run pred episode ep3" in lines[0]
+    assert "contains NaN" in lines[0]
+    rows = _read_csv(out / "per_episode.csv")
+    assert [r["episode_id"] for r in rows] == ["ep0", "ep1", "ep2"]
+    assert all(float(r["acc"]) == pytest.approx(1.0) for r in rows)          # the oracle's maps
+    summary = json.loads((out / "summary.json").read_text())
+    assert [f["what"] for f in summary["failed"]] == ["run pred episode ep3"]
+    # a report with failures is never kept: fixed, the re-run scores everything without --overwrite
+    shutil.copy(oracle / "ep3.npz", pred / "ep3.npz")
+    code, _, err = run_cli(capsys, "-q", "evaluate", pred, "--episodes", ep_file, "--out", out)
+    assert code == 0, err
+    assert [r["episode_id"] for r in _read_csv(out / "per_episode.csv")] == ["ep0", "ep1", "ep2", "ep3"]
+    assert "failed" not in json.loads((out / "summary.json").read_text())
+
+
+def test_without_keep_going_the_first_bad_prediction_stops_and_writes_nothing(dataset, tmp_path, capsys):
+    root, ep_file, agent, oracle = dataset
+    pred = tmp_path / "pred"
+    shutil.copytree(oracle, pred)
+    _nan_prediction(pred)
+    code, _, err = run_cli(capsys, "-q", "evaluate", pred, "--episodes", ep_file, "--out", tmp_path / "out")
+    assert code == 1 and "episode ep3" in err and "could not be scored" not in err
+    assert not (tmp_path / "out" / "summary.json").exists()
+
+
+def test_a_variant_made_stale_in_the_same_process_is_refused(dataset, tmp_path):
+    """The decoded-map caches are keyed by content: a variant rewritten in place is read and checked again."""
+    root, ep_file, agent, oracle = dataset
+    copy = tmp_path / "data"
+    shutil.copytree(root, copy)
+    ep_file, oracle = copy / ep_file.relative_to(root), copy / oracle.relative_to(root)
+    evaluate(oracle, ep_file, tmp_path / "e1", progress=False)              # caches the good variant
+    variant = copy / "soms" / "house_a" / "floor_0" / "variant_00.h5"
+    v = read_som(variant)
+    v.variant.diff = np.zeros_like(v.variant.diff)
+    write_som(variant, v)
+    with pytest.raises(SomgenError, match="stale diff"):
+        evaluate(oracle, ep_file, tmp_path / "e2", progress=False)
+
+
+def test_hard_linked_maps_are_decoded_once_and_scored_alike(dataset, tmp_path, monkeypatch):
+    root, ep_file, agent, oracle = dataset
+    copy = tmp_path / "data"
+    shutil.copytree(root, copy)
+    ep_file, oracle = copy / ep_file.relative_to(root), copy / oracle.relative_to(root)
+    twin = copy / "soms" / "house_c" / "floor_0"
+    twin.mkdir(parents=True)
+    for name in ("som.h5", "variant_00.h5"):
+        os.link(copy / "soms" / "house_a" / "floor_0" / name, twin / name)
+    with gzip.open(ep_file, "rt") as f:
+        eps = json.load(f)
+    extra = json.loads(json.dumps(eps["episodes"][0]).replace("house_a", "house_c"))
+    extra["episode_id"] = "ep4"
+    eps["episodes"].append(extra)
+    with gzip.open(ep_file, "wt") as f:
+        json.dump(eps, f)
+    shutil.copy(oracle / "ep0.npz", oracle / "ep4.npz")
+    import somgen.evaluation.truth as truth_mod
+
+    truth_mod.clear_caches()
+    reads: list = []
+    real = truth_mod.read_window_obstacles
+    monkeypatch.setattr(truth_mod, "read_window_obstacles", lambda p, w: reads.append(p) or real(p, w))
+    evaluate(oracle, ep_file, tmp_path / "out", progress=False)
+    rows = {r["episode_id"]: r for r in _read_csv(tmp_path / "out" / "per_episode.csv")}
+    assert {k: v for k, v in rows["ep4"].items() if k not in ("episode_id", "scene_id")} == \
+           {k: v for k, v in rows["ep0"].items() if k not in ("episode_id", "scene_id")}
+    assert len(reads) == 3             # house_a's two variants and house_b's one; house_c's links are house_a's
+
+
+def test_an_interrupted_write_leaves_no_report_that_a_rerun_trusts(dataset, tmp_path, monkeypatch):
+    """summary.json goes first and comes back last: killed between, the folder holds no complete report, and
+    the re-run (without --overwrite) writes the same files as an uninterrupted run."""
+    root, ep_file, agent, oracle = dataset
+    evaluate(agent, ep_file, tmp_path / "clean", progress=False)
+    evaluate(oracle, ep_file, tmp_path / "out", progress=False, runs={"agent": agent})
+    import somgen.evaluation.report as report_mod
+    import somgen.evaluation.run as run_mod
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt("killed mid-write")
+
+    monkeypatch.setattr(report_mod, "write_curves", killed)
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(agent, ep_file, tmp_path / "out", progress=False, overwrite=True)
+    monkeypatch.undo()
+    assert not (tmp_path / "out" / "summary.json").exists() and run_mod._finished(tmp_path / "out") is None
+    evaluate(agent, ep_file, tmp_path / "out", progress=False)
+    for name in ("per_episode.csv", "table.md", "curves.csv"):
+        assert (tmp_path / "out" / name).read_bytes() == (tmp_path / "clean" / name).read_bytes(), name
+    clean, out = (json.loads((tmp_path / d / "summary.json").read_text()) for d in ("clean", "out"))
+    assert clean["runs"] == out["runs"] and clean["fingerprint"] == out["fingerprint"]

@@ -251,3 +251,15 @@ def test_coverage_reward_is_new_seen_explorable_area():
     assert c(s1) == pytest.approx(5 * 0.0025)
     assert c(s2) == pytest.approx(2 * 0.0025)
     assert c(s2) == 0.0
+
+
+def test_one_map_histogram_equals_the_batched_count():
+    """The single-map path (a uint8 histogram) counts exactly what the batched bincount path counts."""
+    rng = np.random.default_rng(11)
+    gt, m0, pred, seen = (rng.random((4, 37, 53)) < np.array([0.3, 0.3, 0.4, 0.6])[:, None, None])
+    e = rng.random((37, 53)) < 0.8
+    truth = ChangeTruth.from_maps(gt, m0, e)
+    one = truth.histogram(pred, seen)
+    both = truth.histogram(np.stack([pred, ~pred]), np.stack([seen, seen]))
+    np.testing.assert_array_equal(one, both[0])
+    assert one.dtype == np.int64 and one.sum() == e.sum()

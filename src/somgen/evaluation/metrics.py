@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from ..windows import nonzero_window
@@ -51,6 +52,8 @@ COUNTS: tuple[str, ...] = (
 FF, ADD, REM, OO, OUT = 0, 1, 2, 3, 4
 _BINS = 4 * (OUT + 1)  # code * 4 + B(M_T) * 2 + seen
 _CHUNK_CELLS = 1 << 22  # cells per bincount call in the batched form (caps temporary memory)
+#: ``cv2.calcHist`` counts in float32, exact below 2 ** 24 cells per window.
+_EXACT_F32 = 1 << 24
 
 
 def binary(p: np.ndarray) -> np.ndarray:
@@ -135,6 +138,10 @@ class ChangeTruth:
         for start in range(0, k, step):
             stop = min(k, start + step)
             idx = self.code4[None] | (pred3[start:stop].view(np.uint8) << 1) | seen3[start:stop].view(np.uint8)
+            if stop - start == 1 and cells < _EXACT_F32:     # one map: a uint8 histogram, no int64 copy
+                hist = cv2.calcHist([np.ascontiguousarray(idx[0])], [0], None, [_BINS], [0, _BINS])
+                out[start] = np.rint(np.asarray(hist).reshape(-1)).astype(np.int64)
+                continue
             flat = idx.astype(np.int64) + (_BINS * np.arange(stop - start, dtype=np.int64))[:, None, None]
             out[start:stop] = np.bincount(flat.ravel(), minlength=_BINS * (stop - start)).reshape(stop - start, _BINS)
         hist = out[:, : 4 * OUT].reshape(k, 4, 2, 2)

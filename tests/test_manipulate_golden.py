@@ -126,3 +126,17 @@ def test_the_cached_floor_model_is_read_only(tmp_path):
     for a in (model.som.data, model.som.navigable, model.keepout, model.obstacle, model.rooms, model.walls,
               *(o.mask for o in model.objects)):
         assert a is None or not a.flags.writeable
+
+
+def test_a_serial_run_labels_each_floor_once(tmp_path, monkeypatch):
+    """The skip check counts the movable objects on the floor model the variants then use (not a second labelling)."""
+    import somgen.manipulation.objects as objects_mod
+
+    calls: list = []
+    real = objects_mod.find_objects
+    monkeypatch.setattr(objects_mod, "find_objects", lambda *a, **k: calls.append(1) or real(*a, **k))
+    monkeypatch.setattr(variants_mod, "find_objects", objects_mod.find_objects)
+    variants_mod._CACHE.clear()
+    path = write_som(tmp_path / "s" / "floor_0" / "som.h5", floors()["home"])
+    variants_mod.manipulate_files([path], variants=3, seed=3, progress=False)
+    assert len(calls) == 1

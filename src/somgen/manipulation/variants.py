@@ -377,6 +377,16 @@ def _model_for(floor: _Floor, s: _Settings) -> tuple[FloorModel, bool]:
     return _CACHE[key], fresh
 
 
+def _movable_here(floor: _Floor, s: _Settings) -> int:
+    """Movable objects of a floor, counted on the floor model this process labels anyway (serial runs: the
+    model is then cached for the variants, so the floor is labelled once, not twice)."""
+    try:
+        model = _model_for(floor, s)[0]
+    except NoMovableObjects:
+        return 0
+    return sum(o.action in MOVABLE_ACTIONS for o in model.objects)
+
+
 def _task(floor: _Floor, k: int, attempt: int, s: _Settings, keep: bool, write: bool = True,
           avoid: frozenset = frozenset()) -> dict:
     """Compute one variant attempt and write it if it changed something and its digest is not in ``avoid``."""
@@ -456,7 +466,8 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
                   load_placement(placement).to_dict())
     floors, skipped = [], []
     for f in _floors(list(paths), out_dir):
-        count = movable_count(f.source, s.tau, s.min_area_cells)
+        count = _movable_here(f, s) if int(jobs) <= 1 and executor is None else \
+            movable_count(f.source, s.tau, s.min_area_cells)
         if count < min_objects:
             rec = {**skip_record(f.out_dir, f.original, count, min_objects, s.tau, s.min_area_cells), "path": f.source}
             log.warning("%s: skipped, no variants: %s", f.source, rec["reason"])

@@ -18,7 +18,7 @@ import pytest
 
 import somgen
 from somgen.manipulation import variants as variants_mod
-from somgen.som.io import write_som
+from somgen.som.io import read_som, write_som
 
 from test_manipulate import random_floor, synthetic_home
 
@@ -98,6 +98,9 @@ def test_one_process_in_any_order_gives_the_fresh_process_files(tmp_path):
             out = tmp_path / f"run{k}"
             variants_mod.manipulate_files([srcs[name]], variants=3, seed=3, rates=RATES, out_dir=out, progress=False)
             assert _bytes(out / name / "floor_0") == fresh[name], (k, name)
+    for name in srcs:          # the files (made on the reused scratch buffer) hold the in-memory variants
+        files = sorted((tmp_path / "run2" / name / "floor_0").glob("variant_*.h5"))
+        assert [variant_digest(read_som(p)) for p in files] == GOLDEN[f"{name}/busy"][:3]
 
 
 def test_a_som_rewritten_in_place_is_labelled_again(tmp_path):

@@ -39,7 +39,6 @@ def obstacle_mask(data: np.ndarray, num_classes: int) -> np.ndarray:
     return data[..., :num_classes].sum(axis=-1, dtype=np.uint32) > 127
 
 
-
 @dataclass
 class VariantInfo:
     """What makes a SOM a manipulated variant: its index, seed, original, changes and diff."""

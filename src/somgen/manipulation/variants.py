@@ -34,11 +34,12 @@ from ..errors import SomgenError
 from ..locks import output_locks
 from ..stages import TasksFailed, run_tasks
 from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
-from ..som.container import SOM, VariantInfo, obstacle_mask
+from ..som.container import SOM, VariantInfo
 from ..som.io import read_attrs, read_som, write_som
-from .objects import SomObject, content_bbox, find_objects, tau_threshold
-from .placement import (PlacementConfig, Placement, Workspace, keepout_mask, load_placement, object_patch,
-                        room_labels, room_of)
+from .objects import CHANGEABLE_ACTIONS, SomObject, channel_masks, content_bbox, find_objects, tau_threshold
+from .pieces import FreePieces
+from .placement import (PlacementConfig, Placement, Workspace, disk, keepout_mask, load_placement, object_patch,
+                        keepout_channels, room_labels, room_of)
 from .rules import MOVABLE_ACTIONS, ChangeRates, dependents, load_rates, plan_changes
 from .skip import MIN_OBJECTS, NoMovableObjects, clear_skipped, movable_count, skip_record
 
@@ -74,11 +75,41 @@ class FloorModel:
     placement: PlacementConfig
     rooms: np.ndarray | None = None
     walls: np.ndarray | None = None
+    explorable: np.ndarray | None = None
     label_s: float = 0.0
     by_key: dict = field(default_factory=dict)
 
+    _pieces: FreePieces | None = None
+    _scratch: np.ndarray | None = None
+    _touched: list = field(default_factory=list)
+
     def __post_init__(self) -> None:
         self.by_key = {o.key: o for o in self.objects}
+
+    def pieces(self) -> FreePieces:
+        """The pieces of the original's eroded free space (labelled once per floor; variants copy them)."""
+        if self._pieces is None:
+            explorable = self.explorable
+            free = explorable if explorable is not None else np.ones(self.obstacle.shape, bool)
+
+            def original(r0: int, c0: int, r1: int, c1: int) -> np.ndarray:
+                return free[r0:r1, c0:c1] & ~self.obstacle[r0:r1, c0:c1]
+
+            self._pieces = FreePieces(original, self.obstacle.shape, disk(int(round(self.placement.agent_radius_m
+                                                                               / self.som.grid.resolution))))
+        return self._pieces
+
+    def scratch(self) -> np.ndarray:
+        """A writable copy of the original's data, reused by every ``make_variant(reuse=True)``: the cells the
+        previous variant edited are put back (time proportional to its edits, not to the map)."""
+        if self._scratch is None:
+            self._scratch = self.som.data.copy()
+        else:
+            r0, c0 = self.crop[:2]
+            for a, b, c, d in self._touched:
+                self._scratch[a + r0:c + r0, b + c0:d + c0] = self.som.data[a + r0:c + r0, b + c0:d + c0]
+        self._touched = []
+        return self._scratch
 
     @property
     def scene_id(self) -> str:
@@ -108,6 +139,12 @@ def _check_objects_settings(tau: float, min_area_cells: int) -> None:
                           "use e.g. --min-area 16")
 
 
+def _no_movable(source, tau: float, min_area_cells: int) -> NoMovableObjects:
+    return NoMovableObjects(source, f"no movable objects (no Removal or Displacement component of at least "
+                            f"{min_area_cells} cells with p >= {tau})",
+                            "nothing to manipulate on this floor: check the preset's actions or lower min_area_cells")
+
+
 def prepare_floor(som: SOM, tau: float = D.TAU, min_area_cells: int = DEFAULT_MIN_AREA,
                   placement: PlacementConfig | dict | None = None, source=None) -> FloorModel:
     """Label the floor's objects once; raises SomgenError (naming ``source``) if none can change."""
@@ -115,20 +152,28 @@ def prepare_floor(som: SOM, tau: float = D.TAU, min_area_cells: int = DEFAULT_MI
     _check_objects_settings(tau, min_area_cells)
     cfg = load_placement(placement)
     crop = content_bbox(som.data)
-    objects = [] if crop is None else find_objects(som, tau, min_area_cells, bbox=crop)
-    if not any(o.action in MOVABLE_ACTIONS for o in objects):
-        raise NoMovableObjects(source, f"no movable objects (no Removal or Displacement component of at least "
-                          f"{min_area_cells} cells with p >= {tau})",
-                          "nothing to manipulate on this floor: check the preset's actions or lower min_area_cells")
+    if crop is None:
+        raise _no_movable(source, tau, min_area_cells)
     r0, c0, r1, c1 = crop
     data = som.data[r0:r1, c0:c1]
-    thr = tau_threshold(tau)
-    keepout = keepout_mask(data, som.preset, cfg, thr, som.grid.resolution)
-    rooms = room_labels(data, som.preset, keepout) if cfg.same_room else None
+    C, thr = som.num_classes, tau_threshold(tau)
+    labelled = som.preset.channels_with_action(*CHANGEABLE_ACTIONS)
+    doors = keepout_channels(som.preset, cfg)
     static = som.preset.channels_with_action("no_op", "empty")
-    walls = data[..., static].sum(axis=-1, dtype=np.uint32) > 127 if static else None
-    model = FloorModel(som, objects, crop, keepout, obstacle_mask(data, som.num_classes), tau, min_area_cells, cfg,
-                       rooms=rooms, walls=walls)
+    singles = sorted(set(labelled) | set(doors))
+    # one pass over the crop for every mask the floor model needs (docs/manipulate.md "Speed")
+    masks = channel_masks(data, [((c,), thr) for c in singles]
+                          + [(range(C), 128), ((C,), 128), (static, 128)])
+    by_channel = dict(zip(singles, masks))
+    obstacle, explorable, walls = masks[len(singles):]
+    objects = find_objects(som, tau, min_area_cells, bbox=crop, masks=by_channel)
+    if not any(o.action in MOVABLE_ACTIONS for o in objects):
+        raise _no_movable(source, tau, min_area_cells)
+    keepout = keepout_mask(data, som.preset, cfg, thr, som.grid.resolution, by_channel)
+    walls_or_none = walls if static else None
+    rooms = room_labels(data, som.preset, keepout, walls_or_none) if cfg.same_room else None
+    model = FloorModel(som, objects, crop, keepout, obstacle, tau, min_area_cells, cfg, rooms=rooms,
+                       walls=walls_or_none, explorable=explorable)
     model.label_s = time.perf_counter() - t0
     return model
 
@@ -167,8 +212,12 @@ class VariantResult:
 
 
 def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int = 0,
-                 rates: ChangeRates | dict | None = None, original: str = "som.h5") -> VariantResult:
-    """Build one variant of ``model``'s floor (in memory); see the module docstring for the rules."""
+                 rates: ChangeRates | dict | None = None, original: str = "som.h5", reuse: bool = False) -> VariantResult:
+    """Build one variant of ``model``'s floor (in memory); see the module docstring for the rules.
+
+    ``reuse``: the variant's data is the model's :meth:`FloorModel.scratch` buffer instead of a copy of the
+    map: valid only until the next ``reuse`` call on this model (for a caller that writes it and moves on).
+    """
     t0 = time.perf_counter()
     rates = load_rates(rates)
     if attempt >= RELAX_AFTER and rates.keep_one_per_class:
@@ -177,10 +226,12 @@ def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int 
         rates = dataclasses.replace(rates, keep_one_per_class=False)
     som, C = model.som, model.som.num_classes
     rng = variant_rng(seed, model.scene_id, model.floor_index, variant_index, attempt)
-    data = som.data.copy()
+    data = model.scratch() if reuse else som.data.copy()
     r0, c0, r1, c1 = model.crop
     ws = Workspace(data[r0:r1, c0:c1], C, model.keepout, model.placement, som.grid.resolution, model.obstacle,
-                   model.walls)
+                   model.walls, model.explorable, model.pieces())
+    if reuse:
+        model._touched = ws.touched
     offset = (r0, c0)
     gone: set = set()
     ops: list[dict] = []
@@ -302,24 +353,46 @@ class _Floor:
 _CACHE: dict = {}
 
 
-def _model_for(source: str, s: _Settings) -> tuple[FloorModel, bool]:
-    """The floor model of a SOM file, labelled once per process (one floor cached at a time), and whether it was new."""
-    st = os.stat(source)
-    key = (os.path.abspath(source), st.st_mtime_ns, st.st_size, s.tau, s.min_area_cells,
-           json.dumps(s.placement, sort_keys=True))
+def _freeze(model: FloorModel) -> FloorModel:
+    """Make the arrays of a cached model read-only: a variant that wrote into them would leak into the next."""
+    for a in (model.som.data, model.som.navigable, model.som.instances, model.keepout, model.obstacle, model.rooms,
+              model.walls, model.explorable, *(o.mask for o in model.objects)):
+        if a is not None:
+            a.flags.writeable = False
+    return model
+
+
+def _model_for(floor: _Floor, s: _Settings) -> tuple[FloorModel, bool]:
+    """The floor model of a SOM file, labelled once per process (one floor cached at a time), and whether it was new.
+
+    Keyed by the file's content hash (``floor.sha256``), not its size and modification time: a SOM rebuilt
+    in place within one clock tick with the same size was served from the old model (issue 15's flake).
+    """
+    key = (floor.sha256 or file_sha256(floor.source), s.tau, s.min_area_cells, json.dumps(s.placement, sort_keys=True))
     fresh = key not in _CACHE
     if fresh:
         _CACHE.clear()
-        _CACHE[key] = prepare_floor(read_som(source), s.tau, s.min_area_cells, s.placement, source=source)
+        som = read_som(floor.source)
+        _CACHE[key] = _freeze(prepare_floor(som, s.tau, s.min_area_cells, s.placement, source=floor.source))
     return _CACHE[key], fresh
+
+
+def _movable_here(floor: _Floor, s: _Settings) -> int:
+    """Movable objects of a floor, counted on the floor model this process labels anyway (serial runs: the
+    model is then cached for the variants, so the floor is labelled once, not twice)."""
+    try:
+        model = _model_for(floor, s)[0]
+    except NoMovableObjects:
+        return 0
+    return sum(o.action in MOVABLE_ACTIONS for o in model.objects)
 
 
 def _task(floor: _Floor, k: int, attempt: int, s: _Settings, keep: bool, write: bool = True,
           avoid: frozenset = frozenset()) -> dict:
     """Compute one variant attempt and write it if it changed something and its digest is not in ``avoid``."""
-    model, fresh = _model_for(floor.source, s)
+    model, fresh = _model_for(floor, s)
     label_s = model.label_s if fresh else 0.0
-    res = make_variant(model, k, s.seed, attempt, s.rates, floor.original)
+    res = make_variant(model, k, s.seed, attempt, s.rates, floor.original, reuse=not keep)
     out = {"digest": res.digest, "changed": res.changed, "label_s": label_s, "place_s": res.place_s,
            "write_s": 0.0, "objects": model.objects_per_class()}
     if res.changed and write and res.digest not in avoid:
@@ -393,7 +466,8 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
                   load_placement(placement).to_dict())
     floors, skipped = [], []
     for f in _floors(list(paths), out_dir):
-        count = movable_count(f.source, s.tau, s.min_area_cells)
+        count = _movable_here(f, s) if int(jobs) <= 1 and executor is None else \
+            movable_count(f.source, s.tau, s.min_area_cells)
         if count < min_objects:
             rec = {**skip_record(f.out_dir, f.original, count, min_objects, s.tau, s.min_area_cells), "path": f.source}
             log.warning("%s: skipped, no variants: %s", f.source, rec["reason"])
@@ -501,7 +575,7 @@ def _write_summary(fi: int, floor: _Floor, s: _Settings, results: dict, duplicat
                 return json.loads(path.read_text())
             except ValueError:
                 pass
-        objects = _model_for(floor.source, s)[0].objects_per_class()
+        objects = _model_for(floor, s)[0].objects_per_class()
     records = [results[fi, k]["record"] for k in range(s.variants)]
     rejected: Counter = Counter()
     for r in records:

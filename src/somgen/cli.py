@@ -591,6 +591,7 @@ def synth(ctx: Context, seed: int, storeys: int, out: str) -> None:
     house = synth_house(seed=seed, storeys=storeys, out=out)
     rooms = sum(len(s.rooms) for s in house.storeys)
     classes = len({o.cls for o in house.objects})
+    assert house.truth_path and house.mp3d_house and house.hm3d_txt and house.gibson_scn  # written (out given)
     echo(ctx, f"wrote {house.path}: {len(house.objects)} objects of {classes} classes, {rooms} rooms, "
               f"{storeys} storey(s); truth {house.truth_path.name}; {house.mp3d_house.parent.name}/, {house.hm3d_txt.parent.name}/, "
               f"{house.gibson_scn.parent.name}/")

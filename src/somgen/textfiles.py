@@ -5,7 +5,7 @@ import json
 import os
 from dataclasses import fields
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 from .errors import SomgenError
 
@@ -37,7 +37,7 @@ def dataclass_from_mapping(cls: type[T], value: "T | dict | None", what: str, to
         return value
     if not isinstance(value, dict):
         raise SomgenError(None, f"{what} must be a mapping of {cls.__name__} fields", todo)
-    known = {f.name for f in fields(cls)}
+    known = {f.name for f in fields(cast(Any, cls))}  # T is a dataclass (typing cannot say so)
     unknown = sorted(set(value) - known)
     if unknown:
         raise SomgenError(None, f"unknown {what} keys {', '.join(unknown)}", f"use {', '.join(sorted(known))}")

@@ -30,7 +30,7 @@ class Mapper:
     def __init__(self, initial: np.ndarray) -> None:
         self.initial = np.asarray(initial, dtype=np.float32)
         self.occupancy = self.initial.copy()
-        self.seen = np.zeros(self.initial.shape, dtype=bool)
+        self.seen: np.ndarray = np.zeros(self.initial.shape, dtype=bool)
         self.box: tuple[int, int, int, int] | None = None
 
     def reset(self) -> None:

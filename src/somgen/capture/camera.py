@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from .threads import default_threads, run, view_chunks
 
@@ -79,7 +80,7 @@ class PinholeCamera:
         return {"width": self.width, "height": self.height, "hfov_deg": self.hfov_deg, "focal_px": self.focal}
 
 
-def yaw_rotations(headings_deg: np.ndarray) -> np.ndarray:
+def yaw_rotations(headings_deg: npt.ArrayLike) -> np.ndarray:
     """``(V, 3, 3)`` rotations camera -> world for yaws ``theta`` about +Y (heading 0 looks along -Z)."""
     t = np.deg2rad(np.asarray(headings_deg, dtype=np.float64))
     c, s = np.cos(t), np.sin(t)

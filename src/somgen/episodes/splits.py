@@ -69,7 +69,7 @@ def load_split(name: str) -> Split:
     """The paper's split ``name`` (one of :data:`SPLIT_FILES`)."""
     if name not in SPLIT_FILES:
         raise SomgenError(None, f"unknown split {name!r}", f"choose one of {', '.join(SPLIT_NAMES)}")
-    text = resources.files("somgen").joinpath("data", "splits", SPLIT_FILES[name]).read_text("utf-8")
+    text = (resources.files("somgen") / "data" / "splits" / SPLIT_FILES[name]).read_text("utf-8")
     raw = json.loads(text)
     scans = tuple(ScanSpec(r["scan"], tuple(int(f) for f in r["floors"]), int(r["episodes"])) for r in raw["scans"])
     return Split(raw["split"], raw["dataset"], raw["source"], int(raw["floor_multiple"]), scans, dict(raw["totals"]))

@@ -108,13 +108,11 @@ class ChangeTruth:
         return cls((int(shape[0]), int(shape[1])), window, (code << 2).astype(np.uint8), nav)
 
     # ------------------------------------------------------------------ counting
-    def _crop(self, a: np.ndarray | None, name: str) -> np.ndarray | None:
-        if a is None:
-            return None
+    def _crop(self, a: np.ndarray, name: str) -> np.ndarray:
         a = binary(a)
         if a.shape[-2:] != self.shape:
             raise ValueError(f"{name} has shape {a.shape}, expected (..., {self.shape[0]}, {self.shape[1]})")
-        return a[(..., *self.window)]
+        return a[(...,) + self.window]  # (not *: mypy reads that as 3.11 syntax)
 
     def histogram(self, pred_occ: np.ndarray, seen: np.ndarray | None = None) -> np.ndarray:
         """``h[..., category, B(M_T), seen]`` (int64, shape ``(..., 4, 2, 2)``) over the cells of E.

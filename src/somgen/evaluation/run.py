@@ -16,7 +16,9 @@ import hashlib
 import json
 import logging
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -52,7 +54,7 @@ class EpisodeRef:
     som_path: str
     variant_path: str
     #: ``(start_position, heading)`` for OccAnt-style start-centred predictions (None: not known)
-    start: tuple | None = None
+    start: tuple[list[float], float] | None = None
     som_sha256: str = ""
     variant_sha256: str = ""
 
@@ -62,7 +64,8 @@ def _episode_refs(episodes_file: Path, episodes: list[dict], root: Path) -> list
     refs = []
     for i, r in enumerate(read_records(episodes, episodes_file)):
         info = r.raw.get("info") or {}
-        refs.append(EpisodeRef(i, r.episode_id, r.scene_id, r.floor, r.variant, *(str(p) for p in r.maps(root)),
+        som_path, variant_path = r.maps(root)
+        refs.append(EpisodeRef(i, r.episode_id, r.scene_id, r.floor, r.variant, str(som_path), str(variant_path),
                                episode_start(r.raw), str(info.get("som_sha256") or ""),
                                str(info.get("manipulated_map_sha256") or "")))
     return refs
@@ -85,7 +88,7 @@ def _tasks(refs: list[EpisodeRef], jobs: int) -> list[list[EpisodeRef]]:
     for r in refs:
         by_floor.setdefault(r.som_path, []).append(r)
     limit = max(8, -(-len(refs) // (4 * max(1, jobs))))
-    tasks = []
+    tasks: list[list[EpisodeRef]] = []
     for group in by_floor.values():
         order = {v: i for i, v in enumerate(dict.fromkeys(r.variant_path for r in group))}
         group = sorted(group, key=lambda r: (order[r.variant_path], r.index))
@@ -96,10 +99,11 @@ def _tasks(refs: list[EpisodeRef], jobs: int) -> list[list[EpisodeRef]]:
 def score_prediction(truth: ChangeTruth, pred: Prediction) -> tuple[dict, tuple[np.ndarray, np.ndarray] | None]:
     """Counts and metrics of a final map, and ``(steps, (K, len(METRICS)) values)`` of its snapshots."""
     counts = truth.counts(pred.occupancy, pred.seen)
-    row = {k: int(v) for k, v in counts.items()}
+    row: dict[str, float] = {k: int(v) for k, v in counts.items()}
     row.update({k: float(v) for k, v in metrics_from_counts(counts).items()})
-    curve = None
+    curve: tuple[np.ndarray, np.ndarray] | None = None
     if pred.has_snapshots:
+        assert pred.steps is not None and pred.occupancy_steps is not None  # snapshots come all together
         step_metrics = metrics_from_counts(truth.counts(pred.occupancy_steps, pred.seen_steps))
         curve = (pred.steps, np.stack([np.atleast_1d(step_metrics[m]) for m in METRICS], axis=1))
     return row, curve
@@ -112,7 +116,7 @@ def true_path_seen(ref: EpisodeRef, pred: Prediction, pred_dir: str, model: dict
     """
     poses = None if model is None or pred.missing else \
         read_true_path(Path(pred_dir) / "trajectories" / f"{ref.episode_id}.npz", ref.episode_id)
-    if poses is None:
+    if poses is None or model is None:  # (no model: no poses read)
         return SELF_REPORTED
     floor = floor_truth(ref.som_path)
     seen_w, steps_w = path_visibility(floor, poses, model, pred.steps)
@@ -121,7 +125,7 @@ def true_path_seen(ref: EpisodeRef, pred: Prediction, pred_dir: str, model: dict
     pred.seen = seen
     if steps_w is not None:
         stack = np.zeros((len(steps_w), *floor.shape), dtype=bool)
-        stack[(slice(None), *floor.window)] = steps_w
+        stack[(slice(None),) + floor.window] = steps_w  # (not *: mypy reads that as 3.11 syntax)
         pred.seen_steps = stack
     return TRUE_PATH
 
@@ -216,7 +220,7 @@ def _up_to_date(out_dir: Path, fingerprint: str) -> dict | None:
 
 
 def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike, out_dir: str | os.PathLike,
-             data_root: str | os.PathLike | None = None, runs: dict[str, str | os.PathLike] | None = None,
+             data_root: str | os.PathLike | None = None, runs: Mapping[str, str | os.PathLike] | None = None,
              allow_missing: bool = False, jobs: int = 1, progress: bool = True, overwrite: bool = False,
              executor=None, shard: str | tuple[int, int] | None = None) -> dict:
     """Score one or more prediction folders on an episode file and write the report to ``out_dir``.
@@ -271,7 +275,7 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
         curve_data = report.curves({name: [(c[0], c[1]) for _, row, c in results if row["run"] == name and c is not None]
                                     for name, _ in named})
 
-        summary = {
+        summary: dict[str, Any] = {
             "format": "somgen-evaluation", "format_version": 1,
             "episodes_file": str(episodes_file), "data_root": str(root), "num_episodes": len(refs),
             "metrics": list(METRICS), "counts": list(COUNTS),

@@ -37,6 +37,8 @@ class FreePieces:
         agent: the agent-radius disk (uint8) the free space is eroded by.
     """
 
+    labels: np.ndarray  # (H, W) int32 labels (OpenCV's stubs type them as int or float)
+
     def __init__(self, free: Callable[[int, int, int, int], np.ndarray], shape: tuple[int, int],
                  agent: np.ndarray) -> None:
         self._free, self.shape, self._agent = free, shape, agent

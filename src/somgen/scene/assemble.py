@@ -72,6 +72,7 @@ class LabelTable:
 
 def resolve_mpcat40(mapper: LabelMapper, raw: str, mpcat40: str) -> int | None:
     """Class of a label given with its mpcat40 class (see :meth:`LabelTable.add_mpcat40`)."""
+    idx: int | None
     for pattern, idx in mapper.rules:
         if raw and pattern.search(raw):
             return idx

@@ -69,11 +69,11 @@ def load_hm3d(glb: str | os.PathLike, txt: str | os.PathLike, preset="mp3d", lab
     colour_row: dict[int, int] = {}
     colour_id: dict[int, int] = {}
     names: dict[int, str] = {}
-    for oid, rgb, name, _ in objects:
-        if rgb in colour_row:
+    for oid, code, name, _ in objects:
+        if code in colour_row:
             continue
-        colour_row[rgb] = table.add_name(name)
-        colour_id[rgb] = oid
+        colour_row[code] = table.add_name(name)
+        colour_id[code] = oid
         names[oid] = name
     parts, colours = [], []
     for nm in iter_nodes(glb, up, textures=True):  # semantic colours may be baked in a texture

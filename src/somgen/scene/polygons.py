@@ -5,6 +5,8 @@ Shared by the OBJ reader of Sweet Home 3D models and the PLY reader (Replica's s
 """
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 
@@ -24,10 +26,11 @@ def triangulate_polygons(flat: np.ndarray, sizes: np.ndarray, vertices: np.ndarr
             source.append(which if n == 3 else np.concatenate([which, which]))
     for i in np.flatnonzero(sizes > 4):
         t = np.array(polygon_triangles(list(flat[start[i]:start[i] + sizes[i]]), vertices), dtype=np.int64).reshape(-1, 3)
-        tris.append(t), source.append(np.full(len(t), i))
-    tris, source = np.concatenate(tris), np.concatenate(source)
-    order = np.argsort(source, kind="stable")
-    return tris[order], source[order]
+        tris.append(t)
+        source.append(np.full(len(t), i))
+    all_tris, all_source = np.concatenate(tris), np.concatenate(source)
+    order = np.argsort(all_source, kind="stable")
+    return all_tris[order], all_source[order]
 
 
 def ear_clip(p2: np.ndarray, strict: bool = False) -> list[tuple[int, int, int]]:
@@ -65,7 +68,7 @@ def ear_clip(p2: np.ndarray, strict: bool = False) -> list[tuple[int, int, int]]
         else:  # no ear (degenerate or self-intersecting polygon): fan the rest
             tris += [(idx[0], idx[k], idx[k + 1]) for k in range(1, len(idx) - 1)]
             return tris
-    tris.append(tuple(idx))
+    tris.append(cast("tuple[int, int, int]", tuple(idx)))  # three left (ear_clip is given >= 3 points)
     return tris
 
 

@@ -20,10 +20,10 @@ def footprint(som: SOM, centre_xz, width: float, depth: float, angle: float) -> 
     grid = som.grid
     c, s = np.cos(angle), np.sin(angle)
     half = 0.5 * (abs(width * c) + abs(depth * s)), 0.5 * (abs(width * s) + abs(depth * c))
-    r0, c0 = grid.world_to_cell(centre_xz[0] - half[0], centre_xz[1] - half[1])
-    r1, c1 = grid.world_to_cell(centre_xz[0] + half[0], centre_xz[1] + half[1])
-    r0, c0 = max(int(r0), 0), max(int(c0), 0)
-    r1, c1 = min(int(r1), grid.shape[0] - 1), min(int(c1), grid.shape[1] - 1)
+    lo = grid.world_to_cell(centre_xz[0] - half[0], centre_xz[1] - half[1])
+    hi = grid.world_to_cell(centre_xz[0] + half[0], centre_xz[1] + half[1])
+    r0, c0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
+    r1, c1 = min(int(hi[0]), grid.shape[0] - 1), min(int(hi[1]), grid.shape[1] - 1)
     mask = np.zeros(grid.shape, bool)
     if r1 >= r0 and c1 >= c0:
         rows, cols = np.mgrid[r0:r1 + 1, c0:c1 + 1]

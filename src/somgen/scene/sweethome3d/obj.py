@@ -12,6 +12,7 @@ import posixpath
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -46,7 +47,8 @@ def parse_mtl(text: str) -> dict[str, tuple[int, int, int, int]]:
             colors[current][:3] = [float(t) for t in tok[1:4]]
         elif current is not None and tok[0] == "d" and len(tok) >= 2:
             colors[current][3] = float(tok[1])
-    return {k: tuple(int(round(255 * min(max(c, 0.0), 1.0))) for c in v) for k, v in colors.items()}
+    return {k: cast("tuple[int, int, int, int]", tuple(int(round(255 * min(max(c, 0.0), 1.0))) for c in v))
+            for k, v in colors.items()}
 
 
 def _face_indices(lines: list[str], counts: list[int]) -> tuple[np.ndarray, np.ndarray]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -56,7 +57,8 @@ def read_ply(path: str | os.PathLike) -> dict[str, dict[str, np.ndarray]]:
         raise SomgenError(p, "not a PLY file (no 'ply' ... 'end_header' header)", "give a .ply mesh")
     body_start = data.index(b"\n", end) + 1
     lines = data[:end].decode("ascii", "replace").splitlines()
-    fmt, elements = "", []
+    fmt = ""
+    elements: list[tuple[str, int, list[list[str]]]] = []
     for line in lines:
         tok = line.split()
         if not tok:
@@ -81,7 +83,7 @@ def read_ply(path: str | os.PathLike) -> dict[str, dict[str, np.ndarray]]:
         return out
     offset = body_start
     for name, count, props in elements:
-        fields = []
+        fields: list[tuple[Any, ...]] = []  # (name, dtype) or (name, dtype, shape)
         for prop in props:
             if prop[0] == "list":
                 fields.append(("_n_" + prop[3], order + _TYPES[prop[1]]))

@@ -4,6 +4,7 @@ dark grey for unchanged obstacles)."""
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -69,7 +70,7 @@ def diff_image(variant: SOM, original: SOM) -> np.ndarray:
     return img
 
 
-def _font(size: int) -> ImageFont.ImageFont:
+def _font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
     try:
         return ImageFont.load_default(size=size)
     except TypeError:  # Pillow < 10.1
@@ -86,7 +87,7 @@ def _upscale(img: np.ndarray, min_side: int = 400, max_side: int = 2400) -> Imag
     h, w = img.shape[:2]
     scale = upscale_factor(img.shape, min_side, max_side)
     pil = Image.fromarray(img)
-    return pil.resize((w * scale, h * scale), Image.NEAREST) if scale > 1 else pil
+    return pil.resize((w * scale, h * scale), Image.Resampling.NEAREST) if scale > 1 else pil
 
 
 def scale_bar_metres(pixels_per_m: float, target_px: int = 120) -> float:
@@ -105,7 +106,7 @@ def draw_scale_bar(draw: ImageDraw.ImageDraw, x: int, y: int, pixels_per_m: floa
     return 16
 
 
-def with_legend(panels: list[tuple[str, Image.Image]], entries: list[tuple[str, tuple[int, int, int]]],
+def with_legend(panels: list[tuple[str, Image.Image]], entries: Sequence[tuple[str, tuple[int, ...]]],
                 pixels_per_m: float | None = None, title: str | None = None) -> Image.Image:
     """Panels side by side with their titles, a legend of colour swatches, a scale bar and a title line."""
     font = _font(14)
@@ -138,7 +139,7 @@ def with_legend(panels: list[tuple[str, Image.Image]], entries: list[tuple[str, 
     return canvas
 
 
-def _legend_entries(som: SOM) -> list[tuple[str, tuple[int, int, int]]]:
+def _legend_entries(som: SOM) -> list[tuple[str, tuple[int, ...]]]:
     cls = dominant_class(som)
     present = np.unique(cls[cls >= 0])
     colors = display_colors(som)
@@ -147,6 +148,7 @@ def _legend_entries(som: SOM) -> list[tuple[str, tuple[int, int, int]]]:
 
 
 def _original_of(variant: SOM, path: Path) -> SOM:
+    assert variant.variant is not None  # (a variant's SOM)
     orig_path = (path.parent / variant.variant.original).resolve()
     if not orig_path.is_file():
         raise SomgenError(path, f"its original SOM {variant.variant.original} was not found", "keep variants beside (or mirroring) their som.h5")

@@ -67,7 +67,7 @@ def trajectory_image(som: SOM, trajectory, prediction=None, scale: int = 2, crop
     r0, c0 = rows.start or 0, cols.start or 0
     pil = Image.fromarray(img[rows, cols])
     if scale != 1:
-        pil = pil.resize((pil.width * scale, pil.height * scale), Image.NEAREST)
+        pil = pil.resize((pil.width * scale, pil.height * scale), Image.Resampling.NEAREST)
     draw = ImageDraw.Draw(pil)
 
     def pixels(poses: np.ndarray) -> list[tuple[float, float]]:

@@ -20,7 +20,7 @@ from collections import Counter
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -78,7 +78,7 @@ def read_scene(path: str | os.PathLike, textures: bool = False):
     if p.suffix.lower() not in SUPPORTED:
         raise SomgenError(p, f"unsupported mesh format {p.suffix or '(no extension)'}",
                           f"give one of {', '.join(SUPPORTED)}")
-    kwargs = {"process": False}
+    kwargs: dict[str, Any] = {"process": False}
     if p.suffix.lower() == ".obj":
         kwargs.update(split_objects=True, split_groups=True, group_material=False)
     try:
@@ -173,7 +173,9 @@ def load_named(path: str | os.PathLike, preset="mp3d", labels=None, up: str | No
     mapper = LabelMapper(preset, labels)
     patterns = compile_patterns(exclude)
     table = LabelTable(mapper)
-    parts, rows, names = [], [], {}
+    parts: list[tuple[np.ndarray, np.ndarray]] = []
+    rows: list[int] = []
+    names: dict[int, str] = {}
     dropped: dict[str, dict] = {}
     by_material: Counter[str] = Counter()
     refused: Counter[str] = Counter()
@@ -185,6 +187,7 @@ def load_named(path: str | os.PathLike, preset="mp3d", labels=None, up: str | No
             continue
         chosen, idx, by_mat = label_node(mapper, nm)
         if by_mat:
+            assert idx is not None  # (by_mat: the material named a class)
             by_material[f"{chosen} -> {mapper.preset.classes[idx].name}"] += len(nm.faces)
         elif chosen is None and nm.material and mapper.resolve(material_words(nm.material)) is not None:
             refused[nm.material] += len(nm.faces)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -82,7 +83,7 @@ def read_ply(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, dict[str,
 
     p = require_file(path, "PLY file")
     try:
-        mesh = trimesh.load(os.fspath(p), file_type="ply", process=False, force="mesh")
+        mesh = cast(trimesh.Trimesh, trimesh.load(os.fspath(p), file_type="ply", process=False, force="mesh"))
     except Exception as exc:  # noqa: BLE001 - any parser failure is a bad input file
         raise SomgenError(p, f"cannot read the PLY ({exc.__class__.__name__}: {exc})".replace("\n", " ")[:300],
                           "check that it is a valid PLY mesh") from None
@@ -103,7 +104,7 @@ def read_ply(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, dict[str,
             faces, source = triangulate_polygons(flat, sizes, np.asarray(mesh.vertices, dtype=np.float64))
     face = {k: np.asarray(v).reshape(len(v), -1) for k, v in face.items() if k not in ("vertex_indices", "vertex_index")}
     face = {k: v[:, 0] for k, v in face.items() if v.shape[1] == 1 and v.dtype.kind in "iuf"}
-    n = len(faces) if source is None else len(polygons)
+    n = len(faces) if source is None or polygons is None else len(polygons)
     for k, v in face.items():
         if len(v) != n:
             raise SomgenError(p, f"the PLY has {len(v)} values of face property {k} for {n} faces", "write one value per face")

@@ -9,7 +9,7 @@ import contextlib
 import json
 import os
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, cast
 
 import h5py
 import numpy as np
@@ -240,7 +240,7 @@ def grid_from_attrs(attrs: dict) -> MapGrid:
 
 def _preset_from_attrs(attrs: dict) -> Preset:
     colors = np.asarray(attrs["class_colors"], dtype=np.int64)
-    classes = tuple(ClassSpec(n, a, tuple(int(x) for x in col), n)
+    classes = tuple(ClassSpec(n, a, cast("tuple[int, int, int]", tuple(int(x) for x in col)), n)  # (C, 3) colours
                     for n, a, col in zip(attrs["class_names"], attrs["class_actions"], colors))
     return Preset(attrs["preset"], classes)
 

@@ -24,6 +24,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -259,7 +260,7 @@ def import_sweethome3d(home: str | os.PathLike, out: str | os.PathLike, resource
                 v, f = cut(*ceiling_surface(room.points, y), y - 1e-3, y)
                 nodes.append(_Node(f"ceiling_{k}", v / 100.0, f, np.broadcast_to(CEILING_RGBA, (len(v), 4))))
                 n_ceilings += 1
-        floors = []
+        floors: list[dict[str, Any]] = []
         all_levels = []
         for i, lv in enumerate(levels):
             entry = {"index": len(floors), "name": lv.name, "id": lv.id, "floor_y": lv.elevation / 100.0,
@@ -271,7 +272,7 @@ def import_sweethome3d(home: str | os.PathLike, out: str | os.PathLike, resource
         per_class: dict[str, int] = {}
         for p in pieces_report:
             per_class[p["class"]] = per_class.get(p["class"], 0) + 1
-        report = {
+        report: dict[str, Any] = {
             "source": str(Path(home)), "home": sh.name, "glb": out.name,
             "counts": {"walls": len(sh.walls), "rooms": len(sh.rooms), "floors": n_floors, "ceilings": n_ceilings,
                        "pieces": len(pieces_report), "hidden_pieces": hidden,

@@ -11,6 +11,7 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 from scipy.spatial import ConvexHull, QhullError
 
 from ..polygons import ear_clip
@@ -55,7 +56,7 @@ def svg_path_points(path: str) -> np.ndarray:
     """The points of an SVG path ``(N, 2)``: end points of every segment, and the control points of
     curves (a convex hull of them contains the curve). Arcs give their end points."""
     tokens = _SVG_TOKEN.findall(path)
-    pts: list[tuple[float, float]] = []
+    pts: list[tuple[float, ...]] = []  # (x, y) pairs
     cur = np.zeros(2)
     start = np.zeros(2)
     cmd, i = "M", 0
@@ -128,7 +129,8 @@ def cut_hole(vertices: np.ndarray, faces: np.ndarray, hole: np.ndarray) -> tuple
         origin = np.array([a[0], 0.0, a[1]])
         out_v, out_f = slice_faces_plane(rest_v, rest_f, plane_normal=outward, plane_origin=origin)[:2]
         if len(out_f):
-            kept_v.append(out_v), kept_f.append(out_f + n)
+            kept_v.append(out_v)
+            kept_f.append(out_f + n)
             n += len(out_v)
         rest_v, rest_f = slice_faces_plane(rest_v, rest_f, plane_normal=-outward, plane_origin=origin)[:2]
     if not kept_f:
@@ -136,7 +138,7 @@ def cut_hole(vertices: np.ndarray, faces: np.ndarray, hole: np.ndarray) -> tuple
     return np.concatenate(kept_v), np.concatenate(kept_f)
 
 
-def prism(quad: np.ndarray, y_bottom: np.ndarray, y_top: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def prism(quad: np.ndarray, y_bottom: npt.ArrayLike, y_top: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """A closed six-sided solid over a convex plan quad ``(4, 2)`` with per-corner bottom and top heights."""
     quad = np.asarray(quad, float)
     yb = np.broadcast_to(np.asarray(y_bottom, float), (4,))
@@ -245,13 +247,15 @@ def wall_mesh(wall: Sh3dWall, bottom: float, top_base: float, openings: list[Ope
                     hi = min(c0, min(top_a, top_b))
                     if hi > lo + 1e-6:
                         v, f = prism(quad, lo, hi)
-                        verts.append(v), faces.append(f + nv)
+                        verts.append(v)
+                        faces.append(f + nv)
                         nv += len(v)
                 lo = max(lo, c1)
             ta, tb = max(top_a, lo), max(top_b, lo)
             if max(ta, tb) > lo + 1e-6:
                 v, f = prism(quad, lo, np.array([ta, tb, tb, ta]))
-                verts.append(v), faces.append(f + nv)
+                verts.append(v)
+                faces.append(f + nv)
                 nv += len(v)
     if not verts:
         return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
@@ -260,8 +264,8 @@ def wall_mesh(wall: Sh3dWall, bottom: float, top_base: float, openings: list[Ope
 
 def _clean_polygon(poly: np.ndarray) -> np.ndarray:
     """Drop repeated and collinear vertices; make the ring counter-clockwise in (x, z)."""
-    pts = [p for i, p in enumerate(poly) if np.linalg.norm(p - poly[i - 1]) > 1e-6]
-    pts = np.array(pts) if pts else np.zeros((0, 2))
+    kept = [p for i, p in enumerate(poly) if np.linalg.norm(p - poly[i - 1]) > 1e-6]
+    pts = np.array(kept) if kept else np.zeros((0, 2))
     while len(pts) > 3:
         prev, nxt = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
         cross = (pts[:, 0] - prev[:, 0]) * (nxt[:, 1] - prev[:, 1]) - (pts[:, 1] - prev[:, 1]) * (nxt[:, 0] - prev[:, 0])

@@ -9,6 +9,7 @@ centimetres become metres.
 """
 from __future__ import annotations
 
+import functools
 import io
 import logging
 import zipfile
@@ -81,10 +82,12 @@ class ModelLibrary:
         a ``model``, texture or ``mtllib`` that points elsewhere reads as missing.
         """
         if model in self._names:
-            return lambda name: read_zip_member(self._archive, name, self.home.archive) if name in self._names else None
+            archive = self._archive
+            assert archive is not None  # (the names are the archive's)
+            return lambda name: read_zip_member(archive, name, self.home.archive) if name in self._names else None
         for folder in self.folders:
             if confined([folder], model) is not None:
-                return lambda name, folder=folder: _read_confined(folder, name)
+                return functools.partial(_read_confined, folder)
         return None
 
     def _file_key(self, model: str) -> tuple[str, int, int] | None:
@@ -111,6 +114,7 @@ class ModelLibrary:
         if read is None:
             return None
         data = read(model)
+        assert data is not None  # (the reader is for where the model was found)
         if model.lower().endswith(".obj") or not Path(model).suffix:  # .sh3d entries may have no extension
             return read_obj(data.decode("utf-8", errors="replace"), sibling_reader(model, read))
         loaded = trimesh.load(io.BytesIO(data), file_type=Path(model).suffix.lstrip(".").lower(), process=False)

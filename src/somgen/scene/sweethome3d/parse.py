@@ -14,6 +14,7 @@ import zipfile
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import overload
 
 import numpy as np
 from defusedxml import DefusedXmlException
@@ -114,6 +115,10 @@ class Sh3dHome:
 MAX_COORD = 1e7  # centimetres (100 km): anything beyond is not a home
 
 
+@overload
+def _f(e: ET.Element, key: str, default: float) -> float: ...
+@overload
+def _f(e: ET.Element, key: str, default: None = None) -> float | None: ...
 def _f(e: ET.Element, key: str, default: float | None = None) -> float | None:
     v = e.get(key)
     if v is None:
@@ -129,9 +134,10 @@ def _f(e: ET.Element, key: str, default: float | None = None) -> float | None:
 
 def _req(e: ET.Element, key: str) -> float:
     """A number attribute the element cannot do without (ValueError naming it when absent)."""
-    if e.get(key) is None:
+    x = _f(e, key)
+    if x is None:
         raise ValueError(f"<{e.tag}> without {key}")
-    return _f(e, key)
+    return x
 
 
 def _bool(e: ET.Element, key: str, default: bool) -> bool:
@@ -141,8 +147,9 @@ def _bool(e: ET.Element, key: str, default: bool) -> bool:
 
 def _read_piece(e: ET.Element, groups: tuple[str, ...], level: str | None) -> Sh3dPiece:
     rot = np.eye(3)
-    if e.get("modelRotation"):
-        values = [float(t) for t in e.get("modelRotation").split()]
+    model_rotation = e.get("modelRotation")
+    if model_rotation:
+        values = [float(t) for t in model_rotation.split()]
         if len(values) == 9:
             rot = np.array(values, dtype=np.float64).reshape(3, 3)
     color = e.get("color")

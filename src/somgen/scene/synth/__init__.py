@@ -12,6 +12,7 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -142,8 +143,8 @@ _NOT_FURNITURE = {"wall", "floor", "ceiling", "window", "door", "stairs", "raili
 def _storeys(plans: list[StoreyPlan], t: float) -> list[SynthStorey]:
     out = []
     for plan in plans:
-        rooms = [SynthRoom(r.index, plan.index, r.code,
-                           tuple(round(v, 4) for v in r.interior)) for r in plan.rooms]  # type: ignore[misc]
+        rooms = [SynthRoom(r.index, plan.index, r.code, cast("tuple[float, float, float, float]",
+                                                              tuple(round(v, 4) for v in r.interior))) for r in plan.rooms]
         openings = [tuple(round(v, 4) for v in d.gap_rect(t)) for d in plan.doors]
         holes = [plan.hole] if plan.hole is not None else []
         out.append(SynthStorey(plan.index, plan.floor_y, plan.ceiling_y, rooms, openings, holes))  # type: ignore[arg-type]

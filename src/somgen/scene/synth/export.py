@@ -14,6 +14,7 @@ import io
 import json
 from functools import lru_cache
 from importlib import resources
+from typing import cast
 
 import numpy as np
 import trimesh
@@ -211,4 +212,4 @@ def export_forms(name: str, objects: list[SynthObject], storeys: list[SynthStore
 
 def load_glb(data: bytes) -> trimesh.Scene:
     """Read GLB bytes back without merging vertices (so per-object colours stay exact)."""
-    return trimesh.load(io.BytesIO(data), file_type="glb", force="scene", process=False)
+    return cast(trimesh.Scene, trimesh.load(io.BytesIO(data), file_type="glb", force="scene", process=False))

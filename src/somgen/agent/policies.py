@@ -77,7 +77,7 @@ class Policy:
         """The action (``FORWARD``, ``LEFT`` or ``RIGHT``) for step ``t``."""
         raise NotImplementedError
 
-    def _turns(self, k: int, direction: int | None = None) -> list[int]:
+    def _turns(self, k: int | np.integer, direction: int | None = None) -> list[int]:
         d = direction if direction is not None else (LEFT if self.rng.random() < 0.5 else RIGHT)
         return [d] * int(k)
 
@@ -108,7 +108,7 @@ class GoalPolicy(Policy):
         super().__init__(state, rng)
         self.planner = Planner(state.grid, state.roi, self.factor, state.radius)
         self.coarse = self.planner.coarse
-        self.bump = np.zeros(state.explorable0.shape, dtype=bool)
+        self.bump: np.ndarray = np.zeros(state.explorable0.shape, dtype=bool)
         self.visited = np.zeros(self.coarse.shape, dtype=bool)
         self.goal: tuple[int, int] | None = None
         self.look: tuple[float, float] | None = None
@@ -375,6 +375,7 @@ class PriorPolicy(GoalPolicy):
     def _arrive(self) -> None:
         """At a goal, the objects whose outline lies within view of it count as visited: an outline
         hidden behind other furniture would otherwise pull the agent back again and again."""
+        assert self.goal is not None  # (called on arriving at it)
         f = self.factor
         centre = np.array([self.goal[0] * f + f // 2, self.goal[1] * f + f // 2])
         near = np.hypot(*(self.outline_rc - centre).T) * self.state.grid.resolution <= self.view

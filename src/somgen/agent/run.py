@@ -25,6 +25,7 @@ import zipfile
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -111,10 +112,10 @@ def world_from_soms(gt, m0, where: str | os.PathLike = "") -> World:
     obstacles[box], explorable[box], navigable[box] = gt_c.obstacles(), gt_c.explorable, gt_c.navigable
     codes[box] = sensing_codes(obstacles[box], explorable[box], low_obstacles(gt_c))
     initial[box], explorable0[box] = m0_c.occupancy(), m0_c.explorable
-    for c, action in enumerate(m0.preset.actions):
+    for k, action in enumerate(m0.preset.actions):
         w = PRIOR_WEIGHTS.get(action, 0.0)
         if w > 0:
-            cells = binarise(m0_c.data[..., c])
+            cells = binarise(m0_c.data[..., k])
             weight[box][cells] = np.maximum(weight[box][cells], np.float32(w))
     return World(gt.grid, obstacles, explorable, codes, initial, explorable0, weight, navigable)
 
@@ -129,8 +130,8 @@ def snap_start(sim: Simulator, grid: MapGrid, x: float, z: float) -> tuple[float
     navigable cells may lie within the agent radius of an obstacle)."""
     if sim.is_free(x, z):
         return x, z
-    r, c = grid.world_to_cell(x, z)
-    r, c = int(np.clip(r, 0, grid.shape[0] - 1)), int(np.clip(c, 0, grid.shape[1] - 1))
+    cell = grid.world_to_cell(x, z)
+    r, c = int(np.clip(cell[0], 0, grid.shape[0] - 1)), int(np.clip(cell[1], 0, grid.shape[1] - 1))
     pad = grid.cells_for_length(2.0)
     r0, c0 = max(r - pad, 0), max(c - pad, 0)
     win = sim.blocked[r0:r + pad + 1, c0:c + pad + 1]
@@ -360,6 +361,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
     steps = None if steps is None else integer(steps, "steps", 1, MAX_STEPS)
     sensor_range = number(sensor_range, "sensor_range (metres)", 0.0, 100.0, lo_open=True)
     seed = integer(seed, "seed", 0, 2**63 - 1)
+    source: str | Path
     if isinstance(episodes, (str, os.PathLike)):
         source = Path(episodes)
         eps = read_episodes(source)
@@ -380,7 +382,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         raise SomgenError(None, f"unknown sensor {sensor!r}", f"use one of {', '.join(SENSORS)}")
     if correction not in CORRECTIONS:
         raise SomgenError(None, f"unknown pose correction {correction!r}", f"use one of {', '.join(CORRECTIONS)}")
-    depth = {"noise": depth_noise, "sigma": depth_sigma, "map_range": float(sensor_range),
+    depth: dict[str, Any] = {"noise": depth_noise, "sigma": depth_sigma, "map_range": float(sensor_range),
              "width": int(image_size), "height": int(image_size)}
     meshes = {}
     if sensor == "depth":
@@ -415,7 +417,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         out.mkdir(parents=True, exist_ok=True)
         write_text_atomic(run_file, json.dumps(settings, sort_keys=True, indent=1) + "\n")
 
-        tasks = []
+        tasks: list[dict[str, Any]] = []
         for ep in select_shard(eps, parse_shard(shard)):
             if not overwrite and layout.prediction_path(out, ep["episode_id"]).is_file() \
                     and layout.trajectory_path(out, ep["episode_id"]).is_file():

@@ -312,6 +312,7 @@ class Workspace:
 
     def _near_wall(self, at: tuple[int, int], mask: np.ndarray) -> bool:
         """True if the footprint at ``at`` lies within the clearance + 1 cell of a wall (No-Op) cell."""
+        assert self.walls is not None  # (asked only when there are walls)
         m = self.clearance + 1
         r0, c0 = max(0, at[0] - m), max(0, at[1] - m)
         win = self.walls[r0:at[0] + mask.shape[0] + m, c0:at[1] + mask.shape[1] + m]
@@ -358,6 +359,7 @@ class Workspace:
                 window &= rooms[win] == room
             near = None
             if at_wall:
+                assert self.walls is not None  # (a stage at a wall needs walls)
                 # any wall cell in the box of the footprint grown by the clearance + 1 (its top-left one cell
                 # above-left of the kernel's): a box dilation, O(cells) whatever the footprint's size
                 touch = cv2.dilate(self.walls[win].view(np.uint8), np.ones((kh + 2, kw + 2), np.uint8),

@@ -120,6 +120,7 @@ def prepare_floor(som: SOM, tau: float = D.TAU, min_area_cells: int = DEFAULT_MI
         raise NoMovableObjects(source, f"no movable objects (no Removal or Displacement component of at least "
                           f"{min_area_cells} cells with p >= {tau})",
                           "nothing to manipulate on this floor: check the preset's actions or lower min_area_cells")
+    assert crop is not None  # (no content: no objects, refused above)
     r0, c0, r1, c1 = crop
     data = som.data[r0:r1, c0:c1]
     thr = tau_threshold(tau)
@@ -257,6 +258,7 @@ def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int 
 
 def variant_record(variant: SOM, file: str | None = None) -> dict:
     """The summary line of a variant, a function of its ops and diff."""
+    assert variant.variant is not None  # (a variant's SOM)
     ops, diff = variant.variant.ops, variant.variant.diff
     counts = Counter(op["action"] for op in ops)
     rejected: Counter = Counter()
@@ -354,7 +356,8 @@ def _existing(path: Path, fp: Fingerprint, overwrite: bool) -> dict | None:
 
 def _floors(paths: list, out_dir) -> list[_Floor]:
     """Validate the inputs and decide where each floor's variants go."""
-    floors, seen = [], {}
+    floors: list[_Floor] = []
+    seen: dict[str, Path] = {}  # destination -> the SOM whose variants go there
     for p in paths:
         p = Path(p)
         attrs = read_attrs(p)
@@ -411,7 +414,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
                     todo.append((fi, k))
                 else:
                     results[fi, k] = done
-        timings = Counter()
+        timings: Counter[str] = Counter()
         kept: dict = {}
         keep_here = keep and jobs <= 1
 
@@ -552,7 +555,8 @@ def manipulate(som, variants: int = 10, seed: int = 0, out_dir=None, tau: float 
     settings = _Settings(int(variants), int(seed), float(tau), int(min_area_cells), load_rates(rates).to_dict(),
                          model.placement.to_dict())
     som_digest = hashlib.sha256(np.ascontiguousarray(som.data).data).hexdigest()
-    out, seen = [], {}
+    out: list[SOM] = []
+    seen: dict[str, int] = {}  # digest -> variant index
     for k in tqdm(range(variants), desc="manipulate", unit="variant", disable=not progress):
         def attempt_(attempt: int, k=k) -> dict:
             res = make_variant(model, k, seed, attempt, rates)

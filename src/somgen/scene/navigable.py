@@ -45,12 +45,13 @@ _CASTERS: dict[int, tuple[np.ndarray, np.ndarray, object]] = {}
 def mesh_caster(mesh: LabelledMesh):
     """The default ray engine (:func:`somgen.capture.engines.make_caster`, ``auto``) built on ``mesh``'s
     triangles once per mesh object: floors, the navigable area and the captures share its one BVH."""
-    from ..capture.engines import make_caster, resolve
+    from ..capture.engines import Caster, make_caster, resolve
 
     key = id(mesh)
     hit = _CASTERS.get(key)
     if hit is not None and hit[0] is mesh.vertices and hit[1] is mesh.faces:
         return hit[2]
+    caster: Caster
     if resolve() == "open3d":
         from ..capture.engines.o3d import Open3DCaster
 
@@ -84,7 +85,9 @@ def raycasting_scene(mesh: LabelledMesh):
     if hit is not None and hit[0] is mesh.vertices and hit[1] is mesh.faces:
         return hit[2]
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    # open3d's stubs list Tensor(ndarray) overloads for a few dtypes only; it accepts these at runtime
+    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),  # type: ignore[call-overload]
+                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))  # type: ignore[call-overload]
     if hit is None:
         weakref.finalize(mesh, _SCENES.pop, key, None)
     _SCENES[key] = (mesh.vertices, mesh.faces, scene)

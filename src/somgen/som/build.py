@@ -22,6 +22,7 @@ from dataclasses import replace
 import os
 import time
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -143,11 +144,11 @@ def place_map(base: MapGrid, navigable: np.ndarray, map_size) -> tuple[MapGrid, 
 def vote_window(grid: MapGrid, extent: tuple[float, float, float, float]) -> tuple[MapGrid, tuple[slice, slice]]:
     """The part of ``grid`` over the floor's extent plus :data:`MARGIN`: where points are voted."""
     xmin, zmin, xmax, zmax = extent
-    r0, c0 = grid.world_to_cell(xmin - MARGIN, zmin - MARGIN)
-    r1, c1 = grid.world_to_cell(xmax + MARGIN, zmax + MARGIN)
+    lo = grid.world_to_cell(xmin - MARGIN, zmin - MARGIN)
+    hi = grid.world_to_cell(xmax + MARGIN, zmax + MARGIN)
     rows, cols = grid.shape
-    r0, c0 = int(np.clip(r0, 0, rows - 1)), int(np.clip(c0, 0, cols - 1))
-    r1, c1 = int(np.clip(r1, 0, rows - 1)), int(np.clip(c1, 0, cols - 1))
+    r0, c0 = int(np.clip(lo[0], 0, rows - 1)), int(np.clip(lo[1], 0, cols - 1))
+    r1, c1 = int(np.clip(hi[0], 0, rows - 1)), int(np.clip(hi[1], 0, cols - 1))
     return grid.crop(r0, c0, r1 - r0 + 1, c1 - c0 + 1), (slice(r0, r1 + 1), slice(c0, c1 + 1))
 
 
@@ -174,7 +175,8 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
     extent = floor_extent(mesh, floor, agent["max_climb"], agent["max_slope_deg"])
     base = MapGrid.fit(*extent, resolution=resolution, margin=MARGIN, size="auto")
     size = map_size_option(map_size)
-    fixed = {"auto": None, **PRESET_SIZES}.get(size, size) if isinstance(size, str) else size
+    # (map_size_option gives a name of PRESET_SIZES, "auto" or an int)
+    fixed = cast("int | None", {"auto": None, **PRESET_SIZES}.get(size, size) if isinstance(size, str) else size)
     rows, cols = base.shape if fixed is None else (max(base.shape[0], fixed), max(base.shape[1], fixed))
     check_bytes(rows * cols * (len(mesh.preset) + 1) * CELL_BYTES,
                 f"floor {floor.index}'s {rows} x {cols} map at {resolution:g} m", path)
@@ -198,6 +200,7 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
     if not check.kept:
         check.doubts = [f"forced (--floor {floor.index}): {r}" for r in check.reasons] + check.doubts
 
+    assert nav0 is not None  # (failure is None)
     try:
         grid, navigable = place_map(base, nav0, map_size)
     except SomgenError as exc:
@@ -297,7 +300,7 @@ def _with(meta: dict, fp: Fingerprint) -> dict:
     return {**meta, FINGERPRINT: fp.to_dict()}
 
 
-def _floor_task(args: tuple) -> tuple[SOM, dict]:
+def _floor_task(args: tuple) -> tuple[SOM | None, dict]:
     return _floor_job(*args)
 
 
@@ -494,7 +497,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         total_threads = int(threads) if threads is not None else default_threads()
         workers = min(jobs, len(todo), total_threads)
         serial = executor is None and workers <= 1
-        caster, pool, scene_arg = None, executor, mesh
+        caster, pool = None, executor
+        scene_arg: LabelledMesh | tuple = mesh  # or, for workers, how to load it
         if serial and todo:
             set_threads(threads)
             t_bvh, c_bvh = time.perf_counter(), time.process_time()

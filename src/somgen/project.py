@@ -13,8 +13,13 @@ commands work as written in a project folder::
 from __future__ import annotations
 
 import os
-import tomllib
+import sys
 from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10: the tomli backport (a dependency there), the same API
+    import tomli as tomllib
 
 from .errors import SomgenError
 

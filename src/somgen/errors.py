@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+from typing import Any
 
 
 class SomgenError(Exception):
@@ -16,7 +17,7 @@ class SomgenError(Exception):
         self.todo = todo
         super().__init__(self.line())
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[Any, ...]:
         """Pickle by the three fields, so an error raised in a ``--jobs`` worker process reaches the parent intact."""
         return (type(self), (self.path, self.what, self.todo))
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from .errors import SomgenError
 
@@ -73,30 +74,30 @@ class MapGrid:
         return cls.centred(cx, cz, (n, n), resolution)
 
     # ------------------------------------------------------------------ conversions
-    def world_to_cell(self, x, z) -> tuple[np.ndarray, np.ndarray]:
+    def world_to_cell(self, x: npt.ArrayLike, z: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Integer (row, col) of the cells containing world points (x, z); may be out of bounds."""
         col = np.floor((np.asarray(x, dtype=np.float64) - self.origin_x) / self.resolution).astype(np.int64)
         row = np.floor((np.asarray(z, dtype=np.float64) - self.origin_z) / self.resolution).astype(np.int64)
         return row, col
 
-    def cell_to_world(self, row, col) -> tuple[np.ndarray, np.ndarray]:
+    def cell_to_world(self, row: npt.ArrayLike, col: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """World (x, z) of the centres of cells (row, col)."""
         x = self.origin_x + (np.asarray(col, dtype=np.float64) + 0.5) * self.resolution
         z = self.origin_z + (np.asarray(row, dtype=np.float64) + 0.5) * self.resolution
         return x, z
 
-    def world_to_continuous(self, x, z) -> tuple[np.ndarray, np.ndarray]:
+    def world_to_continuous(self, x: npt.ArrayLike, z: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Fractional (row, col) of world points: cell centres are at integer + 0.5."""
         col = (np.asarray(x, dtype=np.float64) - self.origin_x) / self.resolution
         row = (np.asarray(z, dtype=np.float64) - self.origin_z) / self.resolution
         return row, col
 
-    def contains(self, row, col) -> np.ndarray:
+    def contains(self, row: npt.ArrayLike, col: npt.ArrayLike) -> np.ndarray:
         """Boolean mask of the (row, col) pairs that lie on the grid."""
         row, col = np.asarray(row), np.asarray(col)
         return (row >= 0) & (row < self.shape[0]) & (col >= 0) & (col < self.shape[1])
 
-    def flat_index(self, row, col) -> np.ndarray:
+    def flat_index(self, row: npt.ArrayLike, col: npt.ArrayLike) -> np.ndarray:
         """Row-major linear index of in-bounds cells (for ``np.bincount``)."""
         return np.asarray(row, dtype=np.int64) * self.shape[1] + np.asarray(col, dtype=np.int64)
 

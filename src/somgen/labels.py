@@ -78,6 +78,11 @@ def _category_table() -> dict[str, str]:
     return table
 
 
+#: A preset as every loader takes it: a name (``mp3d``, ``gibson``), a YAML/JSON file, or a Preset.
+PresetArg = str | os.PathLike | Preset
+#: Label rules as every loader takes them: ``[(pattern, class name)]``, a rules file, or None (none).
+LabelRules = list[tuple[str, str]] | str | os.PathLike | None
+
 #: Synonym files, read in this order (the first entry of a word wins).
 SYNONYM_FILES = ("synonyms.tsv", "synonyms_multilingual.tsv")
 
@@ -193,7 +198,7 @@ def load_rules(path: str | os.PathLike) -> list[tuple[str, str]]:
 class LabelMapper:
     """Callable raw label -> class index of ``preset``, with counts of what fell through."""
 
-    def __init__(self, preset: "Preset | str" = "mp3d", rules: "list[tuple[str, str]] | str | os.PathLike | None" = None) -> None:
+    def __init__(self, preset: PresetArg = "mp3d", rules: LabelRules = None) -> None:
         self.preset = load_preset(preset)
         if rules is not None and not isinstance(rules, list):
             rules = load_rules(rules)

@@ -7,16 +7,21 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import click
 
+F = TypeVar("F", bound=Callable[..., Any])  # a command function a decorator returns as it is
 
-def jobs_option(help: str = "Worker processes."):
+
+def jobs_option(help: str = "Worker processes.") -> Callable[[F], F]:
     """``--jobs/-j N``: worker processes, validated >= 1."""
     return click.option("--jobs", "-j", type=click.IntRange(1, 1024), default=1, show_default=True, help=help)
 
 
-def overwrite_option(help: str = "Rebuild outputs made from other inputs or settings (else refused; matching ones are kept)."):
+def overwrite_option(help: str = "Rebuild outputs made from other inputs or settings (else refused; matching ones are kept).",
+                     ) -> Callable[[F], F]:
     """``--overwrite``: rebuild instead of refusing an output whose fingerprint differs."""
     return click.option("--overwrite", is_flag=True, help=help)
 

@@ -43,13 +43,13 @@ _BAR_IDS = itertools.count()
 class TasksFailed(SomgenError):
     """Some tasks of a ``keep_going`` batch failed; ``results`` holds the others (None where one failed)."""
 
-    def __init__(self, path, what: str, todo: str | None = None, results: list | None = None,
+    def __init__(self, path: str | os.PathLike | None, what: str, todo: str | None = None, results: list | None = None,
                  failures: list[tuple[str, str]] | None = None) -> None:
         super().__init__(path, what, todo)
         self.results = results or []
         self.failures = failures or []
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.path, self.what, self.todo, self.results, self.failures))
 
 
@@ -112,11 +112,11 @@ class _RemoteBar:
     def __enter__(self) -> _RemoteBar:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
-def bar(total: int, desc: str, unit: str = "it", disable: bool = False):
+def bar(total: int, desc: str, unit: str = "it", disable: bool = False) -> tqdm | _RemoteBar:
     """A tqdm bar here, or in a worker of a local pool with progress on, one the parent draws."""
     if _CHANNEL is not None and not disable:
         return _RemoteBar(total, desc, unit)

@@ -14,6 +14,7 @@ import stat
 import zipfile
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -40,11 +41,11 @@ def regular_file(path: str | os.PathLike, what: str = "file", todo: str = "check
     return p
 
 
-def check_hdf5(f, path) -> None:
+def check_hdf5(f: Any, path: str | os.PathLike) -> None:  # f: an open h5py.File
     """Refuse an open h5py file holding external links, externally stored or virtual datasets."""
     import h5py
 
-    def visit(group, prefix: str) -> None:
+    def visit(group: Any, prefix: str) -> None:
         for name in group:
             link = group.get(name, getlink=True)
             full = f"{prefix}/{name}"
@@ -104,7 +105,7 @@ def read_gzip(path: str | os.PathLike, limit: int | None = None, what: str = "gz
         return _read_limited(f, limit, path, what)
 
 
-def read_zip_member(z: zipfile.ZipFile, name: str, path, limit: int | None = None) -> bytes:
+def read_zip_member(z: zipfile.ZipFile, name: str, path: str | os.PathLike | None, limit: int | None = None) -> bytes:
     """One member of an open zip archive, refusing a declared or actual size above ``limit``."""
     limit = max_memory() // 4 if limit is None else limit
     info = z.getinfo(name)
@@ -130,7 +131,7 @@ class NpzReader:
     def __enter__(self) -> NpzReader:  # noqa: PYI034 - not subclassed
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def close(self) -> None:

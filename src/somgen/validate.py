@@ -12,7 +12,7 @@ import contextlib
 import math
 import os
 import re
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from typing import Any
 
 import click
@@ -26,7 +26,7 @@ _limit: int | None = None
 
 
 def number(value: Any, name: str, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-           hi_open: bool = False, todo: str | None = None, path=None) -> float:
+           hi_open: bool = False, todo: str | None = None, path: str | os.PathLike | None = None) -> float:
     """``value`` as a finite float in ``[lo, hi]`` (open ends with ``lo_open``/``hi_open``), else a SomgenError."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) and not _is_numpy_number(value):
         raise SomgenError(path, f"{name} is {value!r}, not a number", todo or _range_todo(name, lo, hi, lo_open, hi_open))
@@ -40,7 +40,7 @@ def number(value: Any, name: str, lo: float | None = None, hi: float | None = No
 
 
 def integer(value: Any, name: str, lo: int | None = None, hi: int | None = None, *, todo: str | None = None,
-            path=None) -> int:
+            path: str | os.PathLike | None = None) -> int:
     """``value`` as an int in ``[lo, hi]``; floats must be whole (``10.0`` is 10, ``10.5`` is refused)."""
     x = number(value, name, lo, hi, todo=todo, path=path)
     if x != int(x):
@@ -137,7 +137,7 @@ def human_bytes(n: float) -> str:
     return f"{n:.1f} PB"
 
 
-def check_bytes(nbytes: float, what: str, path=None, todo: str | None = None) -> int:
+def check_bytes(nbytes: float, what: str, path: str | os.PathLike | None = None, todo: str | None = None) -> int:
     """Refuse an allocation of about ``nbytes`` above :func:`max_memory`, naming ``what`` and both figures."""
     limit = max_memory()
     if not math.isfinite(nbytes) or nbytes > limit:
@@ -146,7 +146,8 @@ def check_bytes(nbytes: float, what: str, path=None, todo: str | None = None) ->
     return int(nbytes)
 
 
-def check_shape(shape, itemsize: int, what: str, path=None, todo: str | None = None) -> tuple[int, ...]:
+def check_shape(shape: Iterable[Any], itemsize: int, what: str, path: str | os.PathLike | None = None,
+                todo: str | None = None) -> tuple[int, ...]:
     """Non-negative whole dimensions whose array of ``itemsize`` bytes fits :func:`check_bytes`."""
     dims = tuple(integer(d, f"{what} dimension", 0, path=path, todo=todo) for d in shape)
     check_bytes(float(math.prod(dims)) * itemsize, what, path, todo)
@@ -162,7 +163,7 @@ class FiniteFloat(click.ParamType):
                  hi_open: bool = False) -> None:
         self.lo, self.hi, self.lo_open, self.hi_open = lo, hi, lo_open, hi_open
 
-    def convert(self, value, param, ctx):
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> float:
         if isinstance(value, float) and not isinstance(value, bool) and self._ok(value):
             return value
         try:
@@ -184,7 +185,7 @@ class ByteSize(click.ParamType):
 
     name = "size"
 
-    def convert(self, value, param, ctx):
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> int:
         try:
             return parse_bytes(value)
         except ValueError as exc:

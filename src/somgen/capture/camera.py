@@ -16,7 +16,9 @@ cheaply (:mod:`somgen.capture.vote`). :meth:`PinholeCamera.image` turns such a f
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -185,8 +187,10 @@ class ViewBlock:
         n = k * p
         return RayBatch(rays, positions, self.directions[0, :n], self.directions[1, :n], self.directions[2, :n], p, self)
 
-    def cached(self, key, make):
-        """Per-ray constants derived from the directions (e.g. depth bounds of the height band), made once."""
+    def cached(self, key: Hashable, make: Callable[[], Any] | None) -> Any:
+        """Per-ray constants derived from the directions (e.g. depth bounds of the height band), made once
+        (``make`` None: one known made already)."""
         if key not in self._cache:
+            assert make is not None, key
             self._cache[key] = make()
         return self._cache[key]

@@ -8,7 +8,11 @@ that are summed.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+T = TypeVar("T")
 
 #: At most this many threads.
 MAX_THREADS = 8
@@ -45,7 +49,7 @@ def view_chunks(num_views: int, parts: int) -> list[tuple[int, int]]:
     return [(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
-def run(jobs: list[tuple[int, int]], fn) -> list:
+def run(jobs: list[tuple[int, int]], fn: Callable[[int, int], T]) -> list[T]:
     """``[fn(start, stop) for each job]``, on the pool when there are several."""
     if len(jobs) == 1:
         return [fn(*jobs[0])]

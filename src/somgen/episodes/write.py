@@ -19,6 +19,7 @@ import os
 import shutil
 import tempfile
 import zlib
+from types import TracebackType
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -143,7 +144,7 @@ class SplitWriter:
     def __enter__(self) -> "SplitWriter":
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
         if exc_type is not None:
             self._stack.__exit__(exc_type, exc, tb)
             return

@@ -15,8 +15,12 @@ import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from .mesh import LabelledMesh
+
+if TYPE_CHECKING:
+    from ..labels import LabelRules, PresetArg
 
 
 @dataclass(frozen=True)
@@ -60,7 +64,7 @@ def hm3d_detect(p: Path) -> bool:
             and p.with_name(base + ".semantic.glb").is_file() and p.with_name(base + ".semantic.txt").is_file())
 
 
-def hm3d_load(p: Path, preset, labels, up, **options) -> LabelledMesh:
+def hm3d_load(p: Path, preset: PresetArg, labels: LabelRules, up: str | None, **options: Any) -> LabelledMesh:
     from .load import _hm3d
 
     base = _base(p)
@@ -78,7 +82,7 @@ def gibson_detect(p: Path) -> bool:
                                      and p.with_name(_base(p) + ".scn").is_file())
 
 
-def gibson_load(p: Path, preset, labels, up, **options) -> LabelledMesh:
+def gibson_load(p: Path, preset: PresetArg, labels: LabelRules, up: str | None, **options: Any) -> LabelledMesh:
     from .load import _gibson
 
     base = _base(p)
@@ -93,7 +97,7 @@ def replica_detect(p: Path) -> bool:
     return _name(p).endswith("_semantic.ply") and info_beside(p) is not None
 
 
-def replica_load(p: Path, preset, labels, up, **options) -> LabelledMesh:
+def replica_load(p: Path, preset: PresetArg, labels: LabelRules, up: str | None, **options: Any) -> LabelledMesh:
     from .load import _replica
     from .replica import info_beside
 
@@ -111,7 +115,7 @@ def ply_labels_detect(p: Path) -> bool:
     return name.endswith(".ply") and not name.endswith("_semantic.ply") and has_label_property(ply_face(p))
 
 
-def ply_labels_load(p: Path, preset, labels, up, **options) -> LabelledMesh:
+def ply_labels_load(p: Path, preset: PresetArg, labels: LabelRules, up: str | None, **options: Any) -> LabelledMesh:
     from .plylabels import load_ply_labels
 
     return load_ply_labels(p, preset, labels, up)
@@ -133,7 +137,7 @@ def mp3d_detect(p: Path) -> bool:
     return False
 
 
-def mp3d_load(p: Path, preset, labels, up, **options) -> LabelledMesh:
+def mp3d_load(p: Path, preset: PresetArg, labels: LabelRules, up: str | None, **options: Any) -> LabelledMesh:
     from .load import _mp3d
 
     name, base = _name(p), _base(p)
@@ -153,7 +157,7 @@ def named_detect(p: Path) -> bool:
     return True
 
 
-def named_load(p: Path, preset, labels, up, **options) -> LabelledMesh:
+def named_load(p: Path, preset: PresetArg, labels: LabelRules, up: str | None, **options: Any) -> LabelledMesh:
     from .gltf import load_named
 
     return load_named(p, preset, labels, up, **options)

@@ -20,11 +20,15 @@ from __future__ import annotations
 
 import json
 import os
+from typing import TYPE_CHECKING
 
 from ..errors import SomgenError
 from .assemble import require_file
 from .mesh import LabelledMesh
 from .mp3d import object_id_mesh
+
+if TYPE_CHECKING:
+    from ..labels import LabelRules, PresetArg
 
 #: habitat-sim's ``kMaxIds``: objects with a larger id are skipped (logged as an error there).
 MAX_IDS = 10000
@@ -43,7 +47,7 @@ def parse_scn(path: str | os.PathLike) -> dict[int, str]:
     return out
 
 
-def load_gibson(ply: str | os.PathLike, scn: str | os.PathLike, preset="gibson", labels=None,
+def load_gibson(ply: str | os.PathLike, scn: str | os.PathLike, preset: PresetArg = "gibson", labels: LabelRules = None,
                 up: str | None = None) -> LabelledMesh:
     """Load a Gibson scan from its habitat semantic PLY and ``.scn`` (see the module docstring)."""
     up = up or "z"

@@ -17,17 +17,21 @@ from __future__ import annotations
 import os
 import re
 from collections import Counter
+from collections.abc import Iterable
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import TYPE_CHECKING, Any, Iterator, cast
 
 import numpy as np
 
 from ..errors import SomgenError
-from ..labels import STRUCTURAL, LabelMapper, is_non_physical
+from ..labels import STRUCTURAL, LabelMapper, LabelRules, PresetArg, is_non_physical
 from .assemble import LabelTable, assemble, require_file, to_world
 from .mesh import LabelledMesh
+
+if TYPE_CHECKING:
+    import trimesh
 
 #: Up axis a file is read with when the caller does not say: glTF is Y-up by specification, most OBJ
 #: exporters (Blender, Sweet Home 3D) write Y-up, scanned PLY meshes (Matterport, ScanNet) are Z-up.
@@ -69,7 +73,7 @@ def _without_textures():
         gltf._parse_textures = original
 
 
-def read_scene(path: str | os.PathLike, textures: bool = False):
+def read_scene(path: str | os.PathLike, textures: bool = False) -> trimesh.Scene:
     """``trimesh.Scene`` of ``path`` (textures decoded only when asked); SomgenError naming the file if it is
     missing or unreadable."""
     import trimesh
@@ -83,7 +87,7 @@ def read_scene(path: str | os.PathLike, textures: bool = False):
         kwargs.update(split_objects=True, split_groups=True, group_material=False)
     try:
         with nullcontext() if textures else _without_textures():
-            scene = trimesh.load(os.fspath(p), force="scene", **kwargs)
+            scene = cast(trimesh.Scene, trimesh.load(os.fspath(p), force="scene", **kwargs))
     except Exception as exc:  # noqa: BLE001 - any parser failure is a bad input file
         msg = f"cannot read the mesh ({exc.__class__.__name__}: {exc})".replace("\n", " ")
         raise SomgenError(p, msg[:300], "check that it is a valid GLB/glTF/OBJ/PLY file") from None
@@ -132,7 +136,7 @@ def excluded(nm: NodeMesh, patterns: list[re.Pattern], keep_non_physical: bool =
     return None
 
 
-def compile_patterns(exclude) -> list[re.Pattern]:
+def compile_patterns(exclude: str | Iterable[str] | None) -> list[re.Pattern]:
     """``--exclude`` patterns (a string or a list of strings) as case-insensitive regular expressions."""
     items = [exclude] if isinstance(exclude, str) else list(exclude or [])
     out = []
@@ -166,7 +170,8 @@ def material_words(material: str) -> str:
                     if w and w.lower() not in _MATERIAL_NOISE)
 
 
-def load_named(path: str | os.PathLike, preset="mp3d", labels=None, up: str | None = None, exclude=None,
+def load_named(path: str | os.PathLike, preset: PresetArg = "mp3d", labels: LabelRules = None, up: str | None = None,
+               exclude: str | Iterable[str] | None = None,
                keep_non_physical: bool = False) -> LabelledMesh:
     """Load a named-node scene (see the module docstring); one instance per node, ids 0, 1, ... in graph order."""
     up = up or default_up(path)

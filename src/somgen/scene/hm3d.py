@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import re
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,6 +22,9 @@ from ..labels import LabelMapper
 from .assemble import LabelTable, assemble, require_file
 from .gltf import concatenate, iter_nodes
 from .mesh import LabelledMesh
+
+if TYPE_CHECKING:
+    from ..labels import LabelRules, PresetArg
 
 HEADER = "HM3D Semantic Annotations"
 _LINE = re.compile(r'^\s*(\d+)\s*,\s*#?([0-9A-Fa-f]{6})\s*,\s*"(.*)"\s*,\s*(-?\d+)\s*$')
@@ -60,7 +64,7 @@ def face_rgb(vertex_colours: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.where(c[:, 1] == c[:, 2], c[:, 1], c[:, 0])
 
 
-def load_hm3d(glb: str | os.PathLike, txt: str | os.PathLike, preset="mp3d", labels=None,
+def load_hm3d(glb: str | os.PathLike, txt: str | os.PathLike, preset: PresetArg = "mp3d", labels: LabelRules = None,
               up: str | None = None) -> LabelledMesh:
     """Load an HM3D semantic scene (see the module docstring); instance id = the object id of the text file."""
     up = up or "z"

@@ -29,7 +29,9 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,6 +39,9 @@ from ..errors import SomgenError, SomgenFileNotFoundError
 from .assemble import require_file
 from .mesh import LabelledMesh, Level
 from .replica import INFO_NAME, PLY_NAME as REPLICA_PLY, replica_scene_dir
+
+if TYPE_CHECKING:
+    from ..labels import LabelRules, PresetArg
 
 UP_AXES = ("y", "z")
 MAX_COORD = 1e5  # metres: a scene beyond 100 km of its origin is damaged or not in metres
@@ -162,8 +167,9 @@ def levels_sidecar(path: Path) -> Path | None:
     return candidate if candidate.is_file() else None
 
 
-def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = None, preset="mp3d",
-               labels=None, up: str | None = None, exclude=None, keep_non_physical: bool = False) -> LabelledMesh:
+def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = None, preset: PresetArg = "mp3d",
+               labels: LabelRules = None, up: str | None = None, exclude: str | Iterable[str] | None = None,
+               keep_non_physical: bool = False) -> LabelledMesh:
     """Load a scene in any supported form (see the module docstring and docs/scenes.md).
 
     Args:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -23,6 +23,9 @@ from .assemble import LabelTable, assemble, require_file, to_world
 from .floors import level_floor_height
 from .mesh import LabelledMesh, Level
 from .polygons import triangulate_polygons
+
+if TYPE_CHECKING:
+    from ..labels import LabelRules, PresetArg
 
 OBJECT_PROPS = ("object_id", "objectId", "object")
 SEGMENT_PROPS = ("segment_id", "face_segment")
@@ -154,7 +157,7 @@ def face_property(face: dict[str, np.ndarray], names: tuple[str, ...]) -> tuple[
 
 
 def object_id_mesh(ply: str | os.PathLike, other: str | os.PathLike, form: str, names: dict[int, str],
-                   unknown: str | None, preset, labels, up: str, todo: str) -> LabelledMesh:
+                   unknown: str | None, preset: PresetArg, labels: LabelRules, up: str, todo: str) -> LabelledMesh:
     """A semantic PLY whose faces carry an object id (:data:`OBJECT_PROPS`), labelled through ``names``
     (object id -> class name; other ids as in :func:`~somgen.scene.assemble.object_labels`): Replica, Gibson."""
     from .assemble import object_labels
@@ -199,7 +202,7 @@ def house_levels(house: House, mesh: LabelledMesh, up: str) -> list[Level]:
     return out
 
 
-def load_mp3d(ply: str | os.PathLike, house_path: str | os.PathLike, preset="mp3d", labels=None,
+def load_mp3d(ply: str | os.PathLike, house_path: str | os.PathLike, preset: PresetArg = "mp3d", labels: LabelRules = None,
               up: str | None = None, glb: str | os.PathLike | None = None) -> LabelledMesh:
     """Load a Matterport3D scan from its semantic PLY and ``.house`` (see the module docstring)."""
     up = up or "z"

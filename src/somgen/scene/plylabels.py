@@ -21,7 +21,7 @@ from importlib import resources
 
 import numpy as np
 
-from ..labels import LabelMapper
+from ..labels import LabelMapper, LabelRules, PresetArg
 from .assemble import LabelTable, assemble, to_world
 from .mesh import LabelledMesh
 from .mp3d import face_property, read_ply
@@ -54,7 +54,8 @@ def has_label_property(face: dict[str, np.ndarray]) -> bool:
     return face_property(face, LABEL_PROPS)[0] is not None
 
 
-def load_ply_labels(path: str | os.PathLike, preset="mp3d", labels=None, up: str | None = None) -> LabelledMesh:
+def load_ply_labels(path: str | os.PathLike, preset: PresetArg = "mp3d", labels: LabelRules = None,
+                    up: str | None = None) -> LabelledMesh:
     """Load a PLY with a per-face label property (see the module docstring)."""
     up = up or "z"
     vertices, faces, face, comments = read_ply(path)

@@ -12,12 +12,16 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 
 from ..errors import SomgenError
 from .assemble import require_file
 from .mesh import LabelledMesh
 from .mp3d import object_id_mesh
+
+if TYPE_CHECKING:
+    from ..labels import LabelRules, PresetArg
 
 INFO_NAME = "info_semantic.json"
 PLY_NAME = "mesh_semantic.ply"
@@ -71,7 +75,7 @@ def parse_info_semantic(path: str | os.PathLike) -> dict[int, str]:
     return out
 
 
-def load_replica(ply: str | os.PathLike, info: str | os.PathLike, preset="mp3d", labels=None,
+def load_replica(ply: str | os.PathLike, info: str | os.PathLike, preset: PresetArg = "mp3d", labels: LabelRules = None,
                  up: str | None = None) -> LabelledMesh:
     """Load a Replica semantic scene (see the module docstring); instance id = the PLY's object id."""
     up = up or "z"

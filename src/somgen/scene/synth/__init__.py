@@ -12,7 +12,7 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -26,6 +26,10 @@ from .furnish import Unfurnishable, furnish_storey
 from .layout import (ObjectSink, StoreyPlan, add_ceiling, build_stairs, build_structure, choose_stairs,
                            make_storey, snap)
 from .model import SynthObject, SynthRoom, SynthStorey, fill_polygons
+
+if TYPE_CHECKING:
+    from ...labels import PresetArg
+    from ..mesh import LabelledMesh
 
 TRUTH_FORMAT = "somgen-synth-truth"
 TRUTH_VERSION = 1
@@ -81,7 +85,7 @@ class SynthHouse:
         """The house's objects of mpcat40 class ``cls``."""
         return [o for o in self.objects if o.cls == cls]
 
-    def to_labelled_mesh(self, preset="mp3d"):
+    def to_labelled_mesh(self, preset: PresetArg = "mp3d") -> LabelledMesh:
         """The house as a :class:`~somgen.scene.mesh.LabelledMesh` (world frame, classes of ``preset``)."""
         from ...labels import LabelMapper
         from ..mesh import LabelledMesh, Level

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from ..grid import MapGrid
 
@@ -52,7 +53,7 @@ def lattice_points(grid: MapGrid, navigable: np.ndarray, step: float = LATTICE_S
 
 
 def capture_poses(grid: MapGrid, navigable: np.ndarray, floor_y: float, camera_height: float = 1.25,
-                  headings=DEFAULT_HEADINGS, step: float = LATTICE_STEP) -> Captures:
+                  headings: npt.ArrayLike = DEFAULT_HEADINGS, step: float = LATTICE_STEP) -> Captures:
     """All views of a floor: every lattice point on a navigable cell, at every heading."""
     points = lattice_points(grid, navigable, step)
     hd = np.asarray(headings, dtype=np.float64).reshape(-1)

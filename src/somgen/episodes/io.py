@@ -43,7 +43,7 @@ def _no_constant(name: str):
     raise ValueError(f"{name} is not a JSON number")
 
 
-def relative_path_ok(value) -> bool:
+def relative_path_ok(value: object) -> bool:
     """A path joined to the data root: a non-empty string, relative, without ``..`` or NUL."""
     return (isinstance(value, str) and bool(value) and not os.path.isabs(value) and ".." not in Path(value).parts
             and "\x00" not in value)

@@ -25,8 +25,13 @@ the index :func:`somgen.scene.floors.find_floors` gave them (dropping one never 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .floors import Floor
+    from .mesh import LabelledMesh
 
 
 @dataclass(frozen=True)
@@ -58,7 +63,7 @@ class FloorCheck:
         return asdict(self)
 
 
-def surface_shares(mesh, floor, max_climb: float = 0.2, max_slope_deg: float = 45.0,
+def surface_shares(mesh: LabelledMesh, floor: Floor, max_climb: float = 0.2, max_slope_deg: float = 45.0,
                    level_deg: float = 5.0) -> tuple[float, float]:
     """Of the walkable area within ``max_climb`` of the floor: the share within ``level_deg`` of level,
     and the share whose class can be moved or removed (furniture)."""
@@ -79,7 +84,7 @@ def surface_shares(mesh, floor, max_climb: float = 0.2, max_slope_deg: float = 4
 NOT_STANDING = frozenset({"floor", "ceiling", "void"})
 
 
-def standing_area(mesh, floor, extent: tuple[float, float, float, float], max_climb: float = 0.2,
+def standing_area(mesh: LabelledMesh, floor: Floor, extent: tuple[float, float, float, float], max_climb: float = 0.2,
                   agent_height: float = 1.5) -> float:
     """Area of triangles other than :data:`NOT_STANDING` overlapping the floor's body band over ``extent``."""
     from .floors import face_geometry

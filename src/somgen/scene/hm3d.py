@@ -13,18 +13,15 @@ from __future__ import annotations
 
 import os
 import re
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
 from ..errors import SomgenError
-from ..labels import LabelMapper
+from ..labels import LabelMapper, LabelRules, PresetArg
 from .assemble import LabelTable, assemble, require_file
 from .gltf import concatenate, iter_nodes
 from .mesh import LabelledMesh
-
-if TYPE_CHECKING:
-    from ..labels import LabelRules, PresetArg
 
 HEADER = "HM3D Semantic Annotations"
 _LINE = re.compile(r'^\s*(\d+)\s*,\s*#?([0-9A-Fa-f]{6})\s*,\s*"(.*)"\s*,\s*(-?\d+)\s*$')
@@ -47,7 +44,7 @@ def parse_semantic_txt(path: str | os.PathLike) -> list[tuple[int, int, str, int
     return out
 
 
-def vertex_rgb(geom) -> np.ndarray:
+def vertex_rgb(geom: Any) -> np.ndarray:  # geom: a trimesh geometry
     """``(N,)`` int 0xRRGGBB colour of each vertex of a trimesh geometry (texture sampled if needed)."""
     visual = geom.visual
     if getattr(visual, "kind", None) == "texture" or not hasattr(visual, "vertex_colors"):

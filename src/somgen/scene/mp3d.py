@@ -13,19 +13,16 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, cast
+from typing import cast
 
 import numpy as np
 
 from ..errors import SomgenError
-from ..labels import LabelMapper
+from ..labels import LabelMapper, LabelRules, PresetArg
 from .assemble import LabelTable, assemble, require_file, to_world
 from .floors import level_floor_height
 from .mesh import LabelledMesh, Level
 from .polygons import triangulate_polygons
-
-if TYPE_CHECKING:
-    from ..labels import LabelRules, PresetArg
 
 OBJECT_PROPS = ("object_id", "objectId", "object")
 SEGMENT_PROPS = ("segment_id", "face_segment")

@@ -16,9 +16,12 @@ cheaply (:mod:`somgen.capture.vote`). :meth:`PinholeCamera.image` turns such a f
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .threads import default_threads, run, view_chunks
 
@@ -79,7 +82,7 @@ class PinholeCamera:
         return {"width": self.width, "height": self.height, "hfov_deg": self.hfov_deg, "focal_px": self.focal}
 
 
-def yaw_rotations(headings_deg: np.ndarray) -> np.ndarray:
+def yaw_rotations(headings_deg: npt.ArrayLike) -> np.ndarray:
     """``(V, 3, 3)`` rotations camera -> world for yaws ``theta`` about +Y (heading 0 looks along -Z)."""
     t = np.deg2rad(np.asarray(headings_deg, dtype=np.float64))
     c, s = np.cos(t), np.sin(t)
@@ -196,8 +199,10 @@ class ViewBlock:
         """``(3, headings * pixels)`` float32 directions of one cycle of headings (they repeat after it)."""
         return self.directions[:, : len(self.headings) * self.camera.num_pixels]
 
-    def cached(self, key, make):
-        """Per-ray constants derived from the directions (e.g. depth bounds of the height band), made once."""
+    def cached(self, key: Hashable, make: Callable[[], Any] | None) -> Any:
+        """Per-ray constants derived from the directions (e.g. depth bounds of the height band), made once
+        (``make`` None: one known made already)."""
         if key not in self._cache:
+            assert make is not None, key
             self._cache[key] = make()
         return self._cache[key]

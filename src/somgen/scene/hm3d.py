@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import os
 import re
+from typing import Any
 
 import numpy as np
 
 from ..errors import SomgenError
-from ..labels import LabelMapper
+from ..labels import LabelMapper, LabelRules, PresetArg
 from .assemble import LabelTable, assemble, require_file
 from .gltf import concatenate, iter_nodes
 from .mesh import LabelledMesh
@@ -43,7 +44,7 @@ def parse_semantic_txt(path: str | os.PathLike) -> list[tuple[int, int, str, int
     return out
 
 
-def vertex_rgb(geom) -> np.ndarray:
+def vertex_rgb(geom: Any) -> np.ndarray:  # geom: a trimesh geometry
     """``(N,)`` int 0xRRGGBB colour of each vertex of a trimesh geometry (texture sampled if needed)."""
     visual = geom.visual
     if getattr(visual, "kind", None) == "texture" or not hasattr(visual, "vertex_colors"):
@@ -60,7 +61,7 @@ def face_rgb(vertex_colours: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.where(c[:, 1] == c[:, 2], c[:, 1], c[:, 0])
 
 
-def load_hm3d(glb: str | os.PathLike, txt: str | os.PathLike, preset="mp3d", labels=None,
+def load_hm3d(glb: str | os.PathLike, txt: str | os.PathLike, preset: PresetArg = "mp3d", labels: LabelRules = None,
               up: str | None = None) -> LabelledMesh:
     """Load an HM3D semantic scene (see the module docstring); instance id = the object id of the text file."""
     up = up or "z"
@@ -69,11 +70,11 @@ def load_hm3d(glb: str | os.PathLike, txt: str | os.PathLike, preset="mp3d", lab
     colour_row: dict[int, int] = {}
     colour_id: dict[int, int] = {}
     names: dict[int, str] = {}
-    for oid, rgb, name, _ in objects:
-        if rgb in colour_row:
+    for oid, code, name, _ in objects:
+        if code in colour_row:
             continue
-        colour_row[rgb] = table.add_name(name)
-        colour_id[rgb] = oid
+        colour_row[code] = table.add_name(name)
+        colour_id[code] = oid
         names[oid] = name
     parts, colours = [], []
     for nm in iter_nodes(glb, up, textures=True):  # semantic colours may be baked in a texture

@@ -13,11 +13,12 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
 from ..errors import SomgenError
-from ..labels import LabelMapper
+from ..labels import LabelMapper, LabelRules, PresetArg
 from .assemble import LabelTable, assemble, require_file, to_world
 from .floors import level_floor_height
 from .mesh import LabelledMesh, Level
@@ -82,7 +83,7 @@ def read_ply(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, dict[str,
 
     p = require_file(path, "PLY file")
     try:
-        mesh = trimesh.load(os.fspath(p), file_type="ply", process=False, force="mesh")
+        mesh = cast(trimesh.Trimesh, trimesh.load(os.fspath(p), file_type="ply", process=False, force="mesh"))
     except Exception as exc:  # noqa: BLE001 - any parser failure is a bad input file
         raise SomgenError(p, f"cannot read the PLY ({exc.__class__.__name__}: {exc})".replace("\n", " ")[:300],
                           "check that it is a valid PLY mesh") from None
@@ -103,7 +104,7 @@ def read_ply(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, dict[str,
             faces, source = triangulate_polygons(flat, sizes, np.asarray(mesh.vertices, dtype=np.float64))
     face = {k: np.asarray(v).reshape(len(v), -1) for k, v in face.items() if k not in ("vertex_indices", "vertex_index")}
     face = {k: v[:, 0] for k, v in face.items() if v.shape[1] == 1 and v.dtype.kind in "iuf"}
-    n = len(faces) if source is None else len(polygons)
+    n = len(faces) if source is None or polygons is None else len(polygons)
     for k, v in face.items():
         if len(v) != n:
             raise SomgenError(p, f"the PLY has {len(v)} values of face property {k} for {n} faces", "write one value per face")
@@ -153,7 +154,7 @@ def face_property(face: dict[str, np.ndarray], names: tuple[str, ...]) -> tuple[
 
 
 def object_id_mesh(ply: str | os.PathLike, other: str | os.PathLike, form: str, names: dict[int, str],
-                   unknown: str | None, preset, labels, up: str, todo: str) -> LabelledMesh:
+                   unknown: str | None, preset: PresetArg, labels: LabelRules, up: str, todo: str) -> LabelledMesh:
     """A semantic PLY whose faces carry an object id (:data:`OBJECT_PROPS`), labelled through ``names``
     (object id -> class name; other ids as in :func:`~somgen.scene.assemble.object_labels`): Replica, Gibson."""
     from .assemble import object_labels
@@ -198,7 +199,7 @@ def house_levels(house: House, mesh: LabelledMesh, up: str) -> list[Level]:
     return out
 
 
-def load_mp3d(ply: str | os.PathLike, house_path: str | os.PathLike, preset="mp3d", labels=None,
+def load_mp3d(ply: str | os.PathLike, house_path: str | os.PathLike, preset: PresetArg = "mp3d", labels: LabelRules = None,
               up: str | None = None, glb: str | os.PathLike | None = None) -> LabelledMesh:
     """Load a Matterport3D scan from its semantic PLY and ``.house`` (see the module docstring)."""
     up = up or "z"

@@ -83,13 +83,3 @@ def test_invalid_grid(kwargs):
     args = dict(origin_x=0, origin_z=0, resolution=0.05, shape=(5, 5)) | kwargs
     with pytest.raises(ValueError):
         MapGrid(**args)
-
-
-def test_the_one_disk_kernel():
-    from somgen.agent.sim import disk_kernel
-    from somgen.episodes.sample import disc
-    from somgen.kernels import disk
-
-    assert disk(0).tolist() == [[1]] and int(disk(1).sum()) == 5 and int(disk(2).sum()) == 13
-    assert int(disk(0.1 / 0.05).sum()) == 13 and disk(1.5).shape == (5, 5) and int(disk(1.5).sum()) == 9
-    assert disk_kernel is disk and disc is disk

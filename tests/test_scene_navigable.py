@@ -214,14 +214,26 @@ def test_all_forms_give_the_same_navigable_area(tmp_path, synth_house_two_storey
         assert all((m == masks[0]).all() for m in masks[1:]), k
 
 
-def test_clearance_kernel_blocks_cells_closer_than_the_radius():
+def test_clearance_kernel_blocks_cells_within_the_radius_of_a_touched_square():
+    """The one disk grown by half a diagonal: every cell whose centre lies within the radius of some point
+    of the middle cell's square (the exact rule: distance to the square <= r) is blocked."""
+    from somgen.kernels import HALF_DIAGONAL, disk
     from somgen.scene.navigable import clearance_kernel
 
-    assert clearance_kernel(0.5).tolist() == [[1]]
-    assert clearance_kernel(1.0).tolist() == [[1] * 3] * 3  # a diagonal neighbour's square is 0.71 cells away
+    plus = np.zeros((3, 3), np.uint8)
+    plus[1, :] = plus[:, 1] = 1
+    np.testing.assert_array_equal(clearance_kernel(0.5), np.pad(plus, 1))  # a side neighbour's centre is 0.5 from the square
+    np.testing.assert_array_equal(clearance_kernel(1.0), np.pad(np.ones((3, 3), np.uint8), 1))  # a diagonal neighbour's square is 0.71 cells away
     five = np.ones((5, 5), np.uint8)
     five[[0, 0, 4, 4], [0, 4, 0, 4]] = 0  # the corners' squares are 2.12 cells away, the rest at most 1.58
-    np.testing.assert_array_equal(clearance_kernel(R / 0.05), five)
+    np.testing.assert_array_equal(clearance_kernel(R / 0.05), np.pad(five, 1))
+    for r in (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 7.3):
+        kernel = clearance_kernel(r)
+        np.testing.assert_array_equal(kernel, disk(r + HALF_DIAGONAL))
+        n = kernel.shape[0] // 2
+        i, j = np.mgrid[-n:n + 1, -n:n + 1]
+        to_square = np.hypot(np.maximum(np.abs(i) - 0.5, 0), np.maximum(np.abs(j) - 0.5, 0))
+        assert kernel[to_square <= r].all(), r  # conservative: never a cell the geometry may be near
 
 
 def test_obstacle_cells_do_not_depend_on_the_chunk_size(monkeypatch):

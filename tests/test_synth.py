@@ -18,6 +18,7 @@ from somgen import LabelMapper, MapGrid, SomgenError, load_preset
 from somgen.scene.synth import REQUIRED_CLASSES, house_grid, read_truth, synth_house, truth_masks
 from somgen.scene.synth.export import hm3d_color, load_glb
 from somgen.scene.synth.model import polygon_inside, rects_overlap
+from somgen.kernels import disk
 from somgen.scene.synth.ply import ply_bytes, read_ply
 
 from cli_helpers import run_cli
@@ -368,7 +369,7 @@ def test_doors_are_gaps_of_at_least_80cm_with_a_lintel(one, two, more):
 
 
 def test_free_floor_is_connected_for_an_agent_of_radius_10cm(one, two, more):
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))   # radius 2 cells = 0.1 m
+    kernel = disk(0.1 / 0.05)   # the one disk kernel, radius 2 cells = 0.1 m
     for house in _houses(one, two, more):
         grid = house_grid(house, resolution=0.05)
         for storey in house.storeys:

@@ -18,6 +18,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..errors import SomgenError
+from ..kernels import disk
 from ..textfiles import dataclass_from_mapping
 from ..presets import Preset
 from ..som.container import binarise, obstacle_mask
@@ -96,13 +97,6 @@ def load_placement(cfg: "PlacementConfig | dict | None") -> PlacementConfig:
                               "write e.g. keepout_classes: [door, stairs] (see docs/manipulate.md)")
         cfg = {**cfg, "keepout_classes": tuple(names)}
     return dataclass_from_mapping(PlacementConfig, cfg, "placement", "see docs/manipulate.md")
-
-
-def disk(radius: int) -> np.ndarray:
-    """uint8 disk structuring element of the given radius in cells (1 x 1 for radius 0)."""
-    r = max(0, int(radius))
-    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
-    return (yy * yy + xx * xx <= r * r + r).astype(np.uint8)
 
 
 def grown_footprint(mask: np.ndarray, clearance: int) -> np.ndarray:
@@ -189,7 +183,7 @@ class Workspace:
         self.res = resolution
         self.obstacle = obstacle_mask(data, num_classes) if obstacle is None else obstacle.copy()
         self.clearance = int(round(cfg.clearance_m / resolution))
-        self._agent = disk(int(round(cfg.agent_radius_m / resolution)))
+        self._agent = disk(cfg.agent_radius_m / resolution)
         self.walls = walls
         self._pieces: FreePieces | None = None
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..grid import MapGrid
+from ..kernels import disk
 from .floors import Floor
 from .mesh import LabelledMesh
 
@@ -68,7 +69,7 @@ def indoor_from(heights: np.ndarray, obstacles: np.ndarray, resolution: float,
     covered = np.isfinite(heights) & (heights <= max_ceiling)
     if indoor_rule(heights, resolution, max_ceiling) == "walls":
         r = int(np.ceil(DOOR_GAP / 2 / resolution))
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        kernel = disk(r)
         pad = r + 1
         closed = cv2.morphologyEx(np.pad(obstacles, pad).astype(np.uint8), cv2.MORPH_CLOSE,
                                   kernel)[pad:-pad, pad:-pad].astype(bool)
@@ -84,7 +85,7 @@ def indoor_from(heights: np.ndarray, obstacles: np.ndarray, resolution: float,
     indoor = keep[labels]
     r = int(np.ceil(INDOOR_MARGIN / resolution))
     if r > 0:
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        kernel = disk(r)
         indoor = cv2.dilate(indoor.astype(np.uint8), kernel).astype(bool)
     return indoor
 

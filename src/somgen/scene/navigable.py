@@ -9,8 +9,8 @@ max climb 0.2 m, max slope 45 deg):
 2. *unobstructed*: no geometry lies in the body band ``(floor_y + max_climb, floor_y + agent_height)``
    within ``agent_radius`` of the cell. Every triangle overlapping the band is clipped to it, projected
    on the floor plane and rasterised conservatively (every cell its projection touches; vertical walls
-   included, a border touch counts), and every cell whose centre lies closer than ``agent_radius``
-   to a touched cell is blocked (:func:`clearance_kernel`). As the geometry lies somewhere in the
+   included, a border touch counts), and every cell whose centre lies within ``agent_radius``
+   of a touched cell is blocked (:func:`clearance_kernel`). As the geometry lies somewhere in the
    touched cells, a navigable cell's centre is guaranteed to be at least ``agent_radius`` from all
    of it; the price is at most about one cell of extra margin;
 3. *connected*: it belongs to the largest 8-connected component of walkable, unobstructed cells.
@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import SomgenError
 from ..grid import MapGrid
+from ..kernels import HALF_DIAGONAL, disk
 from .floors import Floor, walkable_faces
 from .mesh import LabelledMesh
 
@@ -253,15 +254,13 @@ def _iso_normal(tri: np.ndarray) -> np.ndarray:
 
 
 def clearance_kernel(radius_cells: float) -> np.ndarray:
-    """uint8 structuring element: cells whose centre is closer than ``radius_cells`` to the middle cell's square.
+    """The blocking kernel of a touched cell: the one disk (:func:`somgen.kernels.disk`) of the radius
+    grown by :data:`~somgen.kernels.HALF_DIAGONAL`.
 
-    Dilating the touched cells with it blocks exactly the cells whose centre may lie closer than the
-    radius to some geometry (the geometry is somewhere in the touched squares).
+    The geometry lies somewhere in a touched cell, at most half a diagonal from its centre, so every
+    cell whose centre may lie within ``radius_cells`` of it is within the grown radius of the centre.
     """
-    n = max(int(np.ceil(radius_cells + 0.5)) - 1, 0)
-    i, j = np.mgrid[-n:n + 1, -n:n + 1]
-    d = np.hypot(np.maximum(np.abs(i) - 0.5, 0.0), np.maximum(np.abs(j) - 0.5, 0.0))
-    return (d < radius_cells).astype(np.uint8)
+    return disk(radius_cells + HALF_DIAGONAL)
 
 
 def navigable_mask(mesh: LabelledMesh, floor: Floor, grid: MapGrid, agent_height: float = 1.5,

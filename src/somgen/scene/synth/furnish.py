@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from ...grid import MapGrid
+from ...kernels import disk
 from .catalogue import BED_TOP, KINDS, SOFA_ARM, SOFA_BACK, SOFA_SEAT
 from .layout import (DOOR_CLEAR_DEPTH, WALL_HEIGHT, ObjectSink, Rect, Room, Stairs, StoreyPlan,
                            rect_minus, rect_overlap)
@@ -118,8 +119,7 @@ class RoomFurnisher:
         self.shape = (int(math.ceil((z1 - z0) / CELL)), int(math.ceil((x1 - x0) / CELL)))
         #: The room's own raster for the connectivity check: cell (0, 0) at the inner corner.
         self.grid = MapGrid(x0, z0, CELL, self.shape)
-        self.kernels = [cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1))
-                        for k in (int(round(r / CELL)) for r in CLEAR_RADII)]
+        self.kernels = [disk(r / CELL) for r in CLEAR_RADII]
 
     # ------------------------------------------------------------------ room facts
     def _door_zones(self) -> None:

@@ -71,9 +71,9 @@ def test_projection_marks_the_wall_occupied_and_the_floor_before_it_free(room):
 
 
 def test_a_missing_mesh_is_one_line(tmp_path):
-    with pytest.raises(SomgenError, match="no scene mesh for scene_id 'a/b.glb' under --scene-root"):
+    with pytest.raises(SomgenError, match="no scene mesh for scene_id 'a/b.glb' under `scene_root`"):
         scene_mesh_path("a/b.glb", tmp_path / "soms/x/floor_0/som.h5", tmp_path)
-    with pytest.raises(SomgenError, match=r"build_report.json is missing\); pass --scene-root"):
+    with pytest.raises(SomgenError, match=r"build_report.json is missing\); pass `scene_root`"):
         scene_mesh_path("a/b.glb", tmp_path / "soms/x/floor_0/som.h5")
 
 

@@ -362,18 +362,18 @@ def test_map_size_and_cli_options():
                        (300, 300), (np.int64(7), 7)):
         assert map_size_option(text) == size
     for bad in ("huge", "0", "-5", 0, -3, 2.5, True):
-        with pytest.raises(SomgenError, match="--map-size"):
+        with pytest.raises(SomgenError, match="map_size"):
             map_size_option(bad)
     assert parse_cli_options("2001", "0, 90", "24x16") == {"map_size": 2001, "headings": (0.0, 90.0),
                                                            "width": 24, "height": 16}
-    for args, option in ((("auto", "0,x", "8x8"), "--headings"), (("auto", "0", "8"), "--image-size"),
-                         (("auto", "0", "0x8"), "--image-size")):
+    for args, option in ((("auto", "0,x", "8x8"), "headings=0,30"), (("auto", "0", "8"), "image_size=128x128"),
+                         (("auto", "0", "0x8"), "image_size")):
         with pytest.raises(SomgenError, match=option):
             parse_cli_options(*args)
     assert [scene_name(p) for p in ("a/x.semantic.glb", "x_semantic.ply", "x.SEMANTIC.TXT", "x.glb")] == ["x"] * 4
 
 
-@pytest.mark.parametrize("kwargs, what", [({"resolution": 0.0}, "resolution .* out of range"), ({"map_size": "huge"}, "--map-size"),
+@pytest.mark.parametrize("kwargs, what", [({"resolution": 0.0}, "resolution .* out of range"), ({"map_size": "huge"}, "map_size='auto'"),
                                           ({"h_max": 0.1}, "h_obstacle <= h_max"), ({"lattice_step": 0.0}, "lattice"),
                                           ({"max_depth": -1.0}, "max_depth")])
 def test_bad_settings_fail_before_the_scene_is_read(tmp_path, kwargs, what):

@@ -348,7 +348,7 @@ def test_existing_output_is_kept_only_for_the_same_fingerprint(custom_root, tmp_
     first, stamp = out.read_bytes(), out.stat().st_mtime_ns
     make_episodes("custom", custom_root, out, progress=False)           # same settings and inputs: skipped
     assert out.stat().st_mtime_ns == stamp
-    with pytest.raises(SomgenError, match=r"setting seed: 0 -> 1.*--overwrite"):
+    with pytest.raises(SomgenError, match=r"setting seed: 0 -> 1.*overwrite=True"):
         make_episodes("custom", custom_root, out, seed=1, progress=False)
     with pytest.raises(SomgenError, match=r"setting episodes_per_floor"):
         make_episodes("custom", custom_root, out, episodes_per_floor=20, progress=False)
@@ -477,5 +477,79 @@ def test_data_root_found_above_or_beside_the_episode_file(tmp_path, monkeypatch)
     elsewhere = tmp_path / "other" / "custom.json.gz"                  # found from the current directory
     assert resolve_data_root(elsewhere, eps) == soms
     monkeypatch.chdir(tmp_path)
-    with pytest.raises(SomgenError, match="pass --data-root"):
+    with pytest.raises(SomgenError, match="pass `data_root`"):
         resolve_data_root(tmp_path / "other" / "custom.json.gz", [{"info": {"som_path": "nowhere/som.h5"}}])
+
+
+# ----------------------------------------------------------------------------- --keep-going
+def _narrow() -> np.ndarray:
+    nav = np.zeros((20, 20), bool)
+    nav[5:8, 5:15] = True     # a 15 cm corridor: no start keeps 0.2 m clearance
+    return nav
+
+
+@pytest.fixture()
+def bad_floors_root(custom_root, tmp_path) -> Path:
+    """``aa`` (first scene, its only floor bad), ``alpha`` floor 0 good and floor 1 bad, ``beta`` floor 2 good."""
+    soms = tmp_path / "soms"
+    write_floor(soms, "aa", 0, _narrow(), variants=10)
+    write_floor(soms, "alpha", 0, template=custom_root / "alpha" / "floor_0")
+    write_floor(soms, "alpha", 1, _narrow(), variants=10)
+    write_floor(soms, "beta", 2, template=custom_root / "beta" / "floor_2")
+    return soms
+
+
+def test_keep_going_writes_the_good_floors_and_lists_the_bad(bad_floors_root, tmp_path):
+    from somgen.stages import TasksFailed
+
+    soms = bad_floors_root
+    with pytest.raises(SomgenError, match=r"aa/floor_0/som.h5: no navigable cell keeps 0.2 m"):   # the first stops it
+        make_episodes("custom", soms, tmp_path / "stop.json.gz", progress=False)
+    assert not (tmp_path / "stop.json.gz").exists()
+
+    out = tmp_path / "e.json.gz"
+    for jobs in (1, 2):
+        with pytest.raises(TasksFailed) as info:
+            make_episodes("custom", soms, out, progress=False, jobs=jobs, keep_going=True, overwrite=jobs == 2)
+        assert [name for name, _ in info.value.failures] == ["aa floor 0", "alpha floor 1"]
+        assert info.value.heading == "2 of 4 floors failed"
+        if jobs == 1:
+            first = out.read_bytes()
+    assert out.read_bytes() == first                       # whatever jobs
+    eps = read_episodes(out)
+    good = {("alpha", 0), ("beta", 2)}
+    assert [(e["info"]["scene"], e["info"]["floor"]) for e in eps] == [("alpha", 0)] * 10 + [("beta", 2)] * 10
+    assert eps == read_episodes(_good_only(soms, tmp_path)) and {(e["info"]["scene"], e["info"]["floor"]) for e in eps} == good
+
+    # the bad floors fixed: the incomplete file is rebuilt without overwrite=True, then kept
+    for scene, floor in (("aa", 0), ("alpha", 1)):
+        for f in (soms / scene / f"floor_{floor}").iterdir():
+            f.unlink()
+        write_floor(soms, scene, floor)
+    make_episodes("custom", soms, out, progress=False)
+    assert len(read_episodes(out)) == 40
+    stamp = out.stat().st_mtime_ns
+    make_episodes("custom", soms, out, progress=False)
+    assert out.stat().st_mtime_ns == stamp
+
+
+def _good_only(soms: Path, tmp_path: Path) -> Path:
+    """The episodes of the good floors alone (another data root holding only them)."""
+    good = tmp_path / "good"
+    write_floor(good, "alpha", 0, template=soms / "alpha" / "floor_0")
+    write_floor(good, "beta", 2, template=soms / "beta" / "floor_2")
+    return make_episodes("custom", good, tmp_path / "good.json.gz", progress=False)
+
+
+def test_keep_going_cli_reports_each_bad_floor_in_one_line(bad_floors_root, tmp_path, capsys):
+    soms, out = bad_floors_root, tmp_path / "e.json.gz"
+    code, _, err = run_cli(capsys, "episodes", "--split", "custom", "--soms", soms, "--out", out, "-q", "--keep-going")
+    bad = "no navigable cell keeps 0.2 m clearance in the floor's largest navigable area; lower --clearance or rebuild the SOM"
+    assert code == 1
+    assert err.splitlines() == [f"somgen: error: aa floor 0: {soms / 'aa/floor_0/som.h5'}: {bad}",
+                                f"somgen: error: alpha floor 1: {soms / 'alpha/floor_1/som.h5'}: {bad}",
+                                f"somgen: error: 2 of 4 floors failed; the others are in {out}; fix them and run "
+                                "again (the file is rebuilt)"]
+    assert len(read_episodes(out)) == 20
+    code, _, err = run_cli(capsys, "episodes", "--split", "custom", "--soms", soms, "--out", tmp_path / "x.json.gz", "-q")
+    assert (code, err) == (1, f"somgen: error: {soms / 'aa/floor_0/som.h5'}: {bad}\n")

@@ -41,3 +41,72 @@ def test_library_errors_are_also_python_errors(tmp_path):
         assert isinstance(info.value, SomgenError) and "missing" in info.value.line()
     with pytest.raises(ValueError, match="jobs must be"):
         check_jobs(0)
+
+
+def test_params_survive_pickling():
+    err = pickle.loads(pickle.dumps(SomgenError("a.h5", "exists", "pass overwrite=True", ("overwrite",))))
+    assert err.params == ("overwrite",) and err.line() == "a.h5: exists; pass overwrite=True"
+
+
+def test_the_cli_renders_the_parameters_an_error_names_as_flags():
+    from somgen.translate import cli_line
+
+    err = SomgenError("floor/som.h5", "floor 'x' is not a floor number", "give floor='all' or floor=N; pass overwrite=True, "
+                      "raise `max_memory`, use e.g. min_area_cells=16 or headings=0,30,60", 
+                      ("floor", "overwrite", "max_memory", "min_area_cells", "headings"))
+    assert "--" not in str(err)
+    assert cli_line(err) == ("floor/som.h5: floor 'x' is not a floor number; give --floor all or --floor N; pass --overwrite, "
+                             "raise --max-memory, use e.g. --min-area 16 or --headings 0,30,60")
+    # only the listed parameters, and never inside the path or another name
+    other = SomgenError("out/floor_0", "no navigable area on floor 0", "use up='y' (floor_map unchanged)", ("up",))
+    assert cli_line(other) == "out/floor_0: no navigable area on floor 0; use --up y (floor_map unchanged)"
+
+
+def test_a_library_refusal_speaks_python_and_the_cli_says_the_flag(tmp_path, capsys):
+    from cli_helpers import run_cli
+
+    from somgen.scene.synth import synth_house
+
+    with pytest.raises(SomgenError) as info:
+        synth_house(seed=0, out=tmp_path / "house.txt")
+    assert str(info.value) == f"{tmp_path / 'house.txt'}: the output must be a .glb file; give out=DIR/NAME.glb"
+    code, _, err = run_cli(capsys, "synth", "--out", tmp_path / "house.txt")
+    assert code == 1
+    assert err == f"somgen: error: {tmp_path / 'house.txt'}: the output must be a .glb file; give --out DIR/NAME.glb\n"
+
+
+def _error_calls():
+    """Every ``...Error(...)``/``fail(...)`` call in the library (not the CLI layer) with its string parts."""
+    import ast
+    from pathlib import Path
+
+    import somgen
+
+    root = Path(somgen.__file__).parent
+    cli_layer = {"cli.py", "options.py", "translate.py"}
+    for path in sorted(root.rglob("*.py")):
+        rel = path.relative_to(root).as_posix()
+        if rel in cli_layer or rel.startswith("evaluation/"):   # evaluation/: its own owner converts it
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call) and getattr(node.func, "id", getattr(node.func, "attr", "")).endswith("Error"):
+                texts = [n.value for a in node.args[1:3] for n in ast.walk(a)
+                         if isinstance(n, ast.Constant) and isinstance(n.value, str)]
+                params = [n.value for a in node.args[3:4] for n in ast.walk(a)
+                          if isinstance(n, ast.Constant) and isinstance(n.value, str)]
+                yield f"{rel}:{node.lineno}", " ".join(texts), params
+
+
+def test_library_error_messages_name_no_cli_flag():
+    import re
+
+    flagged = [where for where, text, _ in _error_calls() if re.search(r"(?<![\w-])--[a-z]", text)]
+    assert flagged == []
+
+
+def test_every_parameter_an_error_lists_is_named_in_its_message():
+    import re
+
+    bad = [(where, p) for where, text, params in _error_calls() for p in params
+           if not re.search(rf"(?<![\w.]){p}=|`{p}`", text)]
+    assert bad == []

@@ -145,7 +145,7 @@ def test_a_paper_split_names_the_skipped_floors_and_allow_missing_leaves_them_ou
     plan = Plan("mp3d", "val", [("two_storeys", [FloorJob("two_storeys", k, f, 10) for k, f in enumerate(floors)])])
     with pytest.raises(SomgenError, match=r"1 floor\(s\) of the val split were skipped .*two_storeys/floor_1") as err:
         _check_variants(plan)
-    assert "--allow-missing" in err.value.todo
+    assert "allow_missing=True" in err.value.todo
     kept = _check_variants(plan, allow_missing=True)
     assert [j.floor for _, jobs in kept.scenes for j in jobs] == [0]
 
@@ -195,7 +195,7 @@ def test_material_names_never_make_furniture_a_floor_and_the_unknown_share_is_lo
     assert "'Mesh.001' (12)" in line
     with pytest.raises(SomgenError, match="72 triangles have unknown labels") as err:
         build_som(tmp_path / "materials.glb", tmp_path / "strict", strict_labels=True, **FAST)
-    assert "--labels" in err.value.todo
+    assert "`labels`" in err.value.todo
 
 
 def test_ifc_names_map_to_classes_and_spaces_and_openings_are_not_ray_cast(tmp_path):
@@ -225,7 +225,7 @@ def test_exclude_drops_matching_nodes(tmp_path):
     assert sorted(mesh.report["excluded_nodes"])[:2] == ["garden_chair", "garden_table"]
     assert [n.split("_")[0] for n in sorted(mesh.report["excluded_nodes"])[2:]] == ["sofa"]
     assert "sofa" not in mesh.face_counts()
-    with pytest.raises(SomgenError, match="--exclude"):
+    with pytest.raises(SomgenError, match="exclude"):
         load_scene(glb, exclude=["("])
 
 

@@ -43,7 +43,7 @@ def test_fingerprint_changes_name_what_differs():
     assert resume("p", True, json.dumps(a.to_dict()), a, False) is True  # same: skip
     assert resume("p", True, a.to_dict(), a, True) is False              # same, --overwrite: rebuild
     assert resume("p", True, a.to_dict(), b, True) is False
-    with pytest.raises(SomgenError, match=r"^p: exists but was made differently: setting resolution.*--overwrite"):
+    with pytest.raises(SomgenError, match=r"^p: exists but was made differently: setting resolution.*overwrite=True"):
         resume("p", True, a.to_dict(), b, False)
     with pytest.raises(FileExistsError, match="no fingerprint"):        # an OutputExistsError is a FileExistsError
         resume("p", True, None, b, False)
@@ -107,8 +107,9 @@ def test_quiet_after_the_subcommand_and_keep_going_builds_the_good_scenes(scene,
     out = tmp_path / "out"
     code, stdout, err = run_cli(capsys, "build-som", bad, scene, *FAST, "--out", out, "--keep-going", "-q")
     assert code == 1 and stdout == ""                          # -q after the subcommand: nothing on stdout
-    line = _err_line(err)
-    assert line.startswith("somgen: error: 1 of 2 scenes failed: ") and "bad.glb" in line
+    lines = err.splitlines()        # one line per failed scene, then the count
+    assert len(lines) == 2 and lines[0].startswith(f"somgen: error: {bad}: ") and "bad.glb" in lines[0]
+    assert lines[1] == "somgen: error: 1 of 2 scenes failed; fix them and run again (finished outputs are kept)"
     assert (out / "house" / "floor_0" / "som.h5").is_file()   # the good scene after the bad one was built
     code, stdout, err = run_cli(capsys, "build-som", bad, scene, *FAST, "--out", tmp_path / "stop")
     assert code == 1 and "bad.glb" in _err_line(err) and not (tmp_path / "stop" / "house").exists()

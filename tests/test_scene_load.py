@@ -374,7 +374,7 @@ def test_no_labels(tmp_path):
     text = str(err.value)
     assert text.startswith(str(path))
     for kind in ("named nodes/meshes/materials", "_semantic.ply + .house", ".semantic.glb + .semantic.txt",
-                 "per-face label property", "pass --semantics or --labels"):
+                 "per-face label property", "pass `semantics` or `labels`"):
         assert kind in text
 
 

@@ -55,7 +55,7 @@ def test_floor_map_points_paper_floors_at_somgen_floors(tmp_path, capsys):
     needs = split_needs("gibson-val", soms=soms, floor_map=load_floor_map(fmap))
     row = next(r for r in needs["scans"] if r["scan"] == "Corozal")
     assert [(x["floor"], x["som_floor"], x["present"]) for x in row["soms"]] == [(0, 0, True), (2, 1, True), (4, 2, True)]
-    with pytest.raises(SomgenError, match="--floor-map"):
+    with pytest.raises(SomgenError, match="`floor_map`"):
         make_episodes("gibson-val", soms, tmp_path / "a.json.gz", progress=False)
     code, _, _ = run_cli(capsys, "episodes", "--split", "gibson-val", "--soms", soms, "--floor-map", fmap,
                            "--allow-missing", "--out", tmp_path / "b.json.gz")

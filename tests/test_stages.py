@@ -41,7 +41,10 @@ def test_keep_going_runs_the_others_and_lists_the_failures(jobs):
 def test_a_bug_in_a_worker_is_one_line_naming_the_task():
     with pytest.raises(SomgenError) as info:
         run_tasks(h.buggy, range(3), jobs=2, labels=["a", "b", "c"])
-    assert info.value.line() == "b: KeyError: 'missing'; rerun with --debug (and --jobs 1) for the traceback"
+    from somgen.translate import cli_line
+
+    assert info.value.line() == "b: KeyError: 'missing'; rerun with `debug` (and jobs=1) for the traceback"
+    assert cli_line(info.value) == "b: KeyError: 'missing'; rerun with --debug (and --jobs 1) for the traceback"
 
 
 def test_a_dead_worker_is_one_line():

@@ -252,7 +252,7 @@ def test_rerun_skips_only_the_same_home_unless_overwrite(tmp_path):
     import_sweethome3d(home, out, resources=RES, progress=False)          # same home: skipped
     assert out.stat().st_mtime_ns == kept
     home.write_text(home.read_text().replace("Bed 140x190", "Bed 160x200"))
-    with pytest.raises(SomgenError, match=r"input .*: content changed.*--overwrite"):
+    with pytest.raises(SomgenError, match=r"input .*: content changed.*overwrite=True"):
         import_sweethome3d(home, out, resources=RES, progress=False)      # an edited home is never kept silently
     assert out.read_bytes() == first
     import_sweethome3d(home, out, resources=RES, progress=False, overwrite=True)

@@ -21,6 +21,7 @@ from PIL import Image, ImageDraw
 from tqdm import tqdm
 
 from .atomic import write_text_atomic
+from .episodes.record import SOM_PATH
 from .errors import SomgenError
 
 log = logging.getLogger("somgen")
@@ -103,7 +104,7 @@ def _attach_episodes(floors: list[FloorEntry], files: list[Path]) -> dict[str, P
             continue
         for ep in episodes:
             info = ep.get("info") or {}
-            som = (Path(root) / str(info.get("som_path", ""))).resolve()
+            som = (Path(root) / str(info.get(SOM_PATH, ""))).resolve()
             if som in by_som:
                 by_som[som].starts.append((str(ep["episode_id"]), list(ep["start_position"])))
                 owner[str(ep["episode_id"])] = path

@@ -16,7 +16,7 @@ from . import __version__
 from . import defaults as D
 from .options import add_common_options, data_root_option, jobs_option, keep_going_option, overwrite_option, shard_option
 from .errors import SomgenError
-from .translate import as_somgen_error
+from .translate import as_somgen_error, cli_lines
 from .validate import ByteSize, FiniteFloat, memory_limit_scope, set_max_memory
 
 log = logging.getLogger("somgen")
@@ -301,6 +301,7 @@ def browse(ctx: Context, data_root: str, out: str, max_trajectories: int) -> Non
               help="One file, or habitat's content/<scene>.json.gz per scene (auto: train or > 100k episodes).")
 @jobs_option("Worker processes over scenes.")
 @overwrite_option("Rewrite an episode file made from other SOMs, variants or settings (else refused).")
+@keep_going_option
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
               help="Split file [default: <data root>/episodes/<split>.json.gz; with --soms, "
                    "data/datasets/spot_the_difference/<dataset>/v1/<split>/<split>.json.gz].")
@@ -314,7 +315,7 @@ def browse(ctx: Context, data_root: str, out: str, max_trajectories: int) -> Non
 def episodes(ctx: Context, split: str, soms: str | None, project_root: str | None, episodes_per_floor: int | None,
              seed: int, allow_missing: bool, clearance: float, time_budget: int, layout: str, jobs: int, overwrite: bool,
              out: str | None, starts_from: str | None = None, pointnav_goal: bool = False,
-             floor_map: str | None = None) -> None:
+             floor_map: str | None = None, keep_going: bool = False) -> None:
     """Write habitat PointNav-v1 episodes of a split (start, heading, variant per episode)."""
     from .episodes.make import make_episodes
     from .project import data_root, episodes_file, soms_dir
@@ -328,7 +329,7 @@ def episodes(ctx: Context, split: str, soms: str | None, project_root: str | Non
     path = make_episodes(split, soms, out, episodes_per_floor=episodes_per_floor, seed=seed, allow_missing=allow_missing,
                          clearance=clearance, time_budget=time_budget, content=content, progress=ctx.progress,
                          jobs=jobs, overwrite=overwrite, starts_from=starts_from, pointnav_goal=pointnav_goal,
-                         floor_map=floor_map)
+                         floor_map=floor_map, keep_going=keep_going)
     echo(ctx, str(path))
 
 
@@ -624,7 +625,8 @@ def main(argv: list[str] | None = None) -> None:
         err = as_somgen_error(exc)
         if debug or err is None:
             raise
-        click.echo(f"somgen: error: {err.line()}", err=True)
+        for line in cli_lines(err):
+            click.echo(f"somgen: error: {line}", err=True)
         sys.exit(1)
     sys.exit(0)
 

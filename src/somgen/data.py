@@ -16,6 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .episodes.record import SOM_PATH, VARIANT_PATH
 from .errors import SomgenError
 
 OCCUPANCY = "occupancy"
@@ -73,7 +74,7 @@ class MapPairs:
             raise SomgenError(None, f"window must be positive, got {window}", "pass a window side in cells or None")
         self.window = window
         first = self.episodes[0]["info"]
-        attrs = read_attrs(self.root / first["som_path"])
+        attrs = read_attrs(self.root / first[SOM_PATH])
         names = [str(n) for n in attrs["class_names"]]
         self.num_classes = len(names)
         if channels == OCCUPANCY:
@@ -84,7 +85,7 @@ class MapPairs:
             idx = [names.index(c) if isinstance(c, str) and c in names else c for c in channels]
             bad = [c for c in idx if not isinstance(c, (int, np.integer)) or not 0 <= c <= self.num_classes]
             if bad:
-                raise SomgenError(self.root / first["som_path"], f"has no channels {bad}",
+                raise SomgenError(self.root / first[SOM_PATH], f"has no channels {bad}",
                                   f"use class names of the preset or indices 0..{self.num_classes}")
             self.channels = [int(c) for c in idx]
             self.names = [(names + ["explorable"])[c] for c in self.channels]
@@ -115,7 +116,7 @@ class MapPairs:
     def __getitem__(self, i: int) -> dict:
         ep = self.episodes[i]
         info = ep["info"]
-        som, variant = self.root / info["som_path"], self.root / info["manipulated_map_path"]
+        som, variant = self.root / info[SOM_PATH], self.root / info[VARIANT_PATH]
         with h5py.File(som, "r") as f:
             box = self._box(f, ep)
         with h5py.File(variant, "r") as f:

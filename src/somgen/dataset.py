@@ -196,7 +196,7 @@ def build_dataset(scenes: list[SceneSpec], data_root: str | os.PathLike, setting
     """
     s = settings or DatasetSettings()
     if not scenes:
-        raise SomgenError(None, "no scenes given", "name scene files, globs or --manifest FILE")
+        raise SomgenError(None, "no scenes given", "name scene files, globs or manifest=FILE", ("manifest",))
     names = [spec.name for spec in scenes]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:

@@ -38,7 +38,7 @@ def demo(out_dir: str | os.PathLike = "demo-out", seed: int = 0, episodes_per_fl
 
     check_episodes_per_floor(integer(episodes_per_floor, "episodes_per_floor", 1, 10**6))
     if steps is not None and integer(steps, "steps", 0, 10**7) < 1:
-        raise SomgenError(None, f"steps must be positive, got {steps}", "pass --steps 1 or more")
+        raise SomgenError(None, f"steps must be positive, got {steps}", "pass steps=1 or more", ("steps",))
     integer(seed, "seed", 0, 2**63 - 1)
     unknown = [p for p in policies if p not in POLICIES]
     if unknown or not policies:

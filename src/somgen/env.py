@@ -43,6 +43,7 @@ from .agent.run import (
 )
 from .agent.depth import SENSORS, DepthSensor, depth_sensor, scene_mesh_path
 from .agent.sim import Pose, Simulator, heading_from_quaternion, outside
+from .episodes.record import SOM_PATH, VARIANT_PATH
 from .errors import SomgenError
 from .evaluation.rewards import anticipation_reward, coverage_reward, difference_reward
 
@@ -202,14 +203,14 @@ class SpotTheDifferenceEnv(gym.Env):
         from .som.io import read_som
 
         info = ep.get("info") or {}
-        paths = (str(self.root / info.get("som_path", "")), str(self.root / info.get("manipulated_map_path", "")))
+        paths = (str(self.root / info.get(SOM_PATH, "")), str(self.root / info.get(VARIANT_PATH, "")))
         if paths in self._floors:
             self._floors.move_to_end(paths)
             return self._floors[paths]
         for p in paths:
             if not Path(p).is_file():
                 raise SomgenError(p, f"file of episode {ep.get('episode_id')} not found",
-                                  "pass data_root (the folder given to 'somgen episodes --soms')")
+                                  "pass `data_root` (the folder the episodes' SOMs came from)", ("data_root",))
         depth = None
         if self.sensor_kind == "depth":
             mesh = scene_mesh_path(str(ep.get("scene_id", "")), paths[0], self.scene_root)

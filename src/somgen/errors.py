@@ -1,4 +1,10 @@
-"""The one exception type somgen raises for bad input, formatted for the CLI's one-line errors."""
+"""The one exception type somgen raises for bad input, formatted for the CLI's one-line errors.
+
+Library messages speak Python: they name parameters (``pass overwrite=True``, ``give e.g. jobs=2``,
+``raise `max_memory```), never CLI flags. An error lists the parameters its message names in
+``params``; the CLI renders those spellings as its flags (``--overwrite``, ``--jobs 2``,
+``--max-memory``: :func:`somgen.translate.cli_line`).
+"""
 from __future__ import annotations
 
 import os
@@ -10,15 +16,18 @@ class SomgenError(Exception):
     The CLI prints it as ``somgen: error: <file>: <what>; <what to do>`` and exits with status 1.
     """
 
-    def __init__(self, path: str | os.PathLike | None, what: str, todo: str | None = None) -> None:
+    def __init__(self, path: str | os.PathLike | None, what: str, todo: str | None = None,
+                 params: tuple[str, ...] = ()) -> None:
         self.path = None if path is None else os.fspath(path)
         self.what = what
         self.todo = todo
+        #: The parameters the message names (``name=value``, ``name=True`` or `` `name` ``), for the CLI's flags.
+        self.params = tuple(params)
         super().__init__(self.line())
 
     def __reduce__(self):
-        """Pickle by the three fields, so an error raised in a ``--jobs`` worker process reaches the parent intact."""
-        return (type(self), (self.path, self.what, self.todo))
+        """Pickle by the fields, so an error raised in a worker process reaches the parent intact."""
+        return (type(self), (self.path, self.what, self.todo, self.params))
 
     def line(self) -> str:
         """The message without the ``somgen: error:`` prefix."""

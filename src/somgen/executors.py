@@ -25,8 +25,8 @@ def _distributed():
     try:
         import distributed
     except ImportError:
-        raise SomgenError(None, "--executor dask needs Dask's distributed scheduler, which is not installed",
-                          "pip install 'somgen[dask]'") from None
+        raise SomgenError(None, "executor='dask' needs Dask's distributed scheduler, which is not installed",
+                          "pip install 'somgen[dask]'", ("executor",)) from None
     return distributed
 
 

@@ -135,4 +135,4 @@ def resume(path: str | os.PathLike, exists: bool, recorded: Any, new: Fingerprin
         return False
     shown = "; ".join(diff[:4]) + (f" and {len(diff) - 4} more" if len(diff) > 4 else "")
     raise OutputExistsError(path, f"exists but was made differently: {shown}",
-                         "pass --overwrite to rebuild it, or write elsewhere")
+                         "pass overwrite=True to rebuild it, or write elsewhere", ("overwrite",))

@@ -69,7 +69,7 @@ class MapGrid:
         if extent_rows > n or extent_cols > n:
             need = max(extent_rows, extent_cols)
             raise SomgenError(None, f"the floor spans {extent_cols} x {extent_rows} cells and does not fit a "
-                              f"{n} x {n} map", f"use a map size of at least {need} (e.g. --map-size auto)")
+                              f"{n} x {n} map", f"use a map size of at least {need} (e.g. map_size='auto')", ("map_size",))
         return cls.centred(cx, cz, (n, n), resolution)
 
     # ------------------------------------------------------------------ conversions

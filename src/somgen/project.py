@@ -92,5 +92,5 @@ def episodes_of_run(predictions: str | os.PathLike) -> Path:
         recorded = None
     if not isinstance(recorded, str) or not recorded:
         raise SomgenError(run, "does not name the episode file the predictions were made from",
-                          "pass --episodes FILE (or re-run 'somgen agent', which records it)")
+                          "pass episodes=FILE (or run the agent again, which records it)", ("episodes",))
     return Path(recorded)

@@ -19,7 +19,7 @@ def parse_shard(text: str | tuple[int, int] | None) -> tuple[int, int] | None:
         return text
     m = _SHARD.match(str(text))
     if m is None:
-        raise SomgenError(None, f"shard {text!r} is not i/n", "give e.g. --shard 0/4 (the first of four shards)")
+        raise SomgenError(None, f"shard {text!r} is not i/n", "give e.g. shard='0/4' (the first of four shards)", ("shard",))
     i, n = int(m.group(1)), int(m.group(2))
     if not 0 <= i < n:
         raise SomgenError(None, f"shard {i}/{n} is out of range", "give i/n with 0 <= i < n")

@@ -44,19 +44,24 @@ class TasksFailed(SomgenError):
     """Some tasks of a ``keep_going`` batch failed; ``results`` holds the others (None where one failed)."""
 
     def __init__(self, path, what: str, todo: str | None = None, results: list | None = None,
-                 failures: list[tuple[str, str]] | None = None) -> None:
+                 failures: list[tuple[str, str]] | None = None, errors: list[SomgenError] | None = None,
+                 heading: str | None = None) -> None:
         super().__init__(path, what, todo)
         self.results = results or []
         self.failures = failures or []
+        #: The failed tasks' errors, in the order of ``failures`` (the CLI prints one line each) ...
+        self.errors = errors or []
+        #: ... and then this line (``2 of 5 floors failed``) with ``todo``.
+        self.heading = heading or what
 
     def __reduce__(self):
-        return (type(self), (self.path, self.what, self.todo, self.results, self.failures))
+        return (type(self), (self.path, self.what, self.todo, self.results, self.failures, self.errors, self.heading))
 
 
 def check_jobs(jobs: int) -> int:
-    """``jobs`` as an int >= 1, or the SomgenError of ``--jobs``."""
+    """``jobs`` as an int >= 1, or the SomgenError of ``jobs``."""
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise SomgenValueError(None, f"jobs must be a whole number >= 1, got {jobs!r}", "give e.g. --jobs 2")
+        raise SomgenValueError(None, f"jobs must be a whole number >= 1, got {jobs!r}", "give e.g. jobs=2", ("jobs",))
     return jobs
 
 
@@ -93,7 +98,7 @@ def _call(fn: Callable, task: Any, label: str) -> Any:
         raise
     except Exception as exc:
         raise SomgenError(None, f"{label}: {type(exc).__name__}: {exc}".rstrip(": "),
-                          "rerun with --debug (and --jobs 1) for the traceback") from exc
+                          "rerun with `debug` (and jobs=1) for the traceback", ("debug", "jobs")) from exc
 
 
 class _RemoteBar:
@@ -179,7 +184,7 @@ def iter_tasks(fn: Callable[[Any], Any], tasks: Iterable[Any], *, jobs: int = 1,
     names = list(labels) if labels is not None else [f"{unit} {k}" for k in range(len(tasks))]
     sizes = list(weights) if weights is not None else [1] * len(tasks)
     results: list = []
-    failures: list[tuple[str, str]] = []
+    failures: list[tuple[str, SomgenError]] = []
     outer = tqdm(total=sum(sizes), desc=desc, unit=unit, disable=not progress or not tasks, leave=False)
     try:
         if executor is None and (jobs <= 1 or len(tasks) <= 1):
@@ -189,7 +194,7 @@ def iter_tasks(fn: Callable[[Any], Any], tasks: Iterable[Any], *, jobs: int = 1,
                 except SomgenError as exc:
                     if not keep_going:
                         raise
-                    failures.append((names[k], exc.line()))
+                    failures.append((names[k], exc))
                     res = None
                 outer.update(sizes[k])
                 results.append(res)
@@ -203,10 +208,11 @@ def iter_tasks(fn: Callable[[Any], Any], tasks: Iterable[Any], *, jobs: int = 1,
     if failures:
         order = {name: k for k, name in enumerate(names)}
         failures.sort(key=lambda f: order.get(f[0], 0))        # task order, whatever order they finished in
-        shown = "; ".join(f"{name}: {line}" for name, line in failures[:5])
+        shown = "; ".join(f"{name}: {exc.line()}" for name, exc in failures[:5])
         more = f" and {len(failures) - 5} more" if len(failures) > 5 else ""
-        raise TasksFailed(None, f"{len(failures)} of {len(tasks)} {unit}s failed: {shown}{more}",
-                          "fix them and run again (finished outputs are kept)", results, failures)
+        heading = f"{len(failures)} of {len(tasks)} {unit}s failed"
+        raise TasksFailed(None, f"{heading}: {shown}{more}", "fix them and run again (finished outputs are kept)",
+                          results, [(name, exc.line()) for name, exc in failures], [exc for _, exc in failures], heading)
 
 
 def _pool_results(fn, tasks, jobs, executor, progress, keep_going, names, sizes, failures, outer) -> Iterator[Any]:
@@ -228,11 +234,11 @@ def _pool_results(fn, tasks, jobs, executor, progress, keep_going, names, sizes,
                 done[k] = fut.result()
             except cf.process.BrokenProcessPool:
                 raise SomgenError(None, f"a worker process died while running {names[k]} (killed, or out of memory?)",
-                                  "run again with fewer --jobs") from None
+                                  "run again with fewer `jobs`", ("jobs",)) from None
             except SomgenError as exc:
                 if not keep_going:
                     raise
-                failures.append((names[k], exc.line()))
+                failures.append((names[k], exc))
                 done[k] = None
             outer.update(sizes[k])
             while next_k in done:

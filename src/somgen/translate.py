@@ -1,11 +1,14 @@
 """Failures the user can cause that are not SomgenErrors, turned into one: OS errors, memory, library errors.
 
-:func:`as_somgen_error` is what the CLI's ``main`` prints (``somgen: error: <file>: <what>; <what to do>``);
+:func:`as_somgen_error` is what the CLI's ``main`` prints (``somgen: error: <file>: <what>; <what to do>``, the
+parameters an error names as flags: :func:`cli_line`);
 an exception it does not recognise is a bug in somgen and keeps its traceback.
 """
 from __future__ import annotations
 
 import errno
+import functools
+import re
 import traceback
 
 from .errors import SomgenError
@@ -56,3 +59,56 @@ def as_somgen_error(exc: BaseException) -> SomgenError | None:
         what, todo = _OS_TODO.get(exc.errno, (exc.strerror or str(exc), "check the paths and the disk"))
         return SomgenError(None, what, todo)
     return None
+
+
+#: CLI flags whose name is not the parameter's with dashes (``max_memory`` -> ``--max-memory`` needs no entry).
+FLAGS: dict[str, str] = {
+    "project_root": "--data-root",
+    "min_area_cells": "--min-area",
+    "out_dir": "--out",
+    "map_range": "--sensor-range",
+    "sigma": "--depth-sigma",
+}
+
+
+def flag(param: str) -> str:
+    """The CLI flag of a library parameter: :data:`FLAGS`, else ``--`` and the name with dashes."""
+    return FLAGS.get(param, "--" + param.replace("_", "-"))
+
+
+def _as_flag(flag_name: str, m: re.Match) -> str:
+    """``--flag value`` for a ``name=value`` match (the value without its quotes)."""
+    return f"{flag_name} {next(g for g in m.groups() if g is not None)}"
+
+
+def cli_text(text: str, params: tuple[str, ...]) -> str:
+    """``text`` with the spellings of ``params`` as the CLI's flags.
+
+    ``name=True`` -> ``--name``; ``name=value`` (quotes dropped) -> ``--name value``; `` `name` `` -> ``--name``.
+    Only the parameters the error lists are rewritten, so a word like "floor" elsewhere stays as it is.
+    """
+    for p in params:
+        f = flag(p)
+        text = re.sub(rf"(?<![\w.]){re.escape(p)}=True\b", f, text)
+        text = re.sub(rf"(?<![\w.]){re.escape(p)}=(?:'([^']*)'|\"([^\"]*)\"|([^\s,;)'\"]+))",
+                      functools.partial(_as_flag, f), text)
+        text = text.replace(f"`{p}`", f)
+    return text
+
+
+def cli_line(err: SomgenError) -> str:
+    """:meth:`SomgenError.line` as the CLI says it: the parameters the error names as flags (not in its path)."""
+    what, todo = cli_text(err.what, err.params), err.todo and cli_text(err.todo, err.params)
+    parts = f"{err.path}: {what}" if err.path else what
+    return f"{parts}; {todo}" if todo else parts
+
+
+def cli_lines(err: SomgenError) -> list[str]:
+    """The CLI's lines for ``err``: one, or for a batch that went on past failures (``keep_going``) one per
+    failed task and then the count."""
+    from .stages import TasksFailed
+
+    if isinstance(err, TasksFailed) and err.errors:
+        tail = f"{err.heading}; {err.todo}" if err.todo else err.heading
+        return [f"{name}: {cli_line(e)}" for (name, _), e in zip(err.failures, err.errors)] + [tail]
+    return [cli_line(err)]

@@ -94,7 +94,7 @@ def _read_limited(stream, limit: int, path, what: str) -> bytes:
         out += block
         if len(out) > limit:
             raise SomgenError(path, f"{what} decompresses to more than {human_bytes(limit)}",
-                              "give a smaller file, or raise --max-memory if it is genuine")
+                              "give a smaller file, or raise `max_memory` if it is genuine", ("max_memory",))
 
 
 def read_gzip(path: str | os.PathLike, limit: int | None = None, what: str = "gzip file") -> bytes:
@@ -110,7 +110,7 @@ def read_zip_member(z: zipfile.ZipFile, name: str, path, limit: int | None = Non
     info = z.getinfo(name)
     if info.file_size > limit:
         raise SomgenError(path, f"'{name}' declares {human_bytes(info.file_size)}, above the limit of {human_bytes(limit)}",
-                          "give a smaller file, or raise --max-memory if it is genuine")
+                          "give a smaller file, or raise `max_memory` if it is genuine", ("max_memory",))
     with z.open(info) as f:
         return _read_limited(f, limit, path, f"'{name}'")
 
@@ -158,7 +158,7 @@ class NpzReader:
             raise KeyError(key)
         shape, dtype = self.header(key)
         check_bytes(float(np.prod(shape, dtype=np.float64)) * dtype.itemsize, f"member '{key}' {dtype} {shape}",
-                    self.path, "give a smaller array, or raise --max-memory if it is genuine")
+                    self.path, "give a smaller array, or raise `max_memory` if it is genuine")
         try:
             with self._zip.open(f"{key}.npy") as f:
                 return np.lib.format.read_array(f, allow_pickle=False)

@@ -142,7 +142,7 @@ def check_bytes(nbytes: float, what: str, path=None, todo: str | None = None) ->
     limit = max_memory()
     if not math.isfinite(nbytes) or nbytes > limit:
         raise SomgenError(path, f"{what} would need {human_bytes(nbytes)}, above the memory limit of {human_bytes(limit)}",
-                          todo or "use a smaller size or coarser resolution, or raise --max-memory")
+                          todo or "use a smaller size or coarser resolution, or raise `max_memory`", ("max_memory",))
     return int(nbytes)
 
 

@@ -57,11 +57,11 @@ class DepthSettings:
         if self.noise not in DEPTH_NOISES:
             raise SomgenError(None, f"unknown depth noise {self.noise!r}", f"use one of {', '.join(DEPTH_NOISES)}")
         if not self.map_range > 0:
-            raise SomgenError(None, f"the depth mapper's range {self.map_range} is not positive", "pass --sensor-range > 0")
+            raise SomgenError(None, f"the depth mapper's range {self.map_range} is not positive", "pass `map_range` > 0", ("map_range",))
         sigma = DEFAULT_SIGMA[self.noise] if self.sigma is None else float(self.sigma)
         object.__setattr__(self, "sigma", sigma)
         if not sigma >= 0:
-            raise SomgenError(None, f"depth noise sigma {self.sigma} is negative", "pass --depth-sigma 0 or more")
+            raise SomgenError(None, f"depth noise sigma {self.sigma} is negative", "pass sigma=0 or more", ("sigma",))
 
     @property
     def camera(self) -> PinholeCamera:
@@ -78,7 +78,7 @@ class DepthSettings:
         try:
             capture = CaptureSettings(**{**known, **size})
         except (TypeError, ValueError) as exc:
-            raise SomgenError(None, f"bad depth camera settings: {exc}", "see somgen agent --help") from None
+            raise SomgenError(None, f"bad depth camera settings: {exc}", "see DepthSettings and CaptureSettings (docs/baselines.md)") from None
         return cls(capture, **{k: v for k, v in overrides.items() if v is not None})
 
     def to_dict(self) -> dict:
@@ -213,8 +213,8 @@ def scene_mesh_path(scene_id: str, som_path: str | os.PathLike, scene_root: str 
     if scene_root is not None:
         path = Path(scene_root) / scene_id
         if not path.is_file():
-            raise SomgenError(path, f"no scene mesh for scene_id {scene_id!r} under --scene-root",
-                              "pass the folder the scene_ids are relative to as --scene-root")
+            raise SomgenError(path, f"no scene mesh for scene_id {scene_id!r} under `scene_root`",
+                              "pass the folder the scene_ids are relative to as `scene_root`", ("scene_root",))
         return path
     report = Path(som_path).parent.parent / "build_report.json"
     try:
@@ -224,7 +224,8 @@ def scene_mesh_path(scene_id: str, som_path: str | os.PathLike, scene_root: str 
     if not scene or not Path(scene).is_file():
         raise SomgenError(som_path, f"the mesh of scene_id {scene_id!r} was not found "
                           f"({report.name} {'names no existing scene' if report.is_file() else 'is missing'})",
-                          "pass --scene-root (the folder scene_id is relative to) or use --sensor range")
+                          "pass `scene_root` (the folder scene_id is relative to) or use sensor='range'",
+                          ("scene_root", "sensor"))
     return Path(scene)
 
 

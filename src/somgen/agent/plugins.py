@@ -37,7 +37,7 @@ def load_policy(spec: str):
         if module_name.endswith(".py"):
             path = Path(module_name)
             if not path.is_file():
-                raise SomgenError(path, "policy file not found", "pass --policy path/to/file.py:Class")
+                raise SomgenError(path, "policy file not found", "pass policy=path/to/file.py:Class", ("policy",))
             mod_spec = importlib.util.spec_from_file_location(path.stem, path)
             assert mod_spec is not None and mod_spec.loader is not None, "a .py path always has a loader"
             module = importlib.util.module_from_spec(mod_spec)
@@ -48,7 +48,7 @@ def load_policy(spec: str):
         raise SomgenError(None, f"cannot import the policy module {module_name!r} ({exc})",
                           "install it or put it on PYTHONPATH, or pass path/to/file.py:Class") from exc
     if not hasattr(module, name):
-        raise SomgenError(None, f"module {module_name!r} has no {name!r}", "pass --policy module:Class")
+        raise SomgenError(None, f"module {module_name!r} has no {name!r}", "pass policy=module:Class", ("policy",))
     obj = getattr(module, name)
     policy = obj() if isinstance(obj, type) else obj
     if not callable(getattr(policy, "act", None)):
@@ -73,8 +73,10 @@ def run_plugin_episode(policy_spec: str, episode: dict, som_path: str, variant_p
     from ..env import SpotTheDifferenceEnv
 
     policy = load_policy(policy_spec)
-    ep = dict(episode, info=dict(episode["info"], som_path=str(Path(som_path).resolve()),
-                                 manipulated_map_path=str(Path(variant_path).resolve())))
+    from ..episodes.record import SOM_PATH, VARIANT_PATH
+
+    ep = dict(episode, info={**episode["info"], SOM_PATH: str(Path(som_path).resolve()),
+                             VARIANT_PATH: str(Path(variant_path).resolve())})
     env = SpotTheDifferenceEnv([ep], data_root=Path(som_path).parent, pose=pose, sensor_range=sensor_range,
                                max_steps=steps, record=True, **env_settings(policy))
     obs, info = env.reset(seed=int(seed.generate_state(1)[0]) if hasattr(seed, "generate_state") else int(seed))

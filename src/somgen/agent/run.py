@@ -259,12 +259,12 @@ def _run_one(task: dict) -> str:
     """Worker: run and write one episode (top-level so that processes can pickle it)."""
     ep, out = task["episode"], Path(task["out"])
     if is_plugin(task["policy"]):
-        prediction, trajectory = run_plugin_episode(task["policy"], ep, task["som_path"], task["variant_path"],
+        prediction, trajectory = run_plugin_episode(task["policy"], ep, task["som"], task["variant"],
                                                     task["pose"], task["steps"],
                                                     episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"])
     else:
-        world = _load_world(task["som_path"], task["variant_path"])
-        depth = depth_sensor(task["mesh"], task["som_path"], **task["depth"]) if task["sensor"] == "depth" else None
+        world = _load_world(task["som"], task["variant"])
+        depth = depth_sensor(task["mesh"], task["som"], **task["depth"]) if task["sensor"] == "depth" else None
         prediction, trajectory = run_episode(world, _episode_start(ep), task["policy"], task["pose"], task["steps"],
                                              episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"],
                                              depth=depth, correction=task["correction"])
@@ -286,7 +286,7 @@ def _check_pair(som_path: str, variant_path: str) -> None:
     """The outdated map must be a SOM file on the same grid as the ground truth (attributes only)."""
     a, b = read_attrs(som_path), read_attrs(variant_path)
     if "variant_index" not in b or Path(som_path).resolve() == Path(variant_path).resolve():
-        raise SomgenError(variant_path, "info.manipulated_map_path is not a manipulated variant (it is a SOM)",
+        raise SomgenError(variant_path, f"info.{VARIANT_PATH} is not a manipulated variant (it is a SOM)",
                           "give a variant_XX.h5 made from the episode's SOM by 'somgen manipulate'")
     if grid_from_attrs(a) != grid_from_attrs(b):  # the same test as world_from_soms
         raise SomgenError(variant_path, f"grid {b['shape'][:2]} at {list(b['origin_xz'])} differs from its SOM's "
@@ -299,7 +299,7 @@ def _check_episode(ep: dict, root: Path, source) -> Episode:
     for key, path in zip((SOM_PATH, VARIANT_PATH), rec.maps(root)):
         if not path.is_file():
             raise SomgenError(path, f"file of episode {rec.episode_id} (info.{key}) not found",
-                              "pass --data-root (the folder given to 'somgen episodes --soms')")
+                              "pass `data_root` (the folder the episodes' SOMs came from)", ("data_root",))
     _check_pair(*(str(p) for p in rec.maps(root)))
     return rec
 
@@ -386,7 +386,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
     if sensor == "depth":
         DepthSettings.from_som({}, **depth)  # validates
         for ep in eps:
-            meshes[ep["episode_id"]] = str(scene_mesh_path(str(ep.get("scene_id", "")), root / ep["info"]["som_path"],
+            meshes[ep["episode_id"]] = str(scene_mesh_path(str(ep.get("scene_id", "")), root / ep["info"][SOM_PATH],
                                                            scene_root))
     out = Path(out_dir)
     settings = {"policy": policy, "pose": pose, "steps": steps, "seed": int(seed), "sensor_range": float(sensor_range),
@@ -411,7 +411,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
                 else:
                     diff = "an unreadable run.json"
                 raise SomgenError(out, f"holds predictions made with other settings: {diff}",
-                                  "use another --out folder or pass --overwrite")
+                                  "use another `out` folder or pass overwrite=True", ("out", "overwrite"))
         out.mkdir(parents=True, exist_ok=True)
         write_text_atomic(run_file, json.dumps(settings, sort_keys=True, indent=1) + "\n")
 
@@ -421,8 +421,8 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
                     and layout.trajectory_path(out, ep["episode_id"]).is_file():
                 continue
             budget = steps if steps is not None else int(ep["info"].get("time_budget", DEFAULT_BUDGET))
-            tasks.append({"episode": ep, "out": str(out), "som_path": str(root / ep["info"]["som_path"]),
-                          "variant_path": str(root / ep["info"][VARIANT_PATH]), "policy": policy,
+            tasks.append({"episode": ep, "out": str(out), "som": str(root / ep["info"][SOM_PATH]),
+                          "variant": str(root / ep["info"][VARIANT_PATH]), "policy": policy,
                           "pose": pose, "steps": budget, "seed": int(seed), "sensor_range": float(sensor_range),
                           "sensor": sensor, "mesh": meshes.get(ep["episode_id"]), "depth": depth,
                           "correction": correction})

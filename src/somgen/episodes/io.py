@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Iterator
 
 from ..errors import SomgenError
+from .record import SOM_PATH, VARIANT_PATH
 from ..untrusted import read_gzip, regular_file
 
 
@@ -34,7 +35,7 @@ def _load_json_gz(path: Path) -> dict:
                           "give a .json.gz written by 'somgen episodes'")
     bad = next((i for i, ep in enumerate(data["episodes"]) if not _paths_ok(ep.get("info") or {})), None)
     if bad is not None:
-        raise SomgenError(path, f"episode {bad}: info.som_path/manipulated_map_path is not a relative path",
+        raise SomgenError(path, f"episode {bad}: info.{SOM_PATH}/{VARIANT_PATH} is not a relative path",
                           "give a .json.gz written by 'somgen episodes'")
     return data
 
@@ -51,7 +52,7 @@ def relative_path_ok(value) -> bool:
 
 def _paths_ok(info: dict) -> bool:
     """``info`` paths (if present) pass :func:`relative_path_ok`."""
-    return all(info.get(k) is None or relative_path_ok(info[k]) for k in ("som_path", "manipulated_map_path"))
+    return all(info.get(k) is None or relative_path_ok(info[k]) for k in (SOM_PATH, VARIANT_PATH))
 
 
 def iter_episodes(path: str | os.PathLike) -> Iterator[dict]:
@@ -74,19 +75,20 @@ def resolve_data_root(episodes_file: str | os.PathLike, episodes: list[dict],
     """The folder that ``info.som_path`` is relative to (checked on the first episode)."""
     if not episodes:
         raise SomgenError(episodes_file, "contains no episodes", "write episodes with 'somgen episodes'")
-    rel = (episodes[0].get("info") or {}).get("som_path")
+    rel = (episodes[0].get("info") or {}).get(SOM_PATH)
     if not rel:
-        raise SomgenError(episodes_file, "episode has no info.som_path", "write episodes with 'somgen episodes'")
+        raise SomgenError(episodes_file, f"episode has no info.{SOM_PATH}", "write episodes with 'somgen episodes'")
     if data_root is not None:
         root = Path(data_root)
         if not (root / rel).is_file():
-            raise SomgenError(root / rel, "SOM of the first episode not found under --data-root", "pass the folder given to 'somgen episodes --soms'")
+            raise SomgenError(root / rel, "SOM of the first episode not found under `data_root`",
+                              "pass the folder the episodes' SOMs came from", ("data_root",))
         return root
     for root in _candidate_roots(Path(episodes_file)):
         if (root / rel).is_file():
             return root
     raise SomgenError(episodes_file, f"cannot find {rel} above or beside the episode file",
-                      "pass --data-root (the folder given to 'somgen episodes --soms')")
+                      "pass `data_root` (the folder the episodes' SOMs came from)", ("data_root",))
 
 
 def _candidate_roots(episodes_file: Path) -> Iterator[Path]:

@@ -6,10 +6,12 @@ independent and may run in worker processes; each floor's randomness comes from 
 """
 from __future__ import annotations
 
+import gzip
 import logging
 import os
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -20,7 +22,7 @@ from ..layout import FLOOR_DIR_RE, SOM_NAME, default_episodes_path, som_path
 from ..manipulation.skip import read_skipped
 from ..som.io import grid_from_attrs, read_attrs
 from ..locks import output_lock
-from ..stages import iter_tasks
+from ..stages import TasksFailed, iter_tasks
 from ..validate import integer, number
 from . import floor as floor_io
 from .floormap import load_floor_map, som_floor
@@ -28,7 +30,7 @@ from .sample import floor_rng, heading_quaternions, sample_starts, start_mask
 from .splits import MIN_PER_FLOOR, PAPER_MAP_SIZES, SPLIT_NAMES, check_episodes_per_floor, floor_counts, load_split
 from .starts import floor_starts, read_starts
 from ..fingerprint import Fingerprint, file_sha256, resume
-from .write import FloorEpisodes, SplitWriter, check_layout, format_floor, read_fingerprint, scene_member
+from .write import FloorEpisodes, SplitWriter, check_layout, compress, format_floor, read_fingerprint, scene_member
 
 log = logging.getLogger("somgen")
 
@@ -89,8 +91,9 @@ def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, all
         what = f"{len(missing)} of the {split.name} split's scans/floors have no som.h5: {_listing(missing)}"
         if not allow_missing:
             raise SomgenError(soms, what, "build them with 'somgen build-som' (<soms>/<scan>/floor_<k>/som.h5); "
-                              "the paper numbers floors its own way, so map its floors to somgen's with --floor-map "
-                              "(docs/datasets.md, 'somgen splits show'), or pass --allow-missing to skip them")
+                              "the paper numbers floors its own way, so map its floors to somgen's with `floor_map` "
+                              "(docs/datasets.md, 'somgen splits show'), or pass allow_missing=True to skip them",
+                              ("floor_map", "allow_missing"))
         log.warning("skipping missing floors: %s", what)
     if not scenes:
         raise SomgenError(soms, f"none of the {split.name} split's scans is there", "build them with 'somgen build-som'")
@@ -147,42 +150,82 @@ def _check_variants(plan: Plan, allow_missing: bool = False) -> Plan:
     if plan.dataset != "custom" and not allow_missing:
         raise SomgenError(skipped[0].som.parent, f"{len(skipped)} floor(s) of the {plan.folder} split were skipped by "
                           f"manipulate (too few movable objects, see manipulate_skipped.json): {names}",
-                          "pass --allow-missing to leave them out (the split is then not the paper's)")
+                          "pass allow_missing=True to leave them out (the split is then not the paper's)", ("allow_missing",))
     log.warning("leaving out %d floor(s) that manipulate skipped (too few movable objects): %s", len(skipped), names)
     drop = {(j.scene, j.floor) for j in skipped}
     scenes = [(s, kept) for s, jobs in plan.scenes if (kept := [j for j in jobs if (j.scene, j.floor) not in drop])]
     if not scenes:
         raise SomgenError(skipped[0].som.parent, "every floor was skipped by manipulate (too few movable objects)",
                           "there is nothing to make episodes of: rebuild the SOMs with labels that name the "
-                          "furniture (--labels) or use other scenes")
+                          "furniture (`labels`) or use other scenes", ("labels",))
     return Plan(plan.dataset, plan.folder, scenes)
 
 
-def _scene_task(args: tuple) -> tuple[str, int, bytes]:
-    """Sample, format and compress one scene (runs in a worker process when jobs > 1)."""
-    scene, jobs, root, seed, clearance, time_budget, content, first, pointnav_goal, digests = args
-    texts = []
+#: The fingerprint setting that lists the floors a ``keep_going`` run left out (such a file is rebuilt).
+INCOMPLETE = "incomplete"
+
+
+def _kept(members, labels: list[str], failed: list) -> Iterator:
+    """The runner's results; with ``keep_going`` the tasks that failed as a whole join ``failed`` at the end."""
+    try:
+        yield from members
+    except TasksFailed as exc:
+        failed += [(labels.index(name), name, err) for (name, _), err in zip(exc.failures, exc.errors)]
+
+
+def _floors_failed(failed: list[tuple[int, str, SomgenError]], plan: Plan, out: Path | None = None) -> TasksFailed:
+    """The one error of a ``keep_going`` run: one line per bad floor (or scene), then the count."""
+    floors = sum(len(j) for _, j in plan.scenes)
+    heading = f"{len(failed)} of {floors} floors failed"
+    shown = "; ".join(f"{label}: {exc.line()}" for _, label, exc in failed[:5])
+    todo = (f"the others are in {out}; fix them and run again (the file is rebuilt)" if out is not None
+            else "nothing was written; fix them and run again")
+    return TasksFailed(None, f"{heading}: {shown}" + (f" and {len(failed) - 5} more" if len(failed) > 5 else ""), todo,
+                       [], [(label, exc.line()) for _, label, exc in failed], [exc for _, _, exc in failed], heading)
+
+
+def _scene_task(args: tuple) -> tuple[str, int, bytes | None, list[tuple[str, SomgenError]]]:
+    """Sample, format and compress one scene (runs in a worker process when jobs > 1).
+
+    Returns ``(scene, episodes, member, failures)``. With ``keep_going`` a floor whose inputs are bad is left
+    out and listed in ``failures`` (its label and error); ``member`` is None when no floor is left.
+    """
+    scene, jobs, root, seed, clearance, time_budget, content, first, pointnav_goal, digests, keep_going = args
+    texts, count, failures = [], 0, []
     for job in jobs:
-        fm = floor_io.read_floor(job.som)
-        variants = floor_io.find_variants(job.som.parent)
-        for k, v in enumerate(variants):
-            floor_io.check_variant(v, k, fm.grid.shape)
-        mask = start_mask(fm.navigable, fm.grid, clearance)
-        if not mask.any():
-            raise SomgenError(job.som, f"no navigable cell keeps {clearance} m clearance in the floor's largest "
-                              "navigable area", "lower --clearance or rebuild the SOM")
-        given_pos, given_head = job.given if job.given is not None else (np.zeros((0, 3)), np.zeros(0))
-        given_pos, given_head = given_pos[:job.count], given_head[:job.count]
-        starts = sample_starts(mask, fm.grid, fm.floor_height, job.count - len(given_head), floor_rng(seed, scene, job.floor))
-        positions = np.concatenate([given_pos, starts.positions])
-        headings = np.concatenate([given_head, starts.headings])
-        ep = FloorEpisodes(scene, fm.scene_id or scene, job.floor, job.som.relative_to(root).as_posix(),
-                           [v.relative_to(root).as_posix() for v in variants], positions, headings,
-                           time_budget, fm.scene_dataset_config, pointnav_goal,
-                           digests[job.som.relative_to(root).as_posix()],
-                           tuple(digests[v.relative_to(root).as_posix()] for v in variants))
-        texts.append(format_floor(ep, heading_quaternions(headings)))
-    return scene, sum(job.count for job in jobs), scene_member(texts, content, first)
+        try:
+            texts.append(_floor_text(job, scene, root, seed, clearance, time_budget, pointnav_goal, digests))
+            count += job.count
+        except SomgenError as exc:
+            if not keep_going:
+                raise
+            failures.append((f"{scene} floor {job.floor}", exc))
+    member = scene_member(texts, content, first) if texts else None
+    return scene, count, member, failures
+
+
+def _floor_text(job, scene: str, root: Path, seed: int, clearance: float, time_budget: int, pointnav_goal: bool,
+                digests: dict) -> str:
+    """The episodes of one floor as JSON text (:func:`somgen.episodes.write.format_floor`)."""
+    fm = floor_io.read_floor(job.som)
+    variants = floor_io.find_variants(job.som.parent)
+    for k, v in enumerate(variants):
+        floor_io.check_variant(v, k, fm.grid.shape)
+    mask = start_mask(fm.navigable, fm.grid, clearance)
+    if not mask.any():
+        raise SomgenError(job.som, f"no navigable cell keeps {clearance} m clearance in the floor's largest "
+                          "navigable area", "lower `clearance` or rebuild the SOM", ("clearance",))
+    given_pos, given_head = job.given if job.given is not None else (np.zeros((0, 3)), np.zeros(0))
+    given_pos, given_head = given_pos[:job.count], given_head[:job.count]
+    starts = sample_starts(mask, fm.grid, fm.floor_height, job.count - len(given_head), floor_rng(seed, scene, job.floor))
+    positions = np.concatenate([given_pos, starts.positions])
+    headings = np.concatenate([given_head, starts.headings])
+    ep = FloorEpisodes(scene, fm.scene_id or scene, job.floor, job.som.relative_to(root).as_posix(),
+                       [v.relative_to(root).as_posix() for v in variants], positions, headings,
+                       time_budget, fm.scene_dataset_config, pointnav_goal,
+                       digests[job.som.relative_to(root).as_posix()],
+                       tuple(digests[v.relative_to(root).as_posix()] for v in variants))
+    return format_floor(ep, heading_quaternions(headings))
 
 
 def default_out(dataset: str, folder: str) -> Path:
@@ -261,7 +304,7 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
                   clearance: float = 0.2, time_budget: int = TIME_BUDGET, content: bool | None = None,
                   progress: bool = True, jobs: int = 1, overwrite: bool = False, executor=None,
                   starts_from: str | os.PathLike | None = None, pointnav_goal: bool = False,
-                  floor_map: str | os.PathLike | dict | None = None) -> Path:
+                  floor_map: str | os.PathLike | dict | None = None, keep_going: bool = False) -> Path:
     """Write the episodes of ``split`` for the SOMs under ``soms_dir``; returns the episode file.
 
     Args:
@@ -286,6 +329,10 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
         pointnav_goal: give every episode one goal at its start, for stock PointNav configs.
         floor_map: the paper's floors -> somgen's floors, a dict or a JSON file
             (:mod:`somgen.episodes.floormap`); ``info.floor`` keeps the paper's number.
+        keep_going: a floor whose inputs are bad is left out and the others are written; then
+            :class:`somgen.stages.TasksFailed` lists the bad floors (one line each). The file records them
+            as ``incomplete`` in its fingerprint, so the next run builds it again. Without it the first
+            bad floor stops the run and nothing is written.
 
     A paper split whose SOMs are not the paper's map size (2001 x 2001 MP3D, 961 x 961 Gibson) is
     written with a warning that names the fix (``build-som --map-size mp3d|gibson``).
@@ -305,21 +352,44 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
                                   time_budget=int(time_budget), content=use_content, pointnav_goal=bool(pointnav_goal),
                                   starts_from=file_sha256(starts_from) if starts_from is not None else None,
                                   floor_map={s: {str(k): v for k, v in m.items()} for s, m in (fmap or {}).items()})
-        if resume(out, *read_fingerprint(out), fp, overwrite):
+        exists, recorded = read_fingerprint(out)
+        if exists and isinstance(recorded, dict) and (recorded.get("settings") or {}).get(INCOMPLETE):
+            exists = False        # a keep_going run left floors out: not a complete output, build it again
+        if resume(out, exists, recorded, fp, overwrite):
             log.info("%s is up to date, kept (use --overwrite to rewrite it)", out)
             return out
         check_layout(out, use_content)
         check_map_sizes(split, plan)
         # the content hashes the fingerprint just computed go into the episode records (each file read once)
         tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0,
-                  bool(pointnav_goal), dict(fp.inputs))
+                  bool(pointnav_goal), dict(fp.inputs), bool(keep_going))
                  for i, (scene, scene_jobs) in enumerate(plan.scenes)]
+        labels = [f"scene {scene}" for scene, _ in plan.scenes]
         members = iter_tasks(_scene_task, tasks, jobs=int(jobs), executor=executor, desc=f"episodes {split}", unit="ep",
-                             progress=progress, labels=[f"scene {scene}" for scene, _ in plan.scenes],
+                             progress=progress, keep_going=keep_going, labels=labels,
                              weights=[sum(j.count for j in scene_jobs) for _, scene_jobs in plan.scenes])
+        failed: list[tuple[int, str, SomgenError]] = []
+        written = 0
         with SplitWriter(out, use_content, fp.to_dict()) as writer:
-            for scene, _, member in members:
+            for k, res in enumerate(_kept(members, labels, failed)):
+                if res is None:
+                    continue
+                scene, count, member, floor_failures = res
+                failed += [(k, label, exc) for label, exc in floor_failures]
+                if member is None:
+                    continue
+                if not use_content and not written and k > 0:       # the first member written opens the list
+                    member = compress(gzip.decompress(member).decode("utf-8")[1:])
                 writer.add(scene, member)
-        log.info("wrote %d episodes on %d floors of %d scenes to %s", plan.num_episodes,
-                 sum(len(j) for _, j in plan.scenes), len(plan.scenes), out)
+                written += count
+            if failed:
+                failed.sort(key=lambda f: f[0])
+                if not written:
+                    raise _floors_failed(failed, plan)
+                record = fp.to_dict()
+                writer.restamp({**record, "settings": {**record["settings"], INCOMPLETE: [f[1] for f in failed]}})
+        log.info("wrote %d episodes on %d floors of %d scenes to %s", written,
+                 sum(len(j) for _, j in plan.scenes) - len(failed), len(plan.scenes), out)
+        if failed:
+            raise _floors_failed(failed, plan, out)
         return out

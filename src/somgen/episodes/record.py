@@ -74,7 +74,7 @@ class Episode:
         budget = info.get("time_budget", DEFAULT_TIME_BUDGET)
         if not (_is_number(budget) and 1 <= budget <= MAX_TIME_BUDGET):
             raise SomgenValueError(source, f"episode {eid} has info.time_budget {budget!r}, not a positive number "
-                                   "of steps", "write episodes with 'somgen episodes --time-budget'")
+                                   "of steps", "write episodes with a `time_budget` of 1 or more steps", ("time_budget",))
         return cls(eid, str(ep.get("scene_id", "")), tuple(float(v) for v in ep["start_position"]),
                    tuple(float(v) for v in ep["start_rotation"]), info[SOM_PATH], info[VARIANT_PATH],
                    info.get("floor"), info.get("variant"), int(budget), ep)

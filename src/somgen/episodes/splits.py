@@ -95,6 +95,6 @@ def floor_counts(total: int, num_floors: int, multiple: int = MIN_PER_FLOOR) -> 
 def check_episodes_per_floor(n: int) -> int:
     """The paper's rule for a fixed number of episodes per floor: at least 10 and a multiple of 10."""
     if n < MIN_PER_FLOOR or n % MIN_PER_FLOOR:
-        raise SomgenError(None, f"--episodes-per-floor {n} breaks the paper's rule (at least {MIN_PER_FLOOR} and a multiple of 10)",
-                          "give 10, 20, 30, ...")
+        raise SomgenError(None, f"episodes_per_floor={n} breaks the paper's rule (at least {MIN_PER_FLOOR} and a multiple "
+                          "of 10)", "give 10, 20, 30, ...", ("episodes_per_floor",))
     return n

@@ -31,7 +31,7 @@ def read_starts(path: str | os.PathLike) -> dict[str, tuple[np.ndarray, np.ndarr
     """``scan -> (positions (n, 3), headings (n,))`` of a habitat episode file, in file order."""
     p = Path(path)
     if not p.is_file():
-        raise SomgenError(p, "no such episode file", "give a habitat .json.gz episode file to --starts-from")
+        raise SomgenError(p, "no such episode file", "give a habitat .json.gz episode file as `starts_from`", ("starts_from",))
     by_scan: dict[str, tuple[list, list]] = {}
     for k, ep in enumerate(iter_episodes(p)):
         try:

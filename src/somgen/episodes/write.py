@@ -26,6 +26,7 @@ import numpy as np
 
 from ..atomic import atomic_path, write_bytes_atomic
 from ..errors import SomgenError
+from .record import SOM_PATH, VARIANT_PATH
 
 HEAD = '{"episodes":['
 TAIL = "]}"
@@ -74,9 +75,9 @@ def format_floor(ep: FloorEpisodes, rotations: np.ndarray) -> str:
     goals = '[{"position":[%.4f,%.4f,%.4f],"radius":null}]' if ep.pointnav_goal else "[]"
     template = ('{"episode_id":' + _lit(f"{ep.scene}_{ep.floor}_")[:-1] + '%d","scene_id":' + _lit(ep.scene_id) +
                 config + ',"start_position":[%.4f,%.4f,%.4f],"start_rotation":[0.0,%.7f,0.0,%.7f],"goals":' + goals +
-                ',"info":{"floor":' + str(int(ep.floor)) + ',"variant":%d,"som_path":' + _lit(ep.som_path) +
+                ',"info":{"floor":' + str(int(ep.floor)) + ',"variant":%d,' + _lit(SOM_PATH) + ':' + _lit(ep.som_path) +
                 (',"som_sha256":' + _lit(ep.som_sha256) if ep.som_sha256 else '') +
-                ',"manipulated_map_path":%s,"time_budget":' + str(int(ep.time_budget)) +
+                ',' + _lit(VARIANT_PATH) + ':%s,"time_budget":' + str(int(ep.time_budget)) +
                 ',"scene":' + _lit(ep.scene) + ',"heading":%.6f}},')
     nv = len(ep.variant_paths)
     repeat = n // nv + 1
@@ -111,10 +112,10 @@ def check_layout(out: Path, content: bool) -> None:
         return
     if not content:
         raise SomgenError(folder, "a content/ folder beside the output would be read as part of this split",
-                          "remove it or choose another --out")
+                          "remove it or choose another `out`", ("out",))
     if not folder.is_dir() or not _content_files_only(folder):
         raise SomgenError(folder, "holds files other than <scene>.json.gz episode files",
-                          "remove it or choose another --out")
+                          "remove it or choose another `out`", ("out",))
 
 
 class SplitWriter:
@@ -123,6 +124,7 @@ class SplitWriter:
     def __init__(self, out: Path, content: bool, fingerprint: dict | None = None) -> None:
         self.out, self.content = Path(out), content
         self._head = HEAD if fingerprint is None else head_with(fingerprint)
+        self._written_head: bytes | None = None
         self._stack = contextlib.ExitStack()
         if content:
             self.out.parent.mkdir(parents=True, exist_ok=True)
@@ -131,7 +133,8 @@ class SplitWriter:
         else:
             self._tmp = self._stack.enter_context(atomic_path(self.out, suffix=".json.gz.tmp"))
             self._file = self._stack.enter_context(open(self._tmp, "wb"))
-            self._file.write(compress(self._head))
+            self._written_head = compress(self._head)
+            self._file.write(self._written_head)
 
     def add(self, scene: str, member: bytes) -> None:
         """Add one scene's gzip member (see :func:`scene_member`)."""
@@ -139,6 +142,10 @@ class SplitWriter:
             (self._tmpdir / f"{scene}.json.gz").write_bytes(member)
         else:
             self._file.write(member)
+
+    def restamp(self, fingerprint: dict) -> None:
+        """Record ``fingerprint`` instead of the one given at the start (a split that left floors out)."""
+        self._head = head_with(fingerprint)
 
     def __enter__(self) -> "SplitWriter":
         return self
@@ -152,7 +159,19 @@ class SplitWriter:
         else:
             self._file.write(compress(TAIL))
             self._file.close()
+            head = compress(self._head)
+            if self._written_head is not None and head != self._written_head:
+                self._replace_head(head, len(self._written_head))
         self._stack.close()
+
+    def _replace_head(self, head: bytes, old_length: int) -> None:
+        """Swap the temporary file's first gzip member (the fingerprint) for ``head``, streaming the rest."""
+        fresh = self._tmp.with_name(self._tmp.name + ".head")
+        with open(self._tmp, "rb") as src, open(fresh, "wb") as dst:
+            dst.write(head)
+            src.seek(old_length)
+            shutil.copyfileobj(src, dst, 1 << 20)
+        os.replace(fresh, self._tmp)
 
     def _commit_content(self) -> None:
         folder = self.out.parent / "content"

@@ -14,6 +14,7 @@ from typing import Any
 from habitat.core.embodied_task import Measure
 from habitat.core.registry import registry
 
+from ..episodes.record import SOM_PATH, VARIANT_PATH
 from ..evaluation.metrics import metrics_from_counts
 from ..evaluation.truth import episode_truth
 
@@ -35,7 +36,7 @@ def episode_metrics(episode: Any, task: Any) -> dict[str, float] | None:
     if cache is not None and cache[0] == key:
         return cache[1]
     info = episode.info
-    truth = episode_truth(os.fspath(info["som_path"]), os.fspath(info["manipulated_map_path"]))
+    truth = episode_truth(os.fspath(info[SOM_PATH]), os.fspath(info[VARIANT_PATH]))
     values = {k: float(v) for k, v in metrics_from_counts(truth.counts(*prediction)).items()}
     task._spot_metrics = (key, values)
     return values

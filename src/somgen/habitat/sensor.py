@@ -15,6 +15,7 @@ from gym import spaces
 from habitat.core.registry import registry
 from habitat.core.simulator import Sensor, SensorTypes
 
+from ..episodes.record import VARIANT_PATH
 from ..errors import SomgenError
 from ..som.io import read_som
 
@@ -50,8 +51,8 @@ class OutdatedMapSensor(Sensor):
         return spaces.Box(low=0.0, high=1.0, shape=shape, dtype=np.float32)
 
     def get_observation(self, *args: Any, episode: Any, **kwargs: Any) -> np.ndarray:
-        obs = outdated_map(str(episode.info["manipulated_map_path"]), bool(self.config.semantic))
+        obs = outdated_map(str(episode.info[VARIANT_PATH]), bool(self.config.semantic))
         if obs.shape != self.observation_space.shape:
-            raise SomgenError(episode.info["manipulated_map_path"], f"map {obs.shape} differs from the sensor's "
+            raise SomgenError(episode.info[VARIANT_PATH], f"map {obs.shape} differs from the sensor's "
                               f"{self.observation_space.shape}", "set the outdated_map_sensor's height/width (and channels)")
         return obs

@@ -68,9 +68,9 @@ def train(episodes, out_dir, reward: str = "cr+dr", steps: int = 100_000, seed: 
 
     out = Path(out_dir)
     if (out / "model.zip").exists() and not overwrite:
-        raise SomgenError(out, "already holds a trained model.zip", "use another --out folder or pass --overwrite")
+        raise SomgenError(out, "already holds a trained model.zip", "use another `out_dir` folder or pass overwrite=True", ("out_dir", "overwrite"))
     if steps < 1 or n_envs < 1:
-        raise SomgenError(None, f"steps ({steps}) and n_envs ({n_envs}) must be positive", "pass --steps 1 or more")
+        raise SomgenError(None, f"steps ({steps}) and n_envs ({n_envs}) must be positive", "pass steps=1 or more", ("steps",))
     spec = reward_spec(reward)
     env_kwargs: dict[str, Any] = {"episodes": str(episodes), "data_root": None if data_root is None else str(data_root),
                   "reward": str(reward).lower(), "action_mode": action_mode, "obs_size": int(obs_size),

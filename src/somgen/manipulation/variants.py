@@ -97,15 +97,15 @@ class FloorModel:
 
 def _check_variant_count(variants: int) -> None:
     if int(variants) < 1:
-        raise SomgenError(None, f"--variants must be at least 1, got {variants}", "ask for 1 or more variants")
+        raise SomgenError(None, f"variants must be at least 1, got {variants}", "ask for variants=1 or more", ("variants",))
 
 
 def _check_objects_settings(tau: float, min_area_cells: int) -> None:
     if not 0.0 < float(tau) <= 1.0:
-        raise SomgenError(None, f"tau must be in (0, 1], got {tau}", "use e.g. --tau 0.5")
+        raise SomgenError(None, f"tau must be in (0, 1], got {tau}", "use e.g. tau=0.5", ("tau",))
     if int(min_area_cells) < 1:
         raise SomgenError(None, f"the minimum object area must be at least 1 cell, got {min_area_cells}",
-                          "use e.g. --min-area 16")
+                          "use e.g. min_area_cells=16", ("min_area_cells",))
 
 
 def prepare_floor(som: SOM, tau: float = D.TAU, min_area_cells: int = DEFAULT_MIN_AREA,

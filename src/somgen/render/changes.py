@@ -16,6 +16,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from ..atomic import atomic_path
+from ..episodes.record import Episode, read_records
 from ..errors import SomgenError
 from ..som.io import read_som
 from .som import (
@@ -58,25 +59,26 @@ def prediction_image(gt: np.ndarray, m0: np.ndarray, explorable: np.ndarray, pre
     return img, {"found": int(found.sum()), "missed": int(missed.sum()), "false": int(false.sum())}
 
 
-def _episode(episodes_file, episode_id: str) -> dict:
+def _episode(episodes_file, episode_id: str) -> tuple[Episode, list[dict]]:
+    """Episode ``episode_id`` of the file, validated as agent and evaluate validate it, and the file's episodes."""
     from ..episodes.io import read_episodes
 
-    for ep in read_episodes(episodes_file):
-        if str(ep.get("episode_id")) == str(episode_id):
-            return ep
+    episodes = read_episodes(episodes_file)
+    for record in read_records(episodes, episodes_file):
+        if record.episode_id == str(episode_id):
+            return record, episodes
     raise SomgenError(episodes_file, f"has no episode {episode_id!r}", "give an episode_id of that file")
 
 
 def render_prediction(prediction, episode_id: str, episodes_file, out_png: str | os.PathLike,
                       data_root=None) -> tuple[Path, dict]:
     """Draw episode ``episode_id``'s prediction (a predictions folder or its ``<id>.npz``) against the truth."""
-    from ..episodes.io import read_episodes, resolve_data_root
+    from ..episodes.io import resolve_data_root
     from ..evaluation.predictions import prediction_path, read_prediction
 
-    ep = _episode(episodes_file, episode_id)
-    info = ep.get("info") or {}
-    root = resolve_data_root(episodes_file, read_episodes(episodes_file), data_root)
-    real, outdated = read_som(root / info["som_path"]), read_som(root / info["manipulated_map_path"])
+    record, episodes = _episode(episodes_file, episode_id)
+    root = resolve_data_root(episodes_file, episodes, data_root)
+    real, outdated = (read_som(p) for p in record.maps(root))
     pred_file = Path(prediction)
     if pred_file.is_dir():
         pred_file = prediction_path(pred_file, str(episode_id))
@@ -90,7 +92,7 @@ def render_prediction(prediction, episode_id: str, episodes_file, out_png: str |
                (f"false change ({counts['false']})", FALSE), ("seen by the agent", SEEN),
                ("unchanged obstacle", _rgb(OBSTACLE_GREY)),
                ("explorable (free)", _rgb(EXPLORABLE))]
-    title = f"episode {episode_id}: {pred_file.parent.name}/{pred_file.name} on {info['manipulated_map_path']}"
+    title = f"episode {episode_id}: {pred_file.parent.name}/{pred_file.name} on {record.variant_path}"
     image = with_legend([("", panel)], entries, scale / real.grid.resolution, title)
     out = Path(out_png)
     with atomic_path(out, suffix=".png.tmp") as tmp:

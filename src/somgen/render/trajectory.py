@@ -17,6 +17,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from ..atomic import atomic_path
+from ..episodes.record import SOM_PATH
 from ..errors import SomgenError
 from ..som.container import SOM
 from ..som.io import read_som
@@ -115,7 +116,7 @@ def _som_of_trajectory(trajectory, episodes, data_root) -> tuple[SOM, Path]:
     traj = _load_npz(trajectory, "trajectory", ("meta",))
     where = None if isinstance(trajectory, Mapping) else trajectory
     try:
-        rel = json.loads(str(traj["meta"]))["som_path"]
+        rel = json.loads(str(traj["meta"]))[SOM_PATH]
         if not relative_path_ok(rel):
             raise ValueError(rel)
     except (ValueError, KeyError, TypeError):

@@ -21,7 +21,9 @@ from .mesh import LabelledMesh, Level, z_up_to_y_up
 #: What :func:`assemble` says was looked for when a scene has no usable label.
 LOOKED_FOR = ("no semantic labels found (looked for: named nodes/meshes/materials, <scan>_semantic.ply + .house, "
               ".semantic.glb + .semantic.txt, mesh_semantic.ply + info_semantic.json, per-face label property)")
-NO_LABELS_TODO = "pass --semantics or --labels"
+NO_LABELS_TODO = "pass `semantics` or `labels`"
+#: The parameters :data:`NO_LABELS_TODO` names.
+NO_LABELS_PARAMS = ("semantics", "labels")
 #: Raw label recorded for faces that carry no label at all (no object, unknown colour...).
 NO_LABEL = "(no label)"
 
@@ -33,7 +35,7 @@ def to_world(vertices: np.ndarray, up: str) -> np.ndarray:
         return v
     if up == "z":
         return z_up_to_y_up(v)
-    raise SomgenError(None, f"unknown up axis {up!r}", "use --up y or --up z")
+    raise SomgenError(None, f"unknown up axis {up!r}", "use up='y' or up='z'", ("up",))
 
 
 def require_file(path: str | os.PathLike, what: str = "scene file") -> Path:
@@ -125,7 +127,7 @@ def assemble(path: str | os.PathLike, form: str, files: list, vertices: np.ndarr
     row = np.where((face_label >= 0) & (face_label < n_rows), face_label, n_rows)
     face_known = known[row]
     if not face_known.any():
-        raise SomgenError(path, LOOKED_FOR, NO_LABELS_TODO)
+        raise SomgenError(path, LOOKED_FOR, NO_LABELS_TODO, NO_LABELS_PARAMS)
     per_row = np.bincount(row[~face_known], minlength=n_rows + 1)
     raw = [*table.raw, NO_LABEL]
     unknown: dict[str, int] = {}

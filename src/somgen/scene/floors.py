@@ -206,7 +206,7 @@ def find_floors(mesh: LabelledMesh, min_area_m2: float = 4.0, agent_height: floa
     idx, cen, areas = idx[keep], cen[keep], areas[keep]
     if areas.sum() < min_area_m2:
         raise SomgenError(path, f"no floor found: only {areas.sum():.2f} m2 of upward-facing surface "
-                          f"(a floor needs {min_area_m2:g} m2)", "check the up axis (--up y|z) and the face winding")
+                          f"(a floor needs {min_area_m2:g} m2)", "check the up axis (up='y' or up='z') and the face winding", ("up",))
     hist = _HeightHistogram(cen[:, 1], areas, eps)
     geo = face_geometry(mesh)
     big = np.flatnonzero(hist.smooth >= min_area_m2)
@@ -234,7 +234,7 @@ def find_floors(mesh: LabelledMesh, min_area_m2: float = 4.0, agent_height: floa
             accepted.append(h)
     if not accepted:
         raise SomgenError(path, f"no floor found: no upward-facing surface of {min_area_m2:g} m2 with "
-                          f"{agent_height:g} m of clearance above", "check the up axis (--up y|z) and the face winding")
+                          f"{agent_height:g} m of clearance above", "check the up axis (up='y' or up='z') and the face winding", ("up",))
     ys = sorted(accepted)
     return [Floor(index=k, floor_y=h, top_y=ys[k + 1] if k + 1 < len(ys) else float("inf"),
                   area_m2=walkable_area(mesh, h, max_climb, max_slope_deg)) for k, h in enumerate(ys)]

@@ -140,8 +140,8 @@ def compile_patterns(exclude) -> list[re.Pattern]:
         try:
             out.append(re.compile(pattern, re.IGNORECASE))
         except re.error as exc:
-            raise SomgenError(None, f"--exclude {pattern!r} is not a regular expression ({exc})",
-                              "give e.g. --exclude 'IfcSpace|Helper'") from None
+            raise SomgenError(None, f"exclude={pattern!r} is not a regular expression ({exc})",
+                              "give e.g. exclude='IfcSpace|Helper'", ("exclude",)) from None
     return out
 
 
@@ -193,7 +193,7 @@ def load_named(path: str | os.PathLike, preset="mp3d", labels=None, up: str | No
         names[len(parts)] = chosen or first
         parts.append((nm.vertices, nm.faces))
     if not parts and dropped:
-        raise SomgenError(path, f"every node was excluded ({len(dropped)} nodes)", "loosen --exclude")
+        raise SomgenError(path, f"every node was excluded ({len(dropped)} nodes)", "loosen `exclude`", ("exclude",))
     vertices, faces, part = concatenate(parts)
     face_label = np.asarray(rows, dtype=np.int64)[part] if rows else np.zeros(0, dtype=np.int64)
     return assemble(path, "named-nodes", [path], vertices, faces, face_label, part, table, up,

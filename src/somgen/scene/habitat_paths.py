@@ -71,7 +71,7 @@ def habitat_scene(path: str | os.PathLike, form: str | None = None,
         try:
             rel = target.relative_to(root).as_posix()
         except ValueError:
-            raise SomgenError(path, f"is not inside the scene root {scene_root}", "give a scene under --scene-root") from None
+            raise SomgenError(path, f"is not inside the scene root {scene_root}", "give a scene under `scene_root`", ("scene_root",)) from None
         config = None
         if form == "hm3d":
             found = [c for a in [p.parent, *p.parents] if a == root or root in a.parents

@@ -80,7 +80,7 @@ def _mp3d(ply: Path, house: Path | None, preset, labels, up, glb: Path | None = 
     if house is None or not house.is_file():
         name = house if house is not None else ply.with_name(scene_base(ply) + ".house")
         raise SomgenError(ply, f"a Matterport3D semantic PLY needs its .house file ({Path(name).name} not found)",
-                          "put <scan>.house beside it or pass --semantics <scan>.house")
+                          "put <scan>.house beside it or pass semantics=<scan>.house", ("semantics",))
     require_file(ply, "semantic PLY")
     return load_mp3d(ply, house, preset, labels, up, glb=glb)
 
@@ -180,7 +180,7 @@ def load_scene(path: str | os.PathLike, semantics: str | os.PathLike | None = No
     ``files``, ``faces``, ``unknown_labels`` (raw label -> faces) and ``face_counts``.
     """
     if up is not None and up not in UP_AXES:
-        raise SomgenError(None, f"unknown up axis {up!r}", "use --up y or --up z")
+        raise SomgenError(None, f"unknown up axis {up!r}", "use up='y' or up='z'", ("up",))
     p = Path(path)
     if not p.exists():
         raise SomgenFileNotFoundError(p, "no such scene file", "check the path")

@@ -99,7 +99,7 @@ def floor_extent(mesh: LabelledMesh, floor: Floor, max_climb: float = 0.2, max_s
     sel = idx[(np.abs(cen[:, 1] - floor.floor_y) <= max_climb) & (areas > 0)]
     if len(sel) == 0:
         raise SomgenError(mesh.report.get("path"), f"no walkable surface at the height of floor {floor.index} "
-                          f"(y = {floor.floor_y:.2f} m)", "check the floor heights (--floor) and the up axis")
+                          f"(y = {floor.floor_y:.2f} m)", "check the floor heights (`floor`) and the up axis (`up`)", ("floor", "up"))
     pts = mesh.vertices[mesh.faces[sel].ravel()]
     return (float(pts[:, 0].min()), float(pts[:, 2].min()), float(pts[:, 0].max()), float(pts[:, 2].max()))
 
@@ -294,5 +294,5 @@ def navigable_mask(mesh: LabelledMesh, floor: Floor, grid: MapGrid, agent_height
     if not free.any():
         raise SomgenError(mesh.report.get("path"), f"no navigable area on floor {floor.index} (y = {floor.floor_y:.2f} m): "
                           f"no walkable cell with {agent_height:g} m of clearance and {agent_radius:g} m of room",
-                          "check the floor height, the up axis (--up) and the agent size")
+                          "check the floor height, the up axis (`up`) and the agent size", ("up",))
     return free

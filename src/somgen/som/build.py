@@ -84,11 +84,12 @@ def parse_cli_options(map_size: str, headings: str, image_size: str) -> dict:
     try:
         hd = parse_headings(headings)
     except ValueError:
-        raise SomgenError(None, f"--headings {headings!r} is not a comma-separated list of degrees",
-                          "give e.g. --headings 0,30,60,90,120,150,180") from None
+        raise SomgenError(None, f"headings={headings!r} is not a comma-separated list of degrees",
+                          "give e.g. headings=0,30,60,90,120,150,180", ("headings",)) from None
     parts = image_size.lower().split("x")
     if len(parts) != 2 or not all(p.strip().isdigit() and int(p) > 0 for p in parts):
-        raise SomgenError(None, f"--image-size {image_size!r} is not WIDTHxHEIGHT", "give e.g. --image-size 128x128")
+        raise SomgenError(None, f"image_size={image_size!r} is not WIDTHxHEIGHT", "give e.g. image_size=128x128",
+                          ("image_size",))
     return {"map_size": size, "headings": hd, "width": int(parts[0]), "height": int(parts[1])}
 
 
@@ -107,8 +108,8 @@ def map_size_option(map_size) -> str | int:
             return int(size)
     elif isinstance(map_size, (int, np.integer)) and not isinstance(map_size, bool) and map_size > 0:
         return int(map_size)
-    raise SomgenError(None, f"--map-size {map_size!r} is not auto, mp3d, gibson or a positive number of cells",
-                      "give e.g. --map-size auto or --map-size 2001")
+    raise SomgenError(None, f"map_size={map_size!r} is not auto, mp3d, gibson or a positive number of cells",
+                      "give e.g. map_size='auto' or map_size=2001", ("map_size",))
 
 
 # ---------------------------------------------------------------------------------------- one floor
@@ -135,7 +136,7 @@ def place_map(base: MapGrid, navigable: np.ndarray, map_size) -> tuple[MapGrid, 
     if not ok.all():
         n = fit.shape[0] + 1
         raise SomgenError(None, f"the floor's navigable area does not fit a {fit.shape[0]} x {fit.shape[1]} map",
-                          f"use a map size of at least {n} (e.g. --map-size auto)")
+                          f"use a map size of at least {n} (e.g. map_size='auto')", ("map_size",))
     nav[gr, gc] = True
     return grid, nav
 
@@ -369,11 +370,12 @@ def _select(floors: list[Floor], floor, path) -> list[Floor]:
     try:
         k = int(floor)
     except (TypeError, ValueError):
-        raise SomgenError(None, f"--floor {floor!r} is not 'all' or a floor number", "give --floor all or --floor N") from None
+        raise SomgenError(None, f"floor={floor!r} is not 'all' or a floor number", "give floor='all' or floor=N",
+                          ("floor",)) from None
     chosen = [f for f in floors if f.index == k]
     if not chosen:
         raise SomgenError(path, f"has no floor {k} (floors found: {', '.join(str(f.index) for f in floors)})",
-                          "pick one of the floors found or --floor all")
+                          "pick one of the floors found or floor='all'", ("floor",))
     return chosen
 
 
@@ -447,9 +449,9 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
             settings = replace(settings, coverage=False, fill_tall=False)
         _ = settings.camera  # validates image size and field of view
     except ValueError as exc:
-        raise SomgenError(None, f"bad capture settings: {exc}", "see somgen build-som --help") from None
+        raise SomgenError(None, f"bad capture settings: {exc}", "see CaptureSettings (docs/build-som.md)") from None
     if Path(out_dir).exists() and not Path(out_dir).is_dir():
-        raise SomgenError(out_dir, "the output folder is a file", "give --out a folder")
+        raise SomgenError(out_dir, "the output folder is a file", "give a folder as `out_dir`", ("out_dir",))
     seconds: dict[str, float] = {}
     cpu: dict[str, float] = {}  # process CPU seconds (all threads) of the scene-wide stages
     t, c = time.perf_counter(), time.process_time()
@@ -559,5 +561,6 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         if not ordered and dropped:
             why = "; ".join(f"floor {r['index']}: {', '.join(r['check']['reasons'])}" for r in dropped)
             raise SomgenError(source, f"no floor passed the floor checks ({why})",
-                              "force one with --floor K, or pass --outdoor if the scene has no ceilings")
+                              "force one with floor=K, or pass outdoor=True if the scene has no ceilings",
+                              ("floor", "outdoor"))
         return BuiltSoms([som for som, _ in ordered], [som_path(out_dir, name, f.index) for f in chosen], report_path)

@@ -32,7 +32,7 @@ _VARIANT_ATTRS = ("variant_index", "seed", "original")
 _STR = h5py.string_dtype("utf-8")
 #: Attributes stored as JSON text (dicts) and decoded back to dicts by every reader (docs/format.md).
 JSON_ATTRS = ("capture", "manipulation", "fingerprint")
-_MEM_TODO = "give a SOM of a sensible size, or raise --max-memory if it is genuine"
+_MEM_TODO = "give a SOM of a sensible size, or raise `max_memory` if it is genuine"
 
 
 def _attr_value(value):

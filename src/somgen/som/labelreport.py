@@ -59,7 +59,7 @@ def report_labels(mesh: LabelledMesh, name: str, strict: bool = False) -> dict:
     if strict and fig["unknown_faces"]:
         top = ", ".join(list(fig["unknown_names"])[:TOP])
         raise SomgenError(mesh.report.get("path"), f"{fig['unknown_faces']} triangles have unknown labels ({top})",
-                          "map them with --labels rules (pattern -> class), drop them with --exclude, "
-                          "or leave out --strict-labels")
+                          "map them with `labels` rules (pattern -> class), drop them with `exclude`, "
+                          "or leave out strict_labels=True", ("labels", "exclude", "strict_labels"))
     (log.warning if fig["unknown_faces"] else log.info)("%s", line)
     return fig

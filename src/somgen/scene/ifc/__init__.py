@@ -243,7 +243,7 @@ def import_ifc(model: str | os.PathLike, out: str | os.PathLike, preset: str = "
             return out
         changed = sorted(k for k in fingerprint if not isinstance(old, dict) or old.get(k) != fingerprint[k])
         raise SomgenError(out, f"exists, made from another {' and '.join(changed) or 'import'}",
-                          "pass --overwrite to import again")
+                          "pass overwrite=True to import again", ("overwrite",))
     f = _open(model)
     import ifcopenshell.util.unit as uu
 

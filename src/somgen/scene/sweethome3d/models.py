@@ -136,7 +136,7 @@ def _read_confined(folder: Path, name: str) -> bytes | None:
     if path is None:
         return None
     if path.stat().st_size > max_memory() // 4:
-        raise SomgenError(path, "model file is larger than the memory limit allows", "raise --max-memory if it is genuine")
+        raise SomgenError(path, "model file is larger than the memory limit allows", "raise `max_memory` if it is genuine", ("max_memory",))
     return path.read_bytes()
 
 

@@ -225,5 +225,5 @@ def read_home(path: str | os.PathLike) -> Sh3dHome:
             raise SomgenError(p, f"damaged .sh3d archive ({exc.__class__.__name__})", _TODO) from None
         return parse_home_xml(data, p, archive=p)
     if p.stat().st_size > max_memory() // 4:
-        raise SomgenError(p, "Home.xml is larger than the memory limit allows", "raise --max-memory if it is genuine")
+        raise SomgenError(p, "Home.xml is larger than the memory limit allows", "raise `max_memory` if it is genuine", ("max_memory",))
     return parse_home_xml(p.read_bytes(), p)

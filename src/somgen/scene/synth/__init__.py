@@ -215,17 +215,17 @@ def _output_paths(out: str | os.PathLike) -> Path:
     """Check ``out`` (a .glb path, not a folder) and create its folder."""
     path = Path(out)
     if path.suffix.lower() != ".glb":
-        raise SomgenError(path, "the output must be a .glb file", "give --out DIR/NAME.glb")
+        raise SomgenError(path, "the output must be a .glb file", "give out=DIR/NAME.glb", ("out",))
     if path.is_dir():
-        raise SomgenError(path, "is a folder", "give --out DIR/NAME.glb")
+        raise SomgenError(path, "is a folder", "give out=DIR/NAME.glb", ("out",))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError) as exc:
         raise SomgenError(path, f"cannot create the folder {path.parent} ({exc.strerror or exc})",
-                          "give an --out path inside a folder (a parent is a file)") from None
+                          "give an `out` path inside a folder (a parent is a file)", ("out",)) from None
     except OSError as exc:
         raise SomgenError(path, f"cannot create the folder {path.parent} ({exc.strerror or exc})",
-                          "give an --out path inside a writable folder") from None
+                          "give an `out` path inside a writable folder", ("out",)) from None
     return path
 
 
@@ -239,9 +239,9 @@ def synth_house(seed: int = 0, storeys: int = 1, out: str | os.PathLike | None =
     byte-identical files.
     """
     if storeys not in (1, 2):
-        raise SomgenError(None, f"storeys must be 1 or 2, got {storeys}", "use --storeys 1 or --storeys 2")
+        raise SomgenError(None, f"storeys must be 1 or 2, got {storeys}", "use storeys=1 or storeys=2", ("storeys",))
     if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise SomgenError(None, f"seed must be a non-negative integer, got {seed!r}", "use --seed 0, 1, 2...")
+        raise SomgenError(None, f"seed must be a non-negative integer, got {seed!r}", "use seed=0, 1, 2...", ("seed",))
     name = name or (Path(out).stem if out is not None else f"synth_{seed}")
     if not name or any(ch.isspace() for ch in name) or "/" in name:
         raise SomgenError(out, f"the house name {name!r} has spaces or slashes", "name the output without spaces, e.g. house_1.glb")

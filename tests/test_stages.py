@@ -63,3 +63,43 @@ def test_bars_opened_in_workers_are_drawn_by_the_parent(capsys):
     assert "outer" in err and "inner 0: " in err and "inner 1: " in err
     run_tasks(h.counted, range(2), jobs=2, progress=False)
     assert capsys.readouterr().err == ""
+
+
+def _commands() -> dict:
+    """Every leaf command of the CLI by its full name (``splits show``)."""
+    import click
+
+    from somgen.cli import cli
+
+    def walk(group: click.Group, prefix: str):
+        for name, command in group.commands.items():
+            if isinstance(command, click.Group):
+                yield from walk(command, f"{prefix}{name} ")
+            else:
+                yield prefix + name, command
+    return dict(walk(cli, ""))
+
+
+#: Stages that refuse an output made differently unless --overwrite, and those that run batches.
+STAGES = {"build-som", "manipulate", "episodes", "agent", "evaluate", "import-sweethome3d", "import-ifc", "train"}
+BATCHES = {"build-som", "manipulate", "episodes", "agent"}    # evaluate's --keep-going is its owner's
+
+
+def test_every_command_shares_the_common_options():
+    import click
+
+    commands = _commands()
+    assert STAGES | BATCHES | {"splits show", "splits floor-map"} <= set(commands)
+    for name, command in commands.items():
+        opts = {o: p for p in command.params for o in getattr(p, "opts", [])}
+        assert {"-q", "--quiet", "--debug"} <= set(opts), name          # after the subcommand too
+        if "--out" in opts:
+            assert opts["-o"] is opts["--out"], name
+        if "--jobs" in opts:
+            jobs = opts["--jobs"]
+            assert opts["-j"] is jobs and isinstance(jobs.type, click.IntRange) and jobs.type.min == 1, name
+        assert ("--overwrite" in opts) == (name in STAGES), name
+        if name in BATCHES:
+            assert "--keep-going" in opts, name
+        elif name not in STAGES:
+            assert "--keep-going" not in opts, name

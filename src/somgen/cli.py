@@ -14,7 +14,8 @@ import click
 
 from . import __version__
 from . import defaults as D
-from .options import add_common_options, data_root_option, jobs_option, keep_going_option, overwrite_option, shard_option
+from .options import (add_common_options, data_root_option, jobs_option, keep_going, keep_going_option, overwrite_option,
+                      shard_option)
 from .errors import SomgenError
 from .translate import as_somgen_error, cli_lines
 from .validate import ByteSize, FiniteFloat, memory_limit_scope, set_max_memory
@@ -198,7 +199,7 @@ def evaluate(ctx: Context, predictions: str | None, episodes: str | None, data_r
 @click.argument("home", type=click.Path(dir_okay=False))
 @click.option("--resources", type=click.Path(file_okay=False), default=None,
               help="Folder the home's model paths are relative to (default: beside the home, then ../resources).")
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output scene (.glb).")
+@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False), help="Output scene (.glb).")
 @overwrite_option("Redo an import made from another home or resources folder (else refused; the same one is kept).")
 @pass_ctx
 def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: str, overwrite: bool) -> None:
@@ -216,7 +217,7 @@ def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: 
 
 @cli.command("import-ifc")
 @click.argument("model", type=click.Path(dir_okay=False))
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output scene (.glb).")
+@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False), help="Output scene (.glb).")
 @click.option("--overwrite", is_flag=True, help="Redo an import whose outputs came from another model or settings.")
 @click.option("--threads", type=click.IntRange(1, 64), default=1, show_default=True,
               help="Threads for ifcopenshell's geometry (the output does not depend on it).")
@@ -301,8 +302,9 @@ def browse(ctx: Context, data_root: str, out: str, max_trajectories: int) -> Non
               help="One file, or habitat's content/<scene>.json.gz per scene (auto: train or > 100k episodes).")
 @jobs_option("Worker processes over scenes.")
 @overwrite_option("Rewrite an episode file made from other SOMs, variants or settings (else refused).")
-@keep_going_option
-@click.option("--out", type=click.Path(dir_okay=False), default=None,
+@keep_going("Go on past floors whose inputs are bad: write the others, list the bad ones at the end (one line "
+            "each) and exit with status 1; the next run rebuilds the file.")
+@click.option("--out", "-o", type=click.Path(dir_okay=False), default=None,
               help="Split file [default: <data root>/episodes/<split>.json.gz; with --soms, "
                    "data/datasets/spot_the_difference/<dataset>/v1/<split>/<split>.json.gz].")
 @click.option("--starts-from", type=click.Path(dir_okay=False), default=None,

@@ -29,9 +29,13 @@ data_root_option = click.option(
 shard_option = click.option(
     "--shard", default=None, metavar="I/N", help="Only every N-th episode starting at I (0 <= I < N), for job arrays.")
 
-keep_going_option = click.option(
-    "--keep-going", is_flag=True,
-    help="Go on past failed scenes/floors/episodes; list the failures at the end and exit with status 1.")
+def keep_going(help: str = "Go on past failed scenes/floors/episodes; list the failures at the end (one line each) "
+                            "and exit with status 1."):
+    """``--keep-going``: run the other tasks of a batch when some fail, then report them and fail."""
+    return click.option("--keep-going", is_flag=True, help=help)
+
+
+keep_going_option = keep_going()
 
 
 def _set_quiet(ctx: click.Context, _param, value: bool) -> bool:
@@ -60,7 +64,11 @@ def common_options() -> list[click.Option]:
 
 
 def add_common_options(group: click.Group) -> None:
-    """Give every subcommand of ``group`` the common options (those it does not define itself)."""
+    """Give every subcommand of ``group``, and of its groups (``splits show``), the common options (those it
+    does not define itself)."""
     for command in group.commands.values():
+        if isinstance(command, click.Group):
+            add_common_options(command)
+            continue
         names = {opt for p in command.params for opt in getattr(p, "opts", [])}
         command.params.extend(o for o in common_options() if not names & set(o.opts))

@@ -14,9 +14,10 @@ import click
 
 from . import __version__
 from . import defaults as D
-from .options import add_common_options, data_root_option, jobs_option, keep_going_option, overwrite_option, shard_option
+from .options import (add_common_options, data_root_option, jobs_option, keep_going, keep_going_option, overwrite_option,
+                      shard_option)
 from .errors import SomgenError
-from .translate import as_somgen_error
+from .translate import as_somgen_error, cli_lines
 from .validate import ByteSize, FiniteFloat, memory_limit_scope, set_max_memory
 
 log = logging.getLogger("somgen")
@@ -199,7 +200,7 @@ def evaluate(ctx: Context, predictions: str | None, episodes: str | None, data_r
 @click.argument("home", type=click.Path(dir_okay=False))
 @click.option("--resources", type=click.Path(file_okay=False), default=None,
               help="Folder the home's model paths are relative to (default: beside the home, then ../resources).")
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output scene (.glb).")
+@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False), help="Output scene (.glb).")
 @overwrite_option("Redo an import made from another home or resources folder (else refused; the same one is kept).")
 @pass_ctx
 def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: str, overwrite: bool) -> None:
@@ -217,7 +218,7 @@ def import_sweethome3d_cmd(ctx: Context, home: str, resources: str | None, out: 
 
 @cli.command("import-ifc")
 @click.argument("model", type=click.Path(dir_okay=False))
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output scene (.glb).")
+@click.option("--out", "-o", required=True, type=click.Path(dir_okay=False), help="Output scene (.glb).")
 @click.option("--overwrite", is_flag=True, help="Redo an import whose outputs came from another model or settings.")
 @click.option("--threads", type=click.IntRange(1, 64), default=1, show_default=True,
               help="Threads for ifcopenshell's geometry (the output does not depend on it).")
@@ -302,7 +303,9 @@ def browse(ctx: Context, data_root: str, out: str, max_trajectories: int) -> Non
               help="One file, or habitat's content/<scene>.json.gz per scene (auto: train or > 100k episodes).")
 @jobs_option("Worker processes over scenes.")
 @overwrite_option("Rewrite an episode file made from other SOMs, variants or settings (else refused).")
-@click.option("--out", type=click.Path(dir_okay=False), default=None,
+@keep_going("Go on past floors whose inputs are bad: write the others, list the bad ones at the end (one line "
+            "each) and exit with status 1; the next run rebuilds the file.")
+@click.option("--out", "-o", type=click.Path(dir_okay=False), default=None,
               help="Split file [default: <data root>/episodes/<split>.json.gz; with --soms, "
                    "data/datasets/spot_the_difference/<dataset>/v1/<split>/<split>.json.gz].")
 @click.option("--starts-from", type=click.Path(dir_okay=False), default=None,
@@ -315,7 +318,7 @@ def browse(ctx: Context, data_root: str, out: str, max_trajectories: int) -> Non
 def episodes(ctx: Context, split: str, soms: str | None, project_root: str | None, episodes_per_floor: int | None,
              seed: int, allow_missing: bool, clearance: float, time_budget: int, layout: str, jobs: int, overwrite: bool,
              out: str | None, starts_from: str | None = None, pointnav_goal: bool = False,
-             floor_map: str | None = None) -> None:
+             floor_map: str | None = None, keep_going: bool = False) -> None:
     """Write habitat PointNav-v1 episodes of a split (start, heading, variant per episode)."""
     from .episodes.make import make_episodes
     from .project import data_root, episodes_file, soms_dir
@@ -329,7 +332,7 @@ def episodes(ctx: Context, split: str, soms: str | None, project_root: str | Non
     path = make_episodes(split, soms, out, episodes_per_floor=episodes_per_floor, seed=seed, allow_missing=allow_missing,
                          clearance=clearance, time_budget=time_budget, content=content, progress=ctx.progress,
                          jobs=jobs, overwrite=overwrite, starts_from=starts_from, pointnav_goal=pointnav_goal,
-                         floor_map=floor_map)
+                         floor_map=floor_map, keep_going=keep_going)
     echo(ctx, str(path))
 
 
@@ -626,7 +629,8 @@ def main(argv: list[str] | None = None) -> None:
         err = as_somgen_error(exc)
         if debug or err is None:
             raise
-        click.echo(f"somgen: error: {err.line()}", err=True)
+        for line in cli_lines(err):
+            click.echo(f"somgen: error: {line}", err=True)
         sys.exit(1)
     sys.exit(0)
 

@@ -9,8 +9,8 @@ max climb 0.2 m, max slope 45 deg):
 2. *unobstructed*: no geometry lies in the body band ``(floor_y + max_climb, floor_y + agent_height)``
    within ``agent_radius`` of the cell. Every triangle overlapping the band is clipped to it, projected
    on the floor plane and rasterised conservatively (every cell its projection touches; vertical walls
-   included, a border touch counts), and every cell whose centre lies closer than ``agent_radius``
-   to a touched cell is blocked (:func:`clearance_kernel`). As the geometry lies somewhere in the
+   included, a border touch counts), and every cell whose centre lies within ``agent_radius``
+   of a touched cell is blocked (:func:`clearance_kernel`). As the geometry lies somewhere in the
    touched cells, a navigable cell's centre is guaranteed to be at least ``agent_radius`` from all
    of it; the price is at most about one cell of extra margin;
 3. *connected*: it belongs to the largest 8-connected component of walkable, unobstructed cells.
@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import SomgenError
 from ..grid import MapGrid
+from ..kernels import HALF_DIAGONAL, disk
 from .floors import Floor, walkable_faces
 from .mesh import LabelledMesh
 
@@ -101,7 +102,7 @@ def floor_extent(mesh: LabelledMesh, floor: Floor, max_climb: float = 0.2, max_s
     sel = idx[(np.abs(cen[:, 1] - floor.floor_y) <= max_climb) & (areas > 0)]
     if len(sel) == 0:
         raise SomgenError(mesh.report.get("path"), f"no walkable surface at the height of floor {floor.index} "
-                          f"(y = {floor.floor_y:.2f} m)", "check the floor heights (--floor) and the up axis")
+                          f"(y = {floor.floor_y:.2f} m)", "check the floor heights (`floor`) and the up axis (`up`)", ("floor", "up"))
     pts = mesh.vertices[mesh.faces[sel].ravel()]
     return (float(pts[:, 0].min()), float(pts[:, 2].min()), float(pts[:, 0].max()), float(pts[:, 2].max()))
 
@@ -256,15 +257,13 @@ def _iso_normal(tri: np.ndarray) -> np.ndarray:
 
 
 def clearance_kernel(radius_cells: float) -> np.ndarray:
-    """uint8 structuring element: cells whose centre is closer than ``radius_cells`` to the middle cell's square.
+    """The blocking kernel of a touched cell: the one disk (:func:`somgen.kernels.disk`) of the radius
+    grown by :data:`~somgen.kernels.HALF_DIAGONAL`.
 
-    Dilating the touched cells with it blocks exactly the cells whose centre may lie closer than the
-    radius to some geometry (the geometry is somewhere in the touched squares).
+    The geometry lies somewhere in a touched cell, at most half a diagonal from its centre, so every
+    cell whose centre may lie within ``radius_cells`` of it is within the grown radius of the centre.
     """
-    n = max(int(np.ceil(radius_cells + 0.5)) - 1, 0)
-    i, j = np.mgrid[-n:n + 1, -n:n + 1]
-    d = np.hypot(np.maximum(np.abs(i) - 0.5, 0.0), np.maximum(np.abs(j) - 0.5, 0.0))
-    return (d < radius_cells).astype(np.uint8)
+    return disk(radius_cells + HALF_DIAGONAL)
 
 
 def navigable_mask(mesh: LabelledMesh, floor: Floor, grid: MapGrid, agent_height: float = 1.5,
@@ -298,5 +297,5 @@ def navigable_mask(mesh: LabelledMesh, floor: Floor, grid: MapGrid, agent_height
     if not free.any():
         raise SomgenError(mesh.report.get("path"), f"no navigable area on floor {floor.index} (y = {floor.floor_y:.2f} m): "
                           f"no walkable cell with {agent_height:g} m of clearance and {agent_radius:g} m of room",
-                          "check the floor height, the up axis (--up) and the agent size")
+                          "check the floor height, the up axis (`up`) and the agent size", ("up",))
     return free

@@ -86,7 +86,7 @@ def _error_calls():
     cli_layer = {"cli.py", "options.py", "translate.py"}
     for path in sorted(root.rglob("*.py")):
         rel = path.relative_to(root).as_posix()
-        if rel in cli_layer or rel.startswith("evaluation/"):   # evaluation/: its own owner converts it
+        if rel in cli_layer:
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Call) and getattr(node.func, "id", getattr(node.func, "attr", "")).endswith("Error"):

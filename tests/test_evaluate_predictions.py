@@ -111,7 +111,7 @@ def test_bad_inputs(tmp_path, occ):
 
 
 def test_missing_and_unreadable_files(tmp_path):
-    with pytest.raises(SomgenError, match="episode 3: no prediction file.*--allow-missing"):
+    with pytest.raises(SomgenError, match="episode 3: no prediction file.*allow_missing=True"):
         read_prediction(tmp_path / "3.npz", SHAPE, "3")
     (tmp_path / "4.npz").write_bytes(b"not a zip")
     with pytest.raises(SomgenError, match="episode 4: not a readable .npz"):

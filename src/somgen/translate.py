@@ -68,6 +68,8 @@ FLAGS: dict[str, str] = {
     "out_dir": "--out",
     "map_range": "--sensor-range",
     "sigma": "--depth-sigma",
+    "predictions": "a PREDICTIONS_DIR",
+    "runs": "--run NAME=DIR",
 }
 
 

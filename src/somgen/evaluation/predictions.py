@@ -92,8 +92,8 @@ class _Checker:
     def __init__(self, path: Path, episode_id: str, shape: tuple[int, int]) -> None:
         self.path, self.episode_id, self.shape = path, episode_id, tuple(shape)
 
-    def fail(self, what: str, todo: str | None = _TODO) -> SomgenError:
-        return SomgenError(self.path, f"episode {self.episode_id}: {what}", todo)
+    def fail(self, what: str, todo: str | None = _TODO, params: tuple[str, ...] = ()) -> SomgenError:
+        return SomgenError(self.path, f"episode {self.episode_id}: {what}", todo, params)
 
     def binary(self, a: np.ndarray, key: str, shape: tuple[int, ...]) -> np.ndarray:
         """Check dtype, shape, NaN and range, then binarise with ``p > 0.5``."""
@@ -140,7 +140,8 @@ def read_prediction(path: str | os.PathLike, shape: tuple[int, int], episode_id:
     path = Path(path)
     chk = _Checker(path, episode_id, shape)
     if not path.exists():
-        raise chk.fail("no prediction file", "run the agent on this episode, or pass --allow-missing to score it as an empty map")
+        raise chk.fail("no prediction file", "run the agent on this episode, or pass allow_missing=True to score it as an empty map",
+                       ("allow_missing",))
     try:
         with NpzReader(path, ".npz file", _TODO) as z:  # only the known keys, each size-checked before reading
             arrays = {k: z[k] for k in (*_KEYS, *(p + BITS for p in PACKABLE)) if k in z}

@@ -208,11 +208,11 @@ def _runs(predictions, runs) -> list[tuple[str, str]]:
         named.append((Path(predictions).resolve().name or "predictions", str(predictions)))
     named.extend((str(k), str(v)) for k, v in (runs or {}).items())
     if not named:
-        raise SomgenError(None, "no predictions to evaluate", "give a PREDICTIONS_DIR or --run NAME=DIR")
+        raise SomgenError(None, "no predictions to evaluate", "give `predictions` or `runs`", ("predictions", "runs"))
     names = [n for n, _ in named]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise SomgenError(None, f"run name {dup[0]} is used twice", "name each run differently with --run NAME=DIR")
+        raise SomgenError(None, f"run name {dup[0]} is used twice", "name each run differently in `runs`", ("runs",))
     for name, d in named:
         if not Path(d).is_dir():
             raise SomgenError(d, f"prediction folder of run {name} not found", "give the folder the agent wrote its .npz files to")
@@ -229,7 +229,8 @@ def _check_missing(refs: list[EpisodeRef], runs: list[tuple[str, str]], allow_mi
         if missing and not allow_missing:
             more = f" ({len(missing) - 1} more episodes of run {name} lack one)" if len(missing) > 1 else ""
             raise SomgenError(prediction_path(d, missing[0].episode_id), f"episode {missing[0].episode_id}: no prediction file{more}",
-                              "run the agent on these episodes, or pass --allow-missing to score them as empty maps")
+                              "run the agent on these episodes, or pass allow_missing=True to score them as empty maps",
+                              ("allow_missing",))
     return counts
 
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from somgen.agent.correction import ScanMatcher
+from somgen.agent.correction import ScanMatcher, SurfaceCells, subsample
 from somgen.agent.gridworld import outdated_variant, rooms_som
 from somgen.agent.run import run_episode, world_from_soms
 from somgen.agent.sim import Pose
@@ -35,6 +35,46 @@ def test_icp_recovers_a_known_pose_error():
     # an implausible correction (here 0.5 m) is refused: the estimate is kept
     far = Pose(3.0, 2.5, 0.3)
     assert ScanMatcher().correct(far, np.stack(_place(ex, ez, far), axis=1), occ, grid, (0, 100, 0, 100)) == far
+
+
+def test_icp_equals_open3d_registration_icp():
+    """The planar ICP is open3d's point-to-point ICP (which it replaced) on the points lifted to 3-D."""
+    o3d = pytest.importorskip("open3d")
+    reg = o3d.pipelines.registration
+    grid = MapGrid(0.0, 0.0, 0.05, (120, 120))
+    occ = np.zeros((120, 120), np.float32)
+    occ[10, 10:110] = occ[10:110, 10] = occ[10:110, 109] = 1.0  # a room's three walls
+    occ[60:75, 40:52] = 1.0  # and a table
+    rng = np.random.default_rng(3)
+    x, z = grid.cell_to_world(*np.nonzero(occ))
+    wall = np.stack([x, z], axis=1)[rng.choice(len(x), 400)] + rng.normal(0, 0.01, (400, 2))
+    points = np.stack(_place(*(wall - (3.0, 3.0)).T, Pose(3.04, 2.97, math.radians(1.5))), axis=1)
+    matcher = ScanMatcher()
+    target = SurfaceCells(occ, grid, (0, 120, 0, 120), matcher.max_correspondence)
+    rot, shift, before, after = matcher.align(points, target)
+
+    def lift(p):
+        pts = np.zeros((2 * len(p), 3))
+        pts[:len(p), 0], pts[:len(p), 2] = p[:, 0], p[:, 1]
+        pts[len(p):, 0], pts[len(p):, 2], pts[len(p):, 1] = p[:, 0], p[:, 1], 1.0
+        return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+
+    src, dst = lift(points), lift(target.points)
+    ref = reg.registration_icp(src, dst, matcher.max_correspondence, np.eye(4),
+                               reg.TransformationEstimationPointToPoint(),
+                               reg.ICPConvergenceCriteria(max_iteration=matcher.iterations))
+    t = np.asarray(ref.transformation)
+    assert np.allclose(rot, t[np.ix_([0, 2], [0, 2])], atol=1e-9) and np.allclose(shift, t[[0, 2], 3], atol=1e-9)
+    assert after == pytest.approx((ref.fitness, ref.inlier_rmse), abs=1e-9)
+    ident = reg.evaluate_registration(src, dst, matcher.max_correspondence, np.eye(4))
+    assert before == pytest.approx((ident.fitness, ident.inlier_rmse), abs=1e-9)
+    assert after[0] > before[0]  # the fixture's 5 cm / 1.5 degree error is one ICP can see
+
+
+def test_subsample_keeps_evenly_spaced_points_in_order():
+    pts = np.arange(20.0).reshape(10, 2)
+    assert np.array_equal(subsample(pts, 20), pts)
+    assert np.array_equal(subsample(pts, 4), pts[[0, 3, 6, 9]])
 
 
 @pytest.mark.slow

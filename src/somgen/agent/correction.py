@@ -1,15 +1,22 @@
-"""Pose correction for ``--pose noisy``: scan-to-map alignment of each observation with open3d ICP.
+"""Pose correction for ``--pose noisy``: scan-to-map alignment of each observation by point-to-point ICP.
 
 Dead reckoning drifts without bound (:mod:`somgen.agent.pose`). After every observation the agent aligns
-the obstacle points it just measured (placed with its estimated pose) with the occupied cells of its own
-map around it, which starts as the outdated map M0 (in the true frame: most of M0 is still right) and
-holds what it observed since. The alignment is open3d's point-to-point ICP on the points lifted to 3-D
-(two copies, at heights 0 and 1, so that ICP cannot flip the plane), started at the identity, with a
-correspondence distance of 0.15 m. The rigid motion it returns, a yaw about +Y and a shift in (x, z), is
-applied to the estimate when it is *plausible*: at least 20 points, at least 60 % of them matched, a
-shift of at most 0.3 m and a turn of at most 10 degrees per step; otherwise the estimate is kept. The
-error then stays bounded by the map's own accuracy instead of growing like a random walk.
-``--pose-correction none`` keeps the uncorrected dead reckoning.
+the obstacle points it just measured (placed with its estimated pose) with the occupied *surface* cells
+(occupied cells next to a free one: what a sensor can hit) of the outdated map M0 around it (in the true
+frame: most of M0 is still right). The alignment is planar point-to-point ICP, the algorithm of open3d's
+``registration_icp`` (which it replaces: same pairs, same fit, same fitness and inlier RMSE, tested):
+each point's pair is its nearest surface cell centre within ``max_correspondence`` (a SciPy k-d tree),
+the closed-form 2-D rigid fit of the pairs (a yaw about +Y and a shift in (x, z)) is iterated from the
+identity until the pairs stop changing or ``iterations`` fits were made. A depth image's points (~7000 at
+128 x 128) are first subsampled evenly in pixel order to ``max_points`` (500): they keep their spatial
+density, so the fit weights surfaces as the full set does (averaging them per cell instead moved the
+result by a degree and let a long episode drift away), at a tenth of the cost.
+
+The motion is applied to the estimate when it is *plausible*: at least ``min_points`` points, at least
+``min_fitness`` of them matched, a better fit than no motion, at most ``max_shift`` metres and
+``max_turn_deg`` degrees; otherwise the estimate is kept. The error then stays bounded by the map's own
+accuracy instead of growing like a random walk. ``--pose-correction none`` keeps the uncorrected dead
+reckoning.
 """
 from __future__ import annotations
 
@@ -18,7 +25,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import open3d as o3d
+from scipy.spatial import cKDTree
 
 from ..grid import MapGrid
 from .sim import Pose, wrap_angle
@@ -37,46 +44,95 @@ class ScanMatcher:
     max_shift: float = 0.1
     max_turn_deg: float = 5.0
     iterations: int = 20
+    max_points: int = 500
 
     def correct(self, estimate: Pose, points: np.ndarray, occupancy: np.ndarray, grid: MapGrid,
                 box: tuple[int, int, int, int]) -> Pose:
         """The estimate moved by the rigid motion that aligns ``points`` ``(N, 2)`` (world x, z, placed with
-        ``estimate``) with the occupied cells (``> 0.5``) of the agent's map ``occupancy`` inside ``box``
-        (half-open rows and columns within the grid), or the estimate itself when the gate refuses."""
+        ``estimate``) with the surface cells (occupied, ``> 0.5``, next to a free cell) of the map
+        ``occupancy`` inside ``box`` (half-open rows and columns within the grid), or the estimate itself
+        when the gate refuses."""
         if len(points) < self.min_points:
             return estimate
-        r0, r1, c0, c1 = box
-        occ = occupancy[r0:r1, c0:c1] > 0.5
-        surface = occ & cv2.dilate((~occ).view(np.uint8), _CROSS).view(bool)  # what a sensor can hit
-        rows, cols = np.nonzero(surface)
-        if len(rows) < self.min_points:
+        target = SurfaceCells(occupancy, grid, box, self.max_correspondence)
+        if target.size < self.min_points:
             return estimate
-        tx, tz = grid.cell_to_world(rows + r0, cols + c0)
-        src, dst = _lift(points[:, 0], points[:, 1]), _lift(np.asarray(tx), np.asarray(tz))
-        result = o3d.pipelines.registration.registration_icp(
-            src, dst, self.max_correspondence, np.eye(4),
-            o3d.pipelines.registration.TransformationEstimationPointToPoint(),
-            o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=self.iterations))
-        before = o3d.pipelines.registration.evaluate_registration(src, dst, self.max_correspondence, np.eye(4))
-        if result.fitness < before.fitness or (result.fitness == before.fitness and result.inlier_rmse >= before.inlier_rmse):
+        rot, shift, before, fit = self.align(subsample(np.asarray(points, dtype=np.float64), self.max_points), target)
+        fitness, rmse = fit
+        if fitness < before[0] or (fitness == before[0] and rmse >= before[1]):
             return estimate
-        t = np.asarray(result.transformation)
-        yaw = math.atan2(t[0, 2], t[0, 0])
-        x = t[0, 0] * estimate.x + t[0, 2] * estimate.z + t[0, 3]
-        z = t[2, 0] * estimate.x + t[2, 2] * estimate.z + t[2, 3]
-        if (result.fitness < self.min_fitness or math.hypot(x - estimate.x, z - estimate.z) > self.max_shift
+        yaw = math.atan2(rot[0, 1], rot[0, 0])
+        x, z = rot @ (estimate.x, estimate.z) + shift
+        if (fitness < self.min_fitness or math.hypot(x - estimate.x, z - estimate.z) > self.max_shift
                 or abs(yaw) > math.radians(self.max_turn_deg)):
             return estimate
         return Pose(float(x), float(z), wrap_angle(estimate.heading + yaw))
 
+    def align(self, src: np.ndarray, target: "SurfaceCells") -> tuple[np.ndarray, np.ndarray, tuple[float, float],
+                                                                     tuple[float, float]]:
+        """ICP of world points ``src`` ``(N, 2)`` onto ``target``: ``(R, t, (fitness, rmse) at the identity,
+        (fitness, rmse) at the result)``, the motion being ``p -> R p + t``."""
+        rot, shift = np.eye(2), np.zeros(2)
+        matched, dst, sq = target.match(src)
+        before = fit = _fit(matched, sq)
+        for _ in range(self.iterations):
+            if matched.sum() < 3:
+                break
+            r, t = rigid_fit(src[matched] @ rot.T + shift, dst)
+            rot, shift = r @ rot, r @ shift + t
+            pairs = target.match(src @ rot.T + shift)
+            fit = _fit(pairs[0], pairs[2])
+            if np.array_equal(pairs[0], matched) and np.array_equal(pairs[1], dst):
+                break  # the same pairs again: the next fit would not move
+            matched, dst, sq = pairs
+        return rot, shift, before, fit
 
-def _lift(x: np.ndarray, z: np.ndarray) -> o3d.geometry.PointCloud:
-    """Planar points as a 3-D cloud of two layers (y = 0 and y = 1): a flip of the plane matches nothing."""
-    n = len(x)
-    pts = np.zeros((2 * n, 3))
-    pts[:n, 0], pts[:n, 2] = x, z
-    pts[n:, 0], pts[n:, 2], pts[n:, 1] = x, z, 1.0
-    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+
+def _fit(matched: np.ndarray, sq: np.ndarray) -> tuple[float, float]:
+    """``(fitness, inlier RMSE)``: the share of points with a pair and their RMS distance (open3d's measures)."""
+    return float(matched.mean()), float(np.sqrt(sq.mean())) if len(sq) else 0.0
+
+
+class SurfaceCells:
+    """The surface cells of ``occupancy`` in ``box`` (cell centres in a k-d tree), where the pairs are found."""
+
+    def __init__(self, occupancy: np.ndarray, grid: MapGrid, box: tuple[int, int, int, int],
+                 max_correspondence: float) -> None:
+        r0, r1, c0, c1 = box
+        occ = occupancy[r0:r1, c0:c1] > 0.5
+        surface = occ & cv2.dilate((~occ).view(np.uint8), _CROSS).view(bool)  # what a sensor can hit
+        rows, cols = np.nonzero(surface)
+        self.size = len(rows)
+        self.max_correspondence = max_correspondence
+        x, z = grid.cell_to_world(rows + r0, cols + c0)
+        self.points = np.stack([x, z], axis=1)
+        self.tree = cKDTree(self.points) if self.size else None
+
+    def match(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(matched (N,) bool, their pairs (M, 2), squared distances (M,))`` for world points ``(N, 2)``:
+        each point's nearest surface cell centre within the correspondence distance."""
+        dist, idx = self.tree.query(points, distance_upper_bound=self.max_correspondence)
+        matched = np.isfinite(dist)
+        return matched, self.points[idx[matched]], dist[matched] ** 2
+
+
+def subsample(points: np.ndarray, k: int) -> np.ndarray:
+    """At most ``k`` of ``points``, evenly spaced in their order (a depth image's pixel order: the points
+    keep their spatial density, which weights the fit as the full set does)."""
+    if len(points) <= k:
+        return points
+    return points[np.linspace(0, len(points) - 1, k).astype(np.int64)]
+
+
+def rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The yaw ``R`` and shift ``t`` minimising ``sum |R src + t - dst|^2`` over planar (x, z) pairs
+    (closed form; ``R = [[c, s], [-s, c]]``, a yaw about +Y as the camera rotations)."""
+    ps, qs = src.mean(axis=0), dst.mean(axis=0)
+    p, q = src - ps, dst - qs
+    yaw = math.atan2(float((q[:, 0] * p[:, 1] - q[:, 1] * p[:, 0]).sum()), float((q * p).sum()))
+    c, s = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, s], [-s, c]])
+    return rot, qs - rot @ ps
 
 
 def range_points(sensor, scan, pose: Pose) -> np.ndarray:

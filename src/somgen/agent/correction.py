@@ -106,7 +106,7 @@ class SurfaceCells:
         self.max_correspondence = max_correspondence
         x, z = grid.cell_to_world(rows + r0, cols + c0)
         self.points = np.stack([x, z], axis=1)
-        self.tree = cKDTree(self.points) if self.size else None
+        self.tree = cKDTree(self.points)
 
     def match(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(matched (N,) bool, their pairs (M, 2), squared distances (M,))`` for world points ``(N, 2)``:

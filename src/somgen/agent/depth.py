@@ -36,6 +36,7 @@ from ..capture.views import CaptureSettings
 from ..capture.vote import VoteAccumulator
 from ..errors import SomgenError
 from ..grid import MapGrid
+from .mapper import Mapper
 from .sim import Pose
 
 SENSORS = ("range", "depth")
@@ -114,9 +115,12 @@ class DepthSensor:
         self.directions = self.camera.directions()
         self._columns = tuple(np.ascontiguousarray(self.directions[:, i]) for i in range(3))
         self._last: tuple | None = None
-        self._band: dict = {}  # the band's depth bounds per ray: a yaw leaves every ray's dy unchanged
+        self._band: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # per camera height: _band_bounds
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.no_class = np.zeros(caster.num_faces + 1, dtype=np.int8)  # the mapper votes occupancy only
+        self._labels = np.zeros(self.camera.num_pixels, dtype=np.intp)  # every pixel: index 0 of no_class
+        self._dy = self._columns[1].astype(np.float32)  # a yaw leaves it unchanged
+        self._world_columns: tuple[np.ndarray, np.ndarray, np.ndarray] = (self._dy,) * 3
 
     def rays(self, pose: Pose) -> np.ndarray:
         """``(P, 6)`` float32 rays of the camera at ``pose`` (pixels column-major, unit optical-axis component).
@@ -132,10 +136,10 @@ class DepthSensor:
         rays = np.empty((len(self.directions), 6), dtype=np.float32)
         rays[:, 0], rays[:, 1], rays[:, 2] = pose.x, self.floor_y + self.settings.capture.camera_height, pose.z
         dx, dy, dz = self._columns
-        rays[:, 3] = c * dx + s * dz
-        rays[:, 4] = dy
-        rays[:, 5] = c * dz - s * dx
+        wx, wz = (c * dx + s * dz).astype(np.float32), (c * dz - s * dx).astype(np.float32)
+        rays[:, 3], rays[:, 4], rays[:, 5] = wx, self._dy, wz
         self._last = (key, rays)
+        self._world_columns = (wx, self._dy, wz)  # the rays' directions as float32 columns, for the vote
         return rays
 
     def render(self, pose: Pose, semantics: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
@@ -173,38 +177,56 @@ class DepthSensor:
     def project(self, depth: np.ndarray, grid: MapGrid, pose: Pose) -> tuple[tuple[np.ndarray, np.ndarray],
                                                                           tuple[np.ndarray, np.ndarray],
                                                                           tuple[int, int, int, int]]:
-        """Cells the image observed, placed with ``pose``: ``((free rows, cols), (occupied rows, cols), box)``.
-
-        One view voted by build-som's :class:`VoteAccumulator` on the grid around ``pose``.
-        """
-        box = self.footprint(grid, pose)
-        r0, r1, c0, c1 = box
-        window = grid.crop(r0, c0, max(r1 - r0, 0), max(c1 - c0, 0))
-        s, c = self.settings, self.settings.capture
-        acc = _OneView(window, 1, self.floor_y, c.h_max, c.h_obstacle, c.h_min, min(s.map_range, c.max_depth),
-                       max_views=1, threads=1)
-        acc.memo = self._band
-        if window.shape[0] and window.shape[1]:
-            acc.add(RayBatch.from_rays(self.rays(pose), self.camera.num_pixels), depth,
-                    np.zeros(len(depth), dtype=np.intp), self.no_class)
-        seen = acc.explorable
-        occupied = (acc.votes[:, 0] > 0).reshape(window.shape)
+        """Cells the image observed, placed with ``pose``: ``((free rows, cols), (occupied rows, cols), box)``
+        (:meth:`cells` as index arrays)."""
+        box, seen, occupied = self.cells(depth, grid, pose)
+        r0, _, c0, _ = box
         fr, fc = np.nonzero(seen & ~occupied)
         orow, ocol = np.nonzero(occupied)
         return (fr + r0, fc + c0), (orow + r0, ocol + c0), box
 
+    def cells(self, depth: np.ndarray, grid: MapGrid, pose: Pose) -> tuple[tuple[int, int, int, int], np.ndarray,
+                                                                         np.ndarray]:
+        """``(box, observed, occupied)``: the image voted, placed with ``pose``, by build-som's
+        :class:`VoteAccumulator` (one view) on the window ``box`` around ``pose`` (:meth:`footprint`);
+        ``observed`` and ``occupied`` are bool masks of the window. The batch is made from the rays'
+        own float32 columns (no copy) and the band's depth bounds are the camera's (no recomputation).
+        """
+        box = self.footprint(grid, pose)
+        r0, r1, c0, c1 = box
+        shape = (max(r1 - r0, 0), max(c1 - c0, 0))
+        if not (shape[0] and shape[1]):
+            return box, np.zeros(shape, bool), np.zeros(shape, bool)
+        s, c = self.settings, self.settings.capture
+        acc = _OneView(grid.crop(r0, c0, *shape), 1, self.floor_y, c.h_max, c.h_obstacle, c.h_min,
+                       min(s.map_range, c.max_depth), max_views=1, threads=1)
+        rays = self.rays(pose)
+        origin = rays[:1, :3].astype(np.float64)
+        acc.bounds = self._band_bounds(acc, float(origin[0, 1] - self.floor_y))
+        acc.add(RayBatch(rays, origin, *self._world_columns, len(rays)), depth, self._labels, self.no_class)
+        return box, acc.explorable, (acc.votes[:, 0] > 0).reshape(shape)
+
+    def _band_bounds(self, acc: VoteAccumulator, height: float) -> tuple[np.ndarray, np.ndarray]:
+        """The vote's per-pixel depth bounds of the height band for a camera ``height`` above the floor
+        (made once: they depend on each ray's vertical direction alone, which a yaw leaves unchanged)."""
+        if height not in self._band:
+            self._band[height] = VoteAccumulator.band_bounds(acc, self._dy, height)
+        return self._band[height]
+
+    def map_into(self, mapper: Mapper, depth: np.ndarray, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
+        """Write the image's cells (:meth:`cells`) into ``mapper``; returns the box written."""
+        box, observed, occupied = self.cells(depth, grid, pose)
+        mapper.update_window(box, observed, occupied)
+        return box
+
 
 class _OneView(VoteAccumulator):
-    """build-som's vote for the views of one camera whose rays differ only by yaw and position: the
-    depth bounds of the height band depend on each ray's vertical direction alone, so they are kept."""
+    """build-som's vote of one image whose rays' band bounds are given (:meth:`DepthSensor._band_bounds`)."""
 
-    memo: dict
+    bounds: tuple[np.ndarray, np.ndarray]
 
     def band_bounds(self, dy: np.ndarray, camera_height) -> tuple[np.ndarray, np.ndarray]:
-        key = (float(np.asarray(camera_height).flat[0]), np.asarray(camera_height).size, len(dy))
-        if key not in self.memo:
-            self.memo[key] = super().band_bounds(dy, camera_height)
-        return self.memo[key]
+        return self.bounds
 
 
 def scene_mesh_path(scene_id: str, som_path: str | os.PathLike, scene_root: str | os.PathLike | None = None) -> Path:

@@ -66,8 +66,24 @@ class Mapper:
                 cols = np.concatenate([free[1], occupied[1]])
                 box = (int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1)
         if box is not None:
-            self.box = box if self.box is None else (min(self.box[0], box[0]), max(self.box[1], box[1]),
-                                                     min(self.box[2], box[2]), max(self.box[3], box[3]))
+            self._grow(box)
+
+    def update_window(self, box: tuple[int, int, int, int], observed: np.ndarray, occupied: np.ndarray) -> None:
+        """Write one observation given as masks over ``box`` (half-open ``r0, r1, c0, c1`` within the grid):
+        ``observed`` cells become free, then ``occupied`` ones occupied (what :meth:`update` does with
+        index arrays, without making them: a depth image's vote already is a window)."""
+        r0, r1, c0, c1 = box
+        occ, seen = self.occupancy[r0:r1, c0:c1], self.seen[r0:r1, c0:c1]
+        occ[observed] = 0.0
+        occ[occupied] = 1.0
+        seen |= observed
+        seen |= occupied
+        self._grow(box)
+
+    def _grow(self, box: tuple[int, int, int, int]) -> None:
+        """Extend the written box by ``box``."""
+        self.box = box if self.box is None else (min(self.box[0], box[0]), max(self.box[1], box[1]),
+                                                 min(self.box[2], box[2]), max(self.box[3], box[3]))
 
     def snapshot(self, step: int) -> Snapshot:
         """The current ``B(occupancy)`` and ``seen``, cropped to the written box."""

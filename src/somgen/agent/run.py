@@ -156,6 +156,12 @@ class RangeObserver:
         free, occ = self.sensor.project(scan, grid, pose)
         return free, occ, self.sensor.footprint(grid, pose)
 
+    def map_into(self, mapper: Mapper, scan, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
+        """Write the scan's cells into ``mapper``; returns the box written."""
+        free, occ, box = self.project(scan, grid, pose)
+        mapper.update(free, occ, box=box)
+        return box
+
     def points(self, scan, pose: Pose) -> np.ndarray:
         return range_points(self.sensor, scan, pose)
 
@@ -210,8 +216,7 @@ def run_episode(world: World, start: Pose, policy: str, pose: str = "oracle", st
         if matcher is not None and t > 0:
             box = _clip_box(sensor.footprint(grid, loc.estimate), grid.shape)
             loc.estimate = matcher.correct(loc.estimate, sensor.points(obs, loc.estimate), world.initial, grid, box)
-        free, occ, box = sensor.project(obs, grid, loc.estimate)
-        mapper.update(free, occ, box=box)
+        sensor.map_into(mapper, obs, grid, loc.estimate)
         true_pose[t] = loc.true.as_tuple()
         est_pose[t] = loc.estimate.as_tuple()
         if t % snapshot_every == 0 or t == steps:

@@ -20,6 +20,8 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
+import resource
 import sys
 import tempfile
 import time
@@ -188,12 +190,16 @@ def main() -> None:
     args = ap.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="somgen_baselines_"))
     t0 = time.perf_counter()
-    results = {"seeds": args.seeds, "pose": args.pose, "sensor": args.sensor, "steps": args.steps or "time_budget",
+    load_start = [round(v, 1) for v in os.getloadavg()]
+    results = {"load_average_start": load_start, "seeds": args.seeds, "pose": args.pose, "sensor": args.sensor, "steps": args.steps or "time_budget",
                "episodes_per_floor": args.per_floor or 10, "groups": {}}
     for group in args.groups:
         results["groups"][group] = run_group(work, group, args.seeds, args.pose, args.jobs, args.steps, args.sensor,
                                              args.per_floor)
     results["seconds"] = round(time.perf_counter() - t0, 1)
+    usage = [resource.getrusage(who) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)]
+    results["cpu_seconds"] = round(sum(u.ru_utime + u.ru_stime for u in usage), 1)  # this process and its workers
+    results["load_average_end"] = [round(v, 1) for v in os.getloadavg()]
     results["work"] = str(work)
     print(json.dumps(results, indent=1))
     if args.markdown:

@@ -66,3 +66,15 @@ def rooms(root: Path) -> Path:
     write_som(root / "h/floor_0/variant_00.h5", outdated_variant(gt, seed=1))
     return write_episodes(root / "episodes.json.gz", [episode("0", -1.5, -1.5, 0.0), episode("1", 1.5, 1.5, 1.0),
                                                       episode("2", 1.4, -1.2, -2.0)])
+
+
+def small_house(root: Path) -> Path:
+    """A synthetic house with its mesh, SOM (coarse captures), one variant and its custom episodes: what the
+    depth sensor needs."""
+    from somgen import build_som, make_episodes, manipulate
+    from somgen.scene.synth import synth_house
+
+    synth_house(seed=3, out=root / "scene" / "house.glb")
+    soms = build_som(root / "scene" / "house.glb", root / "soms", progress=False, lattice_step=1.0, width=48, height=48)
+    manipulate(soms.paths[0], variants=1, seed=0, progress=False)
+    return make_episodes("custom", root / "soms", root / "episodes.json.gz", progress=False)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from envhelpers import CHAIR, TABLE, one_room, rooms
+from envhelpers import CHAIR, TABLE, one_room, rooms, small_house
 from gymnasium.utils.env_checker import check_env
 
 from somgen import SomgenError, read_som
@@ -171,14 +171,7 @@ def test_bad_settings_are_one_line_errors(data):
 
 @pytest.fixture(scope="module")
 def house_episodes(tmp_path_factory):
-    from somgen import build_som, make_episodes, manipulate
-    from somgen.scene.synth import synth_house
-
-    root = tmp_path_factory.mktemp("depthenv")
-    synth_house(seed=3, out=root / "scene" / "house.glb")
-    soms = build_som(root / "scene" / "house.glb", root / "soms", progress=False, lattice_step=1.0, width=48, height=48)
-    manipulate(soms.paths[0], variants=1, seed=0, progress=False)
-    return make_episodes("custom", root / "soms", root / "episodes.json.gz", progress=False)
+    return small_house(tmp_path_factory.mktemp("depthenv"))
 
 
 def test_the_depth_camera_maps_what_the_mesh_shows(house_episodes):

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 from cli_helpers import run_cli
-from envhelpers import one_room, rooms
+from envhelpers import one_room, rooms, small_house
 
 from somgen import SomgenError
 from somgen.agent.run import run_agent
@@ -67,6 +67,49 @@ def test_a_file_policy_from_the_command_line(data, tmp_path, capsys):
     assert code == 1 and "has no act(observation)" in err and len(err.strip().splitlines()) == 1
     code, _, err = run_cli(capsys, "agent", "-e", data["room"], "--policy", "no_such_module_xyz:A", "--out", tmp_path / "p3")
     assert code == 1 and "cannot import the policy module" in err
+
+
+def test_train_takes_the_agents_sensor_options(data, tmp_path, capsys):
+    """``somgen train --sensor depth`` trains on the depth camera: on floors without a mesh it stops in one line
+    naming the missing mesh, as ``somgen agent --sensor depth`` does."""
+    pytest.importorskip("stable_baselines3")
+    args = ("-e", data["rooms"], "--steps", "2", "--action-mode", "low", "--obs-size", "16", "--max-steps", "2")
+    for command in (("train", *args, "--out", tmp_path / "run"), ("agent", "-e", data["rooms"], "--policy", "random",
+                                                                    "--out", tmp_path / "pred")):
+        code, _, err = run_cli(capsys, *command, "--sensor", "depth", "--image-size", "16")
+        assert code == 1 and "the mesh of scene_id 'gridworld/rooms.glb' was not found" in err, err
+        assert len(err.strip().splitlines()) == 1
+
+
+@pytest.fixture(scope="module")
+def house(tmp_path_factory):
+    return small_house(tmp_path_factory.mktemp("learnhouse"))
+
+
+@pytest.mark.slow
+def test_plugin_agents_and_training_observe_with_the_chosen_sensor(data, house, tmp_path, monkeypatch):
+    """A plug-in agent run with ``sensor="depth"`` maps what the depth camera shows (not the range sensor's
+    map), and ``train(sensor="depth")`` records the sensor with the environment it trained in."""
+    from somgen.env import SpotTheDifferenceEnv
+    from somgen.learn.train import train
+
+    monkeypatch.syspath_prepend(str(data["root"]))
+    maps = {}
+    for sensor in ("range", "depth"):
+        out = run_agent(house, "my_agents:TurnLeft", tmp_path / sensor, steps=36, progress=False, sensor=sensor,
+                        image_size=32)
+        eid = sorted(p.stem for p in out.glob("*.npz"))[0]
+        with np.load(out / f"{eid}.npz") as z:
+            maps[sensor] = np.unpackbits(z["seen_steps_bits"][-1], axis=-1)[:, : z["occupancy"].shape[1]]
+    env = SpotTheDifferenceEnv(house, action_mode="low", obs_size=16, sensor="depth", image_size=32)
+    env.reset(seed=0, options={"episode_id": eid})
+    for _ in range(36):
+        env.step(1)
+    assert np.array_equal(maps["depth"], env._current().mapper.seen) and not np.array_equal(maps["depth"], maps["range"])
+    run = train(house, tmp_path / "run", steps=4, action_mode="low", obs_size=16, max_steps=4, n_steps=4,
+                sensor="depth", image_size=16)
+    env_config = json.loads((run / "config.json").read_text())["env"]
+    assert env_config["sensor"] == "depth" and env_config["image_size"] == 16
 
 
 def test_missing_learn_extra_is_one_line(monkeypatch):

@@ -378,6 +378,30 @@ def splits_floor_map(ctx: Context, split: str, starts_from: str, soms: str, gap:
     unmapped = [f"{s.scan}/{f}" for s in spec.scans for f in s.floors if f not in fmap.get(s.scan, {})]
     echo(ctx, f"{out}: {len(fmap)} scans mapped; {len(unmapped)} table floor(s) without a cluster on a somgen floor"
               + (f" ({', '.join(unmapped[:5])}{' ...' if len(unmapped) > 5 else ''})" if unmapped else ""))
+def sensor_options(command):
+    """The agent's sensor options, defined once for ``somgen agent`` and ``somgen train``."""
+    options = [
+        click.option("--sensor-range", type=FiniteFloat(0.0, 100.0, lo_open=True), default=2.5, show_default=True,
+                     help="Range sensor reach in metres (with --sensor depth: the mapper's projection range, z-depth)."),
+        click.option("--sensor", type=click.Choice(["range", "depth"]), default="range", show_default=True,
+                     help="range: 2-D rays in the ground-truth SOM (fast); depth: a depth camera ray cast in the "
+                          "scene's mesh, projected like build-som's captures."),
+        click.option("--scene-root", type=click.Path(file_okay=False),
+                     help="With --sensor depth: folder the episodes' scene_id is relative to [default: the scene "
+                          "file recorded in the SOM's build_report.json]."),
+        click.option("--depth-noise", type=click.Choice(["none", "gaussian", "kinect"]), default="none",
+                     show_default=True,
+                     help="Depth noise model: gaussian d + N(0, (sigma d)^2), kinect d + N(0, (sigma d^2)^2)."),
+        click.option("--depth-sigma", type=FiniteFloat(0.0, 1.0, lo_open=True), default=None,
+                     help="Sigma of --depth-noise [default: 0.02 gaussian, 0.0075 kinect]."),
+        click.option("--image-size", type=click.IntRange(8, 1024), default=128, show_default=True,
+                     help="Depth image width = height."),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
 def _policy_spec(value: str) -> str:
     """A baseline name or a plug-in ``module:Name`` / ``learned:PATH``; anything else is a usage error."""
     baselines = ("random", "frontier", "prior", "frontier+prior")
@@ -395,19 +419,9 @@ def _policy_spec(value: str) -> str:
               help="Localisation: exact, or Gaussian actuation noise with dead reckoning.")
 @click.option("--steps", type=click.IntRange(1, 10**7), default=None, help="Steps per episode [default: each episode's info.time_budget].")
 @click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True, help="Seed; each episode's streams come from (seed, episode_id).")
-@click.option("--sensor-range", type=FiniteFloat(0.0, 100.0, lo_open=True), default=2.5, show_default=True, help="Range sensor reach in metres (with --sensor depth: the mapper's projection range, z-depth).")
-@click.option("--sensor", type=click.Choice(["range", "depth"]), default="range", show_default=True,
-              help="range: 2-D rays in the ground-truth SOM (fast); depth: a depth camera ray cast in the scene's "
-                   "mesh, projected like build-som's captures.")
-@click.option("--scene-root", type=click.Path(file_okay=False),
-              help="With --sensor depth: folder the episodes' scene_id is relative to [default: the scene file "
-                   "recorded in the SOM's build_report.json].")
-@click.option("--depth-noise", type=click.Choice(["none", "gaussian", "kinect"]), default="none", show_default=True,
-              help="Depth noise model: gaussian d + N(0, (sigma d)^2), kinect d + N(0, (sigma d^2)^2).")
-@click.option("--depth-sigma", type=FiniteFloat(0.0, 1.0, lo_open=True), default=None, help="Sigma of --depth-noise [default: 0.02 gaussian, 0.0075 kinect].")
-@click.option("--image-size", type=click.IntRange(8, 1024), default=128, show_default=True, help="Depth image width = height.")
+@sensor_options
 @click.option("--pose-correction", type=click.Choice(["icp", "none"]), default="icp", show_default=True,
-              help="With --pose noisy: align each observation with the outdated map (open3d ICP), or none (dead reckoning).")
+              help="With --pose noisy: align each observation with the outdated map (ICP), or none (dead reckoning).")
 
 @click.option("--data-root", type=click.Path(file_okay=False), help="Folder that info.som_path is relative to.")
 @jobs_option("Worker processes over episodes.")
@@ -448,20 +462,24 @@ def agent(ctx: Context, episodes: str, policy: str, pose: str, steps: int | None
 @click.option("--goal-every", type=click.IntRange(1), default=25, show_default=True, help="N: low-level steps per goal.")
 @click.option("--max-steps", type=click.IntRange(1), default=None, help="Episode length [default: info.time_budget].")
 @click.option("--pose", default="oracle", show_default=True, type=click.Choice(["oracle", "noisy"]), help="Localisation.")
+@sensor_options
 @click.option("--n-steps", type=click.IntRange(2), default=None, help="PPO rollout per environment [default: 20 goals].")
 @click.option("--checkpoint-every", type=click.IntRange(1), default=10_000, show_default=True, help="Steps between checkpoints.")
 @click.option("--overwrite", is_flag=True, help="Replace a model already in --out.")
 @pass_ctx
 def train(ctx: Context, episodes: str, reward: str, steps: int, out: str, seed: int, data_root: str | None, n_envs: int,
           subprocess: bool, action_mode: str, obs_size: int, local_scale: int, goal_every: int, max_steps: int | None,
-          pose: str, n_steps: int | None, checkpoint_every: int, overwrite: bool) -> None:
+          pose: str, sensor_range: float, sensor: str, scene_root: str | None, depth_noise: str,
+          depth_sigma: float | None, image_size: int, n_steps: int | None, checkpoint_every: int,
+          overwrite: bool) -> None:
     """Train a PPO agent (stable-baselines3, the 'learn' extra) on the episodes with the paper's rewards."""
     from .learn.train import train as train_ppo
 
     path = train_ppo(episodes, out, reward=reward, steps=steps, seed=seed, data_root=data_root, n_envs=n_envs,
                      action_mode=action_mode, obs_size=obs_size, local_scale=local_scale, goal_every=goal_every,
                      max_steps=max_steps, pose=pose, n_steps=n_steps, checkpoint_every=checkpoint_every,
-                     subprocess=subprocess, overwrite=overwrite)
+                     subprocess=subprocess, overwrite=overwrite, sensor_range=sensor_range, sensor=sensor,
+                     scene_root=scene_root, depth_noise=depth_noise, depth_sigma=depth_sigma, image_size=image_size)
     echo(ctx, f"wrote {path / 'model.zip'} (logs in {path / 'logs'}); run it with --policy learned:{path / 'model.zip'}")
 
 

@@ -41,7 +41,7 @@ from .agent.run import (
     snap_start,
     world_from_soms,
 )
-from .agent.depth import SENSORS, DepthSensor, depth_sensor, scene_mesh_path
+from .agent.depth import SENSORS, DepthSensor, DepthSettings, depth_sensor, scene_mesh_path
 from .agent.sim import Pose, Simulator, heading_from_quaternion, outside
 from .errors import SomgenError
 from .evaluation.rewards import anticipation_reward, coverage_reward, difference_reward
@@ -154,6 +154,9 @@ class SpotTheDifferenceEnv(gym.Env):
         sensor: ``range`` (2-D rays in the ground-truth SOM, fast) or ``depth`` (a depth camera ray cast in the
             scene's mesh, :mod:`somgen.agent.depth`; the mesh is found as ``somgen agent --sensor depth`` finds it).
         scene_root: with ``sensor="depth"``: the folder episodes' ``scene_id`` is relative to.
+        depth_noise, depth_sigma, image_size: with ``sensor="depth"``: the depth noise model (``none``,
+            ``gaussian``, ``kinect``), its sigma and the image side, as ``somgen agent`` takes them; the noise
+            stream is drawn from the environment's seeded stream at every reset.
         max_steps: low-level steps per episode (default each episode's ``info.time_budget``).
         record: keep map snapshots every 50 steps for :meth:`prediction` (``somgen agent`` sets it).
         cache_floors: floors kept in memory at once.
@@ -164,7 +167,8 @@ class SpotTheDifferenceEnv(gym.Env):
     def __init__(self, episodes, data_root=None, reward: str | RewardSpec = "cr+dr", action_mode: str = "global",
                  obs_size: int = 64, local_scale: int = 4, goal_every: int = 25, pose: str = "oracle",
                  sensor_range: float = 2.5, max_steps: int | None = None, record: bool = False,
-                 cache_floors: int = 2, sensor: str = "range", scene_root=None) -> None:
+                 cache_floors: int = 2, sensor: str = "range", scene_root=None, depth_noise: str = "none",
+                 depth_sigma: float | None = None, image_size: int = 128) -> None:
         from .episodes.io import read_episodes, resolve_data_root
 
         if action_mode not in ACTION_MODES:
@@ -174,6 +178,10 @@ class SpotTheDifferenceEnv(gym.Env):
         if sensor not in SENSORS:
             raise SomgenError(None, f"unknown sensor {sensor!r}", f"use one of {', '.join(SENSORS)}")
         self.sensor_kind, self.scene_root = sensor, scene_root
+        self.depth_settings: dict[str, Any] = {"noise": depth_noise, "sigma": depth_sigma, "width": int(image_size),
+                                               "height": int(image_size)}
+        if sensor == "depth":
+            DepthSettings.from_som({}, **self.depth_settings, map_range=float(sensor_range))  # bad settings: one line
         if obs_size < 8 or local_scale < 1 or goal_every < 1 or not sensor_range > 0:
             raise SomgenError(None, f"bad settings obs_size={obs_size}, local_scale={local_scale}, "
                               f"goal_every={goal_every}, sensor_range={sensor_range}",
@@ -213,7 +221,7 @@ class SpotTheDifferenceEnv(gym.Env):
         depth = None
         if self.sensor_kind == "depth":
             mesh = scene_mesh_path(str(ep.get("scene_id", "")), paths[0], self.scene_root)
-            depth = depth_sensor(mesh, paths[0], map_range=self.sensor_range)
+            depth = depth_sensor(mesh, paths[0], map_range=self.sensor_range, **self.depth_settings)
         floor = _Floor(world_from_soms(read_som(paths[0]), read_som(paths[1]), paths[1]), self.obs_size,
                        self.sensor_range, depth)
         self._floors[paths] = floor
@@ -240,6 +248,8 @@ class SpotTheDifferenceEnv(gym.Env):
         x, _, z = (float(v) for v in ep["start_position"])
         sx, sz = snap_start(floor.sim, grid, x, z)
         policy_rng, noise_rng = (np.random.default_rng(int(s)) for s in self.np_random.integers(2 ** 63, size=2))
+        if isinstance(floor.sensor, DepthSensor) and floor.sensor.settings.noise != "none":
+            floor.sensor.rng = np.random.default_rng(int(self.np_random.integers(2 ** 63)))  # the depth noise's stream
         self.loc = Localiser(floor.sim, Pose(sx, sz, heading_from_quaternion(ep["start_rotation"])), self.pose_mode,
                              noise_rng)
         state = AgentState(grid, floor.roi, floor.mapper, self.loc, floor.explorable0, floor.enterable0,

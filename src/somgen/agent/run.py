@@ -266,7 +266,8 @@ def _run_one(task: dict) -> str:
     if is_plugin(task["policy"]):
         prediction, trajectory = run_plugin_episode(task["policy"], ep, task["som_path"], task["variant_path"],
                                                     task["pose"], task["steps"],
-                                                    episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"])
+                                                    episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"],
+                                                    task["sensor"], task["scene_root"], task["depth"])
     else:
         world = _load_world(task["som_path"], task["variant_path"])
         depth = depth_sensor(task["mesh"], task["som_path"], **task["depth"]) if task["sensor"] == "depth" else None
@@ -430,7 +431,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
                           "variant_path": str(root / ep["info"][VARIANT_PATH]), "policy": policy,
                           "pose": pose, "steps": budget, "seed": int(seed), "sensor_range": float(sensor_range),
                           "sensor": sensor, "mesh": meshes.get(ep["episode_id"]), "depth": depth,
-                          "correction": correction})
+                          "correction": correction, "scene_root": None if scene_root is None else str(scene_root)})
         run_tasks(_run_one, tasks, jobs=jobs, executor=executor, desc=f"agent {policy}", unit="episode",
                   progress=progress, keep_going=keep_going, labels=[f"episode {t['episode']['episode_id']}" for t in tasks])
         return out

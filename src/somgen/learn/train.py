@@ -50,11 +50,14 @@ def train(episodes, out_dir, reward: str = "cr+dr", steps: int = 100_000, seed: 
           n_envs: int = 1, action_mode: str = "global", obs_size: int = 64, local_scale: int = 4,
           goal_every: int = 25, max_steps: int | None = None, pose: str = "oracle", sensor_range: float = 2.5,
           n_steps: int | None = None, checkpoint_every: int = 10_000, subprocess: bool = False,
-          overwrite: bool = False, progress: bool = False) -> Path:
+          overwrite: bool = False, progress: bool = False, sensor: str = "range", scene_root=None,
+          depth_noise: str = "none", depth_sigma: float | None = None, image_size: int = 128) -> Path:
     """Train a PPO agent and write it to ``out_dir`` (see the module docstring); returns ``out_dir``.
 
     ``steps`` counts environment steps (global goals in ``global`` mode); ``n_steps`` is the rollout per
-    environment (default 20 global goals, or 20 x ``goal_every`` low-level actions).
+    environment (default 20 global goals, or 20 x ``goal_every`` low-level actions). ``sensor`` (``range``
+    or ``depth``), ``scene_root``, ``depth_noise``, ``depth_sigma`` and ``image_size`` choose the
+    environments' sensor as ``somgen agent`` does; they are recorded in ``config.json``.
     """
     require()
     import torch
@@ -75,7 +78,9 @@ def train(episodes, out_dir, reward: str = "cr+dr", steps: int = 100_000, seed: 
     env_kwargs: dict[str, Any] = {"episodes": str(episodes), "data_root": None if data_root is None else str(data_root),
                   "reward": str(reward).lower(), "action_mode": action_mode, "obs_size": int(obs_size),
                   "local_scale": int(local_scale), "goal_every": int(goal_every), "max_steps": max_steps,
-                  "pose": pose, "sensor_range": float(sensor_range)}
+                  "pose": pose, "sensor_range": float(sensor_range), "sensor": sensor,
+                  "scene_root": None if scene_root is None else str(scene_root), "depth_noise": depth_noise,
+                  "depth_sigma": depth_sigma, "image_size": int(image_size)}
     SpotTheDifferenceEnv(**env_kwargs)  # bad settings fail here, in one line
     rollout = n_steps or (20 if action_mode == "global" else 20 * int(goal_every))
     ppo: dict[str, Any] = dict(PAPER_PPO, n_steps=int(rollout),

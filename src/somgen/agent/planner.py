@@ -92,9 +92,12 @@ class Planner:
         return a[lo::f, lo::f] | a[lo + 1::f, lo::f] | a[lo::f, lo + 1::f] | a[lo + 1::f, lo + 1::f]
 
     def coarse_cell(self, x: float, z: float) -> tuple[int, int]:
-        """Coarse (row, col) of a world point, clamped to the planning grid."""
-        r, c = self.coarse.world_to_cell(x, z)
-        return (int(np.clip(r, 0, self.coarse.shape[0] - 1)), int(np.clip(c, 0, self.coarse.shape[1] - 1)))
+        """Coarse (row, col) of a world point, clamped to the planning grid (scalar arithmetic: the same
+        floor as :meth:`MapGrid.world_to_cell`, without numpy's per-call cost; called at every step)."""
+        g = self.coarse
+        r = math.floor((float(z) - g.origin_z) / g.resolution)
+        c = math.floor((float(x) - g.origin_x) / g.resolution)
+        return min(max(r, 0), g.shape[0] - 1), min(max(c, 0), g.shape[1] - 1)
 
     def plan_from(self, x: float, z: float, obstacles_roi: np.ndarray, allowed_roi: np.ndarray) -> np.ndarray:
         """Path costs from world (x, z) to every coarse cell, in metres times the cell costs (1 in open

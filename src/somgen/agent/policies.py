@@ -42,6 +42,7 @@ POLICIES = ("random", "frontier", "prior", "frontier+prior")
 GOAL_EVERY = 25
 #: weights of the prior's targets by class action
 PRIOR_WEIGHTS = {"removal": 1.0, "displacement": 1.0, "overlap_removal": 0.5}
+_SEGMENT_SAMPLES = np.linspace(0.0, 1.0, 10)[None, :]  # where the controller checks a straight segment
 
 
 @dataclass
@@ -271,16 +272,17 @@ class GoalPolicy(Policy):
         return self._face(float(tx), float(tz))
 
     def _line_free(self, x: float, z: float, points: np.ndarray) -> np.ndarray:
-        """Whether the straight segments from (x, z) to each point cross only traversable coarse cells."""
-        t = np.linspace(0.0, 1.0, 10)[None, :]
+        """Whether the straight segments from (x, z) to each point cross only traversable coarse cells (the
+        agent's own cell counts as traversable)."""
+        t = _SEGMENT_SAMPLES
         xs = x + t * (points[:, :1] - x)
         zs = z + t * (points[:, 1:2] - z)
         r, c = self.coarse.world_to_cell(xs, zs)
         h, w = self.coarse.shape
-        r, c = np.clip(r, 0, h - 1), np.clip(c, 0, w - 1)
-        trav = self.planner.traversable.copy()
-        trav[self.planner.coarse_cell(x, z)] = True
-        return trav[r, c].all(axis=1)
+        np.clip(r, 0, h - 1, out=r)
+        np.clip(c, 0, w - 1, out=c)
+        sr, sc = self.planner.coarse_cell(x, z)
+        return (self.planner.traversable[r, c] | ((r == sr) & (c == sc))).all(axis=1)
 
     def _face(self, tx: float, tz: float) -> int:
         """Turn towards (tx, tz) if it is more than the threshold off the heading, else step forward."""

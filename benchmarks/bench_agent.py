@@ -9,8 +9,9 @@ Times are CPU seconds of one process (one core), which a busy machine does not i
 cast in the mesh of ``synth_house(0)``, projected with build-som's vote) against, in the same run,
 ray casting alone: the same 1001 views cast one by one from the episode's true poses. ``agent_overhead``
 is (episode - ray casting) / ray casting: the agent's own work (projection, policy, planning, the
-simulator) relative to the rendering; the target is at most 0.5. Wall and CPU seconds are both given
-(open3d may use several threads). ``--no-depth`` skips it.
+simulator, recording) relative to the rendering; the target is at most 0.5. The projection's cost per
+step, the rest's and ICP's (the same episode under noisy pose) are separated; best CPU seconds of
+``--repeat-depth`` interleaved runs, with the load average. ``--no-depth`` skips it.
 Prints one JSON object. Usage: ``python benchmarks/bench_agent.py [--steps 1000] [--repeat 1] [--no-depth]``.
 """
 from __future__ import annotations
@@ -41,12 +42,21 @@ def episode_seconds(world, policy: str, steps: int, repeat: int, pose: str = "or
     return best
 
 
-def depth_episode(steps: int) -> dict:
-    """The depth sensor's episode and ray casting alone on the same poses (see the module docstring)."""
+def depth_episode(steps: int, repeat: int = 3) -> dict:
+    """The depth sensor's episode against ray casting alone on the same poses (see the module docstring).
+
+    Interleaved ``repeat`` times, best CPU seconds of each: the full ``frontier`` episode (oracle pose),
+    ray casting alone on its 1001 true poses, ray casting plus the mapper's projection of each image into
+    the map (so the projection's share and the rest, policy, planning, simulator and recording, are
+    separated), and the same episode under noisy pose with ICP correction.
+    """
+    import os
+
     import numpy as np
 
     import somgen
     from somgen.agent.depth import depth_sensor
+    from somgen.agent.mapper import Mapper
     from somgen.agent.run import _load_world
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -59,20 +69,40 @@ def depth_episode(steps: int) -> dict:
         sensor = depth_sensor(house.path, som_path)
         nav = np.argwhere(world.navigable & world.explorable)
         x, z = world.grid.cell_to_world(*nav[len(nav) // 2])
-        t, wall = time.process_time(), time.perf_counter()
-        _, traj = run_episode(world, Pose(float(x), float(z), 0.3), "frontier", "oracle", steps, seed=0, depth=sensor)
-        ep_cpu, ep_wall = time.process_time() - t, time.perf_counter() - wall
-        poses = [Pose(*p) for p in traj["true_pose"]]
-        t, wall = time.process_time(), time.perf_counter()
-        for p in poses:
-            sensor.caster.cast(sensor.rays(p))
-        rc_cpu, rc_wall = time.process_time() - t, time.perf_counter() - wall
-    return {"steps": steps, "image": "128 x 128", "scene": "synth_house(0)",
-            "episode_wall_s": round(ep_wall, 3), "episode_cpu_s": round(ep_cpu, 3),
-            "raycast_alone_wall_s": round(rc_wall, 3), "raycast_alone_cpu_s": round(rc_cpu, 3),
-            "agent_overhead_wall": round((ep_wall - rc_wall) / rc_wall, 3),
-            "agent_overhead_cpu": round((ep_cpu - rc_cpu) / rc_cpu, 3),
-            "target_overhead": 0.5, "meets_target": bool((ep_wall - rc_wall) / rc_wall <= 0.5)}
+        start = Pose(float(x), float(z), 0.3)
+        run_episode(world, start, "frontier", "oracle", 20, seed=0, depth=sensor)  # warm: BVH, caches
+        best = {"episode": float("inf"), "raycast": float("inf"), "raycast_projection": float("inf"),
+                "episode_noisy_icp": float("inf")}
+        wall = {}
+        for _ in range(max(int(repeat), 1)):
+            t, w = time.process_time(), time.perf_counter()
+            _, traj = run_episode(world, start, "frontier", "oracle", steps, seed=0, depth=sensor)
+            best["episode"], wall["episode"] = min(best["episode"], time.process_time() - t), time.perf_counter() - w
+            poses = [Pose(*p) for p in traj["true_pose"]]
+            t, w = time.process_time(), time.perf_counter()
+            for p in poses:
+                sensor.caster.cast(sensor.rays(p))
+            best["raycast"], wall["raycast"] = min(best["raycast"], time.process_time() - t), time.perf_counter() - w
+            mapper = Mapper(world.initial)
+            t = time.process_time()
+            for p in poses:
+                sensor.map_into(mapper, sensor.observe(p), world.grid, p)
+            best["raycast_projection"] = min(best["raycast_projection"], time.process_time() - t)
+            t = time.process_time()
+            run_episode(world, start, "frontier", "noisy", steps, seed=0, depth=sensor)
+            best["episode_noisy_icp"] = min(best["episode_noisy_icp"], time.process_time() - t)
+    rc = best["raycast"]
+    overhead = (best["episode"] - rc) / rc
+    return {"steps": steps, "image": "128 x 128", "scene": "synth_house(0)", "repeat": repeat,
+            **{f"{k}_cpu_s": round(v, 3) for k, v in best.items()},
+            "episode_wall_s": round(wall["episode"], 3), "raycast_alone_wall_s": round(wall["raycast"], 3),
+            "projection_per_step_ms": round((best["raycast_projection"] - rc) / len(poses) * 1e3, 3),
+            "rest_per_step_ms": round((best["episode"] - best["raycast_projection"]) / len(poses) * 1e3, 3),
+            "icp_per_step_ms": round((best["episode_noisy_icp"] - best["episode"]) / len(poses) * 1e3, 3),
+            "agent_overhead_cpu": round(overhead, 3),
+            "agent_overhead_wall": round((wall["episode"] - wall["raycast"]) / wall["raycast"], 3),
+            "target_overhead": 0.5, "meets_target": bool(overhead <= 0.5),
+            "load_average": [round(v, 1) for v in os.getloadavg()]}
 
 
 def main() -> None:
@@ -80,13 +110,13 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--no-depth", action="store_true")
+    ap.add_argument("--repeat-depth", type=int, default=3, help="interleaved repeats of the depth measurements")
     ap.add_argument("--depth-only", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    if args.depth_only:
-        print(json.dumps({"depth": depth_episode(args.steps)}, indent=1))
-        return
     cv2.setNumThreads(1)  # one core
-
+    if args.depth_only:
+        print(json.dumps({"depth": depth_episode(args.steps, args.repeat_depth)}, indent=1))
+        return
     worlds = {}
     for name, shape in (("2001", (2001, 2001)), ("tight", (340, 340))):
         gt = rooms_som(shape, rooms=(4, 4), room_size=4.0, furniture=3, seed=0)
@@ -124,7 +154,7 @@ def main() -> None:
         result["run_agent_one_episode_wall_seconds_with_io"] = round(time.perf_counter() - wall, 3)
         result["prediction_file_mb"] = round((root / "pred" / "0.npz").stat().st_size / 1e6, 2)
     if not args.no_depth:
-        result["depth"] = depth_episode(args.steps)
+        result["depth"] = depth_episode(args.steps, args.repeat_depth)
     result["target_episode_seconds"] = 2.0
     result["meets_target"] = all(v < 2.0 for k, v in result["episode_seconds"].items())
     print(json.dumps(result, indent=1))

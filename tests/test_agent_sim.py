@@ -230,6 +230,25 @@ def test_mapper_overwrites_the_outdated_map_and_keeps_the_rest():
     assert seen[0].sum() == 3 and not seen[0][45, 5] and occ[0][15, 15] and not occ[0][12, 12]
 
 
+def test_mapper_window_update_writes_what_the_index_update_writes():
+    """``update_window`` (masks over a box, the depth vote's form) = ``update`` with the same cells as indices:
+    observed cells free, occupied ones occupied, the rest of the map and of the box untouched."""
+    initial = np.full((40, 50), 0.7, np.float32)
+    initial[5:8, 5:8] = 0.2
+    observed = np.zeros((6, 8), bool)
+    observed[1:5, 2:7] = True
+    occupied = np.zeros((6, 8), bool)
+    occupied[2, 3:5] = True
+    a, b = Mapper(initial), Mapper(initial)
+    a.update_window((10, 16, 20, 28), observed, occupied)
+    fr, fc = np.nonzero(observed & ~occupied)
+    orow, ocol = np.nonzero(occupied)
+    b.update((fr + 10, fc + 20), (orow + 10, ocol + 20), box=(10, 16, 20, 28))
+    assert np.array_equal(a.occupancy, b.occupancy) and np.array_equal(a.seen, b.seen) and a.box == b.box
+    assert a.occupancy[12, 23] == 1.0 and a.occupancy[11, 22] == 0.0 and a.occupancy[10, 20] == pytest.approx(0.7)
+    assert a.seen.sum() == 20 and a.box == (10, 16, 20, 28)
+
+
 # ---------------------------------------------------------------------- planner
 def test_planner_goes_through_the_door_and_never_through_walls():
     obst, expl, grid = room((120, 120), wall_cols=(60,))

@@ -110,7 +110,7 @@ class _Floor:
         grid = world.grid
         self.sim = Simulator(world.obstacles, world.explorable, grid, navigable=world.navigable)
         self.mapper = Mapper(world.initial)
-        # the agents' sensor interface (observe, footprint, project): the 2-D range sensor or the depth camera
+        # the agents' sensor interface (observe, footprint, project, map_into): the 2-D range sensor or the depth camera
         self.sensor: RangeObserver | DepthSensor = depth if depth is not None else RangeObserver(world, sensor_range)
         self.m0_u8 = np.round(world.initial * 255).astype(np.uint8)
         both = world.explorable0 | world.explorable
@@ -284,8 +284,7 @@ class SpotTheDifferenceEnv(gym.Env):
         r0, r1, c0, c1 = max(r0, 0), min(r1, h), max(c0, 0), min(c1, w)
         before_occ = mapper.occupancy[r0:r1, c0:c1] > 0.5
         before_seen = mapper.seen[r0:r1, c0:c1].copy()
-        free, occ, _ = sensor.project(scan, grid, self.loc.estimate)
-        mapper.update(free, occ, box=(r0, r1, c0, c1))
+        sensor.map_into(mapper, scan, grid, self.loc.estimate)
         after_occ, after_seen = mapper.occupancy[r0:r1, c0:c1], mapper.seen[r0:r1, c0:c1]
         world, area = floor.world, grid.resolution ** 2
         gt, e = world.obstacles[r0:r1, c0:c1], world.explorable[r0:r1, c0:c1]

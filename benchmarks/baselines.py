@@ -10,8 +10,12 @@ smaller budget). Per group and policy the JSON gives the mean over agent seeds a
 and the per-home Seen/Acc; ``--markdown`` also prints the tables of the docs.
 
 Usage: ``python benchmarks/baselines.py [--seeds 0 1 2] [--jobs 2] [--work DIR] [--markdown]
-[--sensor range|depth] [--pose oracle|noisy] [--per-floor N]`` (about 15 minutes per agent seed on 2
-cores with the range sensor; a ``--work`` folder is reused by a re-run). ``--sensor depth`` renders
+[--sensor range|depth] [--pose oracle|noisy] [--per-floor N]`` (a ``--work`` folder is reused by a re-run).
+Measured on a shared 2-core machine under a load average of 8-20, ``--jobs 2``: the range sensor, both
+groups, one seed, 24 min wall (8 CPU min, workers included); the depth camera, synthetic houses, all 30
+episodes, 38 min wall (11 CPU min: rendering in the agent and in the evaluator's replay of Seen); noisy
+depth with ICP about twice that per episode. The JSON records ``seconds``, ``cpu_seconds`` and the load
+average at start and end. ``--sensor depth`` renders
 each step in the home's mesh (:mod:`somgen.agent.depth`); ``--per-floor N`` keeps the first N of each
 floor's 10 episodes, to fit a time budget.
 """

@@ -10,8 +10,12 @@ smaller budget). Per group and policy the JSON gives the mean over agent seeds a
 and the per-home Seen/Acc; ``--markdown`` also prints the tables of the docs.
 
 Usage: ``python benchmarks/baselines.py [--seeds 0 1 2] [--jobs 2] [--work DIR] [--markdown]
-[--sensor range|depth] [--pose oracle|noisy] [--per-floor N]`` (about 15 minutes per agent seed on 2
-cores with the range sensor; a ``--work`` folder is reused by a re-run). ``--sensor depth`` renders
+[--sensor range|depth] [--pose oracle|noisy] [--per-floor N]`` (a ``--work`` folder is reused by a re-run).
+Measured on a shared 2-core machine under a load average of 8-20, ``--jobs 2``: the range sensor, both
+groups, one seed, 24 min wall (8 CPU min, workers included); the depth camera, synthetic houses, all 30
+episodes, 38 min wall (11 CPU min: rendering in the agent and in the evaluator's replay of Seen); noisy
+depth with ICP about twice that per episode. The JSON records ``seconds``, ``cpu_seconds`` and the load
+average at start and end. ``--sensor depth`` renders
 each step in the home's mesh (:mod:`somgen.agent.depth`); ``--per-floor N`` keeps the first N of each
 floor's 10 episodes, to fit a time budget.
 """
@@ -20,6 +24,8 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
+import resource
 import sys
 import tempfile
 import time
@@ -188,12 +194,16 @@ def main() -> None:
     args = ap.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="somgen_baselines_"))
     t0 = time.perf_counter()
-    results = {"seeds": args.seeds, "pose": args.pose, "sensor": args.sensor, "steps": args.steps or "time_budget",
+    load_start = [round(v, 1) for v in os.getloadavg()]
+    results = {"load_average_start": load_start, "seeds": args.seeds, "pose": args.pose, "sensor": args.sensor, "steps": args.steps or "time_budget",
                "episodes_per_floor": args.per_floor or 10, "groups": {}}
     for group in args.groups:
         results["groups"][group] = run_group(work, group, args.seeds, args.pose, args.jobs, args.steps, args.sensor,
                                              args.per_floor)
     results["seconds"] = round(time.perf_counter() - t0, 1)
+    usage = [resource.getrusage(who) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)]
+    results["cpu_seconds"] = round(sum(u.ru_utime + u.ru_stime for u in usage), 1)  # this process and its workers
+    results["load_average_end"] = [round(v, 1) for v in os.getloadavg()]
     results["work"] = str(work)
     print(json.dumps(results, indent=1))
     if args.markdown:

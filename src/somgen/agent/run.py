@@ -157,6 +157,12 @@ class RangeObserver:
         free, occ = self.sensor.project(scan, grid, pose)
         return free, occ, self.sensor.footprint(grid, pose)
 
+    def map_into(self, mapper: Mapper, scan, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
+        """Write the scan's cells into ``mapper``; returns the box written."""
+        free, occ, box = self.project(scan, grid, pose)
+        mapper.update(free, occ, box=box)
+        return box
+
     def points(self, scan, pose: Pose) -> np.ndarray:
         return range_points(self.sensor, scan, pose)
 
@@ -211,8 +217,7 @@ def run_episode(world: World, start: Pose, policy: str, pose: str = "oracle", st
         if matcher is not None and t > 0:
             box = _clip_box(sensor.footprint(grid, loc.estimate), grid.shape)
             loc.estimate = matcher.correct(loc.estimate, sensor.points(obs, loc.estimate), world.initial, grid, box)
-        free, occ, box = sensor.project(obs, grid, loc.estimate)
-        mapper.update(free, occ, box=box)
+        sensor.map_into(mapper, obs, grid, loc.estimate)
         true_pose[t] = loc.true.as_tuple()
         est_pose[t] = loc.estimate.as_tuple()
         if t % snapshot_every == 0 or t == steps:
@@ -262,7 +267,8 @@ def _run_one(task: dict) -> str:
     if is_plugin(task["policy"]):
         prediction, trajectory = run_plugin_episode(task["policy"], ep, task["som"], task["variant"],
                                                     task["pose"], task["steps"],
-                                                    episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"])
+                                                    episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"],
+                                                    task["sensor"], task["scene_root"], task["depth"])
     else:
         world = _load_world(task["som"], task["variant"])
         depth = depth_sensor(task["mesh"], task["som"], **task["depth"]) if task["sensor"] == "depth" else None
@@ -427,7 +433,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
                           "variant": str(root / ep["info"][VARIANT_PATH]), "policy": policy,
                           "pose": pose, "steps": budget, "seed": int(seed), "sensor_range": float(sensor_range),
                           "sensor": sensor, "mesh": meshes.get(ep["episode_id"]), "depth": depth,
-                          "correction": correction})
+                          "correction": correction, "scene_root": None if scene_root is None else str(scene_root)})
         run_tasks(_run_one, tasks, jobs=jobs, executor=executor, desc=f"agent {policy}", unit="episode",
                   progress=progress, keep_going=keep_going, labels=[f"episode {t['episode']['episode_id']}" for t in tasks])
         return out

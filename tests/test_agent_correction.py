@@ -32,9 +32,15 @@ def test_icp_recovers_a_known_pose_error():
     points = np.stack(_place(ex, ez, estimate), axis=1)
     out = ScanMatcher().correct(estimate, points, occ, grid, (0, 100, 0, 100))
     assert math.hypot(out.x - true.x, out.z - true.z) < 1e-3 and abs(out.heading - true.heading) < 1e-3
-    # an implausible correction (here 0.5 m) is refused: the estimate is kept
+    # 0.5 m off: beyond the fine gate (refused without recovery), pulled back by the coarse recovery ...
     far = Pose(3.0, 2.5, 0.3)
-    assert ScanMatcher().correct(far, np.stack(_place(ex, ez, far), axis=1), occ, grid, (0, 100, 0, 100)) == far
+    far_points = np.stack(_place(ex, ez, far), axis=1)
+    assert ScanMatcher(recover=()).correct(far, far_points, occ, grid, (0, 100, 0, 100)) == far
+    back = ScanMatcher().correct(far, far_points, occ, grid, (0, 100, 0, 100))
+    assert math.hypot(back.x - true.x, back.z - true.z) < 0.05
+    # ... while an implausible correction (1.5 m, beyond every recovery distance) is refused: the estimate is kept
+    lost = Pose(4.0, 2.5, 0.3)
+    assert ScanMatcher().correct(lost, np.stack(_place(ex, ez, lost), axis=1), occ, grid, (0, 100, 0, 100)) == lost
 
 
 def test_icp_equals_open3d_registration_icp():

@@ -117,3 +117,27 @@ def test_rays_are_the_capture_cameras_rays(room):
     for pose in (Pose(1.0, 2.0, 0.0), Pose(-3.0, 0.5, 2.1), Pose(0.0, 0.0, -1.2)):
         expected = view_rays(sensor.camera, np.array([[pose.x, 0.3 + 1.25, pose.z]]), np.array([math.degrees(pose.heading)]))
         np.testing.assert_allclose(sensor.rays(pose), expected, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_icp_keeps_the_depth_agents_drift_bounded(tmp_path):
+    """1000 noisy frontier steps with the depth camera: without the coarse recovery this episode's estimate
+    drifted beyond the fine gate and was lost (measured: max 1.35 m, median 0.77 m); with it, max 0.26 m,
+    median 2.8 cm."""
+    import somgen
+    from somgen.agent.depth import depth_sensor
+    from somgen.agent.run import _load_world, run_episode
+
+    house = somgen.synth_house(seed=0, out=tmp_path / "scenes" / "synth_0" / "synth_0.glb")
+    somgen.build_som(house.path, tmp_path / "soms", progress=False)
+    som_path = tmp_path / "soms" / "synth_0" / "floor_0" / "som.h5"
+    somgen.manipulate(som_path, variants=1, seed=0, progress=False)
+    variant = som_path.parent / "variant_00.h5"
+    world = _load_world(str(som_path), str(variant))
+    som = somgen.read_som(som_path)
+    rows, cols = np.nonzero(som.explorable)
+    x, z = som.grid.cell_to_world(rows[len(rows) // 2], cols[len(rows) // 2])
+    _, traj = run_episode(world, Pose(float(x), float(z), 0.0), "frontier", "noisy", 1000, seed=0,
+                          depth=depth_sensor(house.path, som_path), correction="icp")
+    drift = np.hypot(*(traj["true_pose"][:, :2] - traj["estimated_pose"][:, :2]).T)
+    assert drift.max() < 0.5 and np.median(drift) < 0.05, (drift.max(), np.median(drift))

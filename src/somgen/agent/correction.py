@@ -14,8 +14,11 @@ result by a degree and let a long episode drift away), at a tenth of the cost.
 
 The motion is applied to the estimate when it is *plausible*: at least ``min_points`` points, at least
 ``min_fitness`` of them matched, a better fit than no motion, at most ``max_shift`` metres and
-``max_turn_deg`` degrees; otherwise the estimate is kept. The error then stays bounded by the map's own
-accuracy instead of growing like a random walk. ``--pose-correction none`` keeps the uncorrected dead
+``max_turn_deg`` degrees; otherwise the estimate is kept. When that fine alignment is refused, coarser
+pairs (``recover``: within 0.25, then 0.5 m) are tried, each refined at the fine distance and gated the same
+way with a larger shift and turn allowed: an estimate that drifted beyond the fine distance (after steps
+that saw no surface, or whose points fell on changed objects) is pulled back instead of being lost for
+good. The error then stays bounded by the map's own accuracy instead of growing like a random walk. ``--pose-correction none`` keeps the uncorrected dead
 reckoning.
 """
 from __future__ import annotations
@@ -46,6 +49,17 @@ class ScanMatcher:
     iterations: int = 20
     max_points: int = 500
 
+    #: Coarser correspondence distances tried, in order, when the fine alignment is refused (the estimate
+    #: may have drifted beyond ``max_correspondence``, e.g. after steps that saw no surface): each aligns at
+    #: that distance, refines at ``max_correspondence`` and is accepted by the same gate with ``max_shift``
+    #: raised to the distance and ``max_turn_deg`` to ``recover_turn_deg``. Empty: no recovery.
+    recover: tuple[float, ...] = (0.25, 0.5)
+    recover_turn_deg: float = 10.0
+    #: A recovery is taken only when the estimate's own fit is below ``min_fitness`` and the recovered
+    #: one matches at least this share of the points at the fine distance, ``recover_gain`` more than before.
+    recover_fitness: float = 0.9
+    recover_gain: float = 0.2
+
     def correct(self, estimate: Pose, points: np.ndarray, occupancy: np.ndarray, grid: MapGrid,
                 box: tuple[int, int, int, int]) -> Pose:
         """The estimate moved by the rigid motion that aligns ``points`` ``(N, 2)`` (world x, z, placed with
@@ -57,30 +71,47 @@ class ScanMatcher:
         target = SurfaceCells(occupancy, grid, box, self.max_correspondence)
         if target.size < self.min_points:
             return estimate
-        rot, shift, before, fit = self.align(subsample(np.asarray(points, dtype=np.float64), self.max_points), target)
+        src = subsample(np.asarray(points, dtype=np.float64), self.max_points)
+        rot, shift, before, fit = self.align(src, target)
+        moved = self._gated(estimate, rot, shift, before, fit, self.max_shift, self.max_turn_deg)
+        lost = before[0] < self.min_fitness  # the points do not lie on the map where the estimate puts them
+        for scale in self.recover if moved is None and lost else ():
+            coarse = self.align(src, target, scale)
+            rot, shift, _, fit = self.align(src, target, start=coarse[:2])
+            if fit[0] >= self.recover_fitness and fit[0] >= before[0] + self.recover_gain:
+                moved = self._gated(estimate, rot, shift, before, fit, scale, self.recover_turn_deg)
+            if moved is not None:
+                break
+        return estimate if moved is None else moved
+
+    def _gated(self, estimate: Pose, rot: np.ndarray, shift: np.ndarray, before: tuple[float, float],
+               fit: tuple[float, float], max_shift: float, max_turn_deg: float) -> Pose | None:
+        """The estimate moved by ``p -> R p + t`` when the gate accepts the fit, else None."""
         fitness, rmse = fit
         if fitness < before[0] or (fitness == before[0] and rmse >= before[1]):
-            return estimate
+            return None
         yaw = math.atan2(rot[0, 1], rot[0, 0])
         x, z = rot @ (estimate.x, estimate.z) + shift
-        if (fitness < self.min_fitness or math.hypot(x - estimate.x, z - estimate.z) > self.max_shift
-                or abs(yaw) > math.radians(self.max_turn_deg)):
-            return estimate
+        if (fitness < self.min_fitness or math.hypot(x - estimate.x, z - estimate.z) > max_shift
+                or abs(yaw) > math.radians(max_turn_deg)):
+            return None
         return Pose(float(x), float(z), wrap_angle(estimate.heading + yaw))
 
-    def align(self, src: np.ndarray, target: "SurfaceCells") -> tuple[np.ndarray, np.ndarray, tuple[float, float],
-                                                                     tuple[float, float]]:
-        """ICP of world points ``src`` ``(N, 2)`` onto ``target``: ``(R, t, (fitness, rmse) at the identity,
-        (fitness, rmse) at the result)``, the motion being ``p -> R p + t``."""
-        rot, shift = np.eye(2), np.zeros(2)
-        matched, dst, sq = target.match(src)
+    def align(self, src: np.ndarray, target: "SurfaceCells", distance: float | None = None,
+              start: tuple[np.ndarray, np.ndarray] | None = None
+              ) -> tuple[np.ndarray, np.ndarray, tuple[float, float], tuple[float, float]]:
+        """ICP of world points ``src`` ``(N, 2)`` onto ``target`` with pairs within ``distance`` (default: the
+        target's) from ``start`` (default: the identity): ``(R, t, (fitness, rmse) at the start, (fitness,
+        rmse) at the result)``, the motion being ``p -> R p + t``."""
+        rot, shift = (np.eye(2), np.zeros(2)) if start is None else start
+        matched, dst, sq = target.match(src @ rot.T + shift, distance)
         before = fit = _fit(matched, sq)
         for _ in range(self.iterations):
             if matched.sum() < 3:
                 break
             r, t = rigid_fit(src[matched] @ rot.T + shift, dst)
             rot, shift = r @ rot, r @ shift + t
-            pairs = target.match(src @ rot.T + shift)
+            pairs = target.match(src @ rot.T + shift, distance)
             fit = _fit(pairs[0], pairs[2])
             if np.array_equal(pairs[0], matched) and np.array_equal(pairs[1], dst):
                 break  # the same pairs again: the next fit would not move
@@ -108,10 +139,11 @@ class SurfaceCells:
         self.points = np.stack([x, z], axis=1)
         self.tree = cKDTree(self.points)
 
-    def match(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def match(self, points: np.ndarray, distance: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(matched (N,) bool, their pairs (M, 2), squared distances (M,))`` for world points ``(N, 2)``:
-        each point's nearest surface cell centre within the correspondence distance."""
-        dist, idx = self.tree.query(points, distance_upper_bound=self.max_correspondence)
+        each point's nearest surface cell centre within ``distance`` (default: the correspondence distance)."""
+        limit = self.max_correspondence if distance is None else distance
+        dist, idx = self.tree.query(points, distance_upper_bound=limit)
         matched = np.isfinite(dist)
         return matched, self.points[idx[matched]], dist[matched] ** 2
 

@@ -6,14 +6,19 @@ a GLB of named nodes. Measured, in ``--rounds`` interleaved rounds (medians and 
 
 1. ``cli``: the whole process ``somgen build-som scene.glb`` (interpreter start, imports, load, floors,
    BVH, navigable area, captures, vote, write), wall and CPU seconds (the child's own rusage) and its peak memory (``ru_maxrss``), with the stage seconds of its build report;
-2. ``raycast``: a process that reads the same scene, builds the same rays (same lattice, batches and
-   far limits) and times only the engine's BVH and casts, with the same engine and threads.
+2. ``raycast``: a process that reads the same scene and builds the floor the same way (the same lattice and
+   coverage views, batches and far limits: the very same rays), timing only the engine's BVH and casts,
+   with the same engine and threads.
 
 ``ratio_wall`` / ``ratio_cpu`` = whole process / casting alone (``..._with_bvh``: the BVH counted once on
 the casting side too). The engine is the one ``auto`` picks (``--engine`` to choose).
 
-Usage: ``python benchmarks/bench_build_som.py [--quick] [--detail 0|1] [--rounds K] [--engine E] [--jobs J]``
-(``--quick``: a small floor, for a smoke run).
+``vote_cpu_seconds`` is the vote's own CPU (the build report's), and ``ratio_cpu_without_vote`` the ratio
+with it taken out, so that the ratio can be re-measured when the vote changes.
+
+Usage: ``python benchmarks/bench_build_som.py [--quick] [--detail 0,1] [--rounds K] [--engine E] [--jobs J]``
+(``--detail``: the sizes to run, default both, 1.1 M and 4.4 M triangles; ``--quick``: a small floor, for a
+smoke run).
 """
 from __future__ import annotations
 
@@ -143,48 +148,44 @@ def rusage_wrapper(cmd: list[str]) -> None:
     print(json.dumps({"cpu": ru.ru_utime + ru.ru_stime, "peak_rss_mb": ru.ru_maxrss / 1024.0}))
 
 
+class _TimedCaster:
+    """A :class:`~somgen.capture.raycast.SceneCaster` whose casts are timed (wall, process CPU) and counted."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.wall, self.cpu, self.rays = inner, 0.0, 0.0, 0
+        self.far_limits, self.face_class = inner.far_limits, inner.face_class
+
+    def cast(self, rays, tfar=None):
+        t, c = time.perf_counter(), time.process_time()
+        out = self.inner.cast(rays, tfar)
+        self.wall += time.perf_counter() - t
+        self.cpu += time.process_time() - c
+        self.rays += len(rays)
+        return out
+
+
 def cast_alone(scene: str, engine: str, threads: int | None) -> None:
-    """Child: the build's rays for ``scene``'s floor 0, cast alone; prints JSON seconds (BVH and casts)."""
+    """Child: the build's own casts for ``scene``'s floor 0 (the same lattice and coverage views, batches and
+    far limits, as :func:`somgen.som.build.build_floor` makes them), timed alone; prints JSON seconds (BVH, casts)."""
     import resource
 
-    from somgen.capture.camera import ViewBlock
-    from somgen.capture.lattice import capture_poses
-    from somgen.capture.engines import make_caster
-    from somgen.capture.raycast import iter_batches, views_per_batch
+    from somgen.capture.raycast import SceneCaster
     from somgen.capture.threads import set_threads
-    from somgen.capture.views import CaptureSettings
-    from somgen.capture.vote import VoteAccumulator
-    from somgen.grid import MapGrid
     from somgen.scene.floors import find_floors
     from somgen.scene.load import load_scene
-    from somgen.scene.navigable import floor_extent, navigable_mask
-    from somgen.som.build import MARGIN, place_map, vote_window
+    from somgen.scene.navigable import mesh_caster
+    from somgen.som.build import build_floor
 
     set_threads(threads)
     mesh = load_scene(scene)
-    floor = find_floors(mesh)[0]
-    s = CaptureSettings()
-    extent = floor_extent(mesh, floor)
-    base = MapGrid.fit(*extent, resolution=0.05, margin=MARGIN, size="auto")
-    grid, nav = place_map(base, navigable_mask(mesh, floor, base, **s.agent), "auto")
-    window, _ = vote_window(grid, extent)
-    caps = capture_poses(grid, nav, floor.floor_y, s.camera_height, s.headings, s.lattice_step)
-    p = s.camera.num_pixels
-    block = ViewBlock(s.camera, s.headings, min(views_per_batch(p, len(s.headings), s.max_rays_per_call), len(caps)))
-    acc = VoteAccumulator(window, len(mesh.preset), floor.floor_y, s.h_max, s.h_obstacle, s.h_min, s.max_depth)
     t, c = time.perf_counter(), time.process_time()
-    caster = make_caster(mesh.vertices, mesh.faces, engine, threads)  # its own BVH, timed (floors built one too)
+    mesh_caster(mesh)  # the one BVH of the scene (floors, navigable area and captures share it), timed
     bvh_wall, bvh_cpu = time.perf_counter() - t, time.process_time() - c
-    wall = cpu = 0.0
-    for sl in iter_batches(len(caps), block.views_per_batch):
-        batch = block.batch(caps.positions[sl])
-        far = acc.far_limits(batch) if caster.far_limits else None
-        t, c = time.perf_counter(), time.process_time()
-        caster.cast(batch.rays, far)
-        wall += time.perf_counter() - t
-        cpu += time.process_time() - c
-    print(json.dumps({"rays": int(len(caps) * p), "wall": wall, "cpu": cpu, "bvh_wall": bvh_wall, "bvh_cpu": bvh_cpu,
-                      "engine": caster.name,
+    floor = find_floors(mesh)[0]
+    caster = _TimedCaster(SceneCaster(mesh, engine, threads))
+    build_floor(mesh, floor, caster=caster, engine=engine)
+    print(json.dumps({"rays": caster.rays, "wall": caster.wall, "cpu": caster.cpu, "bvh_wall": bvh_wall,
+                      "bvh_cpu": bvh_cpu, "engine": caster.inner.engine.name,
                       "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
 
 
@@ -192,15 +193,8 @@ def _stats(xs: list[float]) -> dict:
     return {"median": round(statistics.median(xs), 3), "min": round(min(xs), 3), "max": round(max(xs), 3)}
 
 
-def main(argv: list[str]) -> None:
-    from somgen.capture.engines import resolve
-
-    quick = "--quick" in argv
-    detail = _arg(argv, "--detail", 0)
-    rounds = _arg(argv, "--rounds", 1 if quick else 3)
-    engine = resolve(_arg(argv, "--engine", "auto"))
-    jobs = _arg(argv, "--jobs", 1)
-    threads = _arg(argv, "--threads", 0) or None
+def measure(detail: int, quick: bool, rounds: int, engine: str, jobs: int, threads: int | None) -> dict:
+    """The figures of the module docstring for one size of the benchmark floor."""
     load = [os.getloadavg()[0]]
     mesh = make_floor(size=(8.0, 6.0), rooms=(2, 1), objects_per_room=10, detail=detail) if quick \
         else make_floor(detail=detail)
@@ -223,17 +217,23 @@ def main(argv: list[str]) -> None:
     wall, cpu = [r["wall"] for r in runs], [r["cpu"] for r in runs]
     cwall, ccpu = [c["wall"] for c in casts], [c["cpu"] for c in casts]
     bwall, bcpu = [c["wall"] + c["bvh_wall"] for c in casts], [c["cpu"] + c["bvh_cpu"] for c in casts]
+    vote = [r["floors"][0]["cpu_seconds"].get("vote", 0.0) for r in reports]
     med = statistics.median
-    result = {
+    return {
         "triangles": rep["faces"], "engine": engine, "jobs": jobs, "threads": rep.get("threads"),
         "floor_m2": round(floor["area_m2"], 1), "navigable_m2": round(floor["navigable_m2"], 1),
-        "captures": floor["captures"], "rays": rep["rays"], "map_shape": floor["map_shape"], "rounds": rounds,
+        "captures": floor["captures"], "rays": rep["rays"], "raycast_rays": casts[0]["rays"],
+        "map_shape": floor["map_shape"], "rounds": rounds,
         "process_wall_seconds": _stats(wall), "process_cpu_seconds": _stats(cpu),
         "raycast_wall_seconds": _stats(cwall), "raycast_cpu_seconds": _stats(ccpu),
         "bvh_wall_seconds": _stats([c["bvh_wall"] for c in casts]),
+        "bvh_cpu_seconds": _stats([c["bvh_cpu"] for c in casts]),
         "ratio_wall": round(med(wall) / med(cwall), 3), "ratio_cpu": round(med(cpu) / med(ccpu), 3),
         "ratio_wall_with_bvh": round(med(wall) / med(bwall), 3), "ratio_cpu_with_bvh": round(med(cpu) / med(bcpu), 3),
-        "mrays_per_core_s_casting": round(rep["rays"] / med(ccpu) / 1e6, 2),
+        # the vote (capture/vote.py) apart, to re-measure the ratio when its compiled form lands
+        "vote_cpu_seconds": _stats(vote),
+        "ratio_cpu_without_vote": round((med(cpu) - med(vote)) / med(ccpu), 3),
+        "mrays_per_core_s_casting": round(casts[0]["rays"] / med(ccpu) / 1e6, 2),
         "stage_seconds": {**{k: v for k, v in rep["seconds"].items() if k != "build_floors"},
                           **{f"floor_{k}": v for k, v in floor["seconds"].items()}},
         "stage_cpu_seconds": {**rep.get("cpu_seconds", {}), **{f"floor_{k}": v for k, v in floor["cpu_seconds"].items()}},
@@ -242,6 +242,18 @@ def main(argv: list[str]) -> None:
         "load_average": [round(x, 2) for x in load], "cpus": os.cpu_count(),
         "targets": {"ratio_max": 1.3, "peak_rss_mb_max": 2048},
     }
+
+
+def main(argv: list[str]) -> None:
+    from somgen.capture.engines import resolve
+
+    quick = "--quick" in argv
+    details = [int(d) for d in str(_arg(argv, "--detail", "0,1")).split(",")]
+    rounds = _arg(argv, "--rounds", 1 if quick else 3)
+    engine = resolve(_arg(argv, "--engine", "auto"))
+    jobs = _arg(argv, "--jobs", 1)
+    threads = _arg(argv, "--threads", 0) or None
+    result = {f"detail_{d}": measure(d, quick, rounds, engine, jobs, threads) for d in details}
     print(json.dumps(result, indent=1))
 
 

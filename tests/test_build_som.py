@@ -304,7 +304,9 @@ def test_jobs_give_identical_files(house2, tmp_path):
     house = house2[0]
     opts = {"width": 16, "height": 16, "headings": (0, 90, 180), "progress": False}
     serial = build_som(house.path, tmp_path / "serial", jobs=1, **opts)
-    parallel = build_som(house.path, tmp_path / "parallel", jobs=2, **opts)
+    # one thread per process: two floor workers fit the cores (somgen.som.jobs), so the workers really run
+    parallel = build_som(house.path, tmp_path / "parallel", jobs=2, threads=1, **opts)
+    assert json.loads(parallel.report.read_text())["workers"] == 2
     assert len(serial) == len(parallel) == 2
     for k in range(2):
         a = (tmp_path / "serial" / "house" / f"floor_{k}" / "som.h5").read_bytes()
@@ -313,7 +315,7 @@ def test_jobs_give_identical_files(house2, tmp_path):
         np.testing.assert_array_equal(serial[k].data, parallel[k].data)
     # An error in a worker process reaches the caller as the same one-line SomgenError.
     with pytest.raises(SomgenError, match="at least"):
-        build_som(house.path, tmp_path / "failed", jobs=2, map_size=40, **opts)
+        build_som(house.path, tmp_path / "failed", jobs=2, threads=1, map_size=40, **opts)
     assert not list((tmp_path / "failed").rglob("som.h5"))
 
 

@@ -554,28 +554,31 @@ def build_som_cmd(ctx: Context, scenes: tuple[str, ...], project_root: str | Non
                   threads, out) -> None:
     """Build one Semantic Occupancy Map per floor of each SCENE: OUT/<scene>/floor_<k>/som.h5."""
     from .project import data_root, soms_dir
-    from .som.build import build_som, parse_cli_options
-    from .stages import run_tasks
+    from .som.batch import build_scenes
+    from .som.build import parse_cli_options
+    from .stages import TasksFailed
 
     out = out or str(soms_dir(data_root(project_root)))
 
     if semantics and len(scenes) > 1:
         raise click.UsageError("--semantics applies to a single scene")
     opts = parse_cli_options(map_size, headings, image_size)
-
-    def one(scene: str) -> None:
-        soms = build_som(scene, out, semantics=semantics, preset=preset, labels=labels, floor=floor, up=up,
-                         resolution=resolution, camera_height=camera_height, hfov=hfov, max_depth=max_depth,
-                         h_max=agent_height, agent_height=agent_height, agent_radius=agent_radius,
-                         scene_root=scene_root, jobs=jobs, overwrite=overwrite, progress=ctx.progress,
-                         keep_going=keep_going, outdoor=outdoor, paper_captures=paper_captures, exclude=list(exclude),
-                         keep_non_physical=keep_non_physical, strict_labels=strict_labels, engine=engine,
-                         threads=threads, **opts)
-        for som, path in zip(soms, soms.paths):
-            occ = int(som.obstacles().sum())
-            echo(ctx, f"{path}: {som.shape[0]} x {som.shape[1]} cells, {int(som.explorable.sum())} explorable, {occ} occupied")
-
-    run_tasks(one, scenes, keep_going=keep_going, unit="scene", labels=list(scenes))
+    failed: TasksFailed | None = None
+    try:
+        built = build_scenes(list(scenes), out, jobs=jobs, threads=threads, keep_going=keep_going, progress=ctx.progress,
+                             semantics=semantics, preset=preset, labels=labels, floor=floor, up=up,
+                             resolution=resolution, camera_height=camera_height, hfov=hfov, max_depth=max_depth,
+                             h_max=agent_height, agent_height=agent_height, agent_radius=agent_radius,
+                             scene_root=scene_root, overwrite=overwrite, outdoor=outdoor, paper_captures=paper_captures,
+                             exclude=list(exclude), keep_non_physical=keep_non_physical, strict_labels=strict_labels,
+                             engine=engine, **opts)
+    except TasksFailed as exc:   # --keep-going: the scenes built are still listed
+        failed, built = exc, exc.results
+    for floors in built:
+        for f in floors or []:
+            echo(ctx, f"{f.path}: {f.shape[0]} x {f.shape[1]} cells, {f.explorable} explorable, {f.occupied} occupied")
+    if failed is not None:
+        raise failed
 
 
 @cli.command()

@@ -35,6 +35,9 @@ _IFC = re.compile(r"^\s*(Ifc[A-Z][A-Za-z]*)(?::([A-Z_]+))?\s*(?:\|(.*))?$")
 
 def fold(raw: str) -> str:
     """``raw`` with umlauts spelled out (ä -> ae) and other accents dropped (canapé -> canape)."""
+    raw = str(raw)
+    if raw.isascii():   # nothing to fold (NFKD leaves ASCII as it is): the label tables' thousands of names
+        return raw
     text = unicodedata.normalize("NFKD", str(raw).translate(_UMLAUTS))
     return "".join(ch for ch in text if not unicodedata.combining(ch))
 

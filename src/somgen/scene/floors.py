@@ -59,13 +59,17 @@ def face_geometry(mesh: LabelledMesh) -> FaceGeometry:
     hit = _GEOMETRY.get(key)
     if hit is not None and hit[0] is mesh.vertices and hit[1] is mesh.faces:
         return hit[2]
-    tri = mesh.triangles
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    # Corners as three (M, 3) arrays: element-wise ops on them give the same bits as the reductions over a
+    # (M, 3, 3) array's corner axis ((a + b) + c, then / 3, is what mean(axis=1) computes), at a third of the cost.
+    a, b, c = (mesh.vertices[mesh.faces[:, k]] for k in range(3))
+    cross = np.cross(b - a, c - a)
     norm = np.linalg.norm(cross, axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         normals = np.where(norm[:, None] > 0, cross / norm[:, None], 0.0)
     areas = norm / 2.0
-    geo = FaceGeometry(normals, areas, tri.mean(axis=1), tri[:, :, 1].min(axis=1), tri[:, :, 1].max(axis=1))
+    ya, yb, yc = a[:, 1], b[:, 1], c[:, 1]
+    geo = FaceGeometry(normals, areas, (a + b + c) / 3.0, np.minimum(np.minimum(ya, yb), yc),
+                       np.maximum(np.maximum(ya, yb), yc))
     if hit is None:
         weakref.finalize(mesh, _GEOMETRY.pop, key, None)
     _GEOMETRY[key] = (mesh.vertices, mesh.faces, geo)

@@ -2,7 +2,7 @@
 (DESIGN.md's explorable and navigable layers are limited to it unless ``--outdoor``).
 
 Rule: a ray is cast straight up from ``floor_y + agent_height`` at every cell centre; a cell is
-*covered* when it hits a surface within ``max_ceiling`` (8 m) of the floor (open3d hits faces from
+*covered* when it hits a surface within ``max_ceiling`` (8 m) of the floor (every engine hits faces from
 either side, so a ray starting inside a wall or a wardrobe hits its top). The *obstacles* are the
 cells touched by geometry in the body band (:func:`somgen.scene.navigable.obstacle_cells`). The indoor
 mask is the covered cells and the obstacles, with every region they enclose filled in (stairwells, scan
@@ -39,17 +39,16 @@ DOOR_GAP = 1.6
 
 
 def ceiling_heights(mesh: LabelledMesh, floor: Floor, grid: MapGrid, start: float = 1.5) -> np.ndarray:
-    """(H, W) float: height above ``floor_y`` of the first surface above ``floor_y + start`` (inf: none)."""
-    import open3d as o3d
+    """(H, W) float: height above ``floor_y`` of the first surface above ``floor_y + start`` (inf: none).
 
-    from .navigable import raycasting_scene
+    Cast with the mesh's shared ray engine (:func:`somgen.scene.navigable.mesh_caster`): the BVH the
+    floors, the navigable area and the captures use, built once per scene."""
+    from .navigable import mesh_caster
 
     x, z = grid.cell_centres()
     rays = np.zeros(grid.shape + (6,), dtype=np.float32)
     rays[..., 0], rays[..., 1], rays[..., 2], rays[..., 4] = x, floor.floor_y + start, z, 1.0
-    # open3d's stubs list Tensor(ndarray) overloads for a few array types only; float32 works at runtime
-    query = o3d.core.Tensor(rays.reshape(-1, 6))  # type: ignore[call-overload]
-    t = raycasting_scene(mesh).cast_rays(query)["t_hit"].numpy()
+    t, _ = mesh_caster(mesh).cast(rays.reshape(-1, 6))
     return start + t.reshape(grid.shape).astype(np.float64)
 
 

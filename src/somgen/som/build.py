@@ -45,6 +45,7 @@ from ..validate import check_bytes, integer, number
 from .container import SOM
 from .instances import instance_layer
 from .io import read_attrs, read_som, write_som
+from .jobs import plan_jobs
 from .labelreport import report_labels
 from .quality import floor_quality
 
@@ -170,7 +171,8 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
     settings = settings if settings is not None else CaptureSettings()
     agent = settings.agent
     seconds: dict[str, float] = {}
-    t0 = time.perf_counter()
+    cpu: dict[str, float] = {}   # process CPU seconds (all threads) of the stages outside the captures
+    t0, c0 = time.perf_counter(), time.process_time()
     extent = floor_extent(mesh, floor, agent["max_climb"], agent["max_slope_deg"])
     base = MapGrid.fit(*extent, resolution=resolution, margin=MARGIN, size="auto")
     size = map_size_option(map_size)
@@ -203,14 +205,14 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
     except SomgenError as exc:
         raise SomgenError(path, f"floor {floor.index}: {exc.what}", exc.todo) from None
     window, (rs, cs) = vote_window(grid, extent)
-    seconds["navigable"] = time.perf_counter() - t0
+    seconds["navigable"], cpu["navigable"] = time.perf_counter() - t0, time.process_time() - c0
     if caster is None:
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         caster = SceneCaster(mesh, engine)
-        seconds["scene"] = time.perf_counter() - t1
+        seconds["scene"], cpu["scene"] = time.perf_counter() - t1, time.process_time() - c1
     fc = capture_floor(caster, floor.floor_y, grid, navigable, window, len(mesh.preset), settings, progress, desc)
     seconds.update(fc.seconds)
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     data = np.zeros(grid.shape + (len(mesh.preset) + 1,), dtype=np.uint8)
     voted = fc.votes.quantised()
     indoor = None if outdoor or layers.get("allowed") is None else resample(layers["allowed"], base, window)
@@ -235,7 +237,7 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
     if layer is not None:
         som.instances = np.zeros(grid.shape, np.uint32)
         som.instances[rs, cs] = np.where(data[rs, cs, :len(mesh.preset)].any(axis=-1), layer, 0)
-    seconds["som"] = time.perf_counter() - t2
+    seconds["som"], cpu["som"] = time.perf_counter() - t2, time.process_time() - c2
     explorable = data[..., len(mesh.preset)] > 127
     record.update({
         "top_y": None if not np.isfinite(floor.top_y) else float(floor.top_y), "area_m2": float(floor.area_m2),
@@ -248,7 +250,7 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
         "coverage": fc.coverage, "filled_cells": filled, "quality": quality,
 
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
-        "cpu_seconds": {k: round(v, 4) for k, v in fc.cpu_seconds.items()},
+        "cpu_seconds": {k: round(v, 4) for k, v in {**cpu, **fc.cpu_seconds}.items()},
     })
     return som, record
 
@@ -309,9 +311,10 @@ def _floor_job(mesh: LabelledMesh | tuple, floor: Floor, settings: CaptureSettin
     som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc, outdoor, force)
     if som is None:
         return None, record
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     write_som(out, som)
     record["seconds"]["write"] = round(time.perf_counter() - t, 4)
+    record["cpu_seconds"]["write"] = round(time.process_time() - c, 4)
     return som, record
 
 
@@ -410,8 +413,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         exclude, keep_non_physical: node patterns to drop / keep IFC spaces and openings (named nodes).
         strict_labels: fail when any triangle's label is unknown.
         engine: the ray engine (:mod:`somgen.capture.engines`; ``auto``: the fastest available).
-        threads: threads of the engine and the capture's array work (default: the cores); ``jobs`` workers
-            get ``threads / jobs`` each.
+        threads: threads of the engine and the capture's array work (default: the cores); ``jobs`` floor
+            workers are started only for cores one process leaves idle (:mod:`somgen.som.jobs`).
 
 
     Floors failing the checks of :mod:`somgen.scene.floorcheck` are dropped (a stderr line, and
@@ -492,7 +495,12 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
                 todo.append((f, out))
         t = time.perf_counter()
         total_threads = int(threads) if threads is not None else default_threads()
-        workers = min(jobs, len(todo), total_threads)
+        if executor is None:   # the rule of somgen.som.jobs: floor workers only for cores one process leaves idle
+            plan = plan_jobs(jobs, 1, len(todo), threads)
+            workers, share = plan.workers, plan.threads
+        else:
+            workers = min(jobs, len(todo), total_threads)
+            share = max(1, total_threads // max(1, workers))
         serial = executor is None and workers <= 1
         caster, pool, scene_arg = None, executor, mesh
         if serial and todo:
@@ -501,14 +509,13 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
             caster = SceneCaster(mesh, engine, threads)
             seconds["bvh"], cpu["bvh"] = time.perf_counter() - t_bvh, time.process_time() - c_bvh
         elif todo:  # workers load the scene and build its BVH once each, with a share of the threads
-            share = max(1, total_threads // max(1, workers))
             scene_arg = ((meta["source_sha256"], repr(sorted(load.items(), key=str))), load, engine, share)
             pool = executor if executor is not None else _pool(workers, share)
         tasks = [(scene_arg, f, settings, map_size, resolution, _with(meta, prints[f.index]), out, progress and serial,
                   f"{name} floor {f.index}", caster, outdoor, force) for f, out in todo]
         failed: TasksFailed | None = None
         try:
-            built = run_tasks(_floor_task, tasks, jobs=1 if serial else jobs, executor=None if serial else pool,
+            built = run_tasks(_floor_task, tasks, jobs=1 if serial else max(1, workers), executor=None if serial else pool,
                               desc=f"build-som {name}",
                               unit="floor", progress=progress and not serial, keep_going=keep_going,
                               labels=[f"{name} floor {f.index}" for f, _ in todo])

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..grid import MapGrid
 from ..manipulation.objects import CHANGEABLE_ACTIONS
+from ..scene.floors import face_geometry
 from ..scene.mesh import LabelledMesh
 
 SHIFT = 4   # fillPoly's fractional bits: vertices at 1/16 cell
@@ -22,8 +23,8 @@ SHIFT = 4   # fillPoly's fractional bits: vertices at 1/16 cell
 def instance_layer(mesh: LabelledMesh, floor_y: float, grid: MapGrid, h_obstacle: float, h_max: float) -> np.ndarray | None:
     """``(H, W)`` uint32 instance codes of the changeable faces in the band over ``grid``; None if the scene has none."""
     changeable = np.isin(mesh.face_class, mesh.preset.channels_with_action(*CHANGEABLE_ACTIONS))
-    ys = mesh.vertices[mesh.faces, 1]
-    band = (ys.max(axis=1) > floor_y + h_obstacle) & (ys.min(axis=1) < floor_y + h_max)
+    geo = face_geometry(mesh)   # the per-triangle heights the floors already computed
+    band = (geo.ymax > floor_y + h_obstacle) & (geo.ymin < floor_y + h_max)
     sel = np.flatnonzero(changeable & band & (mesh.face_instance >= 0))
     if sel.size == 0:
         return None
@@ -36,7 +37,9 @@ def instance_layer(mesh: LabelledMesh, floor_y: float, grid: MapGrid, h_obstacle
     ids, starts = np.unique(inst, return_index=True)
     modulus = len(mesh.preset) + 1
     ends = np.append(starts[1:], inst.size)
-    lo, hi = np.minimum.reduceat(pts.min(axis=1), starts), np.maximum.reduceat(pts.max(axis=1), starts)
+    p0, p1, p2 = pts[:, 0], pts[:, 1], pts[:, 2]
+    lo = np.minimum.reduceat(np.minimum(np.minimum(p0, p1), p2), starts)
+    hi = np.maximum.reduceat(np.maximum(np.maximum(p0, p1), p2), starts)
     area = np.prod(np.maximum(hi - lo, 1).astype(np.float64), axis=1)
     if (int(ids.max()) + 1) * modulus >= 2**31:
         raise ValueError("instance ids too large for the instance layer")

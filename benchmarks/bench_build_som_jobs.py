@@ -1,9 +1,11 @@
 """build-som ``--jobs 1`` against ``--jobs 2`` on 4 scenes (two-storey synthetic houses); prints JSON.
 
-One command builds all four scenes (``somgen build-som a.glb b.glb c.glb d.glb``); with ``--jobs 2`` the
-floors of each scene go to two worker processes, each with the mesh and BVH built once and half of the
-threads. The two settings run interleaved, ``--rounds`` times, whole processes timed (wall and CPU,
-peak memory); the maps must be identical. Usage: ``python benchmarks/bench_build_som_jobs.py [--quick]``.
+One command builds all four scenes (``somgen build-som a.glb b.glb c.glb d.glb``). The rule of
+:mod:`somgen.som.jobs` decides what ``--jobs 2`` does (reported as ``plan``): with several scenes, the scenes
+go to two worker processes, each building whole scenes (one load and one BVH per scene, as ``--jobs 1``)
+with half of the cores' threads, so no work is done twice and the cores are never oversubscribed. The two
+settings run interleaved, ``--rounds`` times, whole processes timed (wall and CPU, peak memory); the maps
+must be identical. Usage: ``python benchmarks/bench_build_som_jobs.py [--quick] [--rounds K]``.
 """
 from __future__ import annotations
 
@@ -19,7 +21,10 @@ from bench_build_som import _arg, _stats, _timed
 
 
 def main(argv: list[str]) -> None:
+    from dataclasses import asdict
+
     from somgen.scene.synth import synth_house
+    from somgen.som.jobs import plan_jobs
 
     quick = "--quick" in argv
     rounds = _arg(argv, "--rounds", 1 if quick else 3)
@@ -41,6 +46,9 @@ def main(argv: list[str]) -> None:
     cpu = {j: statistics.median(r["cpu"] for r in runs[j]) for j in runs}
     print(json.dumps({
         "scenes": 4, "floors": 8, "image_size": size, "rounds": rounds, "identical_maps": same,
+        "plan": {f"jobs_{j}": asdict(plan_jobs(j, 4, 1)) for j in runs},
+        "rounds_wall_seconds": {f"jobs_{j}": [round(r["wall"], 2) for r in runs[j]] for j in runs},
+        "rounds_cpu_seconds": {f"jobs_{j}": [round(r["cpu"], 2) for r in runs[j]] for j in runs},
         **{f"jobs_{j}": {"wall_seconds": _stats([r["wall"] for r in runs[j]]),
                          "cpu_seconds": _stats([r["cpu"] for r in runs[j]]),
                          "peak_rss_mb": round(max(r["peak_rss_mb"] for r in runs[j]), 1)} for j in runs},

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SomgenError
+from ..reduce import fold
 from .mesh import LabelledMesh
 
 
@@ -59,17 +60,14 @@ def face_geometry(mesh: LabelledMesh) -> FaceGeometry:
     hit = _GEOMETRY.get(key)
     if hit is not None and hit[0] is mesh.vertices and hit[1] is mesh.faces:
         return hit[2]
-    # Corners as three (M, 3) arrays: element-wise ops on them give the same bits as the reductions over a
-    # (M, 3, 3) array's corner axis ((a + b) + c, then / 3, is what mean(axis=1) computes), at a third of the cost.
-    a, b, c = (mesh.vertices[mesh.faces[:, k]] for k in range(3))
-    cross = np.cross(b - a, c - a)
+    tri = mesh.triangles
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(cross, axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         normals = np.where(norm[:, None] > 0, cross / norm[:, None], 0.0)
     areas = norm / 2.0
-    ya, yb, yc = a[:, 1], b[:, 1], c[:, 1]
-    geo = FaceGeometry(normals, areas, (a + b + c) / 3.0, np.minimum(np.minimum(ya, yb), yc),
-                       np.maximum(np.maximum(ya, yb), yc))
+    ys = tri[:, :, 1]   # reductions over the corners by somgen.reduce.fold: the same values, faster
+    geo = FaceGeometry(normals, areas, fold(np.add, tri, 1) / 3.0, fold(np.minimum, ys, 1), fold(np.maximum, ys, 1))
     if hit is None:
         weakref.finalize(mesh, _GEOMETRY.pop, key, None)
     _GEOMETRY[key] = (mesh.vertices, mesh.faces, geo)

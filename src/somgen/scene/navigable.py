@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import SomgenError
 from ..grid import MapGrid
+from ..reduce import fold
 from .floors import Floor, walkable_faces
 from .mesh import LabelledMesh
 
@@ -172,8 +173,9 @@ def obstacle_cells(mesh: LabelledMesh, grid: MapGrid, lo: float, hi: float, max_
     if len(sel) == 0:
         return out
     tri = mesh.vertices[mesh.faces[sel]]
-    sel = sel[(tri[:, :, 0].max(axis=1) >= gx0) & (tri[:, :, 0].min(axis=1) <= gx1)
-              & (tri[:, :, 2].max(axis=1) >= gz0) & (tri[:, :, 2].min(axis=1) <= gz1)]
+    tx, tz = tri[:, :, 0], tri[:, :, 2]
+    sel = sel[(fold(np.maximum, tx, 1) >= gx0) & (fold(np.minimum, tx, 1) <= gx1)
+              & (fold(np.maximum, tz, 1) >= gz0) & (fold(np.minimum, tz, 1) <= gz1)]
     inside = (geo.ymin[sel] >= lo) & (geo.ymax[sel] <= hi)
     # Triangles go in chunks: the cells touched are a union, and memory stays bounded on any mesh.
     chunks = [(sub, clip) for part, clip in ((sel[inside], False), (sel[~inside], True))
@@ -194,9 +196,9 @@ def _rasterise(out: np.ndarray, grid: MapGrid, tri: np.ndarray, pts: np.ndarray,
     """Mark in ``out`` the cells touched by the convex hulls of the valid (x, z) points of each triangle."""
     row, col = grid.world_to_continuous(pts[..., 0], pts[..., 1])
     uv = np.stack([col, row], axis=-1)  # cell units: cell (r, c) spans [c, c+1] x [r, r+1]
-    lo_uv = np.where(valid[..., None], uv, np.inf).min(axis=1)
-    hi_uv = np.where(valid[..., None], uv, -np.inf).max(axis=1)
-    keep = valid.any(axis=1)
+    lo_uv = fold(np.minimum, np.where(valid[..., None], uv, np.inf), 1)
+    hi_uv = fold(np.maximum, np.where(valid[..., None], uv, -np.inf), 1)
+    keep = fold(np.logical_or, valid, 1)
     rows, cols = grid.shape
     c0 = np.maximum(np.floor(lo_uv[:, 0] - TOUCH_TOL), 0)
     r0 = np.maximum(np.floor(lo_uv[:, 1] - TOUCH_TOL), 0)
@@ -227,9 +229,9 @@ def _rasterise(out: np.ndarray, grid: MapGrid, tri: np.ndarray, pts: np.ndarray,
     axes = np.concatenate([np.stack([-edges[..., 1], edges[..., 0]], axis=-1),
                            _iso_normal(tri)[:, None, :]], axis=1)  # (T, 4, 2)
     proj = np.einsum("tpk,tak->tap", uv, axes)  # (T, 4, P)
-    pmin = np.where(valid[:, None, :], proj, np.inf).min(axis=2)
-    pmax = np.where(valid[:, None, :], proj, -np.inf).max(axis=2)
-    radius = 0.5 * np.abs(axes).sum(axis=2) + TOUCH_TOL * np.linalg.norm(axes, axis=2)  # cell half-extent + tolerance
+    pmin = fold(np.minimum, np.where(valid[:, None, :], proj, np.inf), 2)
+    pmax = fold(np.maximum, np.where(valid[:, None, :], proj, -np.inf), 2)
+    radius = 0.5 * fold(np.add, np.abs(axes), 2) + TOUCH_TOL * np.linalg.norm(axes, axis=2)  # cell half-extent + tolerance
     n = w * h
     bounds = np.concatenate([[0], np.cumsum(n)])
     start = 0
@@ -241,7 +243,7 @@ def _rasterise(out: np.ndarray, grid: MapGrid, tri: np.ndarray, pts: np.ndarray,
         cc, rr = c0[k] + local % w[k], r0[k] + local // w[k]
         centre = np.stack([cc + 0.5, rr + 0.5], axis=-1)
         cproj = np.einsum("nk,nak->na", centre, axes[k])
-        overlap = ((pmax[k] >= cproj - radius[k]) & (pmin[k] <= cproj + radius[k])).all(axis=1)
+        overlap = fold(np.logical_and, (pmax[k] >= cproj - radius[k]) & (pmin[k] <= cproj + radius[k]), 1)
         out[rr[overlap], cc[overlap]] = True
         start = stop
 

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from ..grid import MapGrid
+from ..reduce import fold
 from ..manipulation.objects import CHANGEABLE_ACTIONS
 from ..scene.floors import face_geometry
 from ..scene.mesh import LabelledMesh
@@ -37,9 +38,8 @@ def instance_layer(mesh: LabelledMesh, floor_y: float, grid: MapGrid, h_obstacle
     ids, starts = np.unique(inst, return_index=True)
     modulus = len(mesh.preset) + 1
     ends = np.append(starts[1:], inst.size)
-    p0, p1, p2 = pts[:, 0], pts[:, 1], pts[:, 2]
-    lo = np.minimum.reduceat(np.minimum(np.minimum(p0, p1), p2), starts)
-    hi = np.maximum.reduceat(np.maximum(np.maximum(p0, p1), p2), starts)
+    lo = np.minimum.reduceat(fold(np.minimum, pts, 1), starts)
+    hi = np.maximum.reduceat(fold(np.maximum, pts, 1), starts)
     area = np.prod(np.maximum(hi - lo, 1).astype(np.float64), axis=1)
     if (int(ids.max()) + 1) * modulus >= 2**31:
         raise ValueError("instance ids too large for the instance layer")

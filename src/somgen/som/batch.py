@@ -48,12 +48,12 @@ def build_scenes(scenes: list[str], out_dir: str | os.PathLike, jobs: int = 1, t
                  keep_going: bool = False, progress: bool = False, **kwargs) -> list[list[FloorSummary] | None]:
     """:func:`somgen.som.build.build_som` of each scene into ``out_dir``, in scene order (None for a scene
     that failed under ``keep_going``); ``kwargs`` go to every build."""
-    from .build import build_som
-
     plan = plan_jobs(jobs, len(scenes), 1, threads)
     labels = [os.fspath(s) for s in scenes]
     if plan.over != "scenes":
         def one(scene):
+            from .build import build_som   # here only: scene workers import it themselves
+
             return _summaries(build_som(scene, out_dir, jobs=jobs, threads=threads, keep_going=keep_going,
                                         progress=progress, **kwargs))
         return run_tasks(one, scenes, keep_going=keep_going, unit="scene", labels=labels)

@@ -11,6 +11,7 @@ from cli_helpers import run_cli
 from somgen import SomgenError, read_som
 from somgen.capture.lattice import lattice_points
 from somgen.som.build import build_som
+from somgen.som.jobs import cores
 
 SMALL = {"width": 64, "height": 64, "progress": False}
 CHAIR = ("chair", (1.0, 0.0, 1.0), (1.6, 0.8, 1.6))
@@ -306,7 +307,7 @@ def test_jobs_give_identical_files(house2, tmp_path):
     serial = build_som(house.path, tmp_path / "serial", jobs=1, **opts)
     # one thread per process: two floor workers fit the cores (somgen.som.jobs), so the workers really run
     parallel = build_som(house.path, tmp_path / "parallel", jobs=2, threads=1, **opts)
-    assert json.loads(parallel.report.read_text())["workers"] == 2
+    assert json.loads(parallel.report.read_text())["workers"] == min(2, cores())
     assert len(serial) == len(parallel) == 2
     for k in range(2):
         a = (tmp_path / "serial" / "house" / f"floor_{k}" / "som.h5").read_bytes()

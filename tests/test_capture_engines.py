@@ -112,17 +112,21 @@ def test_far_limits_and_engines_give_the_same_som_bytes(house, tmp_path, monkeyp
 
 
 def test_jobs_split_the_threads(house, tmp_path):
+    """The rule of somgen.som.jobs on one scene: floor workers only for the cores one process leaves idle."""
+    from somgen.som.jobs import cores
+
     opts = {**OPTS, "width": 16, "height": 16, "headings": (0, 90, 180)}
     build_som(house.path, tmp_path / "one", jobs=1, threads=2, **opts)
-    build_som(house.path, tmp_path / "two", jobs=2, threads=2, **opts)
+    build_som(house.path, tmp_path / "two", jobs=2, threads=1, **opts)
     for k in (0, 1):
         assert _bytes(tmp_path / "one", k) == _bytes(tmp_path / "two", k)
     one = json.loads((tmp_path / "one" / "house" / "build_report.json").read_text())
     two = json.loads((tmp_path / "two" / "house" / "build_report.json").read_text())
-    assert (one["workers"], one["threads"]) == (1, 2) and (two["workers"], two["threads"]) == (2, 2)
-    build_som(house.path, tmp_path / "capped", jobs=2, threads=1, overwrite=True, **opts)
-    capped = json.loads((tmp_path / "capped" / "house" / "build_report.json").read_text())
-    assert capped["workers"] == 1  # never more processes than threads: --jobs cannot oversubscribe the cores
+    # one thread per process: a second floor worker uses an idle core (where there is one)
+    assert (one["workers"], one["threads"]) == (1, 2) and (two["workers"], two["threads"]) == (min(2, cores()), 1)
+    build_som(house.path, tmp_path / "busy", jobs=2, threads=cores(), overwrite=True, **opts)
+    busy = json.loads((tmp_path / "busy" / "house" / "build_report.json").read_text())
+    assert busy["workers"] == 1  # one process already uses every core: a floor worker would only reload the scene
 
 
 def test_set_threads_overrides_the_cores():

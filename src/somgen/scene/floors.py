@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SomgenError
+from ..reduce import fold
 from .mesh import LabelledMesh
 
 
@@ -65,7 +66,8 @@ def face_geometry(mesh: LabelledMesh) -> FaceGeometry:
     with np.errstate(invalid="ignore", divide="ignore"):
         normals = np.where(norm[:, None] > 0, cross / norm[:, None], 0.0)
     areas = norm / 2.0
-    geo = FaceGeometry(normals, areas, tri.mean(axis=1), tri[:, :, 1].min(axis=1), tri[:, :, 1].max(axis=1))
+    ys = tri[:, :, 1]   # reductions over the corners by somgen.reduce.fold: the same values, faster
+    geo = FaceGeometry(normals, areas, fold(np.add, tri, 1) / 3.0, fold(np.minimum, ys, 1), fold(np.maximum, ys, 1))
     if hit is None:
         weakref.finalize(mesh, _GEOMETRY.pop, key, None)
     _GEOMETRY[key] = (mesh.vertices, mesh.faces, geo)

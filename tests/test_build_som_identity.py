@@ -20,14 +20,14 @@ import realscenes  # noqa: E402
 
 OPTS = {"width": 32, "height": 32, "progress": False}
 SCENES = ("house_on_ground", "roof_house", "wardrobe_room", "house_without_ceiling")
-DIGESTS: dict[str, str] = {  # built by somgen at e8eb8dc (before issue 15's process work)
-    "house_ground/floor_0": "f430dba2269cdc0fbddc52cdd7981f64cf4bd8d74c8cc295391d88ad365e4aee",
-    "house_open/floor_0": "0615ece22de4166964ba340857b7311018a2a76875b1e36904b8f7b50e2b6727",
-    "indoor-1/floor_0": "6ed41abf2e011aad33016f023368926158ae09b8baed16406c2c7dc8818df84a",
-    "roof_house/floor_0": "b0756f067ae8708c7e1ddc910b2ce76a5eeec36219df06e52ab4f0e091188eaa",
-    "synth/floor_0": "a2e23c6e82eab0410cc4eae541a6547622ea17e448ce222e145d17edd252ea88",
-    "synth/floor_1": "4c3c69b0a59e173c9007d7108c13d3c0d9b4488980e3e4d93212a6f5ffea8014",
-    "wardrobe/floor_0": "3cacb453cd1d515f0a5995df9ada6eb8fe85b50eb59d1083271bdb6d8c3ff493",
+DIGESTS: dict[str, str] = {  # built by somgen at e8eb8dc + the one disk kernel (issue 11), before issue 15's process work
+    'house_ground/floor_0': 'f430dba2269cdc0fbddc52cdd7981f64cf4bd8d74c8cc295391d88ad365e4aee',
+    'house_open/floor_0': 'c1745884da1491ba39235e4bcaf8ba1a1c5336e976fcf9246af5036831b1cf4b',
+    'indoor-1/floor_0': '6ed41abf2e011aad33016f023368926158ae09b8baed16406c2c7dc8818df84a',
+    'roof_house/floor_0': 'b0756f067ae8708c7e1ddc910b2ce76a5eeec36219df06e52ab4f0e091188eaa',
+    'synth/floor_0': 'a2e23c6e82eab0410cc4eae541a6547622ea17e448ce222e145d17edd252ea88',
+    'synth/floor_1': '4c3c69b0a59e173c9007d7108c13d3c0d9b4488980e3e4d93212a6f5ffea8014',
+    'wardrobe/floor_0': '3cacb453cd1d515f0a5995df9ada6eb8fe85b50eb59d1083271bdb6d8c3ff493',
 }
 
 

@@ -1,7 +1,8 @@
 """Variants are byte-identical to those of the reference implementation (stored digests), and a process's
 state between calls (the floor-model cache, OpenCV's thread count) never changes them.
 
-The digests were recorded before manipulate was made incremental (issue 15): any speed work must keep them.
+The digests were recorded before manipulate was made incremental (issue 15), with the one disk kernel of
+issue 11 (which moved placement footprints): any speed work must keep them.
 """
 from __future__ import annotations
 
@@ -48,11 +49,11 @@ def variant_digest(v: somgen.SOM) -> str:
 
 def floors() -> dict[str, somgen.SOM]:
     return {"home": synthetic_home(), "crowded": crowded_floor()}
-GOLDEN = {
-    'home/default': ['c864b55b78519c6b', 'bef46c85443365b8', 'e142cdde775226a2', '7a0add0d7a535725', 'b0955307a11da299', '361e1f020fa32f6c', '2c2e9076d7d70f56', '2f34ed3699f30c72', '1051fadd8eb4c2ee', '5191d20154315224'],
-    'home/busy': ['aeda0a147ab86cf9', 'c4328672d9e4f4c2', '76f07c3523a1cb3e', 'e92cc0ee08f9730d', 'f4c774faf08c7cfd', '0878d7c43902b1a9', '67763475df30803e', 'bc9ddd6b25f967bb', '02a3d183b53237d6', '2cddd7fc05452e2b'],
-    'crowded/default': ['520091c5b6d57587', 'ad3be1dc8af046c8', 'f7c566ea278be6c4', 'a29a72a87cd483cc', '585be35fa6af44be', '6b717733b1038494', '346f0577d1d1bb5e', '0171b23d5545f8f0', 'bbbb64ce0329eb24', 'ad485eaad6359f3d'],
-    'crowded/busy': ['7f022fbfeebc3f3f', '54d6cea3b539e5d1', 'f6fa1eb8b20dd7af', 'bacbcecc092cdcb6', '95d237a145022938', '24774d019a50ba1d', 'b5b3799b48be415e', 'b867561129773187', '3254f5ae214d3a25', 'ef0b16c0e15327fd'],
+GOLDEN = {  # recorded with the one disk kernel (issue 11) before the incremental work
+    'crowded/busy': ['7f022fbfeebc3f3f', '54d6cea3b539e5d1', 'f6fa1eb8b20dd7af', 'bacbcecc092cdcb6', '95d237a145022938', '24774d019a50ba1d', 'b5b3799b48be415e', 'b867561129773187', '3254f5ae214d3a25', '80fc717bc545bc62'],
+    'crowded/default': ['520091c5b6d57587', 'ad3be1dc8af046c8', '166c40881307fdc9', 'fb31dfe3718252e9', '585be35fa6af44be', '6b717733b1038494', '346f0577d1d1bb5e', '0171b23d5545f8f0', 'bbbb64ce0329eb24', 'ad485eaad6359f3d'],
+    'home/busy': ['f18e3f662768bd31', '6d9d1e701b463f6c', '38580bb4690c1eb5', '7a606ac425e86481', '4d45e39a6a2a9fbb', '24ea6c83631a35fc', '5dc5f4583e6d35ae', 'd4e126a34a519d43', '549c7b126813b922', '28d892bb54bfd127'],
+    'home/default': ['bbc9689e9ca4c698', 'f353e93c0ff7deaa', '44d94e507a866be1', 'a1102d01b3107ea0', 'e5f3cc0fdc54dc80', '824ce000539ec0a7', '8d956a6aea864b8e', '598a24ea81727e42', '3c314db084676d44', '0447c167a0be164c'],
 }
 
 

@@ -154,14 +154,22 @@ class _TimedCaster:
     def __init__(self, inner) -> None:
         self.inner, self.wall, self.cpu, self.rays = inner, 0.0, 0.0, 0
         self.far_limits, self.face_class = inner.far_limits, inner.face_class
+        self.makes_rays = inner.makes_rays
 
-    def cast(self, rays, tfar=None):
+    def _timed(self, n: int, call):
         t, c = time.perf_counter(), time.process_time()
-        out = self.inner.cast(rays, tfar)
+        out = call()
         self.wall += time.perf_counter() - t
         self.cpu += time.process_time() - c
-        self.rays += len(rays)
+        self.rays += n
         return out
+
+    def cast(self, rays, tfar=None):
+        return self._timed(len(rays), lambda: self.inner.cast(rays, tfar))
+
+    def cast_batch(self, batch, tfar=None):
+        """A batch of views, with the engine's own ray making where it makes rays (the packet kernel)."""
+        return self._timed(batch.num_views * batch.pixels_per_view, lambda: self.inner.cast_batch(batch, tfar))
 
 
 def cast_alone(scene: str, engine: str, threads: int | None) -> None:

@@ -144,3 +144,15 @@ def test_a_serial_run_labels_each_floor_once(tmp_path, monkeypatch):
     path = write_som(tmp_path / "s" / "floor_0" / "som.h5", floors()["home"])
     variants_mod.manipulate_files([path], variants=3, seed=3, progress=False)
     assert len(calls) == 1
+
+
+def test_the_floors_pieces_erode_with_the_workspaces_agent_disk_at_any_radius():
+    """The floor's labelled pieces, which every variant's workspace copies, are eroded by the same agent disk
+    as the workspace's own (a radius of 0.12 m at 5 cm, 2.4 cells, rounded to 2 cells before)."""
+    from somgen.kernels import disk
+    from somgen.manipulation.placement import PlacementConfig
+    from somgen.manipulation.variants import prepare_floor
+
+    som = floors()["home"]
+    model = prepare_floor(som, placement=PlacementConfig(agent_radius_m=0.12).to_dict())
+    np.testing.assert_array_equal(model.pieces()._agent, disk(0.12 / som.grid.resolution))

@@ -95,8 +95,8 @@ class FloorModel:
             def original(r0: int, c0: int, r1: int, c1: int) -> np.ndarray:
                 return free[r0:r1, c0:c1] & ~self.obstacle[r0:r1, c0:c1]
 
-            self._pieces = FreePieces(original, self.obstacle.shape, disk(int(round(self.placement.agent_radius_m
-                                                                               / self.som.grid.resolution))))
+            self._pieces = FreePieces(original, self.obstacle.shape,
+                                      disk(self.placement.agent_radius_m / self.som.grid.resolution))
         return self._pieces
 
     def scratch(self) -> np.ndarray:

@@ -7,7 +7,6 @@ that are summed.
 """
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
@@ -24,7 +23,9 @@ def default_threads() -> int:
     """The number of cores, at most :data:`MAX_THREADS` (or what :func:`set_threads` chose)."""
     if _LIMIT:
         return _LIMIT[-1]
-    return max(1, min(os.cpu_count() or 1, MAX_THREADS))
+    from ..som.jobs import cores
+
+    return max(1, min(cores(), MAX_THREADS))
 
 
 def set_threads(threads: int | None) -> None:

@@ -44,11 +44,16 @@ def plan_jobs(jobs: int, scenes: int, floors: int, threads: int | None = None, n
     """The plan of the module docstring for ``jobs`` over ``scenes`` scenes (``floors``: floors to build
     when there is one scene), ``threads`` per process (None: the cores, at most ``max_threads``) on
     ``ncores`` cores (None: :func:`cores`)."""
-    from ..capture.threads import MAX_THREADS
+    from ..capture.threads import MAX_THREADS, default_threads
 
     n = cores() if ncores is None else max(1, int(ncores))
     cap = MAX_THREADS if max_threads is None else max_threads
-    one = max(1, min(int(threads), cap)) if threads is not None else max(1, min(n, cap))
+    if threads is not None:
+        one = max(1, min(int(threads), cap))
+    elif ncores is None and max_threads is None:
+        one = default_threads()  # this machine: the cores, or what set_threads chose
+    else:
+        one = max(1, min(n, cap))
     if scenes > 1:
         workers = min(jobs, scenes, n)
         if workers > 1:

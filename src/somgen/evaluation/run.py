@@ -72,7 +72,8 @@ class EpisodeRef:
     variant_content: str = ""
 
 
-def _content(path: str) -> str:
+def _content(path: str | os.PathLike) -> str:
+    """The file's content hash, "" when it is missing or unreadable."""
     try:
         return cached_digest(path)
     except OSError:
@@ -239,10 +240,6 @@ def _digest_of(items: list) -> str:
     return hashlib.sha256(json.dumps(items, sort_keys=True).encode("utf-8")).hexdigest()
 
 
-def _file_content(path: Path) -> str | None:
-    return cached_digest(path) if path.is_file() else None
-
-
 def evaluation_fingerprint(episodes_file: Path, root: Path, refs: list[EpisodeRef], runs: list[tuple[str, str]],
                            allow_missing: bool, shard: tuple[int, int] | None) -> Fingerprint:
     """What a report is made from: the content hashes of the episode file (and its ``content/``), of every
@@ -259,10 +256,10 @@ def evaluation_fingerprint(episodes_file: Path, root: Path, refs: list[EpisodeRe
     for name, d in runs:
         folder = Path(d)
         inputs[f"run {name} predictions"] = _digest_of(
-            [[r.episode_id, _file_content(prediction_path(folder, r.episode_id))] for r in refs])
+            [[r.episode_id, _content(prediction_path(folder, r.episode_id))] for r in refs])
         inputs[f"run {name} trajectories"] = _digest_of(
-            [[r.episode_id, _file_content(folder / "trajectories" / f"{r.episode_id}.npz")] for r in refs])
-        inputs[f"run {name} run.json"] = _file_content(folder / "run.json") or "none"
+            [[r.episode_id, _content(folder / "trajectories" / f"{r.episode_id}.npz")] for r in refs])
+        inputs[f"run {name} run.json"] = _content(folder / "run.json") or "none"
     settings = {"allow_missing": bool(allow_missing), "shard": list(shard) if shard else None,
                 "runs": [name for name, _ in runs]}
     return Fingerprint("evaluate", settings, inputs)

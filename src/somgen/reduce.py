@@ -2,8 +2,10 @@
 ufunc calls over its slices.
 
 numpy reduces a short, strided axis one tiny inner loop per row; folding the slices with the same ufunc
-gives the same values (``minimum``, ``maximum``, ``logical_and``/``or`` are exact, and ``add`` adds in the
-same order as ``add.reduce`` over an axis this short) several times faster on millions of rows.
+gives the same values (``minimum``, ``maximum``, ``logical_and``/``or`` are exact; ``add`` adds in the same
+order as ``add.reduce`` over the 2- and 3-long axes somgen folds, while numpy sums a 9-long float32 axis
+pairwise and may differ in the last bit: ``tests/test_reduce.py``), about 5 x faster on millions of rows
+(measured on the benchmark floor's 1.1 M triangles: docs/build-som.md).
 """
 from __future__ import annotations
 

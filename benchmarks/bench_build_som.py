@@ -156,6 +156,9 @@ class _TimedCaster:
         self.far_limits, self.face_class = inner.far_limits, inner.face_class
         self.makes_rays = inner.makes_rays
 
+    def __getattr__(self, name: str):
+        return getattr(self.inner, name)  # everything else of the SceneCaster (classes, num_faces, ...)
+
     def _timed(self, n: int, call):
         t, c = time.perf_counter(), time.process_time()
         out = call()

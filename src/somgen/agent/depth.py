@@ -114,13 +114,12 @@ class DepthSensor:
         self.camera = settings.camera
         self.directions = self.camera.directions()
         self._columns = tuple(np.ascontiguousarray(self.directions[:, i]) for i in range(3))
-        self._last: tuple | None = None
+        self._last: tuple | None = None  # (pose key, rays, direction columns) of the last pose
         self._band: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # per camera height: _band_bounds
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.no_class = np.zeros(caster.num_faces + 1, dtype=np.int8)  # the mapper votes occupancy only
         self._labels = np.zeros(self.camera.num_pixels, dtype=np.intp)  # every pixel: index 0 of no_class
         self._dy = self._columns[1].astype(np.float32)  # a yaw leaves it unchanged
-        self._world_columns: tuple[np.ndarray, np.ndarray, np.ndarray] = (self._dy,) * 3
 
     def rays(self, pose: Pose) -> np.ndarray:
         """``(P, 6)`` float32 rays of the camera at ``pose`` (pixels column-major, unit optical-axis component).
@@ -129,18 +128,21 @@ class DepthSensor:
         made from the camera-frame columns without a matrix product, and the last pose's rays are kept
         (an oracle agent renders and projects from the same pose).
         """
+        return self._view(pose)[0]
+
+    def _view(self, pose: Pose) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """:meth:`rays` and their directions as float32 columns (for the vote), made once per pose."""
         key = (pose.x, pose.z, pose.heading)
         if self._last is not None and self._last[0] == key:
-            return self._last[1]
+            return self._last[1], self._last[2]
         c, s = math.cos(pose.heading), math.sin(pose.heading)
         rays = np.empty((len(self.directions), 6), dtype=np.float32)
         rays[:, 0], rays[:, 1], rays[:, 2] = pose.x, self.floor_y + self.settings.capture.camera_height, pose.z
         dx, dy, dz = self._columns
         wx, wz = (c * dx + s * dz).astype(np.float32), (c * dz - s * dx).astype(np.float32)
         rays[:, 3], rays[:, 4], rays[:, 5] = wx, self._dy, wz
-        self._last = (key, rays)
-        self._world_columns = (wx, self._dy, wz)  # the rays' directions as float32 columns, for the vote
-        return rays
+        self._last = (key, rays, (wx, self._dy, wz))
+        return rays, (wx, self._dy, wz)
 
     def render(self, pose: Pose, semantics: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """Flat z-depth ``(P,)`` float32 from ``pose`` (inf on a miss, noise applied), and the class of each
@@ -200,10 +202,10 @@ class DepthSensor:
         s, c = self.settings, self.settings.capture
         acc = _OneView(grid.crop(r0, c0, *shape), 1, self.floor_y, c.h_max, c.h_obstacle, c.h_min,
                        min(s.map_range, c.max_depth), max_views=1, threads=1)
-        rays = self.rays(pose)
+        rays, columns = self._view(pose)
         origin = rays[:1, :3].astype(np.float64)
         acc.bounds = self._band_bounds(acc, float(origin[0, 1] - self.floor_y))
-        acc.add(RayBatch(rays, origin, *self._world_columns, len(rays)), depth, self._labels, self.no_class)
+        acc.add(RayBatch(rays, origin, *columns, len(rays)), depth, self._labels, self.no_class)
         return box, acc.explorable, (acc.votes[:, 0] > 0).reshape(shape)
 
     def _band_bounds(self, acc: VoteAccumulator, height: float) -> tuple[np.ndarray, np.ndarray]:

@@ -3,10 +3,12 @@
 Prints one JSON object: seconds per variant split into labelling (once per floor), placement search and
 writing; the labelling time against a bare ``cv2.connectedComponentsWithAlgorithm`` over the same
 channels; and the wall time of ten variants with ``--jobs 2``. ``--scaling`` prints instead ten variants
-at about 64 / 226 / 951 / 2,102 objects on one 3001 x 3001 map, with ratios to the smallest.
+at about 64 / 226 / 951 / 2,102 objects on one 3001 x 3001 map (the house growing with them), with ratios
+to the smallest; ``--density`` ten variants of one 576-room house holding 200 and 2,000 objects.
 
     python benchmarks/bench_manipulate.py [WORK_DIR]
     python benchmarks/bench_manipulate.py --scaling
+    python benchmarks/bench_manipulate.py --density
 """
 from __future__ import annotations
 
@@ -31,8 +33,13 @@ MOVABLE = ["chair", "table", "cabinet", "sofa", "bed", "chest_of_drawers", "plan
            "tv_monitor", "bathtub", "counter", "shelving", "seating", "furniture", "appliances"]
 
 
-def mp3d_like_floor(seed: int = 0, rooms: int = 8, room_cells: int = 100, n: int = 2001) -> SOM:
-    """An n x n map holding a rooms x rooms grid of 5 m rooms with doors and ~5 objects per room."""
+def mp3d_like_floor(seed: int = 0, rooms: int = 8, room_cells: int = 100, n: int = 2001,
+                    max_objects: int | None = None) -> SOM:
+    """An n x n map holding a rooms x rooms grid of 5 m rooms with doors and ~5 objects per room.
+
+    ``max_objects``: furnish rooms in a seeded random order until the house holds that many objects (the
+    same house with fewer objects; the others stay empty).
+    """
     rng = np.random.default_rng(seed)
     d = np.zeros((n, n, C + 1), np.uint8)
     side = rooms * room_cells
@@ -54,30 +61,34 @@ def mp3d_like_floor(seed: int = 0, rooms: int = 8, room_cells: int = 100, n: int
                 d[rows, cols, door][:2] = 210
     cushion, objects = PRESET.index("cushion"), PRESET.index("objects")
     count = 0
-    for i in range(rooms):
-        for j in range(rooms):
-            r0, c0 = o + i * room_cells + 8, o + j * room_cells + 8
-            taken = np.zeros((room_cells - 12, room_cells - 12), bool)
-            placed = 0
-            for _ in range(12):
-                if placed == 6:
-                    break
-                cls = PRESET.index(MOVABLE[int(rng.integers(len(MOVABLE)))])
-                h, w = (int(v) for v in rng.integers(8, 36, 2))
-                y, x = (int(v) for v in rng.integers(0, room_cells - 12 - 36, 2))
-                if taken[max(0, y - 6):y + h + 6, max(0, x - 6):x + w + 6].any():
-                    continue
-                taken[y:y + h, x:x + w] = True
-                placed += 1
-                patch = d[r0 + y:r0 + y + h, c0 + x:c0 + x + w]
-                patch[..., cls] = rng.integers(150, 250, (h, w), dtype=np.uint8)
-                d[r0 + y - 1:r0 + y + h + 1, c0 + x - 1:c0 + x + w + 1, cls] |= 30     # low-probability fringe
+    order = [(i, j) for i in range(rooms) for j in range(rooms)]
+    if max_objects is not None:
+        order = [order[k] for k in np.random.default_rng(seed + 1).permutation(len(order))]
+    for i, j in order:
+        if max_objects is not None and count >= max_objects:
+            break
+        r0, c0 = o + i * room_cells + 8, o + j * room_cells + 8
+        taken = np.zeros((room_cells - 12, room_cells - 12), bool)
+        placed = 0
+        for _ in range(12):
+            if placed == 6:
+                break
+            cls = PRESET.index(MOVABLE[int(rng.integers(len(MOVABLE)))])
+            h, w = (int(v) for v in rng.integers(8, 36, 2))
+            y, x = (int(v) for v in rng.integers(0, room_cells - 12 - 36, 2))
+            if taken[max(0, y - 6):y + h + 6, max(0, x - 6):x + w + 6].any():
+                continue
+            taken[y:y + h, x:x + w] = True
+            placed += 1
+            patch = d[r0 + y:r0 + y + h, c0 + x:c0 + x + w]
+            patch[..., cls] = rng.integers(150, 250, (h, w), dtype=np.uint8)
+            d[r0 + y - 1:r0 + y + h + 1, c0 + x - 1:c0 + x + w + 1, cls] |= 30     # low-probability fringe
+            count += 1
+            if h > 12 and w > 12 and rng.random() < 0.4:
+                on = cushion if PRESET.classes[cls].name in ("sofa", "bed", "seating") else objects
+                patch[3:8, 3:8, cls] = 60
+                patch[3:8, 3:8, on] = 180
                 count += 1
-                if h > 12 and w > 12 and rng.random() < 0.4:
-                    on = cushion if PRESET.classes[cls].name in ("sofa", "bed", "seating") else objects
-                    patch[3:8, 3:8, cls] = 60
-                    patch[3:8, 3:8, on] = 180
-                    count += 1
     grid = MapGrid.centred(0.0, 0.0, (n, n), 0.05)
     nav = d[..., C] > 127
     return SOM(d, nav, grid, PRESET, {"scene_id": "bench/mp3d_like.glb", "floor_index": 0, "objects_placed": count})
@@ -161,40 +172,69 @@ def main(work: Path) -> dict:
 SCALING_ROOMS = (4, 8, 16, 24)
 
 
-def scaling(n: int = 3001, rooms: tuple[int, ...] = SCALING_ROOMS, variants: int = 10, repeat: int = 2) -> dict:
-    """Ten variants (labelling once, then ``make_variant`` in this process, no writing) per object count.
+def _ten_variants(som: SOM, variants: int, repeat: int) -> dict:
+    """Best-of-``repeat`` wall and CPU seconds of labelling ``som`` once and making ``variants`` variants."""
+    walls, cpus = [], []
+    for _ in range(repeat):                       # the best of ``repeat``: robust to a loaded machine
+        t0, c0 = time.perf_counter(), time.process_time()
+        model = prepare_floor(som)
+        # reuse: the scratch buffer manipulate_files uses (a variant is written before the next is made)
+        ops = sum(len(make_variant(model, v, 0, reuse=True).som.variant.ops) for v in range(variants))
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return {"objects": len(model.objects), "ops": ops, "ten_variants_wall_s": r(min(walls)),
+            "ten_variants_cpu_s": r(min(cpus))}
 
-    The ratio of each count's time to the smallest count's, measured in the same run, is the figure:
-    manipulate should grow with the object count (times a log), not with its square.
-    """
-    out = []
-    warm = mp3d_like_floor(rooms=rooms[0], n=n)       # first-use costs (imports, page faults) out of the runs
-    make_variant(prepare_floor(warm), 0, 0, reuse=True)
-    del warm
-    for k in rooms:
-        som = mp3d_like_floor(rooms=k, n=n)
-        walls, cpus = [], []
-        for _ in range(repeat):                       # the best of ``repeat``: robust to a loaded machine
-            t0, c0 = time.perf_counter(), time.process_time()
-            model = prepare_floor(som)
-            # reuse: the scratch buffer manipulate_files uses (a variant is written before the next is made)
-            ops = sum(len(make_variant(model, v, 0, reuse=True).som.variant.ops) for v in range(variants))
-            walls.append(time.perf_counter() - t0)
-            cpus.append(time.process_time() - c0)
-        out.append({"rooms": k * k, "objects": len(model.objects), "ops": ops,
-                    "ten_variants_wall_s": r(min(walls)), "ten_variants_cpu_s": r(min(cpus))})
-        del som, model
+
+def _with_ratios(out: list[dict]) -> list[dict]:
     base = out[0]
     for row in out:
         row["ratio_cpu_vs_smallest"] = r(row["ten_variants_cpu_s"] / base["ten_variants_cpu_s"])
         row["objects_ratio"] = r(row["objects"] / base["objects"])
+    return out
+
+
+def _warm_up(n: int) -> None:
+    """First-use costs (imports, page faults) out of the timed runs."""
+    warm = mp3d_like_floor(rooms=SCALING_ROOMS[0], n=n)
+    make_variant(prepare_floor(warm), 0, 0, reuse=True)
+
+
+def scaling(n: int = 3001, rooms: tuple[int, ...] = SCALING_ROOMS, variants: int = 10, repeat: int = 2) -> dict:
+    """Ten variants (labelling once, then ``make_variant`` in this process, no writing) per object count,
+    the house growing with the objects (rooms x rooms rooms).
+
+    The ratio of each count's time to the smallest count's, measured in the same run, is the figure:
+    manipulate should grow with the object count (times a log), not with its square.
+    """
+    _warm_up(n)
+    out = [{"rooms": k * k, **_ten_variants(mp3d_like_floor(rooms=k, n=n), variants, repeat)} for k in rooms]
     return {"map": [n, n, C + 1], "variants": variants, "repeat": repeat, "load_average_1min": round(os.getloadavg()[0], 2),
-            "runs": out}
+            "runs": _with_ratios(out)}
+
+
+#: Object counts of the density run: the issue's 200 and 2,000 in one house of DENSITY_ROOMS x DENSITY_ROOMS rooms.
+DENSITY_OBJECTS = (200, 2000)
+DENSITY_ROOMS = 24
+
+
+def density(n: int = 3001, objects: tuple[int, ...] = DENSITY_OBJECTS, variants: int = 10, repeat: int = 2) -> dict:
+    """Ten variants of one house (the largest of :func:`scaling`) furnished with 200 and with 2,000 objects.
+
+    The issue's target ("2,000 objects on a 3001 x 3001 map within 3 x the time of 200"): the floor, its
+    rooms and walls are the same, only the objects differ, so the ratio measures the cost per object.
+    """
+    _warm_up(n)
+    out = [{"rooms": DENSITY_ROOMS ** 2, **_ten_variants(mp3d_like_floor(rooms=DENSITY_ROOMS, n=n, max_objects=m),
+                                                          variants, repeat)} for m in objects]
+    out = _with_ratios(out)
+    return {"map": [n, n, C + 1], "variants": variants, "repeat": repeat, "load_average_1min": round(os.getloadavg()[0], 2),
+            "runs": out, "target_ratio": 3.0, "target_met": out[-1]["ratio_cpu_vs_smallest"] <= 3.0}
 
 
 if __name__ == "__main__":
-    if sys.argv[1:2] == ["--scaling"]:
-        print(json.dumps(scaling(), indent=1))
+    if sys.argv[1:2] in (["--scaling"], ["--density"]):
+        print(json.dumps((scaling if sys.argv[1] == "--scaling" else density)(), indent=1))
         sys.exit(0)
     with tempfile.TemporaryDirectory() as tmp:
         print(json.dumps(main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tmp)), indent=1))

@@ -2,7 +2,9 @@
 state between calls (the floor-model cache, OpenCV's thread count) never changes them.
 
 The digests were recorded before manipulate was made incremental (issue 15), with the one disk kernel of
-issue 11 (which moved placement footprints): any speed work must keep them.
+issue 11 (which moved placement footprints): any speed work must keep them. They were re-recorded once, when
+the ``digest`` in each variant's ``manipulation`` record became the changed-cells digest (:func:`edits_digest`);
+everything else in the variants was checked byte-identical across that change.
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ import numpy as np
 import pytest
 
 import somgen
+from somgen.manipulation.variants import crop_digest, edits_digest, make_variant, prepare_floor
 from somgen.manipulation import variants as variants_mod
 from somgen.som.io import read_som, write_som
 
@@ -49,11 +52,12 @@ def variant_digest(v: somgen.SOM) -> str:
 
 def floors() -> dict[str, somgen.SOM]:
     return {"home": synthetic_home(), "crowded": crowded_floor()}
-GOLDEN = {  # recorded with the one disk kernel (issue 11) before the incremental work
-    'crowded/busy': ['7f022fbfeebc3f3f', '54d6cea3b539e5d1', 'f6fa1eb8b20dd7af', 'bacbcecc092cdcb6', '95d237a145022938', '24774d019a50ba1d', 'b5b3799b48be415e', 'b867561129773187', '3254f5ae214d3a25', '80fc717bc545bc62'],
-    'crowded/default': ['520091c5b6d57587', 'ad3be1dc8af046c8', '166c40881307fdc9', 'fb31dfe3718252e9', '585be35fa6af44be', '6b717733b1038494', '346f0577d1d1bb5e', '0171b23d5545f8f0', 'bbbb64ce0329eb24', 'ad485eaad6359f3d'],
-    'home/busy': ['f18e3f662768bd31', '6d9d1e701b463f6c', '38580bb4690c1eb5', '7a606ac425e86481', '4d45e39a6a2a9fbb', '24ea6c83631a35fc', '5dc5f4583e6d35ae', 'd4e126a34a519d43', '549c7b126813b922', '28d892bb54bfd127'],
-    'home/default': ['bbc9689e9ca4c698', 'f353e93c0ff7deaa', '44d94e507a866be1', 'a1102d01b3107ea0', 'e5f3cc0fdc54dc80', '824ce000539ec0a7', '8d956a6aea864b8e', '598a24ea81727e42', '3c314db084676d44', '0447c167a0be164c'],
+GOLDEN = {  # recorded with the one disk kernel (issue 11) before the incremental work; re-recorded when the
+    # variant digest became the changed-cells digest (data, diff, ops and the rest of the record unchanged)
+    'crowded/busy': ['4055067f679443b0', '684d43a4790eaec5', '029a24a8f8e6d82f', '27f74f5ecaf98c3d', '3c3084ada204a5e9', '39d1c5fe8bc96ae3', '3b8cce324c88ecbc', '6abdff1463222fa2', '0231f75f9633f39b', 'eaf5d7774b4cad10'],
+    'crowded/default': ['5abef6c544b58c07', '91b05c268a0bf52a', 'd6ac2e7d2ef11fd6', '523766c26247e1aa', '792e0ab80739c3ba', '6a7f20e0a3219644', 'ba1da2b4bd4871c7', 'd2c873c886b8f99e', 'ccfcca80c3aace34', 'a37868dd414a6b83'],
+    'home/busy': ['4b8674e0a447f23f', 'd135cf2421573589', '8da14cfbd64d46f3', '80c200d677673408', '924228844960c2a3', 'ff6b9d89346e86de', 'f4bb24e5dca78f85', 'fa2a08d07b352a38', '989a20837334e02a', '822444e98bdfd274'],
+    'home/default': ['b12a1f3f8cf9095e', '7c1b48e7bd78720c', 'd2ef4387922a5013', '3cbca11615b22eea', '84c697e3803338cd', 'e89d18fb8b102de0', '749414108552383c', '99136a468f9ce6bf', 'cb8649a0879ae377', '8bf09a35ae55671c'],
 }
 
 
@@ -156,3 +160,40 @@ def test_the_floors_pieces_erode_with_the_workspaces_agent_disk_at_any_radius():
     som = floors()["home"]
     model = prepare_floor(som, placement=PlacementConfig(agent_radius_m=0.12).to_dict())
     np.testing.assert_array_equal(model.pieces()._agent, disk(0.12 / som.grid.resolution))
+
+
+def _reference_digest(variant: somgen.SOM, original: somgen.SOM, crop: tuple[int, int, int, int]) -> str:
+    """The changed-cells digest by its definition: every crop cell compared, none assumed unchanged."""
+    r0, c0, r1, c1 = crop
+    new, old = variant.data[r0:r1, c0:c1], original.data[r0:r1, c0:c1]
+    cells = np.flatnonzero((new != old).any(axis=-1))
+    h = hashlib.sha256(crop_digest(original.data, crop).encode("ascii"))
+    h.update(cells.astype("<i8").tobytes())
+    h.update(new.reshape(-1, new.shape[-1])[cells].tobytes())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("name", ["home", "crowded"])
+def test_the_variant_digest_is_the_changed_cells_digest_of_the_whole_crop(name):
+    """The digest hashes only the edited windows; comparing the whole crop gives the same, so no changed cell
+    lies outside the windows and equal digests mean equal data."""
+    som = floors()[name]
+    model = prepare_floor(som)
+    for k in range(6):
+        res = make_variant(model, k, 3, rates=RATES, reuse=k % 2 == 1)
+        assert res.digest == _reference_digest(res.som, som, model.crop)
+        assert res.som.meta["manipulation"]["digest"] == res.digest
+
+
+def test_equal_data_gives_equal_digests_whatever_the_edited_windows():
+    rng = np.random.default_rng(0)
+    original = rng.integers(0, 255, (20, 30, 4), dtype=np.uint8)
+    data = original.copy()
+    data[5, 7, 2] ^= 1
+    crop = (2, 3, 18, 27)
+    base = crop_digest(original, crop)
+    one = edits_digest(data, original, crop, [(3, 4, 4, 5)], base)
+    assert one == edits_digest(data, original, crop, [(0, 0, 16, 24), (3, 4, 4, 5)], base)   # wider, overlapping
+    assert one != edits_digest(original, original, crop, [(3, 4, 4, 5)], base)
+    data[5, 7, 2] ^= 1                                            # edited back: the original's digest again
+    assert edits_digest(data, original, crop, [(3, 4, 4, 5)], base) == edits_digest(original, original, crop, [], base)

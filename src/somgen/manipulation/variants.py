@@ -82,9 +82,16 @@ class FloorModel:
     _pieces: FreePieces | None = None
     _scratch: np.ndarray | None = None
     _touched: list = field(default_factory=list)
+    _original_digest: str | None = None
 
     def __post_init__(self) -> None:
         self.by_key = {o.key: o for o in self.objects}
+
+    def original_digest(self) -> str:
+        """:func:`crop_digest` of the original on the crop (hashed once per floor; the base of every variant's)."""
+        if self._original_digest is None:
+            self._original_digest = crop_digest(self.som.data, self.crop)
+        return self._original_digest
 
     def pieces(self) -> FreePieces:
         """The pieces of the original's eroded free space (labelled once per floor; variants copy them)."""
@@ -200,6 +207,40 @@ def crop_digest(data: np.ndarray, crop: tuple[int, int, int, int]) -> str:
     return h.hexdigest()
 
 
+#: How a variant's ``digest`` is computed (:func:`edits_digest`), part of its fingerprint: variants whose digests
+#: were made by another rule (somgen before 2026-12 hashed the whole crop) are not mixed with these.
+DIGEST_RULE = "changed-cells-v1"
+
+
+def _edit_cells(boxes: list[tuple[int, int, int, int]], width: int) -> np.ndarray:
+    """Sorted distinct row-major indices (on a crop ``width`` wide) of the cells inside any of ``boxes``."""
+    if not boxes:
+        return np.zeros(0, np.int64)
+    return np.unique(np.concatenate([(np.arange(a, c, dtype=np.int64)[:, None] * width
+                                      + np.arange(b, d, dtype=np.int64)).ravel() for a, b, c, d in boxes]))
+
+
+def edits_digest(data: np.ndarray, original: np.ndarray, crop: tuple[int, int, int, int],
+                 boxes: list[tuple[int, int, int, int]], base: str) -> str:
+    """The variant's ``digest``: SHA-256 of ``base`` (the original's :func:`crop_digest`), then the row-major
+    indices (int64 little-endian) of the crop cells where ``data`` differs from ``original``, then those
+    cells' values.
+
+    It names the variant's data on the crop as exactly as a hash of the whole crop would (equal data, equal
+    digest; the index list's length fixes where the values start), but costs time in proportion to the edited
+    windows ``boxes`` (crop coordinates; every cell that differs lies in one), not to the floor's area.
+    """
+    r0, c0, r1, c1 = crop
+    cells = _edit_cells(boxes, c1 - c0)
+    rows, cols = np.divmod(cells, c1 - c0)
+    new, old = data[rows + r0, cols + c0], original[rows + r0, cols + c0]
+    differs = (new != old).any(axis=-1) if new.ndim > 1 else new != old
+    h = hashlib.sha256(base.encode("ascii"))
+    h.update(cells[differs].astype("<i8").tobytes())
+    h.update(np.ascontiguousarray(new[differs]).tobytes())
+    return h.hexdigest()
+
+
 @dataclass
 class VariantResult:
     """A computed variant plus what its summary line and the benchmark need."""
@@ -294,8 +335,9 @@ def make_variant(model: FloorModel, variant_index: int, seed: int, attempt: int 
         ops.append(main)
 
     diff = np.zeros(som.shape, dtype=np.int8)
-    diff[r0:r1, c0:c1] = model.obstacle.astype(np.int8) - ws.obstacle.astype(np.int8)
-    digest = crop_digest(data, model.crop)
+    for a, b, c, d in ws.touched:   # the obstacles change only inside the edited windows
+        diff[a + r0:c + r0, b + c0:d + c0] = model.obstacle[a:c, b:d].view(np.int8) - ws.obstacle[a:c, b:d].view(np.int8)
+    digest = edits_digest(data, som.data, model.crop, ws.touched, model.original_digest())
     changed = any(op["action"] != "left" for op in ops)
     meta = {k: v for k, v in som.meta.items() if k != FINGERPRINT}   # the original's is not the variant's
     meta["manipulation"] = {"digest": digest, "attempt": attempt, "tau": model.tau,
@@ -340,7 +382,8 @@ class _Settings:
         which = {"variants": self.variants} if k is None else {"variant_index": int(k)}
         return Fingerprint("manipulate", {**which, "seed": self.seed, "tau": self.tau,
                                           "min_area_cells": self.min_area_cells, "rates": self.rates,
-                                          "placement": self.placement}, {"som.h5": som_sha256})
+                                          "placement": self.placement, "digest_rule": DIGEST_RULE},
+                           {"som.h5": som_sha256})
 
 
 @dataclass(frozen=True)

@@ -212,12 +212,12 @@ def crop_digest(data: np.ndarray, crop: tuple[int, int, int, int]) -> str:
 DIGEST_RULE = "changed-cells-v1"
 
 
-def _edit_cells(boxes: list[tuple[int, int, int, int]], width: int) -> np.ndarray:
-    """Sorted distinct row-major indices (on a crop ``width`` wide) of the cells inside any of ``boxes``."""
-    if not boxes:
-        return np.zeros(0, np.int64)
-    return np.unique(np.concatenate([(np.arange(a, c, dtype=np.int64)[:, None] * width
-                                      + np.arange(b, d, dtype=np.int64)).ravel() for a, b, c, d in boxes]))
+def _edit_cells(boxes: list[tuple[int, int, int, int]], shape: tuple[int, int]) -> np.ndarray:
+    """Sorted distinct row-major indices (on a crop of ``shape``) of the cells inside any of ``boxes``."""
+    inside = np.zeros(shape, bool)
+    for a, b, c, d in boxes:
+        inside[a:c, b:d] = True
+    return np.flatnonzero(inside)
 
 
 def edits_digest(data: np.ndarray, original: np.ndarray, crop: tuple[int, int, int, int],
@@ -231,7 +231,7 @@ def edits_digest(data: np.ndarray, original: np.ndarray, crop: tuple[int, int, i
     windows ``boxes`` (crop coordinates; every cell that differs lies in one), not to the floor's area.
     """
     r0, c0, r1, c1 = crop
-    cells = _edit_cells(boxes, c1 - c0)
+    cells = _edit_cells(boxes, (r1 - r0, c1 - c0))
     rows, cols = np.divmod(cells, c1 - c0)
     new, old = data[rows + r0, cols + c0], original[rows + r0, cols + c0]
     differs = (new != old).any(axis=-1) if new.ndim > 1 else new != old

@@ -197,3 +197,17 @@ def test_equal_data_gives_equal_digests_whatever_the_edited_windows():
     assert one != edits_digest(original, original, crop, [(3, 4, 4, 5)], base)
     data[5, 7, 2] ^= 1                                            # edited back: the original's digest again
     assert edits_digest(data, original, crop, [(3, 4, 4, 5)], base) == edits_digest(original, original, crop, [], base)
+
+
+def test_variants_made_under_another_digest_rule_are_not_kept(tmp_path, monkeypatch):
+    """The digest rule is part of a variant's fingerprint: a re-run does not keep variants whose digests were
+    made another way (they would be compared with new ones), and says which setting changed."""
+    src = write_som(tmp_path / "in" / "home" / "floor_0" / "som.h5", floors()["home"])
+    variants_mod.manipulate_files([src], variants=2, seed=3, progress=False)
+    before = _bytes(src.parent)
+    variants_mod.manipulate_files([src], variants=2, seed=3, progress=False)          # same rule: kept
+    assert _bytes(src.parent) == before
+    monkeypatch.setattr(variants_mod, "DIGEST_RULE", "whole-crop")
+    with pytest.raises(somgen.SomgenError, match="digest_rule"):
+        variants_mod.manipulate_files([src], variants=2, seed=3, progress=False)
+    assert _bytes(src.parent) == before

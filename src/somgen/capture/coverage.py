@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..grid import MapGrid
+from ..holes import fill_holes
 
 #: The headings of a coverage capture: a full turn.
 ALL_HEADINGS: tuple[float, ...] = tuple(float(h) for h in range(0, 360, 30))
@@ -74,7 +75,6 @@ def fill_tall(data: np.ndarray, navigable: np.ndarray, classes: list[int], resol
     """Fill the unobserved holes of the occupied cells of each of ``classes`` (channel indices, the movable
     classes) in uint8 SOM ``data`` (explorable last) in place; returns the cells filled."""
     import cv2
-    from scipy.ndimage import binary_fill_holes
 
     num_classes = data.shape[-1] - 1
     explorable = data[..., num_classes] > 127
@@ -84,7 +84,7 @@ def fill_tall(data: np.ndarray, navigable: np.ndarray, classes: list[int], resol
         mask = data[..., c] > 127
         if not mask.any():
             continue
-        holes = binary_fill_holes(mask) & ~mask
+        holes = fill_holes(mask) & ~mask
         if not holes.any():
             continue
         n, labels, stats, _ = cv2.connectedComponentsWithStats(holes.astype(np.uint8), connectivity=4)

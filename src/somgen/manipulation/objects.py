@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from ..som.container import SOM
 from ..som.container import tau_threshold as tau_threshold  # re-exported: it lives beside quantise
@@ -167,6 +166,8 @@ FILL_STEPS = 6
 
 def _fill_unknown(groups: np.ndarray, inst: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
     """Cells of no instance (0) take a nearby instance of the same mask, else their group's most frequent one."""
+    from scipy import ndimage   # here, not at the top: build-som imports this module and need not load SciPy
+
     known = inst > 0
     if not known.any() or known.all():
         return inst

@@ -15,9 +15,9 @@ from dataclasses import asdict, dataclass
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from ..errors import SomgenError
+from ..holes import fill_holes
 from ..kernels import disk
 from ..textfiles import dataclass_from_mapping
 from ..presets import Preset
@@ -285,7 +285,7 @@ class Workspace:
         count equals the old count minus the pieces that vanished (all of which touch the footprint).
         """
         n0, labels0, stats0 = before
-        n1, labels1, _ = self.free_pieces((row, col, ndimage.binary_fill_holes(mask)), stats=False)
+        n1, labels1, _ = self.free_pieces((row, col, fill_holes(mask)), stats=False)
         pad = int(self._agent.shape[0])
         r0, c0 = max(0, row - pad), max(0, col - pad)
         r1, c1 = row + mask.shape[0] + pad, col + mask.shape[1] + pad
@@ -425,7 +425,7 @@ class Workspace:
                     rejected[NOT_PERCEPTIBLE] += 1
                     continue
                 old = self.paste(channel, r, c, mk, pk, check=False)
-                if pieces.blocks_split(r, c, ndimage.binary_fill_holes(mk)):
+                if pieces.blocks_split(r, c, fill_holes(mk)):
                     self.restore(channel, r, c, old, check=False)
                     rejected[SPLITS_FLOOR] += 1
                     continue

@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..grid import MapGrid
+from ..holes import fill_holes
 from ..kernels import disk
 from .floors import Floor
 from .mesh import LabelledMesh
@@ -63,7 +64,6 @@ def indoor_from(heights: np.ndarray, obstacles: np.ndarray, resolution: float,
                 max_ceiling: float = MAX_CEILING) -> np.ndarray:
     """The indoor mask of the module docstring from :func:`ceiling_heights` and the band obstacles."""
     import cv2
-    from scipy.ndimage import binary_fill_holes
 
     covered = np.isfinite(heights) & (heights <= max_ceiling)
     if indoor_rule(heights, resolution, max_ceiling) == "walls":
@@ -72,13 +72,15 @@ def indoor_from(heights: np.ndarray, obstacles: np.ndarray, resolution: float,
         pad = r + 1
         closed = cv2.morphologyEx(np.pad(obstacles, pad).astype(np.uint8), cv2.MORPH_CLOSE,
                                   kernel)[pad:-pad, pad:-pad].astype(bool)
-        filled = binary_fill_holes(closed)
-        n, labels = cv2.connectedComponents(filled.astype(np.uint8), connectivity=8)
+        filled = fill_holes(closed)
+        n, cc = cv2.connectedComponents(filled.astype(np.uint8), connectivity=8)
+        labels = np.asarray(cc, dtype=np.int32)
         keep = np.bincount(labels[filled & ~closed], minlength=n) > 0  # only what encloses something
         keep[0] = False
         return keep[labels]
-    filled = binary_fill_holes(covered | obstacles)
-    n, labels = cv2.connectedComponents(filled.astype(np.uint8), connectivity=8)
+    filled = fill_holes(covered | obstacles)
+    n, cc = cv2.connectedComponents(filled.astype(np.uint8), connectivity=8)
+    labels = np.asarray(cc, dtype=np.int32)
     keep = np.bincount(labels[covered], minlength=n) > 0
     keep[0] = False
     indoor = keep[labels]

@@ -38,6 +38,26 @@ def test_keep_going_runs_the_others_and_lists_the_failures(jobs):
         run_tasks(h.fail_on_odd, range(5), jobs=jobs)
 
 
+def test_tasks_failed_reads_everything_from_its_one_list_of_failures():
+    import pickle
+
+    from somgen.translate import cli_lines
+
+    bad = [SomgenError(f"f{k}.h5", "is odd", "pass even=True", ("even",)) for k in range(7)]
+    exc = TasksFailed(None, "7 of 9 floors failed", "fix them", [1, None], [(f"f{k}", e) for k, e in enumerate(bad)])
+    assert exc.failures == [(f"f{k}", f"f{k}.h5: is odd; pass even=True") for k in range(7)]
+    assert exc.errors == bad
+    assert exc.line() == ("7 of 9 floors failed: " + "; ".join(f"f{k}: f{k}.h5: is odd; pass even=True" for k in range(5))
+                          + " and 2 more; fix them")
+    back = pickle.loads(pickle.dumps(exc))                 # from a worker: the same record, the same derived views
+    assert (back.failed[0][0], back.failures, back.heading, back.results, back.line()) == \
+        ("f0", exc.failures, exc.heading, [1, None], exc.line())
+    assert cli_lines(back) == [f"f{k}: f{k}.h5: is odd; pass --even" for k in range(7)] + ["7 of 9 floors failed; fix them"]
+    lines = TasksFailed("out", "2 of 3 failed", None, failed=[("a", "a: broken"), ("b", bad[0])])
+    assert lines.errors == [] and cli_lines(lines) == ["out: 2 of 3 failed: a: a: broken; b: f0.h5: is odd; pass even=True"]
+    assert TasksFailed(None, "nothing").line() == "nothing"
+
+
 def test_a_bug_in_a_worker_is_one_line_naming_the_task():
     with pytest.raises(SomgenError) as info:
         run_tasks(h.buggy, range(3), jobs=2, labels=["a", "b", "c"])

@@ -248,8 +248,8 @@ def build_dataset(scenes: list[SceneSpec], data_root: str | os.PathLike, setting
     write_text_atomic(root / MANIFEST_NAME, json.dumps(manifest, indent=1))
     failed = [(r.scene, st) for r in results.values() for st in r.stages.values() if st.startswith("failed")]
     if failed:
-        raise TasksFailed(root / MANIFEST_NAME, f"{len(failed)} of {len(scenes)} scenes failed: "
-                          + "; ".join(f"{n}: {st[8:]}" for n, st in failed[:3]), "see manifest.json; fix them and run again")
+        raise TasksFailed(root / MANIFEST_NAME, f"{len(failed)} of {len(scenes)} scenes failed",
+                          "see manifest.json; fix them and run again", failed=[(n, st[8:]) for n, st in failed])
     return manifest
 
 

@@ -40,22 +40,56 @@ _SETUP_DONE = False
 _BAR_IDS = itertools.count()
 
 
-class TasksFailed(SomgenError):
-    """Some tasks of a ``keep_going`` batch failed; ``results`` holds the others (None where one failed)."""
+#: How many failures an error message names before ``and N more``.
+SHOWN = 5
 
-    def __init__(self, path: str | os.PathLike | None, what: str, todo: str | None = None, results: list | None = None,
-                 failures: list[tuple[str, str]] | None = None, errors: list[SomgenError] | None = None,
-                 heading: str | None = None) -> None:
-        super().__init__(path, what, todo)
+
+def first_of(items: Sequence[str], limit: int = SHOWN, sep: str = "; ") -> str:
+    """The first ``limit`` of ``items`` joined by ``sep``, then ``and N more`` for the rest (one message
+    format for every list of failures or missing things)."""
+    shown = sep.join(items[:limit])
+    return shown + (f" and {len(items) - limit} more" if len(items) > limit else "")
+
+
+#: One failed task of a ``keep_going`` batch: its label and its error (or, from a worker that sent only
+#: text, the error's line).
+Failure = tuple[str, "SomgenError | str"]
+
+
+def _line(error: SomgenError | str) -> str:
+    return error.line() if isinstance(error, SomgenError) else error
+
+
+class TasksFailed(SomgenError):
+    """Some tasks of a ``keep_going`` batch failed; ``results`` holds the others (None where one failed).
+
+    ``failed`` (a list of :data:`Failure`, in task order) is the one record of the failures; the message,
+    ``failures`` and ``errors`` are read from it. ``heading`` is the count line (``2 of 5 floors failed``):
+    the message is ``<heading>: <the first failures>``, and the CLI prints one line per failed task's
+    error, then the heading with ``todo``.
+    """
+
+    def __init__(self, path: str | os.PathLike | None, heading: str, todo: str | None = None,
+                 results: list | None = None, failed: Sequence[Failure] = ()) -> None:
+        self.heading = heading
+        self.failed: list[Failure] = list(failed)
         self.results = results or []
-        self.failures = failures or []
-        #: The failed tasks' errors, in the order of ``failures`` (the CLI prints one line each) ...
-        self.errors = errors or []
-        #: ... and then this line (``2 of 5 floors failed``) with ``todo``.
-        self.heading = heading or what
+        shown = first_of([f"{label}: {_line(error)}" for label, error in self.failed])
+        super().__init__(path, f"{heading}: {shown}" if shown else heading, todo)
+
+    @property
+    def failures(self) -> list[tuple[str, str]]:
+        """``(label, error line)`` per failed task."""
+        return [(label, _line(error)) for label, error in self.failed]
+
+    @property
+    def errors(self) -> list[SomgenError]:
+        """The failed tasks' errors, when every failure carries one (else empty: only their lines are known)."""
+        errors = [error for _, error in self.failed if isinstance(error, SomgenError)]
+        return errors if len(errors) == len(self.failed) else []
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (type(self), (self.path, self.what, self.todo, self.results, self.failures, self.errors, self.heading))
+        return (type(self), (self.path, self.heading, self.todo, self.results, self.failed))
 
 
 def check_jobs(jobs: int) -> int:
@@ -208,11 +242,8 @@ def iter_tasks(fn: Callable[[Any], Any], tasks: Iterable[Any], *, jobs: int = 1,
     if failures:
         order = {name: k for k, name in enumerate(names)}
         failures.sort(key=lambda f: order.get(f[0], 0))        # task order, whatever order they finished in
-        shown = "; ".join(f"{name}: {exc.line()}" for name, exc in failures[:5])
-        more = f" and {len(failures) - 5} more" if len(failures) > 5 else ""
-        heading = f"{len(failures)} of {len(tasks)} {unit}s failed"
-        raise TasksFailed(None, f"{heading}: {shown}{more}", "fix them and run again (finished outputs are kept)",
-                          results, [(name, exc.line()) for name, exc in failures], [exc for _, exc in failures], heading)
+        raise TasksFailed(None, f"{len(failures)} of {len(tasks)} {unit}s failed",
+                          "fix them and run again (finished outputs are kept)", results, failures)
 
 
 def _pool_results(fn, tasks, jobs, executor, progress, keep_going, names, sizes, failures, outer) -> Iterator[Any]:

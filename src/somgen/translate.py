@@ -112,5 +112,5 @@ def cli_lines(err: SomgenError) -> list[str]:
 
     if isinstance(err, TasksFailed) and err.errors:
         tail = f"{err.heading}; {err.todo}" if err.todo else err.heading
-        return [f"{name}: {cli_line(e)}" for (name, _), e in zip(err.failures, err.errors)] + [tail]
+        return [f"{name}: {cli_line(e)}" for (name, _), e in zip(err.failed, err.errors)] + [tail]
     return [cli_line(err)]

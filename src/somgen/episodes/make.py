@@ -170,18 +170,16 @@ def _kept(members, labels: list[str], failed: list) -> Iterator:
     try:
         yield from members
     except TasksFailed as exc:
-        failed += [(labels.index(name), name, err) for (name, _), err in zip(exc.failures, exc.errors)]
+        failed += [(labels.index(name), name, err) for name, err in exc.failed]
 
 
 def _floors_failed(failed: list[tuple[int, str, SomgenError]], plan: Plan, out: Path | None = None) -> TasksFailed:
     """The one error of a ``keep_going`` run: one line per bad floor (or scene), then the count."""
     floors = sum(len(j) for _, j in plan.scenes)
-    heading = f"{len(failed)} of {floors} floors failed"
-    shown = "; ".join(f"{label}: {exc.line()}" for _, label, exc in failed[:5])
     todo = (f"the others are in {out}; fix them and run again (the file is rebuilt)" if out is not None
             else "nothing was written; fix them and run again")
-    return TasksFailed(None, f"{heading}: {shown}" + (f" and {len(failed) - 5} more" if len(failed) > 5 else ""), todo,
-                       [], [(label, exc.line()) for _, label, exc in failed], [exc for _, _, exc in failed], heading)
+    return TasksFailed(None, f"{len(failed)} of {floors} floors failed", todo, [],
+                       [(label, exc) for _, label, exc in failed])
 
 
 def _scene_task(args: tuple) -> tuple[str, int, bytes | None, list[tuple[str, SomgenError]]]:

@@ -372,9 +372,6 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
             report.remove_stale_curves(out_dir)
         report.write_summary(out_dir / "summary.json", summary)
     if failed:
-        shown = "; ".join(f"{what}: {line}" for what, line in failed[:5])
-        more = f" and {len(failed) - 5} more" if len(failed) > 5 else ""
         raise TasksFailed(out_dir / "summary.json", f"{len(failed)} of {len(refs) * len(named)} predictions could not "
-                          f"be scored (the others are in the report): {shown}{more}",
-                          "fix those files and run again", failures=failed)
+                          "be scored (the others are in the report)", "fix those files and run again", failed=failed)
     return summary

@@ -49,6 +49,14 @@ def test_fingerprint_changes_name_what_differs():
         resume("p", True, None, b, False)
 
 
+def test_a_refusal_names_the_first_four_changes_and_counts_the_rest():
+    old = Fingerprint("s", {f"k{i}": 0 for i in range(6)})
+    with pytest.raises(SomgenError) as info:
+        resume("p", True, old.to_dict(), Fingerprint("s", {f"k{i}": 1 for i in range(6)}), False)
+    assert info.value.what == ("exists but was made differently: setting k0: 0 -> 1; setting k1: 0 -> 1; "
+                               "setting k2: 0 -> 1; setting k3: 0 -> 1 and 2 more")
+
+
 def test_build_som_reruns(scene, tmp_path, capsys):
     out = tmp_path / "out"
     som = out / "house" / "floor_0" / "som.h5"

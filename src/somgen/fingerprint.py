@@ -20,6 +20,7 @@ from typing import Any, Mapping
 
 from .hashing import file_digest
 from .errors import OutputExistsError
+from .stages import first_of
 
 #: Version of the fingerprint record itself and of somgen's output formats it vouches for; bump it when
 #: a stage's outputs change for the same inputs and settings.
@@ -133,6 +134,5 @@ def resume(path: str | os.PathLike, exists: bool, recorded: Any, new: Fingerprin
         return not overwrite
     if overwrite:
         return False
-    shown = "; ".join(diff[:4]) + (f" and {len(diff) - 4} more" if len(diff) > 4 else "")
-    raise OutputExistsError(path, f"exists but was made differently: {shown}",
+    raise OutputExistsError(path, f"exists but was made differently: {first_of(diff, 4)}",
                          "pass overwrite=True to rebuild it, or write elsewhere", ("overwrite",))

@@ -22,7 +22,7 @@ from ..layout import FLOOR_DIR_RE, SOM_NAME, default_episodes_path, som_path
 from ..manipulation.skip import read_skipped
 from ..som.io import grid_from_attrs, read_attrs
 from ..locks import output_lock
-from ..stages import TasksFailed, iter_tasks
+from ..stages import SHOWN, TasksFailed, first_of, iter_tasks
 from ..validate import integer, number
 from . import floor as floor_io
 from .floormap import load_floor_map, som_floor
@@ -38,7 +38,7 @@ log = logging.getLogger("somgen")
 CONTENT_THRESHOLD = 100_000
 #: The paper's time budget T, in agent steps.
 TIME_BUDGET = D.TIME_BUDGET
-_LIST = 5
+_LIST = SHOWN
 
 
 @dataclass(frozen=True)
@@ -68,8 +68,7 @@ class Plan:
 
 
 def _listing(items: list[str]) -> str:
-    shown = ", ".join(items[:_LIST])
-    return shown + (f" and {len(items) - _LIST} more" if len(items) > _LIST else "")
+    return first_of(items, _LIST, ", ")
 
 
 def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, allow_missing: bool,

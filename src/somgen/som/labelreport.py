@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 
 from ..errors import SomgenError
+from ..stages import first_of
 from ..scene.floors import face_geometry
 from ..scene.mesh import LabelledMesh
 
@@ -37,12 +38,11 @@ def label_figures(mesh: LabelledMesh) -> dict:
 
 def summary_line(name: str, fig: dict) -> str:
     """The one-line label summary of a scene."""
-    top = sorted(fig["unknown_names"].items(), key=lambda kv: (-kv[1], kv[0]))[:TOP]
+    unknown = sorted(fig["unknown_names"].items(), key=lambda kv: (-kv[1], kv[0]))
     line = (f"{name}: labels: {fig['unknown_faces']} of {fig['faces']} triangles unknown "
             f"({100 * fig['unknown_face_share']:.1f}% of triangles, {100 * fig['unknown_area_share']:.1f}% of area)")
-    if top:
-        more = len(fig["unknown_names"]) - len(top)
-        line += "; top unknown: " + ", ".join(f"{n!r} ({k})" for n, k in top) + (f" and {more} more" if more > 0 else "")
+    if unknown:
+        line += "; top unknown: " + first_of([f"{n!r} ({k})" for n, k in unknown], TOP, ", ")
     if fig["material_labels"]:
         line += f"; {len(fig['material_labels'])} node(s) labelled by material only"
     if fig["material_refused"]:

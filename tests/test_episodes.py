@@ -499,7 +499,7 @@ def bad_floors_root(custom_root, tmp_path) -> Path:
     return soms
 
 
-def test_keep_going_writes_the_good_floors_and_lists_the_bad(bad_floors_root, tmp_path):
+def test_keep_going_writes_the_good_floors_and_lists_the_bad(bad_floors_root, tmp_path, caplog):
     from somgen.stages import TasksFailed
 
     soms = bad_floors_root
@@ -526,7 +526,9 @@ def test_keep_going_writes_the_good_floors_and_lists_the_bad(bad_floors_root, tm
         for f in (soms / scene / f"floor_{floor}").iterdir():
             f.unlink()
         write_floor(soms, scene, floor)
-    make_episodes("custom", soms, out, progress=False)
+    with caplog.at_level("INFO", logger="somgen"):
+        make_episodes("custom", soms, out, progress=False)
+    assert f"{out}: incomplete (a keep-going run left out aa floor 0, alpha floor 1), building it again" in caplog.messages
     assert len(read_episodes(out)) == 40
     stamp = out.stat().st_mtime_ns
     make_episodes("custom", soms, out, progress=False)

@@ -409,7 +409,7 @@ def _nan_prediction(pred: Path, eid: str = "ep3") -> None:
 
 
 @pytest.mark.parametrize("jobs", ["1", "2"])
-def test_keep_going_scores_the_others_and_lists_the_bad_at_the_end(dataset, tmp_path, capsys, jobs):
+def test_keep_going_scores_the_others_and_lists_the_bad_at_the_end(dataset, tmp_path, capsys, caplog, jobs):
     root, ep_file, agent, oracle = dataset
     pred = tmp_path / "pred"
     shutil.copytree(oracle, pred)
@@ -428,8 +428,11 @@ def test_keep_going_scores_the_others_and_lists_the_bad_at_the_end(dataset, tmp_
     assert [f["what"] for f in summary["failed"]] == ["run pred episode ep3"]
     # a report with failures is never kept: fixed, the re-run scores everything without --overwrite
     shutil.copy(oracle / "ep3.npz", pred / "ep3.npz")
-    code, _, err = run_cli(capsys, "-q", "evaluate", pred, "--episodes", ep_file, "--out", out)
+    with caplog.at_level("INFO", logger="somgen"):
+        code, _, err = run_cli(capsys, "evaluate", pred, "--episodes", ep_file, "--out", out)
     assert code == 0, err
+    assert (f"{out / 'summary.json'}: incomplete (a keep-going run left out run pred episode ep3), "
+            "building it again") in caplog.messages
     assert [r["episode_id"] for r in _read_csv(out / "per_episode.csv")] == ["ep0", "ep1", "ep2", "ep3"]
     assert "failed" not in json.loads((out / "summary.json").read_text())
 

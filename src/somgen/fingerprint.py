@@ -5,7 +5,8 @@ files, upstream SOMs, variants), and the somgen output-format version. A re-run 
 fingerprint it would record and:
 
 - skips the output when the recorded one is equal (the work is done);
-- rebuilds it when there is none (no output, or a partial one of a killed run);
+- rebuilds it when there is none (no output, or a partial one of a killed run), or when the recorded one
+  is marked :data:`INCOMPLETE` (a ``keep_going`` run left parts out: such an output is never kept);
 - otherwise refuses with one line naming what changed, unless ``overwrite``.
 
 So a finished output is never silently kept for other settings or inputs, nor mixed with new ones.
@@ -14,7 +15,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -27,6 +30,10 @@ from .stages import first_of
 FORMAT_VERSION = 1
 #: Key of the record in JSON reports and SOM attributes.
 KEY = "fingerprint"
+#: The setting of a recorded fingerprint that lists what a ``keep_going`` run left out of the output.
+INCOMPLETE = "incomplete"
+
+log = logging.getLogger("somgen")
 
 
 #: Hex SHA-256 of a file's bytes (one implementation: :func:`somgen.hashing.file_digest`).
@@ -62,6 +69,11 @@ class Fingerprint:
         return canonical({"stage": self.stage, "format_version": self.format_version,
                           "settings": dict(self.settings), "inputs": dict(self.inputs)})
 
+    def incomplete(self, left_out: Sequence[str]) -> dict:
+        """The record of an output that a ``keep_going`` run wrote without ``left_out`` (the labels of the
+        failed parts): :func:`resume` never keeps it, so the next run builds it again."""
+        return mark_incomplete(self.to_dict(), left_out)
+
     @property
     def digest(self) -> str:
         """Hex SHA-256 of the record: equal digests mean the same work."""
@@ -76,6 +88,20 @@ def as_record(value: Any) -> dict | None:
         except ValueError:
             return None
     return value if isinstance(value, dict) else None
+
+
+def mark_incomplete(record: Mapping, left_out: Sequence[str]) -> dict:
+    """A recorded fingerprint marked :data:`INCOMPLETE`, listing ``left_out``."""
+    return {**record, "settings": {**(record.get("settings") or {}), INCOMPLETE: list(left_out)}}
+
+
+def left_out(record: Mapping | None) -> list[str]:
+    """What a recorded fingerprint says its output lacks (:data:`INCOMPLETE`); empty for a complete one."""
+    settings = (record or {}).get("settings")
+    missing = settings.get(INCOMPLETE) if isinstance(settings, Mapping) else None
+    if not missing:
+        return []
+    return [str(m) for m in missing] if isinstance(missing, list) else [str(missing)]
 
 
 def _short(value: Any) -> str:
@@ -123,12 +149,18 @@ def resume(path: str | os.PathLike, exists: bool, recorded: Any, new: Fingerprin
     """The resume rule: True to skip ``path`` (done with the same fingerprint), False to (re)build it.
 
     ``exists`` says a complete output is there and ``recorded`` is its fingerprint (dict, JSON text or
-    None). A complete output with another fingerprint raises the one-line :class:`SomgenError` naming
-    what changed, unless ``overwrite``.
+    None). One marked incomplete (:meth:`Fingerprint.incomplete`) is built again, with one log line. A
+    complete output with another fingerprint raises the one-line :class:`SomgenError` naming what changed,
+    unless ``overwrite``.
     """
     if not exists:
         return False
     record = as_record(recorded)
+    missing = left_out(record)
+    if missing:
+        log.info("%s: incomplete (a keep-going run left out %s), building it again", os.fspath(path),
+                 first_of(missing, sep=", "))
+        return False
     diff = changes(record, new)
     if not diff:
         return not overwrite

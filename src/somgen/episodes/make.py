@@ -160,10 +160,6 @@ def _check_variants(plan: Plan, allow_missing: bool = False) -> Plan:
     return Plan(plan.dataset, plan.folder, scenes)
 
 
-#: The fingerprint setting that lists the floors a ``keep_going`` run left out (such a file is rebuilt).
-INCOMPLETE = "incomplete"
-
-
 def _kept(members, labels: list[str], failed: list) -> Iterator:
     """The runner's results; with ``keep_going`` the tasks that failed as a whole join ``failed`` at the end."""
     try:
@@ -350,8 +346,6 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
                                   starts_from=file_sha256(starts_from) if starts_from is not None else None,
                                   floor_map={s: {str(k): v for k, v in m.items()} for s, m in (fmap or {}).items()})
         exists, recorded = read_fingerprint(out)
-        if exists and isinstance(recorded, dict) and (recorded.get("settings") or {}).get(INCOMPLETE):
-            exists = False        # a keep_going run left floors out: not a complete output, build it again
         if resume(out, exists, recorded, fp, overwrite):
             log.info("%s is up to date, kept (use --overwrite to rewrite it)", out)
             return out
@@ -383,8 +377,7 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
                 failed.sort(key=lambda f: f[0])
                 if not written:
                     raise _floors_failed(failed, plan)
-                record = fp.to_dict()
-                writer.restamp({**record, "settings": {**record["settings"], INCOMPLETE: [f[1] for f in failed]}})
+                writer.restamp(fp.incomplete([f[1] for f in failed]))
         log.info("wrote %d episodes on %d floors of %d scenes to %s", written,
                  sum(len(j) for _, j in plan.scenes) - len(failed), len(plan.scenes), out)
         if failed:

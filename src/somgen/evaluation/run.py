@@ -36,7 +36,7 @@ from ..atomic import write_text_atomic
 from ..episodes.io import read_episodes, resolve_data_root
 from ..episodes.record import read_records
 from ..errors import SomgenError
-from ..fingerprint import Fingerprint, resume
+from ..fingerprint import Fingerprint, as_record, mark_incomplete, resume
 from ..hashing import cached_digest
 from ..locks import output_lock
 from ..shard import parse_shard, select_shard
@@ -266,15 +266,25 @@ def evaluation_fingerprint(episodes_file: Path, root: Path, refs: list[EpisodeRe
 
 
 def _finished(out_dir: Path) -> dict | None:
-    """The summary of a complete report in ``out_dir`` (every file it names there, no failed episodes), or None."""
+    """The summary of a whole report in ``out_dir`` (every file it names there), or None."""
     try:
         summary = json.loads((out_dir / "summary.json").read_text())
     except (OSError, ValueError):
         return None
-    if not isinstance(summary, dict) or summary.get("failed"):
+    if not isinstance(summary, dict):
         return None
     needed = list(report.OUTPUTS) + (list(report.CURVE_OUTPUTS) if summary.get("curves") else [])
     return summary if all((out_dir / n).is_file() for n in needed) else None
+
+
+def _recorded(summary: dict | None) -> dict | None:
+    """The report's fingerprint as the resume rule reads it: marked incomplete when the report lists the
+    episodes a ``keep_going`` run could not score (``failed``), so it is never kept."""
+    record = as_record((summary or {}).get("fingerprint"))
+    failed = (summary or {}).get("failed")
+    if not failed:
+        return record
+    return mark_incomplete(record or {}, [str(f.get("what")) if isinstance(f, dict) else str(f) for f in failed])
 
 
 def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike, out_dir: str | os.PathLike,
@@ -315,7 +325,7 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
     fingerprint = evaluation_fingerprint(episodes_file, root, refs, named, allow_missing, part)
     with output_lock(out_dir, [*report.OUTPUTS, *report.CURVE_OUTPUTS]):
         done = _finished(out_dir)
-        if resume(out_dir / "summary.json", done is not None, (done or {}).get("fingerprint"), fingerprint, overwrite):
+        if resume(out_dir / "summary.json", done is not None, _recorded(done), fingerprint, overwrite):
             log.info("evaluation in %s is up to date (use --overwrite to recompute)", out_dir)
             assert done is not None
             return done

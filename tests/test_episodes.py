@@ -4,6 +4,7 @@ from __future__ import annotations
 import gzip
 import json
 import os
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -452,7 +453,7 @@ def test_a_failed_run_leaves_the_previous_output_intact(custom_root, tmp_path, m
     real = make._scene_task
 
     def fail_on_beta(args):
-        if args[0] == "beta":
+        if args.scene == "beta":
             raise SomgenError("beta", "broken scene")
         return real(args)
 
@@ -533,6 +534,31 @@ def test_keep_going_writes_the_good_floors_and_lists_the_bad(bad_floors_root, tm
     stamp = out.stat().st_mtime_ns
     make_episodes("custom", soms, out, progress=False)
     assert out.stat().st_mtime_ns == stamp
+
+
+def _after_head(path: Path) -> bytes:
+    """The split file's bytes after its first gzip member (the fingerprint and the list's opening)."""
+    d = zlib.decompressobj(wbits=31)
+    d.decompress(path.read_bytes())
+    return d.unused_data
+
+
+def test_keep_going_writes_the_bytes_of_a_run_over_the_good_floors_alone(bad_floors_root, tmp_path):
+    """``aa`` (the first scene) fails as a whole: ``alpha`` opens the list as it does in a run without ``aa``."""
+    out = tmp_path / "e.json.gz"
+    with pytest.raises(SomgenError, match="2 of 4 floors failed"):
+        make_episodes("custom", bad_floors_root, out, progress=False, keep_going=True)
+    good = _good_only(bad_floors_root, tmp_path)
+    assert _after_head(out) == _after_head(good) and len(_after_head(out)) > 100
+    with pytest.raises(SomgenError, match="2 of 4 floors failed"):    # the content layout: the same scene files
+        make_episodes("custom", bad_floors_root, tmp_path / "c" / "e.json.gz", progress=False, keep_going=True,
+                      content=True)
+    make_episodes("custom", tmp_path / "good", tmp_path / "cg" / "g.json.gz", progress=False, content=True)
+    names = sorted(p.name for p in (tmp_path / "cg" / "content").iterdir())
+    assert names == ["alpha.json.gz", "beta.json.gz"]
+    assert [(tmp_path / "c" / "content" / n).read_bytes() for n in names] == \
+        [(tmp_path / "cg" / "content" / n).read_bytes() for n in names]
+    assert sorted(p.name for p in (tmp_path / "c" / "content").iterdir()) == names
 
 
 def _good_only(soms: Path, tmp_path: Path) -> Path:

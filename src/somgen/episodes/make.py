@@ -6,7 +6,6 @@ independent and may run in worker processes; each floor's randomness comes from 
 """
 from __future__ import annotations
 
-import gzip
 import logging
 import os
 from dataclasses import dataclass, replace
@@ -30,7 +29,7 @@ from .sample import floor_rng, heading_quaternions, sample_starts, start_mask
 from .splits import MIN_PER_FLOOR, PAPER_MAP_SIZES, SPLIT_NAMES, check_episodes_per_floor, floor_counts, load_split
 from .starts import floor_starts, read_starts
 from ..fingerprint import Fingerprint, file_sha256, resume
-from .write import FloorEpisodes, SplitWriter, check_layout, compress, format_floor, read_fingerprint, scene_member
+from .write import FloorEpisodes, SplitWriter, check_layout, format_floor, read_fingerprint, scene_member
 
 log = logging.getLogger("somgen")
 
@@ -177,24 +176,57 @@ def _floors_failed(failed: list[tuple[int, str, SomgenError]], plan: Plan, out: 
                        [(label, exc) for _, label, exc in failed])
 
 
-def _scene_task(args: tuple) -> tuple[str, int, bytes | None, list[tuple[str, SomgenError]]]:
+@dataclass(frozen=True)
+class SceneTask:
+    """One scene's work for a worker: its floors and the split's settings."""
+
+    scene: str
+    jobs: list[FloorJob]
+    root: Path
+    seed: int
+    clearance: float
+    time_budget: int
+    content: bool
+    #: the scene opens the single file's episode list (its member has no leading comma)
+    first: bool
+    pointnav_goal: bool
+    #: content hashes of the SOMs and variants (relative path -> hash), computed once by the fingerprint
+    digests: dict
+    keep_going: bool
+
+
+def _scene_task(task: SceneTask) -> tuple[str, int, bytes | None, list[tuple[str, SomgenError]]]:
     """Sample, format and compress one scene (runs in a worker process when jobs > 1).
 
     Returns ``(scene, episodes, member, failures)``. With ``keep_going`` a floor whose inputs are bad is left
     out and listed in ``failures`` (its label and error); ``member`` is None when no floor is left.
     """
-    scene, jobs, root, seed, clearance, time_budget, content, first, pointnav_goal, digests, keep_going = args
     texts, count, failures = [], 0, []
-    for job in jobs:
+    for job in task.jobs:
         try:
-            texts.append(_floor_text(job, scene, root, seed, clearance, time_budget, pointnav_goal, digests))
+            texts.append(_floor_text(job, task.scene, task.root, task.seed, task.clearance, task.time_budget,
+                                     task.pointnav_goal, task.digests))
             count += job.count
         except SomgenError as exc:
-            if not keep_going:
+            if not task.keep_going:
                 raise
-            failures.append((f"{scene} floor {job.floor}", exc))
-    member = scene_member(texts, content, first) if texts else None
-    return scene, count, member, failures
+            failures.append((_floor_label(task.scene, job), exc))
+    member = scene_member(texts, task.content, task.first) if texts else None
+    return task.scene, count, member, failures
+
+
+def _floor_label(scene: str, job: FloorJob) -> str:
+    return f"{scene} floor {job.floor}"
+
+
+def _opening_member(task: SceneTask, left_out: list[tuple[str, SomgenError]]) -> bytes:
+    """``task``'s member made again as the one that opens the file (the scenes before it were all left
+    out): its good floors with ``first``, so the file is the one a run over the good floors alone writes."""
+    bad = {label for label, _ in left_out}
+    good = [job for job in task.jobs if _floor_label(task.scene, job) not in bad]
+    member = _scene_task(replace(task, jobs=good, first=True, keep_going=False))[2]
+    assert member is not None       # the task had a member, so a good floor
+    return member
 
 
 def _floor_text(job, scene: str, root: Path, seed: int, clearance: float, time_budget: int, pointnav_goal: bool,
@@ -352,8 +384,8 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
         check_layout(out, use_content)
         check_map_sizes(split, plan)
         # the content hashes the fingerprint just computed go into the episode records (each file read once)
-        tasks = [(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0,
-                  bool(pointnav_goal), dict(fp.inputs), bool(keep_going))
+        tasks = [SceneTask(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0,
+                           bool(pointnav_goal), dict(fp.inputs), bool(keep_going))
                  for i, (scene, scene_jobs) in enumerate(plan.scenes)]
         labels = [f"scene {scene}" for scene, _ in plan.scenes]
         members = iter_tasks(_scene_task, tasks, jobs=int(jobs), executor=executor, desc=f"episodes {split}", unit="ep",
@@ -370,7 +402,7 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
                 if member is None:
                     continue
                 if not use_content and not written and k > 0:       # the first member written opens the list
-                    member = compress(gzip.decompress(member).decode("utf-8")[1:])
+                    member = _opening_member(tasks[k], floor_failures)
                 writer.add(scene, member)
                 written += count
             if failed:

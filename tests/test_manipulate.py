@@ -245,6 +245,19 @@ def test_keepout_band_around_doors(home):
     assert band[60, 80] and not band[60, 40]
 
 
+def test_rooms_without_a_wall_mask_read_the_walls_as_channel_masks_does(home):
+    from somgen.manipulation.placement import room_labels, wall_channels
+
+    band = keepout_mask(home.data, PRESET, CFG, 128, RES)
+    walls = home.data[..., wall_channels(PRESET)].sum(axis=-1, dtype=np.uint32) >= 128
+    rooms = room_labels(home.data, PRESET, band)
+    assert np.array_equal(rooms, room_labels(home.data, PRESET, band, walls))
+    assert rooms.max() == 2 and rooms[60, 40] == 1 and rooms[60, 120] == 2      # the wall and the door band split them
+    assert rooms[60, 80] == 0 and not rooms[walls].any()
+    assert np.array_equal(band, keepout_mask(home.data, PRESET, CFG, 128, RES,
+                                             {c: home.data[..., c] >= 128 for c in range(C)}))
+
+
 def test_grown_footprint_is_the_clearance_disk():
     m = np.zeros((3, 4), bool)
     m[1, 1:3] = True

@@ -22,7 +22,7 @@ from ..kernels import disk
 from ..textfiles import dataclass_from_mapping
 from ..presets import Preset
 from ..som.container import binarise, obstacle_mask
-from .objects import SomObject
+from .objects import SomObject, channel_masks
 from .pieces import FreePieces
 
 #: Rejection reasons counted in ops records and the floor summary.
@@ -120,30 +120,31 @@ def keepout_mask(crop: np.ndarray, preset: Preset, cfg: PlacementConfig, thr: in
     h, w = crop.shape[:2]
     if not chans:
         return np.zeros((h, w), dtype=bool)
+    if masks is None:
+        masks = dict(zip(chans, channel_masks(crop, [((c,), thr) for c in chans])))
     doors = np.zeros((h, w), dtype=bool)
     for c in chans:
-        doors |= crop[..., c] >= thr if masks is None else masks[c]
+        doors |= masks[c]
     if not doors.any():
         return doors
     dist = cv2.distanceTransform((~doors).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     return dist <= cfg.keepout_m / resolution
 
 
-def wall_mask(crop: np.ndarray, preset: Preset) -> np.ndarray | None:
-    """Bool mask of the No-Op obstacles (walls...): their channels sum above 127; None if the preset has none."""
-    static = preset.channels_with_action("no_op", "empty")
-    return crop[..., static].sum(axis=-1, dtype=np.uint32) > 127 if static else None
+def wall_channels(preset: Preset) -> list[int]:
+    """The channels of the No-Op obstacles (walls...): classes nothing moves."""
+    return preset.channels_with_action("no_op", "empty")
 
 
 def room_labels(crop: np.ndarray, preset: Preset, keepout: np.ndarray, walls: np.ndarray | None = None) -> np.ndarray:
     """int32 labels of the rooms: pieces of explorable floor free of No-Op obstacles (walls...) and of keep-out bands.
 
-    ``walls``: :func:`wall_mask` of the crop if known.
+    ``walls``: the No-Op obstacles' mask (their channels sum to 128 or more) if known, else made here with
+    :func:`somgen.manipulation.objects.channel_masks`; a preset without such classes has none.
     """
     if walls is None:
-        walls = wall_mask(crop, preset)
-    if walls is None:
-        walls = np.zeros(crop.shape[:2], bool)
+        static = wall_channels(preset)
+        walls = channel_masks(crop, [(static, 128)])[0] if static else np.zeros(crop.shape[:2], bool)
     free = binarise(crop[..., len(preset)]) & ~walls & ~keepout
     return cv2.connectedComponents(free.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)[1]
 

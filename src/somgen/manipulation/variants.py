@@ -39,7 +39,7 @@ from ..som.io import read_attrs, read_som, write_som
 from .objects import CHANGEABLE_ACTIONS, SomObject, channel_masks, content_bbox, find_objects, tau_threshold
 from .pieces import FreePieces
 from .placement import (PlacementConfig, Placement, Workspace, disk, keepout_mask, load_placement, object_patch,
-                        keepout_channels, room_labels, room_of)
+                        keepout_channels, room_labels, room_of, wall_channels)
 from .rules import MOVABLE_ACTIONS, ChangeRates, dependents, load_rates, plan_changes
 from .skip import MIN_OBJECTS, NoMovableObjects, clear_skipped, movable_count, skip_record
 
@@ -159,7 +159,7 @@ def prepare_floor(som: SOM, tau: float = D.TAU, min_area_cells: int = DEFAULT_MI
     C, thr = som.num_classes, tau_threshold(tau)
     labelled = som.preset.channels_with_action(*CHANGEABLE_ACTIONS)
     doors = keepout_channels(som.preset, cfg)
-    static = som.preset.channels_with_action("no_op", "empty")
+    static = wall_channels(som.preset)
     singles = sorted(set(labelled) | set(doors))
     # one pass over the crop for every mask the floor model needs (docs/manipulate.md "Speed")
     masks = channel_masks(data, [((c,), thr) for c in singles]

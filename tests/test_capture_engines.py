@@ -10,6 +10,7 @@ from somgen import SomgenError
 from somgen.capture import engines
 from somgen.capture.camera import PinholeCamera, ViewBlock
 from somgen.capture.engines import NO_HIT, make_caster
+from somgen.capture.raycast import SceneCaster
 from somgen.capture.threads import default_threads, set_threads
 from somgen.som.build import build_som
 
@@ -60,21 +61,26 @@ def test_engines_hit_what_open3d_hits(scene, name):
 
 
 @pytest.mark.parametrize("name", CPU_ENGINES)
-def test_views_cast_from_origins_and_directions_equal_the_ray_array(scene, name):
-    """cast_views (rays made in C by embree-packet, a filled ray array elsewhere) hits exactly what cast
-    hits; the directions repeat after one cycle of headings, and a share may start mid-batch."""
+def test_a_batch_of_views_hits_what_its_ray_array_hits(scene, name):
+    """SceneCaster.cast_batch: embree-packet makes the rays in C from the origins and one cycle of headings
+    (Caster.cast_views, no ray array filled), the others cast the block's filled rays; both hit exactly
+    what cast hits (the directions repeat after one cycle of headings, and a share may start mid-batch)."""
     mesh, rays = scene
-    caster = make_caster(mesh.vertices, mesh.faces, name)
+    caster = SceneCaster(mesh, name)
     far = np.where(np.arange(len(rays)) % 3 == 0, -1.0, np.where(np.arange(len(rays)) % 3 == 1, 4.0, 50.0))
     far = far.astype(np.float32) if caster.far_limits else None
     block = ViewBlock(PinholeCamera(24, 20, 90.0), (0.0, 60.0, 120.0, 180.0), 12)
     pos = np.repeat([[0.0, 1.25, 0.0], [-1.0, 1.25, 2.0], [2.0, 1.25, -3.0]], 4, axis=0)
-    assert block.batch(pos, fill=False).rays.shape == (0, 6)
+    batch = block.batch(pos, fill=not caster.makes_rays)
+    assert batch.rays.shape == ((0, 6) if caster.makes_rays else rays.shape)
     t0, f0 = caster.cast(rays, far)
-    t, f = caster.cast_views(pos, block.cycle, 480, far)
+    t, f = caster.cast_batch(batch, far)
     np.testing.assert_array_equal(f, f0)
     np.testing.assert_array_equal(t, t0)
     assert caster.makes_rays == (name == "embree-packet")
+    if not caster.makes_rays:
+        with pytest.raises(NotImplementedError, match="does not make rays"):
+            caster.engine.cast_views(pos, block.cycle, 480, far)
 
 
 @pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")

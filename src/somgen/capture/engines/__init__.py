@@ -40,21 +40,18 @@ class Caster:
         """``(t, triangle)`` of ``(N, 6)`` float32 rays ``[origin, direction]``; ``tfar`` ``(N,)`` bounds t."""
         raise NotImplementedError
 
-    #: Whether :meth:`cast_views` makes the rays itself (else it fills a ray array and calls :meth:`cast`).
+    #: Whether the engine implements :meth:`cast_views` (makes a batch's camera rays itself); the others
+    #: are given the filled ray array of a :class:`~somgen.capture.camera.ViewBlock` (``SceneCaster.cast_batch``).
     makes_rays = False
 
     def cast_views(self, origins: np.ndarray, directions: np.ndarray, pixels: int,
                    tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`cast` of the camera rays of ``V = len(origins)`` views of ``pixels`` rays each: view v's ray
         r starts at ``origins[v]`` along ``directions[:, (v * pixels + r) % period]`` (``directions``
-        ``(3, period)``, e.g. a :class:`~somgen.capture.camera.ViewBlock`'s cycle of headings)."""
-        origins = np.asarray(origins, dtype=np.float32).reshape(-1, 3)
-        period = directions.shape[1]
-        cols = np.arange(len(origins) * pixels) % period
-        rays = np.empty((len(cols), 6), dtype=np.float32)
-        rays[:, :3] = np.repeat(origins, pixels, axis=0)
-        rays[:, 3:] = directions[:, cols].T
-        return self.cast(rays, tfar)
+        ``(3, period)``, e.g. a :class:`~somgen.capture.camera.ViewBlock`'s cycle of headings).
+
+        Only an engine with :attr:`makes_rays` has it (no ray array is read or written)."""
+        raise NotImplementedError(f"the {self.name} engine does not make rays; cast a ViewBlock's filled rays")
 
 
 def engine_class(name: str) -> type[Caster]:

@@ -385,7 +385,7 @@ def splits_floor_map(ctx: Context, split: str, starts_from: str, soms: str, gap:
 def sensor_options(command):
     """The agent's sensor options, defined once for ``somgen agent`` and ``somgen train``."""
     options = [
-        click.option("--sensor-range", type=FiniteFloat(0.0, 100.0, lo_open=True), default=2.5, show_default=True,
+        click.option("--sensor-range", type=FiniteFloat(0.0, 100.0, lo_open=True), default=D.SENSOR_RANGE, show_default=True,
                      help="Range sensor reach in metres (with --sensor depth: the mapper's projection range, z-depth)."),
         click.option("--sensor", type=click.Choice(["range", "depth"]), default="range", show_default=True,
                      help="range: 2-D rays in the ground-truth SOM (fast); depth: a depth camera ray cast in the "
@@ -393,12 +393,12 @@ def sensor_options(command):
         click.option("--scene-root", type=click.Path(file_okay=False),
                      help="With --sensor depth: folder the episodes' scene_id is relative to [default: the scene "
                           "file recorded in the SOM's build_report.json]."),
-        click.option("--depth-noise", type=click.Choice(["none", "gaussian", "kinect"]), default="none",
+        click.option("--depth-noise", type=click.Choice(["none", "gaussian", "kinect"]), default=D.DEPTH_NOISE,
                      show_default=True,
                      help="Depth noise model: gaussian d + N(0, (sigma d)^2), kinect d + N(0, (sigma d^2)^2)."),
         click.option("--depth-sigma", type=FiniteFloat(0.0, 1.0, lo_open=True), default=None,
                      help="Sigma of --depth-noise [default: 0.02 gaussian, 0.0075 kinect]."),
-        click.option("--image-size", type=click.IntRange(8, 1024), default=128, show_default=True,
+        click.option("--image-size", type=click.IntRange(8, 1024), default=D.DEPTH_IMAGE_SIZE, show_default=True,
                      help="Depth image width = height."),
     ]
     for option in reversed(options):

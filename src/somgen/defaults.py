@@ -22,3 +22,8 @@ IMAGE_SIZE = (128, 128)
 MAX_DEPTH = 10.0
 #: The paper's time budget T, in agent steps.
 TIME_BUDGET = 1000
+#: The agents' sensors: the reach of the map they make (the paper's 2.5 m local map; the depth camera's
+#: projection range), and the depth camera's image side (pixels) and noise model.
+SENSOR_RANGE = 2.5
+DEPTH_IMAGE_SIZE = 128
+DEPTH_NOISE = "none"

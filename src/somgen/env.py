@@ -29,6 +29,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from . import defaults as D
 from .agent.mapper import Mapper, Snapshot, expand_snapshots
 from .agent.planner import aligned_roi
 from .agent.policies import AgentState, GoalPolicy
@@ -41,7 +42,7 @@ from .agent.run import (
     snap_start,
     world_from_soms,
 )
-from .agent.depth import SENSORS, DepthSensor, DepthSettings, depth_sensor, scene_mesh_path
+from .agent.depth import SENSORS, DepthOptions, DepthSensor, depth_sensor, scene_mesh_path
 from .agent.sim import Pose, Simulator, heading_from_quaternion, outside
 from .episodes.record import SOM_PATH, VARIANT_PATH
 from .errors import SomgenError
@@ -167,9 +168,9 @@ class SpotTheDifferenceEnv(gym.Env):
 
     def __init__(self, episodes, data_root=None, reward: str | RewardSpec = "cr+dr", action_mode: str = "global",
                  obs_size: int = 64, local_scale: int = 4, goal_every: int = 25, pose: str = "oracle",
-                 sensor_range: float = 2.5, max_steps: int | None = None, record: bool = False,
-                 cache_floors: int = 2, sensor: str = "range", scene_root=None, depth_noise: str = "none",
-                 depth_sigma: float | None = None, image_size: int = 128) -> None:
+                 sensor_range: float = D.SENSOR_RANGE, max_steps: int | None = None, record: bool = False,
+                 cache_floors: int = 2, sensor: str = "range", scene_root=None, depth_noise: str = D.DEPTH_NOISE,
+                 depth_sigma: float | None = None, image_size: int = D.DEPTH_IMAGE_SIZE) -> None:
         from .episodes.io import read_episodes, resolve_data_root
 
         if action_mode not in ACTION_MODES:
@@ -179,10 +180,9 @@ class SpotTheDifferenceEnv(gym.Env):
         if sensor not in SENSORS:
             raise SomgenError(None, f"unknown sensor {sensor!r}", f"use one of {', '.join(SENSORS)}")
         self.sensor_kind, self.scene_root = sensor, scene_root
-        self.depth_settings: dict[str, Any] = {"noise": depth_noise, "sigma": depth_sigma, "width": int(image_size),
-                                               "height": int(image_size)}
+        self.depth = DepthOptions(depth_noise, depth_sigma, int(image_size), float(sensor_range))
         if sensor == "depth":
-            DepthSettings.from_som({}, **self.depth_settings, map_range=float(sensor_range))  # bad settings: one line
+            self.depth.settings()  # bad settings: one line
         if obs_size < 8 or local_scale < 1 or goal_every < 1 or not sensor_range > 0:
             raise SomgenError(None, f"bad settings obs_size={obs_size}, local_scale={local_scale}, "
                               f"goal_every={goal_every}, sensor_range={sensor_range}",
@@ -222,7 +222,7 @@ class SpotTheDifferenceEnv(gym.Env):
         depth = None
         if self.sensor_kind == "depth":
             mesh = scene_mesh_path(str(ep.get("scene_id", "")), paths[0], self.scene_root)
-            depth = depth_sensor(mesh, paths[0], map_range=self.sensor_range, **self.depth_settings)
+            depth = depth_sensor(mesh, paths[0], self.depth)
         floor = _Floor(world_from_soms(read_som(paths[0]), read_som(paths[1]), paths[1]), self.obs_size,
                        self.sensor_range, depth)
         self._floors[paths] = floor

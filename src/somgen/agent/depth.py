@@ -28,9 +28,11 @@ import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from .. import defaults as D
 from ..capture.camera import PinholeCamera, RayBatch
 from ..capture.views import CaptureSettings
 from ..capture.vote import VoteAccumulator
@@ -50,8 +52,8 @@ class DepthSettings:
     (recorded in ``run.json``)."""
 
     capture: CaptureSettings = CaptureSettings()
-    map_range: float = 2.5
-    noise: str = "none"
+    map_range: float = D.SENSOR_RANGE
+    noise: str = D.DEPTH_NOISE
     sigma: float | None = None
 
     def __post_init__(self) -> None:
@@ -84,6 +86,27 @@ class DepthSettings:
 
     def to_dict(self) -> dict:
         return {"capture": self.capture.to_dict(), "map_range": self.map_range, "noise": self.noise, "sigma": self.sigma}
+
+
+@dataclass(frozen=True)
+class DepthOptions:
+    """What a run chooses of the depth sensor (the rest of its :class:`DepthSettings` is the SOM's captures):
+    the one record ``run_agent``, the environment and plug-in episodes pass on, converted at the edges
+    (:meth:`keywords` is the spelling ``run_agent``, the environment and ``train`` take)."""
+
+    noise: str = D.DEPTH_NOISE
+    sigma: float | None = None          # None: the noise model's default (DEFAULT_SIGMA)
+    image_size: int | None = D.DEPTH_IMAGE_SIZE   # None: the SOM's captures' image
+    map_range: float = D.SENSOR_RANGE
+
+    def settings(self, som_meta: dict | None = None) -> DepthSettings:
+        """The sensor's settings on a SOM of ``som_meta`` (none: build-som's defaults); bad options raise here."""
+        return DepthSettings.from_som(som_meta or {}, self.image_size, self.image_size, map_range=self.map_range,
+                                      noise=self.noise, sigma=self.sigma)
+
+    def keywords(self) -> dict[str, Any]:
+        """``depth_noise``, ``depth_sigma`` and ``image_size`` (the range goes as ``sensor_range``)."""
+        return {"depth_noise": self.noise, "depth_sigma": self.sigma, "image_size": self.image_size}
 
 
 def add_noise(depth: np.ndarray, settings: DepthSettings, rng: np.random.Generator) -> np.ndarray:
@@ -273,9 +296,10 @@ def report_up(som_path: str | os.PathLike) -> str | None:
     return up if up in ("y", "z") else None
 
 
-def depth_sensor(mesh_path: str | os.PathLike, som_path: str | os.PathLike, **overrides) -> DepthSensor:
+def depth_sensor(mesh_path: str | os.PathLike, som_path: str | os.PathLike,
+                 options: DepthOptions | None = None) -> DepthSensor:
     """A :class:`DepthSensor` in the mesh at ``mesh_path`` on the floor of the SOM at ``som_path``, with the
-    SOM's capture settings and ``overrides`` (``noise``, ``sigma``, ``map_range``, ``width``, ``height``)."""
+    SOM's capture settings and the run's ``options`` (None: the SOM's own camera, no noise)."""
     from ..som.io import read_attrs
 
     attrs = read_attrs(som_path)
@@ -284,4 +308,4 @@ def depth_sensor(mesh_path: str | os.PathLike, som_path: str | os.PathLike, **ov
         meta["capture"] = json.loads(meta["capture"])
     floor_y = float(attrs.get("floor_height", 0.0))
     return DepthSensor(load_caster(os.fspath(mesh_path), os.fspath(som_path)), floor_y,
-                       DepthSettings.from_som(meta, **overrides))
+                       (options or DepthOptions(image_size=None)).settings(meta))

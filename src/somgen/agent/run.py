@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
+from .. import defaults as D
 from .. import layout
 from ..atomic import atomic_path, write_text_atomic
 from ..episodes.record import DEFAULT_TIME_BUDGET, SOM_PATH, VARIANT_PATH, Episode
@@ -45,7 +46,7 @@ from ..som.io import grid_from_attrs, read_attrs, read_som
 from ..shard import parse_shard, select_shard
 from ..validate import integer, number
 from .correction import CORRECTIONS, ScanMatcher, range_points
-from .depth import SENSORS, DepthSensor, DepthSettings, depth_sensor, scene_mesh_path
+from .depth import SENSORS, DepthOptions, DepthSensor, depth_sensor, scene_mesh_path
 
 from .mapper import Mapper, expand_snapshots
 from .planner import aligned_roi
@@ -171,7 +172,7 @@ class RangeObserver:
 
 
 def run_episode(world: World, start: Pose, policy: str, pose: str = "oracle", steps: int = DEFAULT_BUDGET,
-                seed: int | np.random.SeedSequence = 0, sensor_range: float = 2.5,
+                seed: int | np.random.SeedSequence = 0, sensor_range: float = D.SENSOR_RANGE,
                 snapshot_every: int = SNAPSHOT_EVERY, noise: ActuationNoise | None = None,
                 depth: DepthSensor | None = None, correction: str = "icp") -> tuple[dict, dict]:
     """Run one episode; returns ``(prediction arrays, trajectory arrays)`` (see the module docstring).
@@ -271,7 +272,7 @@ def _run_one(task: dict) -> str:
                                                     task["sensor"], task["scene_root"], task["depth"])
     else:
         world = _load_world(task["som"], task["variant"])
-        depth = depth_sensor(task["mesh"], task["som"], **task["depth"]) if task["sensor"] == "depth" else None
+        depth = depth_sensor(task["mesh"], task["som"], task["depth"]) if task["sensor"] == "depth" else None
         prediction, trajectory = run_episode(world, _episode_start(ep), task["policy"], task["pose"], task["steps"],
                                              episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"],
                                              depth=depth, correction=task["correction"])
@@ -326,9 +327,10 @@ def _short(value) -> str:
 
 
 def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int | None = None, seed: int = 0,
-              data_root=None, jobs: int = 1, sensor_range: float = 2.5, overwrite: bool = False,
+              data_root=None, jobs: int = 1, sensor_range: float = D.SENSOR_RANGE, overwrite: bool = False,
               progress: bool = True, keep_going: bool = False, executor=None, sensor: str = "range",
-              scene_root=None, depth_noise: str = "none", depth_sigma: float | None = None, image_size: int = 128,
+              scene_root=None, depth_noise: str = D.DEPTH_NOISE, depth_sigma: float | None = None,
+              image_size: int = D.DEPTH_IMAGE_SIZE,
               correction: str = "icp", shard: str | tuple[int, int] | None = None) -> Path:
     """Run ``policy`` on every episode and write predictions to ``out_dir``; returns ``out_dir``.
 
@@ -388,20 +390,19 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         raise SomgenError(None, f"unknown sensor {sensor!r}", f"use one of {', '.join(SENSORS)}")
     if correction not in CORRECTIONS:
         raise SomgenError(None, f"unknown pose correction {correction!r}", f"use one of {', '.join(CORRECTIONS)}")
-    depth: dict[str, Any] = {"noise": depth_noise, "sigma": depth_sigma, "map_range": float(sensor_range),
-             "width": int(image_size), "height": int(image_size)}
+    depth = DepthOptions(depth_noise, depth_sigma, int(image_size), float(sensor_range))
     meshes = {}
     if sensor == "depth":
-        DepthSettings.from_som({}, **depth)  # validates
+        depth.settings()  # validates
         for ep in eps:
             meshes[ep["episode_id"]] = str(scene_mesh_path(str(ep.get("scene_id", "")), root / ep["info"][SOM_PATH],
                                                            scene_root))
     out = Path(out_dir)
     settings = {"policy": policy, "pose": pose, "steps": steps, "seed": int(seed), "sensor_range": float(sensor_range),
                 "noise": ActuationNoise().to_dict() if pose == "noisy" else None, "sensor": sensor,
-                "hfov": DepthSettings.from_som({}, **depth).capture.hfov if sensor == "depth" else 90.0,
+                "hfov": depth.settings().capture.hfov if sensor == "depth" else 90.0,
                 "correction": correction if pose == "noisy" else None,
-                "depth": DepthSettings.from_som({}, **depth).to_dict() if sensor == "depth" else None,
+                "depth": depth.settings().to_dict() if sensor == "depth" else None,
                 "inputs": _inputs_digest(records, root),
                 "episodes_file": str(Path(source).resolve()) if isinstance(episodes, (str, os.PathLike)) else None}
     with output_lock(out, ["*.npz", layout.RUN_NAME]):

@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from .. import defaults as D
 from ..errors import SomgenError
 from .deps import require
 
@@ -48,10 +49,11 @@ def small_cnn():
 
 def train(episodes, out_dir, reward: str = "cr+dr", steps: int = 100_000, seed: int = 0, data_root=None,
           n_envs: int = 1, action_mode: str = "global", obs_size: int = 64, local_scale: int = 4,
-          goal_every: int = 25, max_steps: int | None = None, pose: str = "oracle", sensor_range: float = 2.5,
+          goal_every: int = 25, max_steps: int | None = None, pose: str = "oracle", sensor_range: float = D.SENSOR_RANGE,
           n_steps: int | None = None, checkpoint_every: int = 10_000, subprocess: bool = False,
           overwrite: bool = False, progress: bool = False, sensor: str = "range", scene_root=None,
-          depth_noise: str = "none", depth_sigma: float | None = None, image_size: int = 128) -> Path:
+          depth_noise: str = D.DEPTH_NOISE, depth_sigma: float | None = None,
+          image_size: int = D.DEPTH_IMAGE_SIZE) -> Path:
     """Train a PPO agent and write it to ``out_dir`` (see the module docstring); returns ``out_dir``.
 
     ``steps`` counts environment steps (global goals in ``global`` mode); ``n_steps`` is the rollout per

@@ -32,6 +32,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from .. import defaults as D
 from ..grid import MapGrid
 from .mapper import Mapper
 from .planner import Planner
@@ -57,7 +58,7 @@ class AgentState:
     enterable0: np.ndarray  # ROI bool: not outside M0's explorable space (sim.outside): where the agent may plan
     occupied0: np.ndarray  # ROI bool: B(M0)
     prior_weight: np.ndarray  # ROI float32: weight of M0's changeable objects, 0 elsewhere
-    sensor_range: float = 2.5
+    sensor_range: float = D.SENSOR_RANGE
     radius: float = 0.1
 
     def crop(self, a: np.ndarray) -> np.ndarray:

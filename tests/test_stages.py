@@ -38,6 +38,36 @@ def test_keep_going_runs_the_others_and_lists_the_failures(jobs):
         run_tasks(h.fail_on_odd, range(5), jobs=jobs)
 
 
+def test_first_of_is_the_one_listing_of_failures_and_missing_things():
+    from somgen.stages import first_of
+
+    names = [f"n{k}" for k in range(7)]
+    assert first_of(names) == "n0; n1; n2; n3; n4 and 2 more"
+    assert first_of(names[:5]) == "n0; n1; n2; n3; n4"
+    assert first_of(names, 2, ", ") == "n0, n1 and 5 more"
+    assert first_of([]) == ""
+
+
+def test_tasks_failed_reads_everything_from_its_one_list_of_failures():
+    import pickle
+
+    from somgen.translate import cli_lines
+
+    bad = [SomgenError(f"f{k}.h5", "is odd", "pass even=True", ("even",)) for k in range(7)]
+    exc = TasksFailed(None, "7 of 9 floors failed", "fix them", [1, None], [(f"f{k}", e) for k, e in enumerate(bad)])
+    assert exc.failures == [(f"f{k}", f"f{k}.h5: is odd; pass even=True") for k in range(7)]
+    assert exc.errors == bad
+    assert exc.line() == ("7 of 9 floors failed: " + "; ".join(f"f{k}: f{k}.h5: is odd; pass even=True" for k in range(5))
+                          + " and 2 more; fix them")
+    back = pickle.loads(pickle.dumps(exc))                 # from a worker: the same record, the same derived views
+    assert (back.failed[0][0], back.failures, back.heading, back.results, back.line()) == \
+        ("f0", exc.failures, exc.heading, [1, None], exc.line())
+    assert cli_lines(back) == [f"f{k}: f{k}.h5: is odd; pass --even" for k in range(7)] + ["7 of 9 floors failed; fix them"]
+    lines = TasksFailed("out", "2 of 3 failed", None, failed=[("a", "a: broken"), ("b", bad[0])])
+    assert lines.errors == [] and cli_lines(lines) == ["out: 2 of 3 failed: a: a: broken; b: f0.h5: is odd; pass even=True"]
+    assert TasksFailed(None, "nothing").line() == "nothing"
+
+
 def test_a_bug_in_a_worker_is_one_line_naming_the_task():
     with pytest.raises(SomgenError) as info:
         run_tasks(h.buggy, range(3), jobs=2, labels=["a", "b", "c"])
@@ -103,3 +133,13 @@ def test_every_command_shares_the_common_options():
             assert "--keep-going" in opts, name
         elif name not in STAGES:
             assert "--keep-going" not in opts, name
+
+
+def test_the_label_summary_lists_the_top_unknown_names_with_first_of():
+    from somgen.som.labelreport import summary_line
+
+    fig = {"unknown_names": {f"u{k}": 10 - k for k in range(7)}, "unknown_faces": 49, "faces": 100,
+           "unknown_face_share": 0.49, "unknown_area_share": 0.25, "material_labels": [], "material_refused": {},
+           "excluded_nodes": {}}
+    assert summary_line("s", fig) == ("s: labels: 49 of 100 triangles unknown (49.0% of triangles, 25.0% of area); "
+                                      "top unknown: 'u0' (10), 'u1' (9), 'u2' (8), 'u3' (7), 'u4' (6) and 2 more")

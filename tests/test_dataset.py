@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from cli_helpers import run_cli
+from evidence import keep_evidence
 from somgen.dataset import DatasetSettings, SceneSpec, build_dataset, read_manifest
 from somgen.executors import open_executor
 from somgen.scene.synth import synth_house
@@ -87,7 +88,9 @@ def test_local_processes_give_identical_outputs(fresh_serial, scenes, tmp_path):
 def test_dask_local_cluster_gives_identical_outputs(fresh_serial, scenes, tmp_path):
     pytest.importorskip("distributed")
     build_dataset(scenes, tmp_path, SMALL, jobs=2, executor="dask", progress=False)
-    assert digests(tmp_path) == digests(fresh_serial)
+    if digests(tmp_path) != digests(fresh_serial):
+        kept = keep_evidence(fresh_serial, tmp_path, "dask")
+        pytest.fail(f"Dask outputs differ from the serial run: evidence in {kept} (diff.json)")
 
 
 def _die_once(task: tuple[str, int]) -> int:

@@ -83,8 +83,6 @@ def test_local_processes_give_identical_outputs(fresh_serial, scenes, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="known intermittent bug, cause open: in about one full-suite run in three "
-                   "variant_00 of one floor differs from the serial run under Dask (docs/dataset.md, Known issues)")
 def test_dask_local_cluster_gives_identical_outputs(fresh_serial, scenes, tmp_path):
     pytest.importorskip("distributed")
     build_dataset(scenes, tmp_path, SMALL, jobs=2, executor="dask", progress=False)

@@ -1,9 +1,12 @@
 """SOM container and HDF5 files: round trips, reproducible bytes, validation with clear errors."""
+import sys
+
 import h5py
 import numpy as np
 import pytest
 
 from somgen import SOM, SomgenError, read_som, write_som
+from somgen.som import io as som_io
 from somgen.som.container import binarise, quantise
 from somgen.som.io import read_attrs
 from somfactory import box_som, variant_of
@@ -61,6 +64,35 @@ def test_byte_identical_rewrite(tmp_path):
     assert a.read_bytes() == b.read_bytes()
     va, vb = write_som(tmp_path / "va.h5", variant_of(som)), write_som(tmp_path / "vb.h5", variant_of(som))
     assert va.read_bytes() == vb.read_bytes()
+
+
+def _write_holding_frames(path, som: SOM) -> bool:
+    """``write_som`` with every frame that returns during it held until the write is over, as long as a sampling
+    profiler could hold one; True if the frames of the datasets' writes were among them."""
+    held: list = []
+
+    def keep(frame, event, arg):
+        if event == "return":
+            held.append(frame)
+        return keep
+
+    before = sys.gettrace()
+    sys.settrace(lambda frame, event, arg: keep)
+    try:
+        write_som(path, som)
+    finally:
+        sys.settrace(before)
+    return any(f.f_code is som_io._dataset.__code__ for f in held)
+
+
+def test_bytes_do_not_depend_on_how_long_dataset_handles_live(tmp_path):
+    """A sampling profiler (Dask's worker profiler, every 10 ms) holds the frames it samples, and with them their
+    locals: an h5py dataset handle then closed later, its chunks went after the next dataset's, and the same
+    data came out in other bytes (the intermittent Dask ``variant_00`` mismatch, docs/dataset.md)."""
+    for som in (box_som(), variant_of(box_som())):
+        plain = write_som(tmp_path / "plain.h5", som).read_bytes()
+        assert _write_holding_frames(tmp_path / "held.h5", som)
+        assert (tmp_path / "held.h5").read_bytes() == plain
 
 
 def test_truncated_file_rejected(tmp_path):

@@ -50,13 +50,22 @@ def _dataset(f: h5py.File, name: str, data: np.ndarray, chunks) -> None:
     """A compressed chunked dataset of fill value 0 where only the box of non-zero cells is written.
 
     Chunks outside that box are never allocated (they read back as 0), so a floor that fills a small part
-    of a 2001 x 2001 map is compressed in a fraction of the time. The file stays a function of the data.
+    of a 2001 x 2001 map is compressed in a fraction of the time. The file stays a function of the data
+    (the dataset is closed here, :func:`_close`).
     """
     ds = f.create_dataset(name, shape=data.shape, dtype=data.dtype, chunks=chunks, compression="gzip",
                           compression_opts=4, shuffle=False, track_times=False, fillvalue=0)
     window = nonzero_window(data)
     if window is not None:
         ds[window] = data[window]
+    _close(ds)
+
+
+def _close(ds: h5py.Dataset) -> None:
+    """Close ``ds`` now, whoever still holds its handle: HDF5 places a dataset's chunks and metadata in the file
+    when it is closed, and a handle can outlive its last use (a sampling profiler such as Dask's worker profiler
+    holds the frames it samples, with their locals), which gave the same data other bytes (docs/dataset.md)."""
+    ds.id.close()
 
 
 @contextlib.contextmanager
@@ -101,8 +110,8 @@ def write_som(path: str | os.PathLike, som: SOM) -> Path:
             if som.variant is not None:
                 v = som.variant
                 attrs.update(variant_index=np.int64(v.variant_index), seed=np.int64(v.seed), original=v.original)
-                f.create_dataset("ops", data=json.dumps(v.ops, sort_keys=True, separators=(",", ":")), dtype=_STR,
-                                 track_times=False)
+                _close(f.create_dataset("ops", data=json.dumps(v.ops, sort_keys=True, separators=(",", ":")),
+                                        dtype=_STR, track_times=False))
                 _dataset(f, "diff", v.diff.astype(np.int8), (min(4 * CHUNK, h), min(4 * CHUNK, w)))
             for key in attrs:
                 f.attrs[key] = _attr_value(attrs[key])

@@ -94,9 +94,26 @@ def read_scene(path: str | os.PathLike, textures: bool = False) -> trimesh.Scene
     return scene
 
 
+def _read_without_trimesh(path: str | os.PathLike) -> list | None:
+    """:func:`somgen.scene.gltf_read.read_nodes`, or None for trimesh to read the file (a feature left to it,
+    or a broken file, which trimesh's reader then reports in its own words)."""
+    from .gltf_read import read_nodes
+
+    try:
+        return read_nodes(path)
+    except Exception:  # noqa: BLE001 - any failure here is trimesh's to report
+        return None
+
+
 def iter_nodes(path: str | os.PathLike, up: str, textures: bool = False) -> Iterator[NodeMesh]:
     """Triangle-carrying nodes of the scene at ``path``, world-transformed and converted to +Y up
     (``textures``: decode images too, for labels baked in a texture)."""
+    if not textures and Path(path).suffix.lower() in (".glb", ".gltf"):
+        fast = _read_without_trimesh(path)
+        if fast is not None:
+            for raw in fast:
+                yield NodeMesh(raw.node, raw.geometry, raw.material, to_world(raw.vertices, up), raw.faces, None)
+            return
     import trimesh
 
     scene = read_scene(path, textures)

@@ -14,6 +14,7 @@ from somgen.agent.sim import Pose
 from somgen.capture.raycast import SceneCaster
 from somgen.capture.views import CaptureSettings
 from somgen.errors import SomgenError
+from somgen.evaluation.predictions import read_prediction
 
 
 @pytest.fixture(scope="module")
@@ -94,8 +95,9 @@ def test_depth_agent_maps_the_synthetic_house_with_measured_error(tmp_path):
     pred = run_agent(eps[:1], "frontier", tmp_path / "depth", steps=200, sensor="depth",
                      data_root=resolve_data_root(ep_file, eps, None), progress=False)
     gt = somgen.read_som(som_path)
-    with np.load(next(pred.glob("*.npz"))) as z:
-        occ, seen = z["occupancy"], z["seen"]
+    first = next(pred.glob("*.npz"))
+    p = read_prediction(first, gt.shape, first.stem)
+    occ, seen = p.occupancy, p.seen
     e = gt.explorable
     walls_and_furniture = gt.obstacles() & e & seen
     mapped = occ & e & seen

@@ -50,14 +50,17 @@ def test_outputs_in_the_evaluate_format(data, tmp_path):
     out = run_agent(data / "episodes.json.gz", "frontier", tmp_path / "pred", steps=120, progress=False)
     gt = read_som(data / "h/floor_0/som.h5")
     for eid in ("0", "1", "2"):
-        p = load(out / f"{eid}.npz")
-        assert p["occupancy"].shape == gt.shape and p["occupancy"].dtype == np.bool_
-        assert p["seen"].dtype == np.bool_ and p["seen"].any()
-        assert p["steps"].tolist() == [0, 50, 100, 120]
-        assert p["occupancy_steps_bits"].shape == (4, gt.shape[0], -(-gt.shape[1] // 8))
-        snaps = read_prediction(out / f"{eid}.npz", gt.shape, eid)
-        np.testing.assert_array_equal(snaps.seen_steps[-1], p["seen"])
-        np.testing.assert_array_equal(snaps.occupancy_steps[-1], p["occupancy"])
+        stored = load(out / f"{eid}.npz")  # what is written: every map bit-packed along rows, and the grid
+        assert sorted(stored) == ["grid_shape", "occupancy_bits", "occupancy_steps_bits", "seen_bits",
+                                  "seen_steps_bits", "steps"]
+        assert stored["grid_shape"].tolist() == list(gt.shape)
+        assert stored["occupancy_bits"].shape == (gt.shape[0], -(-gt.shape[1] // 8))
+        assert stored["occupancy_steps_bits"].shape == (4, gt.shape[0], -(-gt.shape[1] // 8))
+        p = read_prediction(out / f"{eid}.npz", gt.shape, eid)
+        assert p.occupancy.shape == gt.shape and p.seen.any()
+        assert p.steps.tolist() == [0, 50, 100, 120]
+        np.testing.assert_array_equal(p.seen_steps[-1], p.seen)
+        np.testing.assert_array_equal(p.occupancy_steps[-1], p.occupancy)
         t = load(out / "trajectories" / f"{eid}.npz")
         assert t["true_pose"].shape == (121, 3) and t["actions"].shape == (120,) and t["collisions"].dtype == np.bool_
         meta = json.loads(str(t["meta"]))
@@ -93,7 +96,7 @@ def test_reruns_skip_and_jobs_do_not_change_results(data, tmp_path):
     run_agent(data / "episodes.json.gz", "frontier+prior", one, pose="noisy", steps=80, seed=7, progress=False)
     assert os.stat(one / "1.npz").st_mtime_ns == before  # finished episode skipped
     assert (one / "2.npz").is_file()  # missing one recomputed
-    np.testing.assert_array_equal(load(one / "2.npz")["seen"], load(two / "2.npz")["seen"])
+    np.testing.assert_array_equal(read_prediction(one / "2.npz", None, "2").seen, read_prediction(two / "2.npz", None, "2").seen)
     run_agent(data / "episodes.json.gz", "frontier+prior", one, pose="noisy", steps=80, seed=7, overwrite=True,
               progress=False)
     assert os.stat(one / "1.npz").st_mtime_ns != before

@@ -2,11 +2,11 @@
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from somgen import read_som
 from somgen.episodes.io import read_episodes
+from somgen.evaluation.predictions import read_prediction
 from cli_helpers import run_cli
 
 
@@ -27,7 +27,7 @@ def test_demo_runs_whole_pipeline_and_resumes(capsys, tmp_path):
     for policy in ("frontier", "prior"):
         preds = sorted((out / "predictions" / policy).glob("*.npz"))
         assert len(preds) == 10
-        assert np.load(preds[0])["seen"].shape == som.shape
+        assert read_prediction(preds[0], som.shape, preds[0].stem).seen.any()
     table = (out / "evaluation" / "table.md").read_text()
     assert "| frontier |" in table and "| prior |" in table and table in stdout
     assert (out / "evaluation" / "curves.png").stat().st_size > 1000

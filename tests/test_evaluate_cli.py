@@ -511,3 +511,33 @@ def test_an_interrupted_write_leaves_no_report_that_a_rerun_trusts(dataset, tmp_
         assert (tmp_path / "out" / name).read_bytes() == (tmp_path / "clean" / name).read_bytes(), name
     clean, out = (json.loads((tmp_path / d / "summary.json").read_text()) for d in ("clean", "out"))
     assert clean["runs"] == out["runs"] and clean["fingerprint"] == out["fingerprint"]
+
+
+def test_every_prediction_form_gives_byte_identical_reports(dataset, tmp_path):
+    """The same maps written as the agents write them (bit-packed), as older somgen agents did (bool finals),
+    as bool, uint8 or float32: the same per_episode.csv, curves.csv and table.md bytes, and the same summary
+    but for where the predictions are and their content hashes."""
+    from predhelpers import prediction_forms
+    from somgen.agent.run import _save_npz
+
+    root, ep_file, _, _ = dataset
+    rng = np.random.default_rng(11)
+    folders: dict[str, Path] = {}
+    for eid, shape in {"ep0": (10, 12), "ep1": (10, 12), "ep2": (8, 8), "ep3": (10, 12)}.items():
+        forms = prediction_forms(rng.random(shape).astype(np.float32), rng.random(shape) < 0.6, np.array([0, 50, 90]),
+                                 rng.random((3, *shape)).astype(np.float32), rng.random((3, *shape)) < 0.6)
+        for i, (form, arrays) in enumerate(forms.items()):
+            folders[form] = tmp_path / f"form{i}" / "agent"
+            folders[form].mkdir(parents=True, exist_ok=True)
+            _save_npz(folders[form] / f"{eid}.npz", arrays)
+    outputs = {}
+    for form, folder in folders.items():
+        evaluate(folder, ep_file, folder.parent / "report", progress=False)
+        summary = json.loads((folder.parent / "report" / "summary.json").read_text())
+        del summary["fingerprint"], summary["runs"]["agent"]["predictions"]
+        outputs[form] = [(folder.parent / "report" / n).read_bytes() for n in ("per_episode.csv", "curves.csv", "table.md")]
+        outputs[form].append(json.dumps(summary, sort_keys=True).encode())
+    first = outputs.pop("agents")
+    assert b"ep3" in first[0] and first[1].count(b"\n") == 4  # four rows and three steps scored
+    for form, got in outputs.items():
+        assert got == first, form

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from predhelpers import prediction_forms
 from somgen.errors import SomgenError
 from somgen.evaluation.predictions import empty_prediction, prediction_path, read_prediction
 
@@ -126,17 +127,75 @@ def test_bit_packed_maps_and_snapshots_read_like_bool(tmp_path, occ):
     occ_s = rng.random((3, *SHAPE)) < 0.5
     arrays = pack_prediction({"occupancy": occ, "seen": seen_s[-1], "steps": np.array([0, 50, 60]),
                               "occupancy_steps": occ_s, "seen_steps": seen_s})
-    assert arrays["occupancy"].dtype == bool and arrays["seen_steps_bits"].shape == (3, 5, 1)
+    assert sorted(arrays) == ["grid_shape", "occupancy_bits", "occupancy_steps_bits", "seen_bits", "seen_steps_bits", "steps"]
+    assert arrays["occupancy_bits"].shape == (5, 1) and arrays["seen_steps_bits"].shape == (3, 5, 1)
+    assert arrays["grid_shape"].tolist() == [5, 7]
     np.savez_compressed(tmp_path / "a.npz", **arrays)
     np.savez(tmp_path / "b.npz", occupancy_bits=np.packbits(occ > 0.5, axis=-1) | 1,  # padding bits set: ignored
              seen_bits=np.packbits(seen_s[0], axis=-1))
     p = read_prediction(tmp_path / "a.npz", SHAPE, "a")
     np.testing.assert_array_equal(p.occupancy, occ > 0.5)
+    np.testing.assert_array_equal(p.seen, seen_s[-1])
     np.testing.assert_array_equal(p.occupancy_steps, occ_s)
     np.testing.assert_array_equal(p.seen_steps, seen_s)
     q = read_prediction(tmp_path / "b.npz", SHAPE, "b")
     np.testing.assert_array_equal(q.occupancy, occ > 0.5)
     np.testing.assert_array_equal(q.seen, seen_s[0])
+    r = read_prediction(tmp_path / "a.npz", None, "a")  # no grid given: the one the file records
+    np.testing.assert_array_equal(r.occupancy, occ > 0.5)
+
+
+def test_every_form_written_reads_back_the_same_arrays(tmp_path, occ):
+    """The agents' writer (bit-packed, deflate level 1), older agents' files, bool, uint8 and float32: the
+    reader returns exactly ``B`` of what was written, the same arrays for every form."""
+    from somgen.agent.run import _save_npz
+
+    rng = np.random.default_rng(5)
+    seen = rng.random(SHAPE) < 0.5
+    occ_s = rng.random((2, *SHAPE)).astype(np.float32)
+    seen_s = rng.random((2, *SHAPE)) < 0.5
+    steps = np.array([0, 50])
+    for i, (form, arrays) in enumerate(prediction_forms(occ, seen, steps, occ_s, seen_s).items()):
+        path = tmp_path / f"{i}.npz"
+        _save_npz(path, arrays)
+        p = read_prediction(path, SHAPE, str(i))
+        for got, want in ((p.occupancy, occ > 0.5), (p.seen, seen), (p.occupancy_steps, occ_s > 0.5),
+                          (p.seen_steps, seen_s)):
+            assert got.dtype == np.bool_, form
+            np.testing.assert_array_equal(got, want, err_msg=form)
+        assert p.steps.tolist() == [0, 50], form
+
+
+def test_corrupt_or_short_bit_arrays_are_one_error_naming_the_file(tmp_path, occ):
+    from somgen.agent.run import _save_npz
+    from somgen.evaluation.predictions import pack_prediction
+
+    good = pack_prediction({"occupancy": occ, "seen": occ > 0.2})
+    cases = {
+        "short rows": ({**good, "seen_bits": good["seen_bits"][:4]}, r"'seen_bits' is uint8 \(4, 1\), expected uint8"),
+        "no grid": (dict(good, grid_shape=np.array([5])), r"'grid_shape' is int64 \(1,\), expected 2 positive"),
+        "other grid": (dict(good, grid_shape=np.array([5, 9])), r"records a 5 x 9 grid, the episode's SOM grid is 5 x 7"),
+        "snapshots short": ({**good, "steps": np.array([0, 1]),
+                             "occupancy_steps_bits": np.stack([good["occupancy_bits"]]),
+                             "seen_steps_bits": np.stack([good["seen_bits"]] * 2)},
+                            r"'occupancy_steps_bits' has shape \(1, 5, 7\), expected \(2, 5, 7\)"),
+    }
+    for name, (arrays, match) in cases.items():
+        path = tmp_path / "ep7.npz"
+        _save_npz(path, arrays)
+        with pytest.raises(SomgenError, match=match) as info:
+            read_prediction(path, SHAPE, "ep7")
+        assert str(path) in info.value.line() and "episode ep7" in info.value.line(), name
+    # the stored bytes of a packed map damaged (its CRC fails) or cut short
+    np.savez(tmp_path / "plain.npz", **pack_prediction({"occupancy": np.ones((64, 64)), "seen": np.ones((64, 64))}))
+    raw = (tmp_path / "plain.npz").read_bytes()
+    at = raw.index(b"\xff" * 64)  # inside the first packed map (the zip headers hold no such run)
+    (tmp_path / "crc.npz").write_bytes(raw[:at] + b"\x00" + raw[at + 1:])
+    with pytest.raises(SomgenError, match=r"crc.npz: episode e: member 'occupancy_bits' (is not a readable array|cannot be read)"):
+        read_prediction(tmp_path / "crc.npz", (64, 64), "e")
+    (tmp_path / "cut.npz").write_bytes(raw[:at + 100])
+    with pytest.raises(SomgenError, match=r"cut.npz: episode e: "):
+        read_prediction(tmp_path / "cut.npz", (64, 64), "e")
 
 
 def test_bad_packed_and_uint8_maps_are_refused(tmp_path, occ):

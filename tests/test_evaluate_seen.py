@@ -11,6 +11,7 @@ import pytest
 from somgen import SOM, MapGrid, VariantInfo, load_preset, write_som
 from somgen.agent.gridworld import outdated_variant, rooms_som
 from somgen.agent.run import run_agent
+from somgen.evaluation.predictions import read_prediction
 from somgen.evaluation.run import evaluate
 
 PRESET = load_preset("mp3d")
@@ -114,8 +115,7 @@ def test_replay_reproduces_an_oracle_range_agents_own_mask(tmp_path):
     write_som(tmp_path / "h/floor_0/variant_00.h5", outdated_variant(gt, seed=1))
     write_episode(tmp_path / "episodes.json.gz", "0", (-1.5, 0.0, -1.5))
     pred = run_agent(tmp_path / "episodes.json.gz", "frontier", tmp_path / "pred", steps=150, progress=False)
-    with np.load(pred / "0.npz") as z:
-        own = z["seen"] & gt.explorable
+    own = read_prediction(pred / "0.npz", gt.shape, "0").seen & gt.explorable
     nav = gt.navigable & gt.explorable
     summary = evaluate(pred, tmp_path / "episodes.json.gz", tmp_path / "eval", progress=False)
     r = row(tmp_path / "eval")

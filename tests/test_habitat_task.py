@@ -122,6 +122,7 @@ import json, sys
 import numpy as np
 import habitat
 import somgen.habitat
+from somgen.evaluation.predictions import read_prediction
 from somgen.habitat.measures import MEASURES
 from somgen.habitat.task import PredictionHolder
 from habitat.core.registry import registry
@@ -137,8 +138,8 @@ for ep in dataset.episodes:
     for m in measures:
         m.reset_metric(episode=ep, task=task)
     before = [m.get_metric() for m in measures]
-    pred = np.load(f"{sys.argv[2]}/{ep.episode_id}.npz")
-    task.set_prediction(pred["occupancy"], pred["seen"])
+    pred = read_prediction(f"{sys.argv[2]}/{ep.episode_id}.npz", None, ep.episode_id)
+    task.set_prediction(pred.occupancy, pred.seen)
     for m in measures:
         m.update_metric(episode=ep, task=task)
     out[ep.episode_id] = {"before": before, **{m.uuid: m.get_metric() for m in measures}}

@@ -12,6 +12,7 @@ from envhelpers import one_room, rooms, small_house
 
 from somgen import SomgenError
 from somgen.agent.run import run_agent
+from somgen.evaluation.predictions import read_prediction
 
 POLICY_FILE = '''
 class TurnLeft:
@@ -41,8 +42,8 @@ def data(tmp_path_factory):
 def test_a_module_class_policy_produces_predictions_that_evaluate_scores(data, tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(data["root"]))
     out = run_agent(data["room"], "my_agents:TurnLeft", tmp_path / "pred", steps=36, progress=False)
-    with np.load(out / "room.npz") as z:
-        assert z["steps"].tolist() == [0, 36] and z["occupancy"].shape == (80, 80)
+    pred = read_prediction(out / "room.npz", None, "room")
+    assert pred.steps.tolist() == [0, 36] and pred.occupancy.shape == (80, 80)
     with np.load(out / "trajectories" / "room.npz") as z:
         assert z["actions"].tolist() == [1] * 36 and z["true_pose"].shape == (37, 3)
         assert json.loads(str(z["meta"]))["policy"] == "my_agents:TurnLeft"
@@ -99,8 +100,7 @@ def test_plugin_agents_and_training_observe_with_the_chosen_sensor(data, house, 
         out = run_agent(house, "my_agents:TurnLeft", tmp_path / sensor, steps=36, progress=False, sensor=sensor,
                         image_size=32)
         eid = sorted(p.stem for p in out.glob("*.npz"))[0]
-        with np.load(out / f"{eid}.npz") as z:
-            maps[sensor] = np.unpackbits(z["seen_steps_bits"][-1], axis=-1)[:, : z["occupancy"].shape[1]]
+        maps[sensor] = read_prediction(out / f"{eid}.npz", None, eid).seen_steps[-1]
     env = SpotTheDifferenceEnv(house, action_mode="low", obs_size=16, sensor="depth", image_size=32)
     env.reset(seed=0, options={"episode_id": eid})
     for _ in range(36):

@@ -3,9 +3,10 @@
 For each episode the real environment is the ground-truth SOM (``info.som_path``) and the agent's
 starting map is the outdated variant (``info.manipulated_map_path``). Outputs, on the episode's SOM grid:
 
-- ``OUT/<episode_id>.npz``: ``occupancy`` (H, W) bool (``B`` of the agent's map), ``seen`` (H, W) bool,
-  ``steps`` (K,), ``occupancy_steps_bits`` and ``seen_steps_bits``: the (K, H, W) bool snapshots every 50
-  steps (step 0 included), bit-packed along rows (:func:`somgen.evaluation.predictions.pack_prediction`);
+- ``OUT/<episode_id>.npz``: ``occupancy_bits`` (``B`` of the agent's final map) and ``seen_bits`` (H, W),
+  ``steps`` (K,), ``occupancy_steps_bits`` and ``seen_steps_bits``: the (K, H, W) snapshots every 50 steps
+  (step 0 included), all bit-packed along rows, and ``grid_shape`` (H, W)
+  (:func:`somgen.evaluation.predictions.pack_prediction`; read them with ``read_prediction``);
 - ``OUT/trajectories/<episode_id>.npz``: ``true_pose`` and ``estimated_pose`` (T + 1, 3) as
   ``(x, z, heading)``, ``actions`` (T,) int8 (0 forward, 1 left, 2 right), ``collisions`` (T,) bool, ``meta``
   (JSON text);

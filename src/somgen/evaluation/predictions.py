@@ -13,13 +13,16 @@ Accepted keys, all on the episode's SOM grid ``(H, W)``:
   OccAnt-style ``map_steps`` ``(K, H, W, 2)`` or ``(K, 2, H, W)``.
 
 Any of ``occupancy``, ``seen``, ``occupancy_steps`` and ``seen_steps`` may instead come bit-packed as
-``<key>_bits``: ``np.packbits(B(a), axis=-1)``, uint8 of shape ``(..., H, ceil(W / 8))`` (big bit order,
-padding bits ignored), 1/8 of a bool map and 1/32 of a float32 one to decompress. Bool and uint8 (0/1)
-maps are read without a range scan. The bundled agents write ``occupancy``/``seen`` as bool and the
-snapshots bit-packed (:func:`pack_prediction`).
+``<key>_bits``: :func:`pack_bits`, i.e. ``np.packbits(B(a), axis=-1)``, uint8 of shape
+``(..., H, ceil(W / 8))`` (big bit order, padding bits ignored), 1/8 of a bool map and 1/32 of a float32
+one to decompress; an optional ``grid_shape`` ``(2,)`` integers ``(H, W)`` records the grid (checked against
+the episode's; it gives ``W``, which the packed rows round up, to readers that do not know the episode).
+Bool and uint8 (0/1) maps are read without a range scan. The bundled agents write every map bit-packed,
+with ``grid_shape`` (:func:`pack_prediction`); files of older somgen (bool ``occupancy``/``seen``) read the same.
 
-Everything is binarised on reading (``B(p) = p > 0.5``); a bad file raises :class:`SomgenError` naming
-the episode and the file. Compressed (``np.savez_compressed``) and plain ``.npz`` both work.
+Everything is binarised on reading (:func:`somgen.evaluation.metrics.binary`, ``B(p) = p > 0.5``); a bad
+file raises :class:`SomgenError` naming the episode and the file. Compressed (``np.savez_compressed``) and
+plain ``.npz`` both work.
 """
 from __future__ import annotations
 
@@ -32,22 +35,38 @@ import numpy as np
 from .. import layout
 from ..errors import SomgenError
 from ..untrusted import NpzReader
+from .metrics import binary
 
 _KEYS = ("occupancy", "seen", "map", "steps", "occupancy_steps", "seen_steps", "map_steps")
 _TODO = "write it as np.savez(path, occupancy=(H, W) in [0, 1], seen=(H, W) bool) on the episode's SOM grid"
 #: Keys that may be stored bit-packed as ``<key>_bits``.
 PACKABLE = ("occupancy", "seen", "occupancy_steps", "seen_steps")
 BITS = "_bits"
+#: The optional key recording the grid ``(H, W)`` of a prediction (the agents write it with their packed maps).
+GRID_SHAPE = "grid_shape"
+
+
+def pack_bits(mask: np.ndarray) -> np.ndarray:
+    """``B(mask)`` (bool, 0/1 or probabilities) bit-packed along rows: uint8 ``(..., H, ceil(W / 8))``.
+
+    The one packing rule of prediction files (:func:`unpack_bits` is its inverse given ``W``)."""
+    return np.packbits(binary(mask), axis=-1)
+
+
+def unpack_bits(packed: np.ndarray, width: int) -> np.ndarray:
+    """The bool ``(..., H, width)`` maps of :func:`pack_bits` (the padding bits of each row dropped)."""
+    return np.unpackbits(packed, axis=-1, count=width).view(np.bool_)
 
 
 def pack_prediction(arrays: dict) -> dict:
-    """The arrays of a prediction as the agents write them: final maps bool, snapshot stacks bit-packed."""
+    """The arrays of a prediction as the agents write them: every map and snapshot stack bit-packed as
+    ``<key>_bits`` (:func:`pack_bits`) with the grid's ``(H, W)`` as ``grid_shape``; other arrays unchanged."""
     out: dict[str, np.ndarray] = {}
     for key, a in arrays.items():
-        if key in ("occupancy_steps", "seen_steps"):
-            out[key + BITS] = np.packbits(np.asarray(a) > 0.5, axis=-1)
-        elif key in ("occupancy", "seen"):
-            out[key] = np.asarray(a) > 0.5
+        if key in PACKABLE:
+            a = np.asarray(a)
+            out[key + BITS] = pack_bits(a)
+            out.setdefault(GRID_SHAPE, np.array(a.shape[-2:], dtype=np.int64))
         else:
             out[key] = a
     return out
@@ -113,15 +132,15 @@ class _Checker:
                 raise self.fail(f"'{key}' contains NaN")
             if lo < 0 or hi > 1:
                 raise self.fail(f"'{key}' has values in [{lo:g}, {hi:g}], outside [0, 1]")
-        return a > 0.5
+        return binary(a)
 
     def unpack(self, a: np.ndarray, key: str) -> np.ndarray:
-        """A bit-packed ``(..., H, ceil(W / 8))`` uint8 array as bool ``(..., H, W)``."""
+        """A bit-packed ``(..., H, ceil(W / 8))`` uint8 array (:func:`pack_bits`) as bool ``(..., H, W)``."""
         h, w = self.shape
         if a.dtype != np.uint8 or a.ndim < 2 or a.shape[-2:] != (h, -(-w // 8)):
             raise self.fail(f"'{key}' is {a.dtype} {a.shape}, expected uint8 (..., {h}, {-(-w // 8)}) "
                             "from np.packbits(mask, axis=-1)")
-        return np.unpackbits(a, axis=-1, count=w).view(np.bool_)
+        return unpack_bits(a, w)
 
     def two_channel(self, m: np.ndarray, key: str, lead: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
         """An OccAnt map ``lead + (H, W, 2)`` or ``lead + (2, H, W)`` as binarised (occupied, explored)."""
@@ -135,28 +154,46 @@ class _Checker:
         return both[..., 0, :, :], both[..., 1, :, :]
 
 
-def read_prediction(path: str | os.PathLike, shape: tuple[int, int], episode_id: str) -> Prediction:
-    """Read and validate ``path`` for an episode whose SOM grid is ``shape``."""
+def _grid_shape(chk: _Checker, recorded: np.ndarray) -> tuple[int, int]:
+    """The ``(H, W)`` a file's ``grid_shape`` records, refused when malformed."""
+    if recorded.shape != (2,) or recorded.dtype.kind not in "iu" or recorded.min() < 1:
+        raise chk.fail(f"'{GRID_SHAPE}' is {recorded.dtype} {recorded.shape}, expected 2 positive integers (H, W)")
+    return int(recorded[0]), int(recorded[1])
+
+
+def read_prediction(path: str | os.PathLike, shape: tuple[int, int] | None, episode_id: str) -> Prediction:
+    """Read and validate ``path`` for an episode whose SOM grid is ``shape`` (every form the module docstring
+    lists; None: the grid the file records as ``grid_shape``, for readers that do not know the episode)."""
     path = Path(path)
-    chk = _Checker(path, episode_id, shape)
+    chk = _Checker(path, episode_id, shape or (0, 0))
     if not path.exists():
         raise chk.fail("no prediction file", "run the agent on this episode, or pass allow_missing=True to score it as an empty map",
                        ("allow_missing",))
     try:
         with NpzReader(path, ".npz file", _TODO) as z:  # only the known keys, each size-checked before reading
-            arrays = {k: z[k] for k in (*_KEYS, *(p + BITS for p in PACKABLE)) if k in z}
+            arrays = {k: z[k] for k in (*_KEYS, *(p + BITS for p in PACKABLE), GRID_SHAPE) if k in z}
     except SomgenError as exc:
         raise chk.fail(exc.what, exc.todo) from None
+    if GRID_SHAPE in arrays:
+        recorded = _grid_shape(chk, arrays.pop(GRID_SHAPE))
+        if shape is None:
+            chk.shape = recorded
+        elif recorded != chk.shape:
+            raise chk.fail(f"'{GRID_SHAPE}' records a {recorded[0]} x {recorded[1]} grid, the episode's SOM grid is "
+                           f"{chk.shape[0]} x {chk.shape[1]}", "give the prediction made for this episode's SOM")
+    elif shape is None:
+        raise chk.fail(f"records no '{GRID_SHAPE}'", "give the episode's SOM grid shape")
     h, w = chk.shape
+    names = {}  # the key each array was stored under, for the errors
     for key in PACKABLE:
         packed = arrays.pop(key + BITS, None)
-        if packed is not None:
-            arrays.setdefault(key, chk.unpack(packed, key + BITS))
+        if packed is not None and key not in arrays:
+            arrays[key], names[key] = chk.unpack(packed, key + BITS), key + BITS
     if "occupancy" in arrays:
-        occ = chk.binary(arrays["occupancy"], "occupancy", (h, w))
+        occ = chk.binary(arrays["occupancy"], names.get("occupancy", "occupancy"), (h, w))
         if "seen" not in arrays:
             raise chk.fail("has 'occupancy' but no 'seen'")
-        seen = chk.binary(arrays["seen"], "seen", (h, w))
+        seen = chk.binary(arrays["seen"], names.get("seen", "seen"), (h, w))
     elif "map" in arrays:
         occ, seen = chk.two_channel(arrays["map"], "map", ())
     else:
@@ -176,8 +213,8 @@ def read_prediction(path: str | os.PathLike, shape: tuple[int, int], episode_id:
         raise chk.fail("'steps' is not strictly increasing", "store snapshots in time order, one per step")
     k = steps.shape[0]
     if pair:
-        occ_steps = chk.binary(arrays["occupancy_steps"], "occupancy_steps", (k, h, w))
-        seen_steps = chk.binary(arrays["seen_steps"], "seen_steps", (k, h, w))
+        occ_steps = chk.binary(arrays["occupancy_steps"], names.get("occupancy_steps", "occupancy_steps"), (k, h, w))
+        seen_steps = chk.binary(arrays["seen_steps"], names.get("seen_steps", "seen_steps"), (k, h, w))
     else:
         occ_steps, seen_steps = chk.two_channel(arrays["map_steps"], "map_steps", (k,))
     return Prediction(occ, seen, steps.astype(np.int64), occ_steps, seen_steps)
@@ -208,9 +245,9 @@ def start_centred_to_grid(two_channel: np.ndarray, grid, start_xz: tuple[float, 
     gc = np.rint(size[1] // 2 + right / res).astype(np.int64)
     inside = (gr >= 0) & (gr < size[0]) & (gc >= 0) & (gc < size[1])
     occ, seen = np.zeros(grid.shape, bool), np.zeros(grid.shape, bool)
-    binary = m > 0.5 if m.dtype != np.bool_ else m
-    occ[inside] = binary[0][gr[inside], gc[inside]]
-    seen[inside] = binary[1][gr[inside], gc[inside]]
+    both = binary(m)
+    occ[inside] = both[0][gr[inside], gc[inside]]
+    seen[inside] = both[1][gr[inside], gc[inside]]
     return occ, seen
 
 

@@ -19,6 +19,8 @@ from PIL import Image, ImageDraw
 from ..atomic import atomic_path
 from ..episodes.record import SOM_PATH
 from ..errors import SomgenError
+from ..evaluation.metrics import binary
+from ..evaluation.predictions import read_prediction
 from ..som.container import SOM
 from ..som.io import read_som
 from ..untrusted import NpzReader
@@ -44,6 +46,17 @@ def _load_npz(src, what: str, keys: tuple[str, ...], optional: tuple[str, ...] =
     return data
 
 
+def _seen(prediction, shape: tuple[int, int]) -> np.ndarray:
+    """The ``seen`` mask of a prediction: its arrays (``seen`` as bool or probabilities), or a file in any form
+    ``somgen evaluate`` reads (:func:`somgen.evaluation.predictions.read_prediction`, bit-packed included)."""
+    if not isinstance(prediction, Mapping):
+        return read_prediction(prediction, shape, Path(prediction).stem).seen
+    seen = binary(_load_npz(prediction, "prediction", ("seen",))["seen"])
+    if seen.shape != shape:
+        raise SomgenError(None, f"prediction is {seen.shape}, the SOM grid is {shape}", "give the episode's own SOM")
+    return seen
+
+
 def trajectory_image(som: SOM, trajectory, prediction=None, scale: int = 2, crop: bool = True,
                      show_estimate: bool = True) -> Image.Image:
     """The render as a PIL image (see the module docstring)."""
@@ -57,12 +70,7 @@ def trajectory_image(som: SOM, trajectory, prediction=None, scale: int = 2, crop
     img = np.broadcast_to(UNEXPLORED, som.shape + (3,)).copy()
     img[som.explorable] = EXPLORABLE
     if prediction is not None:
-        pred = _load_npz(prediction, "prediction", ("seen",))
-        seen = np.asarray(pred["seen"]) > 0.5
-        if seen.shape != som.shape:
-            raise SomgenError(None if isinstance(prediction, Mapping) else prediction,
-                              f"prediction is {seen.shape}, the SOM grid is {som.shape}", "give the episode's own SOM")
-        img[seen] = SEEN_TINT
+        img[_seen(prediction, som.shape)] = SEEN_TINT
     img[som.obstacles()] = OBSTACLE_GREY
     rows, cols = (crop_box(som.explorable) if crop else (slice(None), slice(None)))
     r0, c0 = rows.start or 0, cols.start or 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 import errno
 import gzip
 import os
+import zipfile
 
 import h5py
 import numpy as np
@@ -86,6 +87,30 @@ def test_gzip_and_npz_limits(tmp_path):
             np.testing.assert_array_equal(z["a"], np.arange(6).reshape(2, 3))
             with pytest.raises(SomgenError, match=r"member 'big' float64 \(300000,\) would need 2\.3 MB"):
                 z["big"]
+
+
+def test_npz_members_read_in_one_pass_equal_what_numpy_reads(tmp_path):
+    """Every layout np.savez writes reads back equal (and writable): C and Fortran order, scalars, empty, text,
+    bool, a compressed member larger than one 1 MB read; a member cut short is one error naming it."""
+    arrays = {"c": np.arange(12.0).reshape(3, 4), "f": np.asfortranarray(np.arange(12).reshape(3, 4)),
+              "scalar": np.array(5), "empty": np.zeros((0, 3)), "text": np.array(["ab", "c"]),
+              "bits": np.packbits(np.eye(9, 11, dtype=bool), axis=-1),
+              "big": np.random.default_rng(0).random((700, 300))}
+    np.savez_compressed(tmp_path / "p.npz", **arrays)
+    with NpzReader(tmp_path / "p.npz") as z:
+        for key, want in arrays.items():
+            got = z[key]
+            assert got.dtype == want.dtype and got.shape == want.shape and got.flags.writeable, key
+            np.testing.assert_array_equal(got, want)
+        assert z["f"].flags.f_contiguous
+    np.savez(tmp_path / "q.npz", big=arrays["big"])
+    raw = (tmp_path / "q.npz").read_bytes()
+    start = raw.index(b"\x93NUMPY")
+    with zipfile.ZipFile(tmp_path / "short.npz", "w") as zf:  # a member whose data stops 100 bytes early
+        zf.writestr("big.npy", raw[start:start + 128 + arrays["big"].nbytes - 100])
+    with NpzReader(tmp_path / "short.npz") as z, pytest.raises(SomgenError, match=r"short.npz: member 'big' cannot "
+                                                                  r"be read \(EOFError: 1679900 of 1680000 bytes"):
+        z["big"]
 
 
 def test_failures_the_user_causes_become_one_line():

@@ -9,9 +9,11 @@
 from __future__ import annotations
 
 import gzip
+import math
 import os
 import stat
 import zipfile
+import zlib
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -142,26 +144,56 @@ class NpzReader:
 
     def header(self, key: str) -> tuple[tuple[int, ...], np.dtype]:
         """The declared shape and dtype of member ``key`` (reads only its header)."""
+        with self._member(key) as f:
+            shape, _, dtype = self._header(key, f)
+        return shape, dtype
+
+    def _member(self, key: str):
         try:
-            with self._zip.open(f"{key}.npy") as f:
-                version = np.lib.format.read_magic(f)
-                read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
-                shape, _, dtype = read(f)
+            return self._zip.open(f"{key}.npy")
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise SomgenError(self.path, f"member '{key}' is not a readable array ({exc.__class__.__name__})", self.todo) from None
+
+    def _header(self, key: str, f) -> tuple[tuple[int, ...], bool, np.dtype]:
+        """``(shape, fortran_order, dtype)`` of the ``.npy`` header at the start of the open member ``f``."""
+        try:
+            version = np.lib.format.read_magic(f)
+            read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            shape, fortran, dtype = read(f)
         except (OSError, ValueError, EOFError, zipfile.BadZipFile, SyntaxError, TypeError) as exc:
             raise SomgenError(self.path, f"member '{key}' is not a readable array ({exc.__class__.__name__})", self.todo) from None
         if dtype.hasobject:
             raise SomgenError(self.path, f"member '{key}' holds Python objects", self.todo)
-        return tuple(int(d) for d in shape), dtype
+        return tuple(int(d) for d in shape), bool(fortran), dtype
 
     def __getitem__(self, key: str) -> np.ndarray:
-        """Member ``key``, refused above the memory limit before a byte of data is read."""
+        """Member ``key``, refused above the memory limit before a byte of data is read.
+
+        One pass over the member: the header is parsed once (``np.lib.format.read_array`` would parse it
+        again) and the data read in 1 MB pieces straight into the array."""
         if key not in self.files:
             raise KeyError(key)
-        shape, dtype = self.header(key)
-        check_bytes(float(np.prod(shape, dtype=np.float64)) * dtype.itemsize, f"member '{key}' {dtype} {shape}",
-                    self.path, "give a smaller array, or raise `max_memory` if it is genuine")
+        with self._member(key) as f:
+            shape, fortran, dtype = self._header(key, f)
+            count = math.prod(shape)
+            check_bytes(float(count) * dtype.itemsize, f"member '{key}' {dtype} {shape}",
+                        self.path, "give a smaller array, or raise `max_memory` if it is genuine")
+            raw = np.empty(count * dtype.itemsize, dtype=np.uint8)
+            data = raw.data  # a memoryview of the bytes
+            try:
+                got = 0
+                while got < len(data):
+                    n = f.readinto(data[got:got + _CHUNK])
+                    if not n:
+                        break
+                    got += n
+            except (OSError, ValueError, EOFError, TypeError, zipfile.BadZipFile, zlib.error) as exc:
+                raise SomgenError(self.path, f"member '{key}' cannot be read ({exc.__class__.__name__}; truncated?)",
+                                  self.todo) from None
+        if got != len(data):
+            raise SomgenError(self.path, f"member '{key}' cannot be read (EOFError: {got} of {len(data)} bytes; "
+                              "truncated?)", self.todo)
         try:
-            with self._zip.open(f"{key}.npy") as f:
-                return np.lib.format.read_array(f, allow_pickle=False)
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-            raise SomgenError(self.path, f"member '{key}' cannot be read ({exc.__class__.__name__}; truncated?)", self.todo) from None
+            return raw.view(dtype).reshape(shape, order="F" if fortran else "C")
+        except ValueError as exc:  # e.g. a dtype of no size
+            raise SomgenError(self.path, f"member '{key}' is not a readable array ({exc})", self.todo) from None

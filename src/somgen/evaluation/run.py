@@ -191,10 +191,13 @@ def _score_one(ref: EpisodeRef, truth: ChangeTruth, name: str, pred_dir: str, mo
     path = prediction_path(pred_dir, ref.episode_id)
     if allow_missing and not path.is_file():
         pred = empty_prediction(truth.shape)
-    elif ref.start is not None and is_start_centred(path, truth.shape):
-        pred = read_start_centred(path, grid_from_attrs(read_attrs(ref.som_path)), *ref.start, ref.episode_id)
     else:
-        pred = read_prediction(path, truth.shape, ref.episode_id)
+        try:  # one opening of the file for what agents write; an OccAnt start-centred map is the rare case
+            pred = read_prediction(path, truth.shape, ref.episode_id)
+        except SomgenError:
+            if ref.start is None or not is_start_centred(path, truth.shape):
+                raise
+            pred = read_start_centred(path, grid_from_attrs(read_attrs(ref.som_path)), *ref.start, ref.episode_id)
     source = true_path_seen(ref, pred, pred_dir, model)
     row, curve = score_prediction(truth, pred)
     row.update(run=name, episode_id=ref.episode_id, scene_id=ref.scene_id, floor=ref.floor,

@@ -541,3 +541,24 @@ def test_every_prediction_form_gives_byte_identical_reports(dataset, tmp_path):
     assert b"ep3" in first[0] and first[1].count(b"\n") == 4  # four rows and three steps scored
     for form, got in outputs.items():
         assert got == first, form
+
+
+def test_the_evaluator_imports_only_the_agents_sensor_and_simulator():
+    """Spawned workers import ``somgen.evaluation.run``: it must not pull in the whole agent (``agent.run``, the
+    depth camera, the planners, scipy.ndimage), about half of a worker's start-up; ``somgen.agent`` still exports
+    its public pieces on first use."""
+    import subprocess
+    import sys
+
+    code = ("import sys, somgen.evaluation.run; print(sorted(m for m in sys.modules if m.startswith('somgen.agent')), "
+            "'scipy.ndimage' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["['somgen.agent',", "'somgen.agent.sensor',", "'somgen.agent.sim']", "False"]
+    import somgen.agent
+    from somgen.agent.run import world_from_soms
+    from somgen.agent.sim import Simulator
+
+    assert somgen.agent.world_from_soms is world_from_soms and somgen.agent.Simulator is Simulator
+    assert all(getattr(somgen.agent, name) is not None for name in somgen.agent.__all__)
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        somgen.agent.nothing  # noqa: B018

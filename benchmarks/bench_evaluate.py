@@ -5,14 +5,17 @@ Prints one JSON object:
   with ``baseline_metrics_s`` for a direct transcription of DESIGN.md on int8 difference maps and
   the ratio between them; ``truth_s``: preparing the ground truth side (ChangeTruth) of one episode;
 - ``read_*_s``: reading a real som.h5 (+ occupancy), a variant (diff fast path and full read) and
-  a prediction .npz (float32 compressed / plain, bool compressed);
+  a prediction .npz (float32 compressed / plain, bool compressed, the older agents' bool finals, what the
+  agents write now);
 - ``full``: a real run of :func:`somgen.evaluate` over N episodes (default 610, like MP3D test) on
   26 floors x 10 variants x 610 prediction files (hard links of one written set, so the disk holds a
-  single copy), with ``jobs`` workers: wall seconds, seconds per episode and peak memory, for
-  predictions written as the agents now write them (bool maps, :func:`pack_prediction`, deflate level 1)
-  and, as the baseline of the same run (``full_before``), as float32 ``np.savez_compressed`` files (the
-  agents' earlier format); ``full_speedup`` is their ratio and ``target_6s_met`` says whether the
-  packed run took under 6 s.
+  single copy), with ``jobs`` workers: wall and CPU seconds (this process and its workers), seconds per
+  episode, peak memory and the 1-minute load average when the run started, for predictions written as the
+  agents now write them (every map bit-packed, :func:`pack_prediction`, deflate level 1) and, as the
+  baselines of the same run, as the older agents wrote them (``full_bool_finals``: bool ``occupancy`` and
+  ``seen``) and as float32 ``np.savez_compressed`` files (``full_before``, the first agents' format);
+  ``full_speedup`` and ``full_speedup_vs_bool_finals`` are the wall ratios, ``cpu_ratio_vs_bool_finals``
+  the CPU one, and ``target_6s_met`` says whether the packed run took under 6 s of wall time.
 
 Usage: ``python benchmarks/bench_evaluate.py [--episodes N] [--jobs J] [--keep DIR]``.
 """
@@ -93,8 +96,8 @@ def baseline_metrics(gt, m0, pred, e, seen) -> dict:
 
 
 def full_run(work: Path, som_file: Path, variant_file: Path, pred_file: Path, episodes: int, jobs: int) -> dict:
-    work.mkdir(parents=True, exist_ok=True)
     """Lay out 26 floors x 10 variants x ``episodes`` predictions as hard links, then evaluate."""
+    work.mkdir(parents=True, exist_ok=True)
     from somgen.evaluation.run import evaluate
 
     floors, variants = 26, 10
@@ -120,6 +123,7 @@ def full_run(work: Path, som_file: Path, variant_file: Path, pred_file: Path, ep
         json.dump({"episodes": eps}, fh)
     sampler = _MemorySampler()
     sampler.start()
+    load = os.getloadavg()[0]
     t, cpu = time.perf_counter(), _cpu_s()
     evaluate(preds, ep_file, work / "report", data_root=work, jobs=jobs, progress=False)
     wall, cpu = time.perf_counter() - t, _cpu_s() - cpu
@@ -127,7 +131,7 @@ def full_run(work: Path, som_file: Path, variant_file: Path, pred_file: Path, ep
     return {"episodes": episodes, "floors": floors, "variants_per_floor": variants, "jobs": jobs,
             "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "s_per_episode": round(wall / episodes, 4),
             "cpu_s_per_episode": round(cpu / episodes, 4),
-            "peak_rss_total_mb": round(sampler.peak / 2**20),
+            "peak_rss_total_mb": round(sampler.peak / 2**20), "load_1min_at_start": round(load, 2),
             "wall_on_idle_cores_estimate_s": round(cpu / jobs, 2),
             "target_met": bool(wall < 60 and sampler.peak < 2 * 2**30),
             "target_met_on_idle_cores": bool(cpu / jobs < 60 and sampler.peak < 2 * 2**30)}
@@ -206,6 +210,7 @@ def main() -> None:
         np.savez(data / "pred_plain.npz", occupancy=occ, seen=seen)
         np.savez_compressed(data / "pred_bool.npz", occupancy=occ > 0.5, seen=seen)
         _save_npz(data / "pred_agent.npz", pack_prediction({"occupancy": occ, "seen": seen}))
+        _save_npz(data / "pred_bool_finals.npz", {"occupancy": occ > 0.5, "seen": seen})  # older somgen agents
         np.savez_compressed(data / "pred_bits.npz", occupancy_bits=np.packbits(occ > 0.5, axis=-1),
                             seen_bits=np.packbits(seen, axis=-1))
 
@@ -239,20 +244,25 @@ def main() -> None:
             "read_pred_f32_compressed_s": round(_timeit(lambda: read_prediction(pred_file, (N, N), "0")), 4),
             "read_pred_f32_plain_s": round(_timeit(lambda: read_prediction(data / "pred_plain.npz", (N, N), "0")), 4),
             "read_pred_bool_compressed_s": round(_timeit(lambda: read_prediction(data / "pred_bool.npz", (N, N), "0")), 4),
+            "read_pred_bool_finals_s": round(_timeit(lambda: read_prediction(data / "pred_bool_finals.npz", (N, N), "0")), 4),
             "read_pred_agent_format_s": round(_timeit(lambda: read_prediction(data / "pred_agent.npz", (N, N), "0")), 4),
             "read_pred_bits_compressed_s": round(_timeit(lambda: read_prediction(data / "pred_bits.npz", (N, N), "0")), 4),
             "pred_file_mb": {k: round(os.path.getsize(data / k) / 1e6, 2)
-                             for k in ("pred.npz", "pred_plain.npz", "pred_bool.npz", "pred_agent.npz", "pred_bits.npz")},
+                             for k in ("pred.npz", "pred_plain.npz", "pred_bool.npz", "pred_bool_finals.npz", "pred_agent.npz",
+                                       "pred_bits.npz")},
         }
         figures["episode_with_reading_warm_s"] = round(
             figures["read_pred_f32_compressed_s"] + figures["metrics_s"], 4)
         del som, variant, gt, e, m0, occ, seen, truth, pred_b, snaps, seen_snaps
         if args.episodes > 0:  # in a fresh process each, so that its memory is the evaluation's alone
-            for key, pred in (("full_before", "pred.npz"), ("full", "pred_agent.npz")):
+            for key, pred in (("full_before", "pred.npz"), ("full_bool_finals", "pred_bool_finals.npz"),
+                              ("full", "pred_agent.npz")):
                 res = subprocess.run([sys.executable, __file__, "--full-run-in", str(work), "--episodes", str(args.episodes),
                                       "--jobs", str(args.jobs), "--pred", pred], check=True, capture_output=True, text=True)
                 figures[key] = json.loads(res.stdout)
             figures["full_speedup"] = round(figures["full_before"]["wall_s"] / figures["full"]["wall_s"], 2)
+            figures["full_speedup_vs_bool_finals"] = round(figures["full_bool_finals"]["wall_s"] / figures["full"]["wall_s"], 2)
+            figures["cpu_ratio_vs_bool_finals"] = round(figures["full_bool_finals"]["cpu_s"] / figures["full"]["cpu_s"], 2)
             figures["target_6s_met"] = bool(figures["full"]["wall_s"] < 6.0)
             figures["load_1min"] = os.getloadavg()[0]
         print(json.dumps(figures, indent=1))

@@ -18,6 +18,7 @@ import numpy as np
 import somgen
 from somgen import SOM, MapGrid, VariantInfo, load_preset, write_som
 from somgen.evaluation.metrics import change_metrics
+from somgen.evaluation.predictions import read_prediction
 from somgen.evaluation.rewards import DifferenceReward, coverage_reward
 
 
@@ -70,13 +71,13 @@ def main(out: Path) -> None:
     # the same metrics on arrays, and the training rewards
     gt = somgen.read_som(out / "soms/house/floor_0/som.h5")
     m0 = somgen.read_som(out / "soms/house/floor_0/variant_00.h5")
-    pred = np.load(out / "preds/half/0.npz")
-    m = change_metrics(gt.occupancy(), m0.occupancy(), pred["occupancy"], gt.explorable, pred["seen"])
+    pred = read_prediction(out / "preds/half/0.npz", gt.shape, "0")  # any stored form, as bool maps
+    m = change_metrics(gt.occupancy(), m0.occupancy(), pred.occupancy, gt.explorable, pred.seen)
     print(f"Acc {100 * m['acc']:.1f}  IoU+ {100 * m['iou_plus']:.1f}  IoU- {100 * m['iou_minus']:.1f}  mAcc {100 * m['macc']:.1f}")
     reward = DifferenceReward(gt.occupancy(), gt.explorable)
     reward.reset(m0.occupancy())
-    print("difference reward for the final map:", reward(pred["occupancy"]))
-    print("coverage reward (m^2):", coverage_reward(np.zeros_like(pred["seen"]), pred["seen"], gt.explorable, 0.05 ** 2))
+    print("difference reward for the final map:", reward(pred.occupancy))
+    print("coverage reward (m^2):", coverage_reward(np.zeros_like(pred.seen), pred.seen, gt.explorable, 0.05 ** 2))
 
 
 if __name__ == "__main__":

@@ -12,10 +12,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 import somgen
 from somgen.agent.gridworld import outdated_variant, rooms_som
+from somgen.evaluation.predictions import read_prediction
 from somgen.render.trajectory import render_trajectory
 
 
@@ -35,8 +34,8 @@ def main(out: Path) -> None:
     for policy in ("frontier", "prior"):
         pred_dir = somgen.run_agent(out / "episodes.json.gz", policy, out / "predictions" / policy, steps=400,
                                     seed=0, progress=False)
-        with np.load(pred_dir / "0.npz") as p:
-            seen, occ = p["seen"], p["occupancy"] > 0.5
+        p = read_prediction(pred_dir / "0.npz", gt.shape, "0")  # the agents write bit-packed maps: read them as bool
+        seen, occ = p.seen, p.occupancy
         found = (changed & (occ == gt.obstacles())).sum() / changed.sum()
         print(f"{policy:9s} seen {100 * (seen & gt.explorable).sum() / gt.explorable.sum():5.1f}% of the floor, "
               f"{100 * found:5.1f}% of the changed cells right")

@@ -138,7 +138,7 @@ for ep in dataset.episodes:
     for m in measures:
         m.reset_metric(episode=ep, task=task)
     before = [m.get_metric() for m in measures]
-    pred = read_prediction(f"{sys.argv[2]}/{ep.episode_id}.npz", None, ep.episode_id)
+    pred = read_prediction(f"{sys.argv[2]}/{ep.episode_id}.npz", (int(sys.argv[3]), int(sys.argv[4])), ep.episode_id)
     task.set_prediction(pred.occupancy, pred.seen)
     for m in measures:
         m.update_metric(episode=ep, task=task)
@@ -178,7 +178,7 @@ def test_measures_equal_the_evaluator(habitat_site, tmp_path):  # noqa: F811
     evaluate(preds, eps_file, tmp_path / "eval", data_root=root, progress=False)
     with open(tmp_path / "eval" / "per_episode.csv") as f:
         rows = {r["episode_id"]: r for r in csv.DictReader(f)}
-    result = run_in(habitat_site, tmp_path, MEASURE, str(eps_file), str(preds))
+    result = run_in(habitat_site, tmp_path, MEASURE, str(eps_file), str(preds), *(str(n) for n in som.shape))
     assert result["task"] == ["navigation reset", True]
     got = result["measures"]
     assert set(got) == set(rows) and len(got) == 10

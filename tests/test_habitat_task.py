@@ -122,6 +122,7 @@ import json, sys
 import numpy as np
 import habitat
 import somgen.habitat
+from somgen.evaluation.predictions import read_prediction
 from somgen.habitat.measures import MEASURES
 from somgen.habitat.task import PredictionHolder
 from habitat.core.registry import registry
@@ -137,8 +138,8 @@ for ep in dataset.episodes:
     for m in measures:
         m.reset_metric(episode=ep, task=task)
     before = [m.get_metric() for m in measures]
-    pred = np.load(f"{sys.argv[2]}/{ep.episode_id}.npz")
-    task.set_prediction(pred["occupancy"], pred["seen"])
+    pred = read_prediction(f"{sys.argv[2]}/{ep.episode_id}.npz", (int(sys.argv[3]), int(sys.argv[4])), ep.episode_id)
+    task.set_prediction(pred.occupancy, pred.seen)
     for m in measures:
         m.update_metric(episode=ep, task=task)
     out[ep.episode_id] = {"before": before, **{m.uuid: m.get_metric() for m in measures}}
@@ -177,7 +178,7 @@ def test_measures_equal_the_evaluator(habitat_site, tmp_path):  # noqa: F811
     evaluate(preds, eps_file, tmp_path / "eval", data_root=root, progress=False)
     with open(tmp_path / "eval" / "per_episode.csv") as f:
         rows = {r["episode_id"]: r for r in csv.DictReader(f)}
-    result = run_in(habitat_site, tmp_path, MEASURE, str(eps_file), str(preds))
+    result = run_in(habitat_site, tmp_path, MEASURE, str(eps_file), str(preds), *(str(n) for n in som.shape))
     assert result["task"] == ["navigation reset", True]
     got = result["measures"]
     assert set(got) == set(rows) and len(got) == 10

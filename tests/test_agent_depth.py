@@ -141,3 +141,51 @@ def test_icp_keeps_the_depth_agents_drift_bounded(tmp_path):
                           depth=depth_sensor(house.path, som_path), correction="icp")
     drift = np.hypot(*(traj["true_pose"][:, :2] - traj["estimated_pose"][:, :2]).T)
     assert drift.max() < 0.5 and np.median(drift) < 0.05, (drift.max(), np.median(drift))
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_the_reused_vote_equals_a_fresh_vote_of_each_image(room, monkeypatch, fused):
+    """cells() reuses one accumulator per window shape and the band constants per camera height (issue 17):
+    every image still gets exactly the counts of a fresh build-som vote on its own window, whatever came
+    before it (windows clipped by the grid's edge, other shapes, other headings), with the compiled and
+    the numpy vote."""
+    from somgen.capture import vote
+    from somgen.capture.camera import RayBatch
+    from somgen.grid import MapGrid
+
+    if not fused:
+        monkeypatch.setattr(vote.vote_native, "kernel", lambda: None)
+    sensor = DepthSensor(room, 0.0, DepthSettings(map_range=3.0))
+    c = sensor.settings.capture
+    wide, tight = MapGrid(-5.0, -5.0, 0.05, (300, 320)), MapGrid(0.0, 0.0, 0.05, (100, 120))
+    poses = [Pose(3.0, 2.5, 0.0), Pose(3.1, 2.4, 0.7), Pose(0.4, 0.3, 2.0), Pose(3.0, 2.5, 0.0), Pose(5.5, 4.6, -2.5)]
+    marked = 0
+    for grid in (wide, tight, wide):
+        for pose in poses:
+            depth = sensor.observe(pose)
+            box, observed, occupied = sensor.cells(depth, grid, pose)
+            r0, r1, c0, c1 = box
+            fresh = vote.VoteAccumulator(grid.crop(r0, c0, r1 - r0, c1 - c0), 1, 0.0, c.h_max, c.h_obstacle, c.h_min,
+                                         3.0, max_views=1, threads=1, fused=None if fused else False)
+            fresh.add(RayBatch.from_rays(sensor.rays(pose), len(depth)), depth, sensor._labels, sensor.no_class)
+            np.testing.assert_array_equal(observed, fresh.explorable)
+            np.testing.assert_array_equal(occupied, (fresh.votes[:, 0] > 0).reshape(observed.shape))
+            marked += int(observed.any()) + int(occupied.any())
+    assert marked >= 25  # images that saw floor and walls (not a vacuous equality)
+    assert (sensor._accumulator((145, 145)).fused is None) == (not fused)  # the path under test was taken
+    assert len(sensor._votes) >= 2  # a full window and clipped ones
+
+
+def test_rays_stay_the_capture_cameras_rays_past_the_kept_headings(room):
+    """The per-heading direction columns are kept for HEADINGS_KEPT headings, then the oldest are dropped:
+    rays before and after eviction are the capture camera's rays."""
+    from somgen.agent.depth import HEADINGS_KEPT
+    from somgen.capture.camera import view_rays
+
+    sensor = DepthSensor(room, 0.3, DepthSettings(CaptureSettings(width=8, height=6)))
+    headings = [0.1 * k for k in range(HEADINGS_KEPT + 5)]
+    for heading in headings + headings[:3]:
+        pose = Pose(1.0, 2.0, heading)
+        expected = view_rays(sensor.camera, np.array([[1.0, 1.55, 2.0]]), np.array([math.degrees(heading)]))
+        np.testing.assert_allclose(sensor.rays(pose), expected, atol=1e-6)
+    assert len(sensor._headings) == HEADINGS_KEPT

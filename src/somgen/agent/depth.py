@@ -28,6 +28,7 @@ import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -42,6 +43,8 @@ from .sim import Pose
 SENSORS = ("range", "depth")
 DEPTH_NOISES = ("none", "gaussian", "kinect")
 DEFAULT_SIGMA = {"none": 0.0, "gaussian": 0.02, "kinect": 0.0075}
+#: Headings whose rotated direction columns a :class:`DepthSensor` keeps (36 turns of 10 degrees, drift).
+HEADINGS_KEPT = 32
 
 
 @dataclass(frozen=True)
@@ -115,7 +118,9 @@ class DepthSensor:
         self.directions = self.camera.directions()
         self._columns = tuple(np.ascontiguousarray(self.directions[:, i]) for i in range(3))
         self._last: tuple | None = None  # (pose key, rays, direction columns) of the last pose
-        self._band: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # per camera height: _band_bounds
+        self._headings: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # heading -> world x, z columns
+        self._constants: dict[float, np.ndarray] = {}  # per camera height: the vote's (5, P) constants
+        self._votes: dict[tuple[int, int], _OneView] = {}  # per window shape: the reused accumulator
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.no_class = np.zeros(caster.num_faces + 1, dtype=np.int8)  # the mapper votes occupancy only
         self._labels = np.zeros(self.camera.num_pixels, dtype=np.intp)  # every pixel: index 0 of no_class
@@ -135,14 +140,25 @@ class DepthSensor:
         key = (pose.x, pose.z, pose.heading)
         if self._last is not None and self._last[0] == key:
             return self._last[1], self._last[2]
-        c, s = math.cos(pose.heading), math.sin(pose.heading)
+        wx, wz = self._yawed(pose.heading)
         rays = np.empty((len(self.directions), 6), dtype=np.float32)
         rays[:, 0], rays[:, 1], rays[:, 2] = pose.x, self.floor_y + self.settings.capture.camera_height, pose.z
-        dx, dy, dz = self._columns
-        wx, wz = (c * dx + s * dz).astype(np.float32), (c * dz - s * dx).astype(np.float32)
         rays[:, 3], rays[:, 4], rays[:, 5] = wx, self._dy, wz
         self._last = (key, rays, (wx, self._dy, wz))
         return rays, (wx, self._dy, wz)
+
+    def _yawed(self, heading: float) -> tuple[np.ndarray, np.ndarray]:
+        """The world x and z direction columns (float32) at ``heading``, kept per heading: an agent turns
+        by fixed steps, so its headings repeat (at most :data:`HEADINGS_KEPT` are kept)."""
+        cols = self._headings.get(heading)
+        if cols is None:
+            c, s = math.cos(heading), math.sin(heading)
+            dx, _, dz = self._columns
+            cols = (c * dx + s * dz).astype(np.float32), (c * dz - s * dx).astype(np.float32)
+            if len(self._headings) >= HEADINGS_KEPT:  # noisy headings never repeat: drop the oldest
+                del self._headings[next(iter(self._headings))]
+            self._headings[heading] = cols
+        return cols
 
     def render(self, pose: Pose, semantics: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """Flat z-depth ``(P,)`` float32 from ``pose`` (inf on a miss, noise applied), and the class of each
@@ -199,21 +215,31 @@ class DepthSensor:
         shape = (max(r1 - r0, 0), max(c1 - c0, 0))
         if not (shape[0] and shape[1]):
             return box, np.zeros(shape, bool), np.zeros(shape, bool)
-        s, c = self.settings, self.settings.capture
-        acc = _OneView(grid.crop(r0, c0, *shape), 1, self.floor_y, c.h_max, c.h_obstacle, c.h_min,
-                       min(s.map_range, c.max_depth), max_views=1, threads=1)
+        acc = self._accumulator(shape)
         rays, columns = self._view(pose)
         origin = rays[:1, :3].astype(np.float64)
-        acc.bounds = self._band_bounds(acc, float(origin[0, 1] - self.floor_y))
+        acc.start(grid.crop(r0, c0, *shape), self._constants_for(acc, float(origin[0, 1] - self.floor_y)), columns)
         acc.add(RayBatch(rays, origin, *columns, len(rays)), depth, self._labels, self.no_class)
         return box, acc.explorable, (acc.votes[:, 0] > 0).reshape(shape)
 
-    def _band_bounds(self, acc: VoteAccumulator, height: float) -> tuple[np.ndarray, np.ndarray]:
-        """The vote's per-pixel depth bounds of the height band for a camera ``height`` above the floor
-        (made once: they depend on each ray's vertical direction alone, which a yaw leaves unchanged)."""
-        if height not in self._band:
-            self._band[height] = VoteAccumulator.band_bounds(acc, self._dy, height)
-        return self._band[height]
+    def _accumulator(self, shape: tuple[int, int]) -> "_OneView":
+        """The vote of a window of ``shape`` (made once per shape: only the grid's edges clip the window)."""
+        acc = self._votes.get(shape)
+        if acc is None:
+            s, c = self.settings, self.settings.capture
+            acc = _OneView(MapGrid(0.0, 0.0, 1.0, shape), 1, self.floor_y, c.h_max, c.h_obstacle, c.h_min,
+                           min(s.map_range, c.max_depth), max_views=1, threads=1)
+            self._votes[shape] = acc
+        return acc
+
+    def _constants_for(self, acc: VoteAccumulator, height: float) -> np.ndarray:
+        """The vote's per-pixel constants ``(5, P)`` for a camera ``height`` above the floor: the height
+        band's depth bounds and the vertical direction, made once (a yaw leaves them unchanged), and two
+        rows for the cell steps that :meth:`_OneView.start` fills at each step."""
+        if height not in self._constants:
+            lo, hi = VoteAccumulator.band_bounds(acc, self._dy, height)
+            self._constants[height] = np.stack([lo, hi, np.zeros_like(lo), np.zeros_like(lo), self._dy])
+        return self._constants[height]
 
     def map_into(self, mapper: Mapper, depth: np.ndarray, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
         """Write the image's cells (:meth:`cells`) into ``mapper``; returns the box written."""
@@ -223,12 +249,41 @@ class DepthSensor:
 
 
 class _OneView(VoteAccumulator):
-    """build-som's vote of one image whose rays' band bounds are given (:meth:`DepthSensor._band_bounds`)."""
+    """build-som's vote of one image at a time, reused from step to step on a window of one shape.
 
-    bounds: tuple[np.ndarray, np.ndarray]
+    :meth:`start` moves it to the step's window, zeroes its counts in place and fills the cell steps
+    into the per-pixel constants (:data:`somgen.capture.vote_native.CONSTANTS`), whose band rows were
+    made once; :meth:`add` then takes them as they are, with the same arithmetic as the base class
+    (``make_steps`` in :meth:`VoteAccumulator._batch_constants`), so the counts are the same to the bit.
+    """
 
-    def band_bounds(self, dy: np.ndarray, camera_height) -> tuple[np.ndarray, np.ndarray]:
-        return self.bounds
+    packed: np.ndarray
+    _scratch: np.ndarray | None = None
+
+    def start(self, window: MapGrid, packed: np.ndarray, columns: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        """Vote the next image on ``window`` (of this accumulator's shape) with the constants ``packed``
+        (:meth:`DepthSensor._constants_for`) and the rays' direction ``columns``."""
+        self.window, self.packed = window, packed
+        self.n_obs.fill(0)
+        self.votes.fill(0)
+        r0, c0 = window.world_to_continuous(0.0, 0.0)
+        if self._scratch is None or self._scratch.shape[1] != packed.shape[1]:
+            self._scratch = np.empty((2, packed.shape[1]), dtype=np.float64)
+        scratch = self._scratch  # rows (drow, dcol) as world_to_continuous makes them: float64 (d - origin) / res
+        scratch[0], scratch[1] = columns[2], columns[0]
+        np.subtract(scratch, np.array([[window.origin_z], [window.origin_x]]), out=scratch)
+        np.divide(scratch, window.resolution, out=scratch)
+        np.subtract(scratch, np.array([[r0], [c0]]), out=packed[2:4], casting="same_kind")  # minus the origin's, float32
+
+    def _batch_constants(self, batch: RayBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(lo, hi, height, drow, dcol)`` from :attr:`packed`; the height is the one view's camera height
+        as a float32 scalar (what the base class passes for views of one height)."""
+        p = self.packed
+        height = cast(np.ndarray, np.float32(float(batch.origins[0, 1] - self.floor_y)))
+        return p[0], p[1], height, p[2], p[3]
+
+    def _packed(self, batch: RayBatch, consts) -> np.ndarray:
+        return self.packed
 
 
 def scene_mesh_path(scene_id: str, som_path: str | os.PathLike, scene_root: str | os.PathLike | None = None) -> Path:

@@ -74,8 +74,8 @@ class Mapper:
         index arrays, without making them: a depth image's vote already is a window)."""
         r0, r1, c0, c1 = box
         occ, seen = self.occupancy[r0:r1, c0:c1], self.seen[r0:r1, c0:c1]
-        occ[observed] = 0.0
-        occ[occupied] = 1.0
+        np.copyto(occ, np.float32(0.0), where=observed)  # = occ[observed] = 0, without the index arrays
+        np.copyto(occ, np.float32(1.0), where=occupied)
         seen |= observed
         seen |= occupied
         self._grow(box)

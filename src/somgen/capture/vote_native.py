@@ -65,6 +65,7 @@ class FusedVote:
     def __init__(self, lib: ctypes.CDLL, cells: int, num_classes: int) -> None:
         self.lib, self.cells, self.num_classes = lib, int(cells), int(num_classes)
         self._scratch: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
+        self._addresses: dict[tuple[int, int], tuple[int, ...]] = {}
 
     def scratch(self, part: int, pixels: int) -> tuple[np.ndarray, ...]:
         """Thread ``part``'s scratch for views of ``pixels`` rays (made once, reset by the kernel)."""
@@ -75,6 +76,14 @@ class FusedVote:
                                   np.empty(5 * slots, np.int32), np.empty(2 * pixels, np.int32),
                                   np.zeros(slots * self.num_classes, np.uint32), np.empty(pixels, np.int32))
         return self._scratch[key]
+
+    def addresses(self, part: int, pixels: int) -> tuple[int, ...]:
+        """The addresses of :meth:`scratch`'s arrays (taken once: ``ctypes.data`` costs microseconds a call,
+        which a one-image vote at every agent step pays several times)."""
+        key = (part, pixels)
+        if key not in self._addresses:
+            self._addresses[key] = tuple(a.ctypes.data for a in self.scratch(part, pixels))
+        return self._addresses[key]
 
     def add(self, n_obs: np.ndarray, votes: np.ndarray, window_shape: tuple[int, int], h_obstacle: float,
             consts: np.ndarray, views: np.ndarray, pixels: int, depth: np.ndarray, labels: np.ndarray,
@@ -93,7 +102,7 @@ class FusedVote:
         jobs = view_chunks(len(views), threads)
 
         def part(i: int, v0: int, v1: int) -> int:
-            s = self.scratch(i, pixels)
+            s = self.addresses(i, pixels)
             assert labels_c is not None
             return int(self.lib.somgen_vote(
                 v1 - v0, pixels, period, v0 * pixels, depth[v0 * pixels:].ctypes.data,
@@ -101,7 +110,7 @@ class FusedVote:
                 None if lookup_c is None else lookup_c.ctypes.data, 0 if lookup_c is None else len(lookup_c),
                 lookup_kind, consts.ctypes.data, views[v0:].ctypes.data, rows, cols, self.num_classes,
                 h_obstacle, n_obs.ctypes.data, votes.ctypes.data, size, int(len(jobs) > 1),
-                *(a.ctypes.data for a in s), self.cells))
+                *s, self.cells))
 
         if not len(views):
             return 0

@@ -83,3 +83,17 @@ def test_invalid_grid(kwargs):
     args = dict(origin_x=0, origin_z=0, resolution=0.05, shape=(5, 5)) | kwargs
     with pytest.raises(ValueError):
         MapGrid(**args)
+
+
+def test_point_to_cell_is_world_to_cell_of_one_point():
+    """The scalar form the agents call every step: the same floor, as Python ints, on cell edges (where
+    rounding decides), off the grid and at negative coordinates."""
+    grid = MapGrid(-3.1234567, 1.05, 0.05, (40, 50))
+    rng = np.random.default_rng(0)
+    edges = grid.origin_x + np.arange(-3, 60) * 0.05, grid.origin_z + np.arange(-3, 60) * 0.05
+    xs = np.concatenate([edges[0], np.nextafter(edges[0], -np.inf), rng.uniform(-6, 2, 200)])
+    zs = np.concatenate([edges[1], np.nextafter(edges[1], np.inf), rng.uniform(-1, 4, 200)])
+    for x, z in zip(xs.tolist(), zs.tolist()):
+        r, c = grid.point_to_cell(x, z)
+        assert type(r) is int and type(c) is int
+        assert (r, c) == tuple(int(v) for v in grid.world_to_cell(x, z))

@@ -6,6 +6,7 @@ Cell ``(row, col)`` has its centre at ``x = origin_x + (col + 0.5) * resolution`
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,6 +80,12 @@ class MapGrid:
         col = np.floor((np.asarray(x, dtype=np.float64) - self.origin_x) / self.resolution).astype(np.int64)
         row = np.floor((np.asarray(z, dtype=np.float64) - self.origin_z) / self.resolution).astype(np.int64)
         return row, col
+
+    def point_to_cell(self, x: float, z: float) -> tuple[int, int]:
+        """:meth:`world_to_cell` of one point, as Python ints: the same floor in scalar arithmetic,
+        without numpy's per-call cost (the agents call it at every step)."""
+        return (math.floor((float(z) - self.origin_z) / self.resolution),
+                math.floor((float(x) - self.origin_x) / self.resolution))
 
     def cell_to_world(self, row: npt.ArrayLike, col: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """World (x, z) of the centres of cells (row, col)."""

@@ -186,11 +186,11 @@ class DepthSensor:
 
     def footprint(self, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
         """Half-open cell box ``(r0, r1, c0, c1)`` around ``pose`` holding every projected point, clipped to the grid."""
-        r, c = grid.world_to_cell(pose.x, pose.z)
+        r, c = grid.point_to_cell(pose.x, pose.z)
         reach = self.settings.map_range / math.cos(math.radians(self.settings.capture.hfov) / 2.0)  # z-depth -> distance
         k = int(math.ceil(reach / grid.resolution)) + 1
         h, w = grid.shape
-        return max(int(r) - k, 0), min(int(r) + k + 1, h), max(int(c) - k, 0), min(int(c) + k + 1, w)
+        return max(r - k, 0), min(r + k + 1, h), max(c - k, 0), min(c + k + 1, w)
 
     def project(self, depth: np.ndarray, grid: MapGrid, pose: Pose) -> tuple[tuple[np.ndarray, np.ndarray],
                                                                           tuple[np.ndarray, np.ndarray],
@@ -284,6 +284,13 @@ class _OneView(VoteAccumulator):
 
     def _packed(self, batch: RayBatch, consts) -> np.ndarray:
         return self.packed
+
+    def _view_constants(self, batch: RayBatch, ch) -> np.ndarray:
+        """The base class's ``(1, 3)`` row (origin's continuous row and column, camera height) in scalar
+        arithmetic: the same float64 values, without numpy's per-call cost."""
+        w, (x, _, z) = self.window, batch.origins[0]
+        return np.array([[(float(z) - w.origin_z) / w.resolution, (float(x) - w.origin_x) / w.resolution, ch]],
+                        dtype=np.float32)
 
 
 def scene_mesh_path(scene_id: str, som_path: str | os.PathLike, scene_root: str | os.PathLike | None = None) -> Path:

@@ -92,11 +92,10 @@ class Planner:
         return a[lo::f, lo::f] | a[lo + 1::f, lo::f] | a[lo::f, lo + 1::f] | a[lo + 1::f, lo + 1::f]
 
     def coarse_cell(self, x: float, z: float) -> tuple[int, int]:
-        """Coarse (row, col) of a world point, clamped to the planning grid (scalar arithmetic: the same
-        floor as :meth:`MapGrid.world_to_cell`, without numpy's per-call cost; called at every step)."""
+        """Coarse (row, col) of a world point, clamped to the planning grid (:meth:`MapGrid.point_to_cell`:
+        called at every step)."""
         g = self.coarse
-        r = math.floor((float(z) - g.origin_z) / g.resolution)
-        c = math.floor((float(x) - g.origin_x) / g.resolution)
+        r, c = g.point_to_cell(x, z)
         return min(max(r, 0), g.shape[0] - 1), min(max(c, 0), g.shape[1] - 1)
 
     def plan_from(self, x: float, z: float, obstacles_roi: np.ndarray, allowed_roi: np.ndarray) -> np.ndarray:

@@ -261,8 +261,8 @@ class GoalPolicy(Policy):
         d = np.hypot(self.path[:, 0] - est.x, self.path[:, 1] - est.z)
         ahead = np.flatnonzero(d[self.path_i:] > self.lookahead)
         self.path_i = self.path_i + int(ahead[0]) if ahead.size else len(self.path) - 1
-        near = self.path_i + np.flatnonzero(d[self.path_i:] <= self.max_lookahead)
-        near = near[near - self.path_i == np.arange(len(near))]  # the run of points right after path_i
+        beyond = np.flatnonzero(d[self.path_i:] > self.max_lookahead)
+        near = self.path_i + np.arange(beyond[0] if beyond.size else len(d) - self.path_i)  # the run right after path_i
         target = self.path_i
         if len(near) > 1:
             free = self._line_free(est.x, est.z, self.path[near])
@@ -279,8 +279,8 @@ class GoalPolicy(Policy):
         zs = z + t * (points[:, 1:2] - z)
         r, c = self.coarse.world_to_cell(xs, zs)
         h, w = self.coarse.shape
-        np.clip(r, 0, h - 1, out=r)
-        np.clip(c, 0, w - 1, out=c)
+        np.minimum(np.maximum(r, 0, out=r), h - 1, out=r)  # = np.clip, without its per-call cost
+        np.minimum(np.maximum(c, 0, out=c), w - 1, out=c)
         sr, sc = self.planner.coarse_cell(x, z)
         return (self.planner.traversable[r, c] | ((r == sr) & (c == sc))).all(axis=1)
 

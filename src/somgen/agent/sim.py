@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -72,11 +73,20 @@ def outside(explorable: np.ndarray) -> np.ndarray:
     return out
 
 
+@lru_cache(maxsize=16)
+def _inflation_disk(radius_cells: float) -> np.ndarray:
+    """:func:`disk_kernel` of ``radius_cells``, made once per radius (read-only): the planner inflates its
+    map by the same two radii at every plan."""
+    kernel = disk_kernel(radius_cells)
+    kernel.flags.writeable = False
+    return kernel
+
+
 def inflate(mask: np.ndarray, radius_cells: float) -> np.ndarray:
     """``mask`` dilated by a disc of ``radius_cells`` (cv2)."""
     if radius_cells <= 0:
         return mask.astype(bool, copy=True)
-    return cv2.dilate(mask.astype(np.uint8), disk_kernel(radius_cells)).astype(bool)
+    return cv2.dilate(mask.astype(np.uint8), _inflation_disk(float(radius_cells))).astype(bool)
 
 
 class Simulator:

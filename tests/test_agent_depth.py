@@ -144,11 +144,13 @@ def test_icp_keeps_the_depth_agents_drift_bounded(tmp_path):
 
 
 @pytest.mark.parametrize("fused", [True, False])
-def test_the_reused_vote_equals_a_fresh_vote_of_each_image(room, monkeypatch, fused):
-    """cells() reuses one accumulator per window shape and the band constants per camera height (issue 17):
-    every image still gets exactly the counts of a fresh build-som vote on its own window, whatever came
-    before it (windows clipped by the grid's edge, other shapes, other headings), with the compiled and
-    the numpy vote."""
+@pytest.mark.parametrize("per_column", [True, False])
+def test_the_reused_vote_equals_a_fresh_vote_of_each_image(room, monkeypatch, fused, per_column):
+    """cells() reuses one accumulator per window shape and the band constants per camera height, and makes
+    the yawed directions and cell steps once per image column (issue 17): every image still gets exactly
+    the counts of a fresh build-som vote on its own window, whatever came before it (windows clipped by
+    the grid's edge, other shapes, other headings), with the compiled and the numpy vote, per column
+    and per pixel."""
     from somgen.capture import vote
     from somgen.capture.camera import RayBatch
     from somgen.grid import MapGrid
@@ -156,6 +158,9 @@ def test_the_reused_vote_equals_a_fresh_vote_of_each_image(room, monkeypatch, fu
     if not fused:
         monkeypatch.setattr(vote.vote_native, "kernel", lambda: None)
     sensor = DepthSensor(room, 0.0, DepthSettings(map_range=3.0))
+    assert sensor._run == 128  # a pinhole's columns share their horizontal direction
+    if not per_column:
+        sensor._run = None
     c = sensor.settings.capture
     wide, tight = MapGrid(-5.0, -5.0, 0.05, (300, 320)), MapGrid(0.0, 0.0, 0.05, (100, 120))
     poses = [Pose(3.0, 2.5, 0.0), Pose(3.1, 2.4, 0.7), Pose(0.4, 0.3, 2.0), Pose(3.0, 2.5, 0.0), Pose(5.5, 4.6, -2.5)]

@@ -125,6 +125,12 @@ class DepthSensor:
         self.no_class = np.zeros(caster.num_faces + 1, dtype=np.int8)  # the mapper votes occupancy only
         self._labels = np.zeros(self.camera.num_pixels, dtype=np.intp)  # every pixel: index 0 of no_class
         self._dy = self._columns[1].astype(np.float32)  # a yaw leaves it unchanged
+        h = self.camera.height
+        horizontal = [self._columns[i].reshape(-1, h) for i in (0, 2)]
+        #: pixels per image column (a run in the column-major order) when all pixels of a column share their
+        #: horizontal direction, as a pinhole's do: the yawed x, z and the vote's cell steps, elementwise
+        #: functions of it, are then made once per column and repeated (the same values, 1/H of the work)
+        self._run = h if all(np.array_equal(g, np.broadcast_to(g[:, :1], g.shape)) for g in horizontal) else None
 
     def rays(self, pose: Pose) -> np.ndarray:
         """``(P, 6)`` float32 rays of the camera at ``pose`` (pixels column-major, unit optical-axis component).
@@ -153,8 +159,10 @@ class DepthSensor:
         cols = self._headings.get(heading)
         if cols is None:
             c, s = math.cos(heading), math.sin(heading)
-            dx, _, dz = self._columns
+            dx, _, dz = (d[:: self._run] for d in self._columns) if self._run else self._columns
             cols = (c * dx + s * dz).astype(np.float32), (c * dz - s * dx).astype(np.float32)
+            if self._run:
+                cols = np.repeat(cols[0], self._run), np.repeat(cols[1], self._run)
             if len(self._headings) >= HEADINGS_KEPT:  # noisy headings never repeat: drop the oldest
                 del self._headings[next(iter(self._headings))]
             self._headings[heading] = cols
@@ -218,7 +226,8 @@ class DepthSensor:
         acc = self._accumulator(shape)
         rays, columns = self._view(pose)
         origin = rays[:1, :3].astype(np.float64)
-        acc.start(grid.crop(r0, c0, *shape), self._constants_for(acc, float(origin[0, 1] - self.floor_y)), columns)
+        acc.start(grid.crop(r0, c0, *shape), self._constants_for(acc, float(origin[0, 1] - self.floor_y)), columns,
+                  self._run)
         acc.add(RayBatch(rays, origin, *columns, len(rays)), depth, self._labels, self.no_class)
         return box, acc.explorable, (acc.votes[:, 0] > 0).reshape(shape)
 
@@ -259,21 +268,30 @@ class _OneView(VoteAccumulator):
 
     packed: np.ndarray
     _scratch: np.ndarray | None = None
+    _steps: np.ndarray
 
-    def start(self, window: MapGrid, packed: np.ndarray, columns: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    def start(self, window: MapGrid, packed: np.ndarray, columns: tuple[np.ndarray, np.ndarray, np.ndarray],
+              run: int | None = None) -> None:
         """Vote the next image on ``window`` (of this accumulator's shape) with the constants ``packed``
-        (:meth:`DepthSensor._constants_for`) and the rays' direction ``columns``."""
+        (:meth:`DepthSensor._constants_for`) and the rays' direction ``columns``; ``run``: the columns are
+        runs of that many equal values (:attr:`DepthSensor._run`), whose steps are made once per run."""
         self.window, self.packed = window, packed
         self.n_obs.fill(0)
         self.votes.fill(0)
         r0, c0 = window.world_to_continuous(0.0, 0.0)
-        if self._scratch is None or self._scratch.shape[1] != packed.shape[1]:
-            self._scratch = np.empty((2, packed.shape[1]), dtype=np.float64)
+        dz, dx = (columns[2][::run], columns[0][::run]) if run else (columns[2], columns[0])
+        if self._scratch is None or self._scratch.shape[1] != len(dz):
+            self._scratch = np.empty((2, len(dz)), dtype=np.float64)
+            self._steps = np.empty((2, len(dz)), dtype=np.float32)
         scratch = self._scratch  # rows (drow, dcol) as world_to_continuous makes them: float64 (d - origin) / res
-        scratch[0], scratch[1] = columns[2], columns[0]
+        scratch[0], scratch[1] = dz, dx
         np.subtract(scratch, np.array([[window.origin_z], [window.origin_x]]), out=scratch)
         np.divide(scratch, window.resolution, out=scratch)
-        np.subtract(scratch, np.array([[r0], [c0]]), out=packed[2:4], casting="same_kind")  # minus the origin's, float32
+        if not run:
+            np.subtract(scratch, np.array([[r0], [c0]]), out=packed[2:4], casting="same_kind")  # minus the origin's
+            return
+        np.subtract(scratch, np.array([[r0], [c0]]), out=self._steps, casting="same_kind")
+        packed[2:4].reshape(2, len(dz), run)[...] = self._steps[:, :, None]
 
     def _batch_constants(self, batch: RayBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(lo, hi, height, drow, dcol)`` from :attr:`packed`; the height is the one view's camera height

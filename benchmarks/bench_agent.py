@@ -9,7 +9,9 @@ Times are CPU seconds of one process (one core), which a busy machine does not i
 cast in the mesh of ``synth_house(0)``, projected with build-som's vote) against, in the same run,
 ray casting alone: the same 1001 views cast one by one from the episode's true poses. ``agent_overhead``
 is (episode - ray casting) / ray casting: the agent's own work (projection, policy, planning, the
-simulator, recording) relative to the rendering; the target is at most 0.5. The projection's cost per
+simulator, recording) relative to the rendering; the target is at most 0.5. ``agent_overhead_in_episode_cpu``
+is the same ratio inside each episode (the sensor's rendering timed where the episode calls it), which a
+busy machine, slowing rendering and the rest alike, disturbs less. The projection's cost per
 step, the rest's and ICP's (the same episode under noisy pose) are separated; best CPU seconds of
 ``--repeat-depth`` interleaved runs, with the load average. ``--no-depth`` skips it.
 Prints one JSON object. Usage: ``python benchmarks/bench_agent.py [--steps 1000] [--repeat 1] [--no-depth]``.
@@ -70,14 +72,18 @@ def depth_episode(steps: int, repeat: int = 3) -> dict:
         nav = np.argwhere(world.navigable & world.explorable)
         x, z = world.grid.cell_to_world(*nav[len(nav) // 2])
         start = Pose(float(x), float(z), 0.3)
+        rendering = _time_rendering(sensor)
         run_episode(world, start, "frontier", "oracle", 20, seed=0, depth=sensor)  # warm: BVH, caches
         best = {"episode": float("inf"), "raycast": float("inf"), "raycast_projection": float("inf"),
                 "episode_noisy_icp": float("inf")}
         wall = {}
+        in_episode = float("inf")  # the agent's own work / rendering inside one episode (same conditions)
         for _ in range(max(int(repeat), 1)):
+            rendering[0] = 0.0
             t, w = time.process_time(), time.perf_counter()
             _, traj = run_episode(world, start, "frontier", "oracle", steps, seed=0, depth=sensor)
             best["episode"], wall["episode"] = min(best["episode"], time.process_time() - t), time.perf_counter() - w
+            in_episode = min(in_episode, (time.process_time() - t - rendering[0]) / rendering[0])
             poses = [Pose(*p) for p in traj["true_pose"]]
             t, w = time.process_time(), time.perf_counter()
             for p in poses:
@@ -101,8 +107,27 @@ def depth_episode(steps: int, repeat: int = 3) -> dict:
             "icp_per_step_ms": round((best["episode_noisy_icp"] - best["episode"]) / len(poses) * 1e3, 3),
             "agent_overhead_cpu": round(overhead, 3),
             "agent_overhead_wall": round((wall["episode"] - wall["raycast"]) / wall["raycast"], 3),
+            "agent_overhead_in_episode_cpu": round(in_episode, 3),
             "target_overhead": 0.5, "meets_target": bool(overhead <= 0.5),
             "load_average": [round(v, 1) for v in os.getloadavg()]}
+
+
+def _time_rendering(sensor) -> list[float]:
+    """Make ``sensor.render`` add its CPU seconds to the returned one-element list: the rendering inside an
+    episode, so that the agent's own work is also measured against it in the same run of the same episode
+    (a busy machine slows both alike)."""
+    total = [0.0]
+    render = sensor.render
+
+    def timed(*args, **kwargs):
+        t = time.process_time()
+        try:
+            return render(*args, **kwargs)
+        finally:
+            total[0] += time.process_time() - t
+
+    sensor.render = timed
+    return total
 
 
 def main() -> None:

@@ -94,3 +94,27 @@ def test_correction_keeps_drift_bounded_on_a_long_episode():
     # measured: uncorrected max 4.19 m (final 1.12 m); corrected max 0.38 m, median ~2 cm
     assert drift["none"].max() > 2.0
     assert drift["icp"].max() < 0.5 and np.median(drift["icp"]) < 0.05
+
+
+def test_icp_measures_are_numpys_means_to_the_bit():
+    """ICP's fitness, RMSE, rigid fit and pair comparison skip numpy's per-call conversions (issue 17):
+    they must give exactly what ``mean`` and ``array_equal`` give, or the corrected poses would move."""
+    from somgen.agent.correction import _fit, _same, rigid_fit
+
+    rng = np.random.default_rng(3)
+    for n in (1, 7, 500, 4097):
+        matched = rng.random(n) < 0.7
+        sq = rng.random(int(matched.sum())) * 0.01
+        assert _fit(matched, sq) == (float(matched.mean()), float(np.sqrt(sq.mean())) if len(sq) else 0.0)
+        src = rng.normal(size=(n, 2)) * 3.0
+        dst = src @ np.array([[0.99, 0.05], [-0.05, 0.99]]) + rng.normal(size=(n, 2)) * 0.01
+        ps, qs = src.mean(axis=0), dst.mean(axis=0)
+        p, q = src - ps, dst - qs
+        yaw = np.arctan2((q[:, 0] * p[:, 1] - q[:, 1] * p[:, 0]).sum(), (q * p).sum())
+        rot = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])
+        r, t = rigid_fit(src, dst)
+        assert np.array_equal(r, rot) and np.array_equal(t, qs - rot @ ps)
+    a = rng.random((5, 2))
+    for b in (a.copy(), a[:4], a + 1e-17, np.where(np.eye(5, 2, dtype=bool), a + 1.0, a)):
+        assert _same(a, b) == np.array_equal(a, b)
+    assert _fit(np.zeros(4, bool), np.zeros(0)) == (0.0, 0.0)

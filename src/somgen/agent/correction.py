@@ -113,15 +113,23 @@ class ScanMatcher:
             rot, shift = r @ rot, r @ shift + t
             pairs = target.match(src @ rot.T + shift, distance)
             fit = _fit(pairs[0], pairs[2])
-            if np.array_equal(pairs[0], matched) and np.array_equal(pairs[1], dst):
+            if _same(pairs[0], matched) and _same(pairs[1], dst):
                 break  # the same pairs again: the next fit would not move
             matched, dst, sq = pairs
         return rot, shift, before, fit
 
 
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """``np.array_equal`` of two arrays (same shape, equal elements) without its conversions' per-call cost."""
+    return a.shape == b.shape and bool((a == b).all())
+
+
 def _fit(matched: np.ndarray, sq: np.ndarray) -> tuple[float, float]:
-    """``(fitness, inlier RMSE)``: the share of points with a pair and their RMS distance (open3d's measures)."""
-    return float(matched.mean()), float(np.sqrt(sq.mean())) if len(sq) else 0.0
+    """``(fitness, inlier RMSE)``: the share of points with a pair and their RMS distance (open3d's measures).
+
+    Means are written as sums over counts, which is what ``ndarray.mean`` computes (the same values),
+    without its per-call cost: ICP evaluates this about 20 times a step."""
+    return np.count_nonzero(matched) / len(matched), math.sqrt(float(sq.sum()) / len(sq)) if len(sq) else 0.0
 
 
 class SurfaceCells:
@@ -159,7 +167,7 @@ def subsample(points: np.ndarray, k: int) -> np.ndarray:
 def rigid_fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The yaw ``R`` and shift ``t`` minimising ``sum |R src + t - dst|^2`` over planar (x, z) pairs
     (closed form; ``R = [[c, s], [-s, c]]``, a yaw about +Y as the camera rotations)."""
-    ps, qs = src.mean(axis=0), dst.mean(axis=0)
+    ps, qs = src.sum(axis=0) / len(src), dst.sum(axis=0) / len(dst)  # = mean(axis=0), cheaper to call
     p, q = src - ps, dst - qs
     yaw = math.atan2(float((q[:, 0] * p[:, 1] - q[:, 1] * p[:, 0]).sum()), float((q * p).sum()))
     c, s = math.cos(yaw), math.sin(yaw)

@@ -28,7 +28,7 @@ import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -44,6 +44,8 @@ from .sim import Pose
 SENSORS = ("range", "depth")
 DEPTH_NOISES = ("none", "gaussian", "kinect")
 DEFAULT_SIGMA = {"none": 0.0, "gaussian": 0.02, "kinect": 0.0075}
+#: Headings whose rotated direction columns a :class:`DepthSensor` keeps (36 turns of 10 degrees, drift).
+HEADINGS_KEPT = 32
 
 
 @dataclass(frozen=True)
@@ -138,11 +140,19 @@ class DepthSensor:
         self.directions = self.camera.directions()
         self._columns = tuple(np.ascontiguousarray(self.directions[:, i]) for i in range(3))
         self._last: tuple | None = None  # (pose key, rays, direction columns) of the last pose
-        self._band: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # per camera height: _band_bounds
+        self._headings: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # heading -> world x, z columns
+        self._constants: dict[float, np.ndarray] = {}  # per camera height: the vote's (5, P) constants
+        self._votes: dict[tuple[int, int], _OneView] = {}  # per window shape: the reused accumulator
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.no_class = np.zeros(caster.num_faces + 1, dtype=np.int8)  # the mapper votes occupancy only
         self._labels = np.zeros(self.camera.num_pixels, dtype=np.intp)  # every pixel: index 0 of no_class
         self._dy = self._columns[1].astype(np.float32)  # a yaw leaves it unchanged
+        h = self.camera.height
+        horizontal = [self._columns[i].reshape(-1, h) for i in (0, 2)]
+        #: pixels per image column (a run in the column-major order) when all pixels of a column share their
+        #: horizontal direction, as a pinhole's do: the yawed x, z and the vote's cell steps, elementwise
+        #: functions of it, are then made once per column and repeated (the same values, 1/H of the work)
+        self._run = h if all(np.array_equal(g, np.broadcast_to(g[:, :1], g.shape)) for g in horizontal) else None
 
     def rays(self, pose: Pose) -> np.ndarray:
         """``(P, 6)`` float32 rays of the camera at ``pose`` (pixels column-major, unit optical-axis component).
@@ -158,14 +168,27 @@ class DepthSensor:
         key = (pose.x, pose.z, pose.heading)
         if self._last is not None and self._last[0] == key:
             return self._last[1], self._last[2]
-        c, s = math.cos(pose.heading), math.sin(pose.heading)
+        wx, wz = self._yawed(pose.heading)
         rays = np.empty((len(self.directions), 6), dtype=np.float32)
         rays[:, 0], rays[:, 1], rays[:, 2] = pose.x, self.floor_y + self.settings.capture.camera_height, pose.z
-        dx, dy, dz = self._columns
-        wx, wz = (c * dx + s * dz).astype(np.float32), (c * dz - s * dx).astype(np.float32)
         rays[:, 3], rays[:, 4], rays[:, 5] = wx, self._dy, wz
         self._last = (key, rays, (wx, self._dy, wz))
         return rays, (wx, self._dy, wz)
+
+    def _yawed(self, heading: float) -> tuple[np.ndarray, np.ndarray]:
+        """The world x and z direction columns (float32) at ``heading``, kept per heading: an agent turns
+        by fixed steps, so its headings repeat (at most :data:`HEADINGS_KEPT` are kept)."""
+        cols = self._headings.get(heading)
+        if cols is None:
+            c, s = math.cos(heading), math.sin(heading)
+            dx, _, dz = (d[:: self._run] for d in self._columns) if self._run else self._columns
+            cols = (c * dx + s * dz).astype(np.float32), (c * dz - s * dx).astype(np.float32)
+            if self._run:
+                cols = np.repeat(cols[0], self._run), np.repeat(cols[1], self._run)
+            if len(self._headings) >= HEADINGS_KEPT:  # noisy headings never repeat: drop the oldest
+                del self._headings[next(iter(self._headings))]
+            self._headings[heading] = cols
+        return cols
 
     def render(self, pose: Pose, semantics: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """Flat z-depth ``(P,)`` float32 from ``pose`` (inf on a miss, noise applied), and the class of each
@@ -193,11 +216,11 @@ class DepthSensor:
 
     def footprint(self, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
         """Half-open cell box ``(r0, r1, c0, c1)`` around ``pose`` holding every projected point, clipped to the grid."""
-        r, c = grid.world_to_cell(pose.x, pose.z)
+        r, c = grid.point_to_cell(pose.x, pose.z)
         reach = self.settings.map_range / math.cos(math.radians(self.settings.capture.hfov) / 2.0)  # z-depth -> distance
         k = int(math.ceil(reach / grid.resolution)) + 1
         h, w = grid.shape
-        return max(int(r) - k, 0), min(int(r) + k + 1, h), max(int(c) - k, 0), min(int(c) + k + 1, w)
+        return max(r - k, 0), min(r + k + 1, h), max(c - k, 0), min(c + k + 1, w)
 
     def project(self, depth: np.ndarray, grid: MapGrid, pose: Pose) -> tuple[tuple[np.ndarray, np.ndarray],
                                                                           tuple[np.ndarray, np.ndarray],
@@ -222,21 +245,32 @@ class DepthSensor:
         shape = (max(r1 - r0, 0), max(c1 - c0, 0))
         if not (shape[0] and shape[1]):
             return box, np.zeros(shape, bool), np.zeros(shape, bool)
-        s, c = self.settings, self.settings.capture
-        acc = _OneView(grid.crop(r0, c0, *shape), 1, self.floor_y, c.h_max, c.h_obstacle, c.h_min,
-                       min(s.map_range, c.max_depth), max_views=1, threads=1)
+        acc = self._accumulator(shape)
         rays, columns = self._view(pose)
         origin = rays[:1, :3].astype(np.float64)
-        acc.bounds = self._band_bounds(acc, float(origin[0, 1] - self.floor_y))
+        acc.start(grid.crop(r0, c0, *shape), self._constants_for(acc, float(origin[0, 1] - self.floor_y)), columns,
+                  self._run)
         acc.add(RayBatch(rays, origin, *columns, len(rays)), depth, self._labels, self.no_class)
         return box, acc.explorable, (acc.votes[:, 0] > 0).reshape(shape)
 
-    def _band_bounds(self, acc: VoteAccumulator, height: float) -> tuple[np.ndarray, np.ndarray]:
-        """The vote's per-pixel depth bounds of the height band for a camera ``height`` above the floor
-        (made once: they depend on each ray's vertical direction alone, which a yaw leaves unchanged)."""
-        if height not in self._band:
-            self._band[height] = VoteAccumulator.band_bounds(acc, self._dy, height)
-        return self._band[height]
+    def _accumulator(self, shape: tuple[int, int]) -> "_OneView":
+        """The vote of a window of ``shape`` (made once per shape: only the grid's edges clip the window)."""
+        acc = self._votes.get(shape)
+        if acc is None:
+            s, c = self.settings, self.settings.capture
+            acc = _OneView(MapGrid(0.0, 0.0, 1.0, shape), 1, self.floor_y, c.h_max, c.h_obstacle, c.h_min,
+                           min(s.map_range, c.max_depth), max_views=1, threads=1)
+            self._votes[shape] = acc
+        return acc
+
+    def _constants_for(self, acc: VoteAccumulator, height: float) -> np.ndarray:
+        """The vote's per-pixel constants ``(5, P)`` for a camera ``height`` above the floor: the height
+        band's depth bounds and the vertical direction, made once (a yaw leaves them unchanged), and two
+        rows for the cell steps that :meth:`_OneView.start` fills at each step."""
+        if height not in self._constants:
+            lo, hi = VoteAccumulator.band_bounds(acc, self._dy, height)
+            self._constants[height] = np.stack([lo, hi, np.zeros_like(lo), np.zeros_like(lo), self._dy])
+        return self._constants[height]
 
     def map_into(self, mapper: Mapper, depth: np.ndarray, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
         """Write the image's cells (:meth:`cells`) into ``mapper``; returns the box written."""
@@ -246,12 +280,57 @@ class DepthSensor:
 
 
 class _OneView(VoteAccumulator):
-    """build-som's vote of one image whose rays' band bounds are given (:meth:`DepthSensor._band_bounds`)."""
+    """build-som's vote of one image at a time, reused from step to step on a window of one shape.
 
-    bounds: tuple[np.ndarray, np.ndarray]
+    :meth:`start` moves it to the step's window, zeroes its counts in place and fills the cell steps
+    into the per-pixel constants (:data:`somgen.capture.vote_native.CONSTANTS`), whose band rows were
+    made once; :meth:`add` then takes them as they are, with the same arithmetic as the base class
+    (``make_steps`` in :meth:`VoteAccumulator._batch_constants`), so the counts are the same to the bit.
+    """
 
-    def band_bounds(self, dy: np.ndarray, camera_height) -> tuple[np.ndarray, np.ndarray]:
-        return self.bounds
+    packed: np.ndarray
+    _scratch: np.ndarray | None = None
+    _steps: np.ndarray
+
+    def start(self, window: MapGrid, packed: np.ndarray, columns: tuple[np.ndarray, np.ndarray, np.ndarray],
+              run: int | None = None) -> None:
+        """Vote the next image on ``window`` (of this accumulator's shape) with the constants ``packed``
+        (:meth:`DepthSensor._constants_for`) and the rays' direction ``columns``; ``run``: the columns are
+        runs of that many equal values (:attr:`DepthSensor._run`), whose steps are made once per run."""
+        self.window, self.packed = window, packed
+        self.n_obs.fill(0)
+        self.votes.fill(0)
+        r0, c0 = window.world_to_continuous(0.0, 0.0)
+        dz, dx = (columns[2][::run], columns[0][::run]) if run else (columns[2], columns[0])
+        if self._scratch is None or self._scratch.shape[1] != len(dz):
+            self._scratch = np.empty((2, len(dz)), dtype=np.float64)
+            self._steps = np.empty((2, len(dz)), dtype=np.float32)
+        scratch = self._scratch  # rows (drow, dcol) as world_to_continuous makes them: float64 (d - origin) / res
+        scratch[0], scratch[1] = dz, dx
+        np.subtract(scratch, np.array([[window.origin_z], [window.origin_x]]), out=scratch)
+        np.divide(scratch, window.resolution, out=scratch)
+        if not run:
+            np.subtract(scratch, np.array([[r0], [c0]]), out=packed[2:4], casting="same_kind")  # minus the origin's
+            return
+        np.subtract(scratch, np.array([[r0], [c0]]), out=self._steps, casting="same_kind")
+        packed[2:4].reshape(2, len(dz), run)[...] = self._steps[:, :, None]
+
+    def _batch_constants(self, batch: RayBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(lo, hi, height, drow, dcol)`` from :attr:`packed`; the height is the one view's camera height
+        as a float32 scalar (what the base class passes for views of one height)."""
+        p = self.packed
+        height = cast(np.ndarray, np.float32(float(batch.origins[0, 1] - self.floor_y)))
+        return p[0], p[1], height, p[2], p[3]
+
+    def _packed(self, batch: RayBatch, consts) -> np.ndarray:
+        return self.packed
+
+    def _view_constants(self, batch: RayBatch, ch) -> np.ndarray:
+        """The base class's ``(1, 3)`` row (origin's continuous row and column, camera height) in scalar
+        arithmetic: the same float64 values, without numpy's per-call cost."""
+        w, (x, _, z) = self.window, batch.origins[0]
+        return np.array([[(float(z) - w.origin_z) / w.resolution, (float(x) - w.origin_x) / w.resolution, ch]],
+                        dtype=np.float32)
 
 
 def scene_mesh_path(scene_id: str, som_path: str | os.PathLike, scene_root: str | os.PathLike | None = None) -> Path:

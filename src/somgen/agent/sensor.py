@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import defaults as D
 from ..grid import MapGrid
 from .sim import Pose
 
@@ -74,7 +75,7 @@ class RangeSensor:
         hfov_deg: horizontal field of view in degrees.
     """
 
-    def __init__(self, resolution: float, max_range: float = 2.5, hfov_deg: float = 90.0) -> None:
+    def __init__(self, resolution: float, max_range: float = D.SENSOR_RANGE, hfov_deg: float = 90.0) -> None:
         if max_range <= 0 or not 0 < hfov_deg <= 360:
             raise ValueError(f"bad sensor range {max_range} or field of view {hfov_deg}")
         self.max_range = float(max_range)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from somgen.errors import SomgenError
 from somgen.scene import gltf
 from somgen.scene.gltf_read import read_nodes, unique_name
 
@@ -189,6 +190,16 @@ def test_a_broken_file_is_reported_by_trimeshs_reader(tmp_path):
     path.write_bytes(b"glTF\x02\0\0\0garbage")
     with pytest.raises(Exception, match="cannot read the mesh"):
         list(gltf.iter_nodes(path, "y"))
+
+
+def test_a_fifo_is_refused_not_read(tmp_path):
+    """The reader never opens what is not a regular file (reading a FIFO without a writer blocks forever)."""
+    import os
+
+    fifo = tmp_path / "scene.glb"
+    os.mkfifo(fifo)
+    with pytest.raises(SomgenError, match="is a FIFO, not a regular scene file"):
+        list(gltf.iter_nodes(fifo, "y"))
 
 
 def test_unique_name_is_trimeshs_rule():

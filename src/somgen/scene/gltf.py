@@ -99,6 +99,8 @@ def _read_without_trimesh(path: str | os.PathLike) -> list | None:
     or a broken file, which trimesh's reader then reports in its own words)."""
     from .gltf_read import read_nodes
 
+    if not Path(path).is_file():           # missing, a folder, a FIFO: read_scene's checks say which
+        return None
     try:
         return read_nodes(path)
     except Exception:  # noqa: BLE001 - any failure here is trimesh's to report

@@ -225,3 +225,20 @@ def test_a_synthetic_house_reads_as_trimesh_reads_it(tmp_path):
     synth_house(seed=3, out=path)
     assert read_nodes(path) is not None
     assert len(assert_same(path)) > 20
+
+
+def test_loading_a_named_node_glb_imports_neither_trimesh_nor_scipy(tmp_path):
+    """The point of the reader (docs/build-som.md): a build of such a scene does not pay for trimesh's and
+    SciPy's imports. Checked in a fresh interpreter."""
+    import subprocess
+    import sys
+
+    from somgen.scene.synth import synth_house
+
+    path = tmp_path / "h" / "h.glb"
+    synth_house(seed=1, out=path)
+    code = ("import sys; from somgen.scene.load import load_scene; m = load_scene(sys.argv[1]); "
+            "print(len(m.faces), sorted({n.split('.')[0] for n in sys.modules} & {'trimesh', 'scipy'}))")
+    out = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, check=True,
+                         timeout=120).stdout.split()
+    assert int(out[0]) > 0 and out[1:] == ["[]"]

@@ -2,7 +2,7 @@
 from a build before the speed work of the whole process (issue 15), so a faster build is the same build.
 
 A digest covers the map, the navigable layer, the instance layer, the grid and the metadata (quality,
-capture settings, fingerprint; not ``somgen_version``). When a change is *meant* to alter maps, rerun
+capture settings, fingerprint with the format version the digests were recorded under; not ``somgen_version``). When a change is *meant* to alter maps, rerun
 ``python tests/test_build_som_identity.py`` and paste its output into :data:`DIGESTS`, saying why in the commit.
 """
 from __future__ import annotations
@@ -20,6 +20,8 @@ import realscenes  # noqa: E402
 
 OPTS = {"width": 32, "height": 32, "progress": False}
 SCENES = ("house_on_ground", "roof_house", "wardrobe_room", "house_without_ceiling")
+#: The fingerprint format version of :data:`DIGESTS` (somgen.fingerprint.FORMAT_VERSION when they were recorded).
+RECORDED_FORMAT = 1
 DIGESTS: dict[str, str] = {  # built by somgen at e8eb8dc + the one disk kernel (issue 11), before issue 15's process work
     'house_ground/floor_0': 'f430dba2269cdc0fbddc52cdd7981f64cf4bd8d74c8cc295391d88ad365e4aee',
     'house_open/floor_0': 'c1745884da1491ba39235e4bcaf8ba1a1c5336e976fcf9246af5036831b1cf4b',
@@ -32,7 +34,8 @@ DIGESTS: dict[str, str] = {  # built by somgen at e8eb8dc + the one disk kernel 
 
 
 def som_digest(path: Path) -> str:
-    """SHA-256 over a SOM file's arrays and attributes (``somgen_version`` left out)."""
+    """SHA-256 over a SOM file's arrays and attributes (``somgen_version`` left out, the fingerprint's
+    ``format_version`` taken as :data:`RECORDED_FORMAT`)."""
     from somgen import read_som
 
     som = read_som(path)
@@ -42,6 +45,8 @@ def som_digest(path: Path) -> str:
             h.update(str((arr.dtype, arr.shape)).encode())
             h.update(np.ascontiguousarray(arr).tobytes())
     meta = {k: v for k, v in som.meta.items() if k != "somgen_version"}
+    if isinstance(meta.get("fingerprint"), dict):   # its format version moves without the build moving
+        meta["fingerprint"] = {**meta["fingerprint"], "format_version": RECORDED_FORMAT}
     grid = (som.grid.origin_x, som.grid.origin_z, som.grid.resolution, som.grid.shape)
     h.update(json.dumps([repr(grid), meta, som.preset.name], sort_keys=True, default=str).encode())
     return h.hexdigest()

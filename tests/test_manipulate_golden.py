@@ -2,9 +2,9 @@
 state between calls (the floor-model cache, OpenCV's thread count) never changes them.
 
 The digests were recorded before manipulate was made incremental (issue 15), with the one disk kernel of
-issue 11 (which moved placement footprints): any speed work must keep them. They were re-recorded once, when
-the ``digest`` in each variant's ``manipulation`` record became the changed-cells digest (:func:`edits_digest`);
-everything else in the variants was checked byte-identical across that change.
+issue 11 (which moved placement footprints): any speed work must keep them. They leave out the ``digest`` string
+of each variant's ``manipulation`` record (tested on its own against its definition) and were recorded, in that
+form, by the code before the digest became the changed-cells digest (:func:`edits_digest`).
 """
 from __future__ import annotations
 
@@ -42,22 +42,24 @@ def crowded_floor(rooms: int = 3, cells: int = 60, seed: int = 4) -> somgen.SOM:
 
 
 def variant_digest(v: somgen.SOM) -> str:
-    """SHA-256 of a variant's data, diff, navigable mask, ops and manipulation record."""
+    """SHA-256 of a variant's data, diff, navigable mask, ops and manipulation record (its ``digest`` string left out)."""
     h = hashlib.sha256()
     for a in (v.data, v.variant.diff, v.navigable):
         h.update(np.ascontiguousarray(a).tobytes())
-    h.update(json.dumps([v.variant.ops, v.meta.get("manipulation")], sort_keys=True).encode())
+    record = {k: x for k, x in (v.meta.get("manipulation") or {}).items() if k != "digest"}  # the digest has its own test
+    h.update(json.dumps([v.variant.ops, record], sort_keys=True).encode())
     return h.hexdigest()[:16]
 
 
 def floors() -> dict[str, somgen.SOM]:
     return {"home": synthetic_home(), "crowded": crowded_floor()}
 GOLDEN = {  # recorded with the one disk kernel (issue 11) before the incremental work; re-recorded when the
-    # variant digest became the changed-cells digest (data, diff, ops and the rest of the record unchanged)
-    'crowded/busy': ['4055067f679443b0', '684d43a4790eaec5', '029a24a8f8e6d82f', '27f74f5ecaf98c3d', '3c3084ada204a5e9', '39d1c5fe8bc96ae3', '3b8cce324c88ecbc', '6abdff1463222fa2', '0231f75f9633f39b', 'eaf5d7774b4cad10'],
-    'crowded/default': ['5abef6c544b58c07', '91b05c268a0bf52a', 'd6ac2e7d2ef11fd6', '523766c26247e1aa', '792e0ab80739c3ba', '6a7f20e0a3219644', 'ba1da2b4bd4871c7', 'd2c873c886b8f99e', 'ccfcca80c3aace34', 'a37868dd414a6b83'],
-    'home/busy': ['4b8674e0a447f23f', 'd135cf2421573589', '8da14cfbd64d46f3', '80c200d677673408', '924228844960c2a3', 'ff6b9d89346e86de', 'f4bb24e5dca78f85', 'fa2a08d07b352a38', '989a20837334e02a', '822444e98bdfd274'],
-    'home/default': ['b12a1f3f8cf9095e', '7c1b48e7bd78720c', 'd2ef4387922a5013', '3cbca11615b22eea', '84c697e3803338cd', 'e89d18fb8b102de0', '749414108552383c', '99136a468f9ce6bf', 'cb8649a0879ae377', '8bf09a35ae55671c'],
+    # variant digest became the changed-cells digest, by the code before that change and without the digest
+    # string, so they show that data, diff, ops and the rest of the record did not change
+    'crowded/busy': ['6b456da28b3800d2', '04a9e83e144d5c5e', '9d84b343fb57724f', '021597ef91b7fe2c', 'a291793e44248a7e', '6debb91cd7f0c9f7', 'bc03bc970dab7cf8', '5df45ac6f4a381b3', 'e2c6f998fd996c51', '325f5f9d4aa823bb'],
+    'crowded/default': ['a474f60e2594a893', '89d1457d364bb39c', '3191838a0e06cc2f', '8dd872c6beae5679', 'e997a79cad6c6f43', '07ebc3fd22cf0eff', '79b8e66ed3e2ab8d', 'a2fc7b86bb5a434e', 'f1dc206e2a8e572d', 'cec103bd19bb4237'],
+    'home/busy': ['21f27021008018ef', '69e3f441b318519a', '292ff7d12b23c74f', '330baca2536c5636', '5ae82b8babc0d5df', '7a4698a1df8709e4', '66c366eba3323407', 'df7b7f93ca7c0a65', 'e84bfbbd8d7bf76c', 'ffb3c1669fe00baa'],
+    'home/default': ['ae22263bf60f8ea9', '1e4f70317e93494a', 'df9a03f46d42a8d1', '3dea6a3c68305b77', '1a4e4a8e9bdb0c41', '111308d869485788', '63e816255ae625ea', 'ddd1fbde3e88a77e', '29da096b1ee5f873', '6f2f53d1598e842a'],
 }
 
 
@@ -199,15 +201,18 @@ def test_equal_data_gives_equal_digests_whatever_the_edited_windows():
     assert edits_digest(data, original, crop, [(3, 4, 4, 5)], base) == edits_digest(original, original, crop, [], base)
 
 
-def test_variants_made_under_another_digest_rule_are_not_kept(tmp_path, monkeypatch):
-    """The digest rule is part of a variant's fingerprint: a re-run does not keep variants whose digests were
-    made another way (they would be compared with new ones), and says which setting changed."""
+def test_variants_of_an_older_format_version_are_not_kept(tmp_path):
+    """Variants recorded by somgen's fingerprint format 1 (before the disk kernel and the changed-cells digest)
+    are not kept by a re-run, and the refusal names the version."""
+    import h5py
+
     src = write_som(tmp_path / "in" / "home" / "floor_0" / "som.h5", floors()["home"])
     variants_mod.manipulate_files([src], variants=2, seed=3, progress=False)
     before = _bytes(src.parent)
-    variants_mod.manipulate_files([src], variants=2, seed=3, progress=False)          # same rule: kept
+    variants_mod.manipulate_files([src], variants=2, seed=3, progress=False)          # same version: kept
     assert _bytes(src.parent) == before
-    monkeypatch.setattr(variants_mod, "DIGEST_RULE", "whole-crop")
-    with pytest.raises(somgen.SomgenError, match="digest_rule"):
+    with h5py.File(src.parent / "variant_00.h5", "r+") as f:                            # as an older somgen wrote it
+        fp = json.loads(f.attrs["fingerprint"])
+        f.attrs["fingerprint"] = json.dumps({**fp, "format_version": 1})
+    with pytest.raises(somgen.SomgenError, match=r"made differently: format version 1 \(now 2\)"):
         variants_mod.manipulate_files([src], variants=2, seed=3, progress=False)
-    assert _bytes(src.parent) == before

@@ -7,6 +7,8 @@ that are summed.
 """
 from __future__ import annotations
 
+import functools
+import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
@@ -19,12 +21,19 @@ _POOLS: dict[int, ThreadPoolExecutor] = {}
 _LIMIT: list[int] = []
 
 
+@functools.cache
+def cores() -> int:
+    """CPU cores this process may run on (its affinity mask where the platform has one), read once."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def default_threads() -> int:
     """The number of cores, at most :data:`MAX_THREADS` (or what :func:`set_threads` chose)."""
     if _LIMIT:
         return _LIMIT[-1]
-    from ..som.jobs import cores
-
     return max(1, min(cores(), MAX_THREADS))
 
 

@@ -207,11 +207,6 @@ def crop_digest(data: np.ndarray, crop: tuple[int, int, int, int]) -> str:
     return h.hexdigest()
 
 
-#: How a variant's ``digest`` is computed (:func:`edits_digest`), part of its fingerprint: variants whose digests
-#: were made by another rule (somgen before 2026-12 hashed the whole crop) are not mixed with these.
-DIGEST_RULE = "changed-cells-v1"
-
-
 def _edit_cells(boxes: list[tuple[int, int, int, int]], shape: tuple[int, int]) -> np.ndarray:
     """Sorted distinct row-major indices (on a crop of ``shape``) of the cells inside any of ``boxes``."""
     inside = np.zeros(shape, bool)
@@ -227,8 +222,10 @@ def edits_digest(data: np.ndarray, original: np.ndarray, crop: tuple[int, int, i
     cells' values.
 
     It names the variant's data on the crop as exactly as a hash of the whole crop would (equal data, equal
-    digest; the index list's length fixes where the values start), but costs time in proportion to the edited
-    windows ``boxes`` (crop coordinates; every cell that differs lies in one), not to the floor's area.
+    digest; the index list's length fixes where the values start), but reads and hashes only the cells of the
+    edited windows ``boxes`` (crop coordinates; every cell that differs lies in one); what still scales with the
+    crop is one bool mask of it and its ``flatnonzero`` (a few ms on a 3001 x 3001 map, against ~0.25 s of
+    hashing the whole crop).
     """
     r0, c0, r1, c1 = crop
     cells = _edit_cells(boxes, (r1 - r0, c1 - c0))
@@ -382,7 +379,7 @@ class _Settings:
         which = {"variants": self.variants} if k is None else {"variant_index": int(k)}
         return Fingerprint("manipulate", {**which, "seed": self.seed, "tau": self.tau,
                                           "min_area_cells": self.min_area_cells, "rates": self.rates,
-                                          "placement": self.placement, "digest_rule": DIGEST_RULE},
+                                          "placement": self.placement},
                            {"som.h5": som_sha256})
 
 

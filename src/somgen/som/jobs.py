@@ -17,8 +17,9 @@ Results never depend on the plan (each floor's map is the same whatever process 
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
+
+from ..capture.threads import cores
 
 
 @dataclass(frozen=True)
@@ -29,14 +30,6 @@ class JobPlan:
     over: str
     workers: int
     threads: int
-
-
-def cores() -> int:
-    """CPU cores this process may run on (its affinity mask where the platform has one)."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def plan_jobs(jobs: int, scenes: int, floors: int, threads: int | None = None, ncores: int | None = None,

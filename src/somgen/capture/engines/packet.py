@@ -133,8 +133,7 @@ class PacketCaster(Caster):
             self._lib.somgen_cast(self._scene, rays[a:b].ctypes.data, None if far is None else far[a:b].ctypes.data,
                                   b - a, t[a:b].ctypes.data, prim[a:b].ctypes.data, 1)
 
-        parts = n // MIN_RAYS_PER_THREAD  # the thread count only matters for batches of two parts or more
-        parts = max(1, min(self.threads, parts)) if parts > 1 else 1
+        parts = max(1, min(self.threads, n // MIN_RAYS_PER_THREAD))
         edges = [(n * i // parts) // 16 * 16 for i in range(parts)] + [n]
         run([(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a], part)
         return t, prim

@@ -417,10 +417,11 @@ def test_keep_going_scores_the_others_and_lists_the_bad_at_the_end(dataset, tmp_
     out = tmp_path / "out"
     code, _, err = run_cli(capsys, "-q", "evaluate", pred, "--episodes", ep_file, "--out", out, "--keep-going",
                            "--jobs", jobs)
-    lines = err.strip().splitlines()
-    assert code == 1 and len(lines) == 1, err
-    assert "1 of 4 predictions could not be scored" in lines[0] and "run pred episode ep3" in lines[0]
-    assert "contains NaN" in lines[0]
+    lines = err.strip().splitlines()   # one line per failed prediction, then the count (as episodes and build-som)
+    assert code == 1 and len(lines) == 2, err
+    assert lines[0].startswith("somgen: error: run pred episode ep3: ") and "contains NaN" in lines[0]
+    assert lines[1] == ("somgen: error: 1 of 4 predictions could not be scored (the others are in the report); "
+                        "fix those files and run again")
     rows = _read_csv(out / "per_episode.csv")
     assert [r["episode_id"] for r in rows] == ["ep0", "ep1", "ep2"]
     assert all(float(r["acc"]) == pytest.approx(1.0) for r in rows)          # the oracle's maps

@@ -56,7 +56,8 @@ def first_of(items: Sequence[str], limit: int = SHOWN, sep: str = "; ") -> str:
 Failure = tuple[str, "SomgenError | str"]
 
 
-def _line(error: SomgenError | str) -> str:
+def failure_line(error: SomgenError | str) -> str:
+    """The one-line text of a :data:`Failure`'s error."""
     return error.line() if isinstance(error, SomgenError) else error
 
 
@@ -74,13 +75,13 @@ class TasksFailed(SomgenError):
         self.heading = heading
         self.failed: list[Failure] = list(failed)
         self.results = results or []
-        shown = first_of([f"{label}: {_line(error)}" for label, error in self.failed])
+        shown = first_of([f"{label}: {failure_line(error)}" for label, error in self.failed])
         super().__init__(path, f"{heading}: {shown}" if shown else heading, todo)
 
     @property
     def failures(self) -> list[tuple[str, str]]:
         """``(label, error line)`` per failed task."""
-        return [(label, _line(error)) for label, error in self.failed]
+        return [(label, failure_line(error)) for label, error in self.failed]
 
     @property
     def errors(self) -> list[SomgenError]:

@@ -40,7 +40,7 @@ from ..fingerprint import Fingerprint, as_record, mark_incomplete, resume
 from ..hashing import cached_digest
 from ..locks import output_lock
 from ..shard import parse_shard, select_shard
-from ..stages import TasksFailed, run_tasks
+from ..stages import Failure, TasksFailed, failure_line, run_tasks
 from . import report
 from .metrics import COUNTS, METRICS, ChangeTruth, metrics_from_counts
 from ..som.io import grid_from_attrs, read_attrs
@@ -174,7 +174,7 @@ def _score_task(task: list[EpisodeRef], runs: list[tuple[str, str, dict | None]]
         except SomgenError as exc:
             if not keep_going:
                 raise
-            out.extend((ref.index, None, (name, exc.line())) for name, _, _ in runs)
+            out.extend((ref.index, None, (name, exc)) for name, _, _ in runs)
             continue
         for name, pred_dir, model in runs:
             try:
@@ -182,7 +182,7 @@ def _score_task(task: list[EpisodeRef], runs: list[tuple[str, str, dict | None]]
             except SomgenError as exc:
                 if not keep_going:
                     raise
-                out.append((ref.index, None, (name, exc.line())))
+                out.append((ref.index, None, (name, exc)))
     return out
 
 
@@ -337,7 +337,7 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
                 log.warning("run %s: %d of %d predictions missing, scored as empty maps", name, n, len(refs))
 
         results: list = []
-        failed: list[tuple[str, str]] = []
+        failed: list[Failure] = []   # (what, the error): the CLI prints one line each
         by_index = {r.index: r for r in refs}
         tasks = _tasks(refs, jobs)
         score = functools.partial(_score_task, runs=scored, data_root=str(root), allow_missing=allow_missing,
@@ -367,7 +367,7 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
             "fingerprint": fingerprint.to_dict(),
         }
         if failed:
-            summary["failed"] = [{"what": what, "error": line} for what, line in failed]
+            summary["failed"] = [{"what": what, "error": failure_line(error)} for what, error in failed]
         caption = (f"Spot the Difference on {episodes_file.name}: {len(refs)} episode{'s' * (len(refs) != 1)}, "
                    "metrics x100 averaged over episodes. Seen (navigable) is the share of the navigable area seen "
                    "(the paper's Seen), Seen (explorable) the share of the explorable space; both are replayed from "

@@ -393,17 +393,17 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         raise SomgenError(None, f"unknown pose correction {correction!r}", f"use one of {', '.join(CORRECTIONS)}")
     depth = DepthOptions(depth_noise, depth_sigma, int(image_size), float(sensor_range))
     meshes = {}
-    if sensor == "depth":
-        depth.settings()  # validates
+    depth_settings = depth.settings() if sensor == "depth" else None   # validates the options
+    if depth_settings is not None:
         for ep in eps:
             meshes[ep["episode_id"]] = str(scene_mesh_path(str(ep.get("scene_id", "")), root / ep["info"][SOM_PATH],
                                                            scene_root))
     out = Path(out_dir)
     settings = {"policy": policy, "pose": pose, "steps": steps, "seed": int(seed), "sensor_range": float(sensor_range),
                 "noise": ActuationNoise().to_dict() if pose == "noisy" else None, "sensor": sensor,
-                "hfov": depth.settings().capture.hfov if sensor == "depth" else 90.0,
+                "hfov": depth_settings.capture.hfov if depth_settings is not None else 90.0,
                 "correction": correction if pose == "noisy" else None,
-                "depth": depth.settings().to_dict() if sensor == "depth" else None,
+                "depth": depth_settings.to_dict() if depth_settings is not None else None,
                 "inputs": _inputs_digest(records, root),
                 "episodes_file": str(Path(source).resolve()) if isinstance(episodes, (str, os.PathLike)) else None}
     with output_lock(out, ["*.npz", layout.RUN_NAME]):

@@ -14,7 +14,7 @@ is the same ratio inside each episode (the sensor's rendering timed where the ep
 busy machine, slowing rendering and the rest alike, disturbs less. The projection's cost per
 step, the rest's and ICP's (the same episode under noisy pose) are separated; best CPU seconds of
 ``--repeat-depth`` interleaved runs, with the load average. ``--no-depth`` skips it.
-Prints one JSON object. Usage: ``python benchmarks/bench_agent.py [--steps 1000] [--repeat 1] [--no-depth]``.
+Prints one JSON object. Usage: ``python benchmarks/bench_agent.py [--steps 1000] [--repeat 1] [--repeat-depth 3] [--no-depth | --depth-only]``.
 """
 from __future__ import annotations
 
@@ -76,19 +76,21 @@ def depth_episode(steps: int, repeat: int = 3) -> dict:
         run_episode(world, start, "frontier", "oracle", 20, seed=0, depth=sensor)  # warm: BVH, caches
         best = {"episode": float("inf"), "raycast": float("inf"), "raycast_projection": float("inf"),
                 "episode_noisy_icp": float("inf")}
-        wall = {}
+        wall = {"episode": float("inf"), "raycast": float("inf")}   # best of the repeats, like the CPU seconds
         in_episode = float("inf")  # the agent's own work / rendering inside one episode (same conditions)
         for _ in range(max(int(repeat), 1)):
             rendering[0] = 0.0
             t, w = time.process_time(), time.perf_counter()
             _, traj = run_episode(world, start, "frontier", "oracle", steps, seed=0, depth=sensor)
-            best["episode"], wall["episode"] = min(best["episode"], time.process_time() - t), time.perf_counter() - w
+            best["episode"], wall["episode"] = (min(best["episode"], time.process_time() - t),
+                                                 min(wall["episode"], time.perf_counter() - w))
             in_episode = min(in_episode, (time.process_time() - t - rendering[0]) / rendering[0])
             poses = [Pose(*p) for p in traj["true_pose"]]
             t, w = time.process_time(), time.perf_counter()
             for p in poses:
                 sensor.caster.cast(sensor.rays(p))
-            best["raycast"], wall["raycast"] = min(best["raycast"], time.process_time() - t), time.perf_counter() - w
+            best["raycast"], wall["raycast"] = (min(best["raycast"], time.process_time() - t),
+                                                 min(wall["raycast"], time.perf_counter() - w))
             mapper = Mapper(world.initial)
             t = time.process_time()
             for p in poses:

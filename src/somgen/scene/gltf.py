@@ -14,6 +14,7 @@ they would be ray-cast as solid boxes and seal the doorways. Both are counted in
 """
 from __future__ import annotations
 
+import logging
 import os
 import re
 from collections import Counter
@@ -32,6 +33,8 @@ from .mesh import LabelledMesh
 
 if TYPE_CHECKING:
     import trimesh
+
+log = logging.getLogger("somgen")
 
 #: Up axis a file is read with when the caller does not say: glTF is Y-up by specification, most OBJ
 #: exporters (Blender, Sweet Home 3D) write Y-up, scanned PLY meshes (Matterport, ScanNet) are Z-up.
@@ -103,7 +106,8 @@ def _read_without_trimesh(path: str | os.PathLike) -> list | None:
         return None
     try:
         return read_nodes(path)
-    except Exception:  # noqa: BLE001 - any failure here is trimesh's to report
+    except Exception as exc:  # noqa: BLE001 - any failure here is trimesh's to report
+        log.debug("%s: read by trimesh (%s: %s)", path, type(exc).__name__, exc)
         return None
 
 

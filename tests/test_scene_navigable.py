@@ -240,8 +240,9 @@ def test_obstacle_cells_do_not_depend_on_the_chunk_size(monkeypatch):
     """Band triangles are rasterised in chunks to bound memory; the touched cells are a union."""
     from boxscenes import boxes_mesh, room_boxes
 
-    from somgen.scene import navigable
+    from somgen.scene import mesh_native, navigable
 
+    monkeypatch.setenv(mesh_native.DISABLE_ENV, "1")   # the numpy code chunks; the compiled kernel needs none
     mesh = boxes_mesh(room_boxes() + [("chair", (1.0, 0.0, 1.0), (1.5, 0.9, 1.6)), ("table", (3, 0, 2), (4.2, 0.75, 3))])
     grid = MapGrid.fit(-0.5, -0.5, 6.5, 5.5, 0.05)
     whole = navigable.obstacle_cells(mesh, grid, 0.2, 1.5)

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import SomgenError
 from ..reduce import fold
+from . import mesh_native
 from .mesh import LabelledMesh
 
 
@@ -60,6 +61,19 @@ def face_geometry(mesh: LabelledMesh) -> FaceGeometry:
     hit = _GEOMETRY.get(key)
     if hit is not None and hit[0] is mesh.vertices and hit[1] is mesh.faces:
         return hit[2]
+    lib = mesh_native.kernel()
+    if lib is not None and mesh_native.indexes_ok(mesh.vertices, mesh.faces):
+        geo = FaceGeometry(*mesh_native.face_geometry(lib, mesh.vertices, mesh.faces))
+    else:
+        geo = _face_geometry_numpy(mesh)
+    if hit is None:
+        weakref.finalize(mesh, _GEOMETRY.pop, key, None)
+    _GEOMETRY[key] = (mesh.vertices, mesh.faces, geo)
+    return geo
+
+
+def _face_geometry_numpy(mesh: LabelledMesh) -> FaceGeometry:
+    """:func:`face_geometry` in numpy (the reference the compiled kernel equals)."""
     tri = mesh.triangles
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(cross, axis=1)
@@ -67,11 +81,7 @@ def face_geometry(mesh: LabelledMesh) -> FaceGeometry:
         normals = np.where(norm[:, None] > 0, cross / norm[:, None], 0.0)
     areas = norm / 2.0
     ys = tri[:, :, 1]   # reductions over the corners by somgen.reduce.fold: the same values, faster
-    geo = FaceGeometry(normals, areas, fold(np.add, tri, 1) / 3.0, fold(np.minimum, ys, 1), fold(np.maximum, ys, 1))
-    if hit is None:
-        weakref.finalize(mesh, _GEOMETRY.pop, key, None)
-    _GEOMETRY[key] = (mesh.vertices, mesh.faces, geo)
-    return geo
+    return FaceGeometry(normals, areas, fold(np.add, tri, 1) / 3.0, fold(np.minimum, ys, 1), fold(np.maximum, ys, 1))
 
 
 def walkable_faces(mesh: LabelledMesh, max_slope_deg: float = 45.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -176,6 +186,9 @@ def _clear_fraction(mesh: LabelledMesh, tri: np.ndarray, areas: np.ndarray, agen
 
 def _standing_area(geo: FaceGeometry, box: tuple[float, float, float, float], lo: float, hi: float) -> float:
     """Area of triangles overlapping the height band (lo, hi) with their centroid over ``box``."""
+    lib = mesh_native.kernel()
+    if lib is not None:
+        return float(geo.areas[mesh_native.band_faces(lib, geo.ymin, geo.ymax, geo.centroids, lo, hi, box)].sum())
     xmin, zmin, xmax, zmax = box
     cen = geo.centroids
     sel = ((geo.ymax > lo) & (geo.ymin < hi) & (cen[:, 0] >= xmin) & (cen[:, 0] <= xmax)

@@ -28,6 +28,7 @@ from ..errors import SomgenError
 from ..grid import MapGrid
 from ..kernels import HALF_DIAGONAL, disk
 from ..reduce import fold
+from . import mesh_native
 from .floors import Floor, walkable_faces
 from .mesh import LabelledMesh
 
@@ -170,8 +171,13 @@ def obstacle_cells(mesh: LabelledMesh, grid: MapGrid, lo: float, hi: float, max_
     """
     from .floors import face_geometry
 
-    out = np.zeros(grid.shape, dtype=bool)
     geo = face_geometry(mesh)
+    lib = mesh_native.kernel()
+    if lib is not None and mesh_native.indexes_ok(mesh.vertices, mesh.faces):
+        return mesh_native.obstacle_cells(lib, mesh.vertices, mesh.faces, geo.ymin, geo.ymax,
+                                          (grid.origin_x, grid.origin_z), grid.resolution, grid.shape, lo, hi,
+                                          HEIGHT_TOL, TOUCH_TOL)
+    out = np.zeros(grid.shape, dtype=bool)
     gx0, gz0, gx1, gz1 = grid.extent
     sel = np.flatnonzero((geo.ymax > lo + HEIGHT_TOL) & (geo.ymin < hi - HEIGHT_TOL))
     if len(sel) == 0:

@@ -1,0 +1,86 @@
+"""The compiled mesh kernels (``mesh_kernel.c``) through ctypes: per-triangle geometry, band selection and
+the obstacle rasterisation of the navigable area, each one pass over the triangles.
+
+Compiled and cached by :func:`somgen.capture.native.build`; where no C compiler is found :func:`kernel` is
+None and the numpy code (the reference, equal to the bit: ``tests/test_mesh_native.py``) runs instead.
+On the benchmark floor's 1.1 M triangles these take the floors, the label report and the navigable area
+from about 2 CPU seconds to a few tenths (docs/build-som.md).
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..capture import native
+
+SOURCE = Path(__file__).with_name("mesh_kernel.c")
+FLAGS = ("-O2",)
+#: Set to 1 to use the numpy code even where the kernel compiles (tests compare the two).
+DISABLE_ENV = "SOMGEN_NO_MESH_KERNEL"
+_LIB: list = []  # [] not tried yet, [None] cannot be built here, [CDLL]
+
+
+def kernel() -> ctypes.CDLL | None:
+    """The loaded kernel, or None where it cannot be compiled (or :data:`DISABLE_ENV` is set)."""
+    if os.environ.get(DISABLE_ENV) == "1":
+        return None
+    if not _LIB:
+        try:
+            _LIB.append(_load())
+        except OSError:
+            _LIB.append(None)
+    return _LIB[0]
+
+
+def _load() -> ctypes.CDLL:
+    lib = ctypes.CDLL(str(native.build(SOURCE, FLAGS)))
+    vp, sz, d, i64 = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double, ctypes.c_int64
+    lib.somgen_face_geometry.argtypes = [vp, vp, sz, vp, vp, vp, vp, vp]
+    lib.somgen_band_faces.restype = sz
+    lib.somgen_band_faces.argtypes = [vp, vp, vp, sz, d, d, d, d, d, d, vp]
+    lib.somgen_obstacle_cells.argtypes = [vp, vp, vp, vp, sz, d, d, d, d, d, d, i64, i64, d, vp]
+    return lib
+
+
+def _c(a: np.ndarray, dtype: type) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=dtype)
+
+
+def indexes_ok(vertices: np.ndarray, faces: np.ndarray) -> bool:
+    """Whether every face index names a vertex (the kernels do not check; numpy raises IndexError)."""
+    return len(faces) == 0 or (int(faces.min()) >= 0 and int(faces.max()) < len(vertices))
+
+
+def face_geometry(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``(normals (M, 3), areas, centroids (M, 3), ymin, ymax)`` of the triangles (float64)."""
+    v, f = _c(vertices, np.float64), _c(faces, np.int64)
+    m = len(f)
+    normals, centroids = np.empty((m, 3)), np.empty((m, 3))
+    areas, ymin, ymax = np.empty(m), np.empty(m), np.empty(m)
+    lib.somgen_face_geometry(v.ctypes.data, f.ctypes.data, m, normals.ctypes.data, areas.ctypes.data,
+                             centroids.ctypes.data, ymin.ctypes.data, ymax.ctypes.data)
+    return normals, areas, centroids, ymin, ymax
+
+
+def band_faces(lib: ctypes.CDLL, ymin: np.ndarray, ymax: np.ndarray, centroids: np.ndarray, lo: float, hi: float,
+               box: tuple[float, float, float, float]) -> np.ndarray:
+    """Ascending ids of the faces overlapping ``(lo, hi)`` in y with their centroid over ``box`` = (xmin, zmin, xmax, zmax)."""
+    out = np.empty(len(ymin), dtype=np.int64)
+    k = lib.somgen_band_faces(_c(ymin, np.float64).ctypes.data, _c(ymax, np.float64).ctypes.data,
+                              _c(centroids, np.float64).ctypes.data, len(ymin), lo, hi, *box, out.ctypes.data)
+    return out[:k]
+
+
+def obstacle_cells(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray, ymin: np.ndarray, ymax: np.ndarray,
+                   origin: tuple[float, float], resolution: float, shape: tuple[int, int], lo: float, hi: float,
+                   height_tol: float, touch_tol: float) -> np.ndarray:
+    """``(H, W)`` bool: :func:`somgen.scene.navigable.obstacle_cells` in one pass."""
+    v, f = _c(vertices, np.float64), _c(faces, np.int64)
+    out = np.zeros(shape, dtype=np.uint8)
+    lib.somgen_obstacle_cells(v.ctypes.data, f.ctypes.data, _c(ymin, np.float64).ctypes.data,
+                              _c(ymax, np.float64).ctypes.data, len(f), lo, hi, height_tol, origin[0], origin[1],
+                              resolution, shape[0], shape[1], touch_tol, out.ctypes.data)
+    return out.view(bool)

@@ -1,5 +1,5 @@
-"""The instance layer rasterises each instance's hull from its distinct corner vertices: the same layer as
-the hull of every face corner (the rule of docs/format.md), on furniture that shares vertices and overlaps."""
+"""The instance layer equals an independent implementation of its rule (docs/format.md: the convex hull of
+every corner of an instance's band faces, larger pieces first), on turned, overlapping furniture."""
 from __future__ import annotations
 
 import cv2

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from ..grid import MapGrid
+from ..reduce import fold
 from ..manipulation.objects import CHANGEABLE_ACTIONS
 from ..scene.floors import face_geometry
 from ..scene.mesh import LabelledMesh
@@ -28,28 +29,23 @@ def instance_layer(mesh: LabelledMesh, floor_y: float, grid: MapGrid, h_obstacle
     sel = np.flatnonzero(changeable & band & (mesh.face_instance >= 0))
     if sel.size == 0:
         return None
+    tri = mesh.vertices[mesh.faces[sel]]
+    row, col = grid.world_to_continuous(tri[..., 0], tri[..., 2])
+    pts = np.rint(np.stack([col - 0.5, row - 0.5], axis=-1) * (1 << SHIFT)).astype(np.int32)
     inst, cls = mesh.face_instance[sel], mesh.face_class[sel]
     order = np.argsort(inst, kind="stable")
-    inst, cls = inst[order], cls[order]
+    inst, pts, cls = inst[order], pts[order], cls[order]
     ids, starts = np.unique(inst, return_index=True)
-    ends = np.append(starts[1:], inst.size)
-    # Each instance's distinct corner vertices (a shared corner once: the same hull, a fraction of the points).
-    nv = len(mesh.vertices)
-    key = np.unique(np.repeat(inst.astype(np.int64), 3) * nv + mesh.faces[sel[order]].ravel())
-    vstarts = np.searchsorted(key, ids.astype(np.int64) * nv)
-    vends = np.append(vstarts[1:], key.size)
-    corner = mesh.vertices[key % nv]
-    row, col = grid.world_to_continuous(corner[:, 0], corner[:, 2])
-    pts = np.rint(np.stack([col - 0.5, row - 0.5], axis=-1) * (1 << SHIFT)).astype(np.int32)
     modulus = len(mesh.preset) + 1
-    lo = np.minimum.reduceat(pts, vstarts)
-    hi = np.maximum.reduceat(pts, vstarts)
+    ends = np.append(starts[1:], inst.size)
+    lo = np.minimum.reduceat(fold(np.minimum, pts, 1), starts)
+    hi = np.maximum.reduceat(fold(np.maximum, pts, 1), starts)
     area = np.prod(np.maximum(hi - lo, 1).astype(np.float64), axis=1)
     if (int(ids.max()) + 1) * modulus >= 2**31:
         raise ValueError("instance ids too large for the instance layer")
     layer = np.zeros(grid.shape, np.int32)
     for i in np.argsort(-area, kind="stable"):                # the largest first: smaller pieces on top win
-        hull = cv2.convexHull(pts[vstarts[i]:vends[i]])
+        hull = cv2.convexHull(pts[starts[i]:ends[i]].reshape(-1, 2))
         major = int(np.bincount(cls[starts[i]:ends[i]]).argmax())
         cv2.fillConvexPoly(layer, hull, int(ids[i]) * modulus + major + 1, lineType=cv2.LINE_8, shift=SHIFT)
     return layer.astype(np.uint32)

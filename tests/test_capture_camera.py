@@ -72,6 +72,32 @@ def test_view_block_matches_view_rays():
         ViewBlock(cam, headings, 4)
 
 
+def test_view_block_makes_no_ray_buffer_for_an_engine_that_makes_its_rays():
+    """``fill=False`` (Caster.makes_rays) leaves the (views x pixels, 6) buffer unmade; a filled batch makes it."""
+    cam = PinholeCamera(8, 6, 90.0)
+    block = ViewBlock(cam, (0.0, 90.0), 4)
+    pos = np.array([[1.0, 1.25, 2.0]] * 2 + [[3.0, 1.25, -1.0]] * 2)
+    lean = block.batch(pos, fill=False)
+    assert block._rays is None and lean.rays.shape == (0, 6)
+    np.testing.assert_array_equal(lean.dy, block.batch(pos).rays[:, 4])
+    assert block._rays is not None and block._rays.shape == (4 * cam.num_pixels, 6)
+
+
+def test_vote_constants_of_a_block_equal_those_of_its_every_ray():
+    """Band bounds and cell steps are made from one cycle of headings and tiled: the same as from every ray."""
+    from somgen import MapGrid
+    from somgen.capture.vote import VoteAccumulator
+
+    cam = PinholeCamera(16, 12, 90.0)
+    block = ViewBlock(cam, (0.0, 30.0, 60.0), 9)
+    pos = np.array([[1.0 + k, 1.25, 2.0] for k in range(3) for _ in range(3)])
+    acc = VoteAccumulator(MapGrid(-2.0, -2.0, 0.05, (120, 160)), 4, 0.0, 1.5, 0.2, 0.0, 10.0)
+    tiled = acc._batch_constants(block.batch(pos))
+    every = acc._batch_constants(RayBatch.from_rays(block.batch(pos).rays, cam.num_pixels))
+    for a, b in zip(tiled, every):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_bad_camera():
     with pytest.raises(ValueError):
         PinholeCamera(0, 10)

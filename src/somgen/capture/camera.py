@@ -155,9 +155,9 @@ class ViewBlock:
     headings: tuple[float, ...]
     views_per_batch: int
     threads: int = field(default_factory=default_threads)
-    rays: np.ndarray = field(init=False, repr=False)
     directions: np.ndarray = field(init=False, repr=False)
     _cache: dict = field(default_factory=dict, init=False, repr=False)
+    _rays: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         nh = len(self.headings)
@@ -167,8 +167,15 @@ class ViewBlock:
         per_heading = np.einsum("hij,pj->hpi", yaw_rotations(self.headings), self.camera.directions()).astype(np.float32)
         cycle = per_heading.reshape(nh * p, 3)
         self.directions = np.ascontiguousarray(np.tile(cycle, (self.views_per_batch // nh, 1)).T)
-        self.rays = np.empty((self.views_per_batch * p, 6), dtype=np.float32)
-        self.rays[:, 3:] = self.directions.T
+
+    @property
+    def rays(self) -> np.ndarray:
+        """The ``(views_per_batch * P, 6)`` float32 ray buffer, directions filled (made on first use: an
+        engine that makes its rays from the directions never needs it)."""
+        if self._rays is None:
+            self._rays = np.empty((self.directions.shape[1], 6), dtype=np.float32)
+            self._rays[:, 3:] = self.directions.T
+        return self._rays
 
     def batch(self, positions: np.ndarray, fill: bool = True) -> RayBatch:
         """The rays of views at ``positions`` ``(V, 3)`` (V <= views_per_batch, starting at the first heading).
@@ -182,7 +189,7 @@ class ViewBlock:
             raise ValueError(f"{k} views exceed the block's {self.views_per_batch}")
         n = k * p
         if not fill:
-            return RayBatch(self.rays[:0], positions, self.directions[0, :n], self.directions[1, :n],
+            return RayBatch(np.empty((0, 6), np.float32), positions, self.directions[0, :n], self.directions[1, :n],
                             self.directions[2, :n], p, self)
         rays = self.rays[: k * p]
         per_view = rays.reshape(k, p, 6)

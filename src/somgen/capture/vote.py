@@ -157,19 +157,25 @@ class VoteAccumulator:
         same = bool(np.all(heights == heights[0]))
         n = len(batch.dy)
         block = batch.block
-        # Per-ray constants of a reusable block are made once, from all its rays (a batch is a prefix).
-        dx, dy, dz = block.directions if block is not None else (batch.dx, batch.dy, batch.dz)
+        # Per-ray constants of a reusable block are made once, for all its rays (a batch is a prefix): from
+        # one cycle of headings, tiled (they are element-wise in the directions, which repeat after a cycle).
+        dx, dy, dz = block.cycle if block is not None else (batch.dx, batch.dy, batch.dz)
+        reps = block.directions.shape[1] // block.cycle.shape[1] if block is not None else 1
+
+        def tiled(*rows: np.ndarray) -> tuple[np.ndarray, ...]:
+            return tuple(np.tile(r, reps) for r in rows) if reps > 1 else rows
 
         def make_steps():
             r0, c0 = self.window.world_to_continuous(0.0, 0.0)
             r1, c1 = self.window.world_to_continuous(dx, dz)
-            return (r1 - r0).astype(np.float32), (c1 - c0).astype(np.float32)
+            return tiled((r1 - r0).astype(np.float32), (c1 - c0).astype(np.float32))
 
         if same:
             height = float(heights[0])
             ch = np.float32(height)
             key = ("band", self.h_min, self.h_max, self.max_depth, height)
-            lo, hi = block.cached(key, lambda: self.band_bounds(dy, height)) if block else self.band_bounds(dy, height)
+            lo, hi = (block.cached(key, lambda: tiled(*self.band_bounds(dy, height))) if block
+                      else self.band_bounds(dy, height))
             lo, hi = lo[:n], hi[:n]
         else:
             ch = np.repeat(heights, batch.pixels_per_view).astype(np.float32)

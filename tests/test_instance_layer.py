@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 
 from boxscenes import boxes_mesh, room_boxes
 from somgen import MapGrid
 from somgen.manipulation.objects import CHANGEABLE_ACTIONS
+from somgen.scene import mesh_native
 from somgen.som.instances import SHIFT, instance_layer
 
 
@@ -51,7 +53,13 @@ def furnished_floor():
     return mesh
 
 
-def test_instance_layer_equals_the_hull_of_every_corner():
+@pytest.mark.parametrize("kernel", [True, False], ids=["mesh-kernel", "numpy"])
+def test_instance_layer_equals_the_hull_of_every_corner(monkeypatch, kernel):
+    """The compiled path (each distinct corner vertex once) and the numpy one (every corner) alike."""
+    if not kernel:
+        monkeypatch.setenv(mesh_native.DISABLE_ENV, "1")
+    elif mesh_native.kernel() is None:
+        pytest.skip("no C compiler for the mesh kernel")
     mesh = furnished_floor()
     grid = MapGrid.fit(-1.0, -1.0, 9.0, 7.0, 0.05)
     got = instance_layer(mesh, 0.0, grid, 0.2, 1.5)

@@ -152,3 +152,30 @@ void somgen_obstacle_cells(const double *v, const int64_t *f, const double *ymin
         rasterise(out, &g, t, pu, pv, valid);
     }
 }
+
+/* The instance layer's hull points (somgen.som.instances): faces sel[0..n) sorted by instance, the group
+ * of instance g being sel[starts[g] .. starts[g + 1]) (starts[groups] = n). Each group's distinct corner
+ * vertices (in first-seen order) go to out (x, y int32 pairs: rint(((coordinate - origin) / res - 0.5) *
+ * scale), as numpy computes them), group g's from vstarts[g]; vstarts[groups] is the total. stamp: nv
+ * int64 scratch, all -1 on entry. */
+void somgen_instance_points(const double *v, const int64_t *f, const int64_t *sel, const int64_t *starts,
+                            size_t groups, double ox, double oz, double res, double scale, int64_t *stamp,
+                            int32_t *out, int64_t *vstarts) {
+    int64_t k = 0;
+    for (size_t g = 0; g < groups; g++) {
+        vstarts[g] = k;
+        for (int64_t j = starts[g]; j < starts[g + 1]; j++) {
+            const int64_t *tri = f + 3 * sel[j];
+            for (int c = 0; c < 3; c++) {
+                const int64_t id = tri[c];
+                if (stamp[id] == (int64_t)g) continue;
+                stamp[id] = (int64_t)g;
+                const double *p = v + 3 * id;
+                out[2 * k] = (int32_t)rint(((p[0] - ox) / res - 0.5) * scale);
+                out[2 * k + 1] = (int32_t)rint(((p[2] - oz) / res - 0.5) * scale);
+                k++;
+            }
+        }
+    }
+    vstarts[groups] = k;
+}

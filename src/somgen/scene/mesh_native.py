@@ -42,6 +42,7 @@ def _load() -> ctypes.CDLL:
     lib.somgen_band_faces.restype = sz
     lib.somgen_band_faces.argtypes = [vp, vp, vp, sz, d, d, d, d, d, d, vp]
     lib.somgen_obstacle_cells.argtypes = [vp, vp, vp, vp, sz, d, d, d, d, d, d, i64, i64, d, vp]
+    lib.somgen_instance_points.argtypes = [vp, vp, vp, vp, sz, d, d, d, d, vp, vp, vp]
     return lib
 
 
@@ -84,3 +85,23 @@ def obstacle_cells(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray, ym
                               _c(ymax, np.float64).ctypes.data, len(f), lo, hi, height_tol, origin[0], origin[1],
                               resolution, shape[0], shape[1], touch_tol, out.ctypes.data)
     return out.view(bool)
+
+
+def instance_points(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray, sel: np.ndarray, starts: np.ndarray,
+                    origin: tuple[float, float], resolution: float, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each group's distinct corner vertices as fixed-point cell coordinates: ``(points (K, 2) int32,
+    bounds (groups + 1,))``, group g's points being ``points[bounds[g]:bounds[g + 1]]``.
+
+    ``sel``: face ids sorted by group, group g starting at ``starts[g]``; a point is
+    ``rint((world / resolution - origin - 0.5) * scale)`` in (column, row) order, as
+    :func:`somgen.som.instances.instance_layer` computes it.
+    """
+    v, f = _c(vertices, np.float64), _c(faces, np.int64)
+    sel, edges = _c(sel, np.int64), _c(np.append(starts, len(sel)), np.int64)
+    stamp = np.full(len(v), -1, dtype=np.int64)
+    out = np.empty((3 * len(sel), 2), dtype=np.int32)
+    bounds = np.empty(len(edges), dtype=np.int64)
+    lib.somgen_instance_points(v.ctypes.data, f.ctypes.data, sel.ctypes.data, edges.ctypes.data, len(edges) - 1,
+                               origin[0], origin[1], resolution, scale, stamp.ctypes.data, out.ctypes.data,
+                               bounds.ctypes.data)
+    return out[: bounds[-1]], bounds

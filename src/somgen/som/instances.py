@@ -13,8 +13,8 @@ import cv2
 import numpy as np
 
 from ..grid import MapGrid
-from ..reduce import fold
 from ..manipulation.objects import CHANGEABLE_ACTIONS
+from ..scene import mesh_native
 from ..scene.floors import face_geometry
 from ..scene.mesh import LabelledMesh
 
@@ -29,26 +29,38 @@ def instance_layer(mesh: LabelledMesh, floor_y: float, grid: MapGrid, h_obstacle
     sel = np.flatnonzero(changeable & band & (mesh.face_instance >= 0))
     if sel.size == 0:
         return None
-    tri = mesh.vertices[mesh.faces[sel]]
-    row, col = grid.world_to_continuous(tri[..., 0], tri[..., 2])
-    pts = np.rint(np.stack([col - 0.5, row - 0.5], axis=-1) * (1 << SHIFT)).astype(np.int32)
     inst, cls = mesh.face_instance[sel], mesh.face_class[sel]
     order = np.argsort(inst, kind="stable")
-    inst, pts, cls = inst[order], pts[order], cls[order]
+    sel, inst, cls = sel[order], inst[order], cls[order]
     ids, starts = np.unique(inst, return_index=True)
-    modulus = len(mesh.preset) + 1
     ends = np.append(starts[1:], inst.size)
-    lo = np.minimum.reduceat(fold(np.minimum, pts, 1), starts)
-    hi = np.maximum.reduceat(fold(np.maximum, pts, 1), starts)
+    pts, bounds = _points(mesh, sel, starts, grid)
+    modulus = len(mesh.preset) + 1
+    lo = np.minimum.reduceat(pts, bounds[:-1])
+    hi = np.maximum.reduceat(pts, bounds[:-1])
     area = np.prod(np.maximum(hi - lo, 1).astype(np.float64), axis=1)
     if (int(ids.max()) + 1) * modulus >= 2**31:
         raise ValueError("instance ids too large for the instance layer")
     layer = np.zeros(grid.shape, np.int32)
     for i in np.argsort(-area, kind="stable"):                # the largest first: smaller pieces on top win
-        hull = cv2.convexHull(pts[starts[i]:ends[i]].reshape(-1, 2))
+        hull = cv2.convexHull(pts[bounds[i]:bounds[i + 1]])
         major = int(np.bincount(cls[starts[i]:ends[i]]).argmax())
         cv2.fillConvexPoly(layer, hull, int(ids[i]) * modulus + major + 1, lineType=cv2.LINE_8, shift=SHIFT)
     return layer.astype(np.uint32)
+
+
+def _points(mesh: LabelledMesh, sel: np.ndarray, starts: np.ndarray, grid: MapGrid) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed-point (column, row) hull points of each instance's faces (``sel`` sorted by instance, instance
+    g from ``starts[g]``) and their bounds per instance: each distinct corner vertex once where the mesh
+    kernel compiles (the same hull from a sixth of the points), else every face corner."""
+    lib = mesh_native.kernel()
+    if lib is not None and mesh_native.indexes_ok(mesh.vertices, mesh.faces):
+        return mesh_native.instance_points(lib, mesh.vertices, mesh.faces, sel, starts,
+                                           (grid.origin_x, grid.origin_z), grid.resolution, float(1 << SHIFT))
+    tri = mesh.vertices[mesh.faces[sel]]
+    row, col = grid.world_to_continuous(tri[..., 0], tri[..., 2])
+    pts = np.rint(np.stack([col - 0.5, row - 0.5], axis=-1) * (1 << SHIFT)).astype(np.int32).reshape(-1, 2)
+    return pts, np.append(3 * starts, len(pts))
 
 
 def code_class(codes: np.ndarray, num_classes: int) -> np.ndarray:

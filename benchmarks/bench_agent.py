@@ -19,6 +19,7 @@ Prints one JSON object. Usage: ``python benchmarks/bench_agent.py [--steps 1000]
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import tempfile
 import time
@@ -75,7 +76,7 @@ def depth_episode(steps: int, repeat: int = 3) -> dict:
         rendering = _time_rendering(sensor)
         run_episode(world, start, "frontier", "oracle", 20, seed=0, depth=sensor)  # warm: BVH, caches
         best = {"episode": float("inf"), "raycast": float("inf"), "raycast_projection": float("inf"),
-                "episode_noisy_icp": float("inf")}
+                "episode_noisy_icp": float("inf"), "icp": float("inf")}
         wall = {"episode": float("inf"), "raycast": float("inf")}   # best of the repeats, like the CPU seconds
         in_episode = float("inf")  # the agent's own work / rendering inside one episode (same conditions)
         for _ in range(max(int(repeat), 1)):
@@ -97,8 +98,10 @@ def depth_episode(steps: int, repeat: int = 3) -> dict:
                 sensor.map_into(mapper, sensor.observe(p), world.grid, p)
             best["raycast_projection"] = min(best["raycast_projection"], time.process_time() - t)
             t = time.process_time()
-            run_episode(world, start, "frontier", "noisy", steps, seed=0, depth=sensor)
+            with _timed_icp() as icp:
+                run_episode(world, start, "frontier", "noisy", steps, seed=0, depth=sensor)
             best["episode_noisy_icp"] = min(best["episode_noisy_icp"], time.process_time() - t)
+            best["icp"] = min(best["icp"], icp[0])
     rc = best["raycast"]
     overhead = (best["episode"] - rc) / rc
     return {"steps": steps, "image": "128 x 128", "scene": "synth_house(0)", "repeat": repeat,
@@ -106,7 +109,9 @@ def depth_episode(steps: int, repeat: int = 3) -> dict:
             "episode_wall_s": round(wall["episode"], 3), "raycast_alone_wall_s": round(wall["raycast"], 3),
             "projection_per_step_ms": round((best["raycast_projection"] - rc) / len(poses) * 1e3, 3),
             "rest_per_step_ms": round((best["episode"] - best["raycast_projection"]) / len(poses) * 1e3, 3),
-            "icp_per_step_ms": round((best["episode_noisy_icp"] - best["episode"]) / len(poses) * 1e3, 3),
+            "icp_per_step_ms": round(best["icp"] / len(poses) * 1e3, 3),   # ScanMatcher.correct alone
+            # the noisy episode's whole extra cost (ICP, and the other trajectory it drives)
+            "noisy_minus_oracle_per_step_ms": round((best["episode_noisy_icp"] - best["episode"]) / len(poses) * 1e3, 3),
             "agent_overhead_cpu": round(overhead, 3),
             "agent_overhead_wall": round((wall["episode"] - wall["raycast"]) / wall["raycast"], 3),
             "agent_overhead_in_episode_cpu": round(in_episode, 3),
@@ -130,6 +135,29 @@ def _time_rendering(sensor) -> list[float]:
 
     sensor.render = timed
     return total
+
+
+@contextlib.contextmanager
+def _timed_icp():
+    """Within the block, every ``ScanMatcher.correct`` (the ICP correction) adds its CPU seconds to the
+    yielded one-element list."""
+    from somgen.agent.correction import ScanMatcher
+
+    total = [0.0]
+    correct = ScanMatcher.correct
+
+    def timed(self, *args, **kwargs):
+        t = time.process_time()
+        try:
+            return correct(self, *args, **kwargs)
+        finally:
+            total[0] += time.process_time() - t
+
+    ScanMatcher.correct = timed  # type: ignore[method-assign]
+    try:
+        yield total
+    finally:
+        ScanMatcher.correct = correct  # type: ignore[method-assign]
 
 
 def main() -> None:

@@ -218,3 +218,48 @@ def test_python_api_with_jobs_returns_the_written_variants(tmp_path, runs):
         assert np.array_equal(v.data, ref.data) and v.variant.ops == ref.variant.ops
         assert np.array_equal(v.data, read_som(folder / name).data)
         assert (folder / v.variant.original).resolve() == som.resolve()
+
+
+def test_a_serial_run_labels_each_floor_once_and_writes_what_the_workers_write(tmp_path, two_floors, runs,
+                                                                                 monkeypatch):
+    """The skip check of a serial run labels a floor on the model its variants use (the cache holds one floor):
+    before, the check of floor 1 evicted floor 0's model, so every floor but the last was labelled twice."""
+    from somgen.manipulation import variants as V
+
+    calls: list[str] = []
+    real = V.prepare_floor
+
+    def counted(som, *args, **kwargs):
+        calls.append(kwargs.get("source"))
+        return real(som, *args, **kwargs)
+
+    monkeypatch.setattr(V, "prepare_floor", counted)
+    V._CACHE.clear()
+    V.manipulate_files(two_floors, variants=10, seed=0, out_dir=tmp_path, jobs=1, progress=False)
+    assert calls == [str(p) for p in two_floors]
+    a, b = files_of(tmp_path), files_of(runs["j2"])
+    assert a.keys() == b.keys() and all(a[k] == b[k] for k in a)
+
+
+def test_keep_going_in_a_serial_run_counts_the_failures_of_every_floor(tmp_path, two_floors, runs, monkeypatch):
+    """A serial run goes floor by floor; its one TasksFailed still counts the variants of all floors."""
+    from somgen.errors import SomgenError
+    from somgen.manipulation import variants as V
+    from somgen.stages import TasksFailed
+
+    real = V.make_variant
+
+    def failing(model, k, *args, **kwargs):
+        if k == 3:
+            raise SomgenError(None, "broken on purpose")
+        return real(model, k, *args, **kwargs)
+
+    monkeypatch.setattr(V, "make_variant", failing)
+    with pytest.raises(TasksFailed) as exc:
+        V.manipulate_files(two_floors, variants=10, out_dir=tmp_path, jobs=1, progress=False, keep_going=True)
+    assert exc.value.heading == "2 of 20 variants failed"
+    assert [label for label, _ in exc.value.failed] == [f"{p} variant 3" for p in two_floors]
+    assert exc.value.todo == "fix them and run again (finished outputs are kept)"
+    a, b = files_of(tmp_path), files_of(runs["j2"])
+    assert sorted(a) == sorted(k for k in b if "variant_03" not in k and "summary" not in k)
+    assert all(a[k] == b[k] for k in a)

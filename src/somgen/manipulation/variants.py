@@ -487,6 +487,19 @@ def _floors(paths: list, out_dir) -> list[_Floor]:
     return floors
 
 
+def _gets_variants(f: _Floor, s: _Settings, min_objects: int, here: bool, skipped: list) -> bool:
+    """Whether floor ``f`` has enough movable objects for variants; if not, its skip is recorded (in ``skipped``
+    and its folder). ``here``: count them on the floor model this process then makes the variants from."""
+    count = _movable_here(f, s) if here else movable_count(f.source, s.tau, s.min_area_cells)
+    if count < min_objects:
+        rec = {**skip_record(f.out_dir, f.original, count, min_objects, s.tau, s.min_area_cells), "path": f.source}
+        log.warning("%s: skipped, no variants: %s", f.source, rec["reason"])
+        skipped.append(rec)
+        return False
+    clear_skipped(f.out_dir)
+    return True
+
+
 def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=None, tau: float = D.TAU,
                      min_area_cells: int = DEFAULT_MIN_AREA, rates: ChangeRates | dict | None = None,
                      placement: PlacementConfig | dict | None = None, overwrite: bool = False, jobs: int = 1,
@@ -501,85 +514,91 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
     and ``jobs == 1``); the lists other than ``skipped`` hold the floors that got variants. With
     ``keep_going`` the other floors are made when one fails, then :class:`somgen.stages.TasksFailed` lists
     the failures.
+
+    A serial run takes one floor at a time, its skip decided just before its variants on the model they
+    use (the model cache holds one floor, so each floor is labelled once); workers get every floor at once.
     """
     _check_variant_count(variants)
     _check_objects_settings(tau, min_area_cells)
     s = _Settings(int(variants), int(seed), float(tau), int(min_area_cells), load_rates(rates).to_dict(),
                   load_placement(placement).to_dict())
-    floors, skipped = [], []
-    for f in _floors(list(paths), out_dir):
-        count = _movable_here(f, s) if int(jobs) <= 1 and executor is None else \
-            movable_count(f.source, s.tau, s.min_area_cells)
-        if count < min_objects:
-            rec = {**skip_record(f.out_dir, f.original, count, min_objects, s.tau, s.min_area_cells), "path": f.source}
-            log.warning("%s: skipped, no variants: %s", f.source, rec["reason"])
-            skipped.append(rec)
-        else:
-            clear_skipped(f.out_dir)
-            floors.append(f)
-    with output_locks([f.out_dir for f in floors], ["variant_*.h5", SUMMARY_NAME]):
-        results: dict = {}
-        todo = []
-        for fi, floor in enumerate(floors):
-            for k in range(variants):
-                done = _existing(variant_path(floor.out_dir, k), s.fingerprint(k, floor.sha256), overwrite)
-                if done is None:
-                    todo.append((fi, k))
-                else:
-                    results[fi, k] = done
-        timings: Counter[str] = Counter()
-        kept: dict = {}
-        keep_here = keep and jobs <= 1
+    serial = int(jobs) <= 1 and executor is None
+    given = _floors(list(paths), out_dir)
+    floors: list[_Floor] = []
+    skipped: list[dict] = []
+    results: dict = {}
+    timings: Counter[str] = Counter()
+    kept: dict = {}
+    keep_here = keep and jobs <= 1
+    summaries = []
+    failed: list[TasksFailed] = []      # per batch that had failures (keep_going), in task order
+    tasks = 0
 
-        def absorb(fi: int, k: int, out: dict) -> None:
-            for t in ("label_s", "place_s", "write_s"):
-                timings[t] += out.get(t, 0.0)
-            if "som" in out:
-                kept[fi, k] = out.pop("som")
-            results[fi, k] = out
+    def absorb(fi: int, k: int, out: dict) -> None:
+        for t in ("label_s", "place_s", "write_s"):
+            timings[t] += out.get(t, 0.0)
+        if "som" in out:
+            kept[fi, k] = out.pop("som")
+        results[fi, k] = out
 
-        def run_serial(fi: int, k: int, attempt: int, avoid: frozenset = frozenset(), last: bool = False) -> dict:
-            """One attempt in this process; written only if it is new (or the last attempt)."""
-            out = _task(floors[fi], k, attempt, s, keep_here, avoid=frozenset() if last else avoid)
-            out["attempt"] = attempt
-            return out
+    def run_serial(fi: int, k: int, attempt: int, avoid: frozenset = frozenset(), last: bool = False) -> dict:
+        """One attempt in this process; written only if it is new (or the last attempt)."""
+        out = _task(floors[fi], k, attempt, s, keep_here, avoid=frozenset() if last else avoid)
+        out["attempt"] = attempt
+        return out
 
-        failed: TasksFailed | None = None
-        try:
-            outs = run_tasks(_variant_task, [(floors[fi], k, 0, s, keep_here) for fi, k in todo], jobs=int(jobs),
-                             executor=executor, desc="manipulate", unit="variant", progress=progress,
-                             keep_going=keep_going, labels=[f"{floors[fi].source} variant {k}" for fi, k in todo])
-        except TasksFailed as exc:
-            failed, outs = exc, exc.results
-        bad_floors = {fi for (fi, _), out in zip(todo, outs) if out is None}
-        for (fi, k), out in zip(todo, outs):
-            if out is not None:
-                absorb(fi, k, {**out, "attempt": 0})
+    for batch in ([[f] for f in given] if serial else [given]):
+        first = len(floors)
+        floors += [f for f in batch if _gets_variants(f, s, min_objects, serial, skipped)]
+        new = range(first, len(floors))
+        with output_locks([floors[fi].out_dir for fi in new], ["variant_*.h5", SUMMARY_NAME]):
+            todo = []
+            for fi in new:
+                for k in range(variants):
+                    done = _existing(variant_path(floors[fi].out_dir, k), s.fingerprint(k, floors[fi].sha256),
+                                     overwrite)
+                    if done is None:
+                        todo.append((fi, k))
+                    else:
+                        results[fi, k] = done
+            tasks += len(todo)
+            try:
+                outs = run_tasks(_variant_task, [(floors[fi], k, 0, s, keep_here) for fi, k in todo],
+                                 jobs=int(jobs), executor=executor, desc="manipulate", unit="variant",
+                                 progress=progress, keep_going=keep_going,
+                                 labels=[f"{floors[fi].source} variant {k}" for fi, k in todo])
+            except TasksFailed as exc:
+                failed.append(exc)
+                outs = exc.results
+            bad_floors = {fi for (fi, _), out in zip(todo, outs) if out is None}
+            for (fi, k), out in zip(todo, outs):
+                if out is not None:
+                    absorb(fi, k, {**out, "attempt": 0})
 
-        summaries = []
-        for fi, floor in enumerate(floors):
-            if fi in bad_floors:
-                continue
-            seen: dict = {}
-            duplicates = []
-            for k in range(variants):
-                out = results[fi, k]
+            for fi in new:
+                if fi in bad_floors:
+                    continue
+                seen: dict = {}
+                duplicates = []
+                for k in range(variants):
+                    out = results[fi, k]
 
-                def retry(attempt: int, fi=fi, k=k, seen=seen) -> dict:
-                    out = run_serial(fi, k, attempt, frozenset(seen), last=attempt + 1 == MAX_ATTEMPTS)
-                    absorb(fi, k, out)
-                    return out
+                    def retry(attempt: int, fi=fi, k=k, seen=seen) -> dict:
+                        out = run_serial(fi, k, attempt, frozenset(seen), last=attempt + 1 == MAX_ATTEMPTS)
+                        absorb(fi, k, out)
+                        return out
 
-                first = out.get("attempt") or out.get("record", {}).get("attempt") or 0
-                same_as = settle_variant(k, out, first, retry, seen, floor.source, variants)[1]
-                if same_as is not None:
-                    duplicates.append({"index": k, "same_as": same_as})
-            summaries.append(_write_summary(fi, floor, s, results, duplicates))
-        if failed is not None:
-            raise failed
-        return {"floors": summaries, "timings": dict(timings), "variants": kept, "paths": [
-            [str(variant_path(f.out_dir, k)) for k in range(variants)] for f in floors],
-            "sources": [f.source for f in floors], "skipped": skipped}
+                    start = out.get("attempt") or out.get("record", {}).get("attempt") or 0
+                    same_as = settle_variant(k, out, start, retry, seen, floors[fi].source, variants)[1]
+                    if same_as is not None:
+                        duplicates.append({"index": k, "same_as": same_as})
+                summaries.append(_write_summary(fi, floors[fi], s, results, duplicates))
+    if failed:      # one count over the batches (a serial run has one per floor)
+        every = [f for exc in failed for f in exc.failed]
+        raise TasksFailed(None, f"{len(every)} of {tasks} variants failed", failed[0].todo, failed=every)
+    return {"floors": summaries, "timings": dict(timings), "variants": kept, "paths": [
+        [str(variant_path(f.out_dir, k)) for k in range(variants)] for f in floors],
+        "sources": [f.source for f in floors], "skipped": skipped}
 
 
 def settle_variant(k: int, out: dict, attempt: int, retry: Callable[[int], dict], seen: dict, source,

@@ -115,7 +115,7 @@ def format_comparison(template: Path) -> dict:
     ep = FloorEpisodes("b", "mp3d/b/b.glb", 0, "b/floor_0/som.h5", variants, starts.positions, starts.headings, 1000)
     rotations = starts.rotations
     t = time.perf_counter()
-    ours = scene_member([format_floor(ep, rotations)], True, True)
+    ours = scene_member([format_floor(ep, rotations)], True)
     ours_s = time.perf_counter() - t
     t = time.perf_counter()
     eps = [{"episode_id": f"b_0_{j}", "scene_id": "mp3d/b/b.glb", "start_position": starts.positions[j].tolist(),

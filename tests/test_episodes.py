@@ -561,6 +561,24 @@ def test_keep_going_writes_the_bytes_of_a_run_over_the_good_floors_alone(bad_flo
     assert sorted(p.name for p in (tmp_path / "c" / "content").iterdir()) == names
 
 
+def test_keep_going_samples_each_floor_once_when_the_first_scene_fails(bad_floors_root, tmp_path, monkeypatch):
+    """The writer puts the separator before every member but the first, so the scene that opens the list
+    after a failed first scene is used as it is (it was sampled again to drop its leading comma)."""
+    from somgen.episodes import make
+
+    calls: list[str] = []
+    real = make._floor_text
+
+    def counted(job, scene, *args, **kwargs):
+        calls.append(f"{scene} floor {job.floor}")
+        return real(job, scene, *args, **kwargs)
+
+    monkeypatch.setattr(make, "_floor_text", counted)
+    with pytest.raises(SomgenError, match="2 of 4 floors failed"):
+        make_episodes("custom", bad_floors_root, tmp_path / "e.json.gz", progress=False, keep_going=True)
+    assert calls == ["aa floor 0", "alpha floor 0", "alpha floor 1", "beta floor 2"]
+
+
 def _good_only(soms: Path, tmp_path: Path) -> Path:
     """The episodes of the good floors alone (another data root holding only them)."""
     good = tmp_path / "good"

@@ -187,8 +187,6 @@ class SceneTask:
     clearance: float
     time_budget: int
     content: bool
-    #: the scene opens the single file's episode list (its member has no leading comma)
-    first: bool
     pointnav_goal: bool
     #: content hashes of the SOMs and variants (relative path -> hash), computed once by the fingerprint
     digests: dict
@@ -211,22 +209,12 @@ def _scene_task(task: SceneTask) -> tuple[str, int, bytes | None, list[tuple[str
             if not task.keep_going:
                 raise
             failures.append((_floor_label(task.scene, job), exc))
-    member = scene_member(texts, task.content, task.first) if texts else None
+    member = scene_member(texts, task.content) if texts else None
     return task.scene, count, member, failures
 
 
 def _floor_label(scene: str, job: FloorJob) -> str:
     return f"{scene} floor {job.floor}"
-
-
-def _opening_member(task: SceneTask, left_out: list[tuple[str, SomgenError]]) -> bytes:
-    """``task``'s member made again as the one that opens the file (the scenes before it were all left
-    out): its good floors with ``first``, so the file is the one a run over the good floors alone writes."""
-    bad = {label for label, _ in left_out}
-    good = [job for job in task.jobs if _floor_label(task.scene, job) not in bad]
-    member = _scene_task(replace(task, jobs=good, first=True, keep_going=False))[2]
-    assert member is not None       # the task had a member, so a good floor
-    return member
 
 
 def _floor_text(job, scene: str, root: Path, seed: int, clearance: float, time_budget: int, pointnav_goal: bool,
@@ -384,9 +372,9 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
         check_layout(out, use_content)
         check_map_sizes(split, plan)
         # the content hashes the fingerprint just computed go into the episode records (each file read once)
-        tasks = [SceneTask(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content, i == 0,
+        tasks = [SceneTask(scene, scene_jobs, soms, int(seed), float(clearance), int(time_budget), use_content,
                            bool(pointnav_goal), dict(fp.inputs), bool(keep_going))
-                 for i, (scene, scene_jobs) in enumerate(plan.scenes)]
+                 for scene, scene_jobs in plan.scenes]
         labels = [f"scene {scene}" for scene, _ in plan.scenes]
         members = iter_tasks(_scene_task, tasks, jobs=int(jobs), executor=executor, desc=f"episodes {split}", unit="ep",
                              progress=progress, keep_going=keep_going, labels=labels,
@@ -401,8 +389,6 @@ def make_episodes(split: str, soms_dir: str | os.PathLike, out: str | os.PathLik
                 failed += [(k, label, exc) for label, exc in floor_failures]
                 if member is None:
                     continue
-                if not use_content and not written and k > 0:       # the first member written opens the list
-                    member = _opening_member(tasks[k], floor_failures)
                 writer.add(scene, member)
                 written += count
             if failed:

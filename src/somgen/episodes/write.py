@@ -6,7 +6,8 @@ depend on content alone); habitat and :mod:`gzip` read concatenated members as o
 is written scene by scene in bounded memory, with the work done wherever the scene was sampled.
 
 Layouts (FORMATS.md "Habitat episodes"):
-- single file: ``<split>.json.gz`` = ``{"episodes":[`` + scene members + ``]}``;
+- single file: ``<split>.json.gz`` = ``{"episodes":[`` + scene members (the writer puts a ``,`` member
+  between two) + ``]}``;
 - content: ``<split>.json.gz`` = ``{"episodes": []}`` and one ``content/<scene>.json.gz`` per scene.
 Both are written to temporaries and moved into place when complete.
 """
@@ -31,6 +32,8 @@ from .record import SOM_PATH, VARIANT_PATH
 
 HEAD = '{"episodes":['
 TAIL = "]}"
+#: What goes between two scenes' members in the single file (the writer adds it before all but the first).
+SEPARATOR = ","
 #: Top-level key of the split file's fingerprint (habitat readers ignore other keys than ``episodes``).
 FINGERPRINT_KEY = "fingerprint"
 #: gzip level: 1 keeps writing train (about 1.6 GB of JSON) well inside the time budget.
@@ -102,6 +105,9 @@ def compress(text: str, level: int = COMPRESSLEVEL) -> bytes:
     return gzip.compress(text.encode("utf-8"), compresslevel=level, mtime=0)
 
 
+_SEPARATOR_MEMBER = compress(SEPARATOR)
+
+
 def _content_files_only(folder: Path) -> bool:
     return all(p.is_file() and p.name.endswith(".json.gz") for p in folder.iterdir())
 
@@ -126,6 +132,7 @@ class SplitWriter:
         self.out, self.content = Path(out), content
         self._head = HEAD if fingerprint is None else head_with(fingerprint)
         self._written_head: bytes | None = None
+        self._members = 0
         self._stack = contextlib.ExitStack()
         if content:
             self.out.parent.mkdir(parents=True, exist_ok=True)
@@ -138,11 +145,15 @@ class SplitWriter:
             self._file.write(self._written_head)
 
     def add(self, scene: str, member: bytes) -> None:
-        """Add one scene's gzip member (see :func:`scene_member`)."""
+        """Add one scene's gzip member (see :func:`scene_member`); in the single file, after a separator
+        member unless it is the first, so a member is the same whichever scene opens the list."""
         if self.content:
             (self._tmpdir / f"{scene}.json.gz").write_bytes(member)
         else:
+            if self._members:
+                self._file.write(_SEPARATOR_MEMBER)
             self._file.write(member)
+        self._members += 1
 
     def restamp(self, fingerprint: dict) -> None:
         """Record ``fingerprint`` instead of the one given at the start (a split that left floors out)."""
@@ -220,10 +231,8 @@ def read_fingerprint(out: Path) -> tuple[bool, dict | None]:
     return True, record if isinstance(record, dict) else None
 
 
-def scene_member(floors_text: list[str], content: bool, first: bool) -> bytes:
+def scene_member(floors_text: list[str], content: bool) -> bytes:
     """A scene's gzip member: a whole ``{"episodes": [...]}`` file for the content layout, else a slice
-    of the single file's list (with a leading comma unless it is the first scene)."""
-    body = ",".join(t for t in floors_text if t)
-    if content:
-        return compress(HEAD + body + TAIL)
-    return compress(body if first else "," + body)
+    of the single file's list (:class:`SplitWriter` puts the separator between two)."""
+    body = SEPARATOR.join(t for t in floors_text if t)
+    return compress(HEAD + body + TAIL if content else body)

@@ -1,5 +1,8 @@
 """SomgenError: the one-line message, and its journey from a worker process back to the CLI."""
+import os
 import pickle
+import subprocess
+import sys
 from concurrent.futures import ProcessPoolExecutor
 
 import pytest
@@ -52,7 +55,7 @@ def test_the_cli_renders_the_parameters_an_error_names_as_flags():
     from somgen.translate import cli_line
 
     err = SomgenError("floor/som.h5", "floor 'x' is not a floor number", "give floor='all' or floor=N; pass overwrite=True, "
-                      "raise `max_memory`, use e.g. min_area_cells=16 or headings=0,30,60", 
+                      "raise `max_memory`, use e.g. min_area_cells=16 or headings=0,30,60",
                       ("floor", "overwrite", "max_memory", "min_area_cells", "headings"))
     assert "--" not in str(err)
     assert cli_line(err) == ("floor/som.h5: floor 'x' is not a floor number; give --floor all or --floor N; pass --overwrite, "
@@ -110,3 +113,21 @@ def test_every_parameter_an_error_lists_is_named_in_its_message():
     bad = [(where, p) for where, text, params in _error_calls() for p in params
            if not re.search(rf"(?<![\w.]){p}=|`{p}`", text)]
     assert bad == []
+
+
+def test_first_of_is_the_one_listing_of_failures_and_missing_things():
+    from somgen.errors import first_of
+
+    names = [f"n{k}" for k in range(7)]
+    assert first_of(names) == "n0; n1; n2; n3; n4 and 2 more"
+    assert first_of(names[:5]) == "n0; n1; n2; n3; n4"
+    assert first_of(names, 2, ", ") == "n0, n1 and 5 more"
+    assert first_of([]) == ""
+
+
+def test_fingerprints_do_not_import_the_task_runner():
+    """first_of lives beside the errors: the fingerprint module imports neither the runner nor tqdm."""
+    code = "import sys, somgen.fingerprint; print(sorted({'somgen.stages', 'tqdm'} & set(sys.modules)))"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    assert out.stdout.strip() == "[]"

@@ -38,16 +38,6 @@ def test_keep_going_runs_the_others_and_lists_the_failures(jobs):
         run_tasks(h.fail_on_odd, range(5), jobs=jobs)
 
 
-def test_first_of_is_the_one_listing_of_failures_and_missing_things():
-    from somgen.stages import first_of
-
-    names = [f"n{k}" for k in range(7)]
-    assert first_of(names) == "n0; n1; n2; n3; n4 and 2 more"
-    assert first_of(names[:5]) == "n0; n1; n2; n3; n4"
-    assert first_of(names, 2, ", ") == "n0, n1 and 5 more"
-    assert first_of([]) == ""
-
-
 def test_tasks_failed_reads_everything_from_its_one_list_of_failures():
     import pickle
 

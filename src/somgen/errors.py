@@ -8,7 +8,18 @@ Library messages speak Python: they name parameters (``pass overwrite=True``, ``
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from typing import Any
+
+#: How many items (failures, missing things) a message names before ``and N more``.
+SHOWN = 5
+
+
+def first_of(items: Sequence[str], limit: int = SHOWN, sep: str = "; ") -> str:
+    """The first ``limit`` of ``items`` joined by ``sep``, then ``and N more`` for the rest (one message
+    format for every list of failures or missing things)."""
+    shown = sep.join(items[:limit])
+    return shown + (f" and {len(items) - limit} more" if len(items) > limit else "")
 
 
 class SomgenError(Exception):
@@ -50,3 +61,8 @@ class SomgenOSError(SomgenError, OSError):
 
 class OutputExistsError(SomgenError, FileExistsError):
     """An existing output made from other inputs or settings than the run asked for (see somgen.fingerprint)."""
+
+
+def failure_line(error: SomgenError | str) -> str:
+    """The one-line text of a failed task's error (a worker may have sent only its text)."""
+    return error.line() if isinstance(error, SomgenError) else error

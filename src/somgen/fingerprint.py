@@ -22,8 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from .hashing import file_digest
-from .errors import OutputExistsError
-from .stages import first_of
+from .errors import OutputExistsError, first_of
 
 #: Version of the fingerprint record itself and of somgen's output formats it vouches for; bump it when
 #: a stage's outputs change for the same inputs and settings. 2: the one disk kernel (placement footprints, the

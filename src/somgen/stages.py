@@ -30,7 +30,8 @@ from typing import Any
 
 from tqdm import tqdm
 
-from .errors import SomgenError, SomgenValueError
+from .errors import SomgenError, SomgenValueError, failure_line, first_of
+# first_of and failure_line live in somgen.errors (som.labelreport imports first_of from here)
 
 #: The start method of every somgen worker process.
 START_METHOD = "spawn"
@@ -40,25 +41,9 @@ _SETUP_DONE = False
 _BAR_IDS = itertools.count()
 
 
-#: How many failures an error message names before ``and N more``.
-SHOWN = 5
-
-
-def first_of(items: Sequence[str], limit: int = SHOWN, sep: str = "; ") -> str:
-    """The first ``limit`` of ``items`` joined by ``sep``, then ``and N more`` for the rest (one message
-    format for every list of failures or missing things)."""
-    shown = sep.join(items[:limit])
-    return shown + (f" and {len(items) - limit} more" if len(items) > limit else "")
-
-
 #: One failed task of a ``keep_going`` batch: its label and its error (or, from a worker that sent only
 #: text, the error's line).
 Failure = tuple[str, "SomgenError | str"]
-
-
-def failure_line(error: SomgenError | str) -> str:
-    """The one-line text of a :data:`Failure`'s error."""
-    return error.line() if isinstance(error, SomgenError) else error
 
 
 class TasksFailed(SomgenError):

@@ -15,13 +15,13 @@ from typing import Iterator
 import numpy as np
 
 from .. import defaults as D
-from ..errors import SomgenError
+from ..errors import SHOWN, SomgenError, first_of
 from ..layout import DATASETS_ROOT as DATASETS_ROOT  # re-exported
 from ..layout import FLOOR_DIR_RE, SOM_NAME, default_episodes_path, som_path
 from ..manipulation.skip import read_skipped
 from ..som.io import grid_from_attrs, read_attrs
 from ..locks import output_lock
-from ..stages import SHOWN, TasksFailed, first_of, iter_tasks
+from ..stages import TasksFailed, iter_tasks
 from ..validate import integer, number
 from . import floor as floor_io
 from .floormap import load_floor_map, som_floor

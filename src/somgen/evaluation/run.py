@@ -35,12 +35,12 @@ import numpy as np
 from ..atomic import write_text_atomic
 from ..episodes.io import read_episodes, resolve_data_root
 from ..episodes.record import read_records
-from ..errors import SomgenError
+from ..errors import SomgenError, failure_line
 from ..fingerprint import Fingerprint, as_record, mark_incomplete, resume
 from ..hashing import cached_digest
 from ..locks import output_lock
 from ..shard import parse_shard, select_shard
-from ..stages import Failure, TasksFailed, failure_line, run_tasks
+from ..stages import Failure, TasksFailed, run_tasks
 from . import report
 from .metrics import COUNTS, METRICS, ChangeTruth, metrics_from_counts
 from ..som.io import grid_from_attrs, read_attrs

@@ -84,6 +84,27 @@ def test_a_batch_of_views_hits_what_its_ray_array_hits(scene, name):
 
 
 @pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+@pytest.mark.parametrize("width", [8, 16])
+def test_views_of_a_part_packet_of_pixels_hit_what_their_rays_hit(scene, width):
+    """Views of 7 x 5 pixels (no whole number of packets): the kernel's last packet of each view is part
+    filled, and every pixel's hit still lands at its own index."""
+    from somgen.capture.engines import packet
+
+    mesh = scene[0]
+    caster = packet.PacketCaster(mesh.vertices, mesh.faces, threads=2, width=width)
+    block = ViewBlock(PinholeCamera(7, 5, 90.0), (0.0, 60.0, 120.0, 180.0), 12)
+    pos = np.repeat([[0.0, 1.25, 0.0], [-1.0, 1.25, 2.0], [2.0, 1.25, -3.0]], 4, axis=0)
+    rays = block.batch(pos).rays
+    far = np.where(np.arange(len(rays)) % 3 == 0, -1.0, np.where(np.arange(len(rays)) % 3 == 1, 4.0, 50.0))
+    far = far.astype(np.float32)
+    t0, f0 = caster.cast(rays, far)
+    t, f = caster.cast_views(pos, block.cycle, 35, far)
+    assert np.isfinite(t0).mean() > 0.3
+    np.testing.assert_array_equal(f, f0)
+    np.testing.assert_array_equal(t, t0)
+
+
+@pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
 def test_packets_of_8_and_16_rays_hit_the_same(scene, monkeypatch):
     from somgen.capture.engines import packet
 

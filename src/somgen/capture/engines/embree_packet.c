@@ -93,8 +93,8 @@ static void init_packet(RayHitN *rh) {
 }
 
 /* Trace one filled packet of m rays (tfar set, negative: not traced) and write its hits. */
-static void trace(RTCScene scene, RayHitN *rh, size_t m, IntersectArgs *args, const unsigned int *idx,
-                  float *t_out, unsigned int *prim_out) {
+static void trace(RTCScene scene, RayHitN *rh, size_t m, IntersectArgs *args, float *t_out,
+                  unsigned int *prim_out) {
     int valid[PACKET] __attribute__((aligned(64))), any = 0;
     for (int i = 0; i < PACKET; i++) {
         valid[i] = ((size_t)i < m && rh->tfar[i] >= 0.0f) ? -1 : 0;
@@ -105,9 +105,8 @@ static void trace(RTCScene scene, RayHitN *rh, size_t m, IntersectArgs *args, co
     if (any) INTERSECT(valid, scene, rh, args);
     for (size_t i = 0; i < m; i++) {
         const int hit = rh->geomID[i] != INVALID;
-        const size_t j = idx ? idx[i] : i;
-        t_out[j] = hit ? rh->tfar[i] : INFINITY;
-        prim_out[j] = hit ? rh->primID[i] : INVALID;
+        t_out[i] = hit ? rh->tfar[i] : INFINITY;
+        prim_out[i] = hit ? rh->primID[i] : INVALID;
     }
 }
 
@@ -129,21 +128,18 @@ void somgen_cast(RTCScene scene, const float *rays, const float *tfar, size_t n,
             rh.dir_x[i] = r[3]; rh.dir_y[i] = r[4]; rh.dir_z[i] = r[5];
             rh.tfar[i] = tfar ? tfar[k] : INFINITY;
         }
-        trace(scene, &rh, m, &args, NULL, t_out + s, prim_out + s);
+        trace(scene, &rh, m, &args, t_out + s, prim_out + s);
     }
 }
 
 /* The rays of nviews camera views, made here: view v's origin (origins[3 v ..]) and the directions of
  * its pixels, dirs: 3 rows (x, y, z) of period floats, ray r of view v taking column (first + v p + r)
- * % period (a block's cycle of headings). order (p entries, or NULL for 0 .. p-1) lists a view's pixels
- * in the order they are packed (e.g. 4 x 4 tiles): each ray's hit goes to its own index whatever the
- * order. tfar, t_out, prim_out: per ray of these views, as in somgen_cast. */
+ * % period (a block's cycle of headings), packed in pixel order (4 x 4 tiles measured no faster).
+ * tfar, t_out, prim_out: per ray of these views, as in somgen_cast. */
 void somgen_cast_views(RTCScene scene, size_t nviews, size_t p, size_t period, size_t first, const float *origins,
-                       const float *dirs, const unsigned int *order, const float *tfar, float *t_out,
-                       unsigned int *prim_out, int coherent) {
+                       const float *dirs, const float *tfar, float *t_out, unsigned int *prim_out, int coherent) {
     RayHitN rh;
     IntersectArgs args;
-    unsigned int idx[PACKET];
     init_args(&args, coherent);
     init_packet(&rh);
     for (size_t v = 0; v < nviews; v++) {
@@ -154,13 +150,11 @@ void somgen_cast_views(RTCScene scene, size_t nviews, size_t p, size_t period, s
         for (size_t s = 0; s < p; s += PACKET) {
             const size_t m = p - s < PACKET ? p - s : PACKET;
             for (size_t i = 0; i < PACKET; i++) {
-                const unsigned int k = (unsigned int)(s + (i < m ? i : 0));
-                const unsigned int r = order ? order[k] : k;
-                idx[i] = r;
+                const size_t r = s + (i < m ? i : 0);
                 rh.dir_x[i] = dx[r]; rh.dir_y[i] = dy[r]; rh.dir_z[i] = dz[r];
                 rh.tfar[i] = tfar ? tfar[base + r] : INFINITY;
             }
-            trace(scene, &rh, m, &args, idx, t_out + base, prim_out + base);
+            trace(scene, &rh, m, &args, t_out + base + s, prim_out + base + s);
         }
     }
 }

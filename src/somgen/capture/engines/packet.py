@@ -71,7 +71,7 @@ def _load(path: Path) -> ctypes.CDLL:
     lib.somgen_scene.restype = vp
     lib.somgen_scene.argtypes = [vp, vp, sz, vp, sz, i]
     lib.somgen_cast.argtypes = [vp, vp, vp, sz, vp, vp, i]
-    lib.somgen_cast_views.argtypes = [vp, sz, sz, sz, sz, vp, vp, vp, vp, vp, vp, i]
+    lib.somgen_cast_views.argtypes = [vp, sz, sz, sz, sz, vp, vp, vp, vp, vp, i]
     lib.somgen_release.argtypes = [vp, vp]
     return lib
 
@@ -154,7 +154,7 @@ class PacketCaster(Caster):
         def part(v0: int, v1: int) -> None:
             a = v0 * pixels
             self._lib.somgen_cast_views(self._scene, v1 - v0, pixels, period, a, org[v0:].ctypes.data,
-                                        dirs.ctypes.data, None, None if far is None else far[a:].ctypes.data,
+                                        dirs.ctypes.data, None if far is None else far[a:].ctypes.data,
                                         t[a:].ctypes.data, prim[a:].ctypes.data, 1)
 
         run(view_chunks(v, max(1, min(self.threads, n // MIN_RAYS_PER_THREAD))), part)

@@ -213,7 +213,7 @@ def test_packet_kernel_is_compiled_once_into_the_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("SOMGEN_CACHE", str(tmp_path / "empty"))
     with pytest.raises(OSError, match="cannot compile|No such file"):
         packet.build_kernel()
-    monkeypatch.setattr(packet, "_LIB", None)  # as on a machine without a compiler: asked for, one line
+    monkeypatch.setattr(packet, "_LIBS", {})  # as on a machine without a compiler: asked for, one line
     with pytest.raises(SomgenError, match="'embree-packet' cannot run here"):
         engines.resolve("embree-packet")
     assert engines.resolve("auto") in ("embree", "open3d")  # auto falls back

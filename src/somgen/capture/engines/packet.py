@@ -27,8 +27,7 @@ SOURCE = Path(__file__).with_name("embree_packet.c")
 MIN_RAYS_PER_THREAD = 1 << 14
 #: Embree's build quality of the BVH: 1 (medium). 2 (high) casts within noise of it for 3 x the build time.
 QUALITY = 1
-_LIB: ctypes.CDLL | None = None  # the default width's kernel, once loaded
-_LIBS: dict[int, ctypes.CDLL] = {}
+_LIBS: dict[int, ctypes.CDLL] = {}  # packet width -> its kernel, once loaded
 
 
 def packet_width() -> int:
@@ -77,13 +76,10 @@ def _load(path: Path) -> ctypes.CDLL:
 
 
 def kernel(width: int | None = None) -> ctypes.CDLL:
-    """The loaded kernel (packets of ``width`` rays, default :func:`packet_width`) with its argument types."""
-    global _LIB
-    if width is None or width == packet_width():
-        if _LIB is None:
-            _LIB = _load(build_kernel())
-        return _LIB
-    if width not in _LIBS:  # another width, for the benchmarks
+    """The loaded kernel (packets of ``width`` rays, default :func:`packet_width`; another width is for the
+    benchmarks and tests) with its argument types."""
+    width = width or packet_width()
+    if width not in _LIBS:
         _LIBS[width] = _load(build_kernel(width))
     return _LIBS[width]
 

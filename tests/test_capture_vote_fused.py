@@ -182,7 +182,7 @@ def test_bad_labels_are_one_line_errors():
     batch, depth = _one_view([(0.1, 0.8, 0.1)] * 3)  # a second class counted, then a bad one
     with pytest.raises(SomgenValueError, match="a class outside"):
         acc.add(batch, depth, np.array([0, 4, 99]))
-    assert not any(s[4].any() for s in acc.fused._scratch.values())  # the class counts left clean
+    assert not any(arrays[4].any() for arrays, _ in acc.fused._scratch.values())  # the class counts left clean
 
 
 def test_a_real_build_gives_the_same_som_bytes(shared_data, tmp_path, monkeypatch):

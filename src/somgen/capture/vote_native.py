@@ -64,26 +64,21 @@ class FusedVote:
 
     def __init__(self, lib: ctypes.CDLL, cells: int, num_classes: int) -> None:
         self.lib, self.cells, self.num_classes = lib, int(cells), int(num_classes)
-        self._scratch: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
-        self._addresses: dict[tuple[int, int], tuple[int, ...]] = {}
+        # (thread, pixels) -> the thread's scratch arrays and their addresses
+        self._scratch: dict[tuple[int, int], tuple[tuple[np.ndarray, ...], tuple[int, ...]]] = {}
 
-    def scratch(self, part: int, pixels: int) -> tuple[np.ndarray, ...]:
-        """Thread ``part``'s scratch for views of ``pixels`` rays (made once, reset by the kernel)."""
+    def scratch(self, part: int, pixels: int) -> tuple[tuple[np.ndarray, ...], tuple[int, ...]]:
+        """Thread ``part``'s scratch for views of ``pixels`` rays (made once, reset by the kernel) and the
+        arrays' addresses (taken once: ``ctypes.data`` costs microseconds a call, which a one-image vote at
+        every agent step pays several times)."""
         key = (part, pixels)
         if key not in self._scratch:
             slots = min(pixels, self.cells)
-            self._scratch[key] = (np.zeros(2 * self.cells, np.uint32), np.zeros(1, np.uint32),
-                                  np.empty(5 * slots, np.int32), np.empty(2 * pixels, np.int32),
-                                  np.zeros(slots * self.num_classes, np.uint32), np.empty(pixels, np.int32))
+            arrays = (np.zeros(2 * self.cells, np.uint32), np.zeros(1, np.uint32), np.empty(5 * slots, np.int32),
+                      np.empty(2 * pixels, np.int32), np.zeros(slots * self.num_classes, np.uint32),
+                      np.empty(pixels, np.int32))
+            self._scratch[key] = (arrays, tuple(a.ctypes.data for a in arrays))
         return self._scratch[key]
-
-    def addresses(self, part: int, pixels: int) -> tuple[int, ...]:
-        """The addresses of :meth:`scratch`'s arrays (taken once: ``ctypes.data`` costs microseconds a call,
-        which a one-image vote at every agent step pays several times)."""
-        key = (part, pixels)
-        if key not in self._addresses:
-            self._addresses[key] = tuple(a.ctypes.data for a in self.scratch(part, pixels))
-        return self._addresses[key]
 
     def add(self, n_obs: np.ndarray, votes: np.ndarray, window_shape: tuple[int, int], h_obstacle: float,
             consts: np.ndarray, views: np.ndarray, pixels: int, depth: np.ndarray, labels: np.ndarray,
@@ -102,7 +97,7 @@ class FusedVote:
         jobs = view_chunks(len(views), threads)
 
         def part(i: int, v0: int, v1: int) -> int:
-            s = self.addresses(i, pixels)
+            s = self.scratch(i, pixels)[1]
             assert labels_c is not None
             return int(self.lib.somgen_vote(
                 v1 - v0, pixels, period, v0 * pixels, depth[v0 * pixels:].ctypes.data,

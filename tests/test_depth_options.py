@@ -23,8 +23,17 @@ DEFAULTS = {"sensor_range": D.SENSOR_RANGE, "depth_noise": D.DEPTH_NOISE, "depth
 def test_every_entry_point_takes_the_defaults_of_the_one_record(fn):
     params = inspect.signature(fn).parameters
     assert {k: params[k].default for k in DEFAULTS} == DEFAULTS
-    opts = DepthOptions()
-    assert {**opts.keywords(), "sensor_range": opts.map_range} == DEFAULTS
+    assert DepthOptions().keywords() == DEFAULTS
+
+
+def test_the_range_is_one_field_and_map_range_reads_it():
+    import dataclasses
+
+    opts = DepthOptions("gaussian", 0.05, 32, 2.0)
+    assert [f.name for f in dataclasses.fields(DepthOptions)] == ["noise", "sigma", "image_size", "sensor_range"]
+    assert opts.sensor_range == opts.map_range == opts.settings().map_range == 2.0
+    with pytest.raises(AttributeError):
+        opts.map_range = 3.0  # type: ignore[misc]
 
 
 def test_the_cli_flags_default_to_the_record():
@@ -47,7 +56,7 @@ def test_options_become_the_sensor_settings_on_a_som():
 
 def test_the_environment_keeps_its_keywords_as_the_record(tmp_path):
     opts = DepthOptions("gaussian", 0.05, 32, 2.0)
-    env = SpotTheDifferenceEnv(rooms(tmp_path), sensor_range=opts.map_range, **opts.keywords())
+    env = SpotTheDifferenceEnv(rooms(tmp_path), **opts.keywords())
     assert env.depth == opts
     with pytest.raises(SomgenError, match="unknown depth noise 'salt'"):
         SpotTheDifferenceEnv(rooms(tmp_path / "b"), sensor="depth", depth_noise="salt")

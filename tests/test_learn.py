@@ -58,6 +58,24 @@ def test_a_module_class_policy_produces_predictions_that_evaluate_scores(data, t
     assert float(rows[0]["acc"]) == pytest.approx(1.0) and float(rows[0]["iou"]) == pytest.approx(1.0)
 
 
+def test_a_plugin_policy_sees_as_far_as_the_runs_sensor_range(data, tmp_path, monkeypatch):
+    """The range reaches a plug-in episode's environment through the one options record (its sensor_range)."""
+    from somgen.env import SpotTheDifferenceEnv
+
+    monkeypatch.syspath_prepend(str(data["root"]))
+    seen = {}
+    for reach in (1.0, 2.5):
+        out = run_agent(data["room"], "my_agents:TurnLeft", tmp_path / str(reach), steps=36, progress=False,
+                        sensor_range=reach)
+        seen[reach] = read_prediction(out / "room.npz", None, "room").seen_steps[-1]
+    env = SpotTheDifferenceEnv(data["room"], action_mode="low", obs_size=16, sensor_range=1.0)
+    env.reset(seed=0, options={"episode_id": "room"})
+    for _ in range(36):
+        env.step(1)
+    assert np.array_equal(seen[1.0], env._current().mapper.seen)
+    assert seen[1.0].sum() < seen[2.5].sum()
+
+
 def test_a_file_policy_from_the_command_line(data, tmp_path, capsys):
     spec = f"{data['root'] / 'my_agents.py'}:TurnLeft"
     code, _, _ = run_cli(capsys, "agent", "-e", data["room"], "--policy", spec, "--steps", "10",

@@ -99,16 +99,22 @@ class DepthOptions:
     noise: str = D.DEPTH_NOISE
     sigma: float | None = None          # None: the noise model's default (DEFAULT_SIGMA)
     image_size: int | None = D.DEPTH_IMAGE_SIZE   # None: the SOM's captures' image
-    map_range: float = D.SENSOR_RANGE
+    sensor_range: float = D.SENSOR_RANGE  # the range sensor's reach, and the depth mapper's projection range
+
+    @property
+    def map_range(self) -> float:
+        """The depth mapper's projection range (:attr:`DepthSettings.map_range`): :attr:`sensor_range`."""
+        return self.sensor_range
 
     def settings(self, som_meta: dict | None = None) -> DepthSettings:
         """The sensor's settings on a SOM of ``som_meta`` (none: build-som's defaults); bad options raise here."""
-        return DepthSettings.from_som(som_meta or {}, self.image_size, self.image_size, map_range=self.map_range,
+        return DepthSettings.from_som(som_meta or {}, self.image_size, self.image_size, map_range=self.sensor_range,
                                       noise=self.noise, sigma=self.sigma)
 
     def keywords(self) -> dict[str, Any]:
-        """``depth_noise``, ``depth_sigma`` and ``image_size`` (the range goes as ``sensor_range``)."""
-        return {"depth_noise": self.noise, "depth_sigma": self.sigma, "image_size": self.image_size}
+        """``depth_noise``, ``depth_sigma``, ``image_size`` and ``sensor_range``."""
+        return {"depth_noise": self.noise, "depth_sigma": self.sigma, "image_size": self.image_size,
+                "sensor_range": self.sensor_range}
 
 
 def add_noise(depth: np.ndarray, settings: DepthSettings, rng: np.random.Generator) -> np.ndarray:

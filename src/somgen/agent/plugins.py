@@ -69,12 +69,12 @@ def env_settings(policy) -> dict:
 
 
 def run_plugin_episode(policy_spec: str, episode: dict, som_path: str, variant_path: str, pose: str, steps: int,
-                       seed, sensor_range: float, sensor: str = "range", scene_root=None,
+                       seed, sensor: str = "range", scene_root=None,
                        depth: DepthOptions | None = None) -> tuple[dict, dict]:
     """Run one episode with a plug-in policy; returns ``(prediction, trajectory)`` like ``run_episode``.
 
-    ``sensor``, ``scene_root`` and ``depth`` (``somgen agent``'s depth options) choose the environment's
-    sensor as for the baselines."""
+    ``sensor``, ``scene_root`` and ``depth`` (``somgen agent``'s sensor options, the range included)
+    choose the environment's sensor as for the baselines."""
     from ..env import SpotTheDifferenceEnv
 
     policy = load_policy(policy_spec)
@@ -82,8 +82,7 @@ def run_plugin_episode(policy_spec: str, episode: dict, som_path: str, variant_p
 
     ep = dict(episode, info={**episode["info"], SOM_PATH: str(Path(som_path).resolve()),
                              VARIANT_PATH: str(Path(variant_path).resolve())})
-    env = SpotTheDifferenceEnv([ep], data_root=Path(som_path).parent, pose=pose, sensor_range=sensor_range,
-                               max_steps=steps, record=True, sensor=sensor, scene_root=scene_root,
+    env = SpotTheDifferenceEnv([ep], data_root=Path(som_path).parent, pose=pose, max_steps=steps, record=True, sensor=sensor, scene_root=scene_root,
                                **(depth or DepthOptions()).keywords(), **env_settings(policy))
     obs, info = env.reset(seed=int(seed.generate_state(1)[0]) if hasattr(seed, "generate_state") else int(seed))
     if callable(getattr(policy, "reset", None)):

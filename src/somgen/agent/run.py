@@ -269,8 +269,8 @@ def _run_one(task: dict) -> str:
     if is_plugin(task["policy"]):
         prediction, trajectory = run_plugin_episode(task["policy"], ep, task["som"], task["variant"],
                                                     task["pose"], task["steps"],
-                                                    episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"],
-                                                    task["sensor"], task["scene_root"], task["depth"])
+                                                    episode_seed(task["seed"], ep["episode_id"]), task["sensor"],
+                                                    task["scene_root"], task["depth"])
     else:
         world = _load_world(task["som"], task["variant"])
         depth = depth_sensor(task["mesh"], task["som"], task["depth"]) if task["sensor"] == "depth" else None

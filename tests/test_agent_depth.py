@@ -61,7 +61,9 @@ def test_projection_marks_the_wall_occupied_and_the_floor_before_it_free(room):
     grid = MapGrid(0.0, 0.0, 0.05, (100, 120))  # x 0..6, z 0..5
     sensor = DepthSensor(room, 0.0, DepthSettings(map_range=3.0))
     pose = Pose(3.0, 2.5, 0.0)  # looking at the wall z = 0, 2.5 m away
-    (fr, fc), (orow, ocol), _ = sensor.project(sensor.observe(pose), grid, pose)
+    (r0, _, c0, _), seen, occupied = sensor.cells(sensor.observe(pose), grid, pose)
+    fr, fc = np.nonzero(seen & ~occupied) + np.array([[r0], [c0]])
+    orow, ocol = np.nonzero(occupied) + np.array([[r0], [c0]])
     assert set(orow.tolist()) == {0}  # the wall's face is in row 0 (z in [0, 0.05))
     # free: the rows where the image's floor pixels land, z = 2.5 - 1.25 / b for pixel rows b > 0.5 (nearer
     # than 1.26 m the floor is below the view; row 1 falls between two pixel rows)

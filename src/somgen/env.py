@@ -112,7 +112,7 @@ class _Floor:
         grid = world.grid
         self.sim = Simulator(world.obstacles, world.explorable, grid, navigable=world.navigable)
         self.mapper = Mapper(world.initial)
-        # the agents' sensor interface (observe, footprint, project, map_into): the 2-D range sensor or the depth camera
+        # the agents' sensor interface (observe, footprint, points, map_into): the 2-D range sensor or the depth camera
         self.sensor: RangeObserver | DepthSensor = depth if depth is not None else RangeObserver(world, sensor_range)
         self.m0_u8 = np.round(world.initial * 255).astype(np.uint8)
         both = world.explorable0 | world.explorable

@@ -205,7 +205,7 @@ class DepthSensor:
         return depth, (self.caster.classes(faces) if semantics else None)
 
     def observe(self, pose: Pose) -> np.ndarray:
-        """The depth image from the true ``pose`` (what :meth:`project` and :meth:`points` take)."""
+        """The depth image from the true ``pose`` (what :meth:`map_into`, :meth:`cells` and :meth:`points` take)."""
         return self.render(pose)[0]
 
     def points(self, depth: np.ndarray, pose: Pose) -> np.ndarray:
@@ -227,17 +227,6 @@ class DepthSensor:
         k = int(math.ceil(reach / grid.resolution)) + 1
         h, w = grid.shape
         return max(r - k, 0), min(r + k + 1, h), max(c - k, 0), min(c + k + 1, w)
-
-    def project(self, depth: np.ndarray, grid: MapGrid, pose: Pose) -> tuple[tuple[np.ndarray, np.ndarray],
-                                                                          tuple[np.ndarray, np.ndarray],
-                                                                          tuple[int, int, int, int]]:
-        """Cells the image observed, placed with ``pose``: ``((free rows, cols), (occupied rows, cols), box)``
-        (:meth:`cells` as index arrays)."""
-        box, seen, occupied = self.cells(depth, grid, pose)
-        r0, _, c0, _ = box
-        fr, fc = np.nonzero(seen & ~occupied)
-        orow, ocol = np.nonzero(occupied)
-        return (fr + r0, fc + c0), (orow + r0, ocol + c0), box
 
     def cells(self, depth: np.ndarray, grid: MapGrid, pose: Pose) -> tuple[tuple[int, int, int, int], np.ndarray,
                                                                          np.ndarray]:

@@ -155,13 +155,10 @@ class RangeObserver:
     def observe(self, pose: Pose):
         return self.sensor.cast(self.codes, self.grid, pose)
 
-    def project(self, scan, grid: MapGrid, pose: Pose):
-        free, occ = self.sensor.project(scan, grid, pose)
-        return free, occ, self.sensor.footprint(grid, pose)
-
     def map_into(self, mapper: Mapper, scan, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
         """Write the scan's cells into ``mapper``; returns the box written."""
-        free, occ, box = self.project(scan, grid, pose)
+        free, occ = self.sensor.project(scan, grid, pose)
+        box = self.sensor.footprint(grid, pose)
         mapper.update(free, occ, box=box)
         return box
 

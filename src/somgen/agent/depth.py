@@ -278,9 +278,9 @@ class _OneView(VoteAccumulator):
     """build-som's vote of one image at a time, reused from step to step on a window of one shape.
 
     :meth:`start` moves it to the step's window, zeroes its counts in place and fills the cell steps
-    into the per-pixel constants (:data:`somgen.capture.vote_native.CONSTANTS`), whose band rows were
-    made once; :meth:`add` then takes them as they are, with the same arithmetic as the base class
-    (``make_steps`` in :meth:`VoteAccumulator._batch_constants`), so the counts are the same to the bit.
+    (:meth:`VoteAccumulator.cell_steps`, into reused buffers) into the per-pixel constants
+    (:data:`somgen.capture.vote_native.CONSTANTS`), whose band rows were made once; :meth:`add` then
+    takes them as they are, so the counts are the base class's to the bit.
     """
 
     packed: np.ndarray
@@ -295,19 +295,14 @@ class _OneView(VoteAccumulator):
         self.window, self.packed = window, packed
         self.n_obs.fill(0)
         self.votes.fill(0)
-        r0, c0 = window.world_to_continuous(0.0, 0.0)
         dz, dx = (columns[2][::run], columns[0][::run]) if run else (columns[2], columns[0])
         if self._scratch is None or self._scratch.shape[1] != len(dz):
             self._scratch = np.empty((2, len(dz)), dtype=np.float64)
             self._steps = np.empty((2, len(dz)), dtype=np.float32)
-        scratch = self._scratch  # rows (drow, dcol) as world_to_continuous makes them: float64 (d - origin) / res
-        scratch[0], scratch[1] = dz, dx
-        np.subtract(scratch, np.array([[window.origin_z], [window.origin_x]]), out=scratch)
-        np.divide(scratch, window.resolution, out=scratch)
         if not run:
-            np.subtract(scratch, np.array([[r0], [c0]]), out=packed[2:4], casting="same_kind")  # minus the origin's
+            self.cell_steps(dx, dz, out=packed[2:4], scratch=self._scratch)
             return
-        np.subtract(scratch, np.array([[r0], [c0]]), out=self._steps, casting="same_kind")
+        self.cell_steps(dx, dz, out=self._steps, scratch=self._scratch)
         packed[2:4].reshape(2, len(dz), run)[...] = self._steps[:, :, None]
 
     def _batch_constants(self, batch: RayBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -151,6 +151,25 @@ class VoteAccumulator:
         hi = np.where(level, np.where(in_band, self.max_depth, -1.0), hi)
         return lo.astype(np.float32), hi.astype(np.float32)
 
+    def cell_steps(self, dx: np.ndarray, dz: np.ndarray, out: np.ndarray | None = None,
+                   scratch: np.ndarray | None = None) -> np.ndarray:
+        """``(2, n)`` float32 rows ``(drow, dcol)``: how far a point moves on the window, in continuous
+        (row, col), per unit of depth along directions ``(dx, dz)`` (``world_to_continuous`` of the
+        direction minus that of the world origin, in float64, rounded once to float32).
+
+        ``out`` ``(2, n)`` float32 and ``scratch`` ``(2, n)`` float64: buffers to reuse, so a one-image
+        vote at every agent step allocates nothing.
+        """
+        w = self.window
+        r0, c0 = w.world_to_continuous(0.0, 0.0)
+        s = np.empty((2, len(dx)), dtype=np.float64) if scratch is None else scratch
+        s[0], s[1] = dz, dx
+        np.subtract(s, np.array([[w.origin_z], [w.origin_x]]), out=s)
+        np.divide(s, w.resolution, out=s)
+        out = np.empty((2, len(dx)), dtype=np.float32) if out is None else out
+        np.subtract(s, np.array([[r0], [c0]]), out=out, casting="same_kind")
+        return out
+
     def _batch_constants(self, batch: RayBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(lo, hi, height, drow, dcol)`` per ray: band bounds, camera height above the floor, cell steps."""
         heights = batch.origins[:, 1] - self.floor_y
@@ -161,9 +180,8 @@ class VoteAccumulator:
         dx, dy, dz = block.directions if block is not None else (batch.dx, batch.dy, batch.dz)
 
         def make_steps():
-            r0, c0 = self.window.world_to_continuous(0.0, 0.0)
-            r1, c1 = self.window.world_to_continuous(dx, dz)
-            return (r1 - r0).astype(np.float32), (c1 - c0).astype(np.float32)
+            drow, dcol = self.cell_steps(dx, dz)
+            return drow, dcol
 
         if same:
             height = float(heights[0])

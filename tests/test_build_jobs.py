@@ -57,3 +57,51 @@ def test_scenes_in_workers_give_the_same_files_and_lines(tmp_path, capsys):
             assert report["threads"] == max(1, cores() // 2)
     assert outs["files1"] == outs["files2"]
     assert outs[1] == outs[2] and outs[1].count("cells,") == 2
+
+
+class _HereExecutor:
+    """An Executor that runs each task at once in this process (what build_som hands it is recorded)."""
+
+    def __init__(self):
+        self.labels = []
+
+    def submit(self, call, fn, task, label):
+        import concurrent.futures as cf
+
+        self.labels.append(label)
+        fut = cf.Future()
+        fut.set_result(fn(task))
+        return fut
+
+
+def test_floors_on_an_executor_get_the_plan_of_the_one_jobs_rule(tmp_path, monkeypatch):
+    """build_som(executor=...) sizes its floor tasks by plan_jobs (there was a second rule for executors):
+    each floor's BVH is built with the plan's threads, and the files are those of a build without it."""
+    from somgen.scene.synth import synth_house
+    from somgen.som import build
+
+    house = synth_house(0, storeys=2, out=tmp_path / "house" / "house.glb")
+    opts = {"width": 16, "height": 16, "headings": (0.0, 90.0, 180.0), "progress": False}
+    plans, threads = [], []
+    real_plan, real_scene = build.plan_jobs, build._worker_scene
+
+    def plan(jobs, scenes, floors, threads_=None):
+        plans.append((jobs, scenes, floors, threads_))
+        return JobPlan("floors", 2, 3)
+
+    def scene(key, load, engine, share):
+        threads.append(share)
+        return real_scene(key, load, engine, share)
+
+    monkeypatch.setattr(build, "plan_jobs", plan)
+    monkeypatch.setattr(build, "_worker_scene", scene)
+    monkeypatch.setattr(build, "_WORKER", {})   # the scene this process loads as a "worker" is dropped after
+    pool = _HereExecutor()
+    soms = build.build_som(house.path, tmp_path / "pool", jobs=4, executor=pool, **opts)
+    assert plans == [(4, 1, 2, None)] and threads == [3, 3]
+    assert pool.labels == ["house floor 0", "house floor 1"]
+    report = json.loads((tmp_path / "pool" / "house" / "build_report.json").read_text())
+    assert report["workers"] == 2
+    monkeypatch.setattr(build, "plan_jobs", real_plan)
+    here = build.build_som(house.path, tmp_path / "here", **opts)
+    assert [open(p, "rb").read() for p in soms.paths] == [open(p, "rb").read() for p in here.paths]

@@ -500,12 +500,10 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
                 todo.append((f, out))
         t = time.perf_counter()
         total_threads = int(threads) if threads is not None else default_threads()
-        if executor is None:   # the rule of somgen.som.jobs: floor workers only for cores one process leaves idle
-            plan = plan_jobs(jobs, 1, len(todo), threads)
-            workers, share = plan.workers, plan.threads
-        else:
-            workers = min(jobs, len(todo), total_threads)
-            share = max(1, total_threads // max(1, workers))
+        # the one rule of somgen.som.jobs (floor workers only for cores one process leaves idle); an executor
+        # gets every floor, each built with the plan's threads
+        plan = plan_jobs(jobs, 1, len(todo), threads)
+        workers, share = plan.workers, plan.threads
         serial = executor is None and workers <= 1
         caster, pool = None, executor
         scene_arg: LabelledMesh | tuple = mesh  # or, for workers, how to load it

@@ -15,7 +15,11 @@ Prints one JSON object:
   baselines of the same run, as the older agents wrote them (``full_bool_finals``: bool ``occupancy`` and
   ``seen``) and as float32 ``np.savez_compressed`` files (``full_before``, the first agents' format);
   ``full_speedup`` and ``full_speedup_vs_bool_finals`` are the wall ratios, ``cpu_ratio_vs_bool_finals``
-  the CPU one, and ``target_6s_met`` says whether the packed run took under 6 s of wall time.
+  the CPU one, and ``target_6s_met`` says whether the packed run took under 6 s of wall time;
+- ``npz_member_read``: CPU seconds of :class:`somgen.untrusted.NpzReader` reading every member of a
+  prediction file (its own one-pass data loop) against, as the baseline of the same run, numpy's
+  ``np.lib.format.read_array`` after the same header check, and the ratio (numpy's / ours);
+  ``--episodes 0`` runs only these parts, not the full evaluation.
 
 Usage: ``python benchmarks/bench_evaluate.py [--episodes N] [--jobs J] [--keep DIR]``.
 """
@@ -45,12 +49,32 @@ from somgen.som.io import read_variant_diff
 N = 2001
 
 
-def _timeit(fn, repeat: int = 5) -> float:
+def npz_member_read(path: Path) -> dict:
+    """NpzReader's members of ``path`` against ``np.lib.format.read_array`` after the same header check."""
+    from somgen.untrusted import NpzReader
+
+    def numpy_read(z, key):
+        with z._member(key) as f:
+            z._header(key, f)          # the size and object checks NpzReader makes first
+            f.seek(0)
+            return np.lib.format.read_array(f, allow_pickle=False)
+
+    with NpzReader(path) as z:
+        keys = list(z.files)
+        assert all(np.array_equal(z[k], numpy_read(z, k)) for k in keys)
+        ours = _timeit(lambda: [z[k] for k in keys], 15, time.process_time)
+        numpy_s = _timeit(lambda: [numpy_read(z, k) for k in keys], 15, time.process_time)
+    return {"ours_cpu_s": round(ours, 4), "numpy_read_array_cpu_s": round(numpy_s, 4),
+            "numpy_over_ours": round(numpy_s / ours, 2)}
+
+
+def _timeit(fn, repeat: int = 5, clock=time.perf_counter) -> float:
+    """Best of ``repeat`` calls of ``fn`` by ``clock`` (wall by default; CPU with ``time.process_time``)."""
     best = float("inf")
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = clock()
         fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, clock() - t)
     return best
 
 
@@ -251,6 +275,8 @@ def main() -> None:
                              for k in ("pred.npz", "pred_plain.npz", "pred_bool.npz", "pred_bool_finals.npz", "pred_agent.npz",
                                        "pred_bits.npz")},
         }
+        figures["npz_member_read"] = {"load_1min": os.getloadavg()[0], **{
+            k: npz_member_read(data / k) for k in ("pred.npz", "pred_plain.npz", "pred_agent.npz")}}
         figures["episode_with_reading_warm_s"] = round(
             figures["read_pred_f32_compressed_s"] + figures["metrics_s"], 4)
         del som, variant, gt, e, m0, occ, seen, truth, pred_b, snaps, seen_snaps

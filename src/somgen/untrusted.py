@@ -169,8 +169,12 @@ class NpzReader:
     def __getitem__(self, key: str) -> np.ndarray:
         """Member ``key``, refused above the memory limit before a byte of data is read.
 
-        One pass over the member: the header is parsed once (``np.lib.format.read_array`` would parse it
-        again) and the data read in 1 MB pieces straight into the array."""
+        One pass over the member: numpy's header reader (:meth:`_header`) once, then the data read in 1 MB
+        pieces straight into the array. ``np.lib.format.read_array`` after the same header check gives the
+        same arrays and is not faster (it parses the header again and copies every piece out of a bytes
+        object): 0.97-1.16 x our CPU seconds on a compressed 2001 x 2001 prediction, 0.91-1.28 x (mostly
+        1.1-1.2 x) on a stored one, the agents' 1-2 ms packed file within noise (best of 7-15, several runs
+        of ``benchmarks/bench_evaluate.py --episodes 0``, ``npz_member_read``, load 0.6-0.8): this loop stays."""
         if key not in self.files:
             raise KeyError(key)
         with self._member(key) as f:

@@ -235,8 +235,9 @@ def test_a_serial_run_labels_each_floor_once_and_writes_what_the_workers_write(t
 
     monkeypatch.setattr(V, "prepare_floor", counted)
     V._CACHE.clear()
-    V.manipulate_files(two_floors, variants=10, seed=0, out_dir=tmp_path, jobs=1, progress=False)
+    run = V.manipulate_files(two_floors, variants=10, seed=0, out_dir=tmp_path, jobs=1, progress=False)
     assert calls == [str(p) for p in two_floors]
+    assert run["timings"]["label_s"] > 0       # the labelling done for the skip check is still timed
     a, b = files_of(tmp_path), files_of(runs["j2"])
     assert a.keys() == b.keys() and all(a[k] == b[k] for k in a)
 

@@ -18,7 +18,7 @@ import logging
 import os
 import dataclasses
 import time
-from collections import Counter
+from collections import Counter, defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -418,14 +418,15 @@ def _model_for(floor: _Floor, s: _Settings) -> tuple[FloorModel, bool]:
     return _CACHE[key], fresh
 
 
-def _movable_here(floor: _Floor, s: _Settings) -> int:
+def _movable_here(floor: _Floor, s: _Settings) -> tuple[int, float]:
     """Movable objects of a floor, counted on the floor model this process labels anyway (serial runs: the
-    model is then cached for the variants, so the floor is labelled once, not twice)."""
+    model is then cached for the variants, so the floor is labelled once, not twice), and the seconds
+    spent labelling it here (0 when it was cached)."""
     try:
-        model = _model_for(floor, s)[0]
+        model, fresh = _model_for(floor, s)
     except NoMovableObjects:
-        return 0
-    return sum(o.action in MOVABLE_ACTIONS for o in model.objects)
+        return 0, 0.0
+    return sum(o.action in MOVABLE_ACTIONS for o in model.objects), model.label_s if fresh else 0.0
 
 
 def _task(floor: _Floor, k: int, attempt: int, s: _Settings, keep: bool, write: bool = True,
@@ -487,10 +488,15 @@ def _floors(paths: list, out_dir) -> list[_Floor]:
     return floors
 
 
-def _gets_variants(f: _Floor, s: _Settings, min_objects: int, here: bool, skipped: list) -> bool:
+def _gets_variants(f: _Floor, s: _Settings, min_objects: int, here: bool, skipped: list, timings: dict[str, float]) -> bool:
     """Whether floor ``f`` has enough movable objects for variants; if not, its skip is recorded (in ``skipped``
-    and its folder). ``here``: count them on the floor model this process then makes the variants from."""
-    count = _movable_here(f, s) if here else movable_count(f.source, s.tau, s.min_area_cells)
+    and its folder). ``here``: count them on the floor model this process then makes the variants from
+    (its labelling time goes into ``timings``)."""
+    if here:
+        count, label_s = _movable_here(f, s)
+        timings["label_s"] += label_s
+    else:
+        count = movable_count(f.source, s.tau, s.min_area_cells)
     if count < min_objects:
         rec = {**skip_record(f.out_dir, f.original, count, min_objects, s.tau, s.min_area_cells), "path": f.source}
         log.warning("%s: skipped, no variants: %s", f.source, rec["reason"])
@@ -527,7 +533,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
     floors: list[_Floor] = []
     skipped: list[dict] = []
     results: dict = {}
-    timings: Counter[str] = Counter()
+    timings: defaultdict[str, float] = defaultdict(float)
     kept: dict = {}
     keep_here = keep and jobs <= 1
     summaries = []
@@ -549,7 +555,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
 
     for batch in ([[f] for f in given] if serial else [given]):
         first = len(floors)
-        floors += [f for f in batch if _gets_variants(f, s, min_objects, serial, skipped)]
+        floors += [f for f in batch if _gets_variants(f, s, min_objects, serial, skipped, timings)]
         new = range(first, len(floors))
         with output_locks([floors[fi].out_dir for fi in new], ["variant_*.h5", SUMMARY_NAME]):
             todo = []

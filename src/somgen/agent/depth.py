@@ -99,16 +99,22 @@ class DepthOptions:
     noise: str = D.DEPTH_NOISE
     sigma: float | None = None          # None: the noise model's default (DEFAULT_SIGMA)
     image_size: int | None = D.DEPTH_IMAGE_SIZE   # None: the SOM's captures' image
-    map_range: float = D.SENSOR_RANGE
+    sensor_range: float = D.SENSOR_RANGE  # the range sensor's reach, and the depth mapper's projection range
+
+    @property
+    def map_range(self) -> float:
+        """The depth mapper's projection range (:attr:`DepthSettings.map_range`): :attr:`sensor_range`."""
+        return self.sensor_range
 
     def settings(self, som_meta: dict | None = None) -> DepthSettings:
         """The sensor's settings on a SOM of ``som_meta`` (none: build-som's defaults); bad options raise here."""
-        return DepthSettings.from_som(som_meta or {}, self.image_size, self.image_size, map_range=self.map_range,
+        return DepthSettings.from_som(som_meta or {}, self.image_size, self.image_size, map_range=self.sensor_range,
                                       noise=self.noise, sigma=self.sigma)
 
     def keywords(self) -> dict[str, Any]:
-        """``depth_noise``, ``depth_sigma`` and ``image_size`` (the range goes as ``sensor_range``)."""
-        return {"depth_noise": self.noise, "depth_sigma": self.sigma, "image_size": self.image_size}
+        """``depth_noise``, ``depth_sigma``, ``image_size`` and ``sensor_range``."""
+        return {"depth_noise": self.noise, "depth_sigma": self.sigma, "image_size": self.image_size,
+                "sensor_range": self.sensor_range}
 
 
 def add_noise(depth: np.ndarray, settings: DepthSettings, rng: np.random.Generator) -> np.ndarray:
@@ -199,7 +205,7 @@ class DepthSensor:
         return depth, (self.caster.classes(faces) if semantics else None)
 
     def observe(self, pose: Pose) -> np.ndarray:
-        """The depth image from the true ``pose`` (what :meth:`project` and :meth:`points` take)."""
+        """The depth image from the true ``pose`` (what :meth:`map_into`, :meth:`cells` and :meth:`points` take)."""
         return self.render(pose)[0]
 
     def points(self, depth: np.ndarray, pose: Pose) -> np.ndarray:
@@ -221,17 +227,6 @@ class DepthSensor:
         k = int(math.ceil(reach / grid.resolution)) + 1
         h, w = grid.shape
         return max(r - k, 0), min(r + k + 1, h), max(c - k, 0), min(c + k + 1, w)
-
-    def project(self, depth: np.ndarray, grid: MapGrid, pose: Pose) -> tuple[tuple[np.ndarray, np.ndarray],
-                                                                          tuple[np.ndarray, np.ndarray],
-                                                                          tuple[int, int, int, int]]:
-        """Cells the image observed, placed with ``pose``: ``((free rows, cols), (occupied rows, cols), box)``
-        (:meth:`cells` as index arrays)."""
-        box, seen, occupied = self.cells(depth, grid, pose)
-        r0, _, c0, _ = box
-        fr, fc = np.nonzero(seen & ~occupied)
-        orow, ocol = np.nonzero(occupied)
-        return (fr + r0, fc + c0), (orow + r0, ocol + c0), box
 
     def cells(self, depth: np.ndarray, grid: MapGrid, pose: Pose) -> tuple[tuple[int, int, int, int], np.ndarray,
                                                                          np.ndarray]:
@@ -283,9 +278,9 @@ class _OneView(VoteAccumulator):
     """build-som's vote of one image at a time, reused from step to step on a window of one shape.
 
     :meth:`start` moves it to the step's window, zeroes its counts in place and fills the cell steps
-    into the per-pixel constants (:data:`somgen.capture.vote_native.CONSTANTS`), whose band rows were
-    made once; :meth:`add` then takes them as they are, with the same arithmetic as the base class
-    (``make_steps`` in :meth:`VoteAccumulator._batch_constants`), so the counts are the same to the bit.
+    (:meth:`VoteAccumulator.cell_steps`, into reused buffers) into the per-pixel constants
+    (:data:`somgen.capture.vote_native.CONSTANTS`), whose band rows were made once; :meth:`add` then
+    takes them as they are, so the counts are the base class's to the bit.
     """
 
     packed: np.ndarray
@@ -300,19 +295,14 @@ class _OneView(VoteAccumulator):
         self.window, self.packed = window, packed
         self.n_obs.fill(0)
         self.votes.fill(0)
-        r0, c0 = window.world_to_continuous(0.0, 0.0)
         dz, dx = (columns[2][::run], columns[0][::run]) if run else (columns[2], columns[0])
         if self._scratch is None or self._scratch.shape[1] != len(dz):
             self._scratch = np.empty((2, len(dz)), dtype=np.float64)
             self._steps = np.empty((2, len(dz)), dtype=np.float32)
-        scratch = self._scratch  # rows (drow, dcol) as world_to_continuous makes them: float64 (d - origin) / res
-        scratch[0], scratch[1] = dz, dx
-        np.subtract(scratch, np.array([[window.origin_z], [window.origin_x]]), out=scratch)
-        np.divide(scratch, window.resolution, out=scratch)
         if not run:
-            np.subtract(scratch, np.array([[r0], [c0]]), out=packed[2:4], casting="same_kind")  # minus the origin's
+            self.cell_steps(dx, dz, out=packed[2:4], scratch=self._scratch)
             return
-        np.subtract(scratch, np.array([[r0], [c0]]), out=self._steps, casting="same_kind")
+        self.cell_steps(dx, dz, out=self._steps, scratch=self._scratch)
         packed[2:4].reshape(2, len(dz), run)[...] = self._steps[:, :, None]
 
     def _batch_constants(self, batch: RayBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -155,13 +155,10 @@ class RangeObserver:
     def observe(self, pose: Pose):
         return self.sensor.cast(self.codes, self.grid, pose)
 
-    def project(self, scan, grid: MapGrid, pose: Pose):
-        free, occ = self.sensor.project(scan, grid, pose)
-        return free, occ, self.sensor.footprint(grid, pose)
-
     def map_into(self, mapper: Mapper, scan, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
         """Write the scan's cells into ``mapper``; returns the box written."""
-        free, occ, box = self.project(scan, grid, pose)
+        free, occ = self.sensor.project(scan, grid, pose)
+        box = self.sensor.footprint(grid, pose)
         mapper.update(free, occ, box=box)
         return box
 
@@ -269,8 +266,8 @@ def _run_one(task: dict) -> str:
     if is_plugin(task["policy"]):
         prediction, trajectory = run_plugin_episode(task["policy"], ep, task["som"], task["variant"],
                                                     task["pose"], task["steps"],
-                                                    episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"],
-                                                    task["sensor"], task["scene_root"], task["depth"])
+                                                    episode_seed(task["seed"], ep["episode_id"]), task["sensor"],
+                                                    task["scene_root"], task["depth"])
     else:
         world = _load_world(task["som"], task["variant"])
         depth = depth_sensor(task["mesh"], task["som"], task["depth"]) if task["sensor"] == "depth" else None

@@ -27,8 +27,7 @@ SOURCE = Path(__file__).with_name("embree_packet.c")
 MIN_RAYS_PER_THREAD = 1 << 14
 #: Embree's build quality of the BVH: 1 (medium). 2 (high) casts within noise of it for 3 x the build time.
 QUALITY = 1
-_LIB: ctypes.CDLL | None = None  # the default width's kernel, once loaded
-_LIBS: dict[int, ctypes.CDLL] = {}
+_LIBS: dict[int, ctypes.CDLL] = {}  # packet width -> its kernel, once loaded
 
 
 def packet_width() -> int:
@@ -71,19 +70,16 @@ def _load(path: Path) -> ctypes.CDLL:
     lib.somgen_scene.restype = vp
     lib.somgen_scene.argtypes = [vp, vp, sz, vp, sz, i]
     lib.somgen_cast.argtypes = [vp, vp, vp, sz, vp, vp, i]
-    lib.somgen_cast_views.argtypes = [vp, sz, sz, sz, sz, vp, vp, vp, vp, vp, vp, i]
+    lib.somgen_cast_views.argtypes = [vp, sz, sz, sz, sz, vp, vp, vp, vp, vp, i]
     lib.somgen_release.argtypes = [vp, vp]
     return lib
 
 
 def kernel(width: int | None = None) -> ctypes.CDLL:
-    """The loaded kernel (packets of ``width`` rays, default :func:`packet_width`) with its argument types."""
-    global _LIB
-    if width is None or width == packet_width():
-        if _LIB is None:
-            _LIB = _load(build_kernel())
-        return _LIB
-    if width not in _LIBS:  # another width, for the benchmarks
+    """The loaded kernel (packets of ``width`` rays, default :func:`packet_width`; another width is for the
+    benchmarks and tests) with its argument types."""
+    width = width or packet_width()
+    if width not in _LIBS:
         _LIBS[width] = _load(build_kernel(width))
     return _LIBS[width]
 
@@ -154,7 +150,7 @@ class PacketCaster(Caster):
         def part(v0: int, v1: int) -> None:
             a = v0 * pixels
             self._lib.somgen_cast_views(self._scene, v1 - v0, pixels, period, a, org[v0:].ctypes.data,
-                                        dirs.ctypes.data, None, None if far is None else far[a:].ctypes.data,
+                                        dirs.ctypes.data, None if far is None else far[a:].ctypes.data,
                                         t[a:].ctypes.data, prim[a:].ctypes.data, 1)
 
         run(view_chunks(v, max(1, min(self.threads, n // MIN_RAYS_PER_THREAD))), part)

@@ -31,7 +31,6 @@ from typing import Any
 from tqdm import tqdm
 
 from .errors import SomgenError, SomgenValueError, failure_line, first_of
-# first_of and failure_line live in somgen.errors (som.labelreport imports first_of from here)
 
 #: The start method of every somgen worker process.
 START_METHOD = "spawn"

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import logging
 
-from ..errors import SomgenError
-from ..stages import first_of
+from ..errors import SomgenError, first_of
 from ..scene.floors import face_geometry
 from ..scene.mesh import LabelledMesh
 

@@ -124,3 +124,4 @@ def test_morse_floors_and_navigable_area_are_the_same_with_and_without_the_kerne
     assert nav.sum() > 1000 and obs.sum() > 1000
     np.testing.assert_array_equal(nav, nav0)
     np.testing.assert_array_equal(obs, obs0)
+

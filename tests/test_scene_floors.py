@@ -96,3 +96,17 @@ def test_synthetic_two_storey_house_floors(synth_two_storeys, form):
     truth = [s["floor_y"] for s in house.truth["storeys"]]
     assert [f.floor_y for f in floors] == pytest.approx(truth, abs=1e-4)
     assert all(f.area_m2 > 40 for f in floors)
+
+
+def test_walkable_faces_are_made_once_per_slope_and_read_only():
+    """Floors, their checks and the navigable area share one selection per slope limit; no caller can edit it."""
+    from boxscenes import boxes_mesh, room_boxes
+
+    from somgen.scene.floors import walkable_faces
+
+    mesh = boxes_mesh(room_boxes())
+    first, again = walkable_faces(mesh), walkable_faces(mesh)
+    assert all(a is b for a, b in zip(first, again))
+    assert walkable_faces(mesh, 10.0)[0] is not first[0]
+    with pytest.raises(ValueError):
+        first[2][0] = 0.0

@@ -204,7 +204,8 @@ class ViewBlock:
     @property
     def cycle(self) -> np.ndarray:
         """``(3, headings * pixels)`` float32 directions of one cycle of headings (they repeat after it)."""
-        return self.directions[:, : len(self.headings) * self.camera.num_pixels]
+        return self.cached("cycle", lambda: np.ascontiguousarray(
+            self.directions[:, : len(self.headings) * self.camera.num_pixels]))  # engines read it contiguous
 
     def cached(self, key: Hashable, make: Callable[[], Any] | None) -> Any:
         """Per-ray constants derived from the directions (e.g. depth bounds of the height band), made once

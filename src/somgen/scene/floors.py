@@ -20,7 +20,7 @@ area with room for the agent above it:
 from __future__ import annotations
 
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -50,6 +50,8 @@ class FaceGeometry:
     centroids: np.ndarray
     ymin: np.ndarray
     ymax: np.ndarray
+    #: :func:`walkable_faces` by slope limit (made on first use).
+    walkable: dict = field(default_factory=dict, repr=False)
 
 
 _GEOMETRY: dict[int, tuple[np.ndarray, np.ndarray, FaceGeometry]] = {}
@@ -87,8 +89,17 @@ def _face_geometry_numpy(mesh: LabelledMesh) -> FaceGeometry:
 def walkable_faces(mesh: LabelledMesh, max_slope_deg: float = 45.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Indices, centroids ``(K, 3)`` and areas of the triangles facing up within ``max_slope_deg``."""
     geo = face_geometry(mesh)
-    idx = np.flatnonzero(geo.normals[:, 1] >= np.cos(np.radians(max_slope_deg)) - 1e-12)
-    return idx, geo.centroids[idx], geo.areas[idx]
+    key = float(max_slope_deg)
+    if key not in geo.walkable:   # floors, their checks and the navigable area ask several times
+        idx = np.flatnonzero(geo.normals[:, 1] >= np.cos(np.radians(max_slope_deg)) - 1e-12)
+        geo.walkable[key] = tuple(_frozen(a) for a in (idx, geo.centroids[idx], geo.areas[idx]))
+    return geo.walkable[key]
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    """``a`` made read-only (cached arrays handed to every caller)."""
+    a.flags.writeable = False
+    return a
 
 
 def _weighted_median(values: np.ndarray, weights: np.ndarray) -> float:

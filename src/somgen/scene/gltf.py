@@ -138,11 +138,13 @@ def concatenate(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray,
     """Stack ``(vertices, faces)`` parts: one vertex and face array, and the part index of every face."""
     if not parts:
         return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
-    nv = np.array([len(v) for v, _ in parts])
     nf = np.array([len(f) for _, f in parts])
-    offsets = np.repeat(np.concatenate([[0], np.cumsum(nv)[:-1]]), nf)
     vertices = np.concatenate([v for v, _ in parts])
-    faces = np.concatenate([f for _, f in parts]) + offsets[:, None]
+    faces = np.empty((int(nf.sum()), 3), dtype=np.int64)
+    f0, v0 = 0, 0
+    for (v, f), n in zip(parts, nf):   # each part's faces shifted by its first vertex, written in place
+        np.add(f, v0, out=faces[f0:f0 + n], casting="unsafe")
+        f0, v0 = f0 + n, v0 + len(v)
     return vertices, faces, np.repeat(np.arange(len(parts)), nf)
 
 

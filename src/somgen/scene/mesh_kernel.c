@@ -57,13 +57,13 @@ static inline void mark(uint8_t *out, const Grid *g, int64_t r0, int64_t c0, int
         for (int64_t c = c0; c <= c1; c++) out[r * g->cols + c] = 1;
 }
 
-/* One triangle (corners t, 3 x 3) whose part in the band spans the valid of the 9 floor-plane points
- * pu, pv (cell units): mark every cell its convex hull touches (navigable._rasterise). */
+/* One triangle (corners t, 3 x 3) whose part in the band spans the valid of the np (3 or 9) floor-plane
+ * points pu, pv (cell units): mark every cell its convex hull touches (navigable._rasterise). */
 static void rasterise(uint8_t *out, const Grid *g, const double *t, const double *pu, const double *pv,
-                      const int *valid) {
+                      const int *valid, int np) {
     double lu = INFINITY, lv = INFINITY, hu = -INFINITY, hv = -INFINITY;
     int any = 0;
-    for (int p = 0; p < 9; p++) {
+    for (int p = 0; p < np; p++) {
         lu = mn(lu, valid[p] ? pu[p] : INFINITY); lv = mn(lv, valid[p] ? pv[p] : INFINITY);
         hu = mx(hu, valid[p] ? pu[p] : -INFINITY); hv = mx(hv, valid[p] ? pv[p] : -INFINITY);
         any |= valid[p];
@@ -90,7 +90,7 @@ static void rasterise(uint8_t *out, const Grid *g, const double *t, const double
     }
     for (int a = 0; a < 4; a++) {
         double lo = INFINITY, hi = -INFINITY;
-        for (int p = 0; p < 9; p++) {
+        for (int p = 0; p < np; p++) {
             const double d = pu[p] * au[a] + pv[p] * av[a];
             lo = mn(lo, valid[p] ? d : INFINITY);
             hi = mx(hi, valid[p] ? d : -INFINITY);
@@ -131,25 +131,26 @@ void somgen_obstacle_cells(const double *v, const int64_t *f, const double *ymin
               && mx(mx(t[2], t[5]), t[8]) >= oz && mn(mn(t[2], t[5]), t[8]) <= gz1)) continue;
         double px[9], pz[9], pu[9], pv[9];
         int valid[9];
-        const int inside = ymin[i] >= lo && ymax[i] <= hi;
+        const int inside = ymin[i] >= lo && ymax[i] <= hi;   /* wholly in the band: its 3 corners */
+        const int np = inside ? 3 : 9;
         for (int k = 0; k < 3; k++) {
             px[k] = t[3 * k]; pz[k] = t[3 * k + 2];
             valid[k] = inside || (t[3 * k + 1] >= lo && t[3 * k + 1] <= hi);
         }
-        for (int q = 0; q < 2; q++) {   /* crossings of the planes y = lo and y = hi, edge k -> k+1 */
+        for (int q = 0; q < 2 && !inside; q++) {   /* crossings of the planes y = lo and y = hi, edge k -> k+1 */
             const double cy = q ? hi : lo;
             for (int k = 0; k < 3; k++) {
                 const double *a = t + 3 * k, *b = t + 3 * ((k + 1) % 3);
                 const double s = (cy - a[1]) / (b[1] - a[1]);
-                const int ok = !inside && a[1] != b[1] && s >= 0 && s <= 1;
+                const int ok = a[1] != b[1] && s >= 0 && s <= 1;
                 const double s0 = ok ? s : 0.0;
                 px[3 + 3 * q + k] = a[0] + s0 * (b[0] - a[0]);
                 pz[3 + 3 * q + k] = a[2] + s0 * (b[2] - a[2]);
                 valid[3 + 3 * q + k] = ok;
             }
         }
-        for (int p = 0; p < 9; p++) { pu[p] = (px[p] - ox) / res; pv[p] = (pz[p] - oz) / res; }
-        rasterise(out, &g, t, pu, pv, valid);
+        for (int p = 0; p < np; p++) { pu[p] = (px[p] - ox) / res; pv[p] = (pz[p] - oz) / res; }
+        rasterise(out, &g, t, pu, pv, valid, np);
     }
 }
 

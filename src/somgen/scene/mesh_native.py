@@ -55,7 +55,8 @@ def indexes_ok(vertices: np.ndarray, faces: np.ndarray) -> bool:
     return len(faces) == 0 or (int(faces.min()) >= 0 and int(faces.max()) < len(vertices))
 
 
-def face_geometry(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...]:
+def face_geometry(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(normals (M, 3), areas, centroids (M, 3), ymin, ymax)`` of the triangles (float64)."""
     v, f = _c(vertices, np.float64), _c(faces, np.int64)
     m = len(f)

@@ -160,6 +160,26 @@ def test_rerun_skips_and_overwrite_rebuilds_identically(room, tmp_path):
     assert (tmp_path / "small_batches" / "house" / "floor_0" / "som.h5").read_bytes() == data
 
 
+def test_a_som_of_an_older_format_version_is_not_kept(room, tmp_path):
+    """A SOM recorded under fingerprint format 2 (the packet engine's incoherent traversal) is refused by a
+    re-run, naming the version, and rebuilt with ``overwrite``."""
+    import h5py
+
+    from somgen.fingerprint import FORMAT_VERSION
+
+    glb = room[0]
+    opts = {**SMALL, "headings": (0, 90, 180), "width": 24, "height": 24}
+    build_som(glb, tmp_path, **opts)
+    path = tmp_path / "house" / "floor_0" / "som.h5"
+    data = path.read_bytes()
+    with h5py.File(path, "r+") as f:                          # as somgen of format 2 wrote it
+        f.attrs["fingerprint"] = json.dumps({**json.loads(f.attrs["fingerprint"]), "format_version": 2})
+    with pytest.raises(SomgenError, match=rf"format version 2 \(now {FORMAT_VERSION}\)"):
+        build_som(glb, tmp_path, **opts)
+    build_som(glb, tmp_path, overwrite=True, **opts)
+    assert path.read_bytes() == data
+
+
 # ---------------------------------------------------------------------------------------- synthetic houses
 @pytest.fixture(scope="module")
 def house2(tmp_path_factory):

@@ -1,5 +1,7 @@
 """The SOMs of fixed scenes, to the bit: digests of every array and attribute that build-som writes, stored
 from a build before the speed work of the whole process (issue 15), so a faster build is the same build.
+The packet engine's coherent traversal (the default since) changes a few cells where rays tie between
+coincident surfaces, so its digests are their own table; the incoherent traversal still gives the old ones.
 
 A digest covers the map, the navigable layer, the instance layer, the grid and the metadata (quality,
 capture settings, fingerprint with the format version the digests were recorded under; not ``somgen_version``). When a change is *meant* to alter maps, rerun
@@ -20,9 +22,21 @@ import realscenes  # noqa: E402
 
 OPTS = {"width": 32, "height": 32, "progress": False}
 SCENES = ("house_on_ground", "roof_house", "wardrobe_room", "house_without_ceiling")
-#: The fingerprint format version of :data:`DIGESTS` (somgen.fingerprint.FORMAT_VERSION when they were recorded).
+#: The fingerprint format version written into the hashed fingerprint (fixed, so a format bump alone moves no digest).
 RECORDED_FORMAT = 1
-DIGESTS: dict[str, str] = {  # built by somgen at e8eb8dc + the one disk kernel (issue 11), before issue 15's process work
+#: Built with the packet engine's coherent traversal (fingerprint format 3).
+DIGESTS: dict[str, str] = {
+    'house_ground/floor_0': 'c84ccaf1d46a39bb6047a434bdab69110d36c53dd347befd7cc14a3250eed061',
+    'house_open/floor_0': '266a3e3768734dcf74380ca2460b0c1bee08f0c9d655eecfc10cf77b3388a607',
+    'indoor-1/floor_0': '6ed41abf2e011aad33016f023368926158ae09b8baed16406c2c7dc8818df84a',
+    'roof_house/floor_0': '819f95b3b338888cdd6d473e97786966b2883fb1f2dc9afc053570c22140f7ac',
+    'synth/floor_0': 'bb9304876d9b8cab9b03adb028fe98d9cf88fe3ad80d409b82b7d7c4126e9858',
+    'synth/floor_1': 'c8adb20ab6da39cb564efd2d64ee659daecbc69c79a00d38a6ac1dce4a56812c',
+    'wardrobe/floor_0': '3cacb453cd1d515f0a5995df9ada6eb8fe85b50eb59d1083271bdb6d8c3ff493',
+}
+#: Built by somgen at e8eb8dc + the one disk kernel (issue 11), before issue 15's process work; the incoherent
+#: traversal of today's packet engine must still give them, so nothing but the traversal moved the maps.
+INCOHERENT_DIGESTS: dict[str, str] = {
     'house_ground/floor_0': 'f430dba2269cdc0fbddc52cdd7981f64cf4bd8d74c8cc295391d88ad365e4aee',
     'house_open/floor_0': 'c1745884da1491ba39235e4bcaf8ba1a1c5336e976fcf9246af5036831b1cf4b',
     'indoor-1/floor_0': '6ed41abf2e011aad33016f023368926158ae09b8baed16406c2c7dc8818df84a',
@@ -69,10 +83,18 @@ def build_all(root: Path, morse: Path | None = None) -> dict[str, str]:
 
 
 @pytest.mark.slow
-def test_soms_unchanged(tmp_path, shared_data):
+@pytest.mark.parametrize("coherent", [True, False], ids=["coherent", "incoherent"])
+def test_soms_unchanged(tmp_path, shared_data, monkeypatch, coherent):
+    from somgen.capture.engines import engine_class
+
+    try:
+        monkeypatch.setattr(engine_class("embree-packet"), "coherent", coherent)
+    except (ImportError, OSError):
+        pytest.skip("no packet engine here")
     morse = shared_data / "morse" / "indoor-1.glb"
     got = build_all(tmp_path, morse if morse.is_file() else None)
-    want = {k: v for k, v in DIGESTS.items() if morse.is_file() or not k.startswith("indoor-1")}
+    table = DIGESTS if coherent else INCOHERENT_DIGESTS
+    want = {k: v for k, v in table.items() if morse.is_file() or not k.startswith("indoor-1")}
     assert got == want
 
 

@@ -172,6 +172,42 @@ def test_far_limits_and_engines_give_the_same_som_bytes(house, tmp_path, monkeyp
     assert (a.explorable != b.explorable).mean() <= 0.0005
 
 
+@pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+def test_coherent_packets_hit_what_incoherent_ones_hit_but_on_shared_edges(house):
+    """Embree's coherent traversal (the default) against its incoherent one on a house's camera views: the
+    same triangle for all but 0.1 % of rays, and those are ties (two coincident surfaces, a rug on the floor,
+    a door flush with its wall, or an edge two triangles share) at the same depth; every other ray's depth
+    is the same float."""
+    from somgen import load_scene
+    from somgen.capture.engines.packet import PacketCaster
+
+    mesh = load_scene(house.path)
+    cam = PinholeCamera(128, 128, 90.0)
+    headings = tuple(float(h) for h in range(0, 360, 30))
+    pos = np.repeat(np.array([[x, 1.25, z] for x in (2.0, 4.5, 7.0) for z in (2.0, 4.0, 6.0)]), len(headings), 0)
+    block = ViewBlock(cam, headings, len(pos))
+    hits = [PacketCaster(mesh.vertices, mesh.faces, coherent=c).cast_views(pos, block.cycle, cam.num_pixels)
+            for c in (True, False)]
+    (t, f), (t0, f0) = hits
+    same = f == f0
+    assert np.isfinite(t0).mean() > 0.9 and 0.999 < same.mean() < 1
+    np.testing.assert_array_equal(t[same], t0[same])
+    np.testing.assert_allclose(t[~same], t0[~same], rtol=1e-6)
+
+
+@pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+def test_coherent_packets_change_a_som_within_the_stated_tolerance(house, tmp_path, monkeypatch):
+    """docs/build-som.md: against the incoherent traversal, at most 0.1 % of a SOM's cells differ and at
+    most 0.02 % of its explorable cells; the navigable area is the same."""
+    (a,) = build_som(house.path, tmp_path / "coherent", engine="embree-packet", floor=0, **OPTS)
+    monkeypatch.setattr(engines.packet.PacketCaster, "coherent", False)
+    (b,) = build_som(house.path, tmp_path / "incoherent", engine="embree-packet", floor=0, **OPTS)
+    differ = (a.data != b.data).any(-1)
+    assert differ.mean() < 0.001
+    assert (a.explorable != b.explorable).mean() <= 0.0002
+    np.testing.assert_array_equal(a.navigable, b.navigable)
+
+
 def test_jobs_split_the_threads(house, tmp_path):
     """The rule of somgen.som.jobs on one scene: floor workers only for the cores one process leaves idle."""
     from somgen.som.jobs import cores

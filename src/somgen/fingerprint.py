@@ -27,7 +27,9 @@ from .errors import OutputExistsError, first_of
 #: Version of the fingerprint record itself and of somgen's output formats it vouches for; bump it when
 #: a stage's outputs change for the same inputs and settings. 2: the one disk kernel (placement footprints, the
 #: indoor mask) and the changed-cells variant digest, so outputs of version 1 are made again, not kept.
-FORMAT_VERSION = 2
+#: 3: the packet engine's coherent traversal (a few cells of a SOM differ where a ray meets an edge
+#: shared by two triangles: docs/build-som.md), so SOMs of version 2 are made again.
+FORMAT_VERSION = 3
 #: Key of the record in JSON reports and SOM attributes.
 KEY = "fingerprint"
 #: The setting of a recorded fingerprint that lists what a ``keep_going`` run left out of the output.

@@ -1,4 +1,4 @@
-/* somgen's packet kernel: rtcIntersect16 over coherent camera rays, against the Embree 4 that the
+/* somgen's packet kernel: rtcIntersect8 (or 16) over coherent camera rays, against the Embree 4 that the
  * embreex wheel ships. Only the few Embree declarations it needs are written out here (no headers
  * ship in the wheel); the layouts are Embree 4's RTCRayHit16 and RTCIntersectArguments. */
 #include <math.h>
@@ -24,6 +24,9 @@ extern void rtcReleaseGeometry(RTCGeometry geometry);
 extern void rtcCommitScene(RTCScene scene);
 
 #define INVALID 0xFFFFFFFFu
+/* RTC_RAY_QUERY_FLAG_COHERENT of Embree 4's rtcore_common.h: packet traversal shared by the rays of a
+ * packet (1.6-2 x faster on camera rays than the incoherent default). */
+#define COHERENT (1 << 16)
 /* Rays per packet: 8 (rtcIntersect8, one AVX2 packet) or 16 (rtcIntersect16). */
 #ifndef PACKET
 #define PACKET 8
@@ -46,7 +49,7 @@ typedef struct __attribute__((aligned(64))) {
 } RayHitN;
 
 typedef struct {
-    int flags;        /* RTCRayQueryFlags: 1 = coherent */
+    int flags;        /* RTCRayQueryFlags: COHERENT (Embree 4's bit 16; Embree 3's context flag was bit 0) */
     int feature_mask; /* RTCFeatureFlags: all */
     void *context, *filter, *intersect;
     float min_width;
@@ -80,7 +83,7 @@ RTCScene somgen_scene(RTCDevice device, const float *vertices, size_t nv, const 
 
 static void init_args(IntersectArgs *args, int coherent) {
     memset(args, 0, sizeof(*args));
-    args->flags = coherent ? 1 : 0;
+    args->flags = coherent ? COHERENT : 0;
     args->feature_mask = -1;
 }
 

@@ -9,7 +9,10 @@ each cast a contiguous share of the rays. Embree's own threads (TBB) build the B
 
 Packets are as wide as the CPU's vectors (8 rays with AVX2, 16 with AVX-512: 16-ray packets on an AVX2
 CPU cost 1.3 x more, docs/build-som.md), and :meth:`PacketCaster.cast_views` makes the camera rays inside
-C from each view's origin and a block's shared directions, so no ``(N, 6)`` ray array is filled.
+C from each view's origin and a block's shared directions, so no ``(N, 6)`` ray array is filled. Packets
+are traced with Embree's coherent traversal (``RTC_RAY_QUERY_FLAG_COHERENT``), 1.6-2 x faster on camera rays
+than the incoherent one; the two pick different triangles only for rays that meet an edge two
+triangles share (a few cells of a SOM, tested in ``tests/test_capture_engines.py``).
 """
 from __future__ import annotations
 
@@ -88,6 +91,8 @@ class PacketCaster(Caster):
     name = "embree-packet"
     far_limits = True
     makes_rays = True
+    #: Packets traced with Embree's coherent traversal unless built with ``coherent=False``.
+    coherent = True
 
     @staticmethod
     def usable() -> bool:
@@ -98,9 +103,13 @@ class PacketCaster(Caster):
             return False
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, threads: int | None = None,
-                 width: int | None = None, quality: int = QUALITY) -> None:
+                 width: int | None = None, quality: int = QUALITY, coherent: bool | None = None) -> None:
+        """``coherent``: Embree's coherent packet traversal (default :attr:`coherent`); False for its
+        incoherent one, kept to measure the two against each other (they differ only where a ray meets an
+        edge two triangles share)."""
         self._lib = kernel(width)
         self._threads = threads
+        self._coherent = int(bool(self.coherent if coherent is None else coherent))
         v = np.ascontiguousarray(vertices, dtype=np.float32)
         f = np.ascontiguousarray(faces, dtype=np.uint32)
         self._device = self._lib.somgen_device()
@@ -127,7 +136,7 @@ class PacketCaster(Caster):
 
         def part(a: int, b: int) -> None:
             self._lib.somgen_cast(self._scene, rays[a:b].ctypes.data, None if far is None else far[a:b].ctypes.data,
-                                  b - a, t[a:b].ctypes.data, prim[a:b].ctypes.data, 1)
+                                  b - a, t[a:b].ctypes.data, prim[a:b].ctypes.data, self._coherent)
 
         parts = max(1, min(self.threads, n // MIN_RAYS_PER_THREAD))
         edges = [(n * i // parts) // 16 * 16 for i in range(parts)] + [n]
@@ -151,7 +160,7 @@ class PacketCaster(Caster):
             a = v0 * pixels
             self._lib.somgen_cast_views(self._scene, v1 - v0, pixels, period, a, org[v0:].ctypes.data,
                                         dirs.ctypes.data, None if far is None else far[a:].ctypes.data,
-                                        t[a:].ctypes.data, prim[a:].ctypes.data, 1)
+                                        t[a:].ctypes.data, prim[a:].ctypes.data, self._coherent)
 
         run(view_chunks(v, max(1, min(self.threads, n // MIN_RAYS_PER_THREAD))), part)
         return t, prim

@@ -22,6 +22,7 @@ smoke run).
 """
 from __future__ import annotations
 
+import compileall
 import json
 import os
 import statistics
@@ -131,21 +132,23 @@ def _child(cmd: list[str]) -> dict:
 def _timed(cmd: list[str]) -> dict:
     """``cmd`` run under this script's ``--rusage`` wrapper, which reports the child's own resource use."""
     res = _child([sys.executable, __file__, "--rusage", *cmd])
-    ru = json.loads(res["out"].strip().splitlines()[-1])
-    return {"wall": res["wall"], **ru}
+    return json.loads(res["out"].strip().splitlines()[-1])
 
 
 def rusage_wrapper(cmd: list[str]) -> None:
-    """Run ``cmd`` and print its own rusage as JSON (cpu = user + system; peak RSS in MB)."""
+    """Run ``cmd`` and print its own wall seconds and rusage as JSON (cpu = user + system; peak RSS in MB):
+    the wrapper's own start (this script imports trimesh to make floors) is not the command's."""
+    t = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     _, err = proc.communicate()
+    wall = time.perf_counter() - t
     if proc.returncode:
         sys.stderr.write(err)
         raise SystemExit(proc.returncode)
     import resource
 
     ru = resource.getrusage(resource.RUSAGE_CHILDREN)
-    print(json.dumps({"cpu": ru.ru_utime + ru.ru_stime, "peak_rss_mb": ru.ru_maxrss / 1024.0}))
+    print(json.dumps({"wall": wall, "cpu": ru.ru_utime + ru.ru_stime, "peak_rss_mb": ru.ru_maxrss / 1024.0}))
 
 
 class _TimedCaster:
@@ -264,6 +267,9 @@ def main(argv: list[str]) -> None:
     engine = resolve(_arg(argv, "--engine", "auto"))
     jobs = _arg(argv, "--jobs", 1)
     threads = _arg(argv, "--threads", 0) or None
+    # somgen's bytecode, made once: a process that compiles its sources each run (PYTHONDONTWRITEBYTECODE=1,
+    # as on some CI machines) spends 0.1-0.15 s on it, which no installed somgen does.
+    compileall.compile_dir(str(Path(SRC) / "somgen"), quiet=1)
     result = {f"detail_{d}": measure(d, quick, rounds, engine, jobs, threads) for d in details}
     print(json.dumps(result, indent=1))
 

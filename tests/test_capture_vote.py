@@ -103,6 +103,20 @@ def test_quantised_equals_som_from_probabilities():
     assert som.data[0, 0, CHAIR] == 128 and som.data[0, 0, len(P)] == 255
 
 
+def test_quantised_in_blocks_equals_som_from_probabilities(monkeypatch):
+    """Blocks of cells (the last one partial), random counts with every ratio: the same bytes as the whole map."""
+    from somgen.capture import vote
+
+    acc = _acc()
+    rng = np.random.default_rng(5)
+    acc.n_obs[:] = rng.integers(0, 40, acc.n_obs.shape)
+    acc.votes[:] = np.minimum(rng.integers(0, 40, acc.votes.shape), acc.n_obs[:, None])
+    monkeypatch.setattr(vote, "QUANTISE_CELLS", 7)
+    som = SOM.from_probabilities(acc.probabilities(), acc.explorable, np.zeros(GRID.shape, bool), GRID, P)
+    assert len(acc.n_obs) % 7 and (acc.n_obs == 0).any()
+    np.testing.assert_array_equal(acc.quantised(), som.data)
+
+
 def test_majority_matches_a_reference():
     rng = np.random.default_rng(3)
     groups = rng.integers(0, 50, 2000)

@@ -58,6 +58,10 @@ def _add_counts(target: np.ndarray, index: np.ndarray) -> None:
     target[s[starts]] += lengths.astype(target.dtype)
 
 
+#: Cells per block of :meth:`VoteAccumulator.quantised` (a block's float copy stays within a few MB).
+QUANTISE_CELLS = 1 << 14
+
+
 def _far(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Far limits from band bounds: just beyond ``hi`` (float32 rounding), -1 where ``hi < lo``."""
     return np.where(hi >= lo, hi * np.float32(1 + 1e-5) + np.float32(1e-6), np.float32(-1.0))
@@ -315,12 +319,16 @@ class VoteAccumulator:
     def quantised(self) -> np.ndarray:
         """``(rows, cols, C + 1)`` uint8 SOM data (``round(255 p)``, explorable last), channel by channel.
 
-        Equal to :meth:`SOM.from_probabilities` on :meth:`probabilities`, without a float copy of every channel.
+        Equal to :meth:`SOM.from_probabilities` on :meth:`probabilities`, without a float copy of the whole
+        map: blocks of :data:`QUANTISE_CELLS` cells, every channel at once (contiguous rows of the counts).
         """
         rows, cols = self.window.shape
-        out = np.empty((rows, cols, self.num_classes + 1), dtype=np.uint8)
+        c = self.num_classes
+        out = np.empty((rows, cols, c + 1), dtype=np.uint8)
+        flat = out.reshape(-1, c + 1)
         n = np.maximum(self.n_obs, 1).astype(np.float32)
-        for c in range(self.num_classes):
-            out[..., c] = quantise(self.votes[:, c] / n).reshape(rows, cols)
-        out[..., self.num_classes] = quantise(self.explorable.astype(np.float32))
+        for a in range(0, len(n), QUANTISE_CELLS):
+            b = min(len(n), a + QUANTISE_CELLS)
+            flat[a:b, :c] = quantise(self.votes[a:b] / n[a:b, None])
+        flat[:, c] = quantise(self.n_obs > 0)
         return out

@@ -68,13 +68,13 @@ def mesh_caster(mesh: LabelledMesh):
 
 
 def face_normal_y(mesh: LabelledMesh, faces: np.ndarray) -> np.ndarray:
-    """Y component of the unit normal (from the winding) of each triangle id in ``faces`` (0 for a miss)."""
+    """Y component of the unit normal (from the winding) of each triangle id in ``faces`` (0 for a miss and
+    for a zero-area triangle): the per-triangle normals :func:`~somgen.scene.floors.face_geometry` made."""
+    from .floors import face_geometry
+
     ok = faces < len(mesh.faces)
     out = np.zeros(len(faces), dtype=np.float64)
-    tri = mesh.vertices[mesh.faces[faces[ok]]]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out[ok] = np.nan_to_num(n[:, 1] / np.linalg.norm(n, axis=1))
+    out[ok] = face_geometry(mesh).normals[faces[ok], 1]
     return out
 
 

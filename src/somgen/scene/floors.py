@@ -207,6 +207,12 @@ def _standing_area(geo: FaceGeometry, box: tuple[float, float, float, float], lo
     return float(geo.areas[sel].sum())
 
 
+def _xz_box(tri: np.ndarray) -> tuple[float, float, float, float]:
+    """``(xmin, zmin, xmax, zmax)`` of triangles ``(K, 3, 3)``."""
+    x, z = tri[:, :, 0], tri[:, :, 2]
+    return float(x.min()), float(z.min()), float(x.max()), float(z.max())
+
+
 def _floors_from_levels(mesh: LabelledMesh, max_climb: float, max_slope_deg: float) -> list[Floor]:
     levels = sorted(mesh.levels, key=lambda lv: lv.floor_y)
     ys = [float(lv.floor_y) for lv in levels]
@@ -250,10 +256,10 @@ def find_floors(mesh: LabelledMesh, min_area_m2: float = 4.0, agent_height: floa
         surf = idx[near]
         tri = mesh.vertices[mesh.faces[surf]]
         clear_area = float(areas[near].sum()) * _clear_fraction(mesh, tri, areas[near], agent_height, max_climb, samples)
-        box = (float(tri[:, :, 0].min()), float(tri[:, :, 2].min()), float(tri[:, :, 0].max()), float(tri[:, :, 2].max()))
-        standing = _standing_area(geo, box, h + max_climb, h + agent_height)
-        if clear_area >= min_area_m2 and (standing >= min_standing_m2 or peak <= lowest + eps):
-            candidates.append((clear_area, h))
+        if clear_area < min_area_m2:
+            continue
+        if peak <= lowest + eps or _standing_area(geo, _xz_box(tri), h + max_climb, h + agent_height) >= min_standing_m2:
+            candidates.append((clear_area, h))   # (the standing area is measured only where it decides)
     accepted: list[float] = []
     for _, h in sorted(candidates, key=lambda c: (-c[0], c[1])):
         if all(abs(h - a) >= agent_height for a in accepted):

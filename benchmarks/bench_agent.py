@@ -89,7 +89,7 @@ def depth_episode(steps: int, repeat: int = 3) -> dict:
             poses = [Pose(*p) for p in traj["true_pose"]]
             t, w = time.process_time(), time.perf_counter()
             for p in poses:
-                sensor.caster.cast(sensor.rays(p))
+                sensor.cast(p)
             best["raycast"], wall["raycast"] = (min(best["raycast"], time.process_time() - t),
                                                  min(wall["raycast"], time.perf_counter() - w))
             mapper = Mapper(world.initial)

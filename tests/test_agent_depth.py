@@ -123,6 +123,20 @@ def test_rays_are_the_capture_cameras_rays(room):
         np.testing.assert_allclose(sensor.rays(pose), expected, atol=1e-6)
 
 
+def test_a_cast_made_by_the_engine_equals_the_cast_of_the_ray_array(room):
+    """Where the engine makes the rays (the packet kernel), :meth:`DepthSensor.cast` reads no ray array and
+    gives the depths and triangles of casting :meth:`DepthSensor.rays`, to the bit."""
+    sensor = DepthSensor(room, 0.3, DepthSettings(CaptureSettings(width=16, height=12)))
+    if not sensor.caster.makes_rays:
+        pytest.skip("the engine here casts ray arrays only")
+    for pose in (Pose(1.0, 2.0, 0.0), Pose(2.5, 1.5, 2.1), Pose(1.5, 3.0, -1.2), Pose(1.0, 2.0, 0.0)):
+        depth, faces = sensor.cast(pose)
+        ref_depth, ref_faces = sensor.caster.cast(sensor.rays(pose))
+        assert np.isfinite(depth).mean() > 0.5
+        np.testing.assert_array_equal(faces, ref_faces)
+        np.testing.assert_array_equal(depth, ref_depth)
+
+
 @pytest.mark.slow
 def test_icp_keeps_the_depth_agents_drift_bounded(tmp_path):
     """1000 noisy frontier steps with the depth camera: without the coarse recovery this episode's estimate

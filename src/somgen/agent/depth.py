@@ -46,6 +46,7 @@ DEPTH_NOISES = ("none", "gaussian", "kinect")
 DEFAULT_SIGMA = {"none": 0.0, "gaussian": 0.02, "kinect": 0.0075}
 #: Headings whose rotated direction columns a :class:`DepthSensor` keeps (36 turns of 10 degrees, drift).
 HEADINGS_KEPT = 32
+_NO_RAYS = np.empty((0, 6), dtype=np.float32)  # a one-view vote reads the origin and directions, not a ray array
 
 
 @dataclass(frozen=True)
@@ -145,8 +146,8 @@ class DepthSensor:
         self.camera = settings.camera
         self.directions = self.camera.directions()
         self._columns = tuple(np.ascontiguousarray(self.directions[:, i]) for i in range(3))
-        self._last: tuple | None = None  # (pose key, rays, direction columns) of the last pose
-        self._headings: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # heading -> world x, z columns
+        self._last: tuple | None = None  # (pose key, rays) of the last pose
+        self._headings: dict[float, np.ndarray] = {}  # heading -> (3, P) world directions
         self._constants: dict[float, np.ndarray] = {}  # per camera height: the vote's (5, P) constants
         self._votes: dict[tuple[int, int], _OneView] = {}  # per window shape: the reused accumulator
         self.rng = rng if rng is not None else np.random.default_rng(0)
@@ -165,42 +166,53 @@ class DepthSensor:
 
         The same rays as :func:`somgen.capture.camera.view_rays`; a yaw only mixes x and z, so they are
         made from the camera-frame columns without a matrix product, and the last pose's rays are kept
-        (an oracle agent renders and projects from the same pose).
+        (an oracle agent renders and projects from the same pose). An engine that makes its rays
+        (:attr:`~somgen.capture.raycast.SceneCaster.makes_rays`) renders without them.
         """
-        return self._view(pose)[0]
-
-    def _view(self, pose: Pose) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """:meth:`rays` and their directions as float32 columns (for the vote), made once per pose."""
         key = (pose.x, pose.z, pose.heading)
         if self._last is not None and self._last[0] == key:
-            return self._last[1], self._last[2]
-        wx, wz = self._yawed(pose.heading)
+            return self._last[1]
+        dirs = self._yawed(pose.heading)
         rays = np.empty((len(self.directions), 6), dtype=np.float32)
-        rays[:, 0], rays[:, 1], rays[:, 2] = pose.x, self.floor_y + self.settings.capture.camera_height, pose.z
-        rays[:, 3], rays[:, 4], rays[:, 5] = wx, self._dy, wz
-        self._last = (key, rays, (wx, self._dy, wz))
-        return rays, (wx, self._dy, wz)
+        rays[:, :3] = self._origin(pose)
+        rays[:, 3:] = dirs.T
+        self._last = (key, rays)
+        return rays
 
-    def _yawed(self, heading: float) -> tuple[np.ndarray, np.ndarray]:
-        """The world x and z direction columns (float32) at ``heading``, kept per heading: an agent turns
+    def _origin(self, pose: Pose) -> np.ndarray:
+        """``(1, 3)`` float32 camera centre at ``pose`` (the rays' origin, rounded as theirs are)."""
+        return np.array([[pose.x, self.floor_y + self.settings.capture.camera_height, pose.z]], dtype=np.float32)
+
+    def _yawed(self, heading: float) -> np.ndarray:
+        """``(3, P)`` float32 world directions at ``heading`` (rows x, y, z), kept per heading: an agent turns
         by fixed steps, so its headings repeat (at most :data:`HEADINGS_KEPT` are kept)."""
-        cols = self._headings.get(heading)
-        if cols is None:
+        dirs = self._headings.get(heading)
+        if dirs is None:
             c, s = math.cos(heading), math.sin(heading)
             dx, _, dz = (d[:: self._run] for d in self._columns) if self._run else self._columns
-            cols = (c * dx + s * dz).astype(np.float32), (c * dz - s * dx).astype(np.float32)
-            if self._run:
-                cols = np.repeat(cols[0], self._run), np.repeat(cols[1], self._run)
+            wx, wz = (c * dx + s * dz).astype(np.float32), (c * dz - s * dx).astype(np.float32)
+            dirs = np.empty((3, len(self.directions)), dtype=np.float32)
+            dirs[0] = np.repeat(wx, self._run) if self._run else wx
+            dirs[1] = self._dy
+            dirs[2] = np.repeat(wz, self._run) if self._run else wz
             if len(self._headings) >= HEADINGS_KEPT:  # noisy headings never repeat: drop the oldest
                 del self._headings[next(iter(self._headings))]
-            self._headings[heading] = cols
-        return cols
+            self._headings[heading] = dirs
+        return dirs
+
+    def cast(self, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """The camera's rays at ``pose`` cast: ``(depth, hit triangle)`` per pixel, before noise (the
+        engine makes the rays where it can, :attr:`~somgen.capture.raycast.SceneCaster.makes_rays`:
+        the same rays, no ray array)."""
+        if getattr(self.caster, "makes_rays", False):
+            return self.caster.cast_views(self._origin(pose), self._yawed(pose.heading), len(self.directions))
+        return self.caster.cast(self.rays(pose))
 
     def render(self, pose: Pose, semantics: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """Flat z-depth ``(P,)`` float32 from ``pose`` (inf on a miss, noise applied), and the class of each
         pixel (:data:`~somgen.capture.raycast.MISS` on a miss) if ``semantics``; see
         :meth:`PinholeCamera.image` for the ``(H, W)`` layout."""
-        depth, faces = self.caster.cast(self.rays(pose))
+        depth, faces = self.cast(pose)
         depth = add_noise(depth, self.settings, self.rng)
         return depth, (self.caster.classes(faces) if semantics else None)
 
@@ -241,11 +253,12 @@ class DepthSensor:
         if not (shape[0] and shape[1]):
             return box, np.zeros(shape, bool), np.zeros(shape, bool)
         acc = self._accumulator(shape)
-        rays, columns = self._view(pose)
-        origin = rays[:1, :3].astype(np.float64)
+        dirs = self._yawed(pose.heading)
+        columns = (dirs[0], dirs[1], dirs[2])
+        origin = self._origin(pose).astype(np.float64)
         acc.start(grid.crop(r0, c0, *shape), self._constants_for(acc, float(origin[0, 1] - self.floor_y)), columns,
                   self._run)
-        acc.add(RayBatch(rays, origin, *columns, len(rays)), depth, self._labels, self.no_class)
+        acc.add(RayBatch(_NO_RAYS, origin, *columns, len(self.directions)), depth, self._labels, self.no_class)
         return box, acc.explorable, (acc.votes[:, 0] > 0).reshape(shape)
 
     def _accumulator(self, shape: tuple[int, int]) -> "_OneView":

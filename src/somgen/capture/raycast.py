@@ -65,6 +65,11 @@ class SceneCaster:
             return self.engine.cast_views(batch.origins, batch.block.cycle, batch.pixels_per_view, far)
         return self.engine.cast(batch.rays, far)
 
+    def cast_views(self, origins: np.ndarray, directions: np.ndarray, pixels: int,
+                   tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The engine's :meth:`~somgen.capture.engines.Caster.cast_views` (only where it :attr:`makes_rays`)."""
+        return self.engine.cast_views(origins, directions, pixels, tfar if self.far_limits else None)
+
     def classes(self, faces: np.ndarray) -> np.ndarray:
         """Class of each hit triangle id (:data:`MISS` for a miss)."""
         return self.face_class[np.minimum(faces, self.num_faces)]

@@ -66,3 +66,14 @@ def test_instance_layer_equals_the_hull_of_every_corner(monkeypatch, kernel):
     want = every_corner_layer(mesh, 0.0, grid, 0.2, 1.5)
     assert got is not None and len(np.unique(want)) > 10
     np.testing.assert_array_equal(got, want)
+
+
+def test_instance_layer_does_not_depend_on_the_order_of_the_faces():
+    """Faces listed instance by instance (as loaders do) or shuffled: the same layer."""
+    mesh = furnished_floor()
+    grid = MapGrid.fit(-1.0, -1.0, 9.0, 7.0, 0.05)
+    want = instance_layer(mesh, 0.0, grid, 0.2, 1.5)
+    perm = np.random.default_rng(2).permutation(len(mesh.faces))
+    shuffled = type(mesh)(mesh.vertices, mesh.faces[perm], mesh.face_class[perm], mesh.face_instance[perm], mesh.preset)
+    assert not np.all(np.diff(shuffled.face_instance) >= 0)
+    np.testing.assert_array_equal(instance_layer(shuffled, 0.0, grid, 0.2, 1.5), want)

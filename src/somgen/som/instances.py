@@ -30,9 +30,11 @@ def instance_layer(mesh: LabelledMesh, floor_y: float, grid: MapGrid, h_obstacle
     if sel.size == 0:
         return None
     inst, cls = mesh.face_instance[sel], mesh.face_class[sel]
-    order = np.argsort(inst, kind="stable")
-    sel, inst, cls = sel[order], inst[order], cls[order]
-    ids, starts = np.unique(inst, return_index=True)
+    if not bool(np.all(inst[1:] >= inst[:-1])):   # loaders list an instance's faces together: mostly sorted
+        order = np.argsort(inst, kind="stable")
+        sel, inst, cls = sel[order], inst[order], cls[order]
+    starts = np.flatnonzero(np.r_[True, inst[1:] != inst[:-1]])   # each instance's first face
+    ids = inst[starts]
     ends = np.append(starts[1:], inst.size)
     pts, bounds = _points(mesh, sel, starts, grid)
     modulus = len(mesh.preset) + 1

@@ -172,18 +172,23 @@ def main(work: Path) -> dict:
 SCALING_ROOMS = (4, 8, 16, 24)
 
 
-def _ten_variants(som: SOM, variants: int, repeat: int) -> dict:
-    """Best-of-``repeat`` wall and CPU seconds of labelling ``som`` once and making ``variants`` variants."""
-    walls, cpus = [], []
+def _ten_variants(soms: list[SOM], variants: int, repeat: int) -> list[dict]:
+    """Best-of-``repeat`` wall and CPU seconds of labelling each SOM once and making ``variants`` variants;
+    the repeats interleaved over the SOMs (round by round), so load drift hits every size alike."""
+    walls: list[list[float]] = [[] for _ in soms]
+    cpus: list[list[float]] = [[] for _ in soms]
+    stats: list[tuple[int, int]] = [(0, 0)] * len(soms)
     for _ in range(repeat):                       # the best of ``repeat``: robust to a loaded machine
-        t0, c0 = time.perf_counter(), time.process_time()
-        model = prepare_floor(som)
-        # reuse: the scratch buffer manipulate_files uses (a variant is written before the next is made)
-        ops = sum(len(make_variant(model, v, 0, reuse=True).som.variant.ops) for v in range(variants))
-        walls.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
-    return {"objects": len(model.objects), "ops": ops, "ten_variants_wall_s": r(min(walls)),
-            "ten_variants_cpu_s": r(min(cpus))}
+        for i, som in enumerate(soms):
+            t0, c0 = time.perf_counter(), time.process_time()
+            model = prepare_floor(som)
+            # reuse: the scratch buffer manipulate_files uses (a variant is written before the next is made)
+            ops = sum(len(make_variant(model, v, 0, reuse=True).som.variant.ops) for v in range(variants))
+            walls[i].append(time.perf_counter() - t0)
+            cpus[i].append(time.process_time() - c0)
+            stats[i] = (len(model.objects), ops)
+    return [{"objects": objects, "ops": ops, "ten_variants_wall_s": r(min(w)), "ten_variants_cpu_s": r(min(c)),
+             "cpu_spread": [r(min(c)), r(max(c))]} for (objects, ops), w, c in zip(stats, walls, cpus)]
 
 
 def _with_ratios(out: list[dict]) -> list[dict]:
@@ -200,7 +205,7 @@ def _warm_up(n: int) -> None:
     make_variant(prepare_floor(warm), 0, 0, reuse=True)
 
 
-def scaling(n: int = 3001, rooms: tuple[int, ...] = SCALING_ROOMS, variants: int = 10, repeat: int = 2) -> dict:
+def scaling(n: int = 3001, rooms: tuple[int, ...] = SCALING_ROOMS, variants: int = 10, repeat: int = 3) -> dict:
     """Ten variants (labelling once, then ``make_variant`` in this process, no writing) per object count,
     the house growing with the objects (rooms x rooms rooms).
 
@@ -208,7 +213,8 @@ def scaling(n: int = 3001, rooms: tuple[int, ...] = SCALING_ROOMS, variants: int
     manipulate should grow with the object count (times a log), not with its square.
     """
     _warm_up(n)
-    out = [{"rooms": k * k, **_ten_variants(mp3d_like_floor(rooms=k, n=n), variants, repeat)} for k in rooms]
+    runs = _ten_variants([mp3d_like_floor(rooms=k, n=n) for k in rooms], variants, repeat)
+    out = [{"rooms": k * k, **row} for k, row in zip(rooms, runs)]
     return {"map": [n, n, C + 1], "variants": variants, "repeat": repeat, "load_average_1min": round(os.getloadavg()[0], 2),
             "runs": _with_ratios(out)}
 
@@ -218,16 +224,15 @@ DENSITY_OBJECTS = (200, 2000)
 DENSITY_ROOMS = 24
 
 
-def density(n: int = 3001, objects: tuple[int, ...] = DENSITY_OBJECTS, variants: int = 10, repeat: int = 2) -> dict:
+def density(n: int = 3001, objects: tuple[int, ...] = DENSITY_OBJECTS, variants: int = 10, repeat: int = 3) -> dict:
     """Ten variants of one house (the largest of :func:`scaling`) furnished with 200 and with 2,000 objects.
 
     The issue's target ("2,000 objects on a 3001 x 3001 map within 3 x the time of 200"): the floor, its
     rooms and walls are the same, only the objects differ, so the ratio measures the cost per object.
     """
     _warm_up(n)
-    out = [{"rooms": DENSITY_ROOMS ** 2, **_ten_variants(mp3d_like_floor(rooms=DENSITY_ROOMS, n=n, max_objects=m),
-                                                          variants, repeat)} for m in objects]
-    out = _with_ratios(out)
+    runs = _ten_variants([mp3d_like_floor(rooms=DENSITY_ROOMS, n=n, max_objects=m) for m in objects], variants, repeat)
+    out = _with_ratios([{"rooms": DENSITY_ROOMS ** 2, **row} for row in runs])
     return {"map": [n, n, C + 1], "variants": variants, "repeat": repeat, "load_average_1min": round(os.getloadavg()[0], 2),
             "runs": out, "target_ratio": 3.0, "target_met": out[-1]["ratio_cpu_vs_smallest"] <= 3.0}
 

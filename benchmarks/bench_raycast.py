@@ -73,14 +73,16 @@ def main(argv: list[str]) -> None:
     batches, floor_rays = build_rays(mesh, _arg(argv, "--rays", 1 << 20 if quick else 8 << 20))
     n = sum(len(b[0]) for b in batches)
     engines = [e for e in reversed(ENGINES) if available(e)]
-    # Variants of the packet kernel, on the same rays: 16-ray packets, Embree's high-quality BVH.
+    # Variants of the packet kernel, on the same rays: the other packet width, Embree's high-quality BVH, its
+    # incoherent traversal.
     variants = {}
     if "embree-packet" in engines:
         from somgen.capture.engines.packet import PacketCaster, packet_width
 
         other = 16 if packet_width() == 8 else 8
         variants = {f"embree-packet/{other}": lambda: PacketCaster(mesh.vertices, mesh.faces, threads, width=other),
-                    "embree-packet/high": lambda: PacketCaster(mesh.vertices, mesh.faces, threads, quality=2)}
+                    "embree-packet/high": lambda: PacketCaster(mesh.vertices, mesh.faces, threads, quality=2),
+                    "embree-packet/incoherent": lambda: PacketCaster(mesh.vertices, mesh.faces, threads, coherent=False)}
     casters, build = {}, {}
     for e in engines + list(variants):
         t, c = time.perf_counter(), time.process_time()

@@ -52,6 +52,9 @@ class FaceGeometry:
     ymax: np.ndarray
     #: :func:`walkable_faces` by slope limit (made on first use).
     walkable: dict = field(default_factory=dict, repr=False)
+    #: Whether the compiled mesh kernel made these, its face indexes checked once (the other kernels on this
+    #: mesh rely on it; False: numpy made them, so numpy does the rest too).
+    compiled: bool = False
 
 
 _GEOMETRY: dict[int, tuple[np.ndarray, np.ndarray, FaceGeometry]] = {}
@@ -65,7 +68,7 @@ def face_geometry(mesh: LabelledMesh) -> FaceGeometry:
         return hit[2]
     lib = mesh_native.kernel()
     if lib is not None and mesh_native.indexes_ok(mesh.vertices, mesh.faces):
-        geo = FaceGeometry(*mesh_native.face_geometry(lib, mesh.vertices, mesh.faces))
+        geo = FaceGeometry(*mesh_native.face_geometry(lib, mesh.vertices, mesh.faces), compiled=True)
     else:
         geo = _face_geometry_numpy(mesh)
     if hit is None:
@@ -197,7 +200,7 @@ def _clear_fraction(mesh: LabelledMesh, tri: np.ndarray, areas: np.ndarray, agen
 
 def _standing_area(geo: FaceGeometry, box: tuple[float, float, float, float], lo: float, hi: float) -> float:
     """Area of triangles overlapping the height band (lo, hi) with their centroid over ``box``."""
-    lib = mesh_native.kernel()
+    lib = mesh_native.kernel() if geo.compiled else None
     if lib is not None:
         return float(geo.areas[mesh_native.band_faces(lib, geo.ymin, geo.ymax, geo.centroids, lo, hi, box)].sum())
     xmin, zmin, xmax, zmax = box

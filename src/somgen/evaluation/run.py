@@ -36,7 +36,7 @@ from ..atomic import write_text_atomic
 from ..episodes.io import read_episodes, resolve_data_root
 from ..episodes.record import read_records
 from ..errors import SomgenError, failure_line
-from ..fingerprint import Fingerprint, as_record, mark_incomplete, resume
+from ..fingerprint import Fingerprint, as_record, resume
 from ..hashing import cached_digest
 from ..locks import output_lock
 from ..shard import parse_shard, select_shard
@@ -280,16 +280,6 @@ def _finished(out_dir: Path) -> dict | None:
     return summary if all((out_dir / n).is_file() for n in needed) else None
 
 
-def _recorded(summary: dict | None) -> dict | None:
-    """The report's fingerprint as the resume rule reads it: marked incomplete when the report lists the
-    episodes a ``keep_going`` run could not score (``failed``), so it is never kept."""
-    record = as_record((summary or {}).get("fingerprint"))
-    failed = (summary or {}).get("failed")
-    if not failed:
-        return record
-    return mark_incomplete(record or {}, [str(f.get("what")) if isinstance(f, dict) else str(f) for f in failed])
-
-
 def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike, out_dir: str | os.PathLike,
              data_root: str | os.PathLike | None = None, runs: Mapping[str, str | os.PathLike] | None = None,
              allow_missing: bool = False, jobs: int = 1, progress: bool = True, overwrite: bool = False,
@@ -328,7 +318,8 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
     fingerprint = evaluation_fingerprint(episodes_file, root, refs, named, allow_missing, part)
     with output_lock(out_dir, [*report.OUTPUTS, *report.CURVE_OUTPUTS]):
         done = _finished(out_dir)
-        if resume(out_dir / "summary.json", done is not None, _recorded(done), fingerprint, overwrite):
+        if resume(out_dir / "summary.json", done is not None, as_record((done or {}).get("fingerprint")), fingerprint,
+                  overwrite):
             log.info("evaluation in %s is up to date (use --overwrite to recompute)", out_dir)
             assert done is not None
             return done
@@ -364,7 +355,8 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
             "units": "metrics are fractions in [0, 1] (table.md shows x100); counts are cells",
             "runs": {name: {"predictions": d, **report.run_summary(per_run_rows[name])} for name, d in named},
             "curves": sorted(curve_data),
-            "fingerprint": fingerprint.to_dict(),
+            # a keep_going run that could not score some episodes is recorded incomplete: never kept
+            "fingerprint": fingerprint.incomplete([what for what, _ in failed]) if failed else fingerprint.to_dict(),
         }
         if failed:
             summary["failed"] = [{"what": what, "error": failure_line(error)} for what, error in failed]

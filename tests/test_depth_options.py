@@ -26,14 +26,12 @@ def test_every_entry_point_takes_the_defaults_of_the_one_record(fn):
     assert DepthOptions().keywords() == DEFAULTS
 
 
-def test_the_range_is_one_field_and_map_range_reads_it():
+def test_the_range_is_one_field_that_the_depth_mapper_reads():
     import dataclasses
 
     opts = DepthOptions("gaussian", 0.05, 32, 2.0)
-    assert [f.name for f in dataclasses.fields(DepthOptions)] == ["noise", "sigma", "image_size", "sensor_range"]
-    assert opts.sensor_range == opts.map_range == opts.settings().map_range == 2.0
-    with pytest.raises(AttributeError):
-        opts.map_range = 3.0  # type: ignore[misc]
+    assert "map_range" not in [f.name for f in dataclasses.fields(DepthOptions)]
+    assert opts.sensor_range == opts.settings().map_range == 2.0
 
 
 def test_the_cli_flags_default_to_the_record():

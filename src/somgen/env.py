@@ -198,7 +198,7 @@ class SpotTheDifferenceEnv(gym.Env):
             self.root = Path(data_root)
         self.reward_spec = reward_spec(reward)
         self.action_mode, self.obs_size, self.local_scale = action_mode, int(obs_size), int(local_scale)
-        self.goal_every, self.pose_mode, self.sensor_range = int(goal_every), pose, float(sensor_range)
+        self.goal_every, self.pose_mode = int(goal_every), pose
         self.max_steps, self.record, self.cache_floors = max_steps, bool(record), max(int(cache_floors), 1)
         g = self.obs_size
         self.observation_space = spaces.Box(0, 255, (2 * len(CHANNELS), g, g), np.uint8)
@@ -224,7 +224,7 @@ class SpotTheDifferenceEnv(gym.Env):
             mesh = scene_mesh_path(str(ep.get("scene_id", "")), paths[0], self.scene_root)
             depth = depth_sensor(mesh, paths[0], self.depth)
         floor = _Floor(world_from_soms(read_som(paths[0]), read_som(paths[1]), paths[1]), self.obs_size,
-                       self.sensor_range, depth)
+                       self.depth.sensor_range, depth)
         self._floors[paths] = floor
         while len(self._floors) > self.cache_floors:
             self._floors.popitem(last=False)
@@ -254,7 +254,7 @@ class SpotTheDifferenceEnv(gym.Env):
         self.loc = Localiser(floor.sim, Pose(sx, sz, heading_from_quaternion(ep["start_rotation"])), self.pose_mode,
                              noise_rng)
         state = AgentState(grid, floor.roi, floor.mapper, self.loc, floor.explorable0, floor.enterable0,
-                           floor.occupied0, floor.prior_weight, self.sensor_range, floor.sim.radius)
+                           floor.occupied0, floor.prior_weight, self.depth.sensor_range, floor.sim.radius)
         self.follower = GoalFollower(state, policy_rng)
         self.budget = int(self.max_steps or (ep.get("info") or {}).get("time_budget", DEFAULT_BUDGET))
         self.t, self.collided, self.collisions = 0, False, 0

@@ -102,11 +102,6 @@ class DepthOptions:
     image_size: int | None = D.DEPTH_IMAGE_SIZE   # None: the SOM's captures' image
     sensor_range: float = D.SENSOR_RANGE  # the range sensor's reach, and the depth mapper's projection range
 
-    @property
-    def map_range(self) -> float:
-        """The depth mapper's projection range (:attr:`DepthSettings.map_range`): :attr:`sensor_range`."""
-        return self.sensor_range
-
     def settings(self, som_meta: dict | None = None) -> DepthSettings:
         """The sensor's settings on a SOM of ``som_meta`` (none: build-som's defaults); bad options raise here."""
         return DepthSettings.from_som(som_meta or {}, self.image_size, self.image_size, map_range=self.sensor_range,

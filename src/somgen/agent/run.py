@@ -272,7 +272,7 @@ def _run_one(task: dict) -> str:
         world = _load_world(task["som"], task["variant"])
         depth = depth_sensor(task["mesh"], task["som"], task["depth"]) if task["sensor"] == "depth" else None
         prediction, trajectory = run_episode(world, _episode_start(ep), task["policy"], task["pose"], task["steps"],
-                                             episode_seed(task["seed"], ep["episode_id"]), task["sensor_range"],
+                                             episode_seed(task["seed"], ep["episode_id"]), task["depth"].sensor_range,
                                              depth=depth, correction=task["correction"])
     meta = {"episode_id": ep["episode_id"], "scene_id": ep.get("scene_id"), "policy": task["policy"],
             "pose": task["pose"], "seed": task["seed"], "steps": task["steps"], "actions": list(ACTION_NAMES),
@@ -430,7 +430,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
             budget = steps if steps is not None else int(ep["info"].get("time_budget", DEFAULT_BUDGET))
             tasks.append({"episode": ep, "out": str(out), "som": str(root / ep["info"][SOM_PATH]),
                           "variant": str(root / ep["info"][VARIANT_PATH]), "policy": policy,
-                          "pose": pose, "steps": budget, "seed": int(seed), "sensor_range": float(sensor_range),
+                          "pose": pose, "steps": budget, "seed": int(seed),
                           "sensor": sensor, "mesh": meshes.get(ep["episode_id"]), "depth": depth,
                           "correction": correction, "scene_root": None if scene_root is None else str(scene_root)})
         run_tasks(_run_one, tasks, jobs=jobs, executor=executor, desc=f"agent {policy}", unit="episode",

@@ -10,7 +10,14 @@ import hashlib
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.slow
+def _packets_are_auto() -> bool:
+    from somgen.capture.engines import resolve
+
+    return resolve("auto") == "embree-packet"
+
+
+#: The digests are of the packet engine: where ``auto`` picks another (a CUDA GPU, no C compiler), skip.
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(not _packets_are_auto(), reason="auto is not the packet engine here")]
 
 #: (policy, pose, steps) -> (prediction digest, trajectory digest) with the packet engine's coherent traversal.
 DIGESTS = {

@@ -20,7 +20,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 import realscenes  # noqa: E402
 
-OPTS = {"width": 32, "height": 32, "progress": False}
+OPTS = {"width": 32, "height": 32, "progress": False, "engine": "embree-packet"}  # the engine the digests are of
 SCENES = ("house_on_ground", "roof_house", "wardrobe_room", "house_without_ceiling")
 #: The fingerprint format version written into the hashed fingerprint (fixed, so a format bump alone moves no digest).
 RECORDED_FORMAT = 1

@@ -165,7 +165,7 @@ def test_a_som_of_an_older_format_version_is_not_kept(room, tmp_path):
     re-run, naming the version, and rebuilt with ``overwrite``."""
     import h5py
 
-    from somgen.fingerprint import FORMAT_VERSION
+    from somgen.fingerprint import format_version
 
     glb = room[0]
     opts = {**SMALL, "headings": (0, 90, 180), "width": 24, "height": 24}
@@ -174,7 +174,7 @@ def test_a_som_of_an_older_format_version_is_not_kept(room, tmp_path):
     data = path.read_bytes()
     with h5py.File(path, "r+") as f:                          # as somgen of format 2 wrote it
         f.attrs["fingerprint"] = json.dumps({**json.loads(f.attrs["fingerprint"]), "format_version": 2})
-    with pytest.raises(SomgenError, match=rf"format version 2 \(now {FORMAT_VERSION}\)"):
+    with pytest.raises(SomgenError, match=rf"format version 2 \(now {format_version('build-som')}\)"):
         build_som(glb, tmp_path, **opts)
     build_som(glb, tmp_path, overwrite=True, **opts)
     assert path.read_bytes() == data

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import somgen
-from somgen.fingerprint import FORMAT_VERSION
+from somgen.fingerprint import format_version
 from somgen.manipulation.variants import crop_digest, edits_digest, make_variant, prepare_floor
 from somgen.manipulation import variants as variants_mod
 from somgen.som.io import read_som, write_som
@@ -215,5 +215,5 @@ def test_variants_of_an_older_format_version_are_not_kept(tmp_path):
     with h5py.File(src.parent / "variant_00.h5", "r+") as f:                            # as an older somgen wrote it
         fp = json.loads(f.attrs["fingerprint"])
         f.attrs["fingerprint"] = json.dumps({**fp, "format_version": 1})
-    with pytest.raises(somgen.SomgenError, match=rf"made differently: format version 1 \(now {FORMAT_VERSION}\)"):
+    with pytest.raises(somgen.SomgenError, match=rf"made differently: format version 1 \(now {format_version('manipulate')}\)"):
         variants_mod.manipulate_files([src], variants=2, seed=3, progress=False)

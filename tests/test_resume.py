@@ -166,3 +166,17 @@ def test_build_som_takes_capture_settings_and_the_keywords_still_work(scene, tmp
 def test_every_jobs_option_refuses_less_than_one(command, capsys):
     code, _, err = run_cli(capsys, *command.split(), "--jobs", "-5")
     assert code == 2 and "'--jobs'" in err and "-5 is not in the range 1<=x<=1024" in err
+
+
+def test_a_stage_whose_outputs_changed_bumps_its_own_format_version():
+    """build-som's bump (the coherent traversal) does not refuse the outputs of stages that did not change:
+    a manipulate record of the shared version still matches, a build-som record of it does not."""
+    from somgen.fingerprint import FORMAT_VERSION, Fingerprint, changes
+
+    assert Fingerprint("build-som").format_version == FORMAT_VERSION + 1
+    for stage in ("manipulate", "episodes", "evaluate"):
+        assert Fingerprint(stage).format_version == FORMAT_VERSION
+    old = {"stage": "manipulate", "format_version": FORMAT_VERSION, "settings": {}, "inputs": {}}
+    assert changes(old, Fingerprint("manipulate")) == []
+    assert changes({**old, "stage": "build-som"}, Fingerprint("build-som"))
+    assert Fingerprint("build-som", format_version=1).format_version == 1

@@ -24,12 +24,19 @@ from typing import Any, Mapping
 from .hashing import file_digest
 from .errors import OutputExistsError, first_of
 
-#: Version of the fingerprint record itself and of somgen's output formats it vouches for; bump it when
-#: a stage's outputs change for the same inputs and settings. 2: the one disk kernel (placement footprints, the
-#: indoor mask) and the changed-cells variant digest, so outputs of version 1 are made again, not kept.
-#: 3: the packet engine's coherent traversal (a few cells of a SOM differ where a ray meets an edge
-#: shared by two triangles: docs/build-som.md), so SOMs of version 2 are made again.
-FORMAT_VERSION = 3
+#: Version of the fingerprint record and of the outputs it vouches for, for every stage not in
+#: :data:`FORMAT_VERSIONS`. 2: the one disk kernel (placement footprints, the indoor mask) and the
+#: changed-cells variant digest, so outputs of version 1 are made again, not kept.
+FORMAT_VERSION = 2
+#: Stages whose outputs changed again for the same inputs and settings, bumped alone (a stage downstream
+#: sees the change through its inputs' hashes). build-som 3: the packet engine's coherent traversal (a few
+#: cells of a SOM differ where rays tie between coincident surfaces: docs/build-som.md).
+FORMAT_VERSIONS = {"build-som": 3}
+
+
+def format_version(stage: str) -> int:
+    """The format version of ``stage``'s outputs (:data:`FORMAT_VERSIONS`, else :data:`FORMAT_VERSION`)."""
+    return FORMAT_VERSIONS.get(stage, FORMAT_VERSION)
 #: Key of the record in JSON reports and SOM attributes.
 KEY = "fingerprint"
 #: The setting of a recorded fingerprint that lists what a ``keep_going`` run left out of the output.
@@ -64,7 +71,11 @@ class Fingerprint:
     stage: str
     settings: Mapping[str, Any] = field(default_factory=dict)
     inputs: Mapping[str, str] = field(default_factory=dict)
-    format_version: int = FORMAT_VERSION
+    format_version: int = -1   # -1: the stage's own, :func:`format_version`
+
+    def __post_init__(self) -> None:
+        if self.format_version == -1:
+            object.__setattr__(self, "format_version", format_version(self.stage))
 
     def to_dict(self) -> dict:
         """The JSON-ready record (what outputs store)."""

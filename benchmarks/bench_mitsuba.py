@@ -2,7 +2,8 @@
 
 A candidate engine the issue named, measured, not adopted (docs/build-som.md, *Ray engines, fourth pass*).
 Needs ``pip install mitsuba`` (its ``llvm_ad_rgb`` variant finds the system's libLLVM); without it the
-script prints ``{"skipped": ...}``. The same rays as ``bench_raycast.py`` (``--rays``, default 3.7 M), cast
+script prints ``{"skipped": ...}``. The build's rays as ``bench_raycast.py`` picks them (``--rays``, at most
+4.2 M by default: 3.56 M, whole batches), cast
 3 times each way (best CPU seconds; numpy to Dr.Jit conversions included, as an engine would pay them),
 without and with the captures' far limits (``maxt``); agreement: the share of rays whose triangle equals
 the packet engine's.

@@ -317,7 +317,7 @@ class VoteAccumulator:
         return (self.votes / n[:, None]).astype(np.float32).reshape(self.window.shape + (self.num_classes,))
 
     def quantised(self) -> np.ndarray:
-        """``(rows, cols, C + 1)`` uint8 SOM data (``round(255 p)``, explorable last), channel by channel.
+        """``(rows, cols, C + 1)`` uint8 SOM data (``round(255 p)``, explorable last).
 
         Equal to :meth:`SOM.from_probabilities` on :meth:`probabilities`, without a float copy of the whole
         map: blocks of :data:`QUANTISE_CELLS` cells, every channel at once (contiguous rows of the counts).
@@ -330,5 +330,5 @@ class VoteAccumulator:
         for a in range(0, len(n), QUANTISE_CELLS):
             b = min(len(n), a + QUANTISE_CELLS)
             flat[a:b, :c] = quantise(self.votes[a:b] / n[a:b, None])
-        flat[:, c] = quantise(self.n_obs > 0)
+        flat[:, c] = np.where(self.n_obs > 0, 255, 0)   # explorable: round(255 * 1) where observed
         return out

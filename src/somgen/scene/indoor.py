@@ -74,7 +74,7 @@ def indoor_from(heights: np.ndarray, obstacles: np.ndarray, resolution: float,
                                   kernel)[pad:-pad, pad:-pad].astype(bool)
         filled = fill_holes(closed)
         n, cc = cv2.connectedComponents(filled.astype(np.uint8), connectivity=8)
-        labels = np.asarray(cc, dtype=np.int32)
+        labels = np.asarray(cc, dtype=np.int32)   # (int32 already: the type for numpy's indexing)
         keep = np.bincount(labels[filled & ~closed], minlength=n) > 0  # only what encloses something
         keep[0] = False
         return keep[labels]

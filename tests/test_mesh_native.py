@@ -83,10 +83,8 @@ def test_band_faces_select_what_numpy_selects():
     mesh = soup(3)
     geo = floors._face_geometry_numpy(mesh)
     box, lo, hi = (0.5, 0.25, 4.0, 3.0), 0.4, 1.2
-    cen = geo.centroids
-    ref = np.flatnonzero((geo.ymax > lo) & (geo.ymin < hi) & (cen[:, 0] >= box[0]) & (cen[:, 0] <= box[2])
-                         & (cen[:, 2] >= box[1]) & (cen[:, 2] <= box[3]))
-    got = mesh_native.band_faces(LIB, geo.ymin, geo.ymax, cen, lo, hi, box)
+    ref = floors.band_faces_numpy(geo, box, lo, hi)
+    got = mesh_native.band_faces(LIB, geo.ymin, geo.ymax, geo.centroids, lo, hi, box)
     assert len(ref) > 100
     np.testing.assert_array_equal(got, ref)
 

@@ -9,11 +9,13 @@ ctypes releases the GIL during every call, so Python threads run kernels in para
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 #: Flags every kernel is compiled with: no FMA contraction, so float results equal numpy's to the bit.
@@ -59,3 +61,14 @@ def build(source: Path, flags: tuple[str, ...] = PORTABLE, link: tuple[str, ...]
             raise OSError(f"cannot compile {source.name}: {res.stderr.strip()[:300]}")
         os.replace(out, target)
     return target
+
+
+def load_once(cache: list, load: Callable[[], ctypes.CDLL]) -> ctypes.CDLL | None:
+    """A kernel loaded once per process: ``load()`` the first time (kept in ``cache``, a module's ``[]``),
+    then the same library; None for good when it raised OSError (no C compiler, a failed build)."""
+    if not cache:
+        try:
+            cache.append(load())
+        except OSError:
+            cache.append(None)
+    return cache[0]

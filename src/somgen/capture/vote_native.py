@@ -29,12 +29,7 @@ _LIB: list = []  # [] not tried yet, [None] cannot be built here, [CDLL]
 
 def kernel() -> ctypes.CDLL | None:
     """The loaded vote kernel, or None where it cannot be compiled (no C compiler)."""
-    if not _LIB:
-        try:
-            _LIB.append(load(FLAGS))
-        except OSError:
-            _LIB.append(None)
-    return _LIB[0]
+    return native.load_once(_LIB, lambda: load(FLAGS))
 
 
 def load(flags: tuple[str, ...]) -> ctypes.CDLL:

@@ -201,13 +201,18 @@ def _clear_fraction(mesh: LabelledMesh, tri: np.ndarray, areas: np.ndarray, agen
 def _standing_area(geo: FaceGeometry, box: tuple[float, float, float, float], lo: float, hi: float) -> float:
     """Area of triangles overlapping the height band (lo, hi) with their centroid over ``box``."""
     lib = mesh_native.kernel() if geo.compiled else None
-    if lib is not None:
-        return float(geo.areas[mesh_native.band_faces(lib, geo.ymin, geo.ymax, geo.centroids, lo, hi, box)].sum())
+    sel = (mesh_native.band_faces(lib, geo.ymin, geo.ymax, geo.centroids, lo, hi, box) if lib is not None
+           else band_faces_numpy(geo, box, lo, hi))
+    return float(geo.areas[sel].sum())
+
+
+def band_faces_numpy(geo: FaceGeometry, box: tuple[float, float, float, float], lo: float, hi: float) -> np.ndarray:
+    """Ascending ids of the faces overlapping ``(lo, hi)`` in y with their centroid over ``box``, in numpy
+    (the reference :func:`somgen.scene.mesh_native.band_faces` equals)."""
     xmin, zmin, xmax, zmax = box
     cen = geo.centroids
-    sel = ((geo.ymax > lo) & (geo.ymin < hi) & (cen[:, 0] >= xmin) & (cen[:, 0] <= xmax)
-           & (cen[:, 2] >= zmin) & (cen[:, 2] <= zmax))
-    return float(geo.areas[sel].sum())
+    return np.flatnonzero((geo.ymax > lo) & (geo.ymin < hi) & (cen[:, 0] >= xmin) & (cen[:, 0] <= xmax)
+                          & (cen[:, 2] >= zmin) & (cen[:, 2] <= zmax))
 
 
 def _xz_box(tri: np.ndarray) -> tuple[float, float, float, float]:

@@ -17,7 +17,6 @@ import numpy as np
 from ..capture import native
 
 SOURCE = Path(__file__).with_name("mesh_kernel.c")
-FLAGS = ("-O2",)
 #: Set to 1 to use the numpy code even where the kernel compiles (tests compare the two).
 DISABLE_ENV = "SOMGEN_NO_MESH_KERNEL"
 _LIB: list = []  # [] not tried yet, [None] cannot be built here, [CDLL]
@@ -27,16 +26,11 @@ def kernel() -> ctypes.CDLL | None:
     """The loaded kernel, or None where it cannot be compiled (or :data:`DISABLE_ENV` is set)."""
     if os.environ.get(DISABLE_ENV) == "1":
         return None
-    if not _LIB:
-        try:
-            _LIB.append(_load())
-        except OSError:
-            _LIB.append(None)
-    return _LIB[0]
+    return native.load_once(_LIB, _load)
 
 
 def _load() -> ctypes.CDLL:
-    lib = ctypes.CDLL(str(native.build(SOURCE, FLAGS)))
+    lib = ctypes.CDLL(str(native.build(SOURCE, native.PORTABLE)))
     vp, sz, d, i64 = ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double, ctypes.c_int64
     lib.somgen_face_geometry.argtypes = [vp, vp, sz, vp, vp, vp, vp, vp]
     lib.somgen_band_faces.restype = sz

@@ -562,8 +562,9 @@ def test_keep_going_writes_the_bytes_of_a_run_over_the_good_floors_alone(bad_flo
 
 
 def test_keep_going_samples_each_floor_once_when_the_first_scene_fails(bad_floors_root, tmp_path, monkeypatch):
-    """The writer puts the separator before every member but the first, so the scene that opens the list
-    after a failed first scene is used as it is (it was sampled again to drop its leading comma)."""
+    """A keep-going run whose first scene fails samples every other floor once (the writer puts the separator
+    before every member but the first, so the scene that then opens the list is used as it is; the earlier
+    writer recompressed that member without its leading comma, also without sampling it again)."""
     from somgen.episodes import make
 
     calls: list[str] = []

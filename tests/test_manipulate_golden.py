@@ -182,10 +182,11 @@ def test_the_variant_digest_is_the_changed_cells_digest_of_the_whole_crop(name):
     lies outside the windows and equal digests mean equal data."""
     som = floors()[name]
     model = prepare_floor(som)
-    for k in range(6):
-        res = make_variant(model, k, 3, rates=RATES, reuse=k % 2 == 1)
-        assert res.digest == _reference_digest(res.som, som, model.crop)
-        assert res.som.meta["manipulation"]["digest"] == res.digest
+    for rates in (None, RATES):   # the default rates and busier ones
+        for k in range(10):
+            res = make_variant(model, k, 3, **({} if rates is None else {"rates": rates}), reuse=k % 2 == 1)
+            assert res.digest == _reference_digest(res.som, som, model.crop)
+            assert res.som.meta["manipulation"]["digest"] == res.digest
 
 
 def test_equal_data_gives_equal_digests_whatever_the_edited_windows():

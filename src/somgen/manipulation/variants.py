@@ -224,8 +224,8 @@ def edits_digest(data: np.ndarray, original: np.ndarray, crop: tuple[int, int, i
     It names the variant's data on the crop as exactly as a hash of the whole crop would (equal data, equal
     digest; the index list's length fixes where the values start), but reads and hashes only the cells of the
     edited windows ``boxes`` (crop coordinates; every cell that differs lies in one); what still scales with the
-    crop is one bool mask of it and its ``flatnonzero`` (a few ms on a 3001 x 3001 map, against ~0.25 s of
-    hashing the whole crop).
+    crop is one bool mask of it and its ``flatnonzero`` (on a 3001 x 3001 map, measured: 0.5 ms for the
+    ``flatnonzero`` of a mostly-False mask, against 0.27 s to hash a whole 43-class crop).
     """
     r0, c0, r1, c1 = crop
     cells = _edit_cells(boxes, (r1 - r0, c1 - c0))

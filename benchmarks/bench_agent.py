@@ -166,7 +166,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--no-depth", action="store_true")
     ap.add_argument("--repeat-depth", type=int, default=3, help="interleaved repeats of the depth measurements")
-    ap.add_argument("--depth-only", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--depth-only", action="store_true",
+                    help="only the depth-camera episode (agent's own work against its rendering)")
     args = ap.parse_args()
     cv2.setNumThreads(1)  # one core
     if args.depth_only:

@@ -44,7 +44,8 @@ from .sim import Pose
 SENSORS = ("range", "depth")
 DEPTH_NOISES = ("none", "gaussian", "kinect")
 DEFAULT_SIGMA = {"none": 0.0, "gaussian": 0.02, "kinect": 0.0075}
-#: Headings whose rotated direction columns a :class:`DepthSensor` keeps (36 turns of 10 degrees, drift).
+#: Headings whose rotated directions a :class:`DepthSensor` keeps: an oracle agent's headings recur (in the
+#: benchmark's 1000-step frontier episode 85 % of lookups hit with 32 kept, 68 % with the last one only).
 HEADINGS_KEPT = 32
 _NO_RAYS = np.empty((0, 6), dtype=np.float32)  # a one-view vote reads the origin and directions, not a ray array
 

@@ -264,3 +264,40 @@ def test_keep_going_in_a_serial_run_counts_the_failures_of_every_floor(tmp_path,
     a, b = files_of(tmp_path), files_of(runs["j2"])
     assert sorted(a) == sorted(k for k in b if "variant_03" not in k and "summary" not in k)
     assert all(a[k] == b[k] for k in a)
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_keep_going_makes_the_other_floors_when_a_soms_data_cannot_be_read(tmp_path, two_floors, runs, jobs,
+                                                                          monkeypatch):
+    """A SOM whose attributes read (the inputs' check passes) but whose maps do not: with keep_going the other
+    floors get their variants and the failure lists its variants (before, the run stopped at it; a serial run
+    after the floors before it were written); without keep_going it stops with the file's error."""
+    import shutil
+
+    from somgen.errors import SomgenError
+    from somgen.manipulation import variants as V
+    from somgen.stages import TasksFailed
+
+    broken = tmp_path / "in" / "broken" / "floor_0" / "som.h5"
+    broken.parent.mkdir(parents=True)
+    shutil.copy(two_floors[0], broken)
+    for name in ("_movable_here", "movable_count"):
+        real = getattr(V, name)
+
+        def refusing(f, *args, real=real, **kwargs):
+            if str(getattr(f, "source", f)) == str(broken):
+                raise SomgenError(broken, "its maps cannot be read", "rebuild it")
+            return real(f, *args, **kwargs)
+
+        monkeypatch.setattr(V, name, refusing)
+    paths = [two_floors[0], broken, two_floors[1]]
+    with pytest.raises(TasksFailed) as exc:
+        V.manipulate_files(paths, variants=10, out_dir=tmp_path / "out", jobs=jobs, progress=False, keep_going=True)
+    assert exc.value.heading == "10 of 30 variants failed"
+    assert {label.rsplit(" variant", 1)[0] for label, _ in exc.value.failed} == {str(broken)}
+    a, b = files_of(tmp_path / "out"), files_of(runs["j2"])
+    assert a.keys() == b.keys()                       # the good floors' variants, as a run over them alone
+    for k in (k for k in a if k.endswith(".h5")):
+        assert np.array_equal(read_som(tmp_path / "out" / k).data, read_som(runs["j2"] / k).data), k
+    with pytest.raises(SomgenError, match="its maps cannot be read"):
+        V.manipulate_files(paths, variants=10, out_dir=tmp_path / "again", jobs=jobs, progress=False)

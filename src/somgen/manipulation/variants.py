@@ -553,10 +553,20 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
         out["attempt"] = attempt
         return out
 
-    for batch in ([[f] for f in given] if serial else [given]):
+    for n, batch in enumerate([[f] for f in given] if serial else [given]):
         first = len(floors)
-        floors += [f for f in batch if _gets_variants(f, s, min_objects, serial, skipped, timings)]
+        for f in batch:
+            try:
+                if _gets_variants(f, s, min_objects, serial, skipped, timings):
+                    floors.append(f)
+            except SomgenError as exc:    # e.g. an unreadable SOM: with keep_going, every variant of it fails
+                if not keep_going:
+                    raise
+                tasks += variants
+                failed.append(TasksFailed(None, "", exc.todo, failed=[(f"{f.source} variant {k}", exc)
+                                                                     for k in range(variants)]))
         new = range(first, len(floors))
+        desc = f"manipulate {n + 1}/{len(given)}" if serial and len(given) > 1 else "manipulate"  # one bar a floor
         with output_locks([floors[fi].out_dir for fi in new], ["variant_*.h5", SUMMARY_NAME]):
             todo = []
             for fi in new:
@@ -570,7 +580,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
             tasks += len(todo)
             try:
                 outs = run_tasks(_variant_task, [(floors[fi], k, 0, s, keep_here) for fi, k in todo],
-                                 jobs=int(jobs), executor=executor, desc="manipulate", unit="variant",
+                                 jobs=int(jobs), executor=executor, desc=desc, unit="variant",
                                  progress=progress, keep_going=keep_going,
                                  labels=[f"{floors[fi].source} variant {k}" for fi, k in todo])
             except TasksFailed as exc:

@@ -58,17 +58,17 @@ def test_a_refusal_names_the_first_four_changes_and_counts_the_rest():
 
 
 def test_an_output_marked_incomplete_is_never_kept(caplog):
-    from somgen.fingerprint import left_out, mark_incomplete
+    from somgen.fingerprint import left_out
 
     a = Fingerprint("s", {"seed": 0})
     marked = a.incomplete(["f0", "f1"])
-    assert marked == mark_incomplete(a.to_dict(), ["f0", "f1"]) and left_out(marked) == ["f0", "f1"]
+    assert left_out(marked) == ["f0", "f1"]
     assert marked["settings"] == {"seed": 0, "incomplete": ["f0", "f1"]} and left_out(a.to_dict()) == []
     with caplog.at_level("INFO", logger="somgen"):
         assert resume("p", True, marked, a, False) is False                        # same settings: rebuilt
         assert resume("p", True, json.dumps(marked), Fingerprint("s", {"seed": 1}), False) is False  # others: not refused
     assert [r.getMessage() for r in caplog.records] == ["p: incomplete (a keep-going run left out f0, f1), building it again"] * 2
-    assert resume("p", True, mark_incomplete({}, ["x"]), a, False) is False           # even without a fingerprint
+    assert resume("p", True, {"settings": {"incomplete": ["x"]}}, a, False) is False   # even without the rest
 
 
 def test_build_som_reruns(scene, tmp_path, capsys):

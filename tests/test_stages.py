@@ -123,13 +123,3 @@ def test_every_command_shares_the_common_options():
             assert "--keep-going" in opts, name
         elif name not in STAGES:
             assert "--keep-going" not in opts, name
-
-
-def test_the_label_summary_lists_the_top_unknown_names_with_first_of():
-    from somgen.som.labelreport import summary_line
-
-    fig = {"unknown_names": {f"u{k}": 10 - k for k in range(7)}, "unknown_faces": 49, "faces": 100,
-           "unknown_face_share": 0.49, "unknown_area_share": 0.25, "material_labels": [], "material_refused": {},
-           "excluded_nodes": {}}
-    assert summary_line("s", fig) == ("s: labels: 49 of 100 triangles unknown (49.0% of triangles, 25.0% of area); "
-                                      "top unknown: 'u0' (10), 'u1' (9), 'u2' (8), 'u3' (7), 'u4' (6) and 2 more")

@@ -85,7 +85,8 @@ class Fingerprint:
     def incomplete(self, left_out: Sequence[str]) -> dict:
         """The record of an output that a ``keep_going`` run wrote without ``left_out`` (the labels of the
         failed parts): :func:`resume` never keeps it, so the next run builds it again."""
-        return mark_incomplete(self.to_dict(), left_out)
+        record = self.to_dict()
+        return {**record, "settings": {**record["settings"], INCOMPLETE: list(left_out)}}
 
     @property
     def digest(self) -> str:
@@ -101,11 +102,6 @@ def as_record(value: Any) -> dict | None:
         except ValueError:
             return None
     return value if isinstance(value, dict) else None
-
-
-def mark_incomplete(record: Mapping, left_out: Sequence[str]) -> dict:
-    """A recorded fingerprint marked :data:`INCOMPLETE`, listing ``left_out``."""
-    return {**record, "settings": {**(record.get("settings") or {}), INCOMPLETE: list(left_out)}}
 
 
 def left_out(record: Mapping | None) -> list[str]:

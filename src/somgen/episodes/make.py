@@ -37,7 +37,6 @@ log = logging.getLogger("somgen")
 CONTENT_THRESHOLD = 100_000
 #: The paper's time budget T, in agent steps.
 TIME_BUDGET = D.TIME_BUDGET
-_LIST = SHOWN
 
 
 @dataclass(frozen=True)
@@ -67,7 +66,7 @@ class Plan:
 
 
 def _listing(items: list[str]) -> str:
-    return first_of(items, _LIST, ", ")
+    return first_of(items, SHOWN, ", ")
 
 
 def _plan_paper(split_name: str, soms: Path, episodes_per_floor: int | None, allow_missing: bool,
@@ -142,8 +141,8 @@ def _check_variants(plan: Plan, allow_missing: bool = False) -> Plan:
         first = todo[0].som
         raise SomgenError(first.parent, f"{len(todo)} floor(s) have no variant_XX.h5: "
                           f"{_listing([f'{j.scene}/floor_{j.floor}' for j in todo])}",
-                          f"make them with 'somgen manipulate {' '.join(str(j.som) for j in todo[:_LIST])}'"
-                          + (" (and the other listed floors)" if len(todo) > _LIST else ""))
+                          f"make them with 'somgen manipulate {' '.join(str(j.som) for j in todo[:SHOWN])}'"
+                          + (" (and the other listed floors)" if len(todo) > SHOWN else ""))
     names = _listing([f"{j.scene}/floor_{j.floor}" for j in skipped])
     if plan.dataset != "custom" and not allow_missing:
         raise SomgenError(skipped[0].som.parent, f"{len(skipped)} floor(s) of the {plan.folder} split were skipped by "

@@ -174,7 +174,8 @@ SCALING_ROOMS = (4, 8, 16, 24)
 
 def _ten_variants(soms: list[SOM], variants: int, repeat: int) -> list[dict]:
     """Best-of-``repeat`` wall and CPU seconds of labelling each SOM once and making ``variants`` variants;
-    the repeats interleaved over the SOMs (round by round), so load drift hits every size alike."""
+    the repeats interleaved over the SOMs (round by round), so load drift hits every size alike. Every SOM is
+    held at once: ``--scaling``'s four 3001 x 3001 x 44 maps take about 1.6 GB with their models."""
     walls: list[list[float]] = [[] for _ in soms]
     cpus: list[list[float]] = [[] for _ in soms]
     stats: list[tuple[int, int]] = [(0, 0)] * len(soms)

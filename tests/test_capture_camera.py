@@ -98,6 +98,23 @@ def test_vote_constants_of_a_block_equal_those_of_its_every_ray():
         np.testing.assert_array_equal(a, b)
 
 
+def test_cell_steps_are_the_grids_own_mapping_of_the_directions():
+    """VoteAccumulator.cell_steps (reused buffers) equals MapGrid.world_to_continuous of the direction minus
+    that of the world origin, rounded once to float32."""
+    from somgen import MapGrid
+    from somgen.capture.vote import VoteAccumulator
+
+    grid = MapGrid(-2.37, 1.13, 0.05, (120, 160))
+    acc = VoteAccumulator(grid, 4, 0.0, 1.5, 0.2, 0.0, 10.0)
+    rng = np.random.default_rng(4)
+    dx, dz = rng.normal(size=(2, 500)).astype(np.float32)
+    r0, c0 = grid.world_to_continuous(0.0, 0.0)
+    r1, c1 = grid.world_to_continuous(dx, dz)
+    drow, dcol = acc.cell_steps(dx, dz)
+    np.testing.assert_array_equal(drow, (r1 - r0).astype(np.float32))
+    np.testing.assert_array_equal(dcol, (c1 - c0).astype(np.float32))
+
+
 def test_bad_camera():
     with pytest.raises(ValueError):
         PinholeCamera(0, 10)

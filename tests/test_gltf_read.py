@@ -174,6 +174,19 @@ def test_files_left_to_trimesh_read_the_same(tmp_path):
         assert_same(path)
 
 
+def test_a_file_left_to_trimesh_is_refused_before_its_buffers_are_read(tmp_path, monkeypatch):
+    """Required extensions are seen in the header: no external buffer is opened (trimesh reads the file
+    again anyway)."""
+    from somgen.scene import gltf_read
+
+    w = tricky()
+    w.h["extensionsRequired"] = ["KHR_draco_mesh_compression"]
+    path = w.gltf(tmp_path / "draco.gltf", external=True)
+    opened: list = []
+    monkeypatch.setattr(gltf_read, "_uri", lambda b, folder: opened.append(b) or b"")
+    assert read_nodes(path) is None and opened == []
+
+
 def test_a_percent_encoded_buffer_uri_is_read(tmp_path):
     w = tricky()
     path = w.gltf(tmp_path / "t.gltf", external=True)

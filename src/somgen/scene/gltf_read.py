@@ -91,6 +91,7 @@ def _glb(data: bytes) -> tuple[dict, list[bytes]]:
         pos += 8 + size
     if not isinstance(header, dict):
         raise Unsupported("no JSON chunk")
+    _check_file(header)
     buffers = header.get("buffers", [])
     return header, [binary if (k == 0 and "uri" not in b and binary is not None) else _uri(b, None)
                     for k, b in enumerate(buffers)]
@@ -260,11 +261,21 @@ def _edges(header: dict, mesh_names: dict[int, list[str]]) -> list[tuple[str, st
     return edges
 
 
+def _check_file(header: dict) -> None:
+    """Refuse (Unsupported) a file-level feature left to trimesh before any buffer is read: another glTF
+    version, required extensions (e.g. Draco)."""
+    if not str(header.get("asset", {}).get("version", "2")).startswith("2") or header.get("extensionsRequired"):
+        raise Unsupported("glTF version or required extensions")
+
+
 def _header_and_buffers(path: Path) -> tuple[dict, list[bytes]]:
     data = path.read_bytes()
     if path.suffix.lower() == ".glb":
         return _glb(data)
     header = json.loads(data)
+    if not isinstance(header, dict):
+        raise Unsupported("not a glTF JSON object")
+    _check_file(header)
     return header, [_uri(b, path.parent) for b in header.get("buffers", [])]
 
 
@@ -275,8 +286,6 @@ def read_nodes(path: str | os.PathLike) -> list[RawNode] | None:
     p = Path(path)
     try:
         header, buffers = _header_and_buffers(p)
-        if not str(header.get("asset", {}).get("version", "2")).startswith("2") or header.get("extensionsRequired"):
-            return None
         geometries, mesh_names = _primitives(header, buffers)
         edges = _edges(header, mesh_names)
     except Unsupported:

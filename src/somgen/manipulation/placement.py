@@ -142,9 +142,8 @@ def room_labels(crop: np.ndarray, preset: Preset, keepout: np.ndarray, walls: np
     ``walls``: the No-Op obstacles' mask (their channels sum to 128 or more) if known, else made here with
     :func:`somgen.manipulation.objects.channel_masks`; a preset without such classes has none.
     """
-    if walls is None:
-        static = wall_channels(preset)
-        walls = channel_masks(crop, [(static, 128)])[0] if static else np.zeros(crop.shape[:2], bool)
+    if walls is None:   # (no wall channels: an all-False mask)
+        walls = channel_masks(crop, [(wall_channels(preset), 128)])[0]
     free = binarise(crop[..., len(preset)]) & ~walls & ~keepout
     return cv2.connectedComponents(free.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)[1]
 

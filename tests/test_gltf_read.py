@@ -32,8 +32,13 @@ def assert_same(path, up="y"):
     ours, theirs = list(gltf.iter_nodes(path, up)), with_trimesh(path, up)
     assert [(n.node, n.geometry, n.material) for n in ours] == [(n.node, n.geometry, n.material) for n in theirs]
     for a, b in zip(ours, theirs):
-        assert a.vertices.dtype == b.vertices.dtype and np.array_equal(a.vertices, b.vertices), a.node
-        assert a.faces.dtype == b.faces.dtype and np.array_equal(a.faces, b.faces), a.node
+        # the same values; the reader may keep the file's float32 positions and index dtype (cast exactly later)
+        assert a.vertices.dtype in (np.float32, np.float64) and np.array_equal(a.vertices, b.vertices), a.node
+        assert a.faces.dtype.kind in "iu" and np.array_equal(a.faces, b.faces), a.node
+        va, fa, _ = gltf.concatenate([(a.vertices, a.faces)])
+        vb, fb, _ = gltf.concatenate([(b.vertices, b.faces)])
+        assert va.dtype == vb.dtype == np.float64 and fa.dtype == fb.dtype == np.int64
+        assert np.array_equal(va, vb) and np.array_equal(fa, fb), a.node
     return ours
 
 

@@ -44,7 +44,9 @@ SUPPORTED = tuple(DEFAULT_UP)
 
 @dataclass
 class NodeMesh:
-    """One scene-graph node that carries triangles, already in the world frame."""
+    """One scene-graph node that carries triangles, already in the world frame: float64 vertices (float32 as the
+    file stores them where somgen's glTF reader applied no transform) and integer faces of any dtype, both
+    cast exactly by :func:`concatenate`."""
 
     node: str
     geometry: str
@@ -118,7 +120,8 @@ def iter_nodes(path: str | os.PathLike, up: str, textures: bool = False) -> Iter
         fast = _read_without_trimesh(path)
         if fast is not None:
             for raw in fast:
-                yield NodeMesh(raw.node, raw.geometry, raw.material, to_world(raw.vertices, up), raw.faces, None)
+                verts = raw.vertices if up == "y" else to_world(raw.vertices, up)  # float32 kept until concatenated
+                yield NodeMesh(raw.node, raw.geometry, raw.material, verts, raw.faces, None)
             return
     import trimesh
 
@@ -135,15 +138,16 @@ def iter_nodes(path: str | os.PathLike, up: str, textures: bool = False) -> Iter
 
 
 def concatenate(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Stack ``(vertices, faces)`` parts: one vertex and face array, and the part index of every face."""
+    """Stack ``(vertices, faces)`` parts: one float64 vertex and int64 face array (each part cast exactly,
+    whatever its float and index dtypes), and the part index of every face."""
     if not parts:
         return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
     nf = np.array([len(f) for _, f in parts])
-    vertices = np.concatenate([v for v, _ in parts])
+    vertices = np.concatenate([np.asarray(v).reshape(-1, 3) for v, _ in parts], dtype=np.float64)
     faces = np.empty((int(nf.sum()), 3), dtype=np.int64)
     f0, v0 = 0, 0
     for (v, f), n in zip(parts, nf):   # each part's faces shifted by its first vertex, written in place
-        np.add(f, v0, out=faces[f0:f0 + n], casting="unsafe")
+        np.add(f, np.int64(v0), out=faces[f0:f0 + n], casting="unsafe")   # in int64, whatever f's dtype
         f0, v0 = f0 + n, v0 + len(v)
     return vertices, faces, np.repeat(np.arange(len(parts)), nf)
 

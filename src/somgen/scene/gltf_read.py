@@ -42,7 +42,10 @@ class Unsupported(Exception):
 @dataclass
 class RawNode:
     """One triangle-carrying frame: trimesh's node name, geometry name and material name, and the mesh in
-    the world frame (float64 vertices as trimesh transforms them, int64 faces)."""
+    the world frame: vertices as trimesh transforms them (float64), or where the transform is the identity
+    the file's float32 positions themselves (a view of the file's bytes, read-only), which trimesh's float64
+    equal exactly; faces as the file indexes them (uint8, uint16, uint32; int64 where it has no indices).
+    :func:`somgen.scene.gltf.concatenate` casts both, so no per-node copy is made."""
 
     node: str
     geometry: str
@@ -76,8 +79,9 @@ def unique_name(start: str | None, contains: Collection[str], counts: MutableMap
     raise Unsupported("no unique name")
 
 
-def _glb(data: bytes) -> tuple[dict, list[bytes]]:
-    magic, version, _ = struct.unpack_from("<3I", data, 0)
+def _glb(raw: bytes) -> tuple[dict, list[bytes | memoryview]]:
+    magic, version, _ = struct.unpack_from("<3I", raw, 0)
+    data = memoryview(raw)  # chunks are views of the file's bytes, not copies
     if magic != _GLB_MAGIC or version != 2:
         raise Unsupported("not a GLB 2 file")
     pos, header, binary = 12, None, None
@@ -85,7 +89,7 @@ def _glb(data: bytes) -> tuple[dict, list[bytes]]:
         size, kind = struct.unpack_from("<2I", data, pos)
         chunk = data[pos + 8:pos + 8 + size]
         if kind == _JSON_CHUNK and header is None:
-            header = json.loads(chunk)
+            header = json.loads(bytes(chunk))
         elif kind == _BIN_CHUNK and binary is None:
             binary = chunk
         pos += 8 + size
@@ -111,7 +115,7 @@ def _uri(buffer: dict, folder: Path | None) -> bytes:
     return (raw if raw.is_file() else folder / unquote(uri)).read_bytes()
 
 
-def _accessor(header: dict, buffers: list[bytes], index: int, kinds: tuple[int, ...], width: int) -> np.ndarray:
+def _accessor(header: dict, buffers: list[bytes | memoryview], index: int, kinds: tuple[int, ...], width: int) -> np.ndarray:
     """Accessor ``index`` as a ``(count, width)`` array (or ``(count,)`` for scalars), as trimesh reads it."""
     a = header["accessors"][index]
     if "sparse" in a or "bufferView" not in a or a.get("normalized") or a["componentType"] not in kinds \
@@ -120,7 +124,7 @@ def _accessor(header: dict, buffers: list[bytes], index: int, kinds: tuple[int, 
     dtype = np.dtype(_COMPONENTS[a["componentType"]]).newbyteorder("<")
     view = header["bufferViews"][a["bufferView"]]
     start = view.get("byteOffset", 0)
-    data = buffers[view["buffer"]][start:start + view["byteLength"]]
+    data = memoryview(buffers[view["buffer"]])[start:start + view["byteLength"]]  # a view: no copy per accessor
     offset, count = a.get("byteOffset", 0), a["count"]
     stride = view.get("byteStride")
     if stride and stride != width * dtype.itemsize:
@@ -184,15 +188,16 @@ def _world(path: list[np.ndarray]) -> np.ndarray:
 
 
 def _transform(vertices: np.ndarray, matrix: np.ndarray) -> np.ndarray:
-    """trimesh's ``transform_points``."""
+    """trimesh's ``transform_points`` (the identity returns ``vertices`` themselves: their float64 cast is
+    trimesh's result)."""
+    if len(vertices) == 0 or np.abs(matrix - _EYE).max() < 1e-8:
+        return vertices
     points = np.asanyarray(vertices, dtype=np.float64)
-    if len(points) == 0 or np.abs(matrix - _EYE).max() < 1e-8:
-        return np.ascontiguousarray(points.copy())
     stack = np.column_stack((points, np.ones(len(points))))
     return np.dot(matrix, stack.T).T[:, :3]
 
 
-def _primitives(header: dict, buffers: list[bytes]) -> tuple[dict[str, tuple], dict[int, list[str]]]:
+def _primitives(header: dict, buffers: list[bytes | memoryview]) -> tuple[dict[str, tuple], dict[int, list[str]]]:
     """Every primitive as trimesh names it (geometry name -> (vertices, faces, material)), and each mesh's names."""
     geometries: dict[str, tuple] = {}
     names: dict[int, list[str]] = {}
@@ -268,7 +273,7 @@ def _check_file(header: dict) -> None:
         raise Unsupported("glTF version or required extensions")
 
 
-def _header_and_buffers(path: Path) -> tuple[dict, list[bytes]]:
+def _header_and_buffers(path: Path) -> tuple[dict, list[bytes | memoryview]]:
     data = path.read_bytes()
     if path.suffix.lower() == ".glb":
         return _glb(data)
@@ -316,5 +321,5 @@ def read_nodes(path: str | os.PathLike) -> list[RawNode] | None:
         if f != BASE_FRAME:
             return None                            # a frame trimesh could not place: let trimesh decide
         world = _world(path_up[::-1])
-        out.append(RawNode(frame, g, material, _transform(vertices, world), np.asarray(faces, dtype=np.int64)))
+        out.append(RawNode(frame, g, material, _transform(vertices, world), faces))
     return out

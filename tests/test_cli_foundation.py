@@ -139,3 +139,44 @@ def test_render_an_in_memory_variant_needs_its_original(tmp_path):
     assert two.width > one.width  # the diff panel beside the map
     red = (np.asarray(two.convert("RGB")) == (220, 30, 30)).all(axis=-1)
     assert red.any() and not (np.asarray(one.convert("RGB")) == (220, 30, 30)).all(axis=-1).any()
+
+
+def test_import_somgen_loads_no_numpy():
+    """``import somgen`` (and the CLI module) is light: numpy loads only when a name or command needs it, so
+    that the command can set numpy's BLAS threads first."""
+    import subprocess
+    import sys
+
+    code = "import sys, somgen, somgen.cli; assert 'numpy' not in sys.modules; somgen.MapGrid; assert 'numpy' in sys.modules"
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+def test_cli_runs_blas_single_threaded_unless_the_user_says(capsys, monkeypatch):
+    """The somgen process defaults OpenBLAS to one thread (its pool costs CPU and competes with somgen's threads);
+    a user's own setting is kept."""
+    import os
+    import subprocess
+    import sys
+
+    from somgen import cli
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    assert run_cli(capsys, "--version")[0] == 0 and os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    assert run_cli(capsys, "--version")[0] == 0 and os.environ["OPENBLAS_NUM_THREADS"] == "2"
+    assert cli.PROCESS_ENV == {"OPENBLAS_NUM_THREADS": "1"}
+    # in a fresh `somgen` process numpy's OpenBLAS then has one thread
+    probe = ("import sys; from somgen import cli; sys.argv = ['somgen', '--version']\n"
+             "try:\n    cli.main()\nexcept SystemExit:\n    pass\n"
+             "import numpy, ctypes, pathlib\n"
+             "libs = [p for p in pathlib.Path(numpy.__file__).parent.parent.glob('numpy.libs/*openblas*.so*')]\n"
+             "if not libs:\n    print('none')\n    raise SystemExit\n"
+             "lib = ctypes.CDLL(str(libs[0]))\n"
+             "get = next(getattr(lib, n) for n in ('scipy_openblas_get_num_threads64_', 'openblas_get_num_threads64_', "
+             "'openblas_get_num_threads') if hasattr(lib, n))\n"
+             "print(get())\n")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True).stdout
+    if out.strip().splitlines()[-1] == "none":
+        pytest.skip("this numpy bundles no OpenBLAS")
+    assert out.strip().splitlines()[-1] == "1"

@@ -506,3 +506,14 @@ def test_glb_textures_are_not_decoded_but_material_names_are_kept(tmp_path):
     decoded = next(iter(read_scene(tmp_path / "t.glb", textures=True).geometry.values()))
     assert decoded.visual.material.baseColorTexture is not None
     assert counts_by_class(load_scene(tmp_path / "t.glb")) == {"chair": 12}
+
+
+def test_distinct_instance_count_equals_unique():
+    """The report's instance count (a bincount for small ids, np.unique for sparse ones) is the number of distinct
+    non-negative ids."""
+    from somgen.scene.assemble import _distinct
+
+    rng = np.random.default_rng(3)
+    for ids in (rng.integers(-1, 50, 1000), rng.integers(-1, 2**30, 1000), np.full(5, -1), np.zeros(0, np.int64),
+                rng.integers(0, 7, 10).astype(np.int32)):
+        assert _distinct(ids) == len(np.unique(ids[ids >= 0]))

@@ -6,19 +6,24 @@ and ``load_preset``.
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
-from .errors import SomgenError
-from .grid import MapGrid
-from .presets import Preset, ClassSpec, load_preset
-from .labels import LabelMapper
-from .som.container import SOM, VariantInfo
-from .som.io import read_som, write_som
-
-#: Pipeline functions, imported on first use so that ``import somgen`` stays light.
+#: Every public name, imported on first use: ``import somgen`` (and so the ``somgen`` command's start) loads
+#: no numpy, so that the command can choose numpy's BLAS threads before numpy starts them
+#: (:func:`somgen.cli.main`).
 _LAZY = {
+    "SomgenError": "somgen.errors",
+    "MapGrid": "somgen.grid",
+    "Preset": "somgen.presets",
+    "ClassSpec": "somgen.presets",
+    "load_preset": "somgen.presets",
+    "LabelMapper": "somgen.labels",
+    "SOM": "somgen.som.container",
+    "VariantInfo": "somgen.som.container",
+    "read_som": "somgen.som.io",
+    "write_som": "somgen.som.io",
     "synth_house": "somgen.scene.synth",
     "load_scene": "somgen.scene.load",
     "import_sweethome3d": "somgen.scene.sweethome3d",
@@ -33,10 +38,15 @@ _LAZY = {
     "browse": "somgen.browse",
 }
 
-__all__ = [
-    "__version__", "SomgenError", "MapGrid", "Preset", "ClassSpec", "load_preset", "LabelMapper",
-    "SOM", "VariantInfo", "read_som", "write_som", *_LAZY,
-]
+if TYPE_CHECKING:  # the names as the type checker sees them (re-exported)
+    from .errors import SomgenError as SomgenError
+    from .grid import MapGrid as MapGrid
+    from .labels import LabelMapper as LabelMapper
+    from .presets import ClassSpec as ClassSpec, Preset as Preset, load_preset as load_preset
+    from .som.container import SOM as SOM, VariantInfo as VariantInfo
+    from .som.io import read_som as read_som, write_som as write_som
+
+__all__ = ["__version__", *_LAZY]
 
 
 def __getattr__(name: str) -> Any:

@@ -7,6 +7,7 @@ without a traceback unless ``--debug``.
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -21,6 +22,11 @@ from .translate import as_somgen_error, cli_lines
 from .validate import ByteSize, FiniteFloat, memory_limit_scope, set_max_memory
 
 log = logging.getLogger("somgen")
+#: Environment defaults of a ``somgen`` process, set by :func:`main` before numpy loads (the user's own settings
+#: win). numpy's OpenBLAS starts a pool of threads at import that costs about 0.15 CPU s per process and
+#: competes for the cores with somgen's own threads and ``--jobs`` workers; no somgen stage gains from
+#: BLAS threads (its matrix products are 3 x 3 and 4 x 4).
+PROCESS_ENV = {"OPENBLAS_NUM_THREADS": "1"}
 
 
 class Context:
@@ -629,6 +635,8 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI, turning SomgenErrors, OS errors, MemoryErrors and library errors into one
     line and exit status 1 (:mod:`somgen.translate`); ``--debug`` keeps the traceback."""
     debug = "--debug" in (argv if argv is not None else sys.argv[1:])
+    for key, value in PROCESS_ENV.items():
+        os.environ.setdefault(key, value)
     try:
         with memory_limit_scope():
             cli.main(args=argv, prog_name="somgen", standalone_mode=False)

@@ -107,6 +107,16 @@ def object_labels(table: LabelTable, ids: np.ndarray, names: dict[int, str],
     return face_label, (ids if unknown is not None else np.where(face_label >= 0, ids, -1))
 
 
+def _distinct(ids: np.ndarray) -> int:
+    """The number of distinct non-negative ids (a count per id when they are small, as instance ids are)."""
+    ids = ids[ids >= 0]
+    if not len(ids):
+        return 0
+    if int(ids.max()) < 4 * len(ids) + 1024:
+        return int(np.count_nonzero(np.bincount(ids)))
+    return int(len(np.unique(ids)))
+
+
 def assemble(path: str | os.PathLike, form: str, files: list, vertices: np.ndarray, faces: np.ndarray,
              face_label: np.ndarray, face_instance: np.ndarray, table: LabelTable, up: str,
              instance_names: dict[int, str] | None = None, levels: list[Level] | None = None,
@@ -139,7 +149,7 @@ def assemble(path: str | os.PathLike, form: str, files: list, vertices: np.ndarr
     mesh.report = {
         "path": os.fspath(path), "form": form, "files": [os.fspath(f) for f in files], "up": up,
         "faces": int(len(faces)), "vertices": int(len(mesh.vertices)),
-        "instances": int(len(np.unique(mesh.face_instance[mesh.face_instance >= 0]))),
+        "instances": _distinct(mesh.face_instance),
         "unknown_labels": dict(sorted(unknown.items(), key=lambda kv: (-kv[1], kv[0]))),
         "face_counts": mesh.face_counts(), **(extra or {}),
     }

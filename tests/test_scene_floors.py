@@ -110,3 +110,19 @@ def test_walkable_faces_are_made_once_per_slope_and_read_only():
     assert walkable_faces(mesh, 10.0)[0] is not first[0]
     with pytest.raises(ValueError):
         first[2][0] = 0.0
+
+
+def test_height_index_equals_the_mask():
+    """find_floors' sorted height index gives exactly the faces (ascending) of the mask it replaces, at the
+    boundaries too."""
+    import numpy as np
+
+    from somgen.scene.floors import _HeightIndex
+
+    rng = np.random.default_rng(5)
+    ys = np.concatenate([rng.normal(0, 1, 5000), np.repeat([0.0, 0.125, -0.125, 2.75], 50),
+                         np.nextafter(0.125, 1.0) * np.ones(3), np.nextafter(-0.125, -1.0) * np.ones(3)])
+    rng.shuffle(ys)
+    index = _HeightIndex(ys)
+    for peak, dist in [(0.0, 0.125), (2.625, 0.125), (0.1, 0.0), (-3.0, 0.5), (50.0, 0.1), (1e6, 0.125)]:
+        assert np.array_equal(index(peak, dist), np.flatnonzero(np.abs(ys - peak) <= dist))

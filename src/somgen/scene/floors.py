@@ -133,6 +133,23 @@ class _HeightHistogram:
         return slice(max(lo, 0), max(hi, 0))
 
 
+class _HeightIndex:
+    """The faces whose height lies within a distance of a peak, as ascending indices: the same faces, in the
+    same order, as the mask ``abs(heights - peak) <= dist``, from one sort of the heights instead of a pass
+    over every walkable face per candidate peak."""
+
+    def __init__(self, heights: np.ndarray) -> None:
+        self.heights = heights
+        self.order = np.argsort(heights, kind="stable")
+        self.sorted = heights[self.order]
+
+    def __call__(self, peak: float, dist: float) -> np.ndarray:
+        slack = 1e-9 * max(1.0, abs(peak))     # the sorted range may hold a few more; the mask's own test decides
+        a, b = np.searchsorted(self.sorted, [peak - dist - slack, peak + dist + slack], side="left")
+        cand = np.sort(self.order[a:b])
+        return cand[np.abs(self.heights[cand] - peak) <= dist]
+
+
 def level_floor_height(mesh: LabelledMesh, ylo: float, yhi: float,
                        xz_box: tuple[float, float, float, float] | None = None, agent_height: float = 1.5,
                        max_climb: float = 0.2, max_slope_deg: float = 45.0, window: float = 0.2,
@@ -162,8 +179,7 @@ def level_floor_height(mesh: LabelledMesh, ylo: float, yhi: float,
         peak = hist.centre(b)
         near = np.abs(cen[:, 1] - peak) <= window / 2.0
         smooth[hist.bins_within(peak, window / 2.0)] = -1.0
-        tri = mesh.vertices[mesh.faces[idx[near]]]
-        score = areas[near].sum() * _clear_fraction(mesh, tri, areas[near], agent_height, max_climb, samples)
+        score = areas[near].sum() * _clear_fraction(mesh, idx[near], areas[near], agent_height, max_climb, samples)
         if score > best_score:
             best, best_score = _weighted_median(cen[near, 1], areas[near]), score
     return best
@@ -175,22 +191,24 @@ def walkable_area(mesh: LabelledMesh, floor_y: float, max_climb: float = 0.2, ma
     return float(areas[np.abs(cen[:, 1] - floor_y) <= max_climb].sum())
 
 
-def _sample_points(tri: np.ndarray, areas: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` points uniformly distributed over triangles ``(K, 3, 3)`` (area-weighted)."""
-    pick = rng.choice(len(tri), size=n, p=areas / areas.sum())
+def _sample_points(mesh: LabelledMesh, faces: np.ndarray, areas: np.ndarray, n: int,
+                   rng: np.random.Generator) -> np.ndarray:
+    """``n`` points uniformly distributed over the triangles ``faces`` (ids) of ``mesh`` (area-weighted); only
+    the picked triangles' corners are gathered."""
+    pick = rng.choice(len(faces), size=n, p=areas / areas.sum())
     u, v = rng.random(n), rng.random(n)
     flip = u + v > 1
     u, v = np.where(flip, 1 - u, u), np.where(flip, 1 - v, v)
-    t = tri[pick]
+    t = mesh.vertices[mesh.faces[faces[pick]]]
     return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
 
 
-def _clear_fraction(mesh: LabelledMesh, tri: np.ndarray, areas: np.ndarray, agent_height: float,
+def _clear_fraction(mesh: LabelledMesh, faces: np.ndarray, areas: np.ndarray, agent_height: float,
                     max_climb: float, samples: int) -> float:
     """Fraction of a surface with ``agent_height`` of free space above (anything below ``max_climb`` ignored)."""
     from .navigable import mesh_caster
 
-    pts = _sample_points(tri, areas, samples, np.random.default_rng(0))
+    pts = _sample_points(mesh, faces, areas, samples, np.random.default_rng(0))
     rays = np.zeros((len(pts), 6), dtype=np.float32)
     rays[:, :3] = pts + np.array([0.0, max_climb, 0.0])
     rays[:, 4] = 1.0
@@ -215,8 +233,9 @@ def band_faces_numpy(geo: FaceGeometry, box: tuple[float, float, float, float], 
                           & (cen[:, 2] >= zmin) & (cen[:, 2] <= zmax))
 
 
-def _xz_box(tri: np.ndarray) -> tuple[float, float, float, float]:
-    """``(xmin, zmin, xmax, zmax)`` of triangles ``(K, 3, 3)``."""
+def _xz_box(mesh: LabelledMesh, faces: np.ndarray) -> tuple[float, float, float, float]:
+    """``(xmin, zmin, xmax, zmax)`` of the triangles ``faces`` (ids) of ``mesh``."""
+    tri = mesh.vertices[mesh.faces[faces]]
     x, z = tri[:, :, 0], tri[:, :, 2]
     return float(x.min()), float(z.min()), float(x.max()), float(z.max())
 
@@ -248,6 +267,7 @@ def find_floors(mesh: LabelledMesh, min_area_m2: float = 4.0, agent_height: floa
         raise SomgenError(path, f"no floor found: only {areas.sum():.2f} m2 of upward-facing surface "
                           f"(a floor needs {min_area_m2:g} m2)", "check the up axis (up='y' or up='z') and the face winding", ("up",))
     hist = _HeightHistogram(cen[:, 1], areas, eps)
+    within = _HeightIndex(cen[:, 1])
     geo = face_geometry(mesh)
     big = np.flatnonzero(hist.smooth >= min_area_m2)
     lowest = hist.centre(int(big[0])) if len(big) else -np.inf
@@ -259,14 +279,13 @@ def find_floors(mesh: LabelledMesh, min_area_m2: float = 4.0, agent_height: floa
             break
         peak = hist.centre(b)
         smooth[hist.bins_within(peak, eps / 2.0)] = -1.0
-        near = np.abs(cen[:, 1] - peak) <= eps / 2.0
+        near = within(peak, eps / 2.0)
         h = _weighted_median(cen[near, 1], areas[near])
         surf = idx[near]
-        tri = mesh.vertices[mesh.faces[surf]]
-        clear_area = float(areas[near].sum()) * _clear_fraction(mesh, tri, areas[near], agent_height, max_climb, samples)
+        clear_area = float(areas[near].sum()) * _clear_fraction(mesh, surf, areas[near], agent_height, max_climb, samples)
         if clear_area < min_area_m2:
             continue
-        if peak <= lowest + eps or _standing_area(geo, _xz_box(tri), h + max_climb, h + agent_height) >= min_standing_m2:
+        if peak <= lowest + eps or _standing_area(geo, _xz_box(mesh, surf), h + max_climb, h + agent_height) >= min_standing_m2:
             candidates.append((clear_area, h))   # (the standing area is measured only where it decides)
     accepted: list[float] = []
     for _, h in sorted(candidates, key=lambda c: (-c[0], c[1])):

@@ -7,7 +7,8 @@ vote (``fused=False``, the fallback and reference) and the compiled fused one, w
 are identical. The bound: a fused vote must at least
 read each ray's depth and hit triangle once (8 bytes); ``bandwidth_gb_s`` is this machine's streaming
 rate measured in the same run in CPU seconds (``np.add`` of two float32 arrays into a third, 12 bytes per element, one
-thread), and ``bound_ns_per_ray`` = 8 bytes / that rate. Usage: ``python benchmarks/bench_vote.py``.
+thread; the output's pages touched first, so that page faults do not count as streaming; best of 3, the tightest
+bound; ``bandwidth_runs_gb_s`` lists the 3), and ``bound_ns_per_ray`` = 8 bytes / that rate. Usage: ``python benchmarks/bench_vote.py``.
 """
 from __future__ import annotations
 
@@ -66,10 +67,14 @@ def main(argv: list[str]) -> None:
     n = len(caps) * s.camera.num_pixels
     a = np.ones(1 << 24, np.float32)
     b, out = a.copy(), np.empty_like(a)
-    c = time.process_time()
-    for _ in range(5):
-        np.add(a, b, out=out)
-    bw = 5 * 12 * len(a) / (time.process_time() - c) / 1e9
+    np.add(a, b, out=out)     # the output's pages touched first: their page faults are not streaming
+    rates = []
+    for _ in range(3):        # best of 3: the machine's streaming rate, the tightest bound
+        c = time.process_time()
+        for _ in range(5):
+            np.add(a, b, out=out)
+        rates.append(5 * 12 * len(a) / (time.process_time() - c) / 1e9)
+    bw = max(rates)
     bound = 8 / bw
     votes = {}
     for fused, name in ((False, "numpy"), (True, "fused")):
@@ -81,7 +86,8 @@ def main(argv: list[str]) -> None:
     print(json.dumps({"rays": n, "engine": caster.engine.name, "votes": votes,
                       "fused_speedup": round(min(rounds[False]) / min(rounds[True]), 2),
                       "identical_counts": bool(np.array_equal(o0, o1) and np.array_equal(v0, v1) and b0 == b1),
-                      "bandwidth_gb_s": round(bw, 2), "bound_ns_per_ray": round(bound, 2),
+                      "bandwidth_gb_s": round(bw, 2), "bandwidth_runs_gb_s": [round(r, 2) for r in rates],
+                      "bound_ns_per_ray": round(bound, 2),
                       "points_in_band_share": round(b1 / n, 3), "target_ratio_max": 4,
                       "load_average": [round(x, 2) for x in load], "cpus": os.cpu_count()}, indent=1))
 

@@ -200,3 +200,42 @@ def test_a_real_build_gives_the_same_som_bytes(shared_data, tmp_path, monkeypatc
     (f,) = (tmp_path / "fused").rglob("som.h5")
     (n,) = (tmp_path / "numpy").rglob("som.h5")
     assert f.read_bytes() == n.read_bytes()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_runs_of_equal_rays_give_the_same_counts(seed):
+    """Triangle ids and a class lookup take the run pass (AVX2): runs of equal rays of every length, across the
+    8-ray blocks, with the same cell but another triangle or class, free space inside obstacle runs, misses."""
+    rng = np.random.default_rng(seed)
+    views, pixels = 9, 203                       # 203: runs cross the blocks and leave a tail
+    lengths = rng.integers(1, 20, 4 * pixels)
+    k = np.repeat(np.arange(len(lengths)), lengths)[: views * pixels]
+    origins = np.column_stack([rng.uniform(-1, 2, views), rng.uniform(0.5, 1.8, views), rng.uniform(-1, 2, views)])
+    dirs = rng.normal(size=(len(lengths), 3))[k]                     # a run: one direction, one depth, one triangle
+    depth = rng.uniform(0.2, 3, len(lengths)).astype(np.float32)[k]
+    depth[rng.random(len(depth)) < 0.1] = np.inf                       # a miss inside a run splits it
+    rays = np.empty((views * pixels, 6), np.float32)
+    rays[:, :3] = np.repeat(origins, pixels, axis=0)
+    rays[:, 3:] = dirs
+    batch = RayBatch.from_rays(rays, pixels)
+    faces = (rng.integers(0, 40, len(lengths)).astype(np.uint32))[k]
+    faces[rng.random(len(faces)) < 0.05] += 1                          # a different triangle inside a run
+    for dtype in (np.int8, np.int16):
+        lookup = rng.integers(0, C, 41).astype(dtype)
+        a, b = _pair(max_views=50)
+        for acc in (a, b):
+            acc.add(batch, depth, faces, lookup)
+        _same(a, b)
+        assert a.votes.sum() > 30 and (a.votes > 0).sum(axis=1).max() > 1   # cells with several classes
+
+
+def test_bad_labels_in_runs_are_one_line_errors_and_leave_the_scratch_clean():
+    batch, depth = _one_view([(0.1, 0.8, 0.1)] * 11)
+    acc = VoteAccumulator(GRID, C, 0.0, fused=True)
+    lookup = np.array([0, 4, 99], np.int8)
+    with pytest.raises(SomgenValueError, match="a class outside"):   # a second class counted, then a bad one
+        acc.add(batch, depth, np.array([0] * 4 + [1] * 5 + [2, 2], np.uint32), lookup)
+    with pytest.raises(SomgenValueError, match="outside the class lookup of 3 entries"):
+        acc.add(batch, depth, np.array([0] * 9 + [1, 3], np.uint32), lookup)
+    assert not any(arrays[4].any() for arrays, _ in acc.fused._scratch.values())
+    assert acc.n_obs.sum() == 0 and acc.votes.sum() == 0                 # nothing counted from a failed view

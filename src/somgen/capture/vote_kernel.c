@@ -1,9 +1,11 @@
 /* somgen's fused vote (capture/vote.py has the rules and the numpy reference it equals to the count).
  *
- * One pass over the rays of each view: band test (two comparisons of the depth against the ray's band
- * bounds), cell of the point, first touch of a cell in this view (a per-cell stamp, so a cell is listed
- * once per view whatever the ray order), and for points above the obstacle height a (cell slot, class)
- * record. After the view: per slot the most frequent class (ties: lowest class index) from a per-slot
+ * Two passes over the rays of each view: band test (two comparisons of the depth against the ray's band
+ * bounds) and cell of the point; then first touch of a cell in this view (a per-cell stamp, so a cell is
+ * listed once per view whatever the ray order), and for points above the obstacle height a (cell slot,
+ * class) record. With AVX2 and build-som's labels (triangle ids and a class lookup) the second pass walks
+ * runs of rays with the same code and triangle, found 8 rays at a time, and counts each run once with its
+ * length (runs average about 4 rays, the same cell about 15). After the view: per slot the most frequent class (ties: lowest class index) from a per-slot
  * class count scratch that is reset record by record, then one n_obs count per touched cell and one class
  * vote per touched cell that had an obstacle point. No float temporaries leave registers; every float
  * operation is the one numpy does in float32 (compiled with -ffp-contract=off: no FMA), so the cells
@@ -137,6 +139,11 @@ static int64_t codes(size_t p, const float *restrict d, const float *restrict lo
     return band;
 }
 
+/* Leave the class-count scratch clean for the next call after an error (its non-zero entries are listed). */
+static void clean(uint32_t *counts, const int32_t *records, int32_t nrec, int32_t classes) {
+    for (int32_t j = 0; j < nrec; j++) counts[(size_t)records[2 * j] * classes + records[2 * j + 1]] = 0;
+}
+
 /* Pass 2 of a view: first touch of each cell (stamp -> a slot), and the obstacle points' classes. Most
  * cells see one class per view: a slot counts its first class itself (S_N1), other classes go to the
  * per-slot class counts (reset through the records of them). A run of equal triangles (a wall's pixel
@@ -193,12 +200,113 @@ static inline __attribute__((always_inline)) int touch(
             }
         }
     }
-    if (err) /* leave the scratch clean for the next call */
-        for (int32_t j = 0; j < nrec; j++) counts[(size_t)records[2 * j] * classes + records[2 * j + 1]] = 0;
+    if (err) clean(counts, records, nrec, classes);
     *slots_out = slots;
     *nrec_out = nrec;
     return err;
 }
+
+#ifdef SOMGEN_AVX2
+/* One run of touch_runs: len rays of code ci (>= 0 only: else nothing) whose obstacle points hit triangle
+ * label. The same updates as len rays through touch(), with additions of len. */
+static inline __attribute__((always_inline)) int run_vote(
+    int32_t ci, uint32_t label, int32_t len, uint32_t *mark, uint32_t tok, int32_t *slot_of, const void *lookup,
+    int64_t lookup_len, int lookup_kind, int32_t classes, uint32_t *counts, int32_t *records, int32_t *slots,
+    int32_t *nrec, int32_t *last, int32_t *slot) {
+    if (ci < 0) return 0;
+    const int32_t cell = ci >> 1;
+    if (cell != *last) {
+        uint32_t *m = mark + 2 * (size_t)cell;
+        if (m[0] != tok) {
+            m[0] = tok;
+            m[1] = (uint32_t)*slots;
+            int32_t *e = slot_of + S_SIZE * *slots;
+            e[S_CELL] = cell;
+            e[S_C1] = -1;
+            (*slots)++;
+        }
+        *slot = (int32_t)m[1];
+        *last = cell;
+    }
+    if (!(ci & 1)) return 0;
+    if ((int64_t)label >= lookup_len) return -1;
+    const int32_t c = lookup_kind == 1 ? ((const int8_t *)lookup)[label] : ((const int16_t *)lookup)[label];
+    if (c < 0 || c >= classes) return -2;
+    int32_t *e = slot_of + S_SIZE * *slot;
+    if (e[S_C1] == c) {
+        e[S_N1] += len;
+    } else if (e[S_C1] < 0) {
+        e[S_C1] = c;
+        e[S_N1] = len;
+    } else {
+        uint32_t *k = counts + (size_t)*slot * classes + c;
+        if (*k == 0) {
+            records[2 * *nrec] = *slot;
+            records[2 * *nrec + 1] = c;
+            (*nrec)++;
+        }
+        *k += (uint32_t)len;
+    }
+    return 0;
+}
+
+/* The key of a ray within a run: its triangle where it is an obstacle point (code >= 0 and odd), else all
+ * ones (free-space points and rays out of the band: the triangle does not matter). */
+static inline uint32_t run_key(int32_t ci, const uint32_t *labels, size_t i) {
+    return (ci >= 0 && (ci & 1)) ? labels[i] : 0xFFFFFFFFu;
+}
+
+/* Pass 2 of a view (touch() for uint32 triangle ids and an int8 / int16 class lookup, AVX2): run starts,
+ * where the code or the key changes, are found 8 rays at a time; each run then votes once. */
+__attribute__((target("avx2"))) static int touch_runs(
+    size_t p, const int32_t *code, const uint32_t *labels, uint32_t *mark, uint32_t tok, int32_t *slot_of,
+    const void *lookup, int64_t lookup_len, int lookup_kind, int32_t classes, uint32_t *counts, int32_t *records,
+    int32_t *slots_out, int32_t *nrec_out) {
+    int32_t slots = 0, nrec = 0, last = -1, slot = -1, err = 0;
+    size_t start = 0, i = 1;
+    int32_t cs = p ? code[0] : -1;
+    uint32_t ks = p ? run_key(cs, labels, 0) : 0u;
+    const __m256i one = _mm256_set1_epi32(1), ones = _mm256_set1_epi32(-1);
+    for (; i + 8 <= p && !err; i += 8) {
+        const __m256i c0 = _mm256_loadu_si256((const __m256i *)(code + i));
+        const __m256i c1 = _mm256_loadu_si256((const __m256i *)(code + i - 1));
+        const __m256i ob0 = _mm256_and_si256(_mm256_cmpgt_epi32(c0, ones), _mm256_cmpeq_epi32(_mm256_and_si256(c0, one), one));
+        const __m256i ob1 = _mm256_and_si256(_mm256_cmpgt_epi32(c1, ones), _mm256_cmpeq_epi32(_mm256_and_si256(c1, one), one));
+        const __m256i k0 = _mm256_or_si256(_mm256_and_si256(ob0, _mm256_loadu_si256((const __m256i *)(labels + i))),
+                                           _mm256_andnot_si256(ob0, ones));
+        const __m256i k1 = _mm256_or_si256(_mm256_and_si256(ob1, _mm256_loadu_si256((const __m256i *)(labels + i - 1))),
+                                           _mm256_andnot_si256(ob1, ones));
+        const __m256i same = _mm256_and_si256(_mm256_cmpeq_epi32(c0, c1), _mm256_cmpeq_epi32(k0, k1));
+        unsigned starts = ~(unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(same)) & 0xFFu;
+        while (starts && !err) {
+            const size_t j = i + (size_t)__builtin_ctz(starts);
+            starts &= starts - 1;
+            err = run_vote(cs, ks, (int32_t)(j - start), mark, tok, slot_of, lookup, lookup_len, lookup_kind, classes,
+                           counts, records, &slots, &nrec, &last, &slot);
+            start = j;
+            cs = code[j];
+            ks = run_key(cs, labels, j);
+        }
+    }
+    for (; i < p && !err; i++) {
+        const int32_t c = code[i];
+        const uint32_t k = run_key(c, labels, i);
+        if (c == cs && k == ks) continue;
+        err = run_vote(cs, ks, (int32_t)(i - start), mark, tok, slot_of, lookup, lookup_len, lookup_kind, classes,
+                       counts, records, &slots, &nrec, &last, &slot);
+        start = i;
+        cs = c;
+        ks = k;
+    }
+    if (!err && p)
+        err = run_vote(cs, ks, (int32_t)(p - start), mark, tok, slot_of, lookup, lookup_len, lookup_kind, classes,
+                       counts, records, &slots, &nrec, &last, &slot);
+    if (err) clean(counts, records, nrec, classes);
+    *slots_out = slots;
+    *nrec_out = nrec;
+    return err;
+}
+#endif
 
 /* Vote nviews views of p rays each. depth: (nviews * p) floats; labels: the class of each ray, or with a
  * lookup (lookup_kind != 0) an index into lookup (numpy rules: negative indices count from the end).
@@ -247,6 +355,12 @@ int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const 
          * constants, else generic. */
         int32_t slots, nrec;
         int err;
+#ifdef SOMGEN_AVX2
+        if (label_kind == -4 && (lookup_kind == 1 || lookup_kind == 2) && __builtin_cpu_supports("avx2"))
+            err = touch_runs(p, code, (const uint32_t *)labels + base, mark, tok, slot_of, lookup, lookup_len,
+                             lookup_kind, classes, counts, records, &slots, &nrec);
+        else
+#endif
         if (label_kind == -4 && lookup_kind == 1)
             err = touch(p, code, mark, tok, slot_of, labels, -4, base, lookup, lookup_len, 1, classes, counts,
                         records, &slots, &nrec);

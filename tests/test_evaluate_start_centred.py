@@ -4,6 +4,7 @@ from __future__ import annotations
 import csv
 import gzip
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from somfactory import box_som, variant_of
 
 from somgen import MapGrid, evaluate, make_episodes, write_som
 from somgen.episodes.io import read_episodes
+from somgen.evaluation import predictions
 from somgen.evaluation.predictions import start_centred_to_grid
 
 GRID = MapGrid(-2.0, -1.5, 0.05, (60, 80))
@@ -50,7 +52,9 @@ def test_heading_zero_looks_along_minus_z():
     assert sorted(zip(*np.nonzero(occ))) == [(27, 40), (30, 42)]   # -Z is row - 3, right is +X (col + 2)
 
 
-def test_evaluate_scores_start_centred_maps_like_grid_maps(tmp_path):
+def _episodes_and_maps(tmp_path):
+    """A box SOM's floor, its episodes with 90-degree start headings, and the same random predictions written
+    on the SOM grid (``grid/``) and as OccAnt start-centred maps (``occant/``)."""
     root = tmp_path / "soms"
     floor = root / "box" / "floor_0"
     floor.mkdir(parents=True)
@@ -78,6 +82,11 @@ def test_evaluate_scores_start_centred_maps_like_grid_maps(tmp_path):
         np.savez(grid_run / f"{ep['episode_id']}.npz", occupancy=occ, seen=seen)
         np.savez(occant_run / f"{ep['episode_id']}.npz", map=np.moveaxis(to_start_frame(occ, seen, cell, t, 241), 0, -1),
                  map_resolution=0.05)
+    return root, episodes, grid_run, occant_run
+
+
+def test_evaluate_scores_start_centred_maps_like_grid_maps(tmp_path):
+    root, episodes, grid_run, occant_run = _episodes_and_maps(tmp_path)
     evaluate(grid_run, episodes, tmp_path / "eval", data_root=root, runs={"occant": occant_run}, progress=False)
     with open(tmp_path / "eval" / "per_episode.csv") as f:
         rows = list(csv.DictReader(f))
@@ -86,3 +95,19 @@ def test_evaluate_scores_start_centred_maps_like_grid_maps(tmp_path):
     for eid, row in by_run["grid"].items():
         other = by_run["occant"][eid]
         assert {k: v for k, v in row.items() if k != "run"} == {k: v for k, v in other.items() if k != "run"}
+
+
+def test_evaluate_opens_a_start_centred_prediction_once(tmp_path, monkeypatch):
+    """One opening per file (before: the on-grid read failed, then the shape check and the start-centred read
+    opened it again, three in all)."""
+    root, episodes, _, occant_run = _episodes_and_maps(tmp_path)
+    opened: list[str] = []
+
+    class Counting(predictions.NpzReader):
+        def __init__(self, path, *args, **kwargs):
+            opened.append(Path(path).name)
+            super().__init__(path, *args, **kwargs)
+
+    monkeypatch.setattr(predictions, "NpzReader", Counting)
+    evaluate(occant_run, episodes, tmp_path / "eval", data_root=root, progress=False)
+    assert len(opened) == 10 and sorted(opened) == sorted(p.name for p in occant_run.glob("*.npz"))

@@ -7,7 +7,8 @@ Accepted keys, all on the episode's SOM grid ``(H, W)``:
 - or an OccAnt-style ``map`` ``(H, W, 2)`` or ``(2, H, W)``: channel 0 occupied, channel 1 explored
   (both probabilities; ``seen = explored > 0.5``). ``occupancy``/``seen`` win when both are present.
 - or an OccAnt-style *start-centred* global ``map`` ``(G, G, 2)`` / ``(2, G, G)`` of another size (optional
-  ``map_resolution``), resampled onto the SOM grid from the episode's start pose (:func:`start_centred_to_grid`).
+  ``map_resolution``), resampled onto the SOM grid from the episode's start pose (:func:`start_centred_to_grid`)
+  when the reader is given that pose (:class:`StartFrame`).
 - optional snapshots for curves: ``steps`` ``(K,)`` strictly increasing non-negative integers with
   ``occupancy_steps`` ``(K, H, W)`` and ``seen_steps`` ``(K, H, W)`` (all three or none), or with the
   OccAnt-style ``map_steps`` ``(K, H, W, 2)`` or ``(K, 2, H, W)``.
@@ -27,8 +28,10 @@ plain ``.npz`` both work.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,6 +40,9 @@ from ..errors import SomgenError
 from ..untrusted import NpzReader
 from .metrics import binary
 
+if TYPE_CHECKING:
+    from ..grid import MapGrid
+
 _KEYS = ("occupancy", "seen", "map", "steps", "occupancy_steps", "seen_steps", "map_steps")
 _TODO = "write it as np.savez(path, occupancy=(H, W) in [0, 1], seen=(H, W) bool) on the episode's SOM grid"
 #: Keys that may be stored bit-packed as ``<key>_bits``.
@@ -44,6 +50,8 @@ PACKABLE = ("occupancy", "seen", "occupancy_steps", "seen_steps")
 BITS = "_bits"
 #: The optional key recording the grid ``(H, W)`` of a prediction (the agents write it with their packed maps).
 GRID_SHAPE = "grid_shape"
+#: The optional metres per cell of an OccAnt start-centred ``map`` (default: the SOM's).
+MAP_RESOLUTION = "map_resolution"
 
 
 def pack_bits(mask: np.ndarray) -> np.ndarray:
@@ -161,9 +169,28 @@ def _grid_shape(chk: _Checker, recorded: np.ndarray) -> tuple[int, int]:
     return int(recorded[0]), int(recorded[1])
 
 
-def read_prediction(path: str | os.PathLike, shape: tuple[int, int] | None, episode_id: str) -> Prediction:
+@dataclass(frozen=True)
+class StartFrame:
+    """An episode's start frame, for reading an OccAnt start-centred ``map`` (:func:`start_centred_to_grid`).
+
+    Attributes:
+        grid: the SOM grid, called only when a file holds such a map (reading it costs an HDF5 opening).
+        position: the episode's ``start_position`` ``[x, y, z]``.
+        heading: its start heading in radians (:func:`episode_start`).
+    """
+
+    grid: Callable[[], MapGrid]
+    position: Sequence[float]
+    heading: float
+
+
+def read_prediction(path: str | os.PathLike, shape: tuple[int, int] | None, episode_id: str,
+                    start: StartFrame | None = None) -> Prediction:
     """Read and validate ``path`` for an episode whose SOM grid is ``shape`` (every form the module docstring
-    lists; None: the grid the file records as ``grid_shape``, for readers that do not know the episode)."""
+    lists; None: the grid the file records as ``grid_shape``, for readers that do not know the episode).
+
+    With ``start``, a ``map`` that is the file's only final map and is not on the grid is read as an OccAnt
+    start-centred global map (:func:`start_centred_to_grid`); the file is opened once whatever its form."""
     path = Path(path)
     chk = _Checker(path, episode_id, shape or (0, 0))
     if not path.exists():
@@ -171,9 +198,11 @@ def read_prediction(path: str | os.PathLike, shape: tuple[int, int] | None, epis
                        ("allow_missing",))
     try:
         with NpzReader(path, ".npz file", _TODO) as z:  # only the known keys, each size-checked before reading
-            arrays = {k: z[k] for k in (*_KEYS, *(p + BITS for p in PACKABLE), GRID_SHAPE) if k in z}
+            arrays = {k: z[k] for k in (*_KEYS, *(p + BITS for p in PACKABLE), GRID_SHAPE, MAP_RESOLUTION) if k in z}
     except SomgenError as exc:
         raise chk.fail(exc.what, exc.todo) from None
+    if start is not None and shape is not None and _start_centred(arrays, shape):
+        return _read_start_centred(chk, arrays["map"], arrays.get(MAP_RESOLUTION), start)
     if GRID_SHAPE in arrays:
         recorded = _grid_shape(chk, arrays.pop(GRID_SHAPE))
         if shape is None:
@@ -251,34 +280,31 @@ def start_centred_to_grid(two_channel: np.ndarray, grid, start_xz: tuple[float, 
     return occ, seen
 
 
-def is_start_centred(path: str | os.PathLike, shape: tuple[int, int]) -> bool:
-    """True for a prediction file holding only an OccAnt ``map`` that is not on the SOM grid ``shape``."""
-    try:
-        with NpzReader(path, "prediction file") as z:
-            if "occupancy" in z or "map" not in z:
-                return False
-            mshape = z.header("map")[0]
-    except SomgenError:
+def _start_centred(arrays: dict[str, np.ndarray], shape: tuple[int, int]) -> bool:
+    """True when a file's only final map is an OccAnt ``map`` of 3 dimensions, 2 channels first or last,
+    that is not on the SOM grid ``shape``."""
+    if "occupancy" in arrays or "occupancy" + BITS in arrays or "map" not in arrays:
         return False
     h, w = shape
+    mshape = arrays["map"].shape
     return mshape not in ((h, w, 2), (2, h, w)) and len(mshape) == 3 and 2 in (mshape[0], mshape[-1])
 
 
-def read_start_centred(path: str | os.PathLike, grid, start_position, heading: float, episode_id: str) -> Prediction:
-    """Read a start-centred OccAnt ``map`` (optional scalar ``map_resolution`` in metres) onto the SOM grid,
-    given the episode's ``start_position`` ``[x, y, z]`` and start ``heading`` (radians)."""
-    path = Path(path)
-    chk = _Checker(path, episode_id, grid.shape)
-    with NpzReader(path, "prediction file") as z:
-        m = z["map"]
-        res = float(z["map_resolution"]) if "map_resolution" in z else None
+def _read_start_centred(chk: _Checker, m: np.ndarray, resolution: np.ndarray | None, start: StartFrame) -> Prediction:
+    """A start-centred ``map`` (optional scalar ``map_resolution`` in metres) on the SOM grid of ``start``."""
     g = m.shape[1] if m.shape[0] == 2 else m.shape[0]
     chk.binary(m, "map", m.shape)   # dtype, NaN and range checks
     if (m.shape[0] == 2 and m.shape[1:] != (g, g)) or (m.shape[0] != 2 and m.shape[:2] != (g, g)):
         raise chk.fail(f"start-centred 'map' has shape {m.shape}, expected (G, G, 2) or (2, G, G)")
-    if res is not None and not (np.isfinite(res) and res > 0):
-        raise chk.fail(f"'map_resolution' {res} is not a positive number of metres")
-    occ, seen = start_centred_to_grid(m, grid, (float(start_position[0]), float(start_position[2])), float(heading), res)
+    res = None
+    if resolution is not None:
+        if resolution.size != 1 or resolution.dtype.kind not in "iuf":
+            raise chk.fail(f"'{MAP_RESOLUTION}' is {resolution.dtype} {resolution.shape}, expected one number of metres")
+        res = float(resolution.reshape(()))
+        if not (np.isfinite(res) and res > 0):
+            raise chk.fail(f"'{MAP_RESOLUTION}' {res} is not a positive number of metres")
+    pos = start.position
+    occ, seen = start_centred_to_grid(m, start.grid(), (float(pos[0]), float(pos[2])), float(start.heading), res)
     return Prediction(occ, seen)
 
 

@@ -44,8 +44,7 @@ from ..stages import Failure, TasksFailed, run_tasks
 from . import report
 from .metrics import COUNTS, METRICS, ChangeTruth, metrics_from_counts
 from ..som.io import grid_from_attrs, read_attrs
-from .predictions import (Prediction, empty_prediction, episode_start, is_start_centred, prediction_path,
-                          read_prediction, read_start_centred)
+from .predictions import Prediction, StartFrame, empty_prediction, episode_start, prediction_path, read_prediction
 from .truth import episode_truth, floor_truth
 from .visibility import SELF_REPORTED, TRUE_PATH, path_visibility, read_true_path, sensor_model
 
@@ -186,18 +185,20 @@ def _score_task(task: list[EpisodeRef], runs: list[tuple[str, str, dict | None]]
     return out
 
 
+def _som_grid(som_path: str):
+    """The grid of the SOM at ``som_path`` (its attributes only), for start-centred predictions."""
+    return grid_from_attrs(read_attrs(som_path))
+
+
 def _score_one(ref: EpisodeRef, truth: ChangeTruth, name: str, pred_dir: str, model: dict | None,
                allow_missing: bool) -> tuple:
     path = prediction_path(pred_dir, ref.episode_id)
     if allow_missing and not path.is_file():
         pred = empty_prediction(truth.shape)
     else:
-        try:  # one opening of the file for what agents write; an OccAnt start-centred map is the rare case
-            pred = read_prediction(path, truth.shape, ref.episode_id)
-        except SomgenError:
-            if ref.start is None or not is_start_centred(path, truth.shape):
-                raise
-            pred = read_start_centred(path, grid_from_attrs(read_attrs(ref.som_path)), *ref.start, ref.episode_id)
+        start = None if ref.start is None else \
+            StartFrame(functools.partial(_som_grid, ref.som_path), ref.start[0], ref.start[1])
+        pred = read_prediction(path, truth.shape, ref.episode_id, start)
     source = true_path_seen(ref, pred, pred_dir, model)
     row, curve = score_prediction(truth, pred)
     row.update(run=name, episode_id=ref.episode_id, scene_id=ref.scene_id, floor=ref.floor,

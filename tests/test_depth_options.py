@@ -58,3 +58,33 @@ def test_the_environment_keeps_its_keywords_as_the_record(tmp_path):
     assert env.depth == opts
     with pytest.raises(SomgenError, match="unknown depth noise 'salt'"):
         SpotTheDifferenceEnv(rooms(tmp_path / "b"), sensor="depth", depth_noise="salt")
+
+
+def test_none_options_are_the_soms_camera_everywhere(tmp_path, monkeypatch):
+    """``depth_sensor(options=None)``, ``run_plugin_episode(depth=None)`` and the environment's
+    ``image_size=None`` all mean :data:`SOM_CAMERA` (before: a plug-in episode's None was a 128 x 128 image)."""
+    import somgen.env
+    from somgen.agent import depth as depth_module
+    from somgen.agent.plugins import run_plugin_episode
+
+    assert depth_module.SOM_CAMERA == DepthOptions(image_size=None)
+    assert depth_module.options_or_som_camera(None) is depth_module.SOM_CAMERA
+    made: list[dict] = []
+
+    class Stop(Exception):
+        pass
+
+    def record(*args, **kwargs):
+        made.append(kwargs)
+        raise Stop
+
+    policy = tmp_path / "still.py"
+    policy.write_text("class Still:\n    def act(self, observation):\n        return 0\n")
+    monkeypatch.setattr(somgen.env, "SpotTheDifferenceEnv", record)
+    with pytest.raises(Stop):
+        run_plugin_episode(f"{policy}:Still", {"info": {}}, "a/som.h5", "a/v.h5", "oracle", 5, 0,
+                           sensor="depth", depth=None)
+    assert {k: made[0][k] for k in DEFAULTS} == DepthOptions(image_size=None).keywords()
+    monkeypatch.undo()
+    env = SpotTheDifferenceEnv(rooms(tmp_path), sensor="depth", image_size=None)
+    assert env.depth == depth_module.SOM_CAMERA

@@ -157,8 +157,9 @@ class SpotTheDifferenceEnv(gym.Env):
             scene's mesh, :mod:`somgen.agent.depth`; the mesh is found as ``somgen agent --sensor depth`` finds it).
         scene_root: with ``sensor="depth"``: the folder episodes' ``scene_id`` is relative to.
         depth_noise, depth_sigma, image_size: with ``sensor="depth"``: the depth noise model (``none``,
-            ``gaussian``, ``kinect``), its sigma and the image side, as ``somgen agent`` takes them; the noise
-            stream is drawn from the environment's seeded stream at every reset.
+            ``gaussian``, ``kinect``), its sigma and the image side, as ``somgen agent`` takes them (``image_size``
+            None: the SOM's own camera, :data:`somgen.agent.depth.SOM_CAMERA`); the noise stream is drawn from
+            the environment's seeded stream at every reset.
         max_steps: low-level steps per episode (default each episode's ``info.time_budget``).
         record: keep map snapshots every 50 steps for :meth:`prediction` (``somgen agent`` sets it).
         cache_floors: floors kept in memory at once.
@@ -170,7 +171,7 @@ class SpotTheDifferenceEnv(gym.Env):
                  obs_size: int = 64, local_scale: int = 4, goal_every: int = 25, pose: str = "oracle",
                  sensor_range: float = D.SENSOR_RANGE, max_steps: int | None = None, record: bool = False,
                  cache_floors: int = 2, sensor: str = "range", scene_root=None, depth_noise: str = D.DEPTH_NOISE,
-                 depth_sigma: float | None = None, image_size: int = D.DEPTH_IMAGE_SIZE) -> None:
+                 depth_sigma: float | None = None, image_size: int | None = D.DEPTH_IMAGE_SIZE) -> None:
         from .episodes.io import read_episodes, resolve_data_root
 
         if action_mode not in ACTION_MODES:
@@ -180,7 +181,8 @@ class SpotTheDifferenceEnv(gym.Env):
         if sensor not in SENSORS:
             raise SomgenError(None, f"unknown sensor {sensor!r}", f"use one of {', '.join(SENSORS)}")
         self.sensor_kind, self.scene_root = sensor, scene_root
-        self.depth = DepthOptions(depth_noise, depth_sigma, int(image_size), float(sensor_range))
+        self.depth = DepthOptions(depth_noise, depth_sigma, None if image_size is None else int(image_size),
+                                  float(sensor_range))
         if sensor == "depth":
             self.depth.settings()  # bad settings: one line
         if obs_size < 8 or local_scale < 1 or goal_every < 1 or not sensor_range > 0:

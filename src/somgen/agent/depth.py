@@ -114,6 +114,18 @@ class DepthOptions:
                 "sensor_range": self.sensor_range}
 
 
+#: What ``None`` options mean wherever a depth sensor is made (:func:`depth_sensor`,
+#: :func:`somgen.agent.plugins.run_plugin_episode`; the environment's ``image_size=None``): the SOM's own
+#: camera (the image of its captures), no noise, the default range. ``somgen agent``, ``run_agent``, ``train``
+#: and the environment's keywords default to a :data:`somgen.defaults.DEPTH_IMAGE_SIZE` image instead.
+SOM_CAMERA = DepthOptions(image_size=None)
+
+
+def options_or_som_camera(options: DepthOptions | None) -> DepthOptions:
+    """``options``, or :data:`SOM_CAMERA` for None (the one place that gives None its meaning)."""
+    return SOM_CAMERA if options is None else options
+
+
 def add_noise(depth: np.ndarray, settings: DepthSettings, rng: np.random.Generator) -> np.ndarray:
     """``depth`` with the settings' noise model (misses, ``inf``, stay misses)."""
     if settings.noise == "none" or settings.sigma == 0:
@@ -377,7 +389,7 @@ def report_up(som_path: str | os.PathLike) -> str | None:
 def depth_sensor(mesh_path: str | os.PathLike, som_path: str | os.PathLike,
                  options: DepthOptions | None = None) -> DepthSensor:
     """A :class:`DepthSensor` in the mesh at ``mesh_path`` on the floor of the SOM at ``som_path``, with the
-    SOM's capture settings and the run's ``options`` (None: the SOM's own camera, no noise)."""
+    SOM's capture settings and the run's ``options`` (None: :data:`SOM_CAMERA`, the SOM's own camera, no noise)."""
     from ..som.io import read_attrs
 
     attrs = read_attrs(som_path)
@@ -386,4 +398,4 @@ def depth_sensor(mesh_path: str | os.PathLike, som_path: str | os.PathLike,
         meta["capture"] = json.loads(meta["capture"])
     floor_y = float(attrs.get("floor_height", 0.0))
     return DepthSensor(load_caster(os.fspath(mesh_path), os.fspath(som_path)), floor_y,
-                       (options or DepthOptions(image_size=None)).settings(meta))
+                       options_or_som_camera(options).settings(meta))

@@ -19,7 +19,7 @@ import json
 from pathlib import Path
 
 from ..errors import SomgenError
-from .depth import DepthOptions
+from .depth import DepthOptions, options_or_som_camera
 
 ENV_KEYS = ("action_mode", "obs_size", "local_scale", "goal_every")
 
@@ -73,8 +73,9 @@ def run_plugin_episode(policy_spec: str, episode: dict, som_path: str, variant_p
                        depth: DepthOptions | None = None) -> tuple[dict, dict]:
     """Run one episode with a plug-in policy; returns ``(prediction, trajectory)`` like ``run_episode``.
 
-    ``sensor``, ``scene_root`` and ``depth`` (``somgen agent``'s sensor options, the range included)
-    choose the environment's sensor as for the baselines."""
+    ``sensor``, ``scene_root`` and ``depth`` (``somgen agent``'s sensor options, the range included; None:
+    :data:`~somgen.agent.depth.SOM_CAMERA`, as for :func:`~somgen.agent.depth.depth_sensor`) choose the
+    environment's sensor as for the baselines."""
     from ..env import SpotTheDifferenceEnv
 
     policy = load_policy(policy_spec)
@@ -83,7 +84,7 @@ def run_plugin_episode(policy_spec: str, episode: dict, som_path: str, variant_p
     ep = dict(episode, info={**episode["info"], SOM_PATH: str(Path(som_path).resolve()),
                              VARIANT_PATH: str(Path(variant_path).resolve())})
     env = SpotTheDifferenceEnv([ep], data_root=Path(som_path).parent, pose=pose, max_steps=steps, record=True, sensor=sensor, scene_root=scene_root,
-                               **(depth or DepthOptions()).keywords(), **env_settings(policy))
+                               **options_or_som_camera(depth).keywords(), **env_settings(policy))
     obs, info = env.reset(seed=int(seed.generate_state(1)[0]) if hasattr(seed, "generate_state") else int(seed))
     if callable(getattr(policy, "reset", None)):
         policy.reset(obs, info)

@@ -237,3 +237,38 @@ def test_add_counts_equals_bincount(n):
     expected = target + np.bincount(index, minlength=1000)
     _add_counts(target, index)
     np.testing.assert_array_equal(target, expected)
+
+
+@pytest.mark.parametrize("fused", [None, False])
+def test_one_view_with_constants_made_ahead_equals_add(fused):
+    """add_view (the public seam of a one-image-per-step vote): the counts of add() on a batch of that one view,
+    view after view on moved windows after reset(), with the compiled (where there is one) and the numpy vote."""
+    from somgen.capture.vote_native import CONSTANTS
+
+    rng = np.random.default_rng(3)
+    grid, pixels = MapGrid(-4.0, -3.0, 0.05, (40, 50)), 96
+    reused = VoteAccumulator(grid, 3, 0.1, max_views=1, threads=1, fused=fused)
+    marked = 0
+    for k in range(6):
+        window = MapGrid(-1.0 + 0.05 * k, -0.7 - 0.05 * k, 0.05, (40, 50))
+        origin = np.array([rng.uniform(-0.5, 1.0), 0.1 + rng.uniform(0.3, 1.6), rng.uniform(-0.5, 1.0)])
+        dirs = rng.normal(size=(pixels, 3)).astype(np.float32)
+        rays = np.concatenate([np.repeat(origin[None], pixels, 0), dirs], axis=1).astype(np.float32)
+        depth = rng.uniform(0, 3, pixels).astype(np.float32)
+        depth[rng.random(pixels) < 0.2] = np.inf
+        labels = rng.integers(0, 3, pixels).astype(np.int8)
+        fresh = VoteAccumulator(window, 3, 0.1, max_views=1, threads=1, fused=fused)
+        fresh.add(RayBatch.from_rays(rays, pixels), depth, labels)
+        batch = RayBatch.from_rays(rays, pixels)
+        reused.reset(window)
+        lo, hi = reused.band_bounds(batch.dy, float(batch.origins[0, 1] - 0.1))
+        constants = np.stack([lo, hi, *reused.cell_steps(batch.dx, batch.dz), batch.dy])
+        assert len(constants) == len(CONSTANTS)
+        reused.add_view(batch.origins[0], constants, depth, labels)
+        np.testing.assert_array_equal(reused.n_obs, fresh.n_obs)
+        np.testing.assert_array_equal(reused.votes, fresh.votes)
+        assert reused.points_in_band == fresh.points_in_band
+        marked += int(fresh.votes.any())
+    assert marked >= 3 and (reused.fused is None) == (fresh.fused is None)
+    with pytest.raises(ValueError, match="keep the shape"):
+        reused.reset(MapGrid(0.0, 0.0, 0.05, (41, 50)))

@@ -28,12 +28,12 @@ import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
 from .. import defaults as D
-from ..capture.camera import PinholeCamera, RayBatch
+from ..capture.camera import PinholeCamera
 from ..capture.views import CaptureSettings
 from ..capture.vote import VoteAccumulator
 from ..errors import SomgenError
@@ -47,7 +47,6 @@ DEFAULT_SIGMA = {"none": 0.0, "gaussian": 0.02, "kinect": 0.0075}
 #: Headings whose rotated directions a :class:`DepthSensor` keeps: an oracle agent's headings recur (in the
 #: benchmark's 1000-step frontier episode 85 % of lookups hit with 32 kept, 68 % with the last one only).
 HEADINGS_KEPT = 32
-_NO_RAYS = np.empty((0, 6), dtype=np.float32)  # a one-view vote reads the origin and directions, not a ray array
 
 
 @dataclass(frozen=True)
@@ -157,7 +156,9 @@ class DepthSensor:
         self._last: tuple | None = None  # (pose key, rays) of the last pose
         self._headings: dict[float, np.ndarray] = {}  # heading -> (3, P) world directions
         self._constants: dict[float, np.ndarray] = {}  # per camera height: the vote's (5, P) constants
-        self._votes: dict[tuple[int, int], _OneView] = {}  # per window shape: the reused accumulator
+        self._votes: dict[tuple[int, int], VoteAccumulator] = {}  # per window shape: the reused accumulator
+        self._scratch: np.ndarray | None = None  # (2, columns) float64 and float32 buffers of the cell steps
+        self._steps = np.empty((2, 0), dtype=np.float32)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.no_class = np.zeros(caster.num_faces + 1, dtype=np.int8)  # the mapper votes occupancy only
         self._labels = np.zeros(self.camera.num_pixels, dtype=np.intp)  # every pixel: index 0 of no_class
@@ -252,8 +253,9 @@ class DepthSensor:
                                                                          np.ndarray]:
         """``(box, observed, occupied)``: the image voted, placed with ``pose``, by build-som's
         :class:`VoteAccumulator` (one view) on the window ``box`` around ``pose`` (:meth:`footprint`);
-        ``observed`` and ``occupied`` are bool masks of the window. The batch is made from the rays'
-        own float32 columns (no copy) and the band's depth bounds are the camera's (no recomputation).
+        ``observed`` and ``occupied`` are bool masks of the window. The accumulator of the window's shape
+        is reused (:meth:`VoteAccumulator.reset`) and votes with the per-pixel constants of
+        :meth:`_constants_for` (:meth:`VoteAccumulator.add_view`), whose cell steps are refilled here.
         """
         box = self.footprint(grid, pose)
         r0, r1, c0, c1 = box
@@ -261,20 +263,33 @@ class DepthSensor:
         if not (shape[0] and shape[1]):
             return box, np.zeros(shape, bool), np.zeros(shape, bool)
         acc = self._accumulator(shape)
-        dirs = self._yawed(pose.heading)
-        columns = (dirs[0], dirs[1], dirs[2])
+        acc.reset(grid.crop(r0, c0, *shape))
         origin = self._origin(pose).astype(np.float64)
-        acc.start(grid.crop(r0, c0, *shape), self._constants_for(acc, float(origin[0, 1] - self.floor_y)), columns,
-                  self._run)
-        acc.add(RayBatch(_NO_RAYS, origin, *columns, len(self.directions)), depth, self._labels, self.no_class)
+        constants = self._constants_for(acc, float(origin[0, 1] - self.floor_y))
+        self._fill_steps(acc, self._yawed(pose.heading), constants[2:4])
+        acc.add_view(origin[0], constants, depth, self._labels, self.no_class)
         return box, acc.explorable, (acc.votes[:, 0] > 0).reshape(shape)
 
-    def _accumulator(self, shape: tuple[int, int]) -> "_OneView":
+    def _fill_steps(self, acc: VoteAccumulator, dirs: np.ndarray, out: np.ndarray) -> None:
+        """The cell steps (:meth:`VoteAccumulator.cell_steps`) of the world directions ``dirs`` on the
+        accumulator's window, into ``out`` ``(2, P)``: made once per image column when the columns share
+        their horizontal direction (:attr:`_run`), into reused buffers."""
+        dz, dx = (dirs[2][:: self._run], dirs[0][:: self._run]) if self._run else (dirs[2], dirs[0])
+        if self._scratch is None or self._scratch.shape[1] != len(dz):
+            self._scratch = np.empty((2, len(dz)), dtype=np.float64)
+            self._steps = np.empty((2, len(dz)), dtype=np.float32)
+        if not self._run:
+            acc.cell_steps(dx, dz, out=out, scratch=self._scratch)
+            return
+        acc.cell_steps(dx, dz, out=self._steps, scratch=self._scratch)
+        out.reshape(2, len(dz), self._run)[...] = self._steps[:, :, None]
+
+    def _accumulator(self, shape: tuple[int, int]) -> VoteAccumulator:
         """The vote of a window of ``shape`` (made once per shape: only the grid's edges clip the window)."""
         acc = self._votes.get(shape)
         if acc is None:
             s, c = self.settings, self.settings.capture
-            acc = _OneView(MapGrid(0.0, 0.0, 1.0, shape), 1, self.floor_y, c.h_max, c.h_obstacle, c.h_min,
+            acc = VoteAccumulator(MapGrid(0.0, 0.0, 1.0, shape), 1, self.floor_y, c.h_max, c.h_obstacle, c.h_min,
                            min(s.map_range, c.max_depth), max_views=1, threads=1)
             self._votes[shape] = acc
         return acc
@@ -282,9 +297,10 @@ class DepthSensor:
     def _constants_for(self, acc: VoteAccumulator, height: float) -> np.ndarray:
         """The vote's per-pixel constants ``(5, P)`` for a camera ``height`` above the floor: the height
         band's depth bounds and the vertical direction, made once (a yaw leaves them unchanged), and two
-        rows for the cell steps that :meth:`_OneView.start` fills at each step."""
+        rows for the cell steps that :meth:`_fill_steps` fills at each step (the rows of
+        :data:`somgen.capture.vote_native.CONSTANTS`, what :meth:`VoteAccumulator.add_view` takes)."""
         if height not in self._constants:
-            lo, hi = VoteAccumulator.band_bounds(acc, self._dy, height)
+            lo, hi = acc.band_bounds(self._dy, height)
             self._constants[height] = np.stack([lo, hi, np.zeros_like(lo), np.zeros_like(lo), self._dy])
         return self._constants[height]
 
@@ -293,55 +309,6 @@ class DepthSensor:
         box, observed, occupied = self.cells(depth, grid, pose)
         mapper.update_window(box, observed, occupied)
         return box
-
-
-class _OneView(VoteAccumulator):
-    """build-som's vote of one image at a time, reused from step to step on a window of one shape.
-
-    :meth:`start` moves it to the step's window, zeroes its counts in place and fills the cell steps
-    (:meth:`VoteAccumulator.cell_steps`, into reused buffers) into the per-pixel constants
-    (:data:`somgen.capture.vote_native.CONSTANTS`), whose band rows were made once; :meth:`add` then
-    takes them as they are, so the counts are the base class's to the bit.
-    """
-
-    packed: np.ndarray
-    _scratch: np.ndarray | None = None
-    _steps: np.ndarray
-
-    def start(self, window: MapGrid, packed: np.ndarray, columns: tuple[np.ndarray, np.ndarray, np.ndarray],
-              run: int | None = None) -> None:
-        """Vote the next image on ``window`` (of this accumulator's shape) with the constants ``packed``
-        (:meth:`DepthSensor._constants_for`) and the rays' direction ``columns``; ``run``: the columns are
-        runs of that many equal values (:attr:`DepthSensor._run`), whose steps are made once per run."""
-        self.window, self.packed = window, packed
-        self.n_obs.fill(0)
-        self.votes.fill(0)
-        dz, dx = (columns[2][::run], columns[0][::run]) if run else (columns[2], columns[0])
-        if self._scratch is None or self._scratch.shape[1] != len(dz):
-            self._scratch = np.empty((2, len(dz)), dtype=np.float64)
-            self._steps = np.empty((2, len(dz)), dtype=np.float32)
-        if not run:
-            self.cell_steps(dx, dz, out=packed[2:4], scratch=self._scratch)
-            return
-        self.cell_steps(dx, dz, out=self._steps, scratch=self._scratch)
-        packed[2:4].reshape(2, len(dz), run)[...] = self._steps[:, :, None]
-
-    def _batch_constants(self, batch: RayBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(lo, hi, height, drow, dcol)`` from :attr:`packed`; the height is the one view's camera height
-        as a float32 scalar (what the base class passes for views of one height)."""
-        p = self.packed
-        height = cast(np.ndarray, np.float32(float(batch.origins[0, 1] - self.floor_y)))
-        return p[0], p[1], height, p[2], p[3]
-
-    def _packed(self, batch: RayBatch, consts) -> np.ndarray:
-        return self.packed
-
-    def _view_constants(self, batch: RayBatch, ch) -> np.ndarray:
-        """The base class's ``(1, 3)`` row (origin's continuous row and column, camera height) in scalar
-        arithmetic: the same float64 values, without numpy's per-call cost."""
-        w, (x, _, z) = self.window, batch.origins[0]
-        return np.array([[(float(z) - w.origin_z) / w.resolution, (float(x) - w.origin_x) / w.resolution, ch]],
-                        dtype=np.float32)
 
 
 def scene_mesh_path(scene_id: str, som_path: str | os.PathLike, scene_root: str | os.PathLike | None = None) -> Path:

@@ -240,10 +240,53 @@ class VoteAccumulator:
                                                   batch.pixels_per_view, depth, labels, lookup, parts)
             return
         results = run(view_chunks(batch.num_views, parts),
-                      lambda v0, v1: self._votes(batch, consts, depth, labels, lookup, v0, v1))
+                      lambda v0, v1: self._votes(batch.origins, batch.dy, batch.pixels_per_view, consts, depth,
+                                                 labels, lookup, v0, v1))
+        self._add_results(results)
+
+    def _add_results(self, results: list) -> None:
+        """Add the numpy vote's ``(observed, votes, in_band)`` of each part (:meth:`_votes`) to the counts."""
         self.points_in_band += sum(r[2] for r in results)
         _add_counts(self.n_obs, np.concatenate([r[0] for r in results]))
         _add_counts(self.votes.reshape(-1), np.concatenate([r[1] for r in results]))
+
+    # ---------------------------------------------------------------- one view at a time, constants made ahead
+    def reset(self, window: MapGrid | None = None) -> None:
+        """Zero the counts in place (nothing is allocated), optionally moving them to ``window``, a grid of
+        the same shape: one accumulator then votes image after image, each on its own window."""
+        if window is not None:
+            if window.shape != self.window.shape:
+                raise ValueError(f"the window must keep the shape {self.window.shape}, got {window.shape}")
+            self.window = window
+        self.n_obs.fill(0)
+        self.votes.fill(0)
+        self.points_in_band = 0
+
+    def add_view(self, origin: np.ndarray, constants: np.ndarray, depth: np.ndarray, labels: np.ndarray,
+                 lookup: np.ndarray | None = None) -> None:
+        """Vote one view from per-ray constants its caller made ahead: the counts of :meth:`add` on a batch
+        of that one view, without the per-batch work (what a vote at every step of an agent would repeat).
+
+        ``origin`` ``(x, y, z)`` the camera centre (the float64 values of :attr:`RayBatch.origins`);
+        ``constants`` ``(5, P)`` float32, the rows :data:`vote_native.CONSTANTS` of the view's ``P`` rays:
+        ``lo, hi`` of :meth:`band_bounds` at the camera height ``origin[1] - floor_y``, ``drow, dcol`` of
+        :meth:`cell_steps` on this window, and ``dy`` (:class:`somgen.agent.depth.DepthSensor` keeps the
+        band rows per camera height and refills the steps at each step). ``depth``, ``labels`` and
+        ``lookup`` as for :meth:`add`.
+        """
+        x, y, z = (float(v) for v in np.asarray(origin).reshape(3))
+        height = np.float32(y - self.floor_y)
+        pixels = constants.shape[1]
+        if self.fused is not None and np.asarray(depth).dtype == np.float32:
+            w = self.window  # world_to_continuous of the origin, in the same float64 arithmetic, cast once
+            view = np.array([[(z - w.origin_z) / w.resolution, (x - w.origin_x) / w.resolution, height]],
+                            dtype=np.float32)
+            self.points_in_band += self.fused.add(self.n_obs, self.votes, w.shape, self.h_obstacle, constants, view,
+                                                  pixels, depth, labels, lookup, 1)
+            return
+        consts = (constants[0], constants[1], height, constants[2], constants[3])
+        self._add_results([self._votes(np.array([[x, y, z]]), constants[4], pixels, consts, depth, labels, lookup,
+                                       0, 1)])
 
     def _packed(self, batch: RayBatch, consts) -> np.ndarray:
         """The fused vote's per-ray constants ``(5, period)`` (:data:`vote_native.CONSTANTS`): one cycle of
@@ -268,20 +311,19 @@ class VoteAccumulator:
         out[:, 2] = ch if np.ndim(ch) == 0 else ch[:: batch.pixels_per_view]
         return out
 
-    def _votes(self, batch: RayBatch, consts, depth, labels, lookup, v0: int, v1: int):
-        """Views ``v0:v1`` of a batch -> (cell of every (view, cell) observation, flat cell * C + class of
-        every class vote, points in the band)."""
-        p = batch.pixels_per_view
+    def _votes(self, origins: np.ndarray, dy: np.ndarray, p: int, consts, depth, labels, lookup, v0: int, v1: int):
+        """Views ``v0:v1`` of a batch (its ``(V, 3)`` origins, per-ray ``dy``, ``p`` rays a view) -> (cell of
+        every (view, cell) observation, flat cell * C + class of every class vote, points in the band)."""
         rs = slice(v0 * p, v1 * p)
         lo, hi, ch, drow, dcol = (c[rs] if np.ndim(c) else c for c in consts)
-        depth, labels, dy = depth[rs], labels[rs], batch.dy[rs]
+        depth, labels, dy = depth[rs], labels[rs], dy[rs]
         keep = depth >= lo
         keep &= depth <= hi
         idx = np.flatnonzero(keep)
         in_band = len(idx)
         view = idx // p
         d = depth[idx]
-        r0, c0 = self.window.world_to_continuous(batch.origins[v0:v1, 0], batch.origins[v0:v1, 2])
+        r0, c0 = self.window.world_to_continuous(origins[v0:v1, 0], origins[v0:v1, 2])
         row = r0.astype(np.float32)[view] + d * drow[idx]
         col = c0.astype(np.float32)[view] + d * dcol[idx]
         rows, cols = self.window.shape

@@ -182,7 +182,7 @@ def test_bad_labels_are_one_line_errors():
     batch, depth = _one_view([(0.1, 0.8, 0.1)] * 3)  # a second class counted, then a bad one
     with pytest.raises(SomgenValueError, match="a class outside"):
         acc.add(batch, depth, np.array([0, 4, 99]))
-    assert not any(arrays[4].any() for arrays, _ in acc.fused._scratch.values())  # the class counts left clean
+    assert not any(s.counts.any() for s in acc.fused._scratch.values())  # the class counts left clean
 
 
 def test_a_real_build_gives_the_same_som_bytes(shared_data, tmp_path, monkeypatch):
@@ -200,3 +200,18 @@ def test_a_real_build_gives_the_same_som_bytes(shared_data, tmp_path, monkeypatc
     (f,) = (tmp_path / "fused").rglob("som.h5")
     (n,) = (tmp_path / "numpy").rglob("som.h5")
     assert f.read_bytes() == n.read_bytes()
+
+
+def test_a_threads_scratch_owns_its_arrays_and_their_addresses():
+    """FusedVote.scratch: one Scratch per (thread, pixels), made once, holding the kernel's six arrays and
+    their addresses (taken once, in the kernel's order), which stay valid while it lives."""
+    fused = VoteAccumulator(GRID, C, 0.0, threads=1, fused=True).fused
+    assert fused is not None
+    s = fused.scratch(0, 64)
+    assert fused.scratch(0, 64) is s and fused.scratch(1, 64) is not s and fused.scratch(0, 32) is not s
+    arrays = (s.mark, s.token, s.slot_of, s.records, s.counts, s.code)
+    assert s.addresses is s.addresses and s.addresses == tuple(a.ctypes.data for a in arrays)
+    cells = GRID.shape[0] * GRID.shape[1]
+    assert [(a.dtype, a.shape) for a in arrays] == [
+        (np.uint32, (2 * cells,)), (np.uint32, (1,)), (np.int32, (5 * 64,)), (np.int32, (128,)),
+        (np.uint32, (64 * C,)), (np.int32, (64,))]

@@ -8,6 +8,8 @@ counts do not depend on the split). :mod:`somgen.capture.vote`'s numpy vote is t
 from __future__ import annotations
 
 import ctypes
+from dataclasses import dataclass, fields
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -54,26 +56,47 @@ def _ints(a: np.ndarray | None) -> tuple[np.ndarray | None, int]:
     return a, KINDS[a.dtype]
 
 
+@dataclass(frozen=True)
+class Scratch:
+    """One thread's working memory of the kernel for views of a given number of pixels: made once, reset
+    by the kernel, which takes the arrays in this order (``mark`` .. ``code`` in ``somgen_vote``)."""
+
+    mark: np.ndarray     # (2 * cells,) uint32: each cell's view stamp and slot
+    token: np.ndarray    # (1,) uint32: the last view's stamp
+    slot_of: np.ndarray  # (5 * slots,) int32: each slot's cell and its class counts' state
+    records: np.ndarray  # (2 * pixels,) int32
+    counts: np.ndarray   # (slots * classes,) uint32: the class counts of each slot
+    code: np.ndarray     # (pixels,) int32: each pixel's cell code
+
+    @classmethod
+    def make(cls, cells: int, pixels: int, num_classes: int) -> Scratch:
+        """The scratch of views of ``pixels`` rays on ``cells`` cells (slots: cells a view may touch)."""
+        slots = min(pixels, cells)
+        return cls(np.zeros(2 * cells, np.uint32), np.zeros(1, np.uint32), np.empty(5 * slots, np.int32),
+                   np.empty(2 * pixels, np.int32), np.zeros(slots * num_classes, np.uint32), np.empty(pixels, np.int32))
+
+    @cached_property
+    def addresses(self) -> tuple[int, ...]:
+        """The arrays' addresses in the kernel's order, taken on first use and kept with the arrays they
+        point into (``ctypes.data`` costs microseconds a call, which a one-image vote at every agent step
+        would pay six times)."""
+        return tuple(getattr(self, f.name).ctypes.data for f in fields(self))
+
+
 class FusedVote:
     """The compiled vote of one :class:`~somgen.capture.vote.VoteAccumulator` (its counts, its scratch)."""
 
     def __init__(self, lib: ctypes.CDLL, cells: int, num_classes: int) -> None:
         self.lib, self.cells, self.num_classes = lib, int(cells), int(num_classes)
-        # (thread, pixels) -> the thread's scratch arrays and their addresses
-        self._scratch: dict[tuple[int, int], tuple[tuple[np.ndarray, ...], tuple[int, ...]]] = {}
+        self._scratch: dict[tuple[int, int], Scratch] = {}  # (thread, pixels) -> the thread's scratch
 
-    def scratch(self, part: int, pixels: int) -> tuple[tuple[np.ndarray, ...], tuple[int, ...]]:
-        """Thread ``part``'s scratch for views of ``pixels`` rays (made once, reset by the kernel) and the
-        arrays' addresses (taken once: ``ctypes.data`` costs microseconds a call, which a one-image vote at
-        every agent step pays several times)."""
+    def scratch(self, part: int, pixels: int) -> Scratch:
+        """Thread ``part``'s :class:`Scratch` for views of ``pixels`` rays (made once)."""
         key = (part, pixels)
-        if key not in self._scratch:
-            slots = min(pixels, self.cells)
-            arrays = (np.zeros(2 * self.cells, np.uint32), np.zeros(1, np.uint32), np.empty(5 * slots, np.int32),
-                      np.empty(2 * pixels, np.int32), np.zeros(slots * self.num_classes, np.uint32),
-                      np.empty(pixels, np.int32))
-            self._scratch[key] = (arrays, tuple(a.ctypes.data for a in arrays))
-        return self._scratch[key]
+        s = self._scratch.get(key)
+        if s is None:
+            s = self._scratch[key] = Scratch.make(self.cells, pixels, self.num_classes)
+        return s
 
     def add(self, n_obs: np.ndarray, votes: np.ndarray, window_shape: tuple[int, int], h_obstacle: float,
             consts: np.ndarray, views: np.ndarray, pixels: int, depth: np.ndarray, labels: np.ndarray,
@@ -92,7 +115,7 @@ class FusedVote:
         jobs = view_chunks(len(views), threads)
 
         def part(i: int, v0: int, v1: int) -> int:
-            s = self.scratch(i, pixels)[1]
+            s = self.scratch(i, pixels).addresses
             assert labels_c is not None
             return int(self.lib.somgen_vote(
                 v1 - v0, pixels, period, v0 * pixels, depth[v0 * pixels:].ctypes.data,

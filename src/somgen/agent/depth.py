@@ -161,7 +161,8 @@ class DepthSensor:
         self._steps = np.empty((2, 0), dtype=np.float32)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.no_class = np.zeros(caster.num_faces + 1, dtype=np.int8)  # the mapper votes occupancy only
-        self._labels = np.zeros(self.camera.num_pixels, dtype=np.intp)  # every pixel: index 0 of no_class
+        # every pixel: index 0 of no_class, as a triangle id (the fused vote's run pass: one run per cell)
+        self._labels = np.zeros(self.camera.num_pixels, dtype=np.uint32)
         self._dy = self._columns[1].astype(np.float32)  # a yaw leaves it unchanged
         h = self.camera.height
         horizontal = [self._columns[i].reshape(-1, h) for i in (0, 2)]

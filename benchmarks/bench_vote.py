@@ -8,7 +8,8 @@ are identical. The bound: a fused vote must at least
 read each ray's depth and hit triangle once (8 bytes); ``bandwidth_gb_s`` is this machine's streaming
 rate measured in the same run in CPU seconds (``np.add`` of two float32 arrays into a third, 12 bytes per element, one
 thread; the output's pages touched first, so that page faults do not count as streaming; best of 3, the tightest
-bound; ``bandwidth_runs_gb_s`` lists the 3), and ``bound_ns_per_ray`` = 8 bytes / that rate. Usage: ``python benchmarks/bench_vote.py``.
+bound; ``bandwidth_runs_gb_s`` lists the 3), and ``bound_ns_per_ray`` = 8 bytes / that rate. ``runs``: the mean rays per run of the in-band points (same cell; same
+cell and triangle, what the kernel's run pass counts once). Usage: ``python benchmarks/bench_vote.py``.
 """
 from __future__ import annotations
 
@@ -22,6 +23,32 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_build_som import make_floor
+
+
+def run_lengths(acc, block, caps, slices, hits, face_class) -> dict:
+    """Mean rays per run of the points inside the band and the window, in each view's pixel order: of the same
+    cell, and of the same cell, obstacle flag and (for obstacle points) triangle, which the kernel's run pass
+    counts once (the points out of the band between them do not split a run's cell here)."""
+    rows, cols = acc.window.shape
+    points = cell_runs = key_runs = 0
+    for sl, (t, f) in zip(slices, hits):
+        batch = block.batch(caps.positions[sl])
+        lo, hi, ch, drow, dcol = acc._batch_constants(batch)
+        view = acc._view_constants(batch, ch)
+        v = np.repeat(np.arange(batch.num_views), batch.pixels_per_view)
+        ok = (t >= lo) & (t <= hi)
+        d = np.where(ok, t, 0.0)
+        r, c = view[v, 0] + d * drow, view[v, 1] + d * dcol
+        ok &= (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+        cell = np.where(ok, r.astype(np.int64) * cols + c.astype(np.int64), -1)
+        ob = ok & (view[v, 2] + d * batch.dy > acc.h_obstacle)
+        key = np.where(ob, f.astype(np.int64), -1)
+        sel = np.flatnonzero(ok)
+        new_view = np.diff(v[sel]) != 0
+        points += len(sel)
+        cell_runs += 1 + int(np.count_nonzero(new_view | (np.diff(cell[sel]) != 0)))
+        key_runs += 1 + int(np.count_nonzero(new_view | (np.diff(cell[sel]) != 0) | (np.diff(key[sel]) != 0)))
+    return {"rays_per_cell_run": round(points / cell_runs, 2), "rays_per_triangle_run": round(points / key_runs, 2)}
 
 
 def main(argv: list[str]) -> None:
@@ -51,6 +78,7 @@ def main(argv: list[str]) -> None:
     for sl in slices:  # cast first, so that the timed loop below is the vote alone
         batch = block.batch(caps.positions[sl])
         hits.append(caster.cast(batch.rays, acc.far_limits(batch)))
+    runs = run_lengths(acc, block, caps, slices, hits, caster.face_class)
     rounds: dict = {False: [], True: []}
     counts = {}
     for _ in range(3):  # the two votes interleaved, same batches
@@ -88,7 +116,7 @@ def main(argv: list[str]) -> None:
                       "identical_counts": bool(np.array_equal(o0, o1) and np.array_equal(v0, v1) and b0 == b1),
                       "bandwidth_gb_s": round(bw, 2), "bandwidth_runs_gb_s": [round(r, 2) for r in rates],
                       "bound_ns_per_ray": round(bound, 2),
-                      "points_in_band_share": round(b1 / n, 3), "target_ratio_max": 4,
+                      "points_in_band_share": round(b1 / n, 3), "runs": runs, "target_ratio_max": 4,
                       "load_average": [round(x, 2) for x in load], "cpus": os.cpu_count()}, indent=1))
 
 

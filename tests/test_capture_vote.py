@@ -256,15 +256,19 @@ def test_one_view_with_constants_made_ahead_equals_add(fused):
         rays = np.concatenate([np.repeat(origin[None], pixels, 0), dirs], axis=1).astype(np.float32)
         depth = rng.uniform(0, 3, pixels).astype(np.float32)
         depth[rng.random(pixels) < 0.2] = np.inf
-        labels = rng.integers(0, 3, pixels).astype(np.int8)
+        if k % 2:   # class labels, or (as the depth sensor passes them) runs of uint32 triangle ids and a lookup
+            labels, lookup = rng.integers(0, 3, pixels).astype(np.int8), None
+        else:
+            labels = np.repeat(rng.integers(0, 7, pixels // 8), 8).astype(np.uint32)
+            lookup = rng.integers(0, 3, 7).astype(np.int8)
         fresh = VoteAccumulator(window, 3, 0.1, max_views=1, threads=1, fused=fused)
-        fresh.add(RayBatch.from_rays(rays, pixels), depth, labels)
+        fresh.add(RayBatch.from_rays(rays, pixels), depth, labels, lookup)
         batch = RayBatch.from_rays(rays, pixels)
         reused.reset(window)
         lo, hi = reused.band_bounds(batch.dy, float(batch.origins[0, 1] - 0.1))
         constants = np.stack([lo, hi, *reused.cell_steps(batch.dx, batch.dz), batch.dy])
         assert len(constants) == len(CONSTANTS)
-        reused.add_view(batch.origins[0], constants, depth, labels)
+        reused.add_view(batch.origins[0], constants.astype(np.float64), depth, labels, lookup)  # cast, not misread
         np.testing.assert_array_equal(reused.n_obs, fresh.n_obs)
         np.testing.assert_array_equal(reused.votes, fresh.votes)
         assert reused.points_in_band == fresh.points_in_band
@@ -272,3 +276,7 @@ def test_one_view_with_constants_made_ahead_equals_add(fused):
     assert marked >= 3 and (reused.fused is None) == (fresh.fused is None)
     with pytest.raises(ValueError, match="keep the shape"):
         reused.reset(MapGrid(0.0, 0.0, 0.05, (41, 50)))
+    with pytest.raises(ValueError, match="add_view needs constants"):   # a short depth would be read past its end
+        reused.add_view(batch.origins[0], constants, depth[:-1], labels, lookup)
+    with pytest.raises(ValueError, match="add_view needs constants"):
+        reused.add_view(batch.origins[0], constants[:4], depth, labels, lookup)

@@ -202,8 +202,17 @@ def test_a_real_build_gives_the_same_som_bytes(shared_data, tmp_path, monkeypatc
     assert f.read_bytes() == n.read_bytes()
 
 
+@pytest.fixture(params=["", "-DSOMGEN_NO_AVX2"], ids=["default", "no-avx2"])
+def kernel_build(request, monkeypatch):
+    """The kernel as this CPU runs it (AVX2: the run pass for triangle ids and a lookup) and without AVX2 (the
+    per-ray pass 2 for the same labels)."""
+    if request.param:
+        monkeypatch.setattr(vote_native, "_LIB", [vote_native.load((*vote_native.FLAGS, request.param))])
+    return request.param
+
+
 @pytest.mark.parametrize("seed", range(3))
-def test_runs_of_equal_rays_give_the_same_counts(seed):
+def test_runs_of_equal_rays_give_the_same_counts(seed, kernel_build):
     """Triangle ids and a class lookup take the run pass (AVX2): runs of equal rays of every length, across the
     8-ray blocks, with the same cell but another triangle or class, free space inside obstacle runs, misses."""
     rng = np.random.default_rng(seed)
@@ -229,7 +238,7 @@ def test_runs_of_equal_rays_give_the_same_counts(seed):
         assert a.votes.sum() > 30 and (a.votes > 0).sum(axis=1).max() > 1   # cells with several classes
 
 
-def test_bad_labels_in_runs_are_one_line_errors_and_leave_the_scratch_clean():
+def test_bad_labels_in_runs_are_one_line_errors_and_leave_the_scratch_clean(kernel_build):
     batch, depth = _one_view([(0.1, 0.8, 0.1)] * 11)
     acc = VoteAccumulator(GRID, C, 0.0, fused=True)
     lookup = np.array([0, 4, 99], np.int8)

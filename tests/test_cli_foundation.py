@@ -2,6 +2,7 @@
 import json
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from somgen import __version__, write_som
@@ -147,7 +148,8 @@ def test_import_somgen_loads_no_numpy():
     import subprocess
     import sys
 
-    code = "import sys, somgen, somgen.cli; assert 'numpy' not in sys.modules; somgen.MapGrid; assert 'numpy' in sys.modules"
+    code = ("import sys, somgen, somgen.cli; assert 'numpy' not in sys.modules; assert 'MapGrid' in dir(somgen); "
+            "somgen.MapGrid; assert 'numpy' in sys.modules; assert 'MapGrid' in vars(somgen)")
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 
@@ -160,10 +162,17 @@ def test_cli_runs_blas_single_threaded_unless_the_user_says(capsys, monkeypatch)
 
     from somgen import cli
 
-    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
-    assert run_cli(capsys, "--version")[0] == 0 and os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "unset")   # recorded, so that teardown restores the absence too
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS")
+    with pytest.raises(SystemExit):
+        cli.main(["--version"])
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
-    assert run_cli(capsys, "--version")[0] == 0 and os.environ["OPENBLAS_NUM_THREADS"] == "2"
+    with pytest.raises(SystemExit):
+        cli.main(["--version"])
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "2"
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS")                    # run_cli takes the command's default back
+    assert run_cli(capsys, "--version")[0] == 0 and "OPENBLAS_NUM_THREADS" not in os.environ
     assert cli.PROCESS_ENV == {"OPENBLAS_NUM_THREADS": "1"}
     # in a fresh `somgen` process numpy's OpenBLAS then has one thread
     probe = ("import sys; from somgen import cli; sys.argv = ['somgen', '--version']\n"

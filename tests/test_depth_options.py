@@ -67,8 +67,14 @@ def test_none_options_are_the_soms_camera_everywhere(tmp_path, monkeypatch):
     from somgen.agent import depth as depth_module
     from somgen.agent.plugins import run_plugin_episode
 
-    assert depth_module.SOM_CAMERA == DepthOptions(image_size=None)
+    assert depth_module.SOM_CAMERA.image_size is None and depth_module.SOM_CAMERA.noise == "none"
     assert depth_module.options_or_som_camera(None) is depth_module.SOM_CAMERA
+    seen: list = []                                  # depth_sensor(options=None) builds the SOM camera's sensor
+    monkeypatch.setattr(depth_module, "load_caster", lambda *a, **k: seen.append("caster") or None)
+    monkeypatch.setattr(depth_module, "DepthSensor", lambda caster, floor_y, settings: seen.append(settings) or "sensor")
+    monkeypatch.setattr("somgen.som.io.read_attrs", lambda path: {})
+    assert depth_module.depth_sensor("scene.glb", "som.h5", options=None) == "sensor"
+    assert seen[-1] == depth_module.SOM_CAMERA.settings({})
     made: list[dict] = []
 
     class Stop(Exception):
@@ -88,3 +94,12 @@ def test_none_options_are_the_soms_camera_everywhere(tmp_path, monkeypatch):
     monkeypatch.undo()
     env = SpotTheDifferenceEnv(rooms(tmp_path), sensor="depth", image_size=None)
     assert env.depth == depth_module.SOM_CAMERA
+
+
+def test_options_convert_their_fields_once_for_every_caller():
+    """DepthOptions makes the image side an int (None stays: the SOM's camera) and the range a float, so that
+    run_agent, train and the environment pass their keywords straight through (None included)."""
+    assert DepthOptions(image_size="64", sensor_range="3").image_size == 64
+    assert DepthOptions(image_size=None).image_size is None and DepthOptions(sensor_range=2).sensor_range == 2.0
+    with pytest.raises(ValueError):
+        DepthOptions(image_size="big")

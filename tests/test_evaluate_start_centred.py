@@ -111,3 +111,37 @@ def test_evaluate_opens_a_start_centred_prediction_once(tmp_path, monkeypatch):
     monkeypatch.setattr(predictions, "NpzReader", Counting)
     evaluate(occant_run, episodes, tmp_path / "eval", data_root=root, progress=False)
     assert len(opened) == 10 and sorted(opened) == sorted(p.name for p in occant_run.glob("*.npz"))
+
+
+def test_the_som_grid_is_read_only_for_a_start_centred_map(tmp_path):
+    """read_prediction with a StartFrame leaves the SOM grid unread for every on-grid form, and reads a
+    start-centred map through it; bad start-centred files are one-line errors."""
+    from somgen.errors import SomgenError
+    from somgen.evaluation.predictions import StartFrame, pack_prediction, read_prediction
+
+    def unread():
+        raise AssertionError("the SOM grid was read")
+
+    frame = StartFrame(unread, [0.0, 0.0, 0.0], 0.0)
+    occ = np.zeros((6, 7), bool)
+    occ[2, 3] = True
+    forms = {"bool": {"occupancy": occ, "seen": occ}, "float": {"occupancy": occ.astype(np.float32), "seen": occ},
+             "packed": pack_prediction({"occupancy": occ, "seen": occ})}
+    for name, members in forms.items():
+        np.savez(tmp_path / f"{name}.npz", **members)
+        assert read_prediction(tmp_path / f"{name}.npz", (6, 7), "e", frame).occupancy.sum() == 1, name
+    grid = MapGrid(-1.0, -1.0, 0.05, (6, 7))
+    calls: list[int] = []
+
+    def counted() -> MapGrid:
+        calls.append(1)
+        return grid
+
+    np.savez(tmp_path / "centred.npz", map=np.zeros((9, 9, 2), np.float32))
+    read_prediction(tmp_path / "centred.npz", (6, 7), "e", StartFrame(counted, [0.0, 0.0, 0.0], 0.0))
+    assert calls == [1]
+    for bad in ({"map": np.zeros((9, 8, 2), np.float32)}, {"map": np.zeros((9, 9, 2)), "map_resolution": [0.1, 0.2]},
+                {"map": np.zeros((9, 9, 2)), "map_resolution": -1.0}):
+        np.savez(tmp_path / "bad.npz", **bad)
+        with pytest.raises(SomgenError):
+            read_prediction(tmp_path / "bad.npz", (6, 7), "e", StartFrame(counted, [0.0, 0.0, 0.0], 0.0))

@@ -260,3 +260,16 @@ def test_loading_a_named_node_glb_imports_neither_trimesh_nor_scipy(tmp_path):
     out = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, check=True,
                          timeout=120).stdout.split()
     assert int(out[0]) > 0 and out[1:] == ["[]"]
+
+
+def test_concatenate_shifts_narrow_indices_in_int64():
+    """Parts whose faces are uint8 / uint16 (as glTF stores small meshes' indices) are shifted by the vertices
+    before them in int64, past 256 and 65,536 (numpy 1.x would add them in their own dtype and wrap)."""
+    v8, v16 = np.zeros((250, 3), np.float32), np.zeros((66000, 3), np.float32)
+    parts = [(v8, np.array([[0, 1, 249]], np.uint8)), (v16, np.array([[5, 6, 65535]], np.uint16)),
+             (v8[:10], np.array([[7, 8, 9]], np.uint8)), (np.zeros((3, 3)), np.array([[0, 1, 2]], np.uint32))]
+    vertices, faces, part = gltf.concatenate(parts)
+    assert vertices.dtype == np.float64 and len(vertices) == 250 + 66000 + 10 + 3
+    assert faces.dtype == np.int64
+    assert faces.tolist() == [[0, 1, 249], [255, 256, 65785], [66257, 66258, 66259], [66260, 66261, 66262]]
+    assert part.tolist() == [0, 1, 2, 3]

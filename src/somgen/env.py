@@ -181,8 +181,7 @@ class SpotTheDifferenceEnv(gym.Env):
         if sensor not in SENSORS:
             raise SomgenError(None, f"unknown sensor {sensor!r}", f"use one of {', '.join(SENSORS)}")
         self.sensor_kind, self.scene_root = sensor, scene_root
-        self.depth = DepthOptions(depth_noise, depth_sigma, None if image_size is None else int(image_size),
-                                  float(sensor_range))
+        self.depth = DepthOptions(depth_noise, depth_sigma, image_size, sensor_range)
         if sensor == "depth":
             self.depth.settings()  # bad settings: one line
         if obs_size < 8 or local_scale < 1 or goal_every < 1 or not sensor_range > 0:

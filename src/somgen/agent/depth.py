@@ -102,6 +102,12 @@ class DepthOptions:
     image_size: int | None = D.DEPTH_IMAGE_SIZE   # None: the SOM's captures' image
     sensor_range: float = D.SENSOR_RANGE  # the range sensor's reach, and the depth mapper's projection range
 
+    def __post_init__(self) -> None:
+        # the one conversion for every caller: an int image side (None: the SOM's camera), a float range
+        if self.image_size is not None:
+            object.__setattr__(self, "image_size", int(self.image_size))
+        object.__setattr__(self, "sensor_range", float(self.sensor_range))
+
     def settings(self, som_meta: dict | None = None) -> DepthSettings:
         """The sensor's settings on a SOM of ``som_meta`` (none: build-som's defaults); bad options raise here."""
         return DepthSettings.from_som(som_meta or {}, self.image_size, self.image_size, map_range=self.sensor_range,
@@ -160,7 +166,7 @@ class DepthSensor:
         self._scratch: np.ndarray | None = None  # (2, columns) float64 and float32 buffers of the cell steps
         self._steps = np.empty((2, 0), dtype=np.float32)
         self.rng = rng if rng is not None else np.random.default_rng(0)
-        self.no_class = np.zeros(caster.num_faces + 1, dtype=np.int8)  # the mapper votes occupancy only
+        self.no_class = np.zeros(1, dtype=np.int8)  # the mapper votes occupancy only: every label is 0
         # every pixel: index 0 of no_class, as a triangle id (the fused vote's run pass: one run per cell)
         self._labels = np.zeros(self.camera.num_pixels, dtype=np.uint32)
         self._dy = self._columns[1].astype(np.float32)  # a yaw leaves it unchanged

@@ -328,7 +328,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
               data_root=None, jobs: int = 1, sensor_range: float = D.SENSOR_RANGE, overwrite: bool = False,
               progress: bool = True, keep_going: bool = False, executor=None, sensor: str = "range",
               scene_root=None, depth_noise: str = D.DEPTH_NOISE, depth_sigma: float | None = None,
-              image_size: int = D.DEPTH_IMAGE_SIZE,
+              image_size: int | None = D.DEPTH_IMAGE_SIZE,
               correction: str = "icp", shard: str | tuple[int, int] | None = None) -> Path:
     """Run ``policy`` on every episode and write predictions to ``out_dir``; returns ``out_dir``.
 
@@ -349,7 +349,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         scene_root: the folder episodes' ``scene_id`` is relative to (depth only; default: the scene file
             build-som recorded in ``build_report.json``).
         depth_noise, depth_sigma: the depth noise model (``none``, ``gaussian``, ``kinect``) and its sigma.
-        image_size: depth image width = height in pixels.
+        image_size: depth image width = height in pixels (None: the SOM's captures' image).
         correction: ``icp`` (pose correction under noisy pose, :mod:`somgen.agent.correction`) or ``none``.
         shard: ``"i/n"`` or ``(i, n)``: run only episodes ``i, i + n, ...`` (job arrays); every shard writes the
             same ``run.json``, so shards fill one predictions folder.
@@ -388,7 +388,7 @@ def run_agent(episodes, policy: str, out_dir, pose: str = "oracle", steps: int |
         raise SomgenError(None, f"unknown sensor {sensor!r}", f"use one of {', '.join(SENSORS)}")
     if correction not in CORRECTIONS:
         raise SomgenError(None, f"unknown pose correction {correction!r}", f"use one of {', '.join(CORRECTIONS)}")
-    depth = DepthOptions(depth_noise, depth_sigma, int(image_size), float(sensor_range))
+    depth = DepthOptions(depth_noise, depth_sigma, image_size, sensor_range)
     meshes = {}
     depth_settings = depth.settings() if sensor == "depth" else None   # validates the options
     if depth_settings is not None:

@@ -276,7 +276,11 @@ class VoteAccumulator:
         """
         x, y, z = (float(v) for v in np.asarray(origin).reshape(3))
         height = np.float32(y - self.floor_y)
-        pixels = constants.shape[1]
+        constants = np.ascontiguousarray(constants, dtype=np.float32)   # no copy for the sensor's own rows
+        pixels = constants.shape[1] if constants.ndim == 2 else -1
+        if constants.shape != (len(vote_native.CONSTANTS), pixels) or len(depth) != pixels or len(labels) != pixels:
+            raise ValueError(f"add_view needs constants ({len(vote_native.CONSTANTS)}, P) and P depths and labels, got "
+                             f"{constants.shape}, {len(depth)} and {len(labels)}")
         if self.fused is not None and np.asarray(depth).dtype == np.float32:
             w = self.window  # world_to_continuous of the origin, in the same float64 arithmetic, cast once
             view = np.array([[(z - w.origin_z) / w.resolution, (x - w.origin_x) / w.resolution, height]],

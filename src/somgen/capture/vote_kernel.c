@@ -5,7 +5,7 @@
  * listed once per view whatever the ray order), and for points above the obstacle height a (cell slot,
  * class) record. With AVX2 and build-som's labels (triangle ids and a class lookup) the second pass walks
  * runs of rays with the same code and triangle, found 8 rays at a time, and counts each run once with its
- * length (runs average about 4 rays, the same cell about 15). After the view: per slot the most frequent class (ties: lowest class index) from a per-slot
+ * length (on bench_vote.py's floor a run is 3.1 rays, a cell's run 8.6: its `runs`). After the view: per slot the most frequent class (ties: lowest class index) from a per-slot
  * class count scratch that is reset record by record, then one n_obs count per touched cell and one class
  * vote per touched cell that had an obstacle point. No float temporaries leave registers; every float
  * operation is the one numpy does in float32 (compiled with -ffp-contract=off: no FMA), so the cells
@@ -144,6 +144,57 @@ static void clean(uint32_t *counts, const int32_t *records, int32_t nrec, int32_
     for (int32_t j = 0; j < nrec; j++) counts[(size_t)records[2 * j] * classes + records[2 * j + 1]] = 0;
 }
 
+/* The slot of ``cell`` in the current view (stamp ``tok``): a new one at its first touch. */
+static inline __attribute__((always_inline)) int32_t cell_slot(int32_t cell, uint32_t *mark, uint32_t tok,
+                                                              int32_t *slot_of, int32_t *slots) {
+    uint32_t *m = mark + 2 * (size_t)cell;
+    if (m[0] != tok) {
+        m[0] = tok;
+        m[1] = (uint32_t)*slots;
+        int32_t *e = slot_of + S_SIZE * *slots;
+        e[S_CELL] = cell;
+        e[S_C1] = -1;
+        (*slots)++;
+    }
+    return (int32_t)m[1];
+}
+
+/* The class of an obstacle point from its label (through the lookup when there is one, with numpy's rule for
+ * negative indices), or -1 (a label outside the lookup) / -2 (a class outside [0, classes)) in *err. */
+static inline __attribute__((always_inline)) int64_t label_class(int64_t label, const void *lookup, int64_t lookup_len,
+                                                                 int lookup_kind, int32_t classes, int *err) {
+    int64_t c = label;
+    if (lookup_kind) {
+        if (c < 0) c += lookup_len;
+        if (c < 0 || c >= lookup_len) { *err = -1; return -1; }
+        c = read_int(lookup, lookup_kind, (size_t)c);
+    }
+    if (c < 0 || c >= classes) { *err = -2; return -1; }
+    return c;
+}
+
+/* ``n`` obstacle points of class ``c`` in slot ``slot``: its first class is counted in the slot itself, the
+ * others in the per-slot class counts (a record listed at a class's first count there). */
+static inline __attribute__((always_inline)) void add_class(int32_t *slot_of, int32_t slot, int32_t c, int32_t n,
+                                                            int32_t classes, uint32_t *counts, int32_t *records,
+                                                            int32_t *nrec) {
+    int32_t *e = slot_of + S_SIZE * slot;
+    if (e[S_C1] == c) {
+        e[S_N1] += n;
+    } else if (e[S_C1] < 0) {
+        e[S_C1] = c;
+        e[S_N1] = n;
+    } else {
+        uint32_t *k = counts + (size_t)slot * classes + c;
+        if (*k == 0) {
+            records[2 * *nrec] = slot;
+            records[2 * *nrec + 1] = c;
+            (*nrec)++;
+        }
+        *k += (uint32_t)n;
+    }
+}
+
 /* Pass 2 of a view: first touch of each cell (stamp -> a slot), and the obstacle points' classes. Most
  * cells see one class per view: a slot counts its first class itself (S_N1), other classes go to the
  * per-slot class counts (reset through the records of them). A run of equal triangles (a wall's pixel
@@ -152,52 +203,25 @@ static inline __attribute__((always_inline)) int touch(
     size_t p, const int32_t *code, uint32_t *mark, uint32_t tok, int32_t *slot_of, const void *labels,
     int label_kind, size_t base, const void *lookup, int64_t lookup_len, int lookup_kind, int32_t classes,
     uint32_t *counts, int32_t *records, int32_t *slots_out, int32_t *nrec_out) {
-    int32_t slots = 0, nrec = 0, last = -1, slot = -1, err = 0;
+    int32_t slots = 0, nrec = 0, last = -1, slot = -1;
+    int err = 0;
     int64_t last_label = -1, c = -1;
     for (size_t i = 0; i < p && !err; i++) {
         const int32_t ci = code[i];
         if (ci < 0) continue;
         const int32_t cell = ci >> 1;
         if (cell != last) {
-            uint32_t *m = mark + 2 * (size_t)cell;
-            if (m[0] != tok) {
-                m[0] = tok;
-                m[1] = (uint32_t)slots;
-                int32_t *e = slot_of + S_SIZE * slots;
-                e[S_CELL] = cell;
-                e[S_C1] = -1;
-                slots++;
-            }
-            slot = (int32_t)m[1];
+            slot = cell_slot(cell, mark, tok, slot_of, &slots);
             last = cell;
         }
         if (ci & 1) {
             const int64_t label = read_int(labels, label_kind, base + i);
             if (label != last_label || c < 0) {
-                c = label;
-                if (lookup_kind) {
-                    if (c < 0) c += lookup_len;
-                    if (c < 0 || c >= lookup_len) { err = -1; break; }
-                    c = read_int(lookup, lookup_kind, (size_t)c);
-                }
-                if (c < 0 || c >= classes) { err = -2; break; }
+                c = label_class(label, lookup, lookup_len, lookup_kind, classes, &err);
+                if (err) break;
                 last_label = label;
             }
-            int32_t *e = slot_of + S_SIZE * slot;
-            if (e[S_C1] == (int32_t)c) {
-                e[S_N1]++;
-            } else if (e[S_C1] < 0) {
-                e[S_C1] = (int32_t)c;
-                e[S_N1] = 1;
-            } else {
-                uint32_t *k = counts + (size_t)slot * classes + c;
-                if (*k == 0) {
-                    records[2 * nrec] = slot;
-                    records[2 * nrec + 1] = (int32_t)c;
-                    nrec++;
-                }
-                ++*k;
-            }
+            add_class(slot_of, slot, (int32_t)c, 1, classes, counts, records, &nrec);
         }
     }
     if (err) clean(counts, records, nrec, classes);
@@ -216,38 +240,14 @@ static inline __attribute__((always_inline)) int run_vote(
     if (ci < 0) return 0;
     const int32_t cell = ci >> 1;
     if (cell != *last) {
-        uint32_t *m = mark + 2 * (size_t)cell;
-        if (m[0] != tok) {
-            m[0] = tok;
-            m[1] = (uint32_t)*slots;
-            int32_t *e = slot_of + S_SIZE * *slots;
-            e[S_CELL] = cell;
-            e[S_C1] = -1;
-            (*slots)++;
-        }
-        *slot = (int32_t)m[1];
+        *slot = cell_slot(cell, mark, tok, slot_of, slots);
         *last = cell;
     }
     if (!(ci & 1)) return 0;
-    if ((int64_t)label >= lookup_len) return -1;
-    const int32_t c = lookup_kind == 1 ? ((const int8_t *)lookup)[label] : ((const int16_t *)lookup)[label];
-    if (c < 0 || c >= classes) return -2;
-    int32_t *e = slot_of + S_SIZE * *slot;
-    if (e[S_C1] == c) {
-        e[S_N1] += len;
-    } else if (e[S_C1] < 0) {
-        e[S_C1] = c;
-        e[S_N1] = len;
-    } else {
-        uint32_t *k = counts + (size_t)*slot * classes + c;
-        if (*k == 0) {
-            records[2 * *nrec] = *slot;
-            records[2 * *nrec + 1] = c;
-            (*nrec)++;
-        }
-        *k += (uint32_t)len;
-    }
-    return 0;
+    int err = 0;
+    const int64_t c = label_class((int64_t)label, lookup, lookup_len, lookup_kind, classes, &err);
+    if (!err) add_class(slot_of, *slot, (int32_t)c, len, classes, counts, records, nrec);
+    return err;
 }
 
 /* The key of a ray within a run: its triangle where it is an obstacle point (code >= 0 and odd), else all

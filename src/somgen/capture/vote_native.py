@@ -56,7 +56,7 @@ def _ints(a: np.ndarray | None) -> tuple[np.ndarray | None, int]:
     return a, KINDS[a.dtype]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)   # arrays: compared and hashed by identity
 class Scratch:
     """One thread's working memory of the kernel for views of a given number of pixels: made once, reset
     by the kernel, which takes the arrays in this order (``mark`` .. ``code`` in ``somgen_vote``)."""

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import defaults as D
+from ..agent.depth import DepthOptions
 from ..errors import SomgenError
 from .deps import require
 
@@ -53,7 +54,7 @@ def train(episodes, out_dir, reward: str = "cr+dr", steps: int = 100_000, seed: 
           n_steps: int | None = None, checkpoint_every: int = 10_000, subprocess: bool = False,
           overwrite: bool = False, progress: bool = False, sensor: str = "range", scene_root=None,
           depth_noise: str = D.DEPTH_NOISE, depth_sigma: float | None = None,
-          image_size: int = D.DEPTH_IMAGE_SIZE) -> Path:
+          image_size: int | None = D.DEPTH_IMAGE_SIZE) -> Path:
     """Train a PPO agent and write it to ``out_dir`` (see the module docstring); returns ``out_dir``.
 
     ``steps`` counts environment steps (global goals in ``global`` mode); ``n_steps`` is the rollout per
@@ -82,7 +83,7 @@ def train(episodes, out_dir, reward: str = "cr+dr", steps: int = 100_000, seed: 
                   "local_scale": int(local_scale), "goal_every": int(goal_every), "max_steps": max_steps,
                   "pose": pose, "sensor_range": float(sensor_range), "sensor": sensor,
                   "scene_root": None if scene_root is None else str(scene_root), "depth_noise": depth_noise,
-                  "depth_sigma": depth_sigma, "image_size": int(image_size)}
+                  "depth_sigma": depth_sigma, "image_size": DepthOptions(image_size=image_size).image_size}
     SpotTheDifferenceEnv(**env_kwargs)  # bad settings fail here, in one line
     rollout = n_steps or (20 if action_mode == "global" else 20 * int(goal_every))
     ppo: dict[str, Any] = dict(PAPER_PPO, n_steps=int(rollout),

@@ -145,7 +145,8 @@ class _HeightIndex:
 
     def __call__(self, peak: float, dist: float) -> np.ndarray:
         slack = 1e-9 * max(1.0, abs(peak))     # the sorted range may hold a few more; the mask's own test decides
-        a, b = np.searchsorted(self.sorted, [peak - dist - slack, peak + dist + slack], side="left")
+        a = np.searchsorted(self.sorted, peak - dist - slack, side="left")
+        b = np.searchsorted(self.sorted, peak + dist + slack, side="right")
         cand = np.sort(self.order[a:b])
         return cand[np.abs(self.heights[cand] - peak) <= dist]
 

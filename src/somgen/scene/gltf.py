@@ -147,7 +147,8 @@ def concatenate(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray,
     faces = np.empty((int(nf.sum()), 3), dtype=np.int64)
     f0, v0 = 0, 0
     for (v, f), n in zip(parts, nf):   # each part's faces shifted by its first vertex, written in place
-        np.add(f, np.int64(v0), out=faces[f0:f0 + n], casting="unsafe")   # in int64, whatever f's dtype
+        # an int64 loop whatever f's dtype (numpy 1.x would add uint8 / uint16 faces in their own type)
+        np.add(f, v0, out=faces[f0:f0 + n], dtype=np.int64, casting="unsafe")
         f0, v0 = f0 + n, v0 + len(v)
     return vertices, faces, np.repeat(np.arange(len(parts)), nf)
 
@@ -213,6 +214,7 @@ def load_named(path: str | os.PathLike, preset: PresetArg = "mp3d", labels: Labe
     dropped: dict[str, dict] = {}
     by_material: Counter[str] = Counter()
     refused: Counter[str] = Counter()
+    nm: NodeMesh | None = None
     for nm in iter_nodes(path, up):
         why = excluded(nm, patterns, keep_non_physical)
         if why is not None:
@@ -231,9 +233,12 @@ def load_named(path: str | os.PathLike, preset: PresetArg = "mp3d", labels: Labe
         parts.append((nm.vertices, nm.faces))
     if not parts and dropped:
         raise SomgenError(path, f"every node was excluded ({len(dropped)} nodes)", "loosen `exclude`", ("exclude",))
+    nodes = len(parts)
     vertices, faces, part = concatenate(parts)
+    parts.clear()   # the nodes' arrays may be views of the file's bytes: let them go before the mesh is built
+    nm = None
     face_label = np.asarray(rows, dtype=np.int64)[part] if rows else np.zeros(0, dtype=np.int64)
     return assemble(path, "named-nodes", [path], vertices, faces, face_label, part, table, up,
-                    instance_names=names, extra={"nodes": len(parts), "excluded_nodes": dropped,
+                    instance_names=names, extra={"nodes": nodes, "excluded_nodes": dropped,
                                                  "material_labels": dict(by_material),
                                                  "material_refused": dict(refused)})

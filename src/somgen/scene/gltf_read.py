@@ -45,7 +45,7 @@ class RawNode:
     the world frame: vertices as trimesh transforms them (float64), or where the transform is the identity
     the file's float32 positions themselves (a view of the file's bytes, read-only), which trimesh's float64
     equal exactly; faces as the file indexes them (uint8, uint16, uint32; int64 where it has no indices).
-    :func:`somgen.scene.gltf.concatenate` casts both, so no per-node copy is made."""
+    :func:`somgen.scene.gltf.concatenate` casts both, so a Y-up file's nodes are not copied one by one."""
 
     node: str
     geometry: str

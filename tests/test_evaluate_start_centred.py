@@ -108,9 +108,22 @@ def test_evaluate_opens_a_start_centred_prediction_once(tmp_path, monkeypatch):
             opened.append(Path(path).name)
             super().__init__(path, *args, **kwargs)
 
+    import somgen.som.io
+
+    attrs_read: list[str] = []
+    real_read_attrs = somgen.som.io.read_attrs
+
+    def counting_attrs(path, *args, **kwargs):
+        attrs_read.append(str(path))
+        return real_read_attrs(path, *args, **kwargs)
+
     monkeypatch.setattr(predictions, "NpzReader", Counting)
+    monkeypatch.setattr(somgen.som.io, "read_attrs", counting_attrs)
+    import somgen.evaluation.run as run_module
+    monkeypatch.setattr(run_module, "read_attrs", counting_attrs, raising=False)   # any module-level binding
     evaluate(occant_run, episodes, tmp_path / "eval", data_root=root, progress=False)
     assert len(opened) == 10 and sorted(opened) == sorted(p.name for p in occant_run.glob("*.npz"))
+    assert not any(p.endswith("som.h5") for p in attrs_read)   # the SOM's grid comes from the cached floor truth
 
 
 def test_the_som_grid_is_read_only_for_a_start_centred_map(tmp_path):

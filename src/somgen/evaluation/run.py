@@ -43,7 +43,7 @@ from ..shard import parse_shard, select_shard
 from ..stages import Failure, TasksFailed, run_tasks
 from . import report
 from .metrics import COUNTS, METRICS, ChangeTruth, metrics_from_counts
-from ..som.io import grid_from_attrs, read_attrs
+from ..grid import MapGrid
 from .predictions import Prediction, StartFrame, empty_prediction, episode_start, prediction_path, read_prediction
 from .truth import episode_truth, floor_truth
 from .visibility import SELF_REPORTED, TRUE_PATH, path_visibility, read_true_path, sensor_model
@@ -185,9 +185,12 @@ def _score_task(task: list[EpisodeRef], runs: list[tuple[str, str, dict | None]]
     return out
 
 
-def _som_grid(som_path: str):
-    """The grid of the SOM at ``som_path`` (its attributes only), for start-centred predictions."""
-    return grid_from_attrs(read_attrs(som_path))
+def _som_grid(ref: EpisodeRef) -> MapGrid:
+    """The grid of the episode's SOM, for start-centred predictions: the cached floor truth's (read once per
+    floor with its maps), not another opening of the file."""
+    grid = floor_truth(ref.som_path, ref.som_content or None).som_grid
+    assert grid is not None  # (every FloorTruth read from a file has it)
+    return grid
 
 
 def _score_one(ref: EpisodeRef, truth: ChangeTruth, name: str, pred_dir: str, model: dict | None,
@@ -197,7 +200,7 @@ def _score_one(ref: EpisodeRef, truth: ChangeTruth, name: str, pred_dir: str, mo
         pred = empty_prediction(truth.shape)
     else:
         start = None if ref.start is None else \
-            StartFrame(functools.partial(_som_grid, ref.som_path), ref.start[0], ref.start[1])
+            StartFrame(functools.partial(_som_grid, ref), ref.start[0], ref.start[1])
         pred = read_prediction(path, truth.shape, ref.episode_id, start)
     source = true_path_seen(ref, pred, pred_dir, model)
     row, curve = score_prediction(truth, pred)

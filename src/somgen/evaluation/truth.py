@@ -47,6 +47,7 @@ class FloorTruth:
     codes: np.ndarray | None = None  # agent.sensor.sensing_codes of M* in the window
     grid: MapGrid | None = None  # the window's grid (cell (0, 0) is the window's first)
     sha256: str = ""  # content hash of the SOM file it was read from
+    som_grid: MapGrid | None = None  # the whole SOM's grid (start-centred predictions are resampled onto it)
 
 
 T = TypeVar("T")
@@ -113,7 +114,7 @@ def _read_floor(som_path: str, sha256: str) -> FloorTruth:
     sub = SOM(som.data[window], som.navigable[window], grid, som.preset)
     obstacles, explorable = window_obstacles(som, window), e[window]
     codes = sensing_codes(obstacles, explorable, low_obstacles(sub))
-    return FloorTruth(som.shape, window, obstacles, explorable, som.navigable[window], codes, grid, sha256)
+    return FloorTruth(som.shape, window, obstacles, explorable, som.navigable[window], codes, grid, sha256, som.grid)
 
 
 def read_window_obstacles(path: str | os.PathLike, window: tuple[slice, slice]) -> np.ndarray:

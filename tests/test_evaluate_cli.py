@@ -438,6 +438,27 @@ def test_keep_going_scores_the_others_and_lists_the_bad_at_the_end(dataset, tmp_
     assert "failed" not in json.loads((out / "summary.json").read_text())
 
 
+def test_an_earlier_writers_report_with_failures_is_built_again(dataset, tmp_path, capsys, caplog):
+    """Reports written before the fingerprint carried the incomplete mark listed their failures only in
+    ``failed``: such a report is still never kept (fixed, the re-run scores everything without --overwrite)."""
+    root, ep_file, agent, oracle = dataset
+    pred = tmp_path / "pred"
+    shutil.copytree(oracle, pred)
+    _nan_prediction(pred)
+    out = tmp_path / "out"
+    run_cli(capsys, "-q", "evaluate", pred, "--episodes", ep_file, "--out", out, "--keep-going")
+    summary = json.loads((out / "summary.json").read_text())
+    settings = summary["fingerprint"]["settings"]
+    del settings["incomplete"]                                # as the earlier writer recorded it
+    (out / "summary.json").write_text(json.dumps(summary))
+    shutil.copy(oracle / "ep3.npz", pred / "ep3.npz")
+    with caplog.at_level("INFO", logger="somgen"):
+        code, _, err = run_cli(capsys, "evaluate", pred, "--episodes", ep_file, "--out", out)
+    assert code == 0, err
+    assert any("incomplete (a keep-going run left out run pred episode ep3)" in m for m in caplog.messages)
+    assert [r["episode_id"] for r in _read_csv(out / "per_episode.csv")] == ["ep0", "ep1", "ep2", "ep3"]
+
+
 def test_without_keep_going_the_first_bad_prediction_stops_and_writes_nothing(dataset, tmp_path, capsys):
     root, ep_file, agent, oracle = dataset
     pred = tmp_path / "pred"

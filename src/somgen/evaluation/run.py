@@ -36,7 +36,7 @@ from ..atomic import write_text_atomic
 from ..episodes.io import read_episodes, resolve_data_root
 from ..episodes.record import read_records
 from ..errors import SomgenError, failure_line
-from ..fingerprint import Fingerprint, as_record, resume
+from ..fingerprint import Fingerprint, as_record, left_out, resume
 from ..hashing import cached_digest
 from ..locks import output_lock
 from ..shard import parse_shard, select_shard
@@ -322,8 +322,11 @@ def evaluate(predictions: str | os.PathLike | None, episodes: str | os.PathLike,
     fingerprint = evaluation_fingerprint(episodes_file, root, refs, named, allow_missing, part)
     with output_lock(out_dir, [*report.OUTPUTS, *report.CURVE_OUTPUTS]):
         done = _finished(out_dir)
-        if resume(out_dir / "summary.json", done is not None, as_record((done or {}).get("fingerprint")), fingerprint,
-                  overwrite):
+        recorded = as_record((done or {}).get("fingerprint"))
+        if done and done.get("failed") and not left_out(recorded):   # the earlier writer recorded failures only there
+            recorded = fingerprint.incomplete([str(f.get("what")) if isinstance(f, dict) else str(f)
+                                               for f in done["failed"]])
+        if resume(out_dir / "summary.json", done is not None, recorded, fingerprint, overwrite):
             log.info("evaluation in %s is up to date (use --overwrite to recompute)", out_dir)
             assert done is not None
             return done

@@ -10,14 +10,22 @@ import hashlib
 import numpy as np
 import pytest
 
-def _packets_are_auto() -> bool:
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(autouse=True)
+def _packets_are_auto():
+    """The digests are of the packet engine, which the depth sensor gets through ``auto``: where ``auto`` picks
+    another (a CUDA GPU, no C compiler) or none, skip. Asked when a test runs, not at collection."""
     from somgen.capture.engines import resolve
+    from somgen.errors import SomgenError
 
-    return resolve("auto") == "embree-packet"
-
-
-#: The digests are of the packet engine: where ``auto`` picks another (a CUDA GPU, no C compiler), skip.
-pytestmark = [pytest.mark.slow, pytest.mark.skipif(not _packets_are_auto(), reason="auto is not the packet engine here")]
+    try:
+        auto = resolve("auto")
+    except SomgenError:
+        auto = None
+    if auto != "embree-packet":
+        pytest.skip(f"auto is {auto} here, not the packet engine the digests are of")
 
 #: (policy, pose, steps) -> (prediction digest, trajectory digest) with the packet engine's coherent traversal.
 DIGESTS = {

@@ -81,9 +81,8 @@ def train(episodes, out_dir, reward: str = "cr+dr", steps: int = 100_000, seed: 
     env_kwargs: dict[str, Any] = {"episodes": str(episodes), "data_root": None if data_root is None else str(data_root),
                   "reward": str(reward).lower(), "action_mode": action_mode, "obs_size": int(obs_size),
                   "local_scale": int(local_scale), "goal_every": int(goal_every), "max_steps": max_steps,
-                  "pose": pose, "sensor_range": float(sensor_range), "sensor": sensor,
-                  "scene_root": None if scene_root is None else str(scene_root), "depth_noise": depth_noise,
-                  "depth_sigma": depth_sigma, "image_size": DepthOptions(image_size=image_size).image_size}
+                  "pose": pose, "sensor": sensor, "scene_root": None if scene_root is None else str(scene_root),
+                  **DepthOptions(depth_noise, depth_sigma, image_size, sensor_range).keywords()}
     SpotTheDifferenceEnv(**env_kwargs)  # bad settings fail here, in one line
     rollout = n_steps or (20 if action_mode == "global" else 20 * int(goal_every))
     ppo: dict[str, Any] = dict(PAPER_PPO, n_steps=int(rollout),

@@ -113,7 +113,19 @@ def test_packets_of_8_and_16_rays_hit_the_same(scene, monkeypatch):
     hits = [packet.PacketCaster(mesh.vertices, mesh.faces, threads=3, width=w).cast(rays) for w in (8, 16)]
     np.testing.assert_array_equal(hits[0][1], hits[1][1])
     np.testing.assert_array_equal(hits[0][0], hits[1][0])
-    assert packet.packet_width() in (8, 16) and f"-DPACKET={packet.packet_width()}" in packet.flags()
+    assert f"-DPACKET={packet.packet_width()}" in packet.flags()
+
+
+def test_the_packet_width_does_not_follow_the_cpu(monkeypatch):
+    """8-ray packets everywhere: where 16-ray ones would be picked for AVX-512, ties between coincident surfaces
+    would go another way (measured on this AVX2 CPU: 0.075 % of a house's camera rays), so SOM bytes would
+    depend on the machine."""
+    import numpy._core._multiarray_umath as umath
+
+    from somgen.capture.engines import packet
+
+    monkeypatch.setattr(umath, "__cpu_features__", {**umath.__cpu_features__, "AVX512F": True})
+    assert packet.packet_width() == 8 and "-DPACKET=8" in packet.flags()
 
 
 @pytest.mark.parametrize("name", [e for e in CPU_ENGINES if e != "open3d"])

@@ -1,4 +1,4 @@
-"""Embree 4 packets (``rtcIntersect8``, or ``16`` on AVX-512 CPUs) through a small C kernel,
+"""Embree 4 packets (``rtcIntersect8``) through a small C kernel,
 ``embree_packet.c`` beside this file.
 
 The kernel links against the Embree library inside the ``embreex`` wheel (so nothing but PyPI packages
@@ -7,8 +7,8 @@ by :func:`somgen.capture.native.build` (named by a hash of its source, its compi
 library), and loaded with ctypes, which releases the GIL during each call: :attr:`threads` Python threads
 each cast a contiguous share of the rays. Embree's own threads (TBB) build the BVH.
 
-Packets are as wide as the CPU's vectors (8 rays with AVX2, 16 with AVX-512: 16-ray packets on an AVX2
-CPU cost 1.3 x more, docs/build-som.md), and :meth:`PacketCaster.cast_views` makes the camera rays inside
+Packets hold 8 rays on every machine (:data:`PACKET_WIDTH`: the maps must not depend on the CPU's vector
+width; 16-ray packets on an AVX2 CPU cost 1.3 x more, docs/build-som.md), and :meth:`PacketCaster.cast_views` makes the camera rays inside
 C from each view's origin and a block's shared directions, so no ``(N, 6)`` ray array is filled. Packets
 are traced with Embree's coherent traversal (``RTC_RAY_QUERY_FLAG_COHERENT``), 1.6-2 x faster on camera rays
 than the incoherent one; the two pick different triangles only for rays that meet an edge two
@@ -33,15 +33,16 @@ QUALITY = 1
 _LIBS: dict[int, ctypes.CDLL] = {}  # packet width -> its kernel, once loaded
 
 
-def packet_width() -> int:
-    """Rays per packet: 16 where the CPU has AVX-512 (Embree's 16-wide packets), else 8 (AVX2 and less)."""
-    import importlib
+#: Rays per packet, on every machine: Embree's traversal breaks ties between coincident surfaces differently
+#: for 8- and 16-ray packets (16-ray packets on an AVX2 CPU are split into halves traced incoherently), so a
+#: width chosen by the CPU would make the same scene's SOM differ by a few cells between machines. 8 is the
+#: faster one on AVX2 (16: 1.3 x slower); the other width is kept for the benchmarks and tests.
+PACKET_WIDTH = 8
 
-    try:
-        umath = importlib.import_module("numpy._core._multiarray_umath")
-    except ImportError:  # numpy < 2
-        umath = importlib.import_module("numpy.core._multiarray_umath")
-    return 16 if getattr(umath, "__cpu_features__", {}).get("AVX512F") else 8
+
+def packet_width() -> int:
+    """Rays per packet of the default kernel: :data:`PACKET_WIDTH`, whatever the CPU's vectors."""
+    return PACKET_WIDTH
 
 
 def flags(width: int | None = None) -> tuple[str, ...]:

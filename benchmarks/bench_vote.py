@@ -8,8 +8,8 @@ are identical. The bound: a fused vote must at least
 read each ray's depth and hit triangle once (8 bytes); ``bandwidth_gb_s`` is this machine's streaming
 rate measured in the same run in CPU seconds (``np.add`` of two float32 arrays into a third, 12 bytes per element, one
 thread; the output's pages touched first, so that page faults do not count as streaming; best of 3, the tightest
-bound; ``bandwidth_runs_gb_s`` lists the 3), and ``bound_ns_per_ray`` = 8 bytes / that rate. ``runs``: the mean rays per run of the in-band points (same cell; same
-cell and triangle, what the kernel's run pass counts once). Usage: ``python benchmarks/bench_vote.py``.
+bound; ``bandwidth_runs_gb_s`` lists the 3), and ``bound_ns_per_ray`` = 8 bytes / that rate. ``runs``: the mean rays per run in pixel order (``rays_per_run``: the same code
+and, for obstacle points, triangle, what the kernel's run pass counts once; ``rays_per_code_run``: the same code). Usage: ``python benchmarks/bench_vote.py``.
 """
 from __future__ import annotations
 
@@ -25,12 +25,12 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bench_build_som import make_floor
 
 
-def run_lengths(acc, block, caps, slices, hits, face_class) -> dict:
-    """Mean rays per run of the points inside the band and the window, in each view's pixel order: of the same
-    cell, and of the same cell, obstacle flag and (for obstacle points) triangle, which the kernel's run pass
-    counts once (the points out of the band between them do not split a run's cell here)."""
+def run_lengths(acc, block, caps, slices, hits) -> dict:
+    """Mean rays per run in each view's pixel order, as the kernel's pass 2 meets them: a run of the same code
+    (cell and obstacle flag, or out of the band / the window) and, for obstacle points, the same triangle,
+    which the run pass counts once; and per run of the same code alone."""
     rows, cols = acc.window.shape
-    points = cell_runs = key_runs = 0
+    rays = code_runs = key_runs = 0
     for sl, (t, f) in zip(slices, hits):
         batch = block.batch(caps.positions[sl])
         lo, hi, ch, drow, dcol = acc._batch_constants(batch)
@@ -40,15 +40,14 @@ def run_lengths(acc, block, caps, slices, hits, face_class) -> dict:
         d = np.where(ok, t, 0.0)
         r, c = view[v, 0] + d * drow, view[v, 1] + d * dcol
         ok &= (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
-        cell = np.where(ok, r.astype(np.int64) * cols + c.astype(np.int64), -1)
         ob = ok & (view[v, 2] + d * batch.dy > acc.h_obstacle)
+        code = np.where(ok, 2 * (r.astype(np.int64) * cols + c.astype(np.int64)) + ob, -1)
         key = np.where(ob, f.astype(np.int64), -1)
-        sel = np.flatnonzero(ok)
-        new_view = np.diff(v[sel]) != 0
-        points += len(sel)
-        cell_runs += 1 + int(np.count_nonzero(new_view | (np.diff(cell[sel]) != 0)))
-        key_runs += 1 + int(np.count_nonzero(new_view | (np.diff(cell[sel]) != 0) | (np.diff(key[sel]) != 0)))
-    return {"rays_per_cell_run": round(points / cell_runs, 2), "rays_per_triangle_run": round(points / key_runs, 2)}
+        starts = np.diff(v) != 0
+        rays += len(v)
+        code_runs += batch.num_views + int(np.count_nonzero(~starts & (np.diff(code) != 0)))
+        key_runs += batch.num_views + int(np.count_nonzero(~starts & ((np.diff(code) != 0) | (np.diff(key) != 0))))
+    return {"rays_per_code_run": round(rays / code_runs, 2), "rays_per_run": round(rays / key_runs, 2)}
 
 
 def main(argv: list[str]) -> None:
@@ -78,7 +77,7 @@ def main(argv: list[str]) -> None:
     for sl in slices:  # cast first, so that the timed loop below is the vote alone
         batch = block.batch(caps.positions[sl])
         hits.append(caster.cast(batch.rays, acc.far_limits(batch)))
-    runs = run_lengths(acc, block, caps, slices, hits, caster.face_class)
+    runs = run_lengths(acc, block, caps, slices, hits)
     rounds: dict = {False: [], True: []}
     counts = {}
     for _ in range(3):  # the two votes interleaved, same batches

@@ -5,7 +5,7 @@
  * listed once per view whatever the ray order), and for points above the obstacle height a (cell slot,
  * class) record. With AVX2 and build-som's labels (triangle ids and a class lookup) the second pass walks
  * runs of rays with the same code and triangle, found 8 rays at a time, and counts each run once with its
- * length (on bench_vote.py's floor a run is 3.1 rays, a cell's run 8.6: its `runs`). After the view: per slot the most frequent class (ties: lowest class index) from a per-slot
+ * length (on bench_vote.py's floor a run is 4.9 rays, one of the same code 11.7: its `runs`). After the view: per slot the most frequent class (ties: lowest class index) from a per-slot
  * class count scratch that is reset record by record, then one n_obs count per touched cell and one class
  * vote per touched cell that had an obstacle point. No float temporaries leave registers; every float
  * operation is the one numpy does in float32 (compiled with -ffp-contract=off: no FMA), so the cells

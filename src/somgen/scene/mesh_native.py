@@ -88,7 +88,7 @@ def instance_points(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray, s
     bounds (groups + 1,))``, group g's points being ``points[bounds[g]:bounds[g + 1]]``.
 
     ``sel``: face ids sorted by group, group g starting at ``starts[g]``; a point is
-    ``rint((world / resolution - origin - 0.5) * scale)`` in (column, row) order, as
+    ``rint(((world - origin) / resolution - 0.5) * scale)`` in (column, row) order, as
     :func:`somgen.som.instances.instance_layer` computes it.
     """
     v, f = _c(vertices, np.float64), _c(faces, np.int64)

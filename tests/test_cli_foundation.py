@@ -149,7 +149,8 @@ def test_import_somgen_loads_no_numpy():
     import sys
 
     code = ("import sys, somgen, somgen.cli; assert 'numpy' not in sys.modules; assert 'MapGrid' in dir(somgen); "
-            "somgen.MapGrid; assert 'numpy' in sys.modules; assert 'MapGrid' in vars(somgen)")
+            "somgen.MapGrid; assert 'numpy' in sys.modules; assert 'MapGrid' in vars(somgen); "
+            "assert somgen.errors.SomgenError is somgen.SomgenError")   # submodules still reachable as attributes
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 

@@ -45,17 +45,32 @@ if TYPE_CHECKING:  # the names as the type checker sees them (re-exported)
     from .presets import ClassSpec as ClassSpec, Preset as Preset, load_preset as load_preset
     from .som.container import SOM as SOM, VariantInfo as VariantInfo
     from .som.io import read_som as read_som, write_som as write_som
+    from .scene.synth import synth_house as synth_house
+    from .scene.load import load_scene as load_scene
+    from .scene.sweethome3d import import_sweethome3d as import_sweethome3d
+    from .scene.ifc import import_ifc as import_ifc
+    from .som.build import build_som as build_som
+    from .manipulation.variants import manipulate as manipulate
+    from .episodes.make import make_episodes as make_episodes
+    from .episodes.io import read_episodes as read_episodes
+    from .evaluation.run import evaluate as evaluate
+    from .agent.run import run_agent as run_agent
+    from .render.som import render_som as render_som
+    from .browse import browse as browse
 
 __all__ = ["__version__", *_LAZY]
 
 
 def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        import importlib
+    import importlib
+    import importlib.util
 
+    if name in _LAZY:
         value = getattr(importlib.import_module(_LAZY[name]), name)
         globals()[name] = value   # looked up once
         return value
+    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        return importlib.import_module(f"{__name__}.{name}")   # a submodule (``somgen.errors``), as before
     raise AttributeError(f"module 'somgen' has no attribute {name!r}")
 
 

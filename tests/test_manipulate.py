@@ -524,3 +524,13 @@ def test_keepout_classes_must_be_a_list_of_names(names):
     with pytest.raises(SomgenError, match="keepout_classes must be a list"):
         load_placement({"keepout_classes": names})
     assert load_placement({"keepout_classes": ["door"]}).keepout_classes == ("door",)
+
+
+def test_channel_masks_of_empty_groups_read_no_data(monkeypatch):
+    """Groups without channels (a preset without wall classes) give all-False masks without a pass over the map."""
+    from somgen.manipulation import objects
+
+    data = np.full((70, 9, 4), 200, np.uint8)
+    monkeypatch.setattr(objects.cv2, "transpose", lambda *a: pytest.fail("the map was read"))
+    (mask,) = objects.channel_masks(data, [([], 128)])
+    assert mask.shape == (70, 9) and not mask.any()

@@ -98,6 +98,8 @@ def channel_masks(data: np.ndarray, groups: Sequence[tuple[Sequence[int], int]])
     """
     h, w, k = data.shape
     out = [np.zeros((h, w), bool) for _ in groups]
+    if not any(len(ch) for ch, _ in groups):
+        return out   # no channel to read (a preset without wall classes): all-False masks, no pass over the data
     wide = [np.uint16 if len(ch) <= 257 else np.uint32 for ch, _ in groups]
     for r in range(0, h, BLOCK_ROWS):
         block = np.ascontiguousarray(data[r:r + BLOCK_ROWS]).reshape(-1, k)

@@ -276,7 +276,7 @@ def test_keep_going_makes_the_other_floors_when_a_soms_data_cannot_be_read(tmp_p
 
     from somgen.errors import SomgenError
     from somgen.manipulation import variants as V
-    from somgen.stages import TasksFailed
+    from somgen.stages import RERUN_TODO, TasksFailed
 
     broken = tmp_path / "in" / "broken" / "floor_0" / "som.h5"
     broken.parent.mkdir(parents=True)
@@ -295,6 +295,7 @@ def test_keep_going_makes_the_other_floors_when_a_soms_data_cannot_be_read(tmp_p
         V.manipulate_files(paths, variants=10, out_dir=tmp_path / "out", jobs=jobs, progress=False, keep_going=True)
     assert exc.value.heading == "10 of 30 variants failed"
     assert {label.rsplit(" variant", 1)[0] for label, _ in exc.value.failed} == {str(broken)}
+    assert exc.value.todo == RERUN_TODO            # the runner's hint, not the first failed floor's own
     a, b = files_of(tmp_path / "out"), files_of(runs["j2"])
     assert a.keys() == b.keys()                       # the good floors' variants, as a run over them alone
     for k in (k for k in a if k.endswith(".h5")):

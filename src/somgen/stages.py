@@ -43,6 +43,8 @@ _BAR_IDS = itertools.count()
 #: One failed task of a ``keep_going`` batch: its label and its error (or, from a worker that sent only
 #: text, the error's line).
 Failure = tuple[str, "SomgenError | str"]
+#: What to do after a keep-going batch with failures (the last line the CLI prints).
+RERUN_TODO = "fix them and run again (finished outputs are kept)"
 
 
 class TasksFailed(SomgenError):
@@ -227,8 +229,7 @@ def iter_tasks(fn: Callable[[Any], Any], tasks: Iterable[Any], *, jobs: int = 1,
     if failures:
         order = {name: k for k, name in enumerate(names)}
         failures.sort(key=lambda f: order.get(f[0], 0))        # task order, whatever order they finished in
-        raise TasksFailed(None, f"{len(failures)} of {len(tasks)} {unit}s failed",
-                          "fix them and run again (finished outputs are kept)", results, failures)
+        raise TasksFailed(None, f"{len(failures)} of {len(tasks)} {unit}s failed", RERUN_TODO, results, failures)
 
 
 def _pool_results(fn, tasks, jobs, executor, progress, keep_going, names, sizes, failures, outer) -> Iterator[Any]:

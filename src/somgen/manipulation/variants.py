@@ -32,7 +32,7 @@ from ..layout import MANIPULATE_SUMMARY_NAME, variant_path
 from ..layout import variant_name as variant_name  # re-exported: callers import it from here
 from ..errors import SomgenError
 from ..locks import output_locks
-from ..stages import TasksFailed, run_tasks
+from ..stages import RERUN_TODO, Failure, TasksFailed, run_tasks
 from ..fingerprint import KEY as FINGERPRINT, Fingerprint, file_sha256, resume
 from ..som.container import SOM, VariantInfo
 from ..som.io import read_attrs, read_som, write_som
@@ -537,7 +537,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
     kept: dict = {}
     keep_here = keep and jobs <= 1
     summaries = []
-    failed: list[TasksFailed] = []      # per batch that had failures (keep_going), in task order
+    failed: list[Failure] = []          # keep_going: per batch, its unreadable floors' variants, then its failed tasks
     tasks = 0
 
     def absorb(fi: int, k: int, out: dict) -> None:
@@ -563,8 +563,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
                 if not keep_going:
                     raise
                 tasks += variants
-                failed.append(TasksFailed(None, "", exc.todo, failed=[(f"{f.source} variant {k}", exc)
-                                                                     for k in range(variants)]))
+                failed.extend((f"{f.source} variant {k}", exc) for k in range(variants))
         new = range(first, len(floors))
         desc = f"manipulate {n + 1}/{len(given)}" if serial and len(given) > 1 else "manipulate"  # one bar a floor
         with output_locks([floors[fi].out_dir for fi in new], ["variant_*.h5", SUMMARY_NAME]):
@@ -584,7 +583,7 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
                                  progress=progress, keep_going=keep_going,
                                  labels=[f"{floors[fi].source} variant {k}" for fi, k in todo])
             except TasksFailed as exc:
-                failed.append(exc)
+                failed.extend(exc.failed)
                 outs = exc.results
             bad_floors = {fi for (fi, _), out in zip(todo, outs) if out is None}
             for (fi, k), out in zip(todo, outs):
@@ -609,9 +608,8 @@ def manipulate_files(paths: list, variants: int = 10, seed: int = 0, out_dir=Non
                     if same_as is not None:
                         duplicates.append({"index": k, "same_as": same_as})
                 summaries.append(_write_summary(fi, floors[fi], s, results, duplicates))
-    if failed:      # one count over the batches (a serial run has one per floor)
-        every = [f for exc in failed for f in exc.failed]
-        raise TasksFailed(None, f"{len(every)} of {tasks} variants failed", failed[0].todo, failed=every)
+    if failed:      # one count over the batches (a serial run has one per floor), with the runner's hint
+        raise TasksFailed(None, f"{len(failed)} of {tasks} variants failed", RERUN_TODO, failed=failed)
     return {"floors": summaries, "timings": dict(timings), "variants": kept, "paths": [
         [str(variant_path(f.out_dir, k)) for k in range(variants)] for f in floors],
         "sources": [f.source for f in floors], "skipped": skipped}

@@ -376,5 +376,5 @@ class VoteAccumulator:
         for a in range(0, len(n), QUANTISE_CELLS):
             b = min(len(n), a + QUANTISE_CELLS)
             flat[a:b, :c] = quantise(self.votes[a:b] / n[a:b, None])
-        flat[:, c] = np.where(self.n_obs > 0, 255, 0)   # explorable: round(255 * 1) where observed
+        flat[:, c] = self.explorable.reshape(-1) * np.uint8(255)   # explorable: round(255 * 1) where observed
         return out

@@ -56,6 +56,11 @@ class FaceGeometry:
     #: mesh rely on it; False: numpy made them, so numpy does the rest too).
     compiled: bool = False
 
+    def kernel(self):
+        """The compiled mesh kernel where it made these (the other kernels rely on its check of the face
+        indexes), else None: the numpy code does the rest too."""
+        return mesh_native.kernel() if self.compiled else None
+
 
 _GEOMETRY: dict[int, tuple[np.ndarray, np.ndarray, FaceGeometry]] = {}
 
@@ -219,7 +224,7 @@ def _clear_fraction(mesh: LabelledMesh, faces: np.ndarray, areas: np.ndarray, ag
 
 def _standing_area(geo: FaceGeometry, box: tuple[float, float, float, float], lo: float, hi: float) -> float:
     """Area of triangles overlapping the height band (lo, hi) with their centroid over ``box``."""
-    lib = mesh_native.kernel() if geo.compiled else None
+    lib = geo.kernel()
     sel = (mesh_native.band_faces(lib, geo.ymin, geo.ymax, geo.centroids, lo, hi, box) if lib is not None
            else band_faces_numpy(geo, box, lo, hi))
     return float(geo.areas[sel].sum())

@@ -172,7 +172,7 @@ def obstacle_cells(mesh: LabelledMesh, grid: MapGrid, lo: float, hi: float, max_
     from .floors import face_geometry
 
     geo = face_geometry(mesh)
-    lib = mesh_native.kernel() if geo.compiled else None
+    lib = geo.kernel()
     if lib is not None:
         return mesh_native.obstacle_cells(lib, mesh.vertices, mesh.faces, geo.ymin, geo.ymax,
                                           (grid.origin_x, grid.origin_z), grid.resolution, grid.shape, lo, hi,

@@ -55,7 +55,7 @@ def _points(mesh: LabelledMesh, sel: np.ndarray, starts: np.ndarray, grid: MapGr
     """Fixed-point (column, row) hull points of each instance's faces (``sel`` sorted by instance, instance
     g from ``starts[g]``) and their bounds per instance: each distinct corner vertex once where the mesh
     kernel compiles (the same hull from a sixth of the points), else every face corner."""
-    lib = mesh_native.kernel() if face_geometry(mesh).compiled else None
+    lib = face_geometry(mesh).kernel()
     if lib is not None:
         return mesh_native.instance_points(lib, mesh.vertices, mesh.faces, sel, starts,
                                            (grid.origin_x, grid.origin_z), grid.resolution, float(1 << SHIFT))

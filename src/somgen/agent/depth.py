@@ -44,8 +44,8 @@ from .sim import Pose
 SENSORS = ("range", "depth")
 DEPTH_NOISES = ("none", "gaussian", "kinect")
 DEFAULT_SIGMA = {"none": 0.0, "gaussian": 0.02, "kinect": 0.0075}
-#: Headings whose rotated directions a :class:`DepthSensor` keeps: an oracle agent's headings recur (in the
-#: benchmark's 1000-step frontier episode 85 % of lookups hit with 32 kept, 68 % with the last one only).
+#: Headings whose rotated directions a :class:`DepthSensor` keeps: an agent's headings recur (it turns by
+#: fixed steps), so most lookups hit.
 HEADINGS_KEPT = 32
 
 

@@ -162,7 +162,7 @@ class VoteAccumulator:
         direction minus that of the world origin, in float64, rounded once to float32).
 
         ``out`` ``(2, n)`` float32 and ``scratch`` ``(2, n)`` float64: buffers to reuse, so a one-image
-        vote at every agent step allocates nothing.
+        vote at every agent step allocates no per-ray array.
         """
         w = self.window
         r0, c0 = w.world_to_continuous(0.0, 0.0)
@@ -282,9 +282,9 @@ class VoteAccumulator:
             raise ValueError(f"add_view needs constants ({len(vote_native.CONSTANTS)}, P) and P depths and labels, got "
                              f"{constants.shape}, {len(depth)} and {len(labels)}")
         if self.fused is not None and np.asarray(depth).dtype == np.float32:
-            w = self.window  # world_to_continuous of the origin, in the same float64 arithmetic, cast once
-            view = np.array([[(z - w.origin_z) / w.resolution, (x - w.origin_x) / w.resolution, height]],
-                            dtype=np.float32)
+            w = self.window
+            r0, c0 = w.world_to_continuous(x, z)   # as _view_constants makes them for a batch
+            view = np.array([[r0, c0, height]], dtype=np.float32)
             self.points_in_band += self.fused.add(self.n_obs, self.votes, w.shape, self.h_obstacle, constants, view,
                                                   pixels, depth, labels, lookup, 1)
             return

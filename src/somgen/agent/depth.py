@@ -240,13 +240,14 @@ class DepthSensor:
         """``(N, 2)`` world (x, z) of the image's obstacle points (in the band, above ``h_obstacle``, within
         ``map_range``), placed with ``pose``: what pose correction aligns with the map."""
         s, c = self.settings, self.settings.capture
-        rays = self.rays(pose)
-        keep = np.isfinite(depth) & (depth <= s.map_range)
-        d, r = depth[keep].astype(np.float64), rays[keep].astype(np.float64)
-        h = r[:, 1] + d * r[:, 4] - self.floor_y
+        ox, oy, oz = (float(v) for v in self._origin(pose)[0])   # the rays' float32 origin and directions,
+        dirs = self._yawed(pose.heading)                          # in float64 as before, without a ray array
+        keep = np.flatnonzero(np.isfinite(depth) & (depth <= s.map_range))
+        d = depth[keep].astype(np.float64)
+        h = oy + d * dirs[1, keep] - self.floor_y
         obstacle = (h > c.h_obstacle) & (h <= c.h_max)
-        d, r = d[obstacle], r[obstacle]
-        return np.stack([r[:, 0] + d * r[:, 3], r[:, 2] + d * r[:, 5]], axis=1)
+        d, keep = d[obstacle], keep[obstacle]
+        return np.stack([ox + d * dirs[0, keep], oz + d * dirs[2, keep]], axis=1)
 
     def footprint(self, grid: MapGrid, pose: Pose) -> tuple[int, int, int, int]:
         """Half-open cell box ``(r0, r1, c0, c1)`` around ``pose`` holding every projected point, clipped to the grid."""

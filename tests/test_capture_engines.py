@@ -128,6 +128,23 @@ def test_the_packet_width_does_not_follow_the_cpu(monkeypatch):
     assert packet.packet_width() == 8 and "-DPACKET=8" in packet.flags()
 
 
+@pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+def test_embree_uses_at_most_avx2(scene):
+    """Embree's own ISA is capped at AVX2: its AVX-512 BVH and intersectors break ties between triangles
+    otherwise, so on an AVX-512 CPU the recorded SOM and depth-episode digests
+    (tests/test_build_som_identity.py, tests/test_agent_depth_identity.py, recorded on AVX2 CPUs) differed
+    before the cap. The device the kernel makes takes the cap without an error."""
+    import ctypes
+
+    from somgen.capture.engines import packet
+
+    lib = packet.kernel()
+    assert ctypes.c_char_p.in_dll(lib, "SOMGEN_DEVICE_CONFIG").value == b"max_isa=avx2"
+    mesh, rays = scene
+    caster = packet.PacketCaster(mesh.vertices, mesh.faces, threads=1)
+    assert lib.somgen_error(caster._device) == 0 and np.isfinite(caster.cast(rays)[0]).any()
+
+
 @pytest.mark.parametrize("name", [e for e in CPU_ENGINES if e != "open3d"])
 def test_far_limits_make_farther_hits_misses(scene, name):
     mesh, _ = scene

@@ -56,7 +56,11 @@ typedef struct {
     char pad[64];
 } IntersectArgs;
 
-RTCDevice somgen_device(void) { return rtcNewDevice(NULL); }
+/* Embree picks its widest ISA by default, and its AVX-512 BVH and intersectors break ties between triangles
+ * otherwise than its AVX2 ones (another hit on a few rays in 10^4), so the same scene's SOM would depend on
+ * the CPU. AVX2 at most: the same hits on every x86-64 CPU since 2013 (an older one has its own). */
+const char *const SOMGEN_DEVICE_CONFIG = "max_isa=avx2";
+RTCDevice somgen_device(void) { return rtcNewDevice(SOMGEN_DEVICE_CONFIG); }
 int somgen_error(RTCDevice device) { return rtcGetDeviceError(device); }
 void somgen_release(RTCDevice device, RTCScene scene) {
     if (scene) rtcReleaseScene(scene);

@@ -8,8 +8,11 @@ are identical. The bound: a fused vote must at least
 read each ray's depth and hit triangle once (8 bytes); ``bandwidth_gb_s`` is this machine's streaming
 rate measured in the same run in CPU seconds (``np.add`` of two float32 arrays into a third, 12 bytes per element, one
 thread; the output's pages touched first, so that page faults do not count as streaming; best of 3, the tightest
-bound; ``bandwidth_runs_gb_s`` lists the 3), and ``bound_ns_per_ray`` = 8 bytes / that rate. ``runs``: the mean rays per run in pixel order (``rays_per_run``: the same code
-and, for obstacle points, triangle, what the kernel's run pass counts once; ``rays_per_code_run``: the same code). Usage: ``python benchmarks/bench_vote.py``.
+bound; ``bandwidth_runs_gb_s`` lists the 3), and ``bound_ns_per_ray`` = 8 bytes / that rate. ``runs``: the mean rays per run in
+pixel order (``rays_per_run``: the same code and, for obstacle points, triangle, the runs the kernel's run path
+lists; ``rays_per_merged_run``: the same code and class, once it has merged them; ``rays_per_code_run``: the same
+code). ``vector_width``: rays at a time of the kernel's run path on this CPU (16: AVX-512, 8: AVX2, 1).
+Usage: ``python benchmarks/bench_vote.py``.
 """
 from __future__ import annotations
 
@@ -25,12 +28,12 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bench_build_som import make_floor
 
 
-def run_lengths(acc, block, caps, slices, hits) -> dict:
-    """Mean rays per run in each view's pixel order, as the kernel's pass 2 meets them: a run of the same code
-    (cell and obstacle flag, or out of the band / the window) and, for obstacle points, the same triangle,
-    which the run pass counts once; and per run of the same code alone."""
+def run_lengths(acc, block, caps, slices, hits, face_class) -> dict:
+    """Mean rays per run in each view's pixel order, as the kernel's run path meets them: a run of the same
+    code (cell and obstacle flag, or out of the band / the window) and, for obstacle points, the same
+    triangle (the runs it lists), or the same class (once merged); and per run of the same code alone."""
     rows, cols = acc.window.shape
-    rays = code_runs = key_runs = 0
+    rays = code_runs = key_runs = class_runs = 0
     for sl, (t, f) in zip(slices, hits):
         batch = block.batch(caps.positions[sl])
         lo, hi, ch, drow, dcol = acc._batch_constants(batch)
@@ -43,14 +46,19 @@ def run_lengths(acc, block, caps, slices, hits) -> dict:
         ob = ok & (view[v, 2] + d * batch.dy > acc.h_obstacle)
         code = np.where(ok, 2 * (r.astype(np.int64) * cols + c.astype(np.int64)) + ob, -1)
         key = np.where(ob, f.astype(np.int64), -1)
+        cls = np.where(ob, face_class[np.minimum(f, len(face_class) - 1)].astype(np.int64), -1)
         starts = np.diff(v) != 0
         rays += len(v)
-        code_runs += batch.num_views + int(np.count_nonzero(~starts & (np.diff(code) != 0)))
-        key_runs += batch.num_views + int(np.count_nonzero(~starts & ((np.diff(code) != 0) | (np.diff(key) != 0))))
-    return {"rays_per_code_run": round(rays / code_runs, 2), "rays_per_run": round(rays / key_runs, 2)}
+        new_code = np.diff(code) != 0
+        code_runs += batch.num_views + int(np.count_nonzero(~starts & new_code))
+        key_runs += batch.num_views + int(np.count_nonzero(~starts & (new_code | (np.diff(key) != 0))))
+        class_runs += batch.num_views + int(np.count_nonzero(~starts & (new_code | (np.diff(cls) != 0))))
+    return {"rays_per_code_run": round(rays / code_runs, 2), "rays_per_run": round(rays / key_runs, 2),
+            "rays_per_merged_run": round(rays / class_runs, 2)}
 
 
 def main(argv: list[str]) -> None:
+    from somgen.capture import vote_native
     from somgen.capture.camera import ViewBlock
     from somgen.capture.lattice import capture_poses
     from somgen.capture.raycast import SceneCaster, iter_batches, views_per_batch
@@ -77,7 +85,7 @@ def main(argv: list[str]) -> None:
     for sl in slices:  # cast first, so that the timed loop below is the vote alone
         batch = block.batch(caps.positions[sl])
         hits.append(caster.cast(batch.rays, acc.far_limits(batch)))
-    runs = run_lengths(acc, block, caps, slices, hits)
+    runs = run_lengths(acc, block, caps, slices, hits, caster.face_class)
     rounds: dict = {False: [], True: []}
     counts = {}
     for _ in range(3):  # the two votes interleaved, same batches
@@ -116,6 +124,7 @@ def main(argv: list[str]) -> None:
                       "bandwidth_gb_s": round(bw, 2), "bandwidth_runs_gb_s": [round(r, 2) for r in rates],
                       "bound_ns_per_ray": round(bound, 2),
                       "points_in_band_share": round(b1 / n, 3), "runs": runs, "target_ratio_max": 4,
+                      "vector_width": lib.somgen_vote_width() if (lib := vote_native.kernel()) else None,
                       "load_average": [round(x, 2) for x in load], "cpus": os.cpu_count()}, indent=1))
 
 

@@ -1,5 +1,9 @@
 """The compiled fused vote equals the numpy vote (the reference) count for count, on random batches, edge
 cases and a real build (same SOM bytes), whatever the thread split."""
+import ctypes
+import mmap
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -14,6 +18,8 @@ from somgen.errors import SomgenValueError
 pytestmark = pytest.mark.skipif(vote_native.kernel() is None, reason="no C compiler for the fused vote")
 GRID = MapGrid(-2.0, -2.0, 0.25, (16, 20))
 C = 5
+CPU_FLAGS = set(" ".join(line for line in open("/proc/cpuinfo") if line.startswith("flags")).split()) \
+    if sys.platform == "linux" else set()
 
 
 def _pair(threads=1, max_views=None, **kw):
@@ -114,14 +120,16 @@ def test_edge_cases_match():
 def test_ties_go_to_the_lowest_class(order):
     """Two classes with as many points in one cell, in any ray order: the lower class gets the vote."""
     batch, depth = _one_view([(0.1, 0.8, 0.1)] * len(order))
-    a, b = _pair()
-    for acc in (a, b):
-        acc.add(batch, depth, np.array(order))
-    _same(a, b)
     cell = GRID.flat_index(*GRID.world_to_cell(0.1, 0.1))
     lowest = 0 if 0 in order else min(order)
     want = lowest if order.count(lowest) == max(order.count(c) for c in set(order)) else None
-    assert b.votes[cell].sum() == 1 and (want is None or b.votes[cell, want] == 1)
+    faces = np.arange(len(order), dtype=np.uint32)  # the run path: one triangle per ray, classes by lookup
+    for labels, lookup in ((np.array(order), None), (faces, np.array(order, np.int8))):
+        a, b = _pair()
+        for acc in (a, b):
+            acc.add(batch, depth, labels, lookup)
+        _same(a, b)
+        assert b.votes[cell].sum() == 1 and (want is None or b.votes[cell, want] == 1)
 
 
 @settings(max_examples=40, deadline=None)
@@ -141,6 +149,12 @@ def test_any_batch_gives_the_same_counts(seed, views, pixels, same_height, miss)
     for acc in (a, b):
         acc.add(batch, depth, labels)
     _same(a, b)
+    faces = rng.integers(0, 6, len(depth)).astype(np.uint32)  # the run path: triangle ids, a class lookup
+    lookup = np.array([0, 1, 1, 0, 1, 0], np.int8)
+    c, d = _pair()
+    for acc in (c, d):
+        acc.add(batch, depth, faces, lookup)
+    _same(c, d)
 
 
 @pytest.mark.parametrize("path", ["-DSOMGEN_NO_AVX2", "-DSOMGEN_SCALAR"])
@@ -202,13 +216,24 @@ def test_a_real_build_gives_the_same_som_bytes(shared_data, tmp_path, monkeypatc
     assert f.read_bytes() == n.read_bytes()
 
 
-@pytest.fixture(params=["", "-DSOMGEN_NO_AVX2"], ids=["default", "no-avx2"])
+BUILDS = {"": 16 if "avx512bw" in CPU_FLAGS and "avx512vl" in CPU_FLAGS and "avx512dq" in CPU_FLAGS
+          else 8 if "avx2" in CPU_FLAGS else 1,
+          "-DSOMGEN_NO_AVX512": 8 if "avx2" in CPU_FLAGS else 1, "-DSOMGEN_NO_AVX2": 1, "-DSOMGEN_SCALAR": 1}
+
+
+@pytest.fixture(params=list(BUILDS), ids=["default", "no-avx512", "no-avx2", "scalar"])
 def kernel_build(request, monkeypatch):
-    """The kernel as this CPU runs it (AVX2: the run pass for triangle ids and a lookup) and without AVX2 (the
-    per-ray pass 2 for the same labels)."""
+    """The kernel as this CPU runs it (the run path 16 rays at a time with AVX-512, 8 with AVX2) and built
+    without AVX-512, without AVX2 and scalar: the same path one ray at a time."""
     if request.param:
         monkeypatch.setattr(vote_native, "_LIB", [vote_native.load((*vote_native.FLAGS, request.param))])
     return request.param
+
+
+def test_each_build_takes_the_widest_run_path_this_cpu_has(kernel_build):
+    """The run path's vector width: so that the tests above run the AVX-512 code where the CPU has it."""
+    lib = vote_native.kernel()
+    assert lib is not None and lib.somgen_vote_width() == BUILDS[kernel_build]
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -251,15 +276,70 @@ def test_bad_labels_in_runs_are_one_line_errors_and_leave_the_scratch_clean(kern
 
 
 def test_a_threads_scratch_owns_its_arrays_and_their_addresses():
-    """FusedVote.scratch: one Scratch per (thread, pixels), made once, holding the kernel's six arrays and
+    """FusedVote.scratch: one Scratch per (thread, pixels), made once, holding the kernel's nine arrays and
     their addresses (taken once, in the kernel's order), which stay valid while it lives."""
     fused = VoteAccumulator(GRID, C, 0.0, threads=1, fused=True).fused
     assert fused is not None
     s = fused.scratch(0, 64)
     assert fused.scratch(0, 64) is s and fused.scratch(1, 64) is not s and fused.scratch(0, 32) is not s
-    arrays = (s.mark, s.token, s.slot_of, s.records, s.counts, s.code)
+    arrays = (s.mark, s.token, s.slot_of, s.records, s.counts, s.code, s.owner, s.runs, s.dense)
     assert s.addresses is s.addresses and s.addresses == tuple(a.ctypes.data for a in arrays)
     cells = GRID.shape[0] * GRID.shape[1]
     assert [(a.dtype, a.shape) for a in arrays] == [
         (np.uint32, (2 * cells,)), (np.uint32, (1,)), (np.int32, (5 * 64,)), (np.int32, (128,)),
-        (np.uint32, (64 * C,)), (np.int32, (64,))]
+        (np.uint32, (64 * C,)), (np.int32, (64,)), (np.uint32, (cells + 1,)), (np.int32, (3 * (64 + 17),)),
+        (np.uint32, (65 * 16,))]
+
+
+def test_runs_leave_their_class_counts_zero(kernel_build):
+    """After every view the run path's class counts are zero again (the next view starts clean), with
+    obstacle points, free space and rays out of the window."""
+    rng = np.random.default_rng(3)
+    batch, depth = _random_views(rng, 8, 50)
+    faces = rng.integers(0, 30, len(depth)).astype(np.uint32)
+    acc = VoteAccumulator(GRID, C, 0.0, fused=True, threads=1)
+    acc.add(batch, depth, faces, rng.integers(0, C, 30).astype(np.int8))
+    assert acc.votes.sum() > 10 and acc.n_obs.sum() > acc.votes.sum()
+    (s,) = acc.fused._scratch.values()
+    assert not s.dense.any()
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="mprotect through libc")
+@pytest.mark.parametrize("dtype", [np.int8, np.int16])
+def test_the_lookups_last_entries_are_read_within_it(dtype, kernel_build):
+    """A 4-byte gather at the lookup's last entries would read past its end: a lookup that ends where an
+    unreadable page begins is read there without a fault, and its last classes are counted."""
+    page = mmap.PAGESIZE
+    buf = mmap.mmap(-1, 2 * page)
+    n = 7
+    lookup = np.frombuffer(buf, dtype, count=n, offset=page - n * np.dtype(dtype).itemsize)
+    lookup[:] = [0, 1, 2, 3, 4, 2, 3]
+    libc = ctypes.CDLL(None)
+    address = ctypes.addressof(ctypes.c_char.from_buffer(buf))
+    assert libc.mprotect(ctypes.c_void_p(address + page), ctypes.c_size_t(page), 0) == 0  # PROT_NONE
+    points = [(0.1 + 0.25 * (k % 4), 0.8, 0.1 + 0.25 * (k // 4)) for k in range(32)]
+    batch, depth = _one_view(points)
+    faces = np.array([n - 1 - k % 3 for k in range(32)], np.uint32)  # only the last three entries
+    a, b = _pair()
+    for acc in (a, b):
+        acc.add(batch, depth, faces, lookup)
+    _same(a, b)
+    np.testing.assert_array_equal(b.votes.sum(axis=0), [0, 0, 11, 11, 10])  # entries 5, 6, 4: classes 2, 3, 4
+    assert b.n_obs.sum() == 32
+    libc.mprotect(ctypes.c_void_p(address + page), ctypes.c_size_t(page), 3)  # readable again, then freed
+
+
+def test_many_classes_take_the_generic_path_with_the_same_counts():
+    """Above 255 classes a class no longer fits the run path's majority key: such labels take the generic
+    pass 2, with the same counts as numpy."""
+    assert vote_native.takes_run_path(-4, 2, 255, 64) and not vote_native.takes_run_path(-4, 2, 256, 64)
+    assert not vote_native.takes_run_path(8, 2, 5, 64) and not vote_native.takes_run_path(-4, 0, 5, 64)
+    rng = np.random.default_rng(9)
+    batch, depth = _random_views(rng, 6, 40)
+    faces = rng.integers(0, 50, len(depth)).astype(np.uint32)
+    lookup = rng.integers(0, 300, 50).astype(np.int16)
+    a, b = (VoteAccumulator(GRID, 300, 0.0, fused=f) for f in (False, True))
+    for acc in (a, b):
+        acc.add(batch, depth, faces, lookup)
+    _same(a, b)
+    assert b.votes.sum() > 5

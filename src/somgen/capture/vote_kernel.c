@@ -1,16 +1,16 @@
 /* somgen's fused vote (capture/vote.py has the rules and the numpy reference it equals to the count).
  *
- * Two passes over the rays of each view: band test (two comparisons of the depth against the ray's band
- * bounds) and cell of the point; then first touch of a cell in this view (a per-cell stamp, so a cell is
- * listed once per view whatever the ray order), and for points above the obstacle height a (cell slot,
- * class) record. With AVX2 and build-som's labels (triangle ids and a class lookup) the second pass walks
- * runs of rays with the same code and triangle, found 8 rays at a time, and counts each run once with its
- * length (on bench_vote.py's floor a run is 4.9 rays, one of the same code 11.7: its `runs`). After the view: per slot the most frequent class (ties: lowest class index) from a per-slot
- * class count scratch that is reset record by record, then one n_obs count per touched cell and one class
- * vote per touched cell that had an obstacle point. No float temporaries leave registers; every float
- * operation is the one numpy does in float32 (compiled with -ffp-contract=off: no FMA), so the cells
- * are the same to the bit. Counts are integer additions (atomic when several threads share the arrays):
- * they commute, so the result does not depend on how views are split over threads.
+ * Per view: each ray's band test (two comparisons of the depth against the ray's band bounds) and the cell
+ * of its point, then one n_obs count per cell the view touched and, for cells with points above the
+ * obstacle height, one vote for their most frequent class (ties: the lowest class index).
+ * build-som's labels (uint32 triangle ids and an int8 / int16 class lookup) take the run path (below): rays
+ * are grouped into runs of the same cell and triangle with vector compares, and each run is counted once,
+ * with no branch per ray or per run. Other labels take two passes: codes (vectorised), then per ray the first
+ * touch of a cell in this view (a per-cell stamp) and a (cell slot, class) record, with a per-slot class
+ * count scratch reset record by record. No float temporaries leave registers; every float operation is the
+ * one numpy does in float32 (compiled with -ffp-contract=off: no FMA), so the cells are the same to the bit.
+ * Counts are integer additions (atomic when several threads share the arrays): they commute, so the result
+ * does not depend on how views are split over threads, nor on the path or the vector width.
  */
 #include <stddef.h>
 #include <stdint.h>
@@ -22,6 +22,29 @@ enum { S_CELL, S_BEST_N, S_BEST_C, S_C1, S_N1, S_SIZE };
 
 /* Rows of the per-ray constants: band bounds lo, hi; cell steps drow, dcol; vertical direction dy. */
 enum { LO, HI, DROW, DCOL, DY, NCONST };
+
+/* The inputs of one view's rays: depths, per-ray constants, triangle ids (the run path), the view's origin
+ * cell and camera height, the window and the obstacle height. */
+typedef struct {
+    const float *d, *lo, *hi, *drow, *dcol, *dy;
+    const uint32_t *lab;
+    float r0, c0, ch, frows, fcols, h_obstacle;
+    int32_t cols;
+} View;
+
+/* Ray i's code: 2 cell + (point above the obstacle height), or -1 for a point outside the band or the window
+ * (depths outside the band are zeroed before they reach the cell: no inf into the integer conversion);
+ * *in_band: whether its depth is in the band. */
+static inline int32_t ray_code(const View *w, size_t i, int *in_band) {
+    const float di = w->d[i];
+    *in_band = (di >= w->lo[i]) & (di <= w->hi[i]);
+    const float dd = *in_band ? di : 0.0f;
+    const float row = w->r0 + dd * w->drow[i], col = w->c0 + dd * w->dcol[i];
+    const int ok = *in_band & (row >= 0.0f) & (row < w->frows) & (col >= 0.0f) & (col < w->fcols);
+    const float h = w->ch + dd * w->dy[i];
+    const int32_t cell = (int32_t)(ok ? row : 0.0f) * w->cols + (int32_t)(ok ? col : 0.0f);
+    return ok ? 2 * cell + (h > w->h_obstacle) : -1;
+}
 
 static inline int64_t read_int(const void *a, int kind, size_t i) {
     switch (kind) {
@@ -43,11 +66,6 @@ static inline void count(void *a, int size, int atomic, size_t i) {
     }
 }
 
-/* Pass 1 of a view, without branches: per ray its code, cell * 2 + (point above the obstacle height), or
- * -1 for a point outside the band or the window. Depths outside the band are zeroed before they reach
- * the cell (no inf into the integer conversion). SSE2 (every x86-64) does 4 rays at a time with the
- * same IEEE float32 operations as the scalar loop, which does the rest and every other machine
- * (-DSOMGEN_NO_AVX2 / -DSOMGEN_SCALAR leave the wider paths out: the tests compare all three). */
 #if defined(__SSE2__) && !defined(SOMGEN_SCALAR)
 #include <emmintrin.h>
 static inline __m128i mullo(__m128i a, __m128i b) { /* 32-bit a * b (SSE2 has only the 64-bit product) */
@@ -60,54 +78,59 @@ static inline __m128i mullo(__m128i a, __m128i b) { /* 32-bit a * b (SSE2 has on
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(SOMGEN_SCALAR) && !defined(SOMGEN_NO_AVX2)
 #include <immintrin.h>
 #define SOMGEN_AVX2 1
-/* The same as codes() 8 rays at a time, for CPUs with AVX2 (chosen at run time: the portable build
- * runs anywhere). Separate multiply and add (no FMA): the same float32 results. */
-__attribute__((target("avx2"))) static int64_t codes_avx2(
-    size_t p, const float *restrict d, const float *restrict lo, const float *restrict hi,
-    const float *restrict drow, const float *restrict dcol, const float *restrict dy, float r0, float c0, float ch,
-    float frows, float fcols, int32_t cols, float h_obstacle, int32_t *restrict code, size_t *done) {
+/* The codes of rays i .. i + 7 as ray_code() makes them, for CPUs with AVX2 (chosen at run time: the
+ * portable build runs anywhere), and in *ob the lanes above the obstacle height; *nb += rays in the band.
+ * Separate multiply and add (no FMA): the same float32 results. */
+__attribute__((target("avx2"))) static inline __attribute__((always_inline)) __m256i code8(const View *w, size_t i,
+                                                                                         __m256i *ob, int64_t *nb) {
+    const __m256 zero = _mm256_setzero_ps();
+    const __m256 di = _mm256_loadu_ps(w->d + i);
+    const __m256 in_band = _mm256_and_ps(_mm256_cmp_ps(di, _mm256_loadu_ps(w->lo + i), _CMP_GE_OQ),
+                                         _mm256_cmp_ps(di, _mm256_loadu_ps(w->hi + i), _CMP_LE_OQ));
+    *nb += __builtin_popcount((unsigned)_mm256_movemask_ps(in_band));
+    const __m256 dd = _mm256_and_ps(in_band, di);
+    const __m256 row = _mm256_add_ps(_mm256_set1_ps(w->r0), _mm256_mul_ps(dd, _mm256_loadu_ps(w->drow + i)));
+    const __m256 col = _mm256_add_ps(_mm256_set1_ps(w->c0), _mm256_mul_ps(dd, _mm256_loadu_ps(w->dcol + i)));
+    const __m256 h = _mm256_add_ps(_mm256_set1_ps(w->ch), _mm256_mul_ps(dd, _mm256_loadu_ps(w->dy + i)));
+    __m256 ok = _mm256_and_ps(in_band, _mm256_and_ps(_mm256_cmp_ps(row, zero, _CMP_GE_OQ),
+                                                     _mm256_cmp_ps(row, _mm256_set1_ps(w->frows), _CMP_LT_OQ)));
+    ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_cmp_ps(col, zero, _CMP_GE_OQ),
+                                         _mm256_cmp_ps(col, _mm256_set1_ps(w->fcols), _CMP_LT_OQ)));
+    const __m256i cell = _mm256_add_epi32(
+        _mm256_mullo_epi32(_mm256_cvttps_epi32(_mm256_and_ps(ok, row)), _mm256_set1_epi32(w->cols)),
+        _mm256_cvttps_epi32(_mm256_and_ps(ok, col)));
+    *ob = _mm256_castps_si256(_mm256_and_ps(ok, _mm256_cmp_ps(h, _mm256_set1_ps(w->h_obstacle), _CMP_GT_OQ)));
+    const __m256i m = _mm256_castps_si256(ok);
+    return _mm256_or_si256(_mm256_and_si256(m, _mm256_sub_epi32(_mm256_add_epi32(cell, cell), *ob)),
+                           _mm256_andnot_si256(m, _mm256_set1_epi32(-1)));
+}
+
+/* codes() 8 rays at a time; *done: the rays coded. */
+__attribute__((target("avx2"))) static int64_t codes_avx2(const View *w, size_t p, int32_t *restrict code, size_t *done) {
     int64_t band = 0;
     size_t i = 0;
-    const __m256 vr0 = _mm256_set1_ps(r0), vc0 = _mm256_set1_ps(c0), vch = _mm256_set1_ps(ch);
-    const __m256 zero = _mm256_setzero_ps(), vrows = _mm256_set1_ps(frows), vcols = _mm256_set1_ps(fcols);
-    const __m256 vhob = _mm256_set1_ps(h_obstacle);
-    const __m256i icols = _mm256_set1_epi32(cols), ones = _mm256_set1_epi32(-1);
-    for (; i + 8 <= p; i += 8) {
-        const __m256 di = _mm256_loadu_ps(d + i);
-        const __m256 in_band = _mm256_and_ps(_mm256_cmp_ps(di, _mm256_loadu_ps(lo + i), _CMP_GE_OQ),
-                                             _mm256_cmp_ps(di, _mm256_loadu_ps(hi + i), _CMP_LE_OQ));
-        band += __builtin_popcount((unsigned)_mm256_movemask_ps(in_band));
-        const __m256 dd = _mm256_and_ps(in_band, di);
-        const __m256 row = _mm256_add_ps(vr0, _mm256_mul_ps(dd, _mm256_loadu_ps(drow + i)));
-        const __m256 col = _mm256_add_ps(vc0, _mm256_mul_ps(dd, _mm256_loadu_ps(dcol + i)));
-        const __m256 h = _mm256_add_ps(vch, _mm256_mul_ps(dd, _mm256_loadu_ps(dy + i)));
-        __m256 ok = _mm256_and_ps(in_band, _mm256_and_ps(_mm256_cmp_ps(row, zero, _CMP_GE_OQ),
-                                                         _mm256_cmp_ps(row, vrows, _CMP_LT_OQ)));
-        ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_cmp_ps(col, zero, _CMP_GE_OQ), _mm256_cmp_ps(col, vcols, _CMP_LT_OQ)));
-        const __m256i cell = _mm256_add_epi32(_mm256_mullo_epi32(_mm256_cvttps_epi32(_mm256_and_ps(ok, row)), icols),
-                                              _mm256_cvttps_epi32(_mm256_and_ps(ok, col)));
-        const __m256i ob = _mm256_srli_epi32(_mm256_castps_si256(_mm256_cmp_ps(h, vhob, _CMP_GT_OQ)), 31);
-        const __m256i val = _mm256_add_epi32(_mm256_add_epi32(cell, cell), ob), m = _mm256_castps_si256(ok);
-        _mm256_storeu_si256((__m256i *)(code + i), _mm256_or_si256(_mm256_and_si256(m, val), _mm256_andnot_si256(m, ones)));
-    }
+    __m256i ob;
+    for (; i + 8 <= p; i += 8) _mm256_storeu_si256((__m256i *)(code + i), code8(w, i, &ob, &band));
     *done = i;
     return band;
 }
 #endif
 
-static int64_t codes(size_t p, const float *restrict d, const float *restrict lo, const float *restrict hi,
-                     const float *restrict drow, const float *restrict dcol, const float *restrict dy, float r0,
-                     float c0, float ch, float frows, float fcols, int32_t cols, float h_obstacle,
-                     int32_t *restrict code) {
+/* Pass 1 of a view, without branches: per ray its ray_code(). SSE2 (every x86-64) does 4 rays at a time with
+ * the same IEEE float32 operations as the scalar loop, which does the rest and every other machine
+ * (-DSOMGEN_NO_AVX2 / -DSOMGEN_SCALAR leave the wider paths out: the tests compare all of them). */
+static int64_t codes(const View *w, size_t p, int32_t *restrict code) {
     int64_t band = 0;
     size_t i = 0;
 #ifdef SOMGEN_AVX2
-    if (__builtin_cpu_supports("avx2")) band = codes_avx2(p, d, lo, hi, drow, dcol, dy, r0, c0, ch, frows, fcols, cols, h_obstacle, code, &i);
+    if (__builtin_cpu_supports("avx2")) band = codes_avx2(w, p, code, &i);
 #endif
 #if defined(__SSE2__) && !defined(SOMGEN_SCALAR)
-    const __m128 vr0 = _mm_set1_ps(r0), vc0 = _mm_set1_ps(c0), vch = _mm_set1_ps(ch), zero = _mm_setzero_ps();
-    const __m128 vrows = _mm_set1_ps(frows), vcols = _mm_set1_ps(fcols), vhob = _mm_set1_ps(h_obstacle);
-    const __m128i icols = _mm_set1_epi32(cols), ones = _mm_set1_epi32(-1);
+    const float *restrict d = w->d, *restrict lo = w->lo, *restrict hi = w->hi;
+    const float *restrict drow = w->drow, *restrict dcol = w->dcol, *restrict dy = w->dy;
+    const __m128 vr0 = _mm_set1_ps(w->r0), vc0 = _mm_set1_ps(w->c0), vch = _mm_set1_ps(w->ch), zero = _mm_setzero_ps();
+    const __m128 vrows = _mm_set1_ps(w->frows), vcols = _mm_set1_ps(w->fcols), vhob = _mm_set1_ps(w->h_obstacle);
+    const __m128i icols = _mm_set1_epi32(w->cols), ones = _mm_set1_epi32(-1);
     for (; i + 4 <= p; i += 4) {
         const __m128 di = _mm_loadu_ps(d + i);
         const __m128 in_band = _mm_and_ps(_mm_cmpge_ps(di, _mm_loadu_ps(lo + i)), _mm_cmple_ps(di, _mm_loadu_ps(hi + i)));
@@ -126,15 +149,9 @@ static int64_t codes(size_t p, const float *restrict d, const float *restrict lo
     }
 #endif
     for (; i < p; i++) {
-        const float di = d[i];
-        const int in_band = (di >= lo[i]) & (di <= hi[i]);
+        int in_band;
+        code[i] = ray_code(w, i, &in_band);
         band += in_band;
-        const float dd = in_band ? di : 0.0f;
-        const float row = r0 + dd * drow[i], col = c0 + dd * dcol[i];
-        const int ok = in_band & (row >= 0.0f) & (row < frows) & (col >= 0.0f) & (col < fcols);
-        const float h = ch + dd * dy[i];
-        const int32_t cell = (int32_t)(ok ? row : 0.0f) * cols + (int32_t)(ok ? col : 0.0f);
-        code[i] = ok ? 2 * cell + (h > h_obstacle) : -1;
     }
     return band;
 }
@@ -230,83 +247,347 @@ static inline __attribute__((always_inline)) int touch(
     return err;
 }
 
+/* The run path, for build-som's labels (uint32 triangle ids and an int8 / int16 class lookup): four steps per
+ * view, with no branch per ray or per run.
+ *   1. rays: each ray's code (as pass 1 makes it) and key (its triangle where it is an obstacle point, else
+ *      all ones); the start, code and key of each run of rays with the same code and key are listed
+ *      (AVX-512 16 rays at a time, AVX2 8, else one);
+ *   2. runs: each run's class from its triangle (free space and rays out of the band: the column ``classes``),
+ *      and runs of the same code and class merged (in place);
+ *   3. owners: each cell's owner is its last run (stores only); each run adds its length to its owner's row of
+ *      class counts (``cp`` columns, dense). Rays out of the band or the window belong to the cell ``cells``
+ *      past the map, which is never counted;
+ *   4. cells: each owner gives its cell one n_obs count and, when its row counted obstacle points, one vote
+ *      for the most frequent class (ties: the lowest), and zeroes the row.
+ * On bench_vote.py's floor a view of 16,384 rays makes about 2,100 runs, 620 once merged, on 200 cells. */
+#define RUN_PAD 16 /* vector stores write up to 16 entries past the last one */
+
+typedef struct {
+    int32_t *start; /* (p + RUN_PAD + 1): each run's first ray (after step 3: the owners) */
+    int32_t *code;  /* (p + RUN_PAD): each run's code */
+    uint32_t *key;  /* (p + RUN_PAD): each run's key (after step 2: its class) */
+} Runs;
+
+static inline uint32_t ray_key(int32_t ci, uint32_t label) { return (ci >= 0 && (ci & 1)) ? label : 0xFFFFFFFFu; }
+
+/* Write a run (first ray, code, key) at n, the slot after the last run listed: it is listed (n + 1 returned)
+ * where its code or key differs from the last run's (*pc, *pk, then its own), else the next one overwrites it. */
+static inline size_t push_run(Runs runs, size_t n, int32_t start, int32_t code, uint32_t key, int32_t *pc,
+                              uint32_t *pk) {
+    runs.start[n] = start;
+    runs.code[n] = code;
+    runs.key[n] = key;
+    n += (code != *pc) | (key != *pk);
+    *pc = code;
+    *pk = key;
+    return n;
+}
+
+/* Step 1 for rays [i, p) one at a time, after a ray of code pc and key pk, listing runs from n; the number of
+ * runs then. */
+static size_t rays_scalar(const View *w, size_t i, size_t p, int32_t pc, uint32_t pk, Runs runs, size_t n,
+                          int64_t *band) {
+    int64_t nb = 0;
+    for (; i < p; i++) {
+        int in_band;
+        const int32_t ci = ray_code(w, i, &in_band);
+        const uint32_t k = ray_key(ci, w->lab[i]);
+        nb += in_band;
+        n = push_run(runs, n, (int32_t)i, ci, k, &pc, &pk);
+    }
+    *band += nb;
+    return n;
+}
+
 #ifdef SOMGEN_AVX2
-/* One run of touch_runs: len rays of code ci (>= 0 only: else nothing) whose obstacle points hit triangle
- * label. The same updates as len rays through touch(), with additions of len. */
-static inline __attribute__((always_inline)) int run_vote(
-    int32_t ci, uint32_t label, int32_t len, uint32_t *mark, uint32_t tok, int32_t *slot_of, const void *lookup,
-    int64_t lookup_len, int lookup_kind, int32_t classes, uint32_t *counts, int32_t *records, int32_t *slots,
-    int32_t *nrec, int32_t *last, int32_t *slot) {
-    if (ci < 0) return 0;
-    const int32_t cell = ci >> 1;
-    if (cell != *last) {
-        *slot = cell_slot(cell, mark, tok, slot_of, slots);
-        *last = cell;
+static uint32_t LANES[256]; /* the set bits of an 8-bit mask as 4-bit lane numbers, lowest first */
+__attribute__((constructor)) static void lanes_init(void) {
+    for (unsigned m = 0; m < 256; m++) {
+        uint32_t v = 0;
+        for (unsigned b = 0, k = 0; b < 8; b++)
+            if (m >> b & 1) v |= b << (4 * k++);
+        LANES[m] = v;
     }
-    if (!(ci & 1)) return 0;
-    int err = 0;
-    const int64_t c = label_class((int64_t)label, lookup, lookup_len, lookup_kind, classes, &err);
-    if (!err) add_class(slot_of, *slot, (int32_t)c, len, classes, counts, records, nrec);
-    return err;
 }
 
-/* The key of a ray within a run: its triangle where it is an obstacle point (code >= 0 and odd), else all
- * ones (free-space points and rays out of the band: the triangle does not matter). */
-static inline uint32_t run_key(int32_t ci, const uint32_t *labels, size_t i) {
-    return (ci >= 0 && (ci & 1)) ? labels[i] : 0xFFFFFFFFu;
+/* Step 1, 8 rays at a time: the runs left-packed through LANES. */
+__attribute__((target("avx2"))) static size_t rays_avx2(const View *w, size_t p, Runs runs, int64_t *band) {
+    size_t i = 0, n = 0;
+    int64_t nb = 0;
+    const __m256i ones = _mm256_set1_epi32(-1);
+    const __m256i shifts = _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28), nibble = _mm256_set1_epi32(15);
+    const __m256i back = _mm256_setr_epi32(7, 0, 1, 2, 3, 4, 5, 6);  /* lane j <- lane j - 1 (lane 0 <- 7) */
+    __m256i pc = _mm256_set1_epi32(-2), pk = ones; /* lane 7: the code and key of the ray before (-2: none) */
+    for (; i + 8 <= p; i += 8) {
+        _mm_prefetch((const char *)(w->d + i + 1024), _MM_HINT_T0);  /* a page ahead: prefetchers stop at pages */
+        _mm_prefetch((const char *)(w->lab + i + 1024), _MM_HINT_T0);
+        __m256i ob;
+        const __m256i code = code8(w, i, &ob, &nb);
+        const __m256i key = _mm256_or_si256(_mm256_and_si256(ob, _mm256_loadu_si256((const __m256i *)(w->lab + i))),
+                                            _mm256_andnot_si256(ob, ones));
+        const __m256i prev_c = _mm256_blend_epi32(_mm256_permutevar8x32_epi32(code, back),
+                                                  _mm256_permutevar8x32_epi32(pc, back), 1);
+        const __m256i prev_k = _mm256_blend_epi32(_mm256_permutevar8x32_epi32(key, back),
+                                                  _mm256_permutevar8x32_epi32(pk, back), 1);
+        const __m256i same = _mm256_and_si256(_mm256_cmpeq_epi32(code, prev_c), _mm256_cmpeq_epi32(key, prev_k));
+        const unsigned s = ~(unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(same)) & 0xFFu;
+        const __m256i lanes = _mm256_and_si256(_mm256_srlv_epi32(_mm256_set1_epi32((int)LANES[s]), shifts), nibble);
+        _mm256_storeu_si256((__m256i *)(runs.start + n), _mm256_add_epi32(lanes, _mm256_set1_epi32((int)i)));
+        _mm256_storeu_si256((__m256i *)(runs.code + n), _mm256_permutevar8x32_epi32(code, lanes));
+        _mm256_storeu_si256((__m256i *)(runs.key + n), _mm256_permutevar8x32_epi32(key, lanes));
+        n += (size_t)__builtin_popcount(s);
+        pc = code;
+        pk = key;
+    }
+    *band += nb;
+    const int32_t lc = i ? _mm256_extract_epi32(pc, 7) : -2;
+    const uint32_t lk = i ? (uint32_t)_mm256_extract_epi32(pk, 7) : 0xFFFFFFFFu;
+    return rays_scalar(w, i, p, lc, lk, runs, n, band);
 }
 
-/* Pass 2 of a view (touch() for uint32 triangle ids and an int8 / int16 class lookup, AVX2): run starts,
- * where the code or the key changes, are found 8 rays at a time; each run then votes once. */
-__attribute__((target("avx2"))) static int touch_runs(
-    size_t p, const int32_t *code, const uint32_t *labels, uint32_t *mark, uint32_t tok, int32_t *slot_of,
-    const void *lookup, int64_t lookup_len, int lookup_kind, int32_t classes, uint32_t *counts, int32_t *records,
-    int32_t *slots_out, int32_t *nrec_out) {
-    int32_t slots = 0, nrec = 0, last = -1, slot = -1, err = 0;
-    size_t start = 0, i = 1;
-    int32_t cs = p ? code[0] : -1;
-    uint32_t ks = p ? run_key(cs, labels, 0) : 0u;
-    const __m256i one = _mm256_set1_epi32(1), ones = _mm256_set1_epi32(-1);
-    for (; i + 8 <= p && !err; i += 8) {
-        const __m256i c0 = _mm256_loadu_si256((const __m256i *)(code + i));
-        const __m256i c1 = _mm256_loadu_si256((const __m256i *)(code + i - 1));
-        const __m256i ob0 = _mm256_and_si256(_mm256_cmpgt_epi32(c0, ones), _mm256_cmpeq_epi32(_mm256_and_si256(c0, one), one));
-        const __m256i ob1 = _mm256_and_si256(_mm256_cmpgt_epi32(c1, ones), _mm256_cmpeq_epi32(_mm256_and_si256(c1, one), one));
-        const __m256i k0 = _mm256_or_si256(_mm256_and_si256(ob0, _mm256_loadu_si256((const __m256i *)(labels + i))),
-                                           _mm256_andnot_si256(ob0, ones));
-        const __m256i k1 = _mm256_or_si256(_mm256_and_si256(ob1, _mm256_loadu_si256((const __m256i *)(labels + i - 1))),
-                                           _mm256_andnot_si256(ob1, ones));
-        const __m256i same = _mm256_and_si256(_mm256_cmpeq_epi32(c0, c1), _mm256_cmpeq_epi32(k0, k1));
-        unsigned starts = ~(unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(same)) & 0xFFu;
-        while (starts && !err) {
-            const size_t j = i + (size_t)__builtin_ctz(starts);
-            starts &= starts - 1;
-            err = run_vote(cs, ks, (int32_t)(j - start), mark, tok, slot_of, lookup, lookup_len, lookup_kind, classes,
-                           counts, records, &slots, &nrec, &last, &slot);
-            start = j;
-            cs = code[j];
-            ks = run_key(cs, labels, j);
-        }
-    }
-    for (; i < p && !err; i++) {
-        const int32_t c = code[i];
-        const uint32_t k = run_key(c, labels, i);
-        if (c == cs && k == ks) continue;
-        err = run_vote(cs, ks, (int32_t)(i - start), mark, tok, slot_of, lookup, lookup_len, lookup_kind, classes,
-                       counts, records, &slots, &nrec, &last, &slot);
-        start = i;
-        cs = c;
-        ks = k;
-    }
-    if (!err && p)
-        err = run_vote(cs, ks, (int32_t)(p - start), mark, tok, slot_of, lookup, lookup_len, lookup_kind, classes,
-                       counts, records, &slots, &nrec, &last, &slot);
-    if (err) clean(counts, records, nrec, classes);
-    *slots_out = slots;
-    *nrec_out = nrec;
-    return err;
+#ifndef SOMGEN_NO_AVX512
+#define SOMGEN_AVX512 1
+#define AVX512 __attribute__((target("avx512f,avx512dq,avx512bw,avx512vl")))
+/* Step 1 for the 16 rays from i whose lanes are set in t: the code and key of the last (lane 15) in *pc, *pk. */
+AVX512 static inline __attribute__((always_inline)) size_t rays16(const View *w, size_t i, __mmask16 t, __m512i *pc,
+                                                                  __m512i *pk, Runs runs, size_t n, int64_t *nb) {
+    const __m512 zero = _mm512_setzero_ps();
+    const __m512i ones = _mm512_set1_epi32(-1);
+    const __m512i iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    _mm_prefetch((const char *)(w->d + i + 1024), _MM_HINT_T0);  /* a page ahead: prefetchers stop at pages */
+    _mm_prefetch((const char *)(w->lab + i + 1024), _MM_HINT_T0);
+    const __m512 di = _mm512_maskz_loadu_ps(t, w->d + i);
+    __mmask16 in_band = _mm512_mask_cmp_ps_mask(t, di, _mm512_maskz_loadu_ps(t, w->lo + i), _CMP_GE_OQ);
+    in_band = _mm512_mask_cmp_ps_mask(in_band, di, _mm512_maskz_loadu_ps(t, w->hi + i), _CMP_LE_OQ);
+    *nb += __builtin_popcount((unsigned)in_band);
+    const __m512 dd = _mm512_maskz_mov_ps(in_band, di);
+    const __m512 row = _mm512_add_ps(_mm512_set1_ps(w->r0), _mm512_mul_ps(dd, _mm512_maskz_loadu_ps(t, w->drow + i)));
+    const __m512 col = _mm512_add_ps(_mm512_set1_ps(w->c0), _mm512_mul_ps(dd, _mm512_maskz_loadu_ps(t, w->dcol + i)));
+    const __m512 h = _mm512_add_ps(_mm512_set1_ps(w->ch), _mm512_mul_ps(dd, _mm512_maskz_loadu_ps(t, w->dy + i)));
+    __mmask16 ok = _mm512_mask_cmp_ps_mask(in_band, row, zero, _CMP_GE_OQ);
+    ok = _mm512_mask_cmp_ps_mask(ok, row, _mm512_set1_ps(w->frows), _CMP_LT_OQ);
+    ok = _mm512_mask_cmp_ps_mask(ok, col, zero, _CMP_GE_OQ);
+    ok = _mm512_mask_cmp_ps_mask(ok, col, _mm512_set1_ps(w->fcols), _CMP_LT_OQ);
+    const __m512i cell = _mm512_add_epi32(
+        _mm512_mullo_epi32(_mm512_cvttps_epi32(_mm512_maskz_mov_ps(ok, row)), _mm512_set1_epi32(w->cols)),
+        _mm512_cvttps_epi32(_mm512_maskz_mov_ps(ok, col)));
+    const __mmask16 ob = _mm512_mask_cmp_ps_mask(ok, h, _mm512_set1_ps(w->h_obstacle), _CMP_GT_OQ);
+    const __m512i c2 = _mm512_add_epi32(cell, cell);
+    const __m512i code = _mm512_mask_mov_epi32(ones, ok, _mm512_mask_add_epi32(c2, ob, c2, _mm512_set1_epi32(1)));
+    const __m512i key = _mm512_mask_loadu_epi32(ones, ob, w->lab + i);
+    const __mmask16 s = (_mm512_cmpneq_epi32_mask(code, _mm512_alignr_epi32(code, *pc, 15)) |
+                         _mm512_cmpneq_epi32_mask(key, _mm512_alignr_epi32(key, *pk, 15))) & t;
+    _mm512_storeu_si512(runs.start + n, _mm512_maskz_compress_epi32(s, _mm512_add_epi32(iota, _mm512_set1_epi32((int)i))));
+    _mm512_storeu_si512(runs.code + n, _mm512_maskz_compress_epi32(s, code));
+    _mm512_storeu_si512(runs.key + n, _mm512_maskz_compress_epi32(s, key));
+    *pc = code;
+    *pk = key;
+    return n + (size_t)__builtin_popcount((unsigned)s);
+}
+
+/* Step 1, 16 rays at a time (the last ones masked). */
+AVX512 static size_t rays_avx512(const View *w, size_t p, Runs runs, int64_t *band) {
+    size_t i = 0, n = 0;
+    int64_t nb = 0;
+    __m512i pc = _mm512_set1_epi32(-2), pk = _mm512_set1_epi32(-1);
+    for (; i + 16 <= p; i += 16) n = rays16(w, i, 0xFFFF, &pc, &pk, runs, n, &nb);
+    if (i < p) n = rays16(w, i, (__mmask16)((1u << (p - i)) - 1), &pc, &pk, runs, n, &nb);
+    *band += nb;
+    return n;
 }
 #endif
+#endif
+
+__attribute__((unused)) static int has_avx512(void) {
+#ifdef SOMGEN_AVX512
+    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+           __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl");
+#else
+    return 0;
+#endif
+}
+
+/* Rays at a time of the run path's step 1 on this CPU with this build (16, 8 or 1): for the tests. */
+int somgen_vote_width(void) {
+#ifdef SOMGEN_AVX512
+    if (has_avx512()) return 16;
+#endif
+#ifdef SOMGEN_AVX2
+    if (__builtin_cpu_supports("avx2")) return 8;
+#endif
+    return 1;
+}
+
+/* Step 1 of a view: its runs (start[n] = p); n. */
+static size_t view_runs(const View *w, size_t p, Runs runs, int64_t *band) {
+    size_t n;
+#ifdef SOMGEN_AVX512
+    if (has_avx512()) n = rays_avx512(w, p, runs, band);
+    else
+#endif
+#ifdef SOMGEN_AVX2
+    if (__builtin_cpu_supports("avx2")) n = rays_avx2(w, p, runs, band);
+    else
+#endif
+        n = rays_scalar(w, 0, p, -2, 0xFFFFFFFFu, runs, 0, band);
+    runs.start[n] = (int32_t)p;
+    return n;
+}
+
+/* The class of lookup entry k (int8 or int16). */
+static inline int32_t lookup_at(const void *lookup, int lookup_kind, size_t k) {
+    return lookup_kind == 1 ? ((const int8_t *)lookup)[k] : ((const int16_t *)lookup)[k];
+}
+
+/* Step 2 one run at a time: the number of merged runs; errors in *bad (1: a triangle outside the lookup, 2: a
+ * class outside [0, classes)). */
+static size_t merge_scalar(size_t n, Runs runs, const void *lookup, uint64_t lookup_len, int lookup_kind,
+                           int32_t classes, unsigned *bad) {
+    unsigned b = 0;
+    size_t w = 0;
+    int32_t lc = -2;
+    uint32_t lk = 0xFFFFFFFFu;
+    for (size_t r = 0; r < n; r++) {
+        const int32_t s = runs.start[r], ci = runs.code[r];
+        const uint32_t k = runs.key[r];
+        const int ob = (ci >= 0) & ci, in_lookup = ob & ((uint64_t)k < lookup_len);
+        const int32_t c = lookup_at(lookup, lookup_kind, in_lookup ? k : 0);
+        const int good = in_lookup & (c >= 0) & (c < classes);
+        b |= (unsigned)(ob & !in_lookup) | (unsigned)((in_lookup & !good) << 1);
+        w = push_run(runs, w, s, ci, (uint32_t)(good ? c : classes), &lc, &lk);
+    }
+    *bad |= b;
+    return w;
+}
+
+#ifdef SOMGEN_AVX512
+/* Step 2, 16 runs at a time, the classes gathered (but those of the lookup's last entries, where a 4-byte
+ * gather would read past its end: looked up one at a time). */
+AVX512 static size_t merge_avx512(size_t n, Runs runs, const void *lookup, uint64_t lookup_len, int lookup_kind,
+                                  int32_t classes, unsigned *bad) {
+    size_t w = 0;
+    const uint64_t wide = lookup_kind == 1 ? 4 : 2;  /* entries one 4-byte gather reads */
+    const __m512i ones = _mm512_set1_epi32(-1), one = _mm512_set1_epi32(1), vclasses = _mm512_set1_epi32(classes);
+    const __m512i vlen = _mm512_set1_epi32((int)lookup_len);
+    const __m512i vsafe = _mm512_set1_epi32(lookup_len >= wide ? (int)(lookup_len - wide + 1) : 0);
+    const int shift = lookup_kind == 1 ? 24 : 16;
+    __m512i pc = _mm512_set1_epi32(-2), pk = ones;
+    __mmask16 bad1 = 0, bad2 = 0;
+    for (size_t r = 0; r < n; r += 16) {
+        const __mmask16 t = n - r >= 16 ? (__mmask16)0xFFFF : (__mmask16)((1u << (n - r)) - 1);
+        const __m512i ci = _mm512_mask_loadu_epi32(ones, t, runs.code + r);
+        const __mmask16 ob = _mm512_mask_cmpgt_epi32_mask(t, ci, ones) & _mm512_test_epi32_mask(ci, one);
+        const __m512i k = _mm512_maskz_loadu_epi32(ob, runs.key + r);
+        const __mmask16 in_lookup = _mm512_mask_cmplt_epu32_mask(ob, k, vlen);
+        const __mmask16 safe = _mm512_mask_cmplt_epu32_mask(in_lookup, k, vsafe);
+        const __m512i raw = lookup_kind == 1 ? _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), safe, k, lookup, 1)
+                                             : _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), safe, k, lookup, 2);
+        __m512i c = _mm512_sra_epi32(_mm512_sll_epi32(raw, _mm_cvtsi32_si128(shift)), _mm_cvtsi32_si128(shift));
+        if (in_lookup & ~safe) { /* the lookup's last entries */
+            int32_t cs[16];
+            uint32_t ks[16];
+            _mm512_storeu_si512(cs, c);
+            _mm512_storeu_si512(ks, k);
+            for (unsigned m = in_lookup & ~safe; m; m &= m - 1) {
+                const int j = __builtin_ctz(m);
+                cs[j] = lookup_at(lookup, lookup_kind, ks[j]);
+            }
+            c = _mm512_loadu_si512(cs);
+        }
+        const __mmask16 good = _mm512_mask_cmplt_epi32_mask(_mm512_mask_cmpgt_epi32_mask(in_lookup, c, ones), c, vclasses);
+        bad1 |= ob & ~in_lookup;
+        bad2 |= in_lookup & ~good;
+        const __m512i cls = _mm512_mask_mov_epi32(vclasses, good, c);
+        const __mmask16 s = (_mm512_cmpneq_epi32_mask(ci, _mm512_alignr_epi32(ci, pc, 15)) |
+                             _mm512_cmpneq_epi32_mask(cls, _mm512_alignr_epi32(cls, pk, 15))) & t;
+        const __m512i st = _mm512_maskz_loadu_epi32(t, runs.start + r);
+        _mm512_storeu_si512(runs.start + w, _mm512_maskz_compress_epi32(s, st));  /* in place: w <= r */
+        _mm512_storeu_si512(runs.code + w, _mm512_maskz_compress_epi32(s, ci));
+        _mm512_storeu_si512(runs.key + w, _mm512_maskz_compress_epi32(s, cls));
+        w += (size_t)__builtin_popcount((unsigned)s);
+        pc = ci;
+        pk = cls;
+    }
+    *bad |= (bad1 ? 1u : 0u) | (bad2 ? 2u : 0u);
+    return w;
+}
+#endif
+
+#ifdef SOMGEN_AVX2
+/* The majority of a row of class counts as count << 8 | (255 - class) (the largest: the most frequent class,
+ * ties the lowest), 0 for none; the row (cp entries, a multiple of 8) left zero. */
+__attribute__((target("avx2"))) static uint32_t majority_avx2(uint32_t *row, int32_t classes, int32_t cp) {
+    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), low = _mm256_set1_epi32(255);
+    __m256i best = _mm256_setzero_si256();
+    for (int32_t c = 0; c < cp; c += 8) {
+        const __m256i v = _mm256_loadu_si256((const __m256i *)(row + c));
+        const __m256i cls = _mm256_add_epi32(lane, _mm256_set1_epi32(c));
+        const __m256i key = _mm256_or_si256(_mm256_slli_epi32(v, 8), _mm256_sub_epi32(low, cls));
+        best = _mm256_max_epu32(best, _mm256_and_si256(_mm256_cmpgt_epi32(_mm256_set1_epi32(classes), cls), key));
+        _mm256_storeu_si256((__m256i *)(row + c), _mm256_setzero_si256());
+    }
+    __m128i m = _mm_max_epu32(_mm256_castsi256_si128(best), _mm256_extracti128_si256(best, 1));
+    m = _mm_max_epu32(m, _mm_shuffle_epi32(m, _MM_SHUFFLE(1, 0, 3, 2)));
+    m = _mm_max_epu32(m, _mm_shuffle_epi32(m, _MM_SHUFFLE(2, 3, 0, 1)));
+    const uint32_t top = (uint32_t)_mm_cvtsi128_si32(m);
+    return top >> 8 ? top : 0;
+}
+#endif
+
+static uint32_t majority(uint32_t *row, int32_t classes, int32_t cp) {
+#ifdef SOMGEN_AVX2
+    if (__builtin_cpu_supports("avx2")) return majority_avx2(row, classes, cp);
+#endif
+    uint32_t best = 0;
+    for (int32_t c = 0; c < classes; c++) {
+        const uint32_t key = row[c] << 8 | (uint32_t)(255 - c);
+        best = key > best ? key : best;
+    }
+    memset(row, 0, sizeof(uint32_t) * (size_t)cp);
+    return best >> 8 ? best : 0;
+}
+
+/* Steps 2-4 of a view's n runs. 0, or -1 / -2 as somgen_vote returns them (then nothing is counted). */
+static int count_runs(size_t n, Runs runs, uint32_t *owner, size_t cells, const void *lookup, int64_t lookup_len,
+                      int lookup_kind, int32_t classes, uint32_t *dense, void *n_obs, void *votes, int count_size,
+                      int atomic) {
+    const size_t cp = (size_t)((classes + 16) & ~15), dummy = cells;  /* cp: the classes, then free space */
+    unsigned bad = 0;
+    const int32_t end = runs.start[n];
+    size_t w;
+#ifdef SOMGEN_AVX512
+    if (has_avx512()) w = merge_avx512(n, runs, lookup, (uint64_t)lookup_len, lookup_kind, classes, &bad);
+    else
+#endif
+        w = merge_scalar(n, runs, lookup, (uint64_t)lookup_len, lookup_kind, classes, &bad);
+    if (bad) return bad & 1 ? -1 : -2;
+    runs.start[w] = end;
+    for (size_t r = 0; r < w; r++) {
+        const int32_t ci = runs.code[r];
+        owner[ci >= 0 ? (size_t)(ci >> 1) : dummy] = (uint32_t)r;
+    }
+    /* class counts into the owners' rows; the owners listed over the starts, their cells' counts fetched */
+    size_t m = 0;
+    const char *o_base = (const char *)n_obs, *v_base = (const char *)votes;
+    for (size_t r = 0; r < w; r++) {
+        const int32_t ci = runs.code[r], len = runs.start[r + 1] - runs.start[r];
+        const size_t cell = ci >= 0 ? (size_t)(ci >> 1) : dummy;
+        const uint32_t o = owner[cell];
+        dense[o * cp + runs.key[r]] += (uint32_t)len;
+        runs.start[m] = (int32_t)r;
+        m += ci >= 0 && o == (uint32_t)r;
+        __builtin_prefetch(o_base + cell * (size_t)count_size, 1);
+        __builtin_prefetch(v_base + cell * (size_t)classes * (size_t)count_size, 1);
+    }
+    for (size_t j = 0; j < m; j++) {
+        const size_t r = (size_t)runs.start[j], cell = (size_t)(runs.code[r] >> 1);
+        const uint32_t best = majority(dense + r * cp, classes, (int32_t)cp);
+        count(n_obs, count_size, atomic, cell);
+        if (best) count(votes, count_size, atomic, cell * (size_t)classes + (255u - (best & 255u)));
+    }
+    memset(dense + (size_t)owner[dummy] * cp, 0, sizeof(uint32_t) * cp);  /* free space past the map */
+    return 0;
+}
 
 /* Vote nviews views of p rays each. depth: (nviews * p) floats; labels: the class of each ray, or with a
  * lookup (lookup_kind != 0) an index into lookup (numpy rules: negative indices count from the end).
@@ -317,13 +598,17 @@ __attribute__((target("avx2"))) static int touch_runs(
  * [0, classes). Scratch, owned by the caller and reused across calls: mark (2 * cells: stamp of the view
  * that last touched the cell, its slot in that view), token (the last stamp used), slot_of (S_SIZE per
  * slot), records (2 per pixel: slot and class of a non-zero entry of counts), counts (slots * classes
- * class counts beyond a slot's first class, all zero between views), code (p: pass 1's codes). */
+ * class counts beyond a slot's first class, all zero between views), code (p: pass 1's codes); for the run
+ * path (run_path: uint32 labels, an int8 / int16 lookup, classes <= 255, p < 2^24), owner (cells + 1),
+ * run_buf (3 * (p + RUN_PAD + 1): the Runs) and dense ((p + 1) * cp class counts, cp = classes + 1 rounded
+ * up to 16; all zero between views). */
 int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const float *depth, const void *labels,
                     int label_kind, const void *lookup, int64_t lookup_len, int lookup_kind,
                     const float *consts, const float *view, int32_t rows, int32_t cols, int32_t classes,
                     float h_obstacle, void *n_obs, void *votes, int count_size, int atomic,
                     uint32_t *mark, uint32_t *token, int32_t *slot_of, int32_t *records,
-                    uint32_t *counts, int32_t *code, size_t cells) {
+                    uint32_t *counts, int32_t *code, uint32_t *owner, int32_t *run_buf, uint32_t *dense,
+                    int run_path, size_t cells) {
     const float frows = (float)rows, fcols = (float)cols;
     int64_t band = 0;
     /* Views in heading-major order when the constants repeat (a block's cycle of headings): the
@@ -348,28 +633,23 @@ int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const 
             tok = ++*token;
         }
         const size_t base = v * p, col0 = (first + base) % period;
-        band += codes(p, depth + base, consts + LO * period + col0, consts + HI * period + col0,
-                      consts + DROW * period + col0, consts + DCOL * period + col0, consts + DY * period + col0,
-                      view[3 * v], view[3 * v + 1], view[3 * v + 2], frows, fcols, cols, h_obstacle, code);
-        /* Pass 2, inlined with the dtypes of build-som's labels (triangle ids and a class lookup) as
-         * constants, else generic. */
+        const View w = {depth + base, consts + LO * period + col0, consts + HI * period + col0,
+                        consts + DROW * period + col0, consts + DCOL * period + col0, consts + DY * period + col0,
+                        run_path ? (const uint32_t *)labels + base : NULL, view[3 * v], view[3 * v + 1], view[3 * v + 2], frows, fcols,
+                        h_obstacle, cols};
+        if (run_path) {
+            const size_t stride = p + RUN_PAD + 1;
+            const Runs runs = {run_buf, run_buf + stride, (uint32_t *)run_buf + 2 * stride};
+            const int err = count_runs(view_runs(&w, p, runs, &band), runs, owner, cells, lookup, lookup_len,
+                                       lookup_kind, classes, dense, n_obs, votes, count_size, atomic);
+            if (err) return err;
+            continue;
+        }
+        band += codes(&w, p, code);
+        /* Pass 2 (labels of any integer dtype, with or without a lookup) */
         int32_t slots, nrec;
-        int err;
-#ifdef SOMGEN_AVX2
-        if (label_kind == -4 && (lookup_kind == 1 || lookup_kind == 2) && __builtin_cpu_supports("avx2"))
-            err = touch_runs(p, code, (const uint32_t *)labels + base, mark, tok, slot_of, lookup, lookup_len,
-                             lookup_kind, classes, counts, records, &slots, &nrec);
-        else
-#endif
-        if (label_kind == -4 && lookup_kind == 1)
-            err = touch(p, code, mark, tok, slot_of, labels, -4, base, lookup, lookup_len, 1, classes, counts,
-                        records, &slots, &nrec);
-        else if (label_kind == -4 && lookup_kind == 2)
-            err = touch(p, code, mark, tok, slot_of, labels, -4, base, lookup, lookup_len, 2, classes, counts,
-                        records, &slots, &nrec);
-        else
-            err = touch(p, code, mark, tok, slot_of, labels, label_kind, base, lookup, lookup_len, lookup_kind,
-                        classes, counts, records, &slots, &nrec);
+        const int err = touch(p, code, mark, tok, slot_of, labels, label_kind, base, lookup, lookup_len, lookup_kind,
+                              classes, counts, records, &slots, &nrec);
         if (err) return err;
         /* Majority per slot: its first class, then every other class it counted (ties: lowest class) */
         for (int32_t s = 0; s < slots; s++) {

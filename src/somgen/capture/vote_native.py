@@ -27,6 +27,20 @@ KINDS = {np.dtype(np.int8): 1, np.dtype(np.int16): 2, np.dtype(np.int32): 4, np.
 #: Portable flags (-O3 vectorises the first pass with the SSE2 every x86-64 has).
 FLAGS = ("-O3",)
 _LIB: list = []  # [] not tried yet, [None] cannot be built here, [CDLL]
+#: Entries the run path's vector stores may write past the last run (``RUN_PAD`` in the C source).
+RUN_PAD = 16
+
+
+def run_columns(num_classes: int) -> int:
+    """Columns of the run path's class counts: the classes and one for free space, rounded up to 16."""
+    return (num_classes + 16) // 16 * 16
+
+
+def takes_run_path(label_kind: int, lookup_kind: int, num_classes: int, pixels: int) -> bool:
+    """Whether the kernel votes these labels on its run path: build-som's uint32 triangle ids with an int8 /
+    int16 class lookup, up to 255 classes (a class fits a byte of the majority's key) and 2^24 pixels a view
+    (a count fits the key's other 24 bits)."""
+    return label_kind == KINDS[np.dtype(np.uint32)] and lookup_kind in (1, 2) and num_classes <= 255 and pixels < 1 << 24
 
 
 def kernel() -> ctypes.CDLL | None:
@@ -41,7 +55,7 @@ def load(flags: tuple[str, ...]) -> ctypes.CDLL:
     lib.somgen_vote.restype = i64
     lib.somgen_vote.argtypes = [sz, sz, sz, sz, vp, vp, ctypes.c_int, vp, i64, ctypes.c_int, vp, vp,
                                 i32, i32, i32, ctypes.c_float, vp, vp, ctypes.c_int, ctypes.c_int,
-                                vp, vp, vp, vp, vp, vp, sz]
+                                vp, vp, vp, vp, vp, vp, vp, vp, vp, ctypes.c_int, sz]
     return lib
 
 
@@ -59,7 +73,9 @@ def _ints(a: np.ndarray | None) -> tuple[np.ndarray | None, int]:
 @dataclass(frozen=True, eq=False)   # arrays: compared and hashed by identity
 class Scratch:
     """One thread's working memory of the kernel for views of a given number of pixels: made once, reset
-    by the kernel, which takes the arrays in this order (``mark`` .. ``code`` in ``somgen_vote``)."""
+    by the kernel, which takes the arrays in this order (``mark`` .. ``dense`` in ``somgen_vote``). The run
+    path (build-som's labels) uses the last three, the other labels the first six; arrays made with
+    ``np.zeros`` / ``np.empty`` take memory only where the kernel writes."""
 
     mark: np.ndarray     # (2 * cells,) uint32: each cell's view stamp and slot
     token: np.ndarray    # (1,) uint32: the last view's stamp
@@ -67,13 +83,18 @@ class Scratch:
     records: np.ndarray  # (2 * pixels,) int32
     counts: np.ndarray   # (slots * classes,) uint32: the class counts of each slot
     code: np.ndarray     # (pixels,) int32: each pixel's cell code
+    owner: np.ndarray    # (cells + 1,) uint32: each cell's last run in the current view
+    runs: np.ndarray     # (3 * (pixels + RUN_PAD + 1),) int32: each run's first ray, code and key
+    dense: np.ndarray    # ((pixels + 1) * run_columns(classes),) uint32: class counts per run, zero between views
 
     @classmethod
     def make(cls, cells: int, pixels: int, num_classes: int) -> Scratch:
         """The scratch of views of ``pixels`` rays on ``cells`` cells (slots: cells a view may touch)."""
         slots = min(pixels, cells)
         return cls(np.zeros(2 * cells, np.uint32), np.zeros(1, np.uint32), np.empty(5 * slots, np.int32),
-                   np.empty(2 * pixels, np.int32), np.zeros(slots * num_classes, np.uint32), np.empty(pixels, np.int32))
+                   np.empty(2 * pixels, np.int32), np.zeros(slots * num_classes, np.uint32), np.empty(pixels, np.int32),
+                   np.zeros(cells + 1, np.uint32), np.empty(3 * (pixels + RUN_PAD + 1), np.int32),
+                   np.zeros((pixels + 1) * run_columns(num_classes), np.uint32))
 
     @cached_property
     def addresses(self) -> tuple[int, ...]:
@@ -113,6 +134,7 @@ class FusedVote:
         rows, cols = window_shape
         size = n_obs.dtype.itemsize
         jobs = view_chunks(len(views), threads)
+        run_path = int(takes_run_path(label_kind, lookup_kind, self.num_classes, pixels))
 
         def part(i: int, v0: int, v1: int) -> int:
             s = self.scratch(i, pixels).addresses
@@ -123,7 +145,7 @@ class FusedVote:
                 None if lookup_c is None else lookup_c.ctypes.data, 0 if lookup_c is None else len(lookup_c),
                 lookup_kind, consts.ctypes.data, views[v0:].ctypes.data, rows, cols, self.num_classes,
                 h_obstacle, n_obs.ctypes.data, votes.ctypes.data, size, int(len(jobs) > 1),
-                *s, self.cells))
+                *s, run_path, self.cells))
 
         if not len(views):
             return 0

@@ -534,10 +534,25 @@ __attribute__((target("avx2"))) static uint32_t majority_avx2(uint32_t *row, int
 }
 #endif
 
-static uint32_t majority(uint32_t *row, int32_t classes, int32_t cp) {
-#ifdef SOMGEN_AVX2
-    if (__builtin_cpu_supports("avx2")) return majority_avx2(row, classes, cp);
+#ifdef SOMGEN_AVX512
+/* majority_avx2() 16 classes at a time. */
+AVX512 static uint32_t majority_avx512(uint32_t *row, int32_t classes, int32_t cp) {
+    const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    const __m512i low = _mm512_set1_epi32(255), vclasses = _mm512_set1_epi32(classes);
+    __m512i best = _mm512_setzero_si512();
+    for (int32_t c = 0; c < cp; c += 16) {
+        const __m512i cls = _mm512_add_epi32(lane, _mm512_set1_epi32(c));
+        const __m512i key = _mm512_or_si512(_mm512_slli_epi32(_mm512_loadu_si512(row + c), 8), _mm512_sub_epi32(low, cls));
+        best = _mm512_mask_max_epu32(best, _mm512_cmplt_epi32_mask(cls, vclasses), best, key);
+        _mm512_storeu_si512(row + c, _mm512_setzero_si512());
+    }
+    const uint32_t top = _mm512_reduce_max_epu32(best);
+    return top >> 8 ? top : 0;
+}
 #endif
+
+/* The same one class at a time. */
+static uint32_t majority_scalar(uint32_t *row, int32_t classes, int32_t cp) {
     uint32_t best = 0;
     for (int32_t c = 0; c < classes; c++) {
         const uint32_t key = row[c] << 8 | (uint32_t)(255 - c);
@@ -545,6 +560,19 @@ static uint32_t majority(uint32_t *row, int32_t classes, int32_t cp) {
     }
     memset(row, 0, sizeof(uint32_t) * (size_t)cp);
     return best >> 8 ? best : 0;
+}
+
+typedef uint32_t (*Majority)(uint32_t *row, int32_t classes, int32_t cp);
+
+/* The widest majority this CPU runs. */
+static Majority majority(void) {
+#ifdef SOMGEN_AVX512
+    if (has_avx512()) return majority_avx512;
+#endif
+#ifdef SOMGEN_AVX2
+    if (__builtin_cpu_supports("avx2")) return majority_avx2;
+#endif
+    return majority_scalar;
 }
 
 /* Steps 2-4 of a view's n runs. 0, or -1 / -2 as somgen_vote returns them (then nothing is counted). */
@@ -579,9 +607,10 @@ static int count_runs(size_t n, Runs runs, uint32_t *owner, size_t cells, const 
         __builtin_prefetch(o_base + cell * (size_t)count_size, 1);
         __builtin_prefetch(v_base + cell * (size_t)classes * (size_t)count_size, 1);
     }
+    const Majority most = majority();
     for (size_t j = 0; j < m; j++) {
         const size_t r = (size_t)runs.start[j], cell = (size_t)(runs.code[r] >> 1);
-        const uint32_t best = majority(dense + r * cp, classes, (int32_t)cp);
+        const uint32_t best = most(dense + r * cp, classes, (int32_t)cp);
         count(n_obs, count_size, atomic, cell);
         if (best) count(votes, count_size, atomic, cell * (size_t)classes + (255u - (best & 255u)));
     }

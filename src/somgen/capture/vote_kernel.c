@@ -259,7 +259,7 @@ static inline __attribute__((always_inline)) int touch(
  *      past the map, which is never counted;
  *   4. cells: each owner gives its cell one n_obs count and, when its row counted obstacle points, one vote
  *      for the most frequent class (ties: the lowest), and zeroes the row.
- * On bench_vote.py's floor a view of 16,384 rays makes about 2,100 runs, 620 once merged, on 200 cells. */
+ * On bench_vote.py's floor a view of 16,384 rays makes about 3,370 runs, 1,410 once merged, on 580 cells. */
 #define RUN_PAD 16 /* vector stores write up to 16 entries past the last one */
 
 typedef struct {

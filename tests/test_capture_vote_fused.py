@@ -18,8 +18,17 @@ from somgen.errors import SomgenValueError
 pytestmark = pytest.mark.skipif(vote_native.kernel() is None, reason="no C compiler for the fused vote")
 GRID = MapGrid(-2.0, -2.0, 0.25, (16, 20))
 C = 5
-CPU_FLAGS = set(" ".join(line for line in open("/proc/cpuinfo") if line.startswith("flags")).split()) \
-    if sys.platform == "linux" else set()
+
+
+def _cpu_flags() -> set[str]:
+    """The CPU's feature flags as Linux lists them (none elsewhere)."""
+    if sys.platform != "linux":
+        return set()
+    with open("/proc/cpuinfo") as f:
+        return set(" ".join(line for line in f if line.startswith("flags")).split())
+
+
+CPU_FLAGS = _cpu_flags()
 
 
 def _pair(threads=1, max_views=None, **kw):
@@ -232,6 +241,8 @@ def kernel_build(request, monkeypatch):
 
 def test_each_build_takes_the_widest_run_path_this_cpu_has(kernel_build):
     """The run path's vector width: so that the tests above run the AVX-512 code where the CPU has it."""
+    if not CPU_FLAGS:
+        pytest.skip("the CPU's flags come from /proc/cpuinfo")
     lib = vote_native.kernel()
     assert lib is not None and lib.somgen_vote_width() == BUILDS[kernel_build]
 

@@ -49,7 +49,7 @@ def both_obstacles(monkeypatch, mesh: LabelledMesh, grid: MapGrid, lo: float, hi
 def assert_geometry_equal(mesh: LabelledMesh) -> None:
     ref = floors._face_geometry_numpy(mesh)
     got = mesh_native.face_geometry(LIB, mesh.vertices, mesh.faces)
-    for name, a in zip(("normals", "areas", "centroids", "ymin", "ymax"), got):
+    for name, a in zip(("ny", "areas", "centroids", "ymin", "ymax"), got):
         np.testing.assert_array_equal(a, getattr(ref, name), err_msg=name)
         assert a.tobytes() == getattr(ref, name).tobytes(), name   # signed zeros too
 

@@ -75,7 +75,7 @@ def surface_shares(mesh: LabelledMesh, floor: Floor, max_climb: float = 0.2, max
     if total <= 0:
         return 0.0, 0.0
     faces = idx[near]
-    level = face_geometry(mesh).normals[faces, 1] >= np.cos(np.radians(level_deg))
+    level = face_geometry(mesh).ny[faces] >= np.cos(np.radians(level_deg))
     movable = np.array([c.movable for c in mesh.preset.classes], dtype=bool)[mesh.face_class[faces]]
     return float(areas[near][level].sum()) / total, float(areas[near][movable].sum()) / total
 

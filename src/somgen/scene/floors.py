@@ -45,7 +45,7 @@ class Floor:
 class FaceGeometry:
     """Per-triangle quantities of a mesh that floors and navigable area reuse."""
 
-    normals: np.ndarray
+    ny: np.ndarray   # the unit normals' y (up) component, 0 for a zero-area triangle: all that is read of them
     areas: np.ndarray
     centroids: np.ndarray
     ymin: np.ndarray
@@ -88,10 +88,10 @@ def _face_geometry_numpy(mesh: LabelledMesh) -> FaceGeometry:
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(cross, axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        normals = np.where(norm[:, None] > 0, cross / norm[:, None], 0.0)
+        ny = np.where(norm > 0, cross[:, 1] / norm, 0.0)
     areas = norm / 2.0
     ys = tri[:, :, 1]   # reductions over the corners by somgen.reduce.fold: the same values, faster
-    return FaceGeometry(normals, areas, fold(np.add, tri, 1) / 3.0, fold(np.minimum, ys, 1), fold(np.maximum, ys, 1))
+    return FaceGeometry(ny, areas, fold(np.add, tri, 1) / 3.0, fold(np.minimum, ys, 1), fold(np.maximum, ys, 1))
 
 
 def walkable_faces(mesh: LabelledMesh, max_slope_deg: float = 45.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -99,7 +99,7 @@ def walkable_faces(mesh: LabelledMesh, max_slope_deg: float = 45.0) -> tuple[np.
     geo = face_geometry(mesh)
     key = float(max_slope_deg)
     if key not in geo.walkable:   # floors, their checks and the navigable area ask several times
-        idx = np.flatnonzero(geo.normals[:, 1] >= np.cos(np.radians(max_slope_deg)) - 1e-12)
+        idx = np.flatnonzero(geo.ny >= np.cos(np.radians(max_slope_deg)) - 1e-12)
         geo.walkable[key] = tuple(_frozen(a) for a in (idx, geo.centroids[idx], geo.areas[idx]))
     return geo.walkable[key]
 

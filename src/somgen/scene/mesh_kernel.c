@@ -12,8 +12,10 @@
 static inline double mn(double a, double b) { return (a < b || a != a) ? a : b; }
 static inline double mx(double a, double b) { return (a > b || a != a) ? a : b; }
 
-/* Unit normals (3 per face, 0 where the area is 0), areas, centroids (3 per face), lowest and highest y. */
-void somgen_face_geometry(const double *v, const int64_t *f, size_t nf, double *normals, double *areas,
+/* The unit normals' y (up) component (0 where the area is 0: the only component somgen reads, so the other two
+ * are not written: at 4.4 M triangles 70 MB less of fresh pages), areas, centroids (3 per face), lowest and
+ * highest y. */
+void somgen_face_geometry(const double *v, const int64_t *f, size_t nf, double *ny, double *areas,
                           double *centroids, double *ymin, double *ymax) {
     for (size_t i = 0; i < nf; i++) {
         const double *a = v + 3 * f[3 * i], *b = v + 3 * f[3 * i + 1], *c = v + 3 * f[3 * i + 2];
@@ -21,9 +23,8 @@ void somgen_face_geometry(const double *v, const int64_t *f, size_t nf, double *
         const double e2x = c[0] - a[0], e2y = c[1] - a[1], e2z = c[2] - a[2];
         const double cx = e1y * e2z - e1z * e2y, cy = e1z * e2x - e1x * e2z, cz = e1x * e2y - e1y * e2x;
         const double norm = sqrt((cx * cx + cy * cy) + cz * cz);
-        double *n = normals + 3 * i, *m = centroids + 3 * i;
-        if (norm > 0) { n[0] = cx / norm; n[1] = cy / norm; n[2] = cz / norm; }
-        else { n[0] = 0.0; n[1] = 0.0; n[2] = 0.0; }
+        double *m = centroids + 3 * i;
+        ny[i] = norm > 0 ? cy / norm : 0.0;
         areas[i] = norm / 2.0;
         m[0] = ((a[0] + b[0]) + c[0]) / 3.0;
         m[1] = ((a[1] + b[1]) + c[1]) / 3.0;

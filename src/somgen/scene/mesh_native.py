@@ -51,14 +51,14 @@ def indexes_ok(vertices: np.ndarray, faces: np.ndarray) -> bool:
 
 def face_geometry(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(normals (M, 3), areas, centroids (M, 3), ymin, ymax)`` of the triangles (float64)."""
+    """``(ny, areas, centroids (M, 3), ymin, ymax)`` of the triangles (float64; ny: the unit normals' y)."""
     v, f = _c(vertices, np.float64), _c(faces, np.int64)
     m = len(f)
-    normals, centroids = np.empty((m, 3)), np.empty((m, 3))
-    areas, ymin, ymax = np.empty(m), np.empty(m), np.empty(m)
-    lib.somgen_face_geometry(v.ctypes.data, f.ctypes.data, m, normals.ctypes.data, areas.ctypes.data,
+    centroids = np.empty((m, 3))
+    ny, areas, ymin, ymax = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    lib.somgen_face_geometry(v.ctypes.data, f.ctypes.data, m, ny.ctypes.data, areas.ctypes.data,
                              centroids.ctypes.data, ymin.ctypes.data, ymax.ctypes.data)
-    return normals, areas, centroids, ymin, ymax
+    return ny, areas, centroids, ymin, ymax
 
 
 def band_faces(lib: ctypes.CDLL, ymin: np.ndarray, ymax: np.ndarray, centroids: np.ndarray, lo: float, hi: float,

@@ -74,7 +74,7 @@ def face_normal_y(mesh: LabelledMesh, faces: np.ndarray) -> np.ndarray:
 
     ok = faces < len(mesh.faces)
     out = np.zeros(len(faces), dtype=np.float64)
-    out[ok] = face_geometry(mesh).normals[faces[ok], 1]
+    out[ok] = face_geometry(mesh).ny[faces[ok]]
     return out
 
 

@@ -63,7 +63,7 @@ def build_rays(mesh, max_rays: int):
 
 
 def main(argv: list[str]) -> None:
-    from somgen.capture.engines import ENGINES, available, make_caster
+    from somgen.capture.engines import ENGINES, OPT_IN, available, make_caster
 
     quick = "--quick" in argv
     rounds = _arg(argv, "--rounds", 1 if quick else 3)
@@ -72,7 +72,7 @@ def main(argv: list[str]) -> None:
     mesh = make_floor(size=(8.0, 6.0), rooms=(2, 1), objects_per_room=10) if quick else make_floor()
     batches, floor_rays = build_rays(mesh, _arg(argv, "--rays", 1 << 20 if quick else 8 << 20))
     n = sum(len(b[0]) for b in batches)
-    engines = [e for e in reversed(ENGINES) if available(e)]
+    engines = [e for e in (*reversed(ENGINES), *OPT_IN) if available(e)]   # embree-native: Embree's own ISA
     # Variants of the packet kernel, on the same rays: the other packet width, Embree's high-quality BVH, its
     # incoherent traversal.
     variants = {}

@@ -23,7 +23,7 @@ def _importable(name: str) -> bool:
         return False
 
 
-CPU_ENGINES = [e for e in ("open3d", "embree", "embree-packet") if engines.available(e)]
+CPU_ENGINES = [e for e in ("open3d", "embree", "embree-packet", "embree-native") if engines.available(e)]
 if _importable("warp"):
     CPU_ENGINES.append("warp")  # on Warp's CPU device where there is no GPU
 
@@ -62,7 +62,7 @@ def test_engines_hit_what_open3d_hits(scene, name):
 
 @pytest.mark.parametrize("name", CPU_ENGINES)
 def test_a_batch_of_views_hits_what_its_ray_array_hits(scene, name):
-    """SceneCaster.cast_batch: embree-packet makes the rays in C from the origins and one cycle of headings
+    """SceneCaster.cast_batch: the packet engines make the rays in C from the origins and one cycle of headings
     (Caster.cast_views, no ray array filled), the others cast the block's filled rays; both hit exactly
     what cast hits (the directions repeat after one cycle of headings, and a share may start mid-batch)."""
     mesh, rays = scene
@@ -77,7 +77,7 @@ def test_a_batch_of_views_hits_what_its_ray_array_hits(scene, name):
     t, f = caster.cast_batch(batch, far)
     np.testing.assert_array_equal(f, f0)
     np.testing.assert_array_equal(t, t0)
-    assert caster.makes_rays == (name == "embree-packet")
+    assert caster.makes_rays == (name in ("embree-packet", "embree-native"))
     if not caster.makes_rays:
         with pytest.raises(NotImplementedError, match="does not make rays"):
             caster.engine.cast_views(pos, block.cycle, 480, far)
@@ -143,6 +143,31 @@ def test_embree_uses_at_most_avx2(scene):
     mesh, rays = scene
     caster = packet.PacketCaster(mesh.vertices, mesh.faces, threads=1)
     assert lib.somgen_error(caster._device) == 0 and np.isfinite(caster.cast(rays)[0]).any()
+
+
+@pytest.mark.skipif("embree-native" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+def test_embree_native_is_opt_in_uncapped_and_as_wide_as_the_cpu(monkeypatch):
+    """embree-native: Embree's own ISA and 16-ray packets where the CPU has AVX-512 (8 elsewhere); ``auto`` never
+    takes it (its maps depend on the CPU), a name does, and build-som's --engine accepts it."""
+    import ctypes
+
+    import numpy._core._multiarray_umath as umath
+    from click.testing import CliRunner
+
+    from somgen.capture.engines import packet
+    from somgen.cli import cli
+
+    assert engines.resolve("auto") != "embree-native" and engines.resolve("embree-native") == "embree-native"
+    assert "embree-native" not in engines.ENGINES and "embree-native" in engines.OPT_IN
+    lib = packet.kernel(packet.native_width(), True)
+    assert ctypes.c_char_p.in_dll(lib, "SOMGEN_DEVICE_CONFIG").value == b""
+    assert "-DSOMGEN_NATIVE_ISA" in packet.flags(16, True) and "-DSOMGEN_NATIVE_ISA" not in packet.flags()
+    features = dict(umath.__cpu_features__)
+    for wide, want in ((True, 16), (False, 8)):
+        monkeypatch.setattr(umath, "__cpu_features__", {**features, "AVX512F": wide, "AVX512BW": wide, "AVX512VL": wide})
+        assert packet.native_width() == want and packet.packet_width() == 8
+    monkeypatch.setattr(umath, "__cpu_features__", features)
+    assert "embree-native" in CliRunner().invoke(cli, ["build-som", "--help"]).output
 
 
 @pytest.mark.parametrize("name", [e for e in CPU_ENGINES if e != "open3d"])
@@ -234,6 +259,20 @@ def test_coherent_packets_change_a_som_within_the_stated_tolerance(house, tmp_pa
     differ = (a.data != b.data).any(-1)
     assert differ.mean() < 0.001
     assert (a.explorable != b.explorable).mean() <= 0.0002
+    np.testing.assert_array_equal(a.navigable, b.navigable)
+
+
+@pytest.mark.skipif("embree-native" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+def test_embree_native_changes_a_som_within_the_stated_tolerance(house, tmp_path):
+    """docs/build-som.md: the opt-in embree-native engine differs from the default only at ties, within the
+    tolerance stated for another engine (under 1 % of a SOM's cells, 0.05 % of its explorable cells), with the
+    same navigable area; its report names it."""
+    (a,) = build_som(house.path, tmp_path / "default", engine="embree-packet", floor=0, **OPTS)
+    (b,) = build_som(house.path, tmp_path / "native", engine="embree-native", floor=0, **OPTS)
+    report = json.loads((tmp_path / "native" / "house" / "build_report.json").read_text())
+    assert report["engine"] == "embree-native"
+    assert (a.data != b.data).any(-1).mean() < 0.01
+    assert (a.explorable != b.explorable).mean() <= 0.0005
     np.testing.assert_array_equal(a.navigable, b.navigable)
 
 

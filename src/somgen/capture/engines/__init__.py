@@ -2,9 +2,11 @@
 
 Engines, fastest first (``auto`` takes the first that works here; docs/build-som.md has the measurements):
 
-- ``embree-packet``: Embree 4 (the library the ``embreex`` wheel ships) traced 16 coherent rays at a time
-  by a small C kernel (:mod:`.packet`), compiled once with the system C compiler and cached; threads
-  share the rays (the call releases the GIL).
+- ``embree-packet``: Embree 4 (the library the ``embreex`` wheel ships) traced 8 coherent rays at a time
+  by a small C kernel (:mod:`.packet`), compiled once with the system C compiler and cached, Embree's ISA
+  capped at AVX2 so that hits do not depend on the CPU; threads share the rays (the call releases the GIL).
+- ``embree-native`` (opt-in, never ``auto``): the same kernel with Embree's widest ISA and 16-ray packets on
+  AVX-512 CPUs: faster there, but its maps differ from other CPUs' at ties between triangles.
 - ``embree``: the same Embree through ``embreex``'s own one-ray-at-a-time loop (no compiler needed).
 - ``open3d``: open3d's ``RaycastingScene`` (the original engine, kept as the fallback; no far limits).
 - ``warp``: NVIDIA Warp's BVH on a CUDA GPU (:mod:`.gpu`), taken by ``auto`` only when one is present.
@@ -24,6 +26,8 @@ from ...errors import SomgenError
 NO_HIT = np.uint32(0xFFFFFFFF)
 #: Engine names, in the order ``auto`` tries them.
 ENGINES = ("warp", "embree-packet", "embree", "open3d")
+#: Engines only taken when named: their maps depend on the CPU.
+OPT_IN = ("embree-native",)
 
 
 class Caster:
@@ -65,10 +69,13 @@ def engine_class(name: str) -> type[Caster]:
     if name == "embree-packet":
         from .packet import PacketCaster
         return PacketCaster
+    if name == "embree-native":
+        from .packet import NativePacketCaster
+        return NativePacketCaster
     if name == "warp":
         from .gpu import WarpCaster
         return WarpCaster
-    raise SomgenError(None, f"unknown ray engine {name!r}", f"give one of auto, {', '.join(ENGINES)}")
+    raise SomgenError(None, f"unknown ray engine {name!r}", f"give one of auto, {', '.join(ENGINES + OPT_IN)}")
 
 
 def cuda_driver() -> bool:

@@ -58,8 +58,13 @@ typedef struct {
 
 /* Embree picks its widest ISA by default, and its AVX-512 BVH and intersectors break ties between triangles
  * otherwise than its AVX2 ones (another hit on a few rays in 10^4), so the same scene's SOM would depend on
- * the CPU. AVX2 at most: the same hits on every x86-64 CPU since 2013 (an older one has its own). */
+ * the CPU. AVX2 at most: the same hits on every x86-64 CPU since 2013 (an older one has its own).
+ * -DSOMGEN_NATIVE_ISA (the opt-in embree-native engine) leaves the choice to Embree: faster on AVX-512. */
+#ifdef SOMGEN_NATIVE_ISA
+const char *const SOMGEN_DEVICE_CONFIG = "";
+#else
 const char *const SOMGEN_DEVICE_CONFIG = "max_isa=avx2";
+#endif
 RTCDevice somgen_device(void) { return rtcNewDevice(SOMGEN_DEVICE_CONFIG); }
 int somgen_error(RTCDevice device) { return rtcGetDeviceError(device); }
 void somgen_release(RTCDevice device, RTCScene scene) {

@@ -1,5 +1,6 @@
 """Embree 4 packets (``rtcIntersect8``) through a small C kernel,
-``embree_packet.c`` beside this file.
+``embree_packet.c`` beside this file, on a device capped at AVX2 (the same hits on every x86-64 CPU);
+:class:`NativePacketCaster` (``embree-native``, opt-in) lets Embree use the CPU's widest vectors.
 
 The kernel links against the Embree library inside the ``embreex`` wheel (so nothing but PyPI packages
 and the system C compiler are needed). It is compiled once per machine into somgen's cache folder
@@ -17,6 +18,7 @@ triangles share (a few cells of a SOM, tested in ``tests/test_capture_engines.py
 from __future__ import annotations
 
 import ctypes
+import importlib
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +32,7 @@ SOURCE = Path(__file__).with_name("embree_packet.c")
 MIN_RAYS_PER_THREAD = 1 << 14
 #: Embree's build quality of the BVH: 1 (medium). 2 (high) casts within noise of it for 3 x the build time.
 QUALITY = 1
-_LIBS: dict[int, ctypes.CDLL] = {}  # packet width -> its kernel, once loaded
+_LIBS: dict[tuple[int, bool], ctypes.CDLL] = {}  # (packet width, native ISA) -> its kernel, once loaded
 
 
 #: Rays per packet, on every machine: Embree's traversal breaks ties between coincident surfaces differently
@@ -45,9 +47,27 @@ def packet_width() -> int:
     return PACKET_WIDTH
 
 
-def flags(width: int | None = None) -> tuple[str, ...]:
-    """The kernel's compiler flags (portable optimisation and the packet width, part of the cache key)."""
-    return (*native.PORTABLE, f"-DPACKET={width or packet_width()}")
+def native_width() -> int:
+    """Rays per packet of ``embree-native``: 16 where the CPU has AVX-512 (Embree traces them in one go), else 8
+    (16-ray packets on AVX2 are split into halves: 2.7 x slower)."""
+    cpu = _cpu_features()
+    return 16 if cpu.get("AVX512F") and cpu.get("AVX512BW") and cpu.get("AVX512VL") else 8
+
+
+def _cpu_features() -> dict[str, bool]:
+    """numpy's table of this CPU's features (``numpy._core`` in numpy 2, ``numpy.core`` before)."""
+    for name in ("numpy._core._multiarray_umath", "numpy.core._multiarray_umath"):
+        try:
+            return dict(importlib.import_module(name).__cpu_features__)
+        except (ImportError, AttributeError):
+            continue
+    return {}
+
+
+def flags(width: int | None = None, native_isa: bool = False) -> tuple[str, ...]:
+    """The kernel's compiler flags (portable optimisation, the packet width and whether Embree's ISA is left
+    uncapped; part of the cache key)."""
+    return (*native.PORTABLE, f"-DPACKET={width or packet_width()}", *(("-DSOMGEN_NATIVE_ISA",) if native_isa else ()))
 
 
 def embree_library() -> Path:
@@ -60,10 +80,11 @@ def embree_library() -> Path:
     return libs[0]
 
 
-def build_kernel(width: int | None = None) -> Path:
+def build_kernel(width: int | None = None, native_isa: bool = False) -> Path:
     """Path of the compiled kernel, compiling it first when it is not cached (OSError when it cannot)."""
     lib = embree_library()
-    return native.build(SOURCE, flags(width), (f"-L{lib.parent}", f"-l:{lib.name}", f"-Wl,-rpath,{lib.parent}"))
+    return native.build(SOURCE, flags(width, native_isa),
+                        (f"-L{lib.parent}", f"-l:{lib.name}", f"-Wl,-rpath,{lib.parent}"))
 
 
 def _load(path: Path) -> ctypes.CDLL:
@@ -79,13 +100,13 @@ def _load(path: Path) -> ctypes.CDLL:
     return lib
 
 
-def kernel(width: int | None = None) -> ctypes.CDLL:
+def kernel(width: int | None = None, native_isa: bool = False) -> ctypes.CDLL:
     """The loaded kernel (packets of ``width`` rays, default :func:`packet_width`; another width is for the
-    benchmarks and tests) with its argument types."""
-    width = width or packet_width()
-    if width not in _LIBS:
-        _LIBS[width] = _load(build_kernel(width))
-    return _LIBS[width]
+    benchmarks and tests; ``native_isa``: Embree's ISA uncapped) with its argument types."""
+    key = (width or packet_width(), bool(native_isa))
+    if key not in _LIBS:
+        _LIBS[key] = _load(build_kernel(*key))
+    return _LIBS[key]
 
 
 class PacketCaster(Caster):
@@ -95,20 +116,28 @@ class PacketCaster(Caster):
     #: Packets traced with Embree's coherent traversal unless built with ``coherent=False``.
     coherent = True
 
-    @staticmethod
-    def usable() -> bool:
+    @classmethod
+    def default_width(cls) -> int:
+        """Rays per packet when none is given."""
+        return packet_width()
+
+    @classmethod
+    def usable(cls) -> bool:
         try:
-            kernel()
+            kernel(cls.default_width(), cls.native_isa)
             return True
         except OSError:
             return False
+
+    #: Whether Embree picks its own ISA (``embree-native``) instead of AVX2 at most.
+    native_isa = False
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, threads: int | None = None,
                  width: int | None = None, quality: int = QUALITY, coherent: bool | None = None) -> None:
         """``coherent``: Embree's coherent packet traversal (default :attr:`coherent`); False for its
         incoherent one, kept to measure the two against each other (they differ only where a ray meets an
         edge two triangles share)."""
-        self._lib = kernel(width)
+        self._lib = kernel(width or self.default_width(), self.native_isa)
         self._threads = threads
         self._coherent = int(bool(self.coherent if coherent is None else coherent))
         v = np.ascontiguousarray(vertices, dtype=np.float32)
@@ -165,3 +194,16 @@ class PacketCaster(Caster):
 
         run(view_chunks(v, max(1, min(self.threads, n // MIN_RAYS_PER_THREAD))), part)
         return t, prim
+
+
+class NativePacketCaster(PacketCaster):
+    """``embree-native``, opt-in: Embree at the CPU's widest ISA, 16-ray packets on AVX-512 (on a Zen 5 CPU
+    29 M rays per core-second against 21-22 for the default, docs/build-som.md). Its hits, and so its maps,
+    differ from other CPUs' at ties between triangles (a few rays in 10^4): ``auto`` never picks it."""
+
+    name = "embree-native"
+    native_isa = True
+
+    @classmethod
+    def default_width(cls) -> int:
+        return native_width()

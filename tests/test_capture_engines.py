@@ -276,6 +276,34 @@ def test_embree_native_changes_a_som_within_the_stated_tolerance(house, tmp_path
     np.testing.assert_array_equal(a.navigable, b.navigable)
 
 
+@pytest.mark.skipif("embree-native" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+def test_an_embree_native_som_is_built_again_on_another_cpu(house, tmp_path, monkeypatch):
+    """embree-native's hits depend on the CPU, so its SOMs' fingerprints name the vector level: a re-run on the
+    same CPU skips the floor, one on a CPU of another level finds a SOM made otherwise (refused without
+    ``overwrite``, built again with it); the default engine's fingerprint is its name alone."""
+    from somgen.capture.engines import engine_identity, packet
+    from somgen.errors import OutputExistsError
+
+    assert engine_identity("embree-packet") == "embree-packet"
+    assert engine_identity("embree-native") == f"embree-native/{packet.vector_level()}"
+    out = tmp_path / "native"
+
+    def skipped() -> bool:
+        report = json.loads((out / "house" / "build_report.json").read_text())
+        return bool(report["floors"][0].get("skipped"))
+
+    build_som(house.path, out, engine="embree-native", floor=0, **OPTS)
+    build_som(house.path, out, engine="embree-native", floor=0, **OPTS)
+    assert skipped()
+    other = "sse" if packet.vector_level() != "sse" else "avx2"
+    monkeypatch.setattr(packet, "vector_level", lambda: other)
+    assert engine_identity("embree-native") == f"embree-native/{other}"
+    with pytest.raises(OutputExistsError):
+        build_som(house.path, out, engine="embree-native", floor=0, **OPTS)
+    build_som(house.path, out, engine="embree-native", floor=0, overwrite=True, **OPTS)
+    assert not skipped()
+
+
 def test_jobs_split_the_threads(house, tmp_path):
     """The rule of somgen.som.jobs on one scene: floor workers only for the cores one process leaves idle."""
     from somgen.som.jobs import cores

@@ -30,8 +30,9 @@ from .errors import OutputExistsError, first_of
 FORMAT_VERSION = 2
 #: Stages whose outputs changed again for the same inputs and settings, bumped alone (a stage downstream
 #: sees the change through its inputs' hashes). build-som 3: the packet engine's coherent traversal (a few
-#: cells of a SOM differ where rays tie between coincident surfaces: docs/build-som.md).
-FORMAT_VERSIONS = {"build-som": 3}
+#: cells of a SOM differ where rays tie between coincident surfaces: docs/build-som.md). build-som 4: Embree
+#: capped at AVX2 (on an AVX-512 CPU format 3's SOMs differ from these at such ties).
+FORMAT_VERSIONS = {"build-som": 4}
 
 
 def format_version(stage: str) -> int:

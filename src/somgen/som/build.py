@@ -427,7 +427,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     kept floors in floor order (read back from disk for skipped floors). Raises SomgenError on bad
     input; a failed floor leaves no ``som.h5``.
     """
-    from ..capture.engines import resolve
+    from ..capture.engines import engine_identity, resolve
     from ..capture.threads import default_threads, set_threads
     from ..scene.floors import find_floors
     from ..scene.load import load_scene
@@ -490,7 +490,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
             out = som_path(out_dir, name, f.index)
             clean_orphans(out.parent, [SOM_NAME])
             fp = floor_fingerprint(inputs, settings, f.index, resolution, map_size, mesh.preset.name,
-                                   mesh.report.get("up"), sid, {**scene_options, "engine": engine})
+                                   mesh.report.get("up"), sid, {**scene_options, "engine": engine_identity(engine)})
             prints[f.index] = fp
             complete, recorded = _recorded(out)
             if resume(out, complete, recorded, fp, overwrite):

@@ -121,6 +121,15 @@ def resolve(engine: str = "auto") -> str:
     raise SomgenError(None, "no ray engine can run here", "install open3d or embreex")
 
 
+def engine_identity(name: str) -> str:
+    """What decides an engine's hits, for output fingerprints: its name, and for ``embree-native``, whose hits
+    depend on the CPU, the vector level Embree takes here too (``embree-native/avx512``)."""
+    if name == "embree-native":
+        from .packet import vector_level
+        return f"{name}/{vector_level()}"
+    return name
+
+
 def make_caster(vertices: np.ndarray, faces: np.ndarray, engine: str = "auto", threads: int | None = None) -> Caster:
     """Engine ``engine`` (``auto``: the fastest available) built on the mesh's triangles."""
     return engine_class(resolve(engine))(vertices, faces, threads)

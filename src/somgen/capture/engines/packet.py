@@ -50,8 +50,15 @@ def packet_width() -> int:
 def native_width() -> int:
     """Rays per packet of ``embree-native``: 16 where the CPU has AVX-512 (Embree traces them in one go), else 8
     (16-ray packets on AVX2 are split into halves: 2.7 x slower)."""
+    return 16 if vector_level() == "avx512" else 8
+
+
+def vector_level() -> str:
+    """The widest vectors this CPU gives Embree: ``avx512``, ``avx2`` or ``sse``."""
     cpu = _cpu_features()
-    return 16 if cpu.get("AVX512F") and cpu.get("AVX512BW") and cpu.get("AVX512VL") else 8
+    if cpu.get("AVX512F") and cpu.get("AVX512BW") and cpu.get("AVX512VL"):
+        return "avx512"
+    return "avx2" if cpu.get("AVX2") else "sse"
 
 
 def _cpu_features() -> dict[str, bool]:

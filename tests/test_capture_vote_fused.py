@@ -35,6 +35,11 @@ def _pair(threads=1, max_views=None, **kw):
     return [VoteAccumulator(GRID, C, 0.0, max_views=max_views, threads=threads, fused=f, **kw) for f in (False, True)]
 
 
+def _took_run_path(acc) -> bool:
+    """Whether the fused vote of ``acc`` voted on its run path (only it writes the owners of the cells)."""
+    return any(s.owner.any() for s in acc.fused._scratch.values())
+
+
 def _same(a, b):
     assert a.n_obs.dtype == b.n_obs.dtype
     np.testing.assert_array_equal(a.n_obs, b.n_obs)
@@ -67,6 +72,7 @@ def test_random_batches_give_the_same_counts(seed):
         acc.add(batch, depth, faces, lookup)
         acc.add(batch, depth[::-1].copy(), faces, lookup)  # a second batch into the same counts
     _same(a, b)
+    assert _took_run_path(b)
     assert a.n_obs.sum() > 100 and a.votes.sum() > 50  # both free and obstacle observations
     c, d = _pair()  # labels without a lookup, int64, uint32 counts
     for acc in (c, d):
@@ -87,15 +93,19 @@ def test_blocks_and_thread_splits_give_the_same_counts(monkeypatch):
     batch = block.batch(pos)  # 8 views: two full heading cycles and a partial one
     depth = rng.uniform(0.2, 5, len(batch.dy)).astype(np.float32)
     labels = rng.integers(0, C, len(depth))
-    results = []
-    for threads in (1, 3):
-        a, b = _pair(threads=threads, max_views=10)
-        for acc in (a, b):
-            acc.add(batch, depth, labels)
-        _same(a, b)
-        results.append(b)
-    _same(*results)
-    assert results[0].n_obs.sum() > 0
+    faces = rng.integers(0, 40, len(depth)).astype(np.uint32)
+    lookup = rng.integers(0, C, 40).astype(np.int8)
+    for args in ((labels,), (faces, lookup)):   # the generic path, then the run path with atomic counts
+        results = []
+        for threads in (1, 3):
+            a, b = _pair(threads=threads, max_views=10)
+            for acc in (a, b):
+                acc.add(batch, depth, *args)
+            _same(a, b)
+            assert _took_run_path(b) == (len(args) == 2)
+            results.append(b)
+        _same(*results)
+        assert results[0].n_obs.sum() > 0
 
 
 def _one_view(points, origin=(0.0, 1.25, 0.0)):
@@ -335,6 +345,7 @@ def test_the_lookups_last_entries_are_read_within_it(dtype, kernel_build):
     for acc in (a, b):
         acc.add(batch, depth, faces, lookup)
     _same(a, b)
+    assert _took_run_path(b)
     np.testing.assert_array_equal(b.votes.sum(axis=0), [0, 0, 11, 11, 10])  # entries 5, 6, 4: classes 2, 3, 4
     assert b.n_obs.sum() == 32
     libc.mprotect(ctypes.c_void_p(address + page), ctypes.c_size_t(page), 3)  # readable again, then freed
@@ -353,4 +364,50 @@ def test_many_classes_take_the_generic_path_with_the_same_counts():
     for acc in (a, b):
         acc.add(batch, depth, faces, lookup)
     _same(a, b)
-    assert b.votes.sum() > 5
+    assert b.votes.sum() > 5 and not _took_run_path(b)
+    lookup = rng.integers(120, 200, 50).astype(np.int16)   # 200 classes, many above int8's: the run path
+    a, b = (VoteAccumulator(GRID, 200, 0.0, fused=f) for f in (False, True))
+    for acc in (a, b):
+        acc.add(batch, depth, faces, lookup)
+    _same(a, b)
+    assert b.votes.sum() > 5 and _took_run_path(b)
+
+
+def test_a_class_off_the_preset_is_the_same_error_in_both_votes(kernel_build):
+    """A negative or too large class in the lookup, or a label past it, is one SomgenValueError in the numpy
+    vote too (it used to count such a class into a neighbouring cell's)."""
+    batch, depth = _one_view([(0.1, 0.8, 0.1)] * 3)
+    faces = np.array([0, 1, 2], np.uint32)
+    for lookup, message in ((np.array([0, -1, 2], np.int8), "a class outside 0..4"),
+                            (np.array([0, 1, 9], np.int16), "a class outside 0..4"),
+                            (np.array([0, 1], np.int8), "outside the class lookup of 2 entries")):
+        for acc in _pair():
+            with pytest.raises(SomgenValueError, match=message):
+                acc.add(batch, depth, faces, lookup)
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="mprotect through libc")
+def test_an_empty_lookup_is_never_read(kernel_build):
+    """Free space only, with an empty lookup that ends where an unreadable page begins: counted as numpy counts
+    it, on the generic path (the run path reads an entry per run)."""
+    page = mmap.PAGESIZE
+    buf = mmap.mmap(-1, 2 * page)
+    lookup = np.frombuffer(buf, np.int8, count=0, offset=page)
+    libc = ctypes.CDLL(None)
+    address = ctypes.addressof(ctypes.c_char.from_buffer(buf))
+    assert libc.mprotect(ctypes.c_void_p(address + page), ctypes.c_size_t(page), 0) == 0
+    batch, depth = _one_view([(0.1 + 0.25 * k, 0.05, 0.1) for k in range(20)])   # under h_obstacle: free
+    a, b = _pair()
+    for acc in (a, b):
+        acc.add(batch, depth, np.zeros(20, np.uint32), lookup)
+    _same(a, b)
+    assert b.n_obs.sum() >= 10 and b.votes.sum() == 0 and not _took_run_path(b)
+    libc.mprotect(ctypes.c_void_p(address + page), ctypes.c_size_t(page), 3)
+
+
+def test_a_view_without_rays_counts_nothing():
+    """add_view with (5, 0) constants: nothing in the band (the kernel used to divide by zero)."""
+    acc = VoteAccumulator(GRID, C, 0.0, fused=True)
+    acc.add_view(np.array([0.0, 1.25, 0.0]), np.zeros((5, 0), np.float32), np.zeros(0, np.float32),
+                 np.zeros(0, np.uint32), np.zeros(3, np.int8))
+    assert acc.points_in_band == 0 and acc.n_obs.sum() == 0

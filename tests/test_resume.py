@@ -169,11 +169,14 @@ def test_every_jobs_option_refuses_less_than_one(command, capsys):
 
 
 def test_a_stage_whose_outputs_changed_bumps_its_own_format_version():
-    """build-som's bump (the coherent traversal) does not refuse the outputs of stages that did not change:
-    a manipulate record of the shared version still matches, a build-som record of it does not."""
+    """build-som's bumps (the coherent traversal, then Embree capped at AVX2) do not refuse the outputs of
+    stages that did not change: a manipulate record of the shared version still matches, a build-som record of
+    it or of build-som's previous version does not."""
     from somgen.fingerprint import FORMAT_VERSION, Fingerprint, changes
 
-    assert Fingerprint("build-som").format_version == FORMAT_VERSION + 1
+    assert Fingerprint("build-som").format_version == FORMAT_VERSION + 2
+    previous = {"stage": "build-som", "format_version": FORMAT_VERSION + 1, "settings": {}, "inputs": {}}
+    assert changes(previous, Fingerprint("build-som"))
     for stage in ("manipulate", "episodes", "evaluate"):
         assert Fingerprint(stage).format_version == FORMAT_VERSION
     old = {"stage": "manipulate", "format_version": FORMAT_VERSION, "settings": {}, "inputs": {}}

@@ -228,7 +228,9 @@ class VoteAccumulator:
         that only the points that vote are looked up. Views are independent: a batch may hold any number.
         Large batches are split over :attr:`threads` threads by views (numpy and ctypes release the GIL);
         the counts are sums, so they do not depend on the split. float32 depths go to the fused vote
-        when there is one, others to the numpy vote.
+        when there is one, others to the numpy vote. A label outside ``lookup`` or a class outside the preset
+        raises :class:`~somgen.errors.SomgenValueError`; the views voted before the bad one stay counted, so
+        make a new accumulator after it.
         """
         if batch.num_views == 0:
             return
@@ -347,7 +349,13 @@ class VoteAccumulator:
         h = (ch if np.ndim(ch) == 0 else ch[idx]) + d * dy[idx]
         obstacle = np.flatnonzero(h > self.h_obstacle)
         hit = labels[idx[obstacle]]
-        cls = (hit if lookup is None else lookup[hit]).astype(kt)
+        if lookup is not None:
+            if len(hit) and not -len(lookup) <= int(hit.min()) <= int(hit.max()) < len(lookup):
+                raise vote_native.lookup_error(len(lookup))
+            hit = lookup[hit]
+        if len(hit) and not 0 <= int(hit.min()) <= int(hit.max()) < c:
+            raise vote_native.class_error(c)   # as the fused vote: a class off the preset is an error
+        cls = hit.astype(kt)
         groups, classes = majority(view_cell[obstacle] * kt(c) + cls, c)
         return observed, (groups % kt(n)) * kt(c) + classes, in_band
 

@@ -628,7 +628,8 @@ static int count_runs(size_t n, Runs runs, uint32_t *owner, size_t cells, const 
  * that last touched the cell, its slot in that view), token (the last stamp used), slot_of (S_SIZE per
  * slot), records (2 per pixel: slot and class of a non-zero entry of counts), counts (slots * classes
  * class counts beyond a slot's first class, all zero between views), code (p: pass 1's codes); for the run
- * path (run_path: uint32 labels, an int8 / int16 lookup, classes <= 255, p < 2^24), owner (cells + 1),
+ * path (run_path: uint32 labels, an int8 / int16 lookup of 1 to 2^31 - 1 entries, classes <= 255, p < 2^24),
+ * owner (cells + 1),
  * run_buf (3 * (p + RUN_PAD + 1): the Runs) and dense ((p + 1) * cp class counts, cp = classes + 1 rounded
  * up to 16; all zero between views). */
 int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const float *depth, const void *labels,
@@ -640,6 +641,7 @@ int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const 
                     int run_path, size_t cells) {
     const float frows = (float)rows, fcols = (float)cols;
     int64_t band = 0;
+    if (p == 0) return 0; /* views without rays: nothing in the band (and no period / p) */
     /* Views in heading-major order when the constants repeat (a block's cycle of headings): the
      * constants of one heading stay in cache across its views. Counts are sums: the order is free. */
     const size_t cycle = period / p;

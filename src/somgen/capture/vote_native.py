@@ -36,11 +36,25 @@ def run_columns(num_classes: int) -> int:
     return (num_classes + 16) // 16 * 16
 
 
-def takes_run_path(label_kind: int, lookup_kind: int, num_classes: int, pixels: int) -> bool:
+def lookup_error(entries: int) -> SomgenValueError:
+    """The error of a label outside the class lookup (both votes raise it)."""
+    return SomgenValueError(None, f"a label indexes outside the class lookup of {entries} entries",
+                            "pass hit triangle ids of this mesh")
+
+
+def class_error(num_classes: int) -> SomgenValueError:
+    """The error of a class outside ``0 .. num_classes - 1`` (both votes raise it)."""
+    return SomgenValueError(None, f"a class outside 0..{num_classes - 1}",
+                            "pass labels (or a lookup) with classes of the preset")
+
+
+def takes_run_path(label_kind: int, lookup_kind: int, num_classes: int, pixels: int, lookup_len: int = 1) -> bool:
     """Whether the kernel votes these labels on its run path: build-som's uint32 triangle ids with an int8 /
-    int16 class lookup, up to 255 classes (a class fits a byte of the majority's key) and 2^24 pixels a view
-    (a count fits the key's other 24 bits)."""
-    return label_kind == KINDS[np.dtype(np.uint32)] and lookup_kind in (1, 2) and num_classes <= 255 and pixels < 1 << 24
+    int16 class lookup of 1 to 2^31 - 1 entries (every run reads an entry; the gathers index in int32), up to
+    255 classes (a class fits a byte of the majority's key) and 2^24 pixels a view (a count fits the key's
+    other 24 bits)."""
+    return (label_kind == KINDS[np.dtype(np.uint32)] and lookup_kind in (1, 2) and 0 < lookup_len < 1 << 31
+            and num_classes <= 255 and pixels < 1 << 24)
 
 
 def kernel() -> ctypes.CDLL | None:
@@ -134,7 +148,8 @@ class FusedVote:
         rows, cols = window_shape
         size = n_obs.dtype.itemsize
         jobs = view_chunks(len(views), threads)
-        run_path = int(takes_run_path(label_kind, lookup_kind, self.num_classes, pixels))
+        run_path = int(takes_run_path(label_kind, lookup_kind, self.num_classes, pixels,
+                                      0 if lookup_c is None else len(lookup_c)))
 
         def part(i: int, v0: int, v1: int) -> int:
             s = self.scratch(i, pixels).addresses
@@ -152,9 +167,7 @@ class FusedVote:
         order = {job: i for i, job in enumerate(jobs)}
         results = run(jobs, lambda v0, v1: part(order[(v0, v1)], v0, v1))
         if min(results) == -1:
-            raise SomgenValueError(None, f"a label indexes outside the class lookup of {0 if lookup_c is None else len(lookup_c)} entries",
-                                   "pass hit triangle ids of this mesh")
+            raise lookup_error(0 if lookup_c is None else len(lookup_c))
         if min(results) == -2:
-            raise SomgenValueError(None, f"a class outside 0..{self.num_classes - 1}",
-                                   "pass labels (or a lookup) with classes of the preset")
+            raise class_error(self.num_classes)
         return sum(results)

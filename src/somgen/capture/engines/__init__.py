@@ -112,7 +112,7 @@ def resolve(engine: str = "auto") -> str:
             why = "it cannot be built here"
         if not usable:
             raise SomgenError(None, f"the ray engine {engine!r} cannot run here ({why})",
-                              "give engine='auto' (warp needs the somgen[gpu] extra, embree-packet a C compiler)",
+                              "give engine='auto' (warp needs the somgen[gpu] extra, embree-packet and embree-native a C compiler)",
                               ("engine",))
         return engine
     for name in ENGINES:

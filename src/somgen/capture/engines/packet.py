@@ -9,7 +9,8 @@ library), and loaded with ctypes, which releases the GIL during each call: :attr
 each cast a contiguous share of the rays. Embree's own threads (TBB) build the BVH.
 
 Packets hold 8 rays on every machine (:data:`PACKET_WIDTH`: the maps must not depend on the CPU's vector
-width; 16-ray packets on an AVX2 CPU cost 1.3 x more, docs/build-som.md), and :meth:`PacketCaster.cast_views` makes the camera rays inside
+width; 16-ray packets under the AVX2 cap cost 1.3 x more on an AVX2 CPU and 2.7 x on an AVX-512 one, whose
+Embree splits them, docs/build-som.md), and :meth:`PacketCaster.cast_views` makes the camera rays inside
 C from each view's origin and a block's shared directions, so no ``(N, 6)`` ray array is filled. Packets
 are traced with Embree's coherent traversal (``RTC_RAY_QUERY_FLAG_COHERENT``), 1.6-2 x faster on camera rays
 than the incoherent one; the two pick different triangles only for rays that meet an edge two
@@ -38,7 +39,8 @@ _LIBS: dict[tuple[int, bool], ctypes.CDLL] = {}  # (packet width, native ISA) ->
 #: Rays per packet, on every machine: Embree's traversal breaks ties between coincident surfaces differently
 #: for 8- and 16-ray packets (16-ray packets on an AVX2 CPU are split into halves traced incoherently), so a
 #: width chosen by the CPU would make the same scene's SOM differ by a few cells between machines. 8 is the
-#: faster one on AVX2 (16: 1.3 x slower); the other width is kept for the benchmarks and tests.
+#: faster one under the AVX2 cap (16: 1.3 x slower on an AVX2 CPU, 2.7 x on the Zen 5 one of docs/build-som.md);
+#: the other width is kept for the benchmarks and tests.
 PACKET_WIDTH = 8
 
 
@@ -49,7 +51,7 @@ def packet_width() -> int:
 
 def native_width() -> int:
     """Rays per packet of ``embree-native``: 16 where the CPU has AVX-512 (Embree traces them in one go), else 8
-    (16-ray packets on AVX2 are split into halves: 2.7 x slower)."""
+    (16-ray packets without AVX-512 are split into halves: 1.3 x slower on an AVX2 CPU)."""
     return 16 if vector_level() == "avx512" else 8
 
 

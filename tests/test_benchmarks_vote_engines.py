@@ -1,0 +1,45 @@
+"""The vote and engine benchmarks still measure what they claim: their JSON on a small floor (``--quick``) shows
+the fused vote's counts identical to the numpy vote's, the kernel's run path at this CPU's width, and every
+engine's hits agreeing with open3d's; the opt-in engine is in the table. (Their speed is not tested.)"""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from somgen.capture import vote_native
+from somgen.capture.engines import available
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def _run(script: str, *args: str) -> dict:
+    result = subprocess.run([sys.executable, str(BENCH / script), *args], capture_output=True, text=True,
+                            timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return json.loads(result.stdout)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(vote_native.kernel() is None, reason="no C compiler for the fused vote")
+def test_bench_vote_reports_identical_counts_runs_and_the_bound():
+    report = _run("bench_vote.py")
+    assert report["identical_counts"] is True
+    assert report["vector_width"] == vote_native.kernel().somgen_vote_width()
+    runs = report["runs"]
+    assert 1 <= runs["rays_per_run"] <= runs["rays_per_merged_run"] <= runs["rays_per_code_run"]
+    assert report["bound_ns_per_ray"] > 0 and report["votes"]["fused"]["ns_per_ray"] > 0
+    assert 0 < report["points_in_band_share"] < 1
+
+
+@pytest.mark.slow
+def test_bench_raycast_compares_every_engine_on_the_same_rays():
+    report = _run("bench_raycast.py", "--quick")
+    rows = {(e["engine"], e["far_limits"], e["rays_made_in_engine"]): e for e in report["engines"]}
+    if available("open3d"):   # the baseline of the speed ratios and of the hit agreement
+        assert rows[("open3d", False, False)]["speed_vs_open3d_cpu"] == 1.0
+    for name in ("embree-packet", "embree-native"):
+        if available(name):
+            assert {(name, False, False), (name, True, False), (name, True, True)} <= set(rows)
+    assert all(e["hit_agreement"] > 0.9999 for e in report["engines"])

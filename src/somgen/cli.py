@@ -568,7 +568,7 @@ def manipulate(ctx: Context, soms: tuple[str, ...], project_root: str | None, va
 @click.option("--exclude", multiple=True, metavar="PATTERN", help="Drop nodes whose name matches (regex; repeatable).")
 @click.option("--keep-non-physical", is_flag=True, help="Keep IFC spaces, openings, annotations and grids.")
 @click.option("--strict-labels", is_flag=True, help="Fail when any triangle's label is unknown.")
-@click.option("--engine", type=click.Choice(["auto", "embree-packet", "embree", "open3d", "warp", "embree-native"]),
+@click.option("--engine", type=click.Choice(["auto", *D.RAY_ENGINES, *D.OPT_IN_ENGINES]),
               default="auto", show_default=True,
               help="Ray engine (auto: the fastest available whose maps do not depend on the CPU; embree-native: "
                    "faster on AVX-512, maps that differ from other CPUs' at ties; docs/build-som.md).")

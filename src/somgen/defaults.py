@@ -27,3 +27,7 @@ TIME_BUDGET = 1000
 SENSOR_RANGE = 2.5
 DEPTH_IMAGE_SIZE = 128
 DEPTH_NOISE = "none"
+#: The ray engines by name (somgen.capture.engines): in the order ``auto`` tries them, then those taken only
+#: when named (their maps depend on the CPU). The CLI's ``--engine`` offers ``auto`` and these.
+RAY_ENGINES = ("warp", "embree-packet", "embree", "open3d")
+OPT_IN_ENGINES = ("embree-native",)

@@ -20,14 +20,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from ... import defaults as D
 from ...errors import SomgenError
 
 #: Triangle id of a miss.
 NO_HIT = np.uint32(0xFFFFFFFF)
 #: Engine names, in the order ``auto`` tries them.
-ENGINES = ("warp", "embree-packet", "embree", "open3d")
+ENGINES = D.RAY_ENGINES
 #: Engines only taken when named: their maps depend on the CPU.
-OPT_IN = ("embree-native",)
+OPT_IN = D.OPT_IN_ENGINES
 
 
 class Caster:
@@ -39,6 +40,12 @@ class Caster:
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, threads: int | None = None) -> None:
         raise NotImplementedError
+
+    @classmethod
+    def identity(cls) -> str:
+        """What decides this engine's hits, for output fingerprints: its name (an engine whose hits depend on
+        the CPU adds what of the CPU they depend on)."""
+        return cls.name
 
     def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(t, triangle)`` of ``(N, 6)`` float32 rays ``[origin, direction]``; ``tfar`` ``(N,)`` bounds t."""
@@ -122,12 +129,8 @@ def resolve(engine: str = "auto") -> str:
 
 
 def engine_identity(name: str) -> str:
-    """What decides an engine's hits, for output fingerprints: its name, and for ``embree-native``, whose hits
-    depend on the CPU, the vector level Embree takes here too (``embree-native/avx512``)."""
-    if name == "embree-native":
-        from .packet import vector_level
-        return f"{name}/{vector_level()}"
-    return name
+    """:meth:`Caster.identity` of engine ``name`` (one :func:`resolve` accepted): e.g. ``embree-native/avx512``."""
+    return engine_class(name).identity()
 
 
 def make_caster(vertices: np.ndarray, faces: np.ndarray, engine: str = "auto", threads: int | None = None) -> Caster:

@@ -124,6 +124,8 @@ class PacketCaster(Caster):
     makes_rays = True
     #: Packets traced with Embree's coherent traversal unless built with ``coherent=False``.
     coherent = True
+    #: Whether Embree picks its own ISA (``embree-native``) instead of AVX2 at most.
+    native_isa = False
 
     @classmethod
     def default_width(cls) -> int:
@@ -137,9 +139,6 @@ class PacketCaster(Caster):
             return True
         except OSError:
             return False
-
-    #: Whether Embree picks its own ISA (``embree-native``) instead of AVX2 at most.
-    native_isa = False
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, threads: int | None = None,
                  width: int | None = None, quality: int = QUALITY, coherent: bool | None = None) -> None:
@@ -216,3 +215,8 @@ class NativePacketCaster(PacketCaster):
     @classmethod
     def default_width(cls) -> int:
         return native_width()
+
+    @classmethod
+    def identity(cls) -> str:
+        """The name and the vector level Embree takes here (``embree-native/avx512``): its hits depend on it."""
+        return f"{cls.name}/{vector_level()}"

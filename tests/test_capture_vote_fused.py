@@ -320,24 +320,39 @@ def test_runs_leave_their_class_counts_zero(kernel_build):
     faces = rng.integers(0, 30, len(depth)).astype(np.uint32)
     acc = VoteAccumulator(GRID, C, 0.0, fused=True, threads=1)
     acc.add(batch, depth, faces, rng.integers(0, C, 30).astype(np.int8))
-    assert acc.votes.sum() > 10 and acc.n_obs.sum() > acc.votes.sum()
+    assert acc.votes.sum() > 10 and acc.n_obs.sum() > acc.votes.sum() and _took_run_path(acc)
     (s,) = acc.fused._scratch.values()
     assert not s.dense.any()
 
 
+@pytest.fixture
+def at_a_page_end():
+    """``at_a_page_end(values)``: a copy of ``values`` ending where an unreadable page begins (a read past it
+    faults), readable again after the test."""
+    libc, pages = ctypes.CDLL(None), []
+
+    def make(values: np.ndarray) -> np.ndarray:
+        page = mmap.PAGESIZE
+        buf = mmap.mmap(-1, 2 * page)
+        address = ctypes.addressof(ctypes.c_char.from_buffer(buf))
+        out = np.frombuffer(buf, values.dtype, count=len(values), offset=page - values.nbytes)
+        out[:] = values
+        assert libc.mprotect(ctypes.c_void_p(address + page), ctypes.c_size_t(page), 0) == 0  # PROT_NONE
+        pages.append(address + page)
+        return out
+
+    yield make
+    for address in pages:
+        libc.mprotect(ctypes.c_void_p(address), ctypes.c_size_t(mmap.PAGESIZE), 3)
+
+
 @pytest.mark.skipif(sys.platform != "linux", reason="mprotect through libc")
 @pytest.mark.parametrize("dtype", [np.int8, np.int16])
-def test_the_lookups_last_entries_are_read_within_it(dtype, kernel_build):
+def test_the_lookups_last_entries_are_read_within_it(dtype, kernel_build, at_a_page_end):
     """A 4-byte gather at the lookup's last entries would read past its end: a lookup that ends where an
     unreadable page begins is read there without a fault, and its last classes are counted."""
-    page = mmap.PAGESIZE
-    buf = mmap.mmap(-1, 2 * page)
     n = 7
-    lookup = np.frombuffer(buf, dtype, count=n, offset=page - n * np.dtype(dtype).itemsize)
-    lookup[:] = [0, 1, 2, 3, 4, 2, 3]
-    libc = ctypes.CDLL(None)
-    address = ctypes.addressof(ctypes.c_char.from_buffer(buf))
-    assert libc.mprotect(ctypes.c_void_p(address + page), ctypes.c_size_t(page), 0) == 0  # PROT_NONE
+    lookup = at_a_page_end(np.array([0, 1, 2, 3, 4, 2, 3], dtype))
     points = [(0.1 + 0.25 * (k % 4), 0.8, 0.1 + 0.25 * (k // 4)) for k in range(32)]
     batch, depth = _one_view(points)
     faces = np.array([n - 1 - k % 3 for k in range(32)], np.uint32)  # only the last three entries
@@ -348,7 +363,6 @@ def test_the_lookups_last_entries_are_read_within_it(dtype, kernel_build):
     assert _took_run_path(b)
     np.testing.assert_array_equal(b.votes.sum(axis=0), [0, 0, 11, 11, 10])  # entries 5, 6, 4: classes 2, 3, 4
     assert b.n_obs.sum() == 32
-    libc.mprotect(ctypes.c_void_p(address + page), ctypes.c_size_t(page), 3)  # readable again, then freed
 
 
 def test_many_classes_take_the_generic_path_with_the_same_counts():
@@ -387,22 +401,16 @@ def test_a_class_off_the_preset_is_the_same_error_in_both_votes(kernel_build):
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="mprotect through libc")
-def test_an_empty_lookup_is_never_read(kernel_build):
+def test_an_empty_lookup_is_never_read(kernel_build, at_a_page_end):
     """Free space only, with an empty lookup that ends where an unreadable page begins: counted as numpy counts
     it, on the generic path (the run path reads an entry per run)."""
-    page = mmap.PAGESIZE
-    buf = mmap.mmap(-1, 2 * page)
-    lookup = np.frombuffer(buf, np.int8, count=0, offset=page)
-    libc = ctypes.CDLL(None)
-    address = ctypes.addressof(ctypes.c_char.from_buffer(buf))
-    assert libc.mprotect(ctypes.c_void_p(address + page), ctypes.c_size_t(page), 0) == 0
+    lookup = at_a_page_end(np.zeros(0, np.int8))
     batch, depth = _one_view([(0.1 + 0.25 * k, 0.05, 0.1) for k in range(20)])   # under h_obstacle: free
     a, b = _pair()
     for acc in (a, b):
         acc.add(batch, depth, np.zeros(20, np.uint32), lookup)
     _same(a, b)
     assert b.n_obs.sum() >= 10 and b.votes.sum() == 0 and not _took_run_path(b)
-    libc.mprotect(ctypes.c_void_p(address + page), ctypes.c_size_t(page), 3)
 
 
 def test_a_view_without_rays_counts_nothing():

@@ -629,9 +629,8 @@ static int count_runs(size_t n, Runs runs, uint32_t *owner, size_t cells, const 
  * slot), records (2 per pixel: slot and class of a non-zero entry of counts), counts (slots * classes
  * class counts beyond a slot's first class, all zero between views), code (p: pass 1's codes); for the run
  * path (run_path: uint32 labels, an int8 / int16 lookup of 1 to 2^31 - 1 entries, classes <= 255, p < 2^24),
- * owner (cells + 1),
- * run_buf (3 * (p + RUN_PAD + 1): the Runs) and dense ((p + 1) * cp class counts, cp = classes + 1 rounded
- * up to 16; all zero between views). */
+ * owner (cells + 1), run_buf (3 * (p + RUN_PAD + 1): the Runs) and dense ((p + 1) * cp class counts, cp =
+ * classes + 1 rounded up to 16; all zero between views). */
 int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const float *depth, const void *labels,
                     int label_kind, const void *lookup, int64_t lookup_len, int lookup_kind,
                     const float *consts, const float *view, int32_t rows, int32_t cols, int32_t classes,
@@ -658,11 +657,6 @@ int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const 
             }
             v = g + left * cycle;
         }
-        uint32_t tok = ++*token;
-        if (tok == 0) { /* wrapped after 2^32 views: forget every stamp */
-            for (size_t c = 0; c < cells; c++) mark[2 * c] = 0;
-            tok = ++*token;
-        }
         const size_t base = v * p, col0 = (first + base) % period;
         const View w = {depth + base, consts + LO * period + col0, consts + HI * period + col0,
                         consts + DROW * period + col0, consts + DCOL * period + col0, consts + DY * period + col0,
@@ -675,6 +669,11 @@ int64_t somgen_vote(size_t nviews, size_t p, size_t period, size_t first, const 
                                        lookup_kind, classes, dense, n_obs, votes, count_size, atomic);
             if (err) return err;
             continue;
+        }
+        uint32_t tok = ++*token;   /* the generic path's stamp of this view */
+        if (tok == 0) { /* wrapped after 2^32 views: forget every stamp */
+            for (size_t c = 0; c < cells; c++) mark[2 * c] = 0;
+            tok = ++*token;
         }
         band += codes(&w, p, code);
         /* Pass 2 (labels of any integer dtype, with or without a lookup) */

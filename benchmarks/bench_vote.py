@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bench_build_som import make_floor
 
 
-def run_lengths(acc, block, caps, slices, hits, face_class) -> dict:
+def run_lengths(acc, block, caps, slices, hits, caster) -> dict:
     """Mean rays per run in each view's pixel order, as the kernel's run path meets them: a run of the same
     code (cell and obstacle flag, or out of the band / the window) and, for obstacle points, the same
     triangle (the runs it lists), or the same class (once merged); and per run of the same code alone."""
@@ -46,7 +46,7 @@ def run_lengths(acc, block, caps, slices, hits, face_class) -> dict:
         ob = ok & (view[v, 2] + d * batch.dy > acc.h_obstacle)
         code = np.where(ok, 2 * (r.astype(np.int64) * cols + c.astype(np.int64)) + ob, -1)
         key = np.where(ob, f.astype(np.int64), -1)
-        cls = np.where(ob, face_class[np.minimum(f, len(face_class) - 1)].astype(np.int64), -1)
+        cls = np.where(ob, caster.classes(f).astype(np.int64), -1)
         starts = np.diff(v) != 0
         rays += len(v)
         new_code = np.diff(code) != 0
@@ -85,7 +85,7 @@ def main(argv: list[str]) -> None:
     for sl in slices:  # cast first, so that the timed loop below is the vote alone
         batch = block.batch(caps.positions[sl])
         hits.append(caster.cast(batch.rays, acc.far_limits(batch)))
-    runs = run_lengths(acc, block, caps, slices, hits, caster.face_class)
+    runs = run_lengths(acc, block, caps, slices, hits, caster)
     rounds: dict = {False: [], True: []}
     counts = {}
     for _ in range(3):  # the two votes interleaved, same batches

@@ -129,6 +129,22 @@ def test_the_packet_width_does_not_follow_the_cpu(monkeypatch):
 
 
 @pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+def test_float64_meshes_fill_embree_as_their_float32_copies_would(scene):
+    """The kernel converts float64 / int64 arrays itself, as numpy's astype does (round to nearest)."""
+    from somgen.capture.engines.packet import PacketCaster
+
+    mesh, rays = scene
+    v = mesh.vertices * (1 + 1e-7 * np.random.default_rng(0).standard_normal(mesh.vertices.shape))
+    wide = PacketCaster(v, mesh.faces.astype(np.int64))
+    narrow = PacketCaster(v.astype(np.float32), mesh.faces.astype(np.uint32))
+    truncated = PacketCaster(np.where(v > 0, np.nextafter(v.astype(np.float32), np.float32(0)), v.astype(np.float32)),
+                             mesh.faces.astype(np.uint32))   # what a truncating conversion would give
+    (t1, f1), (t2, f2), (t3, _) = wide.cast(rays), narrow.cast(rays), truncated.cast(rays)
+    assert np.array_equal(f1, f2) and t1.tobytes() == t2.tobytes()
+    assert t1.tobytes() != t3.tobytes()
+
+
+@pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
 def test_embree_uses_at_most_avx2(scene):
     """Embree's own ISA is capped at AVX2: its AVX-512 BVH and intersectors break ties between triangles
     otherwise, so on an AVX-512 CPU the recorded SOM and depth-episode digests
@@ -224,6 +240,21 @@ def test_far_limits_and_engines_give_the_same_som_bytes(house, tmp_path, monkeyp
     differ = (a.data != b.data).any(-1)
     assert 0 < differ.mean() < 0.01
     assert (a.explorable != b.explorable).mean() <= 0.0005
+
+
+@pytest.mark.parametrize("name", [e for e in ("open3d", "embree", "embree-packet") if e in CPU_ENGINES])
+def test_a_build_makes_one_bvh_with_the_engine_asked_for(house, tmp_path, monkeypatch, name):
+    """Floors, navigable area and captures share one BVH, of the engine named (no second one of auto's)."""
+    built: list[str] = []
+    for cls in {engines.engine_class(e) for e in CPU_ENGINES}:
+        def counted(self, *args, _init=cls.__init__, _name=cls.name, **kwargs):
+            built.append(_name)
+            _init(self, *args, **kwargs)
+        monkeypatch.setattr(cls, "__init__", counted)
+    build_som(house.path, tmp_path / name, engine=name, **OPTS)
+    assert built == [name]
+    report = json.loads((tmp_path / name / "house" / "build_report.json").read_text())
+    assert report["engine"] == name and report["seconds"]["bvh"] > 0
 
 
 @pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")

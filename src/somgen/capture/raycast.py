@@ -13,7 +13,7 @@ import numpy as np
 
 from ..scene.mesh import LabelledMesh
 from .camera import PinholeCamera, RayBatch, view_rays
-from .engines import Caster, make_caster, resolve
+from .engines import Caster
 
 #: Class value of pixels whose ray hits nothing.
 MISS = -1
@@ -26,13 +26,10 @@ class SceneCaster:
     triangle to class. ``threads`` bounds the engine's threads (default: the cores)."""
 
     def __init__(self, mesh: LabelledMesh, engine: str = "auto", threads: int | None = None) -> None:
-        self.engine: Caster
-        if resolve(engine) == resolve("auto"):
-            from ..scene.navigable import mesh_caster
+        from ..scene.navigable import mesh_caster
 
-            self.engine = mesh_caster(mesh)  # the BVH that floors and the navigable area already built
-        else:
-            self.engine = make_caster(mesh.vertices, mesh.faces, engine, threads)
+        # the BVH that floors and the navigable area already built, where they used this engine
+        self.engine: Caster = mesh_caster(mesh, engine, threads)
         # One extra slot, read for a miss (any id >= the number of faces).
         # The narrowest integer type that holds every class: a small lookup table stays in cache.
         dtype = np.int8 if len(mesh.preset) <= 127 else np.int16 if len(mesh.preset) <= 32767 else np.int32

@@ -109,9 +109,12 @@ def object_labels(table: LabelTable, ids: np.ndarray, names: dict[int, str],
 
 def _distinct(ids: np.ndarray) -> int:
     """The number of distinct non-negative ids (a count per id when they are small, as instance ids are)."""
-    ids = ids[ids >= 0]
     if not len(ids):
         return 0
+    if int(ids.min()) < 0:   # (a copy only where some face has no instance)
+        ids = ids[ids >= 0]
+        if not len(ids):
+            return 0
     if int(ids.max()) < 4 * len(ids) + 1024:
         return int(np.count_nonzero(np.bincount(ids)))
     return int(len(np.unique(ids)))

@@ -431,6 +431,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     from ..capture.threads import default_threads, set_threads
     from ..scene.floors import find_floors
     from ..scene.load import load_scene
+    from ..scene.navigable import mesh_caster
 
     t_start = time.perf_counter()
     resolution = number(resolution, "resolution (cell size in metres)", 0.001, 10.0)
@@ -467,6 +468,12 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     seconds["load"], cpu["load"] = time.perf_counter() - t, time.process_time() - c
     source = Path(scene) if Path(scene).is_file() else Path(mesh.report.get("path", scene))
     name = scene_name(source)
+    t, c = time.perf_counter(), time.process_time()
+    # the scene's one BVH, by the engine asked for: floors and captures share it. Made before the per-face
+    # geometry of the label report and the floors, so that their arrays reuse the pages its build freed
+    # (after them, at 4.4 M triangles, its first touches cost 0.4-1.4 CPU s more).
+    mesh_caster(mesh, engine, threads)
+    seconds["bvh"], cpu["bvh"] = time.perf_counter() - t, time.process_time() - c
     labels_report = report_labels(mesh, name, strict_labels)
     t, c = time.perf_counter(), time.process_time()
     agent = settings.agent
@@ -509,9 +516,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         scene_arg: LabelledMesh | tuple = mesh  # or, for workers, how to load it
         if serial and todo:
             set_threads(threads)
-            t_bvh, c_bvh = time.perf_counter(), time.process_time()
-            caster = SceneCaster(mesh, engine, threads)
-            seconds["bvh"], cpu["bvh"] = time.perf_counter() - t_bvh, time.process_time() - c_bvh
+            caster = SceneCaster(mesh, engine, threads)  # (the BVH made before the floors)
         elif todo:  # workers load the scene and build its BVH once each, with a share of the threads
             scene_arg = ((meta["source_sha256"], repr(sorted(load.items(), key=str))), load, engine, share)
             pool = executor if executor is not None else _pool(workers, share)

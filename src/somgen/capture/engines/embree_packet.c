@@ -72,17 +72,27 @@ void somgen_release(RTCDevice device, RTCScene scene) {
     if (device) rtcReleaseDevice(device);
 }
 
-/* A committed scene of one triangle geometry (vertices and faces are copied into Embree's buffers). */
-RTCScene somgen_scene(RTCDevice device, const float *vertices, size_t nv, const unsigned int *faces, size_t nf,
-                      int quality) {
+/* A committed scene of one triangle geometry: vertices (nv x 3) and faces (nf x 3) written into Embree's
+ * buffers, converted there from double / int64 (wide != 0) or copied from float / uint32, so that a mesh's
+ * float64 arrays need no float32 copy in between. (float)x rounds to nearest as numpy's astype does, and
+ * an index is taken modulo 2^32 as astype(uint32) takes it: the same buffers either way. */
+RTCScene somgen_scene(RTCDevice device, const void *vertices, size_t nv, const void *faces, size_t nf, int quality,
+                      int wide) {
     RTCScene scene = rtcNewScene(device);
     rtcSetSceneBuildQuality(scene, quality);
     RTCGeometry geom = rtcNewGeometry(device, 0 /* triangle */);
     float *vb = rtcSetNewGeometryBuffer(geom, 1 /* vertex */, 0, 0x9003 /* float3 */, 12, nv);
     unsigned int *ib = rtcSetNewGeometryBuffer(geom, 0 /* index */, 0, 0x5003 /* uint3 */, 12, nf);
     if (!vb || !ib) return NULL;
-    memcpy(vb, vertices, 12 * nv);
-    memcpy(ib, faces, 12 * nf);
+    if (wide) {
+        const double *v = vertices;
+        const long long *f = faces;
+        for (size_t i = 0; i < 3 * nv; i++) vb[i] = (float)v[i];
+        for (size_t i = 0; i < 3 * nf; i++) ib[i] = (unsigned int)f[i];
+    } else {
+        memcpy(vb, vertices, 12 * nv);
+        memcpy(ib, faces, 12 * nf);
+    }
     rtcCommitGeometry(geom);
     rtcAttachGeometry(scene, geom);
     rtcReleaseGeometry(geom);

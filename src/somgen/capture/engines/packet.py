@@ -102,7 +102,7 @@ def _load(path: Path) -> ctypes.CDLL:
     lib.somgen_device.restype = vp
     lib.somgen_error.argtypes = [vp]
     lib.somgen_scene.restype = vp
-    lib.somgen_scene.argtypes = [vp, vp, sz, vp, sz, i]
+    lib.somgen_scene.argtypes = [vp, vp, sz, vp, sz, i, i]
     lib.somgen_cast.argtypes = [vp, vp, vp, sz, vp, vp, i]
     lib.somgen_cast_views.argtypes = [vp, sz, sz, sz, sz, vp, vp, vp, vp, vp, i]
     lib.somgen_release.argtypes = [vp, vp]
@@ -148,10 +148,14 @@ class PacketCaster(Caster):
         self._lib = kernel(width or self.default_width(), self.native_isa)
         self._threads = threads
         self._coherent = int(bool(self.coherent if coherent is None else coherent))
-        v = np.ascontiguousarray(vertices, dtype=np.float32)
-        f = np.ascontiguousarray(faces, dtype=np.uint32)
+        # a mesh's float64 / int64 arrays are converted by the kernel as it fills Embree's buffers (no copy)
+        wide = all(np.asarray(a).dtype == d and np.asarray(a).flags.c_contiguous
+                   for a, d in ((vertices, np.float64), (faces, np.int64)))
+        v = np.asarray(vertices) if wide else np.ascontiguousarray(vertices, dtype=np.float32)
+        f = np.asarray(faces) if wide else np.ascontiguousarray(faces, dtype=np.uint32)
         self._device = self._lib.somgen_device()
-        self._scene = self._lib.somgen_scene(self._device, v.ctypes.data, len(v), f.ctypes.data, len(f), int(quality))
+        self._scene = self._lib.somgen_scene(self._device, v.ctypes.data, len(v), f.ctypes.data, len(f), int(quality),
+                                             int(wide))
         if not self._scene or self._lib.somgen_error(self._device):
             raise OSError(f"Embree could not build the scene (error {self._lib.somgen_error(self._device)})")
 

@@ -2,10 +2,14 @@
 
 The scene: a 24 m x 16 m floor (384 m2) split into 12 rooms joined by doors, with ~330 furniture
 boxes, every box subdivided so that the mesh has about 1.1 M triangles (``--detail 1``: 4.4 M), written as
-a GLB of named nodes. Measured, in ``--rounds`` interleaved rounds (medians and spread reported):
+a GLB of named nodes. Measured, in ``--rounds`` interleaved rounds (default 5; medians and spread reported)
+after one warm-up round of each side that is not counted (``--quick``: none; on a virtual machine whose idle
+memory goes back to the host, the first process to touch it again pays up to 1 CPU s more at 4.4 M triangles):
 
 1. ``cli``: the whole process ``somgen build-som scene.glb`` (interpreter start, imports, load, floors,
-   BVH, navigable area, captures, vote, write), wall and CPU seconds (the child's own rusage) and its peak memory (``ru_maxrss``), with the stage seconds of its build report;
+   BVH, navigable area, captures, vote, write), wall and CPU seconds (the child's own rusage; CPU = user +
+   system, both also given: system time is mostly page faults) and its peak memory (``ru_maxrss``), with the
+   stage seconds of its build report;
 2. ``raycast``: a process that reads the same scene and builds the floor the same way (the same lattice and
    coverage views, batches and far limits: the very same rays), timing only the engine's BVH and casts,
    with the same engine and threads.
@@ -148,7 +152,8 @@ def rusage_wrapper(cmd: list[str]) -> None:
     import resource
 
     ru = resource.getrusage(resource.RUSAGE_CHILDREN)
-    print(json.dumps({"wall": wall, "cpu": ru.ru_utime + ru.ru_stime, "peak_rss_mb": ru.ru_maxrss / 1024.0}))
+    print(json.dumps({"wall": wall, "cpu": ru.ru_utime + ru.ru_stime, "user": ru.ru_utime, "system": ru.ru_stime,
+                      "peak_rss_mb": ru.ru_maxrss / 1024.0}))
 
 
 class _TimedCaster:
@@ -207,7 +212,8 @@ def _stats(xs: list[float]) -> dict:
     return {"median": round(statistics.median(xs), 3), "min": round(min(xs), 3), "max": round(max(xs), 3)}
 
 
-def measure(detail: int, quick: bool, rounds: int, engine: str, jobs: int, threads: int | None) -> dict:
+def measure(detail: int, quick: bool, rounds: int, engine: str, jobs: int, threads: int | None,
+            warmup: bool = True) -> dict:
     """The figures of the module docstring for one size of the benchmark floor."""
     load = [os.getloadavg()[0]]
     mesh = make_floor(size=(8.0, 6.0), rooms=(2, 1), objects_per_room=10, detail=detail) if quick \
@@ -220,6 +226,9 @@ def measure(detail: int, quick: bool, rounds: int, engine: str, jobs: int, threa
                "--overwrite", "--engine", engine, "--jobs", str(jobs), *extra]
         alone = [sys.executable, __file__, "--cast-alone", str(glb), engine, str(threads or 0)]
         runs, casts, reports = [], [], []
+        if warmup:  # one round of each side first, not counted: the pages a first process touches cost most
+            _timed(cli)
+            _child(alone)
         for _ in range(rounds):  # interleaved: load drift hits both sides alike
             runs.append(_timed(cli))
             reports.append(json.loads((Path(tmp) / "out" / "bench" / "build_report.json").read_text()))
@@ -239,6 +248,8 @@ def measure(detail: int, quick: bool, rounds: int, engine: str, jobs: int, threa
         "captures": floor["captures"], "rays": rep["rays"], "raycast_rays": casts[0]["rays"],
         "map_shape": floor["map_shape"], "rounds": rounds,
         "process_wall_seconds": _stats(wall), "process_cpu_seconds": _stats(cpu),
+        "process_user_seconds": _stats([r["user"] for r in runs]),
+        "process_system_seconds": _stats([r["system"] for r in runs]),
         "raycast_wall_seconds": _stats(cwall), "raycast_cpu_seconds": _stats(ccpu),
         "bvh_wall_seconds": _stats([c["bvh_wall"] for c in casts]),
         "bvh_cpu_seconds": _stats([c["bvh_cpu"] for c in casts]),
@@ -253,7 +264,7 @@ def measure(detail: int, quick: bool, rounds: int, engine: str, jobs: int, threa
         "stage_cpu_seconds": {**rep.get("cpu_seconds", {}), **{f"floor_{k}": v for k, v in floor["cpu_seconds"].items()}},
         "peak_rss_mb": _stats([r["peak_rss_mb"] for r in runs]),
         "raycast_peak_rss_mb": round(med([c["peak_rss_mb"] for c in casts]), 1),
-        "load_average": [round(x, 2) for x in load], "cpus": os.cpu_count(),
+        "load_average": [round(x, 2) for x in load], "cpus": os.cpu_count(), "warmup_round": warmup,
         "targets": {"ratio_max": 1.3, "peak_rss_mb_max": 2048},
     }
 
@@ -263,14 +274,14 @@ def main(argv: list[str]) -> None:
 
     quick = "--quick" in argv
     details = [int(d) for d in str(_arg(argv, "--detail", "0,1")).split(",")]
-    rounds = _arg(argv, "--rounds", 1 if quick else 3)
+    rounds = _arg(argv, "--rounds", 1 if quick else 5)
     engine = resolve(_arg(argv, "--engine", "auto"))
     jobs = _arg(argv, "--jobs", 1)
     threads = _arg(argv, "--threads", 0) or None
     # somgen's bytecode, made once: a process that compiles its sources each run (PYTHONDONTWRITEBYTECODE=1,
     # as on some CI machines) spends 0.1-0.15 s on it, which no installed somgen does.
     compileall.compile_dir(str(Path(SRC) / "somgen"), quiet=1)
-    result = {f"detail_{d}": measure(d, quick, rounds, engine, jobs, threads) for d in details}
+    result = {f"detail_{d}": measure(d, quick, rounds, engine, jobs, threads, not quick) for d in details}
     print(json.dumps(result, indent=1))
 
 

@@ -1,6 +1,7 @@
 """The vote and engine benchmarks still measure what they claim: their JSON on a small floor (``--quick``) shows
 the fused vote's counts identical to the numpy vote's, the kernel's run path at this CPU's width, and every
-engine's hits agreeing with open3d's; the opt-in engine is in the table. (Their speed is not tested.)"""
+engine's hits agreeing with open3d's, the opt-in engine in the table, and the whole build timed against casting
+the very same rays alone. (Their speed is not tested.)"""
 import json
 import subprocess
 import sys
@@ -43,3 +44,29 @@ def test_bench_raycast_compares_every_engine_on_the_same_rays():
         if available(name):
             assert {(name, False, False), (name, True, False), (name, True, True)} <= set(rows)
     assert all(e["hit_agreement"] > 0.9999 for e in report["engines"])
+
+
+@pytest.mark.slow
+def test_bench_build_som_times_the_same_rays_on_both_sides():
+    report = _run("bench_build_som.py", "--quick", "--detail", "0")["detail_0"]
+    assert report["rays"] == report["raycast_rays"] > 0     # the process and casting alone: the very same rays
+    cpu, user, system = (report[f"process_{k}_seconds"]["median"] for k in ("cpu", "user", "system"))
+    assert abs(cpu - (user + system)) < 0.01                # one round: the medians are its figures
+    assert report["stage_cpu_seconds"]["bvh"] > 0 and report["warmup_round"] is False
+    assert report["ratio_cpu"] > report["ratio_cpu_with_bvh"] > 0
+
+
+@pytest.mark.slow
+def test_bench_checkouts_runs_both_trees_interleaved(tmp_path):
+    sys.path.insert(0, str(BENCH))
+    from bench_build_som import make_floor, write_glb
+
+    glb = write_glb(make_floor(size=(6.0, 4.0), rooms=(1, 1), objects_per_room=4), tmp_path / "small.glb")
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    report = _run("bench_checkouts.py", src, src, str(glb), "--rounds", "2", "--", "--image-size", "32x32")
+    assert report["rounds"] == 2 and report["options"] == ["--image-size", "32x32"]
+    for side in ("before", "after"):
+        r = report[side]
+        assert len(r["cpu_runs"]) == 2 and r["peak_rss_mb"] > 0 and r["src"] == src
+        assert r["cpu_seconds"] == pytest.approx(r["user_seconds"] + r["system_seconds"], abs=0.05)
+    assert report["cpu_ratio_after_over_before"] > 0

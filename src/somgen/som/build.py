@@ -474,7 +474,9 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     # (after them, at 4.4 M triangles, its first touches cost 0.4-1.4 CPU s more).
     mesh_caster(mesh, engine, threads)
     seconds["bvh"], cpu["bvh"] = time.perf_counter() - t, time.process_time() - c
-    labels_report = report_labels(mesh, name, strict_labels)
+    t, c = time.perf_counter(), time.process_time()
+    labels_report = report_labels(mesh, name, strict_labels)   # (the per-face geometry too, for the floors)
+    seconds["labels"], cpu["labels"] = time.perf_counter() - t, time.process_time() - c
     t, c = time.perf_counter(), time.process_time()
     agent = settings.agent
     floors = find_floors(mesh, agent_height=agent["agent_height"], max_climb=agent["max_climb"],

@@ -108,15 +108,22 @@ def object_labels(table: LabelTable, ids: np.ndarray, names: dict[int, str],
 
 
 def _distinct(ids: np.ndarray) -> int:
-    """The number of distinct non-negative ids (a count per id when they are small, as instance ids are)."""
+    """The number of distinct non-negative ids: counted as runs where they are sorted (loaders list an
+    object's faces together), else marked in a table when they are small (as instance ids are); neither
+    copies the ids (``np.bincount`` would, to 64 bits)."""
     if not len(ids):
         return 0
     if int(ids.min()) < 0:   # (a copy only where some face has no instance)
         ids = ids[ids >= 0]
         if not len(ids):
             return 0
-    if int(ids.max()) < 4 * len(ids) + 1024:
-        return int(np.count_nonzero(np.bincount(ids)))
+    if bool(np.all(ids[1:] >= ids[:-1])):
+        return 1 + int(np.count_nonzero(ids[1:] != ids[:-1]))
+    top = int(ids.max())
+    if top < 4 * len(ids) + 1024:
+        seen = np.zeros(top + 1, dtype=bool)
+        seen[ids] = True
+        return int(np.count_nonzero(seen))
     return int(len(np.unique(ids)))
 
 

@@ -139,9 +139,10 @@ def iter_nodes(path: str | os.PathLike, up: str, textures: bool = False) -> Iter
 
 def concatenate(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Stack ``(vertices, faces)`` parts: one float64 vertex and int64 face array (each part cast exactly,
-    whatever its float and index dtypes), and the part index of every face."""
+    whatever its float and index dtypes), and the part index of every face (int32, the dtype of
+    ``LabelledMesh.face_instance``: no conversion later)."""
     if not parts:
-        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int32)
     nf = np.array([len(f) for _, f in parts])
     vertices = np.concatenate([np.asarray(v).reshape(-1, 3) for v, _ in parts], dtype=np.float64)
     faces = np.empty((int(nf.sum()), 3), dtype=np.int64)
@@ -150,7 +151,7 @@ def concatenate(parts: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray,
         # an int64 loop whatever f's dtype (numpy 1.x would add uint8 / uint16 faces in their own type)
         np.add(f, v0, out=faces[f0:f0 + n], dtype=np.int64, casting="unsafe")
         f0, v0 = f0 + n, v0 + len(v)
-    return vertices, faces, np.repeat(np.arange(len(parts)), nf)
+    return vertices, faces, np.repeat(np.arange(len(parts), dtype=np.int32), nf)
 
 
 _MATERIAL_NOISE = {"mat", "material", "materials", "mtl"}

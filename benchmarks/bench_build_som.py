@@ -9,7 +9,7 @@ memory goes back to the host, the first process to touch it again pays up to 1 C
 1. ``cli``: the whole process ``somgen build-som scene.glb`` (interpreter start, imports, load, floors,
    BVH, navigable area, captures, vote, write), wall and CPU seconds (the child's own rusage; CPU = user +
    system, both also given: system time is mostly page faults) and its peak memory (``ru_maxrss``), with the
-   stage seconds of its build report;
+   stage seconds of its build report (medians over the rounds);
 2. ``raycast``: a process that reads the same scene and builds the floor the same way (the same lattice and
    coverage views, batches and far limits: the very same rays), timing only the engine's BVH and casts,
    with the same engine and threads.
@@ -208,6 +208,13 @@ def cast_alone(scene: str, engine: str, threads: int | None) -> None:
                       "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
 
 
+def _stage_medians(reports: list[dict], key: str) -> dict[str, float]:
+    """Per stage of the build reports (scene-wide, then floor 0's as ``floor_<stage>``), the median over the rounds."""
+    rows = [{**{k: v for k, v in r.get(key, {}).items() if k != "build_floors"},
+             **{f"floor_{k}": v for k, v in r["floors"][0].get(key, {}).items()}} for r in reports]
+    return {k: round(statistics.median(row[k] for row in rows if k in row), 4) for k in rows[0]}
+
+
 def _stats(xs: list[float]) -> dict:
     return {"median": round(statistics.median(xs), 3), "min": round(min(xs), 3), "max": round(max(xs), 3)}
 
@@ -259,9 +266,8 @@ def measure(detail: int, quick: bool, rounds: int, engine: str, jobs: int, threa
         "vote_cpu_seconds": _stats(vote),
         "ratio_cpu_without_vote": round((med(cpu) - med(vote)) / med(ccpu), 3),
         "mrays_per_core_s_casting": round(casts[0]["rays"] / med(ccpu) / 1e6, 2),
-        "stage_seconds": {**{k: v for k, v in rep["seconds"].items() if k != "build_floors"},
-                          **{f"floor_{k}": v for k, v in floor["seconds"].items()}},
-        "stage_cpu_seconds": {**rep.get("cpu_seconds", {}), **{f"floor_{k}": v for k, v in floor["cpu_seconds"].items()}},
+        "stage_seconds": _stage_medians(reports, "seconds"),
+        "stage_cpu_seconds": _stage_medians(reports, "cpu_seconds"),
         "peak_rss_mb": _stats([r["peak_rss_mb"] for r in runs]),
         "raycast_peak_rss_mb": round(med([c["peak_rss_mb"] for c in casts]), 1),
         "load_average": [round(x, 2) for x in load], "cpus": os.cpu_count(), "warmup_round": warmup,

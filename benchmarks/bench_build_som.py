@@ -198,7 +198,7 @@ def cast_alone(scene: str, engine: str, threads: int | None) -> None:
     set_threads(threads)
     mesh = load_scene(scene)
     t, c = time.perf_counter(), time.process_time()
-    mesh_caster(mesh)  # the one BVH of the scene (floors, navigable area and captures share it), timed
+    mesh_caster(mesh, engine)  # the one BVH of the scene, by the engine asked for (floors, navigable area and captures share it), timed
     bvh_wall, bvh_cpu = time.perf_counter() - t, time.process_time() - c
     floor = find_floors(mesh)[0]
     caster = _TimedCaster(SceneCaster(mesh, engine, threads))

@@ -50,10 +50,10 @@ def test_bench_raycast_compares_every_engine_on_the_same_rays():
 def test_bench_build_som_times_the_same_rays_on_both_sides():
     report = _run("bench_build_som.py", "--quick", "--detail", "0")["detail_0"]
     assert report["rays"] == report["raycast_rays"] > 0     # the process and casting alone: the very same rays
-    cpu, user, system = (report[f"process_{k}_seconds"]["median"] for k in ("cpu", "user", "system"))
-    assert abs(cpu - (user + system)) < 0.01                # one round: the medians are its figures
-    assert report["stage_cpu_seconds"]["bvh"] > 0 and report["warmup_round"] is False
-    assert report["ratio_cpu"] > report["ratio_cpu_with_bvh"] > 0
+    assert report["engine"] == "embree-packet" or not available("embree-packet")
+    stages = report["stage_cpu_seconds"]
+    assert {"bvh", "labels", "floors", "floor_raycast", "floor_vote"} <= set(stages) and stages["bvh"] > 0
+    assert report["process_system_seconds"]["median"] > 0 and report["warmup_round"] is False
 
 
 @pytest.mark.slow

@@ -242,19 +242,120 @@ def test_far_limits_and_engines_give_the_same_som_bytes(house, tmp_path, monkeyp
     assert (a.explorable != b.explorable).mean() <= 0.0005
 
 
+def _count_builds(monkeypatch) -> list[str]:
+    """The names of the engines constructed from now on (each engine class's own ``__init__`` counted)."""
+    built: list[str] = []
+    for cls in {engines.engine_class(e) for e in CPU_ENGINES}:
+        if "__init__" not in vars(cls):
+            continue   # (embree-native: PacketCaster's, counted there under its own name)
+
+        def counted(self, *args, _init=cls.__init__, **kwargs):
+            built.append(type(self).name)
+            _init(self, *args, **kwargs)
+        monkeypatch.setattr(cls, "__init__", counted)
+    return built
+
+
 @pytest.mark.parametrize("name", [e for e in ("open3d", "embree", "embree-packet") if e in CPU_ENGINES])
 def test_a_build_makes_one_bvh_with_the_engine_asked_for(house, tmp_path, monkeypatch, name):
     """Floors, navigable area and captures share one BVH, of the engine named (no second one of auto's)."""
-    built: list[str] = []
-    for cls in {engines.engine_class(e) for e in CPU_ENGINES}:
-        def counted(self, *args, _init=cls.__init__, _name=cls.name, **kwargs):
-            built.append(_name)
-            _init(self, *args, **kwargs)
-        monkeypatch.setattr(cls, "__init__", counted)
+    built = _count_builds(monkeypatch)
     build_som(house.path, tmp_path / name, engine=name, **OPTS)
     assert built == [name]
     report = json.loads((tmp_path / name / "house" / "build_report.json").read_text())
-    assert report["engine"] == name and report["seconds"]["bvh"] > 0
+    assert report["engine"] == name and report["seconds"]["bvh"] > 0 and "labels" in report["seconds"]
+
+
+@pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+def test_another_engine_lets_the_old_bvh_go_before_building_its_own(house, monkeypatch):
+    import gc
+    import weakref
+
+    from somgen.scene.load import load_scene
+    from somgen.scene.navigable import mesh_caster
+
+    mesh = load_scene(house.path)
+    old = weakref.ref(mesh_caster(mesh, "embree-packet"))
+    assert mesh_caster(mesh) is old() and mesh_caster(mesh, "auto" if engines.resolve() == "embree-packet"
+                                                      else "embree-packet") is old()
+    alive_at_build: list[bool] = []
+    init = engines.engine_class("open3d").__init__ if "open3d" in CPU_ENGINES else None
+    if init is None:
+        pytest.skip("open3d is not installed")
+
+    def spy(self, *args, **kwargs):
+        gc.collect()
+        alive_at_build.append(old() is not None)
+        init(self, *args, **kwargs)
+    monkeypatch.setattr(engines.engine_class("open3d"), "__init__", spy)
+    new = mesh_caster(mesh, "open3d")
+    assert alive_at_build == [False] and new.name == "open3d"
+    mesh.vertices = mesh.vertices.copy()    # replaced arrays: built again, by the engine the mesh has
+    assert mesh_caster(mesh).name == "open3d" and mesh_caster(mesh) is not new
+
+
+@pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")
+def test_scene_casters_share_the_bvh_and_cast_with_their_own_threads(house, monkeypatch):
+    from somgen.capture.engines import packet
+    from somgen.scene.load import load_scene
+
+    mesh = load_scene(house.path)
+    one, two = SceneCaster(mesh, "embree-packet", threads=1), SceneCaster(mesh, "embree-packet", threads=2)
+    assert one.engine is two.engine
+    jobs: list[int] = []
+    real = packet.run
+    monkeypatch.setattr(packet, "run", lambda parts, fn: jobs.append(len(parts)) or real(parts, fn))
+    rays = np.zeros((4 * packet.MIN_RAYS_PER_THREAD, 6), np.float32)
+    rays[:, 1], rays[:, 4] = 1.0, -1.0
+    (t1, f1), (t2, f2) = one.cast(rays), two.cast(rays)
+    assert jobs == [1, 2] and np.array_equal(t1, t2) and np.array_equal(f1, f2)
+    t0, f0 = one.engine.cast(rays[:0])             # no rays: empty answers, not a pool of no threads
+    assert len(t0) == len(f0) == 0
+
+
+def test_a_strict_label_refusal_builds_no_bvh(tmp_path, monkeypatch):
+    from test_scene_helpers import ROOM, named_glb
+
+    glb = named_glb(tmp_path / "odd.glb", ROOM + [("zorblax_3", "zorblax", (1.0, 0.0, 1.0), (1.5, 0.8, 1.5))])
+    built = _count_builds(monkeypatch)
+    with pytest.raises(SomgenError, match="unknown labels"):
+        build_som(glb, tmp_path / "out", strict_labels=True, **OPTS)
+    assert built == []
+
+
+def test_storeys_from_the_source_wait_for_the_captures_to_build_the_bvh(house, tmp_path, monkeypatch):
+    """Floors given by the source need no rays: a re-run that builds nothing builds no BVH."""
+    import somgen.scene.load as load
+    from somgen.scene.mesh import Level
+
+    from somgen.scene.floors import find_floors
+
+    real = load.load_scene
+    storeys = [f.floor_y for f in find_floors(real(house.path))]
+
+    def with_levels(*args, **kwargs):
+        mesh = real(*args, **kwargs)
+        mesh.levels = [Level(k, y) for k, y in enumerate(storeys)]
+        return mesh
+    monkeypatch.setattr(load, "load_scene", with_levels)
+    built = _count_builds(monkeypatch)
+    build_som(house.path, tmp_path / "out", floor=0, **OPTS)
+    assert len(built) == 1
+    report = json.loads((tmp_path / "out" / "house" / "build_report.json").read_text())
+    assert report["seconds"]["bvh"] > 0
+    build_som(house.path, tmp_path / "out", floor=0, **OPTS)     # skipped: nothing to cast
+    assert len(built) == 1
+
+
+def test_fingerprints_name_the_engine_of_the_floors_casts_unless_it_is_autos():
+    from somgen.som.build import engine_settings
+
+    auto = engines.resolve()
+    assert engine_settings(auto) == {"engine": engines.engine_identity(auto)}
+    assert engine_settings("auto") == engine_settings(auto)     # the default: format-4 fingerprints stand
+    for other in (e for e in CPU_ENGINES if e != auto and e != "warp"):
+        ident = engines.engine_identity(other)
+        assert engine_settings(other) == {"engine": ident, "scene_casts": ident}
 
 
 @pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")

@@ -23,13 +23,17 @@ MAX_RAYS_PER_CALL = 1 << 20
 
 class SceneCaster:
     """A mesh ready for ray casting by ``engine`` (``auto``: the fastest here), with a lookup from hit
-    triangle to class. ``threads`` bounds the engine's threads (default: the cores)."""
+    triangle to class. ``threads`` bounds the threads of each of its casts (default: the cores at the time
+    of the cast); the engine, and so the BVH, is the mesh's one (:func:`somgen.scene.navigable.mesh_caster`),
+    shared with every other caster of the same engine on the same mesh."""
 
     def __init__(self, mesh: LabelledMesh, engine: str = "auto", threads: int | None = None) -> None:
         from ..scene.navigable import mesh_caster
 
-        # the BVH that floors and the navigable area already built, where they used this engine
-        self.engine: Caster = mesh_caster(mesh, engine, threads)
+        # the BVH that floors and the navigable area already built, where they used this engine; this
+        # caster's threads go with each cast (the engine is shared)
+        self.engine: Caster = mesh_caster(mesh, engine)
+        self.threads = threads
         # One extra slot, read for a miss (any id >= the number of faces).
         # The narrowest integer type that holds every class: a small lookup table stays in cache.
         dtype = np.int8 if len(mesh.preset) <= 127 else np.int16 if len(mesh.preset) <= 32767 else np.int32
@@ -47,7 +51,7 @@ class SceneCaster:
         A miss has triangle id ``2^32 - 1``; :attr:`face_class` maps it to :data:`MISS`. With ``tfar``
         (and an engine with :attr:`far_limits`), hits beyond ``tfar`` are misses.
         """
-        return self.engine.cast(rays, tfar if self.far_limits else None)
+        return self.engine.cast(rays, tfar if self.far_limits else None, self.threads)
 
     @property
     def makes_rays(self) -> bool:
@@ -59,13 +63,13 @@ class SceneCaster:
         rays (the batch may then come from ``ViewBlock.batch(..., fill=False)``), else from ``batch.rays``."""
         far = tfar if self.far_limits else None
         if batch.block is not None and self.makes_rays:
-            return self.engine.cast_views(batch.origins, batch.block.cycle, batch.pixels_per_view, far)
-        return self.engine.cast(batch.rays, far)
+            return self.engine.cast_views(batch.origins, batch.block.cycle, batch.pixels_per_view, far, self.threads)
+        return self.engine.cast(batch.rays, far, self.threads)
 
     def cast_views(self, origins: np.ndarray, directions: np.ndarray, pixels: int,
                    tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The engine's :meth:`~somgen.capture.engines.Caster.cast_views` (only where it :attr:`makes_rays`)."""
-        return self.engine.cast_views(origins, directions, pixels, tfar if self.far_limits else None)
+        return self.engine.cast_views(origins, directions, pixels, tfar if self.far_limits else None, self.threads)
 
     def classes(self, faces: np.ndarray) -> np.ndarray:
         """Class of each hit triangle id (:data:`MISS` for a miss)."""

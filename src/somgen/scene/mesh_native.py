@@ -1,5 +1,7 @@
 """The compiled mesh kernels (``mesh_kernel.c``) through ctypes: per-triangle geometry, band selection and
-the obstacle rasterisation of the navigable area, each one pass over the triangles.
+the obstacle rasterisation of the navigable area, each one pass over the triangles (the geometry and the
+rasterisation split by ranges of triangles over the cores on large meshes: half the wall time at 4.4 M
+triangles, the same results).
 
 Compiled and cached by :func:`somgen.capture.native.build`; where no C compiler is found :func:`kernel` is
 None and the numpy code (the reference, equal to the bit: ``tests/test_mesh_native.py``) runs instead.
@@ -15,11 +17,14 @@ from pathlib import Path
 import numpy as np
 
 from ..capture import native
+from ..capture.threads import default_threads, run, view_chunks
 
 SOURCE = Path(__file__).with_name("mesh_kernel.c")
 #: Set to 1 to use the numpy code even where the kernel compiles (tests compare the two).
 DISABLE_ENV = "SOMGEN_NO_MESH_KERNEL"
 _LIB: list = []  # [] not tried yet, [None] cannot be built here, [CDLL]
+#: The fewest triangles a kernel thread takes (below it a call runs on one thread).
+FACES_PER_THREAD = 1 << 17
 
 
 def kernel() -> ctypes.CDLL | None:
@@ -49,6 +54,13 @@ def indexes_ok(vertices: np.ndarray, faces: np.ndarray) -> bool:
     return len(faces) == 0 or (int(faces.min()) >= 0 and int(faces.max()) < len(vertices))
 
 
+def _chunks(n: int) -> list[tuple[int, int]]:
+    """Face ranges for the kernels' threads: one per core (:func:`~somgen.capture.threads.default_threads`),
+    each of at least :data:`FACES_PER_THREAD` faces. Each range writes its own part of the outputs, so the
+    result does not depend on the split."""
+    return view_chunks(n, max(1, min(default_threads(), n // FACES_PER_THREAD)))
+
+
 def face_geometry(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(ny, areas, centroids (M, 3), ymin, ymax)`` of the triangles (float64; ny: the unit normals' y)."""
@@ -56,14 +68,19 @@ def face_geometry(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray
     m = len(f)
     centroids = np.empty((m, 3))
     ny, areas, ymin, ymax = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
-    lib.somgen_face_geometry(v.ctypes.data, f.ctypes.data, m, ny.ctypes.data, areas.ctypes.data,
-                             centroids.ctypes.data, ymin.ctypes.data, ymax.ctypes.data)
+
+    def part(a: int, b: int) -> None:
+        lib.somgen_face_geometry(v.ctypes.data, f[a:].ctypes.data, b - a, ny[a:].ctypes.data, areas[a:].ctypes.data,
+                                 centroids[a:].ctypes.data, ymin[a:].ctypes.data, ymax[a:].ctypes.data)
+
+    run(_chunks(m), part)
     return ny, areas, centroids, ymin, ymax
 
 
 def band_faces(lib: ctypes.CDLL, ymin: np.ndarray, ymax: np.ndarray, centroids: np.ndarray, lo: float, hi: float,
                box: tuple[float, float, float, float]) -> np.ndarray:
-    """Ascending ids of the faces overlapping ``(lo, hi)`` in y with their centroid over ``box`` = (xmin, zmin, xmax, zmax)."""
+    """Ascending ids of the faces overlapping ``(lo, hi)`` in y with their centroid over ``box`` = (xmin, zmin, xmax, zmax)
+    (one thread: three streams of doubles, which a second thread does not read faster)."""
     out = np.empty(len(ymin), dtype=np.int64)
     k = lib.somgen_band_faces(_c(ymin, np.float64).ctypes.data, _c(ymax, np.float64).ctypes.data,
                               _c(centroids, np.float64).ctypes.data, len(ymin), lo, hi, *box, out.ctypes.data)
@@ -73,13 +90,22 @@ def band_faces(lib: ctypes.CDLL, ymin: np.ndarray, ymax: np.ndarray, centroids: 
 def obstacle_cells(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray, ymin: np.ndarray, ymax: np.ndarray,
                    origin: tuple[float, float], resolution: float, shape: tuple[int, int], lo: float, hi: float,
                    height_tol: float, touch_tol: float) -> np.ndarray:
-    """``(H, W)`` bool: :func:`somgen.scene.navigable.obstacle_cells` in one pass."""
+    """``(H, W)`` bool: :func:`somgen.scene.navigable.obstacle_cells` in one pass (a pass per thread over its
+    share of the triangles, each into its own raster; the rasters are or-ed)."""
     v, f = _c(vertices, np.float64), _c(faces, np.int64)
-    out = np.zeros(shape, dtype=np.uint8)
-    lib.somgen_obstacle_cells(v.ctypes.data, f.ctypes.data, _c(ymin, np.float64).ctypes.data,
-                              _c(ymax, np.float64).ctypes.data, len(f), lo, hi, height_tol, origin[0], origin[1],
-                              resolution, shape[0], shape[1], touch_tol, out.ctypes.data)
-    return out.view(bool)
+    y0, y1 = _c(ymin, np.float64), _c(ymax, np.float64)
+
+    def part(a: int, b: int) -> np.ndarray:
+        out = np.zeros(shape, dtype=np.uint8)
+        lib.somgen_obstacle_cells(v.ctypes.data, f[a:].ctypes.data, y0[a:].ctypes.data, y1[a:].ctypes.data, b - a,
+                                  lo, hi, height_tol, origin[0], origin[1], resolution, shape[0], shape[1], touch_tol,
+                                  out.ctypes.data)
+        return out
+
+    rasters = run(_chunks(len(f)), part)
+    for other in rasters[1:]:
+        np.bitwise_or(rasters[0], other, out=rasters[0])
+    return rasters[0].view(bool)
 
 
 def instance_points(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray, sel: np.ndarray, starts: np.ndarray,

@@ -42,39 +42,43 @@ HEIGHT_TOL = 1e-5
 TRIANGLES_PER_CHUNK = 1 << 18
 
 _SCENES: dict[int, tuple[np.ndarray, np.ndarray, object]] = {}
-_CASTERS: dict[int, tuple[np.ndarray, np.ndarray, tuple[str, int | None], object]] = {}
+_CASTERS: dict[int, tuple[np.ndarray, np.ndarray, str, object]] = {}
 
 
-def mesh_caster(mesh: LabelledMesh, engine: str | None = None, threads: int | None = None):
+def mesh_caster(mesh: LabelledMesh, engine: str | None = None):
     """The ray engine built on ``mesh``'s triangles, once per mesh object: floors, the navigable area and the
     captures share its one BVH.
 
-    ``engine`` None: the engine the mesh already has, else ``auto``'s
-    (:func:`somgen.capture.engines.make_caster`). A named engine (or ``threads`` other than the ones it was
-    built with) replaces the mesh's caster, so a build with ``--engine E`` builds one BVH, E's, made before
-    its floors are found: floors, navigable area and captures are all cast by E.
+    ``engine`` None: the engine the mesh already has (built again if its arrays were replaced), else
+    ``auto``'s (:func:`somgen.capture.engines.make_caster`). A named engine replaces another one the mesh
+    had (the old BVH is let go before the new one is built), so a build with ``--engine E`` builds one BVH,
+    E's, made before its floors are found: floors, navigable area and captures are all cast by E. Threads
+    are not the caster's: each cast may give its own (:class:`somgen.capture.raycast.SceneCaster`).
     """
     from ..capture.engines import Caster, make_caster, resolve
 
     key = id(mesh)
     hit = _CASTERS.get(key)
     name = None if engine is None else resolve(engine)
-    if hit is not None and hit[0] is mesh.vertices and hit[1] is mesh.faces and (
-            name is None or (hit[2][0] == name and threads in (None, hit[2][1]))):
+    if hit is not None and hit[0] is mesh.vertices and hit[1] is mesh.faces and name in (None, hit[2]):
         return hit[3]
-    name = name or resolve("auto")
+    registered = hit is not None
+    name = name or (hit[2] if hit is not None else resolve("auto"))
     if hit is not None:
-        _CASTERS.pop(key)  # another engine's BVH goes before this one is built: one in memory at a time
+        _CASTERS.pop(key)
+        if hit[2] == "open3d" and name != "open3d":
+            _SCENES.pop(key, None)
+        hit = None   # (the old caster's last reference here: freed before the new BVH is built)
     caster: Caster
     if name == "open3d":
         from ..capture.engines.o3d import Open3DCaster
 
         caster = Open3DCaster(mesh.vertices, mesh.faces, scene=raycasting_scene(mesh))
     else:
-        caster = make_caster(mesh.vertices, mesh.faces, name, threads)
-    if hit is None:
+        caster = make_caster(mesh.vertices, mesh.faces, name)
+    if not registered:
         weakref.finalize(mesh, _CASTERS.pop, key, None)
-    _CASTERS[key] = (mesh.vertices, mesh.faces, (name, threads), caster)
+    _CASTERS[key] = (mesh.vertices, mesh.faces, name, caster)
     return caster
 
 

@@ -291,6 +291,20 @@ def floor_fingerprint(inputs: dict[str, str], settings: CaptureSettings, floor: 
                                      **(scene_options or {})}, inputs)
 
 
+def engine_settings(engine: str) -> dict[str, str]:
+    """The engine's part of a floor's fingerprint settings: its identity, and, for an engine other than the one
+    ``auto`` takes here, ``scene_casts`` naming it too. Until build-som's seventh pass of issue 15 the floors,
+    the navigable area and the indoor mask were cast by ``auto``'s engine whatever ``--engine`` said, and now
+    by the engine asked for, so another engine's maps differ at ties from the ones it made then: the extra key
+    keeps those from being taken for today's (the default engine's SOMs are the same, and keep their
+    fingerprints)."""
+    from ..capture.engines import engine_identity, resolve
+
+    name = resolve(engine)
+    identity = engine_identity(name)
+    return {"engine": identity, **({"scene_casts": identity} if name != resolve("auto") else {})}
+
+
 def _previous_records(report: Path) -> dict[int, dict]:
     """Floor records of an earlier build report (for floors skipped on a re-run); {} if none or unreadable."""
     try:
@@ -427,7 +441,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     kept floors in floor order (read back from disk for skipped floors). Raises SomgenError on bad
     input; a failed floor leaves no ``som.h5``.
     """
-    from ..capture.engines import engine_identity, resolve
+    from ..capture.engines import resolve
     from ..capture.threads import default_threads, set_threads
     from ..scene.floors import find_floors
     from ..scene.load import load_scene
@@ -468,15 +482,24 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     seconds["load"], cpu["load"] = time.perf_counter() - t, time.process_time() - c
     source = Path(scene) if Path(scene).is_file() else Path(mesh.report.get("path", scene))
     name = scene_name(source)
-    t, c = time.perf_counter(), time.process_time()
-    # the scene's one BVH, by the engine asked for: floors and captures share it. Made before the per-face
-    # geometry of the label report and the floors, so that their arrays reuse the pages its build freed
-    # (after them, at 4.4 M triangles, its first touches cost 0.4-1.4 CPU s more).
-    mesh_caster(mesh, engine, threads)
-    seconds["bvh"], cpu["bvh"] = time.perf_counter() - t, time.process_time() - c
-    t, c = time.perf_counter(), time.process_time()
-    labels_report = report_labels(mesh, name, strict_labels)   # (the per-face geometry too, for the floors)
-    seconds["labels"], cpu["labels"] = time.perf_counter() - t, time.process_time() - c
+    labels_report = None
+    if strict_labels:   # its refusal first, before any BVH is built
+        t, c = time.perf_counter(), time.process_time()
+        labels_report = report_labels(mesh, name, strict_labels)
+        seconds["labels"], cpu["labels"] = time.perf_counter() - t, time.process_time() - c
+    if not mesh.levels:
+        # the scene's one BVH, by the engine asked for: the floors' rays, the navigable area and the captures
+        # share it (storeys given by the source need no rays: their BVH waits for the captures, which a re-run
+        # may skip). Made before the per-face geometry of the label report and the floors, so that their
+        # arrays reuse the pages its build freed (after them, at 4.4 M triangles, its first touches cost
+        # 0.4-1.4 CPU s more).
+        t, c = time.perf_counter(), time.process_time()
+        mesh_caster(mesh, engine)
+        seconds["bvh"], cpu["bvh"] = time.perf_counter() - t, time.process_time() - c
+    if labels_report is None:
+        t, c = time.perf_counter(), time.process_time()
+        labels_report = report_labels(mesh, name, strict_labels)   # (the per-face geometry too, for the floors)
+        seconds["labels"], cpu["labels"] = time.perf_counter() - t, time.process_time() - c
     t, c = time.perf_counter(), time.process_time()
     agent = settings.agent
     floors = find_floors(mesh, agent_height=agent["agent_height"], max_climb=agent["max_climb"],
@@ -499,7 +522,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
             out = som_path(out_dir, name, f.index)
             clean_orphans(out.parent, [SOM_NAME])
             fp = floor_fingerprint(inputs, settings, f.index, resolution, map_size, mesh.preset.name,
-                                   mesh.report.get("up"), sid, {**scene_options, "engine": engine_identity(engine)})
+                                   mesh.report.get("up"), sid, {**scene_options, **engine_settings(engine)})
             prints[f.index] = fp
             complete, recorded = _recorded(out)
             if resume(out, complete, recorded, fp, overwrite):
@@ -518,7 +541,10 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
         scene_arg: LabelledMesh | tuple = mesh  # or, for workers, how to load it
         if serial and todo:
             set_threads(threads)
-            caster = SceneCaster(mesh, engine, threads)  # (the BVH made before the floors)
+            t_bvh, c_bvh = time.perf_counter(), time.process_time()
+            caster = SceneCaster(mesh, engine, threads)  # the BVH made before the floors, or made now
+            if "bvh" not in seconds:
+                seconds["bvh"], cpu["bvh"] = time.perf_counter() - t_bvh, time.process_time() - c_bvh
         elif todo:  # workers load the scene and build its BVH once each, with a share of the threads
             scene_arg = ((meta["source_sha256"], repr(sorted(load.items(), key=str))), load, engine, share)
             pool = executor if executor is not None else _pool(workers, share)

@@ -47,8 +47,11 @@ class Caster:
         the CPU adds what of the CPU they depend on)."""
         return cls.name
 
-    def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """``(t, triangle)`` of ``(N, 6)`` float32 rays ``[origin, direction]``; ``tfar`` ``(N,)`` bounds t."""
+    def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None,
+             threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(t, triangle)`` of ``(N, 6)`` float32 rays ``[origin, direction]``; ``tfar`` ``(N,)`` bounds t.
+        ``threads``: this call's threads, for an engine that splits rays over threads (else as built); one
+        BVH then serves callers that want different thread counts. The hits do not depend on it."""
         raise NotImplementedError
 
     #: Whether the engine implements :meth:`cast_views` (makes a batch's camera rays itself); the others
@@ -56,7 +59,7 @@ class Caster:
     makes_rays = False
 
     def cast_views(self, origins: np.ndarray, directions: np.ndarray, pixels: int,
-                   tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   tfar: np.ndarray | None = None, threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`cast` of the camera rays of ``V = len(origins)`` views of ``pixels`` rays each: view v's ray
         r starts at ``origins[v]`` along ``directions[:, (v * pixels + r) % period]`` (``directions``
         ``(3, period)``, e.g. a :class:`~somgen.capture.camera.ViewBlock`'s cycle of headings).

@@ -22,7 +22,8 @@ class EmbreeCaster(Caster):
         TriangleMesh(self.scene, np.asarray(vertices, dtype=np.float32),
                      np.asarray(faces, dtype=np.int32))
 
-    def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None,
+             threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         rays = np.asarray(rays, dtype=np.float32)
         dists = None if tfar is None else np.maximum(np.asarray(tfar, dtype=np.float32), 0.0)
         out = self.scene.run(np.ascontiguousarray(rays[:, :3]), np.ascontiguousarray(rays[:, 3:]), dists=dists,

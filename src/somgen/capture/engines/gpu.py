@@ -53,7 +53,8 @@ class WarpCaster(Caster):
         self._indices = wp.array(np.asarray(faces, dtype=np.int32).ravel(), dtype=wp.int32, device=self.device)
         self.mesh = wp.Mesh(points=self._points, indices=self._indices)
 
-    def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None,
+             threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         rays = np.ascontiguousarray(rays, dtype=np.float32)
         n = len(rays)
         far = np.full(n, UNBOUNDED, np.float32) if tfar is None else np.asarray(tfar, dtype=np.float32)

@@ -21,6 +21,7 @@ class Open3DCaster(Caster):
                                 o3d.core.Tensor(np.asarray(faces, dtype=np.uint32)))  # type: ignore[call-overload]
         self.scene = scene
 
-    def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None,
+             threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         out = self.scene.cast_rays(self._o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, dtype=np.float32)))
         return out["t_hit"].numpy(), out["primitive_ids"].numpy()

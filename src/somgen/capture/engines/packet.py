@@ -169,24 +169,30 @@ class PacketCaster(Caster):
         if lib is not None:
             lib.somgen_release(getattr(self, "_device", None), getattr(self, "_scene", None))
 
-    def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def _threads_for(self, threads: int | None) -> int:
+        return max(1, int(threads)) if threads is not None else self.threads
+
+    def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None,
+             threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         rays = np.ascontiguousarray(rays, dtype=np.float32)
         n = len(rays)
         far = None if tfar is None else np.ascontiguousarray(tfar, dtype=np.float32)
         t = np.empty(n, dtype=np.float32)
         prim = np.empty(n, dtype=np.uint32)
+        if n == 0:
+            return t, prim
 
         def part(a: int, b: int) -> None:
             self._lib.somgen_cast(self._scene, rays[a:b].ctypes.data, None if far is None else far[a:b].ctypes.data,
                                   b - a, t[a:b].ctypes.data, prim[a:b].ctypes.data, self._coherent)
 
-        parts = max(1, min(self.threads, n // MIN_RAYS_PER_THREAD))
+        parts = max(1, min(self._threads_for(threads), n // MIN_RAYS_PER_THREAD))
         edges = [(n * i // parts) // 16 * 16 for i in range(parts)] + [n]
         run([(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a], part)
         return t, prim
 
     def cast_views(self, origins: np.ndarray, directions: np.ndarray, pixels: int,
-                   tfar: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   tfar: np.ndarray | None = None, threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The rays made in C: no ray array is read (see :meth:`Caster.cast_views`)."""
         org = np.ascontiguousarray(origins, dtype=np.float32).reshape(-1, 3)
         dirs = np.ascontiguousarray(directions, dtype=np.float32)
@@ -197,6 +203,8 @@ class PacketCaster(Caster):
         far = None if tfar is None else np.ascontiguousarray(tfar, dtype=np.float32)
         t = np.empty(n, dtype=np.float32)
         prim = np.empty(n, dtype=np.uint32)
+        if n == 0:
+            return t, prim
 
         def part(v0: int, v1: int) -> None:
             a = v0 * pixels
@@ -204,7 +212,7 @@ class PacketCaster(Caster):
                                         dirs.ctypes.data, None if far is None else far[a:].ctypes.data,
                                         t[a:].ctypes.data, prim[a:].ctypes.data, self._coherent)
 
-        run(view_chunks(v, max(1, min(self.threads, n // MIN_RAYS_PER_THREAD))), part)
+        run(view_chunks(v, max(1, min(self._threads_for(threads), n // MIN_RAYS_PER_THREAD))), part)
         return t, prim
 
 

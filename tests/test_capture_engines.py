@@ -292,6 +292,33 @@ def test_another_engine_lets_the_old_bvh_go_before_building_its_own(house, monke
     assert alive_at_build == [False] and new.name == "open3d"
     mesh.vertices = mesh.vertices.copy()    # replaced arrays: built again, by the engine the mesh has
     assert mesh_caster(mesh).name == "open3d" and mesh_caster(mesh) is not new
+    from somgen.scene import navigable
+
+    assert id(mesh) in navigable._SCENES
+    mesh_caster(mesh, "embree-packet")      # open3d's RaycastingScene goes with its caster
+    assert id(mesh) not in navigable._SCENES
+
+
+def test_every_stage_of_a_build_keeps_within_its_threads(house, tmp_path, monkeypatch):
+    """--threads bounds the mesh kernels of the label report, floors and navigable area too, and the limit
+    from before the build is back after it."""
+    from somgen.capture.threads import default_threads, set_threads
+    from somgen.scene import mesh_native
+
+    splits: list[int] = []
+    real = mesh_native.run
+    monkeypatch.setattr(mesh_native, "FACES_PER_THREAD", 256)   # the house's triangles: several ranges
+    monkeypatch.setattr(mesh_native, "run", lambda jobs, fn: splits.append(len(jobs)) or real(jobs, fn))
+    set_threads(3)
+    try:
+        build_som(house.path, tmp_path / "one", floor=0, threads=1, **OPTS)
+        assert splits and set(splits) == {1}
+        assert default_threads() == 3
+        splits.clear()
+        build_som(house.path, tmp_path / "two", floor=0, threads=2, **OPTS)
+        assert set(splits) == {2}
+    finally:
+        set_threads(None)
 
 
 @pytest.mark.skipif("embree-packet" not in CPU_ENGINES, reason="no C compiler for the packet kernel")

@@ -122,6 +122,15 @@ def test_kernels_split_over_threads_give_what_one_thread_gives(monkeypatch, thre
     assert one[2].sum() > 500 and np.array_equal(one[2], split[2])
 
 
+def test_a_mesh_without_triangles_gives_empty_geometry_and_no_obstacles():
+    empty = np.zeros((0, 3), np.int64)
+    geo = mesh_native.face_geometry(LIB, np.zeros((3, 3)), empty)
+    assert all(len(a) == 0 for a in geo)
+    cells = mesh_native.obstacle_cells(LIB, np.zeros((3, 3)), empty, geo[3], geo[4], (0.0, 0.0), 0.05, (4, 5),
+                                       0.2, 1.5, navigable.HEIGHT_TOL, navigable.TOUCH_TOL)
+    assert cells.shape == (4, 5) and not cells.any()
+
+
 def test_bad_face_indexes_fall_back_to_numpy_and_raise_its_error():
     mesh = soup(4, n=10)
     mesh.faces[3, 1] = len(mesh.vertices) + 7          # the kernel would read outside the vertices

@@ -7,9 +7,10 @@ that are summed.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
 
@@ -43,6 +44,18 @@ def set_threads(threads: int | None) -> None:
     _LIMIT.clear()
     if threads is not None:
         _LIMIT.append(max(1, min(int(threads), MAX_THREADS)))
+
+
+@contextlib.contextmanager
+def thread_limit(threads: int | None) -> Iterator[None]:
+    """:func:`set_threads` for the duration of a block, then the limit that was there before (a build's
+    ``--threads`` over every stage of it, the mesh kernels' threads included)."""
+    saved = list(_LIMIT)
+    set_threads(threads)
+    try:
+        yield
+    finally:
+        _LIMIT[:] = saved
 
 
 def pool(workers: int) -> ThreadPoolExecutor:

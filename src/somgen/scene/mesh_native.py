@@ -58,7 +58,7 @@ def _chunks(n: int) -> list[tuple[int, int]]:
     """Face ranges for the kernels' threads: one per core (:func:`~somgen.capture.threads.default_threads`),
     each of at least :data:`FACES_PER_THREAD` faces. Each range writes its own part of the outputs, so the
     result does not depend on the split."""
-    return view_chunks(n, max(1, min(default_threads(), n // FACES_PER_THREAD)))
+    return view_chunks(n, max(1, min(default_threads(), n // FACES_PER_THREAD))) if n else [(0, 0)]
 
 
 def face_geometry(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray

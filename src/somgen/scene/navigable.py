@@ -66,8 +66,8 @@ def mesh_caster(mesh: LabelledMesh, engine: str | None = None):
     name = name or (hit[2] if hit is not None else resolve("auto"))
     if hit is not None:
         _CASTERS.pop(key)
-        if hit[2] == "open3d" and name != "open3d":
-            _SCENES.pop(key, None)
+        if hit[2] == "open3d":
+            _SCENES.pop(key, None)   # its RaycastingScene too (made again below if open3d stays)
         hit = None   # (the old caster's last reference here: freed before the new BVH is built)
     caster: Caster
     if name == "open3d":

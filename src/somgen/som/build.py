@@ -350,8 +350,10 @@ def _init_worker(threads: int) -> None:
 def _worker_scene(key: tuple, load: dict, engine: str, threads: int) -> tuple[LabelledMesh, SceneCaster]:
     """The mesh and BVH of scene ``key`` in this worker, loaded and built once for all its floors (the
     last scene only is kept)."""
+    from ..capture.threads import set_threads
     from ..scene.load import load_scene
 
+    set_threads(threads)   # (an executor's worker has no _init_worker): its floors' every stage within its share
     if _WORKER.get("key") != key:
         _WORKER.clear()
         mesh = load_scene(**load)
@@ -442,7 +444,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     input; a failed floor leaves no ``som.h5``.
     """
     from ..capture.engines import resolve
-    from ..capture.threads import default_threads, set_threads
+    from ..capture.threads import default_threads, thread_limit
     from ..scene.floors import find_floors
     from ..scene.load import load_scene
     from ..scene.navigable import mesh_caster
@@ -459,150 +461,147 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
     engine = resolve(engine)
     if threads is not None:
         threads = integer(threads, "threads", 1, 1024)
-    map_size = map_size_option(map_size)
-    try:
-        settings = capture if capture is not None else CaptureSettings(
-            lattice_step=lattice_step, headings=tuple(headings), camera_height=camera_height, hfov=hfov, width=width,
-            height=height, max_depth=max_depth, h_max=h_max, h_obstacle=h_obstacle,
-            max_rays_per_call=max_rays_per_call, agent={"agent_height": agent_height, "agent_radius": agent_radius,
-                                                        "max_climb": max_climb, "max_slope_deg": max_slope_deg})
-        if paper_captures:
-            settings = replace(settings, coverage=False, fill_tall=False)
-        _ = settings.camera  # validates image size and field of view
-    except ValueError as exc:
-        raise SomgenError(None, f"bad capture settings: {exc}", "see CaptureSettings (docs/build-som.md)") from None
-    if Path(out_dir).exists() and not Path(out_dir).is_dir():
-        raise SomgenError(out_dir, "the output folder is a file", "give a folder as `out_dir`", ("out_dir",))
-    seconds: dict[str, float] = {}
-    cpu: dict[str, float] = {}  # process CPU seconds (all threads) of the scene-wide stages
-    t, c = time.perf_counter(), time.process_time()
-    load = {"path": scene, "semantics": semantics, "preset": preset, "labels": labels, "up": up,
-            "exclude": exclude, "keep_non_physical": keep_non_physical}
-    mesh = load_scene(**load)
-    seconds["load"], cpu["load"] = time.perf_counter() - t, time.process_time() - c
-    source = Path(scene) if Path(scene).is_file() else Path(mesh.report.get("path", scene))
-    name = scene_name(source)
-    labels_report = None
-    if strict_labels:   # its refusal first, before any BVH is built
-        t, c = time.perf_counter(), time.process_time()
-        labels_report = report_labels(mesh, name, strict_labels)
-        seconds["labels"], cpu["labels"] = time.perf_counter() - t, time.process_time() - c
-    if not mesh.levels:
-        # the scene's one BVH, by the engine asked for: the floors' rays, the navigable area and the captures
-        # share it (storeys given by the source need no rays: their BVH waits for the captures, which a re-run
-        # may skip). Made before the per-face geometry of the label report and the floors, so that their
-        # arrays reuse the pages its build freed (after them, at 4.4 M triangles, its first touches cost
-        # 0.4-1.4 CPU s more).
-        t, c = time.perf_counter(), time.process_time()
-        mesh_caster(mesh, engine)
-        seconds["bvh"], cpu["bvh"] = time.perf_counter() - t, time.process_time() - c
-    if labels_report is None:
-        t, c = time.perf_counter(), time.process_time()
-        labels_report = report_labels(mesh, name, strict_labels)   # (the per-face geometry too, for the floors)
-        seconds["labels"], cpu["labels"] = time.perf_counter() - t, time.process_time() - c
-    t, c = time.perf_counter(), time.process_time()
-    agent = settings.agent
-    floors = find_floors(mesh, agent_height=agent["agent_height"], max_climb=agent["max_climb"],
-                         max_slope_deg=agent["max_slope_deg"])
-    chosen = _select(floors, floor, source)
-    force = floor not in (None, "all")
-    scene_options = {"outdoor": bool(outdoor), "exclude": sorted(exclude or []), "keep_non_physical": bool(keep_non_physical)}
-    seconds["floors"], cpu["floors"] = time.perf_counter() - t, time.process_time() - c
-    with output_lock(layout.scene_dir(out_dir, name), [REPORT_NAME]):
-        inputs = input_hashes(mesh, source, labels, preset)
-        sid, dataset_config = habitat_scene(source, mesh.report.get("form"), scene_root)
-        meta = {"scene_id": sid, "source_sha256": inputs.get(source.name) or sha256_of(source)}
-        if dataset_config:
-            meta["scene_dataset_config"] = dataset_config
-        results: dict[int, tuple[SOM, dict]] = {}
-        todo = []
-        previous = _previous_records(layout.build_report_path(out_dir, name))
-        prints = {}
-        for f in chosen:
-            out = som_path(out_dir, name, f.index)
-            clean_orphans(out.parent, [SOM_NAME])
-            fp = floor_fingerprint(inputs, settings, f.index, resolution, map_size, mesh.preset.name,
-                                   mesh.report.get("up"), sid, {**scene_options, **engine_settings(engine)})
-            prints[f.index] = fp
-            complete, recorded = _recorded(out)
-            if resume(out, complete, recorded, fp, overwrite):
-                record = {**previous.get(int(f.index), {"index": int(f.index), "floor_y": float(f.floor_y)}), "skipped": True}
-                results[f.index] = (read_som(out), {**record, FINGERPRINT: fp.digest})
-            else:
-                todo.append((f, out))
-        t = time.perf_counter()
-        total_threads = int(threads) if threads is not None else default_threads()
-        # the one rule of somgen.som.jobs (floor workers only for cores one process leaves idle); an executor
-        # gets every floor, each built with the plan's threads
-        plan = plan_jobs(jobs, 1, len(todo), threads)
-        workers, share = plan.workers, plan.threads
-        serial = executor is None and workers <= 1
-        caster, pool = None, executor
-        scene_arg: LabelledMesh | tuple = mesh  # or, for workers, how to load it
-        if serial and todo:
-            set_threads(threads)
-            t_bvh, c_bvh = time.perf_counter(), time.process_time()
-            caster = SceneCaster(mesh, engine, threads)  # the BVH made before the floors, or made now
-            if "bvh" not in seconds:
-                seconds["bvh"], cpu["bvh"] = time.perf_counter() - t_bvh, time.process_time() - c_bvh
-        elif todo:  # workers load the scene and build its BVH once each, with a share of the threads
-            scene_arg = ((meta["source_sha256"], repr(sorted(load.items(), key=str))), load, engine, share)
-            pool = executor if executor is not None else _pool(workers, share)
-        tasks = [(scene_arg, f, settings, map_size, resolution, _with(meta, prints[f.index]), out, progress and serial,
-                  f"{name} floor {f.index}", caster, outdoor, force) for f, out in todo]
-        failed: TasksFailed | None = None
+    with thread_limit(threads):   # every stage of the build within --threads (the mesh kernels too)
+        map_size = map_size_option(map_size)
         try:
-            built = run_tasks(_floor_task, tasks, jobs=1 if serial else max(1, workers), executor=None if serial else pool,
-                              desc=f"build-som {name}",
-                              unit="floor", progress=progress and not serial, keep_going=keep_going,
-                              labels=[f"{name} floor {f.index}" for f, _ in todo])
-        except TasksFailed as exc:          # keep_going: report the floors that were built, then fail
-            failed, built = exc, exc.results
-        finally:
+            settings = capture if capture is not None else CaptureSettings(
+                lattice_step=lattice_step, headings=tuple(headings), camera_height=camera_height, hfov=hfov, width=width,
+                height=height, max_depth=max_depth, h_max=h_max, h_obstacle=h_obstacle,
+                max_rays_per_call=max_rays_per_call, agent={"agent_height": agent_height, "agent_radius": agent_radius,
+                                                            "max_climb": max_climb, "max_slope_deg": max_slope_deg})
+            if paper_captures:
+                settings = replace(settings, coverage=False, fill_tall=False)
+            _ = settings.camera  # validates image size and field of view
+        except ValueError as exc:
+            raise SomgenError(None, f"bad capture settings: {exc}", "see CaptureSettings (docs/build-som.md)") from None
+        if Path(out_dir).exists() and not Path(out_dir).is_dir():
+            raise SomgenError(out_dir, "the output folder is a file", "give a folder as `out_dir`", ("out_dir",))
+        seconds: dict[str, float] = {}
+        cpu: dict[str, float] = {}  # process CPU seconds (all threads) of the scene-wide stages
+        t, c = time.perf_counter(), time.process_time()
+        load = {"path": scene, "semantics": semantics, "preset": preset, "labels": labels, "up": up,
+                "exclude": exclude, "keep_non_physical": keep_non_physical}
+        mesh = load_scene(**load)
+        seconds["load"], cpu["load"] = time.perf_counter() - t, time.process_time() - c
+        source = Path(scene) if Path(scene).is_file() else Path(mesh.report.get("path", scene))
+        name = scene_name(source)
+        labels_report = None
+        if strict_labels:   # its refusal first, before any BVH is built
+            t, c = time.perf_counter(), time.process_time()
+            labels_report = report_labels(mesh, name, strict_labels)
+            seconds["labels"], cpu["labels"] = time.perf_counter() - t, time.process_time() - c
+        if not mesh.levels:
+            # the scene's one BVH, by the engine asked for: the floors' rays, the navigable area and the captures
+            # share it (storeys given by the source need no rays: their BVH waits for the captures, which a re-run
+            # may skip). Made before the per-face geometry of the label report and the floors, so that their
+            # arrays reuse the pages its build freed (after them, at 4.4 M triangles, its first touches cost
+            # 0.4-1.4 CPU s more).
+            t, c = time.perf_counter(), time.process_time()
+            mesh_caster(mesh, engine)
+            seconds["bvh"], cpu["bvh"] = time.perf_counter() - t, time.process_time() - c
+        if labels_report is None:
+            t, c = time.perf_counter(), time.process_time()
+            labels_report = report_labels(mesh, name, strict_labels)   # (the per-face geometry too, for the floors)
+            seconds["labels"], cpu["labels"] = time.perf_counter() - t, time.process_time() - c
+        t, c = time.perf_counter(), time.process_time()
+        agent = settings.agent
+        floors = find_floors(mesh, agent_height=agent["agent_height"], max_climb=agent["max_climb"],
+                             max_slope_deg=agent["max_slope_deg"])
+        chosen = _select(floors, floor, source)
+        force = floor not in (None, "all")
+        scene_options = {"outdoor": bool(outdoor), "exclude": sorted(exclude or []), "keep_non_physical": bool(keep_non_physical)}
+        seconds["floors"], cpu["floors"] = time.perf_counter() - t, time.process_time() - c
+        with output_lock(layout.scene_dir(out_dir, name), [REPORT_NAME]):
+            inputs = input_hashes(mesh, source, labels, preset)
+            sid, dataset_config = habitat_scene(source, mesh.report.get("form"), scene_root)
+            meta = {"scene_id": sid, "source_sha256": inputs.get(source.name) or sha256_of(source)}
+            if dataset_config:
+                meta["scene_dataset_config"] = dataset_config
+            results: dict[int, tuple[SOM, dict]] = {}
+            todo = []
+            previous = _previous_records(layout.build_report_path(out_dir, name))
+            prints = {}
+            for f in chosen:
+                out = som_path(out_dir, name, f.index)
+                clean_orphans(out.parent, [SOM_NAME])
+                fp = floor_fingerprint(inputs, settings, f.index, resolution, map_size, mesh.preset.name,
+                                       mesh.report.get("up"), sid, {**scene_options, **engine_settings(engine)})
+                prints[f.index] = fp
+                complete, recorded = _recorded(out)
+                if resume(out, complete, recorded, fp, overwrite):
+                    record = {**previous.get(int(f.index), {"index": int(f.index), "floor_y": float(f.floor_y)}), "skipped": True}
+                    results[f.index] = (read_som(out), {**record, FINGERPRINT: fp.digest})
+                else:
+                    todo.append((f, out))
+            t = time.perf_counter()
+            total_threads = int(threads) if threads is not None else default_threads()
+            # the one rule of somgen.som.jobs (floor workers only for cores one process leaves idle); an executor
+            # gets every floor, each built with the plan's threads
+            plan = plan_jobs(jobs, 1, len(todo), threads)
+            workers, share = plan.workers, plan.threads
+            serial = executor is None and workers <= 1
+            caster, pool = None, executor
+            scene_arg: LabelledMesh | tuple = mesh  # or, for workers, how to load it
             if serial and todo:
-                set_threads(None)
-        for (f, _), res in zip(todo, built):
-            if res is not None:
-                results[f.index] = res
-        seconds["build_floors"] = time.perf_counter() - t
-        seconds["total"] = time.perf_counter() - t_start
-        dropped = [rec for f in chosen if f.index in results and results[f.index][0] is None
-                   and (rec := results[f.index][1]).get("check", {}).get("kept") is False]
-        for rec in dropped:
-            log.warning("%s: floor %d (y = %.2f m) dropped: %s; force it with --floor %d", name, rec["index"],
-                        rec["floor_y"], "; ".join(rec["check"]["reasons"]), rec["index"])
-            som_path(out_dir, name, rec["index"]).unlink(missing_ok=True)   # an older build of it is stale now
-        chosen = [f for f in chosen if f.index in results and results[f.index][0] is not None]
-        ordered = [results[f.index] for f in chosen]
-        for _, rec in ordered:
-            for w in rec.get("quality", {}).get("warnings", []):
-                log.warning("%s: floor %d: %s", name, rec["index"], w)
-        for f, (_, rec) in zip(chosen, ordered):
-            rec[FINGERPRINT] = prints[f.index].digest
-        report = {
-            "scene": os.fspath(source), "scene_name": name, **meta, "form": mesh.report.get("form"),
-            "files": mesh.report.get("files", []), "up": mesh.report.get("up"), "preset": mesh.preset.name,
-            "faces": int(len(mesh.faces)), "faces_per_class": mesh.face_counts(),
-            "unknown_labels": mesh.report.get("unknown_labels", {}), "labels": labels_report,
-            "floors_dropped": [{"index": r["index"], "floor_y": r["floor_y"], "reasons": r["check"]["reasons"],
-                                "figures": r["check"]["figures"]} for r in dropped],
-            "outdoor": bool(outdoor), "paper_captures": bool(paper_captures),
-            "floors_found": [{"index": int(f.index), "floor_y": float(f.floor_y), "area_m2": float(f.area_m2)} for f in floors],
-            "floors": [rec for _, rec in ordered],
-            "captures": int(sum(rec.get("captures", 0) for _, rec in ordered)),
-            "rays": int(sum(rec.get("rays", 0) for _, rec in ordered)),
-            "capture_settings": settings.to_dict(), "max_rays_per_call": settings.max_rays_per_call,
-            "map_size": map_size, "inputs": inputs, "engine": engine, "threads": total_threads,
-            "workers": max(1, workers), "seconds": {k: round(v, 4) for k, v in seconds.items()},
-            "cpu_seconds": {k: round(v, 4) for k, v in cpu.items()},
-        }
-        report_path = layout.build_report_path(out_dir, name)
-        write_text_atomic(report_path, json.dumps(report, indent=1, sort_keys=True) + "\n")
-        if failed is not None:
-            raise failed
-        if not ordered and dropped:
-            why = "; ".join(f"floor {r['index']}: {', '.join(r['check']['reasons'])}" for r in dropped)
-            raise SomgenError(source, f"no floor passed the floor checks ({why})",
-                              "force one with floor=K, or pass outdoor=True if the scene has no ceilings",
-                              ("floor", "outdoor"))
-        return BuiltSoms([som for som, _ in ordered], [som_path(out_dir, name, f.index) for f in chosen], report_path)
+                t_bvh, c_bvh = time.perf_counter(), time.process_time()
+                caster = SceneCaster(mesh, engine, threads)  # the BVH made before the floors, or made now
+                if "bvh" not in seconds:
+                    seconds["bvh"], cpu["bvh"] = time.perf_counter() - t_bvh, time.process_time() - c_bvh
+            elif todo:  # workers load the scene and build its BVH once each, with a share of the threads
+                scene_arg = ((meta["source_sha256"], repr(sorted(load.items(), key=str))), load, engine, share)
+                pool = executor if executor is not None else _pool(workers, share)
+            tasks = [(scene_arg, f, settings, map_size, resolution, _with(meta, prints[f.index]), out, progress and serial,
+                      f"{name} floor {f.index}", caster, outdoor, force) for f, out in todo]
+            failed: TasksFailed | None = None
+            try:
+                built = run_tasks(_floor_task, tasks, jobs=1 if serial else max(1, workers), executor=None if serial else pool,
+                                  desc=f"build-som {name}",
+                                  unit="floor", progress=progress and not serial, keep_going=keep_going,
+                                  labels=[f"{name} floor {f.index}" for f, _ in todo])
+            except TasksFailed as exc:          # keep_going: report the floors that were built, then fail
+                failed, built = exc, exc.results
+            for (f, _), res in zip(todo, built):
+                if res is not None:
+                    results[f.index] = res
+            seconds["build_floors"] = time.perf_counter() - t
+            seconds["total"] = time.perf_counter() - t_start
+            dropped = [rec for f in chosen if f.index in results and results[f.index][0] is None
+                       and (rec := results[f.index][1]).get("check", {}).get("kept") is False]
+            for rec in dropped:
+                log.warning("%s: floor %d (y = %.2f m) dropped: %s; force it with --floor %d", name, rec["index"],
+                            rec["floor_y"], "; ".join(rec["check"]["reasons"]), rec["index"])
+                som_path(out_dir, name, rec["index"]).unlink(missing_ok=True)   # an older build of it is stale now
+            chosen = [f for f in chosen if f.index in results and results[f.index][0] is not None]
+            ordered = [results[f.index] for f in chosen]
+            for _, rec in ordered:
+                for w in rec.get("quality", {}).get("warnings", []):
+                    log.warning("%s: floor %d: %s", name, rec["index"], w)
+            for f, (_, rec) in zip(chosen, ordered):
+                rec[FINGERPRINT] = prints[f.index].digest
+            report = {
+                "scene": os.fspath(source), "scene_name": name, **meta, "form": mesh.report.get("form"),
+                "files": mesh.report.get("files", []), "up": mesh.report.get("up"), "preset": mesh.preset.name,
+                "faces": int(len(mesh.faces)), "faces_per_class": mesh.face_counts(),
+                "unknown_labels": mesh.report.get("unknown_labels", {}), "labels": labels_report,
+                "floors_dropped": [{"index": r["index"], "floor_y": r["floor_y"], "reasons": r["check"]["reasons"],
+                                    "figures": r["check"]["figures"]} for r in dropped],
+                "outdoor": bool(outdoor), "paper_captures": bool(paper_captures),
+                "floors_found": [{"index": int(f.index), "floor_y": float(f.floor_y), "area_m2": float(f.area_m2)} for f in floors],
+                "floors": [rec for _, rec in ordered],
+                "captures": int(sum(rec.get("captures", 0) for _, rec in ordered)),
+                "rays": int(sum(rec.get("rays", 0) for _, rec in ordered)),
+                "capture_settings": settings.to_dict(), "max_rays_per_call": settings.max_rays_per_call,
+                "map_size": map_size, "inputs": inputs, "engine": engine, "threads": total_threads,
+                "workers": max(1, workers), "seconds": {k: round(v, 4) for k, v in seconds.items()},
+                "cpu_seconds": {k: round(v, 4) for k, v in cpu.items()},
+            }
+            report_path = layout.build_report_path(out_dir, name)
+            write_text_atomic(report_path, json.dumps(report, indent=1, sort_keys=True) + "\n")
+            if failed is not None:
+                raise failed
+            if not ordered and dropped:
+                why = "; ".join(f"floor {r['index']}: {', '.join(r['check']['reasons'])}" for r in dropped)
+                raise SomgenError(source, f"no floor passed the floor checks ({why})",
+                                  "force one with floor=K, or pass outdoor=True if the scene has no ceilings",
+                                  ("floor", "outdoor"))
+            return BuiltSoms([som for som, _ in ordered], [som_path(out_dir, name, f.index) for f in chosen], report_path)

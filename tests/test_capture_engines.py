@@ -12,6 +12,7 @@ from somgen.capture.camera import PinholeCamera, ViewBlock
 from somgen.capture.engines import NO_HIT, make_caster
 from somgen.capture.raycast import SceneCaster
 from somgen.capture.threads import default_threads, set_threads
+from somgen.capture.views import CaptureSettings
 from somgen.som.build import build_som
 
 
@@ -276,8 +277,7 @@ def test_another_engine_lets_the_old_bvh_go_before_building_its_own(house, monke
 
     mesh = load_scene(house.path)
     old = weakref.ref(mesh_caster(mesh, "embree-packet"))
-    assert mesh_caster(mesh) is old() and mesh_caster(mesh, "auto" if engines.resolve() == "embree-packet"
-                                                      else "embree-packet") is old()
+    assert mesh_caster(mesh) is old() and mesh_caster(mesh, "embree-packet") is old()
     alive_at_build: list[bool] = []
     init = engines.engine_class("open3d").__init__ if "open3d" in CPU_ENGINES else None
     if init is None:
@@ -292,11 +292,42 @@ def test_another_engine_lets_the_old_bvh_go_before_building_its_own(house, monke
     assert alive_at_build == [False] and new.name == "open3d"
     mesh.vertices = mesh.vertices.copy()    # replaced arrays: built again, by the engine the mesh has
     assert mesh_caster(mesh).name == "open3d" and mesh_caster(mesh) is not new
-    from somgen.scene import navigable
 
-    assert id(mesh) in navigable._SCENES
-    mesh_caster(mesh, "embree-packet")      # open3d's RaycastingScene goes with its caster
-    assert id(mesh) not in navigable._SCENES
+
+@pytest.mark.skipif("open3d" not in CPU_ENGINES, reason="open3d is not installed")
+def test_build_floor_alone_casts_its_floor_with_the_engine_asked_for(house, monkeypatch):
+    """build_floor without a caster: the navigable area and indoor mask are cast by its engine too."""
+    from somgen.scene.floors import find_floors
+    from somgen.scene.load import load_scene
+    from somgen.som.build import build_floor
+
+    mesh = load_scene(house.path)
+    floor = find_floors(mesh)[0]            # (cast with auto's engine)
+    used: set[str] = set()
+    for cls in {engines.engine_class(e) for e in CPU_ENGINES}:
+        for method in ("cast", "cast_views"):
+            real = vars(cls).get(method)
+            if real is not None:
+                def spy(self, *args, _real=real, **kwargs):
+                    used.add(self.name)
+                    return _real(self, *args, **kwargs)
+                monkeypatch.setattr(cls, method, spy)
+    build_floor(mesh, floor, CaptureSettings(width=32, height=32), engine="open3d")
+    assert used == {"open3d"}
+
+
+def test_a_workers_thread_share_ends_with_its_floor(house, tmp_path):
+    """An executor's worker process runs its floors within its share, and has its own limit back afterwards."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from somgen.stages import START_METHOD
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context(START_METHOD)) as pool:
+        before = pool.submit(default_threads).result()
+        build_som(house.path, tmp_path / "out", floor=0, executor=pool, threads=1, **OPTS)
+        assert pool.submit(default_threads).result() == before
+    assert (tmp_path / "out" / "house" / "floor_0" / "som.h5").exists()
 
 
 def test_every_stage_of_a_build_keeps_within_its_threads(house, tmp_path, monkeypatch):

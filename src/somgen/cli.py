@@ -572,7 +572,7 @@ def manipulate(ctx: Context, soms: tuple[str, ...], project_root: str | None, va
               default="auto", show_default=True,
               help="Ray engine (auto: the fastest available whose maps do not depend on the CPU; embree-native: "
                    "faster on AVX-512, maps that differ from other CPUs' at ties; docs/build-som.md).")
-@click.option("--threads", type=click.IntRange(1), default=None, help="Threads for ray casting and voting [default: the cores].")
+@click.option("--threads", type=click.IntRange(1), default=None, help="Threads for every stage of the build: ray casting, voting, the mesh kernels [default: the cores, at most 8].")
 
 @click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
               help="Output folder [default: <data root>/soms].")

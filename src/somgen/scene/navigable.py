@@ -41,7 +41,6 @@ HEIGHT_TOL = 1e-5
 #: Triangles rasterised at a time by :func:`obstacle_cells` (bounds its memory, not its result).
 TRIANGLES_PER_CHUNK = 1 << 18
 
-_SCENES: dict[int, tuple[np.ndarray, np.ndarray, object]] = {}
 _CASTERS: dict[int, tuple[np.ndarray, np.ndarray, str, object]] = {}
 
 
@@ -55,29 +54,19 @@ def mesh_caster(mesh: LabelledMesh, engine: str | None = None):
     E's, made before its floors are found: floors, navigable area and captures are all cast by E. Threads
     are not the caster's: each cast may give its own (:class:`somgen.capture.raycast.SceneCaster`).
     """
-    from ..capture.engines import Caster, make_caster, resolve
+    from ..capture.engines import make_caster, resolve
 
     key = id(mesh)
-    hit = _CASTERS.get(key)
+    hit = _CASTERS.pop(key, None)
     name = None if engine is None else resolve(engine)
     if hit is not None and hit[0] is mesh.vertices and hit[1] is mesh.faces and name in (None, hit[2]):
+        _CASTERS[key] = hit
         return hit[3]
-    registered = hit is not None
-    name = name or (hit[2] if hit is not None else resolve("auto"))
-    if hit is not None:
-        _CASTERS.pop(key)
-        if hit[2] == "open3d":
-            _SCENES.pop(key, None)   # its RaycastingScene too (made again below if open3d stays)
-        hit = None   # (the old caster's last reference here: freed before the new BVH is built)
-    caster: Caster
-    if name == "open3d":
-        from ..capture.engines.o3d import Open3DCaster
-
-        caster = Open3DCaster(mesh.vertices, mesh.faces, scene=raycasting_scene(mesh))
-    else:
-        caster = make_caster(mesh.vertices, mesh.faces, name)
-    if not registered:
+    if hit is None:
         weakref.finalize(mesh, _CASTERS.pop, key, None)
+    name = name or (hit[2] if hit is not None else resolve("auto"))
+    hit = None   # (the old caster's last reference here: freed before the new BVH is built)
+    caster = make_caster(mesh.vertices, mesh.faces, name)
     _CASTERS[key] = (mesh.vertices, mesh.faces, name, caster)
     return caster
 
@@ -91,25 +80,6 @@ def face_normal_y(mesh: LabelledMesh, faces: np.ndarray) -> np.ndarray:
     out = np.zeros(len(faces), dtype=np.float64)
     out[ok] = face_geometry(mesh).ny[faces[ok]]
     return out
-
-
-def raycasting_scene(mesh: LabelledMesh):
-    """An open3d ``RaycastingScene`` of ``mesh``'s triangles, built once per mesh object (and again if its
-    arrays are replaced); share it for every ray cast on the same mesh."""
-    import open3d as o3d
-
-    key = id(mesh)
-    hit = _SCENES.get(key)
-    if hit is not None and hit[0] is mesh.vertices and hit[1] is mesh.faces:
-        return hit[2]
-    scene = o3d.t.geometry.RaycastingScene()
-    # open3d's stubs list Tensor(ndarray) overloads for a few dtypes only; it accepts these at runtime
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),  # type: ignore[call-overload]
-                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))  # type: ignore[call-overload]
-    if hit is None:
-        weakref.finalize(mesh, _SCENES.pop, key, None)
-    _SCENES[key] = (mesh.vertices, mesh.faces, scene)
-    return scene
 
 
 def floor_extent(mesh: LabelledMesh, floor: Floor, max_climb: float = 0.2, max_slope_deg: float = 45.0

@@ -13,6 +13,7 @@ Re-running skips floors whose ``som.h5`` exists and reads as a valid SOM, unless
 from __future__ import annotations
 
 import atexit
+import contextlib
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 
@@ -174,6 +175,10 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
     agent = settings.agent
     seconds: dict[str, float] = {}
     cpu: dict[str, float] = {}   # process CPU seconds (all threads) of the stages outside the captures
+    if caster is None:   # first: the navigable area and the indoor mask cast with its engine too (one BVH)
+        t1, c1 = time.perf_counter(), time.process_time()
+        caster = SceneCaster(mesh, engine)
+        seconds["scene"], cpu["scene"] = time.perf_counter() - t1, time.process_time() - c1
     t0, c0 = time.perf_counter(), time.process_time()
     extent = floor_extent(mesh, floor, agent["max_climb"], agent["max_slope_deg"])
     base = MapGrid.fit(*extent, resolution=resolution, margin=MARGIN, size="auto")
@@ -210,10 +215,6 @@ def build_floor(mesh: LabelledMesh, floor: Floor, settings: CaptureSettings | No
         raise SomgenError(path, f"floor {floor.index}: {exc.what}", exc.todo) from None
     window, (rs, cs) = vote_window(grid, extent)
     seconds["navigable"], cpu["navigable"] = time.perf_counter() - t0, time.process_time() - c0
-    if caster is None:
-        t1, c1 = time.perf_counter(), time.process_time()
-        caster = SceneCaster(mesh, engine)
-        seconds["scene"], cpu["scene"] = time.perf_counter() - t1, time.process_time() - c1
     fc = capture_floor(caster, floor.floor_y, grid, navigable, window, len(mesh.preset), settings, progress, desc)
     seconds.update(fc.seconds)
     t2, c2 = time.perf_counter(), time.process_time()
@@ -285,7 +286,7 @@ def _is_file(value) -> bool:
 def floor_fingerprint(inputs: dict[str, str], settings: CaptureSettings, floor: int, resolution: float, map_size,
                       preset: str, up, scene_id_: str, scene_options: dict | None = None) -> Fingerprint:
     """The fingerprint of one floor's som.h5: the scene files' hashes and every setting that decides the map
-    (``scene_options``: outdoor, the excluded node patterns, keep_non_physical)."""
+    (``scene_options``: outdoor, the excluded node patterns, keep_non_physical, the engine: :func:`engine_settings`)."""
     return Fingerprint("build-som", {"capture": settings.to_dict(), "floor": int(floor), "resolution": float(resolution),
                                      "map_size": map_size, "preset": preset, "up": up, "scene_id": scene_id_,
                                      **(scene_options or {})}, inputs)
@@ -324,9 +325,15 @@ def _floor_task(args: tuple) -> tuple[SOM | None, dict]:
 def _floor_job(mesh: LabelledMesh | tuple, floor: Floor, settings: CaptureSettings, map_size, resolution: float,
                meta: dict, out: Path, progress: bool, desc: str, caster: SceneCaster | None = None, outdoor: bool = False,
                force: bool = True) -> tuple[SOM | None, dict]:
-    if isinstance(mesh, tuple):  # in a --jobs worker: how to load the scene, once per worker and scene
-        mesh, caster = _worker_scene(*mesh)
-    som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc, outdoor, force)
+    from ..capture.threads import thread_limit
+
+    # in a worker (--jobs, an executor): how to load the scene, once per worker and scene, and the worker's
+    # share of the threads, for every stage of the floor
+    with thread_limit(mesh[3]) if isinstance(mesh, tuple) else contextlib.nullcontext():
+        if isinstance(mesh, tuple):
+            mesh, caster = _worker_scene(*mesh)
+        som, record = build_floor(mesh, floor, settings, map_size, resolution, meta, caster, progress, desc, outdoor,
+                                  force)
     if som is None:
         return None, record
     t, c = time.perf_counter(), time.process_time()
@@ -349,15 +356,13 @@ def _init_worker(threads: int) -> None:
 
 def _worker_scene(key: tuple, load: dict, engine: str, threads: int) -> tuple[LabelledMesh, SceneCaster]:
     """The mesh and BVH of scene ``key`` in this worker, loaded and built once for all its floors (the
-    last scene only is kept)."""
-    from ..capture.threads import set_threads
+    last scene only is kept). ``threads``: the worker's share, which :func:`_floor_job` sets around it."""
     from ..scene.load import load_scene
 
-    set_threads(threads)   # (an executor's worker has no _init_worker): its floors' every stage within its share
     if _WORKER.get("key") != key:
         _WORKER.clear()
         mesh = load_scene(**load)
-        _WORKER.update(key=key, mesh=mesh, caster=SceneCaster(mesh, engine, threads))
+        _WORKER.update(key=key, mesh=mesh, caster=SceneCaster(mesh, engine))
     return _WORKER["mesh"], _WORKER["caster"]
 
 
@@ -478,38 +483,37 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
             raise SomgenError(out_dir, "the output folder is a file", "give a folder as `out_dir`", ("out_dir",))
         seconds: dict[str, float] = {}
         cpu: dict[str, float] = {}  # process CPU seconds (all threads) of the scene-wide stages
-        t, c = time.perf_counter(), time.process_time()
+
+        def timed(stage: str, work):
+            """``work()``, its wall and process CPU seconds recorded as ``stage``'s."""
+            t0, c0 = time.perf_counter(), time.process_time()
+            out = work()
+            seconds[stage], cpu[stage] = time.perf_counter() - t0, time.process_time() - c0
+            return out
+
         load = {"path": scene, "semantics": semantics, "preset": preset, "labels": labels, "up": up,
                 "exclude": exclude, "keep_non_physical": keep_non_physical}
-        mesh = load_scene(**load)
-        seconds["load"], cpu["load"] = time.perf_counter() - t, time.process_time() - c
+        mesh = timed("load", lambda: load_scene(**load))
         source = Path(scene) if Path(scene).is_file() else Path(mesh.report.get("path", scene))
         name = scene_name(source)
-        labels_report = None
-        if strict_labels:   # its refusal first, before any BVH is built
-            t, c = time.perf_counter(), time.process_time()
-            labels_report = report_labels(mesh, name, strict_labels)
-            seconds["labels"], cpu["labels"] = time.perf_counter() - t, time.process_time() - c
-        if not mesh.levels:
-            # the scene's one BVH, by the engine asked for: the floors' rays, the navigable area and the captures
-            # share it (storeys given by the source need no rays: their BVH waits for the captures, which a re-run
-            # may skip). Made before the per-face geometry of the label report and the floors, so that their
-            # arrays reuse the pages its build freed (after them, at 4.4 M triangles, its first touches cost
-            # 0.4-1.4 CPU s more).
-            t, c = time.perf_counter(), time.process_time()
-            mesh_caster(mesh, engine)
-            seconds["bvh"], cpu["bvh"] = time.perf_counter() - t, time.process_time() - c
-        if labels_report is None:
-            t, c = time.perf_counter(), time.process_time()
-            labels_report = report_labels(mesh, name, strict_labels)   # (the per-face geometry too, for the floors)
-            seconds["labels"], cpu["labels"] = time.perf_counter() - t, time.process_time() - c
+        # The scene's one BVH, by the engine asked for: the floors' rays, the navigable area and the captures
+        # share it. Made before the per-face geometry of the label report and the floors, so that their arrays
+        # reuse the pages its build freed (after them, at 4.4 M triangles, its first touches cost 0.4-1.4 CPU s
+        # more: a one-off measurement, docs/build-som.md). After a --strict-labels report, whose refusal comes
+        # first; and not here where the source gives the storeys, whose floors need no rays: then the first
+        # floor built makes it, and a re-run that skips every floor makes none.
+        steps = [("labels", lambda: report_labels(mesh, name, strict_labels)),
+                 *([] if mesh.levels else [("bvh", lambda: mesh_caster(mesh, engine))])]
+        done = {stage: timed(stage, work) for stage, work in (steps if strict_labels else steps[::-1])}
+        labels_report = done["labels"]
         t, c = time.perf_counter(), time.process_time()
         agent = settings.agent
         floors = find_floors(mesh, agent_height=agent["agent_height"], max_climb=agent["max_climb"],
                              max_slope_deg=agent["max_slope_deg"])
         chosen = _select(floors, floor, source)
         force = floor not in (None, "all")
-        scene_options = {"outdoor": bool(outdoor), "exclude": sorted(exclude or []), "keep_non_physical": bool(keep_non_physical)}
+        scene_options = {"outdoor": bool(outdoor), "exclude": sorted(exclude or []),
+                         "keep_non_physical": bool(keep_non_physical), **engine_settings(engine)}
         seconds["floors"], cpu["floors"] = time.perf_counter() - t, time.process_time() - c
         with output_lock(layout.scene_dir(out_dir, name), [REPORT_NAME]):
             inputs = input_hashes(mesh, source, labels, preset)
@@ -525,7 +529,7 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
                 out = som_path(out_dir, name, f.index)
                 clean_orphans(out.parent, [SOM_NAME])
                 fp = floor_fingerprint(inputs, settings, f.index, resolution, map_size, mesh.preset.name,
-                                       mesh.report.get("up"), sid, {**scene_options, **engine_settings(engine)})
+                                       mesh.report.get("up"), sid, scene_options)
                 prints[f.index] = fp
                 complete, recorded = _recorded(out)
                 if resume(out, complete, recorded, fp, overwrite):
@@ -542,11 +546,8 @@ def build_som(scene: str | os.PathLike, out_dir: str | os.PathLike, semantics=No
             serial = executor is None and workers <= 1
             caster, pool = None, executor
             scene_arg: LabelledMesh | tuple = mesh  # or, for workers, how to load it
-            if serial and todo:
-                t_bvh, c_bvh = time.perf_counter(), time.process_time()
-                caster = SceneCaster(mesh, engine, threads)  # the BVH made before the floors, or made now
-                if "bvh" not in seconds:
-                    seconds["bvh"], cpu["bvh"] = time.perf_counter() - t_bvh, time.process_time() - c_bvh
+            if serial and todo:   # (its casts within --threads: thread_limit above)
+                caster = SceneCaster(mesh, engine) if "bvh" in seconds else timed("bvh", lambda: SceneCaster(mesh, engine))
             elif todo:  # workers load the scene and build its BVH once each, with a share of the threads
                 scene_arg = ((meta["source_sha256"], repr(sorted(load.items(), key=str))), load, engine, share)
                 pool = executor if executor is not None else _pool(workers, share)

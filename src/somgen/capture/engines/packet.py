@@ -149,28 +149,26 @@ class PacketCaster(Caster):
         self._threads = threads
         self._coherent = int(bool(self.coherent if coherent is None else coherent))
         # a mesh's float64 / int64 arrays are converted by the kernel as it fills Embree's buffers (no copy)
-        wide = all(np.asarray(a).dtype == d and np.asarray(a).flags.c_contiguous
-                   for a, d in ((vertices, np.float64), (faces, np.int64)))
-        v = np.asarray(vertices) if wide else np.ascontiguousarray(vertices, dtype=np.float32)
-        f = np.asarray(faces) if wide else np.ascontiguousarray(faces, dtype=np.uint32)
+        v, f = np.asarray(vertices), np.asarray(faces)
+        wide = v.dtype == np.float64 and f.dtype == np.int64 and v.flags.c_contiguous and f.flags.c_contiguous
+        if not wide:
+            v, f = np.ascontiguousarray(v, dtype=np.float32), np.ascontiguousarray(f, dtype=np.uint32)
         self._device = self._lib.somgen_device()
         self._scene = self._lib.somgen_scene(self._device, v.ctypes.data, len(v), f.ctypes.data, len(f), int(quality),
                                              int(wide))
         if not self._scene or self._lib.somgen_error(self._device):
             raise OSError(f"Embree could not build the scene (error {self._lib.somgen_error(self._device)})")
 
-    @property
-    def threads(self) -> int:
-        """Threads per cast: as built, else :func:`default_threads` at the time of the cast."""
-        return max(1, int(self._threads if self._threads is not None else default_threads()))
-
     def __del__(self) -> None:
         lib = getattr(self, "_lib", None)
         if lib is not None:
             lib.somgen_release(getattr(self, "_device", None), getattr(self, "_scene", None))
 
-    def _threads_for(self, threads: int | None) -> int:
-        return max(1, int(threads)) if threads is not None else self.threads
+    def _parts(self, threads: int | None, n: int) -> int:
+        """Threads for a cast of ``n`` rays: ``threads``, else as built, else :func:`default_threads` at the
+        time of the cast; fewer where there are few rays."""
+        chosen = threads if threads is not None else self._threads
+        return max(1, min(int(chosen if chosen is not None else default_threads()), n // MIN_RAYS_PER_THREAD))
 
     def cast(self, rays: np.ndarray, tfar: np.ndarray | None = None,
              threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -186,7 +184,7 @@ class PacketCaster(Caster):
             self._lib.somgen_cast(self._scene, rays[a:b].ctypes.data, None if far is None else far[a:b].ctypes.data,
                                   b - a, t[a:b].ctypes.data, prim[a:b].ctypes.data, self._coherent)
 
-        parts = max(1, min(self._threads_for(threads), n // MIN_RAYS_PER_THREAD))
+        parts = self._parts(threads, n)
         edges = [(n * i // parts) // 16 * 16 for i in range(parts)] + [n]
         run([(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a], part)
         return t, prim
@@ -212,7 +210,7 @@ class PacketCaster(Caster):
                                         dirs.ctypes.data, None if far is None else far[a:].ctypes.data,
                                         t[a:].ctypes.data, prim[a:].ctypes.data, self._coherent)
 
-        run(view_chunks(v, max(1, min(self._threads_for(threads), n // MIN_RAYS_PER_THREAD))), part)
+        run(view_chunks(v, self._parts(threads, n)), part)
         return t, prim
 
 

@@ -292,7 +292,7 @@ def test_bad_labels_in_runs_are_one_line_errors_and_leave_the_scratch_clean(kern
         acc.add(batch, depth, np.array([0] * 4 + [1] * 5 + [2, 2], np.uint32), lookup)
     with pytest.raises(SomgenValueError, match="outside the class lookup of 3 entries"):
         acc.add(batch, depth, np.array([0] * 9 + [1, 3], np.uint32), lookup)
-    assert not any(s.counts.any() for s in acc.fused._scratch.values())
+    assert not any(s.dense.any() for s in acc.fused._scratch.values())   # the run path's class counts
     assert acc.n_obs.sum() == 0 and acc.votes.sum() == 0                 # nothing counted from a failed view
 
 

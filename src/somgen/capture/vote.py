@@ -229,8 +229,8 @@ class VoteAccumulator:
         Large batches are split over :attr:`threads` threads by views (numpy and ctypes release the GIL);
         the counts are sums, so they do not depend on the split. float32 depths go to the fused vote
         when there is one, others to the numpy vote. A label outside ``lookup`` or a class outside the preset
-        raises :class:`~somgen.errors.SomgenValueError`; the views voted before the bad one stay counted, so
-        make a new accumulator after it.
+        raises :class:`~somgen.errors.SomgenValueError`; the counts are then left partial (the fused vote may
+        have counted other views of the batch, the numpy vote none), so make a new accumulator after it.
         """
         if batch.num_views == 0:
             return

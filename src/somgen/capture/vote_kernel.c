@@ -116,6 +116,10 @@ __attribute__((target("avx2"))) static int64_t codes_avx2(const View *w, size_t 
 }
 #endif
 
+/* Rays at a time of the run path's step 1 on this CPU with this build (16: AVX-512, 8: AVX2, 1), found once
+ * at load (width_init, below): every dispatch (rays, merge, majority, the generic path's codes) follows it. */
+static int WIDTH = 1;
+
 /* Pass 1 of a view, without branches: per ray its ray_code(). SSE2 (every x86-64) does 4 rays at a time with
  * the same IEEE float32 operations as the scalar loop, which does the rest and every other machine
  * (-DSOMGEN_NO_AVX2 / -DSOMGEN_SCALAR leave the wider paths out: the tests compare all of them). */
@@ -123,7 +127,7 @@ static int64_t codes(const View *w, size_t p, int32_t *restrict code) {
     int64_t band = 0;
     size_t i = 0;
 #ifdef SOMGEN_AVX2
-    if (__builtin_cpu_supports("avx2")) band = codes_avx2(w, p, code, &i);
+    if (WIDTH >= 8) band = codes_avx2(w, p, code, &i);
 #endif
 #if defined(__SSE2__) && !defined(SOMGEN_SCALAR)
     const float *restrict d = w->d, *restrict lo = w->lo, *restrict hi = w->hi;
@@ -398,35 +402,32 @@ AVX512 static size_t rays_avx512(const View *w, size_t p, Runs runs, int64_t *ba
 #endif
 #endif
 
-__attribute__((unused)) static int has_avx512(void) {
+/* WIDTH from the CPU, once, at load. */
+__attribute__((constructor)) static void width_init(void) {
 #ifdef SOMGEN_AVX512
-    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
-           __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl");
-#else
-    return 0;
+    if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+        __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl")) {
+        WIDTH = 16;
+        return;
+    }
+#endif
+#ifdef SOMGEN_AVX2
+    if (__builtin_cpu_supports("avx2")) WIDTH = 8;
 #endif
 }
 
-/* Rays at a time of the run path's step 1 on this CPU with this build (16, 8 or 1): for the tests. */
-int somgen_vote_width(void) {
-#ifdef SOMGEN_AVX512
-    if (has_avx512()) return 16;
-#endif
-#ifdef SOMGEN_AVX2
-    if (__builtin_cpu_supports("avx2")) return 8;
-#endif
-    return 1;
-}
+/* WIDTH, for the tests. */
+int somgen_vote_width(void) { return WIDTH; }
 
 /* Step 1 of a view: its runs (start[n] = p); n. */
 static size_t view_runs(const View *w, size_t p, Runs runs, int64_t *band) {
     size_t n;
 #ifdef SOMGEN_AVX512
-    if (has_avx512()) n = rays_avx512(w, p, runs, band);
+    if (WIDTH == 16) n = rays_avx512(w, p, runs, band);
     else
 #endif
 #ifdef SOMGEN_AVX2
-    if (__builtin_cpu_supports("avx2")) n = rays_avx2(w, p, runs, band);
+    if (WIDTH == 8) n = rays_avx2(w, p, runs, band);
     else
 #endif
         n = rays_scalar(w, 0, p, -2, 0xFFFFFFFFu, runs, 0, band);
@@ -434,10 +435,6 @@ static size_t view_runs(const View *w, size_t p, Runs runs, int64_t *band) {
     return n;
 }
 
-/* The class of lookup entry k (int8 or int16). */
-static inline int32_t lookup_at(const void *lookup, int lookup_kind, size_t k) {
-    return lookup_kind == 1 ? ((const int8_t *)lookup)[k] : ((const int16_t *)lookup)[k];
-}
 
 /* Step 2 one run at a time: the number of merged runs; errors in *bad (1: a triangle outside the lookup, 2: a
  * class outside [0, classes)). */
@@ -451,7 +448,7 @@ static size_t merge_scalar(size_t n, Runs runs, const void *lookup, uint64_t loo
         const int32_t s = runs.start[r], ci = runs.code[r];
         const uint32_t k = runs.key[r];
         const int ob = (ci >= 0) & ci, in_lookup = ob & ((uint64_t)k < lookup_len);
-        const int32_t c = lookup_at(lookup, lookup_kind, in_lookup ? k : 0);
+        const int32_t c = (int32_t)read_int(lookup, lookup_kind, in_lookup ? k : 0);
         const int good = in_lookup & (c >= 0) & (c < classes);
         b |= (unsigned)(ob & !in_lookup) | (unsigned)((in_lookup & !good) << 1);
         w = push_run(runs, w, s, ci, (uint32_t)(good ? c : classes), &lc, &lk);
@@ -490,7 +487,7 @@ AVX512 static size_t merge_avx512(size_t n, Runs runs, const void *lookup, uint6
             _mm512_storeu_si512(ks, k);
             for (unsigned m = in_lookup & ~safe; m; m &= m - 1) {
                 const int j = __builtin_ctz(m);
-                cs[j] = lookup_at(lookup, lookup_kind, ks[j]);
+                cs[j] = (int32_t)read_int(lookup, lookup_kind, ks[j]);
             }
             c = _mm512_loadu_si512(cs);
         }
@@ -567,10 +564,10 @@ typedef uint32_t (*Majority)(uint32_t *row, int32_t classes, int32_t cp);
 /* The widest majority this CPU runs. */
 static Majority majority(void) {
 #ifdef SOMGEN_AVX512
-    if (has_avx512()) return majority_avx512;
+    if (WIDTH == 16) return majority_avx512;
 #endif
 #ifdef SOMGEN_AVX2
-    if (__builtin_cpu_supports("avx2")) return majority_avx2;
+    if (WIDTH == 8) return majority_avx2;
 #endif
     return majority_scalar;
 }
@@ -584,7 +581,7 @@ static int count_runs(size_t n, Runs runs, uint32_t *owner, size_t cells, const 
     const int32_t end = runs.start[n];
     size_t w;
 #ifdef SOMGEN_AVX512
-    if (has_avx512()) w = merge_avx512(n, runs, lookup, (uint64_t)lookup_len, lookup_kind, classes, &bad);
+    if (WIDTH == 16) w = merge_avx512(n, runs, lookup, (uint64_t)lookup_len, lookup_kind, classes, &bad);
     else
 #endif
         w = merge_scalar(n, runs, lookup, (uint64_t)lookup_len, lookup_kind, classes, &bad);

@@ -93,33 +93,24 @@ def test_band_faces_select_what_numpy_selects():
 def test_kernels_split_over_threads_give_what_one_thread_gives(monkeypatch, threads):
     """Each thread takes its own range of triangles (its own slice of the outputs, its own raster): the same
     geometry and obstacle cells as one pass, whatever the split."""
-    from somgen.capture.threads import set_threads
+    from somgen.capture.threads import thread_limit
 
     mesh = soup(5)
     geo = floors._face_geometry_numpy(mesh)
     grid = MapGrid.fit(-0.5, -0.5, 6.5, 4.5, 0.05)
-    box = (0.5, 0.25, 4.0, 3.0)
     args = (LIB, mesh.vertices, mesh.faces, geo.ymin, geo.ymax, (grid.origin_x, grid.origin_z), grid.resolution,
             grid.shape, 0.2, 1.5, navigable.HEIGHT_TOL, navigable.TOUCH_TOL)
-    one = (mesh_native.face_geometry(LIB, mesh.vertices, mesh.faces),
-           mesh_native.band_faces(LIB, geo.ymin, geo.ymax, geo.centroids, 0.4, 1.2, box),
-           mesh_native.obstacle_cells(*args))
+    one = (mesh_native.face_geometry(LIB, mesh.vertices, mesh.faces), mesh_native.obstacle_cells(*args))
     calls: list[int] = []
     real_run = mesh_native.run
     monkeypatch.setattr(mesh_native, "FACES_PER_THREAD", 512)
     monkeypatch.setattr(mesh_native, "run", lambda jobs, fn: calls.append(len(jobs)) or real_run(jobs, fn))
-    set_threads(threads)
-    try:
-        split = (mesh_native.face_geometry(LIB, mesh.vertices, mesh.faces),
-                 mesh_native.band_faces(LIB, geo.ymin, geo.ymax, geo.centroids, 0.4, 1.2, box),
-                 mesh_native.obstacle_cells(*args))
-    finally:
-        set_threads(None)
-    assert calls == [threads] * 2   # the geometry and the obstacle cells (band faces: one thread)
+    with thread_limit(threads):
+        split = (mesh_native.face_geometry(LIB, mesh.vertices, mesh.faces), mesh_native.obstacle_cells(*args))
+    assert calls == [threads] * 2
     for a, b in zip(one[0], split[0]):
         assert a.tobytes() == b.tobytes()
-    assert len(one[1]) > 100 and np.array_equal(one[1], split[1])
-    assert one[2].sum() > 500 and np.array_equal(one[2], split[2])
+    assert one[1].sum() > 500 and np.array_equal(one[1], split[1])
 
 
 def test_a_mesh_without_triangles_gives_empty_geometry_and_no_obstacles():

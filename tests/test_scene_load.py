@@ -509,8 +509,8 @@ def test_glb_textures_are_not_decoded_but_material_names_are_kept(tmp_path):
 
 
 def test_distinct_instance_count_equals_unique():
-    """The report's instance count (runs where the ids are sorted, a table for small ids, np.unique for sparse
-    ones) is the number of distinct non-negative ids."""
+    """The report's instance count (a table for small ids, np.unique for sparse ones) is the number of distinct
+    non-negative ids."""
     from somgen.scene.assemble import _distinct
 
     rng = np.random.default_rng(3)
@@ -520,14 +520,3 @@ def test_distinct_instance_count_equals_unique():
                 np.array([-1, 3, 3, 2])):
         assert _distinct(ids) == len(np.unique(ids[ids >= 0]))
 
-
-def test_face_counts_are_counted_once_per_face_class_array():
-    from boxscenes import boxes_mesh
-
-    mesh = boxes_mesh([("chair", (0, 0, 0), (1, 1, 1)), ("table", (2, 0, 0), (3, 1, 1))])
-    first = mesh.face_counts()
-    assert first == {"chair": 12, "table": 12}
-    first["chair"] = 0                                   # the caller's copy, not the cache
-    assert mesh.face_counts() == {"chair": 12, "table": 12}
-    mesh.face_class = np.full(24, mesh.preset.index("table"), dtype=np.int32)   # a new array: counted again
-    assert mesh.face_counts() == {"table": 24}

@@ -108,23 +108,17 @@ def object_labels(table: LabelTable, ids: np.ndarray, names: dict[int, str],
 
 
 def _distinct(ids: np.ndarray) -> int:
-    """The number of distinct non-negative ids: counted as runs where they are sorted (loaders list an
-    object's faces together), else marked in a table when they are small (as instance ids are); neither
-    copies the ids (``np.bincount`` would, to 64 bits)."""
+    """The number of distinct non-negative ids: marked in a table when they are small (as instance ids are;
+    ``np.bincount`` would copy them to 64 bits first), else ``np.unique``."""
+    ids = ids[ids >= 0] if len(ids) and int(ids.min()) < 0 else ids
     if not len(ids):
         return 0
-    if int(ids.min()) < 0:   # (a copy only where some face has no instance)
-        ids = ids[ids >= 0]
-        if not len(ids):
-            return 0
-    if bool(np.all(ids[1:] >= ids[:-1])):
-        return 1 + int(np.count_nonzero(ids[1:] != ids[:-1]))
     top = int(ids.max())
-    if top < 4 * len(ids) + 1024:
-        seen = np.zeros(top + 1, dtype=bool)
-        seen[ids] = True
-        return int(np.count_nonzero(seen))
-    return int(len(np.unique(ids)))
+    if top >= 4 * len(ids) + 1024:
+        return int(len(np.unique(ids)))
+    seen = np.zeros(top + 1, dtype=bool)
+    seen[ids] = True
+    return int(np.count_nonzero(seen))
 
 
 def assemble(path: str | os.PathLike, form: str, files: list, vertices: np.ndarray, faces: np.ndarray,

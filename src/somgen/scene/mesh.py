@@ -71,11 +71,6 @@ class LabelledMesh:
         return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
 
     def face_counts(self) -> dict[str, int]:
-        """Number of faces per class name (classes with at least one face); counted once per ``face_class``
-        array (the loader's report and the build report both ask)."""
-        hit = self.__dict__.get("_face_counts")
-        if hit is None or hit[0] is not self.face_class:
-            counts = np.bincount(self.face_class, minlength=len(self.preset))
-            hit = self.__dict__["_face_counts"] = (self.face_class, {self.preset.names[i]: int(n)
-                                                                     for i, n in enumerate(counts) if n})
-        return dict(hit[1])
+        """Number of faces per class name (classes with at least one face)."""
+        counts = np.bincount(self.face_class, minlength=len(self.preset))
+        return {self.preset.names[i]: int(n) for i, n in enumerate(counts) if n}

@@ -1,7 +1,7 @@
 """The compiled mesh kernels (``mesh_kernel.c``) through ctypes: per-triangle geometry, band selection and
 the obstacle rasterisation of the navigable area, each one pass over the triangles (the geometry and the
-rasterisation split by ranges of triangles over the cores on large meshes: half the wall time at 4.4 M
-triangles, the same results).
+rasterisation split by ranges of triangles over the cores on large meshes: about 0.6 x the wall time on 2
+cores at 4.4 M triangles, a one-off measurement; the same results).
 
 Compiled and cached by :func:`somgen.capture.native.build`; where no C compiler is found :func:`kernel` is
 None and the numpy code (the reference, equal to the bit: ``tests/test_mesh_native.py``) runs instead.
@@ -80,7 +80,7 @@ def face_geometry(lib: ctypes.CDLL, vertices: np.ndarray, faces: np.ndarray
 def band_faces(lib: ctypes.CDLL, ymin: np.ndarray, ymax: np.ndarray, centroids: np.ndarray, lo: float, hi: float,
                box: tuple[float, float, float, float]) -> np.ndarray:
     """Ascending ids of the faces overlapping ``(lo, hi)`` in y with their centroid over ``box`` = (xmin, zmin, xmax, zmax)
-    (one thread: three streams of doubles, which a second thread does not read faster)."""
+    (one thread: split over two, it was no faster in a one-off measurement at 4.4 M triangles)."""
     out = np.empty(len(ymin), dtype=np.int64)
     k = lib.somgen_band_faces(_c(ymin, np.float64).ctypes.data, _c(ymax, np.float64).ctypes.data,
                               _c(centroids, np.float64).ctypes.data, len(ymin), lo, hi, *box, out.ctypes.data)

@@ -23,7 +23,7 @@ SHIFT = 4   # fillPoly's fractional bits: vertices at 1/16 cell
 
 def instance_layer(mesh: LabelledMesh, floor_y: float, grid: MapGrid, h_obstacle: float, h_max: float) -> np.ndarray | None:
     """``(H, W)`` uint32 instance codes of the changeable faces in the band over ``grid``; None if the scene has none."""
-    changeable = np.zeros(len(mesh.preset), dtype=bool)   # per class, then per face (a lookup: 8 x np.isin's speed)
+    changeable = np.zeros(len(mesh.preset), dtype=bool)   # per class, then per face (a lookup, not np.isin)
     changeable[mesh.preset.channels_with_action(*CHANGEABLE_ACTIONS)] = True
     changeable = changeable[mesh.face_class]
     geo = face_geometry(mesh)   # the per-triangle heights the floors already computed

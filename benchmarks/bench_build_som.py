@@ -122,9 +122,10 @@ def _arg(argv, name, default):
     return type(default)(argv[argv.index(name) + 1]) if name in argv else default
 
 
-def _child(cmd: list[str]) -> dict:
-    """Run ``cmd`` with this checkout's sources first on the path; its wall seconds and stdout."""
-    env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
+def _child(cmd: list[str], src: str = SRC) -> dict:
+    """Run ``cmd`` with the sources ``src`` (default: this checkout's) first on the path; its wall seconds and
+    stdout."""
+    env = {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
     t = time.perf_counter()
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t
@@ -133,9 +134,9 @@ def _child(cmd: list[str]) -> dict:
     return {"wall": wall, "out": proc.stdout}
 
 
-def _timed(cmd: list[str]) -> dict:
+def _timed(cmd: list[str], src: str = SRC) -> dict:
     """``cmd`` run under this script's ``--rusage`` wrapper, which reports the child's own resource use."""
-    res = _child([sys.executable, __file__, "--rusage", *cmd])
+    res = _child([sys.executable, __file__, "--rusage", *cmd], src)
     return json.loads(res["out"].strip().splitlines()[-1])
 
 

@@ -3,6 +3,7 @@ the fused vote's counts identical to the numpy vote's, the kernel's run path at 
 engine's hits agreeing with open3d's, the opt-in engine in the table, and the whole build timed against casting
 the very same rays alone. (Their speed is not tested.)"""
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -57,16 +58,26 @@ def test_bench_build_som_times_the_same_rays_on_both_sides():
 
 
 @pytest.mark.slow
-def test_bench_checkouts_runs_both_trees_interleaved(tmp_path):
+def test_bench_checkouts_runs_both_trees_interleaved(tmp_path, monkeypatch):
     sys.path.insert(0, str(BENCH))
+    import bench_checkouts
     from bench_build_som import make_floor, write_glb
 
+    calls: list[tuple[str, list[str]]] = []
+    real = bench_checkouts.run_side
+
+    def recorded(src, scene, out, options):
+        calls.append((src, options))
+        return real(src, scene, out, options)
+    monkeypatch.setattr(bench_checkouts, "run_side", recorded)
     glb = write_glb(make_floor(size=(6.0, 4.0), rooms=(1, 1), objects_per_room=4), tmp_path / "small.glb")
     src = str(Path(__file__).resolve().parents[1] / "src")
-    report = _run("bench_checkouts.py", src, src, str(glb), "--rounds", "2", "--", "--image-size", "32x32")
-    assert report["rounds"] == 2 and report["options"] == ["--image-size", "32x32"]
-    for side in ("before", "after"):
+    copy = tmp_path / "copy" / "src"                 # a second tree: the same sources under another path
+    shutil.copytree(src, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    report = bench_checkouts.compare(src, str(copy), str(glb), 2, ["--image-size", "32x32"])
+    # one warm-up run of each, then before, after, after, before: each side as often first
+    assert [c[0] for c in calls] == [src, str(copy), src, str(copy), str(copy), src]
+    assert all(c[1] == ["--image-size", "32x32"] for c in calls)
+    for side, tree in (("before", src), ("after", str(copy))):
         r = report[side]
-        assert len(r["cpu_runs"]) == 2 and r["peak_rss_mb"] > 0 and r["src"] == src
-        assert r["cpu_seconds"] == pytest.approx(r["user_seconds"] + r["system_seconds"], abs=0.05)
-    assert report["cpu_ratio_after_over_before"] > 0
+        assert r["src"] == tree and r["peak_rss_mb"]["median"] > 0 and r["cpu_seconds"]["max"] >= r["cpu_seconds"]["min"] > 0
